@@ -1,0 +1,201 @@
+"""The PyBullet scene of the Traj100k generator: a Panda, a table and five cubes.
+
+Geometry (specs/rt-model.md §1): robot base at the origin; ``plane.urdf`` at z = -1; pybullet's
+``table/table.urdf`` at (0.5, 0, -0.62), whose top is at z = +0.005 m and spans
+x in [-0.25, 1.25], y in [-0.5, 0.5]; ``cube_small.urdf`` scaled 1.2 (6 cm cubes) dropped from
+z = 0.15 and settled for 500 steps, so a resting cube's centre is at z ~ 0.035 m. Physics at
+10 ms, gravity -9.8; the arm runs under VELOCITY_CONTROL (force 1200) for ``steps_per_tick``
+physics steps per control tick (5 -> 20 Hz).
+
+Resting cubes are allowed to sleep (Bullet deactivates bodies at rest and wakes them on
+contact). Cubes at rest do not move either way; sleeping makes each physics step about a third
+cheaper with five cubes (measured in benchmarks/datagen_throughput.py).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet
+import pybullet_data
+from pybullet_utils.bullet_client import BulletClient
+
+from rtctl.errors import ConfigError
+from rtctl.kinematics import Pose
+
+#: PyBullet joint indices of the arm (0-6), the fingers (9, 10) and the grasp frame (link 11).
+ARM_JOINTS = tuple(range(7))
+FINGER_JOINTS = (9, 10)
+GRASP_LINK = 11
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """Scene and timing settings; the defaults are the Traj100k generator's.
+
+    Attributes:
+        physics_dt: physics step [s].
+        steps_per_tick: physics steps per control tick (5 -> 20 Hz; 6-7 mimic GUI lag).
+        n_objects: cubes on the table.
+        cube_scale: ``globalScaling`` of the 5 cm ``cube_small.urdf``.
+        drop_height: z the cubes are dropped from [m].
+        settle_steps: physics steps after dropping.
+        x_range, y_range: drop region [m], base frame.
+        motor_force: VELOCITY_CONTROL force [N m].
+        finger_opening: finger joint position before motion [m].
+        sleep_resting_objects: let cubes at rest deactivate (see module docstring).
+    """
+
+    physics_dt: float = 0.01
+    steps_per_tick: int = 5
+    n_objects: int = 5
+    cube_scale: float = 1.2
+    drop_height: float = 0.15
+    settle_steps: int = 500
+    x_range: tuple[float, float] = (0.1, 0.9)
+    y_range: tuple[float, float] = (-0.4, 0.4)
+    motor_force: float = 1200.0
+    finger_opening: float = 0.04
+    sleep_resting_objects: bool = True
+
+    def __post_init__(self) -> None:
+        if self.steps_per_tick < 1 or self.n_objects < 1 or self.physics_dt <= 0:
+            raise ConfigError(
+                "WorldConfig: steps_per_tick and n_objects must be >= 1, physics_dt > 0"
+            )
+
+    @property
+    def control_dt(self) -> float:
+        """Control period [s] (0.05 at the defaults)."""
+        return self.physics_dt * self.steps_per_tick
+
+
+class PandaWorld:
+    """A PyBullet client holding the generator's scene. Close it with :meth:`close`.
+
+    Args:
+        config: see :class:`WorldConfig`.
+        gui: open PyBullet's GUI instead of DIRECT mode (for people; never in tests).
+    """
+
+    def __init__(self, config: WorldConfig | None = None, gui: bool = False) -> None:
+        self.config = config or WorldConfig()
+        self.p = BulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
+        p = self.p
+        p.setAdditionalSearchPath(pybullet_data.getDataPath())
+        p.setGravity(0, 0, -9.8)
+        p.setTimeStep(self.config.physics_dt)
+        p.loadURDF("plane.urdf", [0, 0, -1])
+        self.table = p.loadURDF("table/table.urdf", [0.5, 0, -0.62])
+        self.robot = p.loadURDF("franka_panda/panda.urdf", [0, 0, 0], useFixedBase=True)
+        self.objects: list[int] = []
+        self._forces = [self.config.motor_force] * len(ARM_JOINTS)
+        self._cid = p._client  # hot-path calls skip BulletClient's per-call wrapper
+
+    def close(self) -> None:
+        """Disconnect the PyBullet client."""
+        try:
+            self.p.disconnect()
+        except pybullet.error:
+            pass
+
+    def __enter__(self) -> PandaWorld:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- objects -------------------------------------------------------------------------------
+    def spawn_objects(self, rng: np.random.Generator) -> None:
+        """Remove all cubes, drop ``n_objects`` new ones at random and let them settle."""
+        c, p = self.config, self.p
+        for body in self.objects:
+            p.removeBody(body)
+        self.objects = []
+        for _ in range(c.n_objects):
+            xy = (rng.uniform(*c.x_range), rng.uniform(*c.y_range))
+            yaw = np.pi / 2 + 0.3 * np.pi * rng.uniform(0.0, 1.0)
+            body = p.loadURDF(
+                "cube_small.urdf",
+                [xy[0], xy[1], c.drop_height],
+                p.getQuaternionFromEuler([0.0, 0.0, yaw]),
+                globalScaling=c.cube_scale,
+            )
+            if c.sleep_resting_objects:
+                p.changeDynamics(body, -1, activationState=pybullet.ACTIVATION_STATE_ENABLE_SLEEPING)
+            self.objects.append(body)
+        self._settle()
+
+    def _settle(self) -> None:
+        """Step ``settle_steps`` times, or until every cube sleeps.
+
+        A sleeping body is frozen (velocity exactly zero) until something touches it, and the
+        arm is reset before it moves, so stopping early leaves the cubes exactly where the full
+        ``settle_steps`` would (tests/hil/test_world.py checks it bit for bit).
+        """
+        c, cid = self.config, self._cid
+        for k in range(c.settle_steps):
+            pybullet.stepSimulation(physicsClientId=cid)
+            if c.sleep_resting_objects and k % 10 == 9 and self._all_asleep():
+                return
+
+    def _all_asleep(self) -> bool:
+        for body in self.objects:
+            lin, ang = pybullet.getBaseVelocity(body, physicsClientId=self._cid)
+            if any(lin) or any(ang):
+                return False
+        return True
+
+    def remove_object(self, body: int) -> None:
+        """Take one cube off the table."""
+        self.p.removeBody(body)
+        self.objects.remove(body)
+
+    def object_position(self, body: int) -> np.ndarray:
+        """Centre of a cube ``(3,) [m]``, base frame."""
+        return np.array(self.p.getBasePositionAndOrientation(body)[0])
+
+    # -- arm -----------------------------------------------------------------------------------
+    def reset_arm(self, q: np.ndarray) -> None:
+        """Teleport the arm to ``q (7,) [rad]`` at rest and open the fingers."""
+        p = self.p
+        for j, qj in zip(ARM_JOINTS, q, strict=True):
+            p.resetJointState(self.robot, j, float(qj), 0.0)
+        for j in FINGER_JOINTS:
+            p.resetJointState(self.robot, j, self.config.finger_opening, 0.0)
+            p.setJointMotorControl2(
+                self.robot, j, pybullet.POSITION_CONTROL, targetPosition=self.config.finger_opening
+            )
+
+    def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Arm joint positions ``(7,) [rad]`` and velocities ``(7,) [rad/s]``."""
+        states = pybullet.getJointStates(self.robot, ARM_JOINTS, physicsClientId=self._cid)
+        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
+
+    def grasp_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """``panda_grasptarget`` position ``(3,) [m]`` and quaternion ``(4,)`` (x, y, z, w)."""
+        s = pybullet.getLinkState(
+            self.robot, GRASP_LINK, computeForwardKinematics=True, physicsClientId=self._cid
+        )
+        return np.array(s[4]), np.array(s[5])
+
+    def grasp_pose_matrix(self) -> Pose:
+        """:meth:`grasp_pose` as a :class:`~rtctl.kinematics.Pose`."""
+        pos, quat = self.grasp_pose()
+        R = np.array(self.p.getMatrixFromQuaternion(quat)).reshape(3, 3)
+        return Pose(position=pos, rotation=R)
+
+    def command_tick(self, dq: np.ndarray) -> None:
+        """Hold joint velocities ``dq (7,) [rad/s]`` for one control tick."""
+        cid = self._cid
+        pybullet.setJointMotorControlArray(
+            self.robot,
+            ARM_JOINTS,
+            pybullet.VELOCITY_CONTROL,
+            targetVelocities=dq.tolist(),
+            forces=self._forces,
+            physicsClientId=cid,
+        )
+        for _ in range(self.config.steps_per_tick):
+            pybullet.stepSimulation(physicsClientId=cid)

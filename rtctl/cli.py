@@ -1,0 +1,179 @@
+"""The ``rtctl`` command line.
+
+Subcommands import what they need when they run, so ``rtctl --help`` and the deploy-side
+commands never load torch or pybullet.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+
+from rtctl.errors import RtctlError
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
+    return value
+
+
+def _cmd_generate(args: argparse.Namespace) -> int:
+    try:
+        from hil.datagen import GeneratorConfig, generate
+        from hil.world import WorldConfig
+    except ImportError as exc:
+        raise RtctlError(f"`rtctl generate` needs the sim extra (pip install 'rtctl[sim]'): {exc}") from exc
+    config = GeneratorConfig(
+        n=args.n,
+        seed=args.seed,
+        noise=args.noise,
+        shard_size=args.shard_size,
+        world=WorldConfig(steps_per_tick=args.steps_per_tick),
+    )
+    m = generate(config, args.out, workers=args.workers, progress=not args.quiet)
+    print(
+        f"{args.out}: {m['count']} trajectories in {len(m['shards'])} shards, "
+        f"{m['discarded']} of {m['attempts']} attempts discarded ({100 * m['discard_rate']:.1f} %), "
+        f"this run {m['wall_s_last_run']:.1f} s"
+    )
+    return 0
+
+
+def _format_info(path: str, stats: dict, manifest: dict | None) -> str:
+    L, sp, eh = stats["length"], stats["speed_10hz"], stats["end_height"]
+    s, e = stats["start_xyz"], stats["end_xyz"]
+    lines = [
+        f"{path}",
+        f"  trajectories      {stats['count']}  ({stats['ticks']} ticks at {stats['frequency_hz']} Hz)",
+        f"  length [ticks]    min {L['min']}  median {L['median']:g}  max {L['max']}"
+        f"  (5-95 %: {L['p5']:g}-{L['p95']:g})",
+        "  start xyz [m]     5 %: " + " ".join(f"{v:+.3f}" for v in s["p5"])
+        + "   95 %: " + " ".join(f"{v:+.3f}" for v in s["p95"]),
+        "  end xyz [m]       5 %: " + " ".join(f"{v:+.3f}" for v in e["p5"])
+        + "   95 %: " + " ".join(f"{v:+.3f}" for v in e["p95"]),
+        f"  end height [m]    min {eh['min']:.3f}  median {eh['p50']:.3f}  max {eh['max']:.3f}",
+        f"  speed @10 Hz      median {sp['p50']:.3f}  95 % {sp['p95']:.3f}  max {sp['max']:.3f} m/s",
+    ]
+    if manifest is not None:
+        lines.append(
+            f"  discarded         {manifest['discarded']} of {manifest['attempts']} attempts "
+            f"({100 * manifest['discard_rate']:.1f} %)"
+        )
+        c = manifest["config"]
+        lines.append(
+            f"  generator         v{c['generator_version']}  seed {c['seed']}  noise {c['noise']}"
+            f"  steps/tick {c['world']['steps_per_tick']}"
+        )
+    else:
+        lines.append("  discarded         unknown (a single file carries no generator record)")
+    return "\n".join(lines)
+
+
+def _cmd_data_info(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from rtctl import data
+
+    p = Path(args.path)
+    ts = data.load(p)
+    stats = data.statistics(ts)
+    manifest = data.read_manifest(p) if p.is_dir() else None
+    if args.json:
+        out = {"path": str(p), "statistics": stats}
+        if manifest is not None:
+            out |= {k: manifest[k] for k in ("attempts", "discarded", "discard_rate", "config")}
+        print(json.dumps(out, indent=1))
+    else:
+        print(_format_info(str(p), stats, manifest))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser (exposed for tests and docs)."""
+    parser = argparse.ArgumentParser(
+        prog="rtctl",
+        description="Robot Trajectron shared control: data, training, export and deployment.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    g = sub.add_parser(
+        "generate",
+        help="generate Traj100k-style reaching trajectories (PyBullet Panda + MMC)",
+        description=(
+            "Generate noisy 20 Hz MMC reaching motions of a PyBullet Panda into a directory of "
+            ".npz shards plus manifest.json. Same seed and shard size -> identical shard files, "
+            "whatever the number of workers. Interrupted runs resume: rerun the same command; "
+            "finished shards are verified by sha256 and kept."
+        ),
+    )
+    g.add_argument("--n", type=_positive_int, required=True, help="trajectories to keep")
+    g.add_argument("--out", required=True, help="output directory")
+    g.add_argument("--workers", type=_positive_int, default=1, help="worker processes (default 1)")
+    g.add_argument("--seed", type=_nonneg_int, default=0, help="master seed (default 0)")
+    g.add_argument(
+        "--noise",
+        choices=("code", "paper", "none"),
+        default="code",
+        help="twist noise: 'code' = v*(1+0.5U(-1,1)) per component (authors' code, default); "
+        "'paper' = v + z|v| (as the paper writes); 'none'",
+    )
+    g.add_argument(
+        "--shard-size", type=_positive_int, default=500, help="trajectories per shard (default 500)"
+    )
+    g.add_argument(
+        "--steps-per-tick",
+        type=_positive_int,
+        default=5,
+        help="10 ms physics steps per 20 Hz tick (default 5; 6-7 mimic the authors' GUI lag)",
+    )
+    g.add_argument("--quiet", action="store_true", help="no progress bar")
+    g.set_defaults(func=_cmd_generate)
+
+    d = sub.add_parser("data", help="inspect datasets", description="Inspect trajectory datasets.")
+    dsub = d.add_subparsers(dest="data_command", metavar="SUBCOMMAND")
+    dsub.required = True
+    info = dsub.add_parser(
+        "info",
+        help="print statistics of a dataset directory or .npz file",
+        description="Count, rate, lengths, start/end regions, 10 Hz speeds and discard rate of a "
+        "dataset directory (manifest.json + shards) or a single interchange .npz file.",
+    )
+    info.add_argument("path", help="dataset directory or .npz file")
+    info.add_argument("--json", action="store_true", help="print JSON instead of text")
+    info.set_defaults(func=_cmd_data_info)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``rtctl`` console script."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except RtctlError as exc:
+        print(f"rtctl: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("\nrtctl: interrupted; rerun the same command to resume", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

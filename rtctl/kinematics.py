@@ -1,0 +1,220 @@
+"""Panda kinematics on Pinocchio: forward kinematics, Jacobians, manipulability.
+
+The model is the official Panda URDF shipped by the ``example-robot-data`` wheel, found through
+package metadata (no network). The two finger joints are locked, so ``nq = 7``. The end-effector
+frame ``rtctl_ee`` is the grasp point 0.105 m along ``panda_hand``'s z axis, which is exactly
+PyBullet's ``panda_grasptarget`` (link 11 of pybullet_data's panda.urdf).
+
+Frames: "base" is the robot base frame (= world in our simulations). Twists and Jacobian rows are
+``[v (3) [m/s]; w (3) [rad/s]]``.
+
+The manipulability gradient uses the closed-form Jacobian derivative of a serial chain of
+revolute joints (Haviland & Corke, "Manipulator Differential Kinematics, Part II"), built from
+the columns of the base-frame Jacobian alone.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from rtctl.errors import KinematicsError
+from rtctl.limits import PANDA, PandaLimits
+
+#: Where example-robot-data keeps the Panda inside its wheel.
+_URDF_SUFFIX = "robots/panda_description/urdf/panda.urdf"
+#: Distance from ``panda_hand`` to the grasp point along the hand's z axis [m].
+GRASP_OFFSET = 0.105
+EE_FRAME = "rtctl_ee"
+_FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
+
+
+def panda_urdf_path() -> Path:
+    """Return the path of the Panda URDF installed by ``example-robot-data``.
+
+    Raises:
+        KinematicsError: the package is not installed or ships no Panda URDF.
+    """
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError as exc:
+        raise KinematicsError(
+            "the Panda URDF comes from the 'example-robot-data' package, which is not "
+            "installed (pip install example-robot-data)"
+        ) from exc
+    for f in dist.files or ():
+        if str(f).replace("\\", "/").endswith(_URDF_SUFFIX):
+            path = Path(str(dist.locate_file(f)))
+            if path.is_file():
+                return path
+    raise KinematicsError(f"example-robot-data {dist.version} has no file ending in {_URDF_SUFFIX}")
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A rigid transform: ``position (3,) [m]`` and ``rotation (3, 3)``, both in the base frame."""
+
+    position: np.ndarray
+    rotation: np.ndarray
+
+    def matrix(self) -> np.ndarray:
+        """Homogeneous ``(4, 4)`` matrix."""
+        T = np.eye(4)
+        T[:3, :3] = self.rotation
+        T[:3, 3] = self.position
+        return T
+
+
+class PandaKinematics:
+    """Forward kinematics and Jacobians of the Panda's grasp point.
+
+    One Pinocchio ``data`` workspace is built here and reused by every call, so an instance is
+    not thread-safe; build one per thread.
+
+    Args:
+        urdf_path: a Panda URDF; default :func:`panda_urdf_path`.
+        grasp_offset: grasp point distance past ``panda_hand`` [m].
+        limits: joint limits the model reports (FCI values by default; the URDF's own limits are
+            ignored).
+    """
+
+    nq = 7
+
+    def __init__(
+        self,
+        urdf_path: str | Path | None = None,
+        grasp_offset: float = GRASP_OFFSET,
+        limits: PandaLimits = PANDA,
+    ) -> None:
+        path = Path(urdf_path) if urdf_path is not None else panda_urdf_path()
+        if not path.is_file():
+            raise KinematicsError(f"{path}: no such URDF file")
+        try:
+            full = pin.buildModelFromUrdf(str(path))
+            lock = [full.getJointId(name) for name in _FINGER_JOINTS if full.existJointName(name)]
+            model = pin.buildReducedModel(full, lock, pin.neutral(full)) if lock else full
+        except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError
+            raise KinematicsError(f"{path}: Pinocchio could not build a model: {exc}") from exc
+        if model.nq != self.nq:
+            raise KinematicsError(f"{path}: expected 7 arm joints after locking fingers, got {model.nq}")
+        if not model.existFrame("panda_hand"):
+            raise KinematicsError(f"{path}: no frame 'panda_hand'")
+        hand = model.frames[model.getFrameId("panda_hand")]
+        offset = pin.SE3(np.eye(3), np.array([0.0, 0.0, grasp_offset]))
+        model.addFrame(
+            pin.Frame(
+                EE_FRAME,
+                hand.parentJoint,
+                model.getFrameId("panda_hand"),
+                hand.placement * offset,
+                pin.FrameType.OP_FRAME,
+            )
+        )
+        self.urdf_path = path
+        self.limits = limits
+        self.model = model
+        self.data = model.createData()
+        self.ee_frame_id = model.getFrameId(EE_FRAME)
+
+    def _check(self, q: np.ndarray) -> np.ndarray:
+        q = np.asarray(q, dtype=np.float64)
+        if q.shape != (self.nq,):
+            raise KinematicsError(f"joint vector has shape {q.shape}, expected (7,)")
+        return q
+
+    def ee_pose(self, q: np.ndarray) -> Pose:
+        """Grasp-point pose in the base frame for joints ``q (7,) [rad]``."""
+        q = self._check(q)
+        pin.framesForwardKinematics(self.model, self.data, q)
+        M = self.data.oMf[self.ee_frame_id]
+        return Pose(position=M.translation.copy(), rotation=M.rotation.copy())
+
+    def jacobians(self, q: np.ndarray) -> tuple[Pose, np.ndarray, np.ndarray]:
+        """Pose plus both Jacobians of the grasp point, from one kinematics pass.
+
+        Returns:
+            pose: as :meth:`ee_pose`.
+            J_base: ``(6, 7)``, rows ``[v; w]`` of the grasp point in base-frame axes
+                (Pinocchio ``LOCAL_WORLD_ALIGNED``; roboticstoolbox ``jacob0``).
+            J_ee: ``(6, 7)``, the same twist expressed in the end-effector frame
+                (Pinocchio ``LOCAL``; roboticstoolbox ``jacobe``).
+        """
+        q = self._check(q)
+        pin.computeJointJacobians(self.model, self.data, q)
+        pin.updateFramePlacements(self.model, self.data)
+        fid = self.ee_frame_id
+        J_base = pin.getFrameJacobian(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED)
+        M = self.data.oMf[fid]
+        R = M.rotation
+        J_ee = np.empty_like(J_base)
+        J_ee[:3] = R.T @ J_base[:3]
+        J_ee[3:] = R.T @ J_base[3:]
+        return Pose(position=M.translation.copy(), rotation=R.copy()), J_base, J_ee
+
+
+def jacobian_derivative(J_base: np.ndarray) -> np.ndarray:
+    """Derivative of the base-frame Jacobian of a revolute serial chain.
+
+    Args:
+        J_base: ``(6, n)`` Jacobian, rows ``[v; w]`` in base-frame axes, of a point on the last
+            link of a chain of revolute joints.
+
+    Returns:
+        ``(n, 6, n)`` array ``H`` with ``H[i, :, j] = d J[:, j] / d q_i``:
+        for ``i < j``: ``[w_i x v_j; w_i x w_j]``; for ``i >= j``: ``[w_j x v_i; 0]``.
+    """
+    n = J_base.shape[1]
+    v = J_base[:3].T  # (n, 3)
+    w = J_base[3:].T
+    H = np.zeros((n, 6, n))
+    iu, ju = np.triu_indices(n, k=1)  # i < j
+    H[iu, :3, ju] = np.cross(w[iu], v[ju])
+    H[iu, 3:, ju] = np.cross(w[iu], w[ju])
+    il, jl = np.tril_indices(n)  # i >= j
+    H[il, :3, jl] = np.cross(w[jl], v[il])
+    return H
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of ``(m, 3)`` arrays (about twice as fast as ``np.cross`` here)."""
+    a0, a1, a2 = a.T
+    b0, b1, b2 = b.T
+    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=1)
+
+
+def manipulability(J: np.ndarray) -> float:
+    """Yoshikawa manipulability ``sqrt(det(J J^T))`` of a ``(6, n)`` Jacobian."""
+    return float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
+
+
+def manipulability_gradient(J_base: np.ndarray) -> np.ndarray:
+    """Gradient ``dw/dq (n,)`` of the manipulability of ``J_base``, in O(n).
+
+    ``dw/dq_i = w * trace((J J^T)^-1 dJ/dq_i J^T)``, the manipulability Jacobian of Haviland and
+    Corke's MMC. With ``B = (J J^T)^-1 J`` and the structure of :func:`jacobian_derivative` the
+    trace collapses to ``w_i . sum_{j>i} (v_j x Bv_j + w_j x Bw_j) + v_i . sum_{j<=i} (Bv_j x w_j)``
+    (triple-product identities), so no ``(n, 6, n)`` tensor is built. Near a singularity
+    ``w -> 0`` and so does the gradient.
+    """
+    A = J_base @ J_base.T
+    try:
+        L = np.linalg.cholesky(A)
+    except np.linalg.LinAlgError:  # singular: no gradient to follow
+        return np.zeros(J_base.shape[1])
+    w = float(np.prod(L.diagonal()))  # sqrt(det A)
+    B = np.linalg.solve(A, J_base)  # (6, n) = A^-1 J
+    v, om = J_base[:3].T, J_base[3:].T  # (n, 3)
+    Bv, Bw = B[:3].T, B[3:].T
+    n = v.shape[0]
+    C = _cross(np.concatenate((v, om, Bv)), np.concatenate((Bv, Bw, om)))  # one call, (3n, 3)
+    a = C[:n] + C[n : 2 * n]
+    b = C[2 * n :]
+    suffix = np.cumsum(a[::-1], axis=0)[::-1]  # suffix[i] = sum_{j>=i} a_j
+    after = np.zeros_like(a)
+    after[:-1] = suffix[1:]  # sum_{j>i} a_j
+    upto = np.cumsum(b, axis=0)  # sum_{j<=i} b_j
+    return w * (np.einsum("ij,ij->i", om, after) + np.einsum("ij,ij->i", v, upto))

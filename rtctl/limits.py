@@ -1,0 +1,151 @@
+"""Franka Emika Panda limits: the one source of truth.
+
+Values are the FCI "Limits for Panda" (frankaemika docs, ``control-parameters-joint-panda.csv``
+and ``control_parameters.rst``). Packaged URDFs disagree with them (pybullet_data's panda.urdf
+says ±2.9671 rad), so everything in rtctl, the simulated robot and the tests reads them from here.
+
+libfranka's rate limiter keeps a margin so that three lost packets (3 ms at the last
+acceleration) cannot push a command over the limit: ``v_safe = v_max - eps - 3 * 1 ms * a_max``
+with ``eps = 1e-3`` (``include/franka/rate_limiting.h``). :meth:`PandaLimits.with_margin`
+applies that rule to every velocity limit and ``eps`` to accelerations and jerks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: libfranka ``kLimitEps``.
+LIMIT_EPS = 1e-3
+#: libfranka ``kDeltaT`` [s], the 1 kHz control period.
+FCI_DT = 1e-3
+#: libfranka ``kTolNumberPacketsLost``.
+PACKETS_LOST_TOLERANCE = 3
+
+
+def _ro(values: tuple[float, ...]) -> np.ndarray:
+    a = np.array(values, dtype=np.float64)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Per-joint limits, each ``(7,)``, read-only.
+
+    Attributes:
+        q_min, q_max: position [rad].
+        dq_max: velocity [rad/s] (symmetric).
+        ddq_max: acceleration [rad/s^2].
+        dddq_max: jerk [rad/s^3].
+        tau_max: torque [Nm].
+        dtau_max: torque rate [Nm/s].
+    """
+
+    q_min: np.ndarray
+    q_max: np.ndarray
+    dq_max: np.ndarray
+    ddq_max: np.ndarray
+    dddq_max: np.ndarray
+    tau_max: np.ndarray
+    dtau_max: np.ndarray
+
+    def within_position(self, q: np.ndarray) -> bool:
+        """True when every joint of ``q`` ``(7,)`` [rad] lies inside ``[q_min, q_max]``."""
+        q = np.asarray(q)
+        return bool(np.all(q >= self.q_min) and np.all(q <= self.q_max))
+
+
+@dataclass(frozen=True)
+class CartesianLimits:
+    """End-effector and elbow limits (Panda, current FCI docs).
+
+    Attributes:
+        v_trans, a_trans, j_trans: translation [m/s], [m/s^2], [m/s^3].
+        v_rot, a_rot, j_rot: rotation [rad/s], [rad/s^2], [rad/s^3].
+        v_elbow, a_elbow, j_elbow: elbow [rad/s], [rad/s^2], [rad/s^3].
+    """
+
+    v_trans: float
+    a_trans: float
+    j_trans: float
+    v_rot: float
+    a_rot: float
+    j_rot: float
+    v_elbow: float
+    a_elbow: float
+    j_elbow: float
+
+
+@dataclass(frozen=True)
+class PandaLimits:
+    """Joint and Cartesian limits of the Panda, optionally with libfranka's safety margins."""
+
+    joint: JointLimits
+    cartesian: CartesianLimits
+    margins_applied: bool = field(default=False)
+
+    def with_margin(self) -> PandaLimits:
+        """Return the limits libfranka's rate limiter actually enforces.
+
+        Velocities lose ``eps + 3 * 1 ms * (a_max - eps)``; accelerations and jerks lose
+        ``eps``. Positions and torques are unchanged. Calling it twice is an error-free no-op.
+        """
+        if self.margins_applied:
+            return self
+        e, k = LIMIT_EPS, PACKETS_LOST_TOLERANCE * FCI_DT
+        j, c = self.joint, self.cartesian
+
+        def vel(v: float | np.ndarray, a: float | np.ndarray) -> float | np.ndarray:
+            return v - e - k * (a - e)
+
+        joint = JointLimits(
+            q_min=j.q_min,
+            q_max=j.q_max,
+            dq_max=_ro(tuple(vel(j.dq_max, j.ddq_max))),
+            ddq_max=_ro(tuple(j.ddq_max - e)),
+            dddq_max=_ro(tuple(j.dddq_max - e)),
+            tau_max=j.tau_max,
+            dtau_max=j.dtau_max,
+        )
+        cart = CartesianLimits(
+            v_trans=float(vel(c.v_trans, c.a_trans)),
+            a_trans=c.a_trans - e,
+            j_trans=c.j_trans - e,
+            v_rot=float(vel(c.v_rot, c.a_rot)),
+            a_rot=c.a_rot - e,
+            j_rot=c.j_rot - e,
+            v_elbow=float(vel(c.v_elbow, c.a_elbow)),
+            a_elbow=c.a_elbow - e,
+            j_elbow=c.j_elbow - e,
+        )
+        return PandaLimits(joint=joint, cartesian=cart, margins_applied=True)
+
+
+#: The Panda's FCI limits, without margins.
+PANDA = PandaLimits(
+    joint=JointLimits(
+        q_min=_ro((-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973)),
+        q_max=_ro((2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973)),
+        dq_max=_ro((2.1750, 2.1750, 2.1750, 2.1750, 2.6100, 2.6100, 2.6100)),
+        ddq_max=_ro((15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0)),
+        dddq_max=_ro((7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0)),
+        tau_max=_ro((87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)),
+        dtau_max=_ro((1000.0,) * 7),
+    ),
+    cartesian=CartesianLimits(
+        v_trans=1.7,
+        a_trans=13.0,
+        j_trans=6500.0,
+        v_rot=2.5,
+        a_rot=25.0,
+        j_rot=12500.0,
+        v_elbow=2.175,
+        a_elbow=10.0,
+        j_elbow=5000.0,
+    ),
+)
+
+#: The ready pose used by the data generator and the demos [rad].
+Q_READY = _ro((0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4))

@@ -1,0 +1,55 @@
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from rtctl.cli import build_parser, main
+
+REFERENCE = Path(__file__).resolve().parents[3] / "shared" / "reference" / "authors_generator_200.npz"
+
+
+def test_help_lists_subcommands(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert "generate" in out and "data" in out
+
+
+@pytest.mark.parametrize("bad", ["0", "-3", "1.5", "ten"])
+def test_generate_rejects_bad_counts(bad, capsys):
+    with pytest.raises(SystemExit) as exc:
+        build_parser().parse_args(["generate", "--n", bad, "--out", "x"])
+    assert exc.value.code == 2
+    assert "positive integer" in capsys.readouterr().err
+
+
+def test_generate_rejects_negative_seed(capsys):
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["generate", "--n", "3", "--out", "x", "--seed", "-1"])
+    assert "integer >= 0" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(not REFERENCE.is_file(), reason="shared/reference not beside the checkout")
+def test_data_info_on_reference(capsys):
+    assert main(["data", "info", str(REFERENCE)]) == 0
+    out = capsys.readouterr().out
+    assert "trajectories      200" in out and "median 94" in out
+    assert main(["data", "info", str(REFERENCE), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["statistics"]["count"] == 200
+
+
+def test_data_info_missing_path_is_one_clear_line(tmp_path, capsys):
+    assert main(["data", "info", str(tmp_path / "none.npz")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "none.npz: no such file" in err[0]
+
+
+def test_console_script_runs():
+    r = subprocess.run(
+        [sys.executable, "-m", "rtctl.cli", "--help"], capture_output=True, text=True, check=True
+    )
+    assert "generate" in r.stdout

@@ -24,6 +24,7 @@ import json
 import multiprocessing as mp
 import os
 import signal
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -32,13 +33,13 @@ from typing import Any
 
 import numpy as np
 
+from hil.mmc import MMC, MMCConfig
+from hil.world import PandaWorld, WorldConfig
 from rtctl import data as dataset
 from rtctl.errors import ConfigError, DataError
 from rtctl.kinematics import PandaKinematics, Pose
 from rtctl.limits import Q_READY
 from rtctl.progress import Progress
-from hil.mmc import MMC, MMCConfig
-from hil.world import PandaWorld, WorldConfig
 
 #: Bump when a change alters the trajectories a seed produces.
 GENERATOR_VERSION = 1
@@ -83,7 +84,9 @@ class GeneratorConfig:
         if self.shard_size < 1 or self.max_ticks < 1:
             raise ConfigError("GeneratorConfig: shard_size and max_ticks must be >= 1")
         if self.noise not in NOISE_MODES:
-            raise ConfigError(f"GeneratorConfig.noise={self.noise!r}; expected one of {NOISE_MODES}")
+            raise ConfigError(
+                f"GeneratorConfig.noise={self.noise!r}; expected one of {NOISE_MODES}"
+            )
 
     @property
     def n_shards(self) -> int:
@@ -286,6 +289,11 @@ def _worker_init(queue: Any) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
 
 
+def _raise_interrupt(signum: int, frame: object) -> None:
+    """SIGTERM ends a run like Ctrl-C: whole shards kept, the manifest saved."""
+    raise KeyboardInterrupt
+
+
 def _resume_state(out: Path, config: GeneratorConfig) -> dict[str, Any]:
     """Load an existing manifest for ``config`` (or start one); keep only verified shards."""
     cfg = json.loads(json.dumps(config.to_dict()))
@@ -356,6 +364,8 @@ def generate(
         m["shards"].sort(key=lambda s: s["index"])
         _write_json(out / dataset.MANIFEST, m)
 
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt) if main_thread else None
     try:
         if workers == 1 or len(todo) <= 1:
             for i in todo:
@@ -383,6 +393,8 @@ def generate(
         _write_json(out / dataset.MANIFEST, m)
         raise
     finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
         if bar:
             bar.close()
     m["complete"] = True

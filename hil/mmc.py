@@ -18,11 +18,11 @@ Source: specs/rt-model.md §1 step 4 and specs/robot-and-bus.md §3.1 (arXiv 200
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
-
 import math
+from collections.abc import Callable
 from ctypes import c_int
+from dataclasses import dataclass
+from typing import NamedTuple
 
 import daqp
 import numpy as np
@@ -84,13 +84,17 @@ def rpy_zyx(R: np.ndarray) -> np.ndarray:
 
 
 def pose_error(current: Pose, target: Pose) -> np.ndarray:
-    """Pose error ``(6,)`` in the current EE frame: ``[t [m]; rpy [rad]]`` of ``T_e^-1 T_target``."""
+    """Pose error ``(6,)`` in the current EE frame.
+
+    ``[t [m]; rpy [rad]]`` of ``T_e^-1 T_target`` (roboticstoolbox ``p_servo``, method "rpy").
+    """
     Rt = current.rotation.T
-    return np.concatenate((Rt @ (target.position - current.position), rpy_zyx(Rt @ target.rotation)))
+    return np.concatenate(
+        (Rt @ (target.position - current.position), rpy_zyx(Rt @ target.rotation))
+    )
 
 
-@dataclass(frozen=True)
-class MMCSolution:
+class MMCSolution(NamedTuple):
     """One MMC tick.
 
     Attributes:
@@ -135,7 +139,7 @@ class MMC:
         self._A = np.zeros((6, n + 6))
         self._A[:, n:] = np.eye(6)
         self._c = np.zeros(n + 6)
-        self._slack_diag = (np.arange(n, n + 6), np.arange(n, n + 6))
+        self._P_slack_diag = np.einsum("ii->i", self._P)[n:]  # a writable view
         self._sense_eq = np.zeros(n + 12, dtype=c_int)
         self._sense_eq[-6:] = 5
         self._no_rows = np.full(0, -1e30)
@@ -146,8 +150,9 @@ class MMC:
         return e, self._eps(e)
 
     def _eps(self, e: np.ndarray) -> float:
-        rot = np.abs(e[3:]).sum()
-        return float(np.abs(e[:3]).sum() + (rot * np.pi / 180 if self.config.rpy_unit_slip else rot))
+        a = np.abs(e).tolist()
+        rot = a[3] + a[4] + a[5]
+        return a[0] + a[1] + a[2] + (rot * math.pi / 180 if self.config.rpy_unit_slip else rot)
 
     def damper(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Joint-limit velocity damper ``G dq <= h`` for the joints near a limit.
@@ -194,7 +199,7 @@ class MMC:
         if perturb is not None:
             v = perturb(v)
         P = self._P
-        P[self._slack_diag] = 1.0 / max(eps, 1e-12)
+        self._P_slack_diag[:] = 1.0 / max(eps, 1e-12)
         c = self._c
         c[:n] = -manipulability_gradient(J_base)
         A = self._A
@@ -202,11 +207,17 @@ class MMC:
         G, h = self.damper(q)
         x = self._qp(P, c, G, h, A, v)
         if x is None:
-            return MMCSolution(np.zeros(n), np.zeros(6), e, eps, ok=False)
-        return MMCSolution(x[:n], x[n:], e, eps, ok=True)
+            return MMCSolution(np.zeros(n), np.zeros(6), e, eps, False)
+        return MMCSolution(x[:n], x[n:], e, eps, True)
 
     def _qp(
-        self, P: np.ndarray, c: np.ndarray, G: np.ndarray, h: np.ndarray, A: np.ndarray, b: np.ndarray
+        self,
+        P: np.ndarray,
+        c: np.ndarray,
+        G: np.ndarray,
+        h: np.ndarray,
+        A: np.ndarray,
+        b: np.ndarray,
     ) -> np.ndarray | None:
         solver = self.config.solver
         m = G.shape[0]

@@ -108,8 +108,13 @@ class PandaWorld:
 
     # -- objects -------------------------------------------------------------------------------
     def spawn_objects(self, rng: np.random.Generator) -> None:
-        """Remove all cubes, drop ``n_objects`` new ones at random and let them settle."""
+        """Remove all cubes, drop ``n_objects`` new ones at random and let them settle.
+
+        The arm is halted first (zero velocity command), so it cannot sweep into the settling
+        cubes on its last command; the next :meth:`reset_arm` teleports it anyway.
+        """
         c, p = self.config, self.p
+        self.command_velocity(np.zeros(len(ARM_JOINTS)))
         for body in self.objects:
             p.removeBody(body)
         self.objects = []
@@ -123,7 +128,9 @@ class PandaWorld:
                 globalScaling=c.cube_scale,
             )
             if c.sleep_resting_objects:
-                p.changeDynamics(body, -1, activationState=pybullet.ACTIVATION_STATE_ENABLE_SLEEPING)
+                p.changeDynamics(
+                    body, -1, activationState=pybullet.ACTIVATION_STATE_ENABLE_SLEEPING
+                )
             self.objects.append(body)
         self._settle()
 
@@ -186,16 +193,20 @@ class PandaWorld:
         R = np.array(self.p.getMatrixFromQuaternion(quat)).reshape(3, 3)
         return Pose(position=pos, rotation=R)
 
-    def command_tick(self, dq: np.ndarray) -> None:
-        """Hold joint velocities ``dq (7,) [rad/s]`` for one control tick."""
-        cid = self._cid
+    def command_velocity(self, dq: np.ndarray) -> None:
+        """Set the arm's velocity targets ``dq (7,) [rad/s]`` (held until the next command)."""
         pybullet.setJointMotorControlArray(
             self.robot,
             ARM_JOINTS,
             pybullet.VELOCITY_CONTROL,
             targetVelocities=dq.tolist(),
             forces=self._forces,
-            physicsClientId=cid,
+            physicsClientId=self._cid,
         )
+
+    def command_tick(self, dq: np.ndarray) -> None:
+        """Hold joint velocities ``dq (7,) [rad/s]`` for one control tick."""
+        cid = self._cid
+        self.command_velocity(dq)
         for _ in range(self.config.steps_per_tick):
             pybullet.stepSimulation(physicsClientId=cid)

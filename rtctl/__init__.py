@@ -14,7 +14,7 @@ from rtctl.errors import (
     KinematicsError,
     RtctlError,
 )
-from rtctl.limits import PANDA, JointLimits, CartesianLimits, PandaLimits
+from rtctl.limits import PANDA, CartesianLimits, JointLimits, PandaLimits
 
 __version__ = "0.1.0"
 

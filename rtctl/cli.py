@@ -39,7 +39,9 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         from hil.datagen import GeneratorConfig, generate
         from hil.world import WorldConfig
     except ImportError as exc:
-        raise RtctlError(f"`rtctl generate` needs the sim extra (pip install 'rtctl[sim]'): {exc}") from exc
+        raise RtctlError(
+            f"`rtctl generate` needs the sim extra (pip install 'rtctl[sim]'): {exc}"
+        ) from exc
     config = GeneratorConfig(
         n=args.n,
         seed=args.seed,
@@ -50,7 +52,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     m = generate(config, args.out, workers=args.workers, progress=not args.quiet)
     print(
         f"{args.out}: {m['count']} trajectories in {len(m['shards'])} shards, "
-        f"{m['discarded']} of {m['attempts']} attempts discarded ({100 * m['discard_rate']:.1f} %), "
+        f"{m['discarded']} of {m['attempts']} attempts discarded "
+        f"({100 * m['discard_rate']:.1f} %), "
         f"this run {m['wall_s_last_run']:.1f} s"
     )
     return 0
@@ -61,15 +64,21 @@ def _format_info(path: str, stats: dict, manifest: dict | None) -> str:
     s, e = stats["start_xyz"], stats["end_xyz"]
     lines = [
         f"{path}",
-        f"  trajectories      {stats['count']}  ({stats['ticks']} ticks at {stats['frequency_hz']} Hz)",
+        f"  trajectories      {stats['count']}  "
+        f"({stats['ticks']} ticks at {stats['frequency_hz']} Hz)",
         f"  length [ticks]    min {L['min']}  median {L['median']:g}  max {L['max']}"
         f"  (5-95 %: {L['p5']:g}-{L['p95']:g})",
-        "  start xyz [m]     5 %: " + " ".join(f"{v:+.3f}" for v in s["p5"])
-        + "   95 %: " + " ".join(f"{v:+.3f}" for v in s["p95"]),
-        "  end xyz [m]       5 %: " + " ".join(f"{v:+.3f}" for v in e["p5"])
-        + "   95 %: " + " ".join(f"{v:+.3f}" for v in e["p95"]),
+        "  start xyz [m]     5 %: "
+        + " ".join(f"{v:+.3f}" for v in s["p5"])
+        + "   95 %: "
+        + " ".join(f"{v:+.3f}" for v in s["p95"]),
+        "  end xyz [m]       5 %: "
+        + " ".join(f"{v:+.3f}" for v in e["p5"])
+        + "   95 %: "
+        + " ".join(f"{v:+.3f}" for v in e["p95"]),
         f"  end height [m]    min {eh['min']:.3f}  median {eh['p50']:.3f}  max {eh['max']:.3f}",
-        f"  speed @10 Hz      median {sp['p50']:.3f}  95 % {sp['p95']:.3f}  max {sp['max']:.3f} m/s",
+        f"  speed @10 Hz      median {sp['p50']:.3f}  95 % {sp['p95']:.3f}  "
+        f"max {sp['max']:.3f} m/s",
     ]
     if manifest is not None:
         lines.append(

@@ -76,7 +76,9 @@ class TrajectorySet:
             k: (v[rows] if v.shape[0] == self.ee.shape[0] else v[indices])
             for k, v in self.extras.items()
         }
-        return TrajectorySet(self.ee[rows], offsets, self.target[indices], self.frequency_hz, extras)
+        return TrajectorySet(
+            self.ee[rows], offsets, self.target[indices], self.frequency_hz, extras
+        )
 
     def arrays(self) -> dict[str, np.ndarray]:
         """All fields as a dict ready for :func:`numpy.savez`."""
@@ -96,7 +98,9 @@ def _field(path: Path, z: Any, key: str) -> np.ndarray:
     try:
         return np.asarray(z[key])
     except (ValueError, OSError, zipfile.BadZipFile, EOFError) as exc:
-        raise DataError(path, f"field '{key}' cannot be read ({exc}); is the file truncated?") from exc
+        raise DataError(
+            path, f"field '{key}' cannot be read ({exc}); is the file truncated?"
+        ) from exc
 
 
 def validate(ts: TrajectorySet, path: str | Path = "<memory>") -> None:
@@ -107,7 +111,9 @@ def validate(ts: TrajectorySet, path: str | Path = "<memory>") -> None:
     if not np.issubdtype(ee.dtype, np.floating):
         raise DataError(path, f"field 'ee' has dtype {ee.dtype}, expected float")
     if off.ndim != 1 or off.shape[0] < 1 or not np.issubdtype(off.dtype, np.integer):
-        raise DataError(path, f"field 'offsets' has shape {off.shape} dtype {off.dtype}, expected (N+1,) int")
+        raise DataError(
+            path, f"field 'offsets' has shape {off.shape} dtype {off.dtype}, expected (N+1,) int"
+        )
     n = off.shape[0] - 1
     if off[0] != 0 or off[-1] != ee.shape[0] or np.any(np.diff(off) < 0):
         raise DataError(
@@ -118,7 +124,9 @@ def validate(ts: TrajectorySet, path: str | Path = "<memory>") -> None:
     if tgt.shape != (n, 3):
         raise DataError(path, f"field 'target' has shape {tgt.shape}, expected ({n}, 3)")
     if ts.frequency_hz <= 0:
-        raise DataError(path, f"field 'frequency_hz' is {ts.frequency_hz}, expected a positive rate")
+        raise DataError(
+            path, f"field 'frequency_hz' is {ts.frequency_hz}, expected a positive rate"
+        )
     for k, v in ts.extras.items():
         want = (ee.shape[0], 7) if k in _OPTIONAL_PER_TICK else (n, 3)
         if v.shape != want:
@@ -192,7 +200,8 @@ def read_manifest(directory: str | Path) -> dict[str, Any]:
         raise DataError(path, f"field 'format' is {m.get('format')!r}, expected {FORMAT_NAME!r}")
     if m.get("format_version") != FORMAT_VERSION:
         raise DataError(
-            path, f"field 'format_version' is {m.get('format_version')!r}, expected {FORMAT_VERSION}"
+            path,
+            f"field 'format_version' is {m.get('format_version')!r}, expected {FORMAT_VERSION}",
         )
     if not isinstance(m.get("shards"), list):
         raise DataError(path, "field 'shards' is missing or not a list")
@@ -213,7 +222,11 @@ def concatenate(sets: list[TrajectorySet]) -> TrajectorySet:
         offsets=np.concatenate(([0], np.cumsum(lengths))).astype(np.int64),
         target=np.concatenate([s.target for s in sets]),
         frequency_hz=freq.pop(),
-        extras={k: np.concatenate([s.extras[k] for s in sets]) for k in keys if all(k in s.extras for s in sets)},
+        extras={
+            k: np.concatenate([s.extras[k] for s in sets])
+            for k in keys
+            if all(k in s.extras for s in sets)
+        },
     )
 
 
@@ -237,7 +250,9 @@ def load(path: str | Path, verify: bool = True) -> TrajectorySet:
         for s in m["shards"]:
             f = path / s["file"]
             if verify and f.is_file() and sha256_file(f) != s["sha256"]:
-                raise DataError(f, "sha256 differs from the manifest; the file was changed or truncated")
+                raise DataError(
+                    f, "sha256 differs from the manifest; the file was changed or truncated"
+                )
             sets.append(read_npz(f))
         return concatenate(sets)
     return read_npz(path)
@@ -278,14 +293,20 @@ def statistics(ts: TrajectorySet) -> dict[str, Any]:
     stride = max(1, round(ts.frequency_hz / 10))
     dt = stride / ts.frequency_hz
     speeds = np.concatenate(
-        [np.linalg.norm(np.diff(ts.positions(i)[::stride], axis=0), axis=1) / dt for i in range(len(ts))]
+        [
+            np.linalg.norm(np.diff(ts.positions(i)[::stride], axis=0), axis=1) / dt
+            for i in range(len(ts))
+        ]
     )
     pct = (5, 50, 95)
 
     def rng3(a: np.ndarray) -> dict[str, list[float]]:
         return {
             f"p{p}": [round(float(x), 4) for x in np.percentile(a, p, axis=0)] for p in (5, 95)
-        } | {"min": [round(float(x), 4) for x in a.min(0)], "max": [round(float(x), 4) for x in a.max(0)]}
+        } | {
+            "min": [round(float(x), 4) for x in a.min(0)],
+            "max": [round(float(x), 4) for x in a.max(0)],
+        }
 
     return {
         "count": len(ts),
@@ -302,8 +323,6 @@ def statistics(ts: TrajectorySet) -> dict[str, Any]:
         "end_xyz": rng3(ends),
         "end_height": {f"p{p}": round(float(np.percentile(ends[:, 2], p)), 4) for p in pct}
         | {"min": round(float(ends[:, 2].min()), 4), "max": round(float(ends[:, 2].max()), 4)},
-        "speed_10hz": {
-            f"p{p}": round(float(np.percentile(speeds, p)), 4) for p in (5, 50, 95, 99)
-        }
+        "speed_10hz": {f"p{p}": round(float(np.percentile(speeds, p)), 4) for p in (5, 50, 95, 99)}
         | {"max": round(float(speeds.max()), 4)},
     }

@@ -16,6 +16,7 @@ the columns of the base-frame Jacobian alone.
 from __future__ import annotations
 
 import importlib.metadata
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -100,7 +101,9 @@ class PandaKinematics:
         except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError
             raise KinematicsError(f"{path}: Pinocchio could not build a model: {exc}") from exc
         if model.nq != self.nq:
-            raise KinematicsError(f"{path}: expected 7 arm joints after locking fingers, got {model.nq}")
+            raise KinematicsError(
+                f"{path}: expected 7 arm joints after locking fingers, got {model.nq}"
+            )
         if not model.existFrame("panda_hand"):
             raise KinematicsError(f"{path}: no frame 'panda_hand'")
         hand = model.frames[model.getFrameId("panda_hand")]
@@ -136,6 +139,8 @@ class PandaKinematics:
     def jacobians(self, q: np.ndarray) -> tuple[Pose, np.ndarray, np.ndarray]:
         """Pose plus both Jacobians of the grasp point, from one kinematics pass.
 
+        All three are fresh arrays owned by the caller.
+
         Returns:
             pose: as :meth:`ee_pose`.
             J_base: ``(6, 7)``, rows ``[v; w]`` of the grasp point in base-frame axes
@@ -150,9 +155,7 @@ class PandaKinematics:
         J_base = pin.getFrameJacobian(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED)
         M = self.data.oMf[fid]
         R = M.rotation
-        J_ee = np.empty_like(J_base)
-        J_ee[:3] = R.T @ J_base[:3]
-        J_ee[3:] = R.T @ J_base[3:]
+        J_ee = (R.T @ J_base.reshape(2, 3, -1)).reshape(6, -1)  # both halves rotated at once
         return Pose(position=M.translation.copy(), rotation=R.copy()), J_base, J_ee
 
 
@@ -201,11 +204,10 @@ def manipulability_gradient(J_base: np.ndarray) -> np.ndarray:
     ``w -> 0`` and so does the gradient.
     """
     A = J_base @ J_base.T
-    try:
-        L = np.linalg.cholesky(A)
-    except np.linalg.LinAlgError:  # singular: no gradient to follow
+    det = float(np.linalg.det(A))
+    if det <= 0.0:  # singular: no gradient to follow
         return np.zeros(J_base.shape[1])
-    w = float(np.prod(L.diagonal()))  # sqrt(det A)
+    w = math.sqrt(det)
     B = np.linalg.solve(A, J_base)  # (6, n) = A^-1 J
     v, om = J_base[:3].T, J_base[3:].T  # (n, 3)
     Bv, Bw = B[:3].T, B[3:].T

@@ -1,13 +1,11 @@
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
 from rtctl.cli import build_parser, main
-
-REFERENCE = Path(__file__).resolve().parents[3] / "shared" / "reference" / "authors_generator_200.npz"
+from tests.conftest import REFERENCE
 
 
 def test_help_lists_subcommands(capsys):

@@ -1,13 +1,11 @@
 import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from rtctl import data
 from rtctl.errors import DataError
-
-REFERENCE = Path(__file__).resolve().parents[3] / "shared" / "reference" / "authors_generator_200.npz"
+from tests.conftest import REFERENCE
 
 
 def tiny(n=5, seed=0):

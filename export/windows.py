@@ -1,0 +1,76 @@
+"""Evaluation windows of the RT protocol (specs/rt-model.md §2.6), numpy only.
+
+Each test trajectory is decimated to 10 Hz (phase 0), turned into states with
+:func:`rtctl.features.state_sequence` on the whole sequence, and cut into non-overlapping
+20-frame chunks. In a chunk, the present index ``t`` splits history ``frames [t-8, t)`` (the
+last one is "now") from the future ``frames [t, t+12)``. ``t = 8`` is the main protocol;
+``t in {3..7}`` gives shorter histories (left-padded).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rtctl.data import TrajectorySet
+from rtctl.features import HISTORY, HORIZON, decimate, state_sequence
+
+CHUNK = 20
+
+
+@dataclass(frozen=True)
+class Windows:
+    """A batch of evaluation windows.
+
+    Attributes:
+        history: ``(B, 8, 9)`` states ``[p, v, a]`` (SI), left-padded with NaN.
+        n_history: ``(B,)`` valid history frames (3..8).
+        future: ``(B, 12, 3)`` true future positions [m].
+        traj: ``(B,)`` index of the source trajectory.
+    """
+
+    history: np.ndarray
+    n_history: np.ndarray
+    future: np.ndarray
+    traj: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.history.shape[0])
+
+    @property
+    def present(self) -> np.ndarray:
+        """``(B, 9)`` state of the last history frame."""
+        return self.history[:, -1]
+
+
+def chunk_windows(ts: TrajectorySet, present: int = 8) -> Windows:
+    """All 20-frame chunks of every trajectory with present index ``present`` (3..8)."""
+    if not 3 <= present <= HISTORY:
+        raise ValueError(f"present index {present} outside 3..{HISTORY}")
+    hist, fut, idx = [], [], []
+    for i in range(len(ts)):
+        s = state_sequence(decimate(ts.positions(i), ts.frequency_hz))
+        for c in range(s.shape[0] // CHUNK):
+            chunk = s[c * CHUNK : (c + 1) * CHUNK]
+            h = np.full((HISTORY, 9), np.nan)
+            h[HISTORY - present :] = chunk[:present]
+            hist.append(h)
+            fut.append(chunk[present : present + HORIZON, :3])
+            idx.append(i)
+    n = len(hist)
+    return Windows(
+        history=np.asarray(hist).reshape(n, HISTORY, 9),
+        n_history=np.full(n, present, dtype=np.int64),
+        future=np.asarray(fut).reshape(n, HORIZON, 3),
+        traj=np.asarray(idx, dtype=np.int64),
+    )
+
+
+def ade_fde(pred: np.ndarray, future: np.ndarray) -> tuple[float, float]:
+    """Mean ADE and FDE [m] of predictions ``(B, 12, 3)`` (or ``(B, S, 12, 3)``: best of S,
+    minimised separately for ADE and FDE, as the authors do)."""
+    err = np.linalg.norm(pred - (future[:, None] if pred.ndim == 4 else future), axis=-1)
+    if pred.ndim == 4:
+        return float(err.mean(-1).min(-1).mean()), float(err[..., -1].min(-1).mean())
+    return float(err.mean(-1).mean()), float(err[:, -1].mean())

@@ -1,0 +1,60 @@
+"""Model input features: the one function that turns positions into what the RT model sees.
+
+Training windows (``export``) and the runtime history buffer (``rtctl.Controller``) both call
+:func:`state_sequence`, so train-time and run-time features cannot drift apart (the
+Trajectron++ derivative bug, specs/robot-and-bus.md §6).
+
+Conventions (specs/rt-model.md §2, the authors' preprocessing):
+
+* data arrive at 20 Hz; the model runs at 10 Hz: every second tick (phase 0 or 1);
+* velocity is the backward difference ``(p[k] - p[k-1]) / dt`` with ``v[0] := v[1]``;
+  acceleration is the same operation on velocity, so ``a[0] = a[1] = 0`` for any sequence;
+* the state of frame k is ``[p, v, a]``, 9 values, SI units (m, m/s, m/s^2).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rtctl.errors import ConfigError
+
+#: Model time step [s] (10 Hz).
+MODEL_DT = 0.1
+#: Frames of history the model reads.
+HISTORY = 8
+#: Predicted frames (1.2 s).
+HORIZON = 12
+
+
+def decimate(
+    positions: np.ndarray, source_hz: float, phase: int = 0, model_dt: float = MODEL_DT
+) -> np.ndarray:
+    """Rows ``phase, phase + s, ...`` of ``positions (T, 3)``, ``s = model_dt * source_hz``."""
+    stride = round(model_dt * source_hz)
+    if stride < 1 or abs(stride - model_dt * source_hz) > 1e-9:
+        raise ConfigError(f"cannot decimate {source_hz} Hz to a {model_dt} s step evenly")
+    if not 0 <= phase < stride:
+        raise ConfigError(f"phase {phase} outside [0, {stride})")
+    return positions[phase::stride]
+
+
+def backward_diff(x: np.ndarray, dt: float = MODEL_DT) -> np.ndarray:
+    """Backward difference along axis 0 of ``x (T, D)``, first row copied from the second.
+
+    A single frame gives zeros.
+    """
+    d = np.zeros_like(x)
+    if x.shape[0] >= 2:
+        d[1:] = (x[1:] - x[:-1]) / dt
+        d[0] = d[1]
+    return d
+
+
+def state_sequence(positions: np.ndarray, dt: float = MODEL_DT) -> np.ndarray:
+    """States ``(T, 9)``, ``[p [m], v [m/s], a [m/s^2]]``, of positions ``(T, 3) [m]``."""
+    p = np.asarray(positions, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ConfigError(f"positions have shape {p.shape}, expected (T, 3)")
+    v = backward_diff(p, dt)
+    a = backward_diff(v, dt)
+    return np.concatenate((p, v, a), axis=1)

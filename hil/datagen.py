@@ -400,6 +400,10 @@ def generate(
     m["complete"] = True
     m["wall_s_last_run"] = round(time.monotonic() - t0, 2)
     m["workers_last_run"] = workers
+    made = sum(config.shard_count(i) for i in todo)
+    m.setdefault("runs", []).append(
+        {"workers": workers, "trajectories": made, "wall_s": m["wall_s_last_run"]}
+    )
     _finish(out, m)
     _write_json(out / dataset.MANIFEST, m)
     return m

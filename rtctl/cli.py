@@ -92,6 +92,11 @@ def _format_info(path: str, stats: dict, manifest: dict | None) -> str:
         )
     else:
         lines.append("  discarded         unknown (a single file carries no generator record)")
+    if "split" in stats:
+        sp = stats["split"]
+        lines.append(
+            f"  split (seed {sp['seed']})   train {sp['train']}  val {sp['val']}  test {sp['test']}"
+        )
     return "\n".join(lines)
 
 
@@ -103,6 +108,9 @@ def _cmd_data_info(args: argparse.Namespace) -> int:
     p = Path(args.path)
     ts = data.load(p)
     stats = data.statistics(ts)
+    if len(ts) >= 3:
+        split = data.split_indices(len(ts))
+        stats["split"] = {"seed": data.SPLIT_SEED} | {k: len(v) for k, v in split.items()}
     manifest = data.read_manifest(p) if p.is_dir() else None
     if args.json:
         out = {"path": str(p), "statistics": stats}

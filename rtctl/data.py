@@ -258,8 +258,12 @@ def load(path: str | Path, verify: bool = True) -> TrajectorySet:
     return read_npz(path)
 
 
+#: Seed of the project's fixed split (the authors' train_test_split used random_state=42 too).
+SPLIT_SEED = 42
+
+
 def split_indices(
-    n: int, seed: int = 42, test_fraction: float = 0.1, val_fraction: float = 0.05
+    n: int, seed: int = SPLIT_SEED, test_fraction: float = 0.1, val_fraction: float = 0.05
 ) -> dict[str, np.ndarray]:
     """A fixed train/val/test split of ``n`` trajectories.
 

@@ -123,3 +123,32 @@ def test_config_validation():
         GeneratorConfig(n=0)
     with pytest.raises(ConfigError):
         GeneratorConfig(n=3, noise="gaussian")
+
+
+def test_sigterm_stops_a_cli_run_cleanly_and_it_resumes(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "d"
+    cmd = [sys.executable, "-m", "rtctl.cli", "generate", "--n", "40", "--shard-size", "2"]
+    cmd += ["--out", str(out), "--workers", "2", "--quiet"]
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        if (out / "manifest.json").is_file() and data.read_manifest(out)["shards"]:
+            break
+        time.sleep(0.2)
+    os.kill(proc.pid, signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "rerun the same command to resume" in err
+    m = data.read_manifest(out)
+    assert not m["complete"] and 1 <= len(m["shards"]) < 20
+    names = {p.name for p in out.iterdir()}
+    assert not any(n.endswith(".tmp") for n in names)
+    assert names == {"manifest.json"} | {s["file"] for s in m["shards"]}
+    subprocess.run(cmd, check=True, capture_output=True)
+    assert len(data.load(out)) == 40

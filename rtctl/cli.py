@@ -59,6 +59,36 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train(args: argparse.Namespace) -> int:
+    try:
+        from export.train import TrainConfig, train
+    except ImportError as exc:
+        raise RtctlError(
+            f"`rtctl train` needs the train extra (pip install 'rtctl[train]'): {exc}"
+        ) from exc
+    cfg = TrainConfig(
+        model=args.model,
+        epochs=args.epochs,
+        seed=args.seed,
+        max_minutes=args.max_minutes,
+        threads=args.threads,
+        batch_size=args.batch_size,
+    )
+    command = "rtctl " + " ".join(sys.argv[1:]) if sys.argv else ""
+    rec = train(args.data, args.out, cfg, resume=args.resume, command=command)
+    best = rec["best"]
+    if best:
+        m = best["val_t8_ml"]
+        print(
+            f"{args.out}: {rec['status']} after {len(rec['epochs'])} epochs, "
+            f"{rec['wall_s']:.0f} s; best val ADE/FDE {m['ade_mm']:.2f}/{m['fde_mm']:.2f} mm "
+            f"(epoch {best['epoch']}) -> {args.out}/model.pt"
+        )
+    else:
+        print(f"{args.out}: {rec['status']} before the first epoch ended; --resume continues it")
+    return 0
+
+
 def _format_info(path: str, stats: dict, manifest: dict | None) -> str:
     L, sp, eh = stats["length"], stats["speed_10hz"], stats["end_height"]
     s, e = stats["start_xyz"], stats["end_xyz"]
@@ -163,6 +193,26 @@ def build_parser() -> argparse.ArgumentParser:
     )
     g.add_argument("--quiet", action="store_true", help="no progress bar")
     g.set_defaults(func=_cmd_generate)
+
+    t = sub.add_parser(
+        "train",
+        help="train the Robot Trajectron (or the residual-LSTM baseline)",
+        description=(
+            "Train on the fixed train split of a dataset, select on the validation split, and "
+            "write OUT/model.pt (best), OUT/checkpoint.pt (resume point) and OUT/record.json. "
+            "A killed run continues with --resume and ends identical to an uninterrupted one."
+        ),
+    )
+    t.add_argument("--data", required=True, help="dataset directory or .npz file")
+    t.add_argument("--out", required=True, help="run directory, e.g. runs/rt-100k")
+    t.add_argument("--model", choices=("rt", "lstm"), default="rt")
+    t.add_argument("--epochs", type=_positive_int, default=10)
+    t.add_argument("--batch-size", type=_positive_int, default=256)
+    t.add_argument("--max-minutes", type=float, default=None, help="stop (resumably) after this")
+    t.add_argument("--seed", type=_nonneg_int, default=0)
+    t.add_argument("--threads", type=_positive_int, default=2, help="torch intra-op threads")
+    t.add_argument("--resume", action="store_true", help="continue the run in --out")
+    t.set_defaults(func=_cmd_train)
 
     d = sub.add_parser("data", help="inspect datasets", description="Inspect trajectory datasets.")
     dsub = d.add_subparsers(dest="data_command", metavar="SUBCOMMAND")

@@ -1,0 +1,278 @@
+"""Training loop for the RT model and the residual-LSTM baseline.
+
+``train()`` reads an interchange dataset, takes the fixed split (:func:`rtctl.data.split_indices`),
+trains on the train part, selects the model on the validation part (never on test), and writes
+into ``out/``:
+
+* ``checkpoint.pt`` — everything needed to resume (weights, optimiser, RNG states, position in
+  the epoch), rewritten every ``checkpoint_every_s`` and at each epoch end;
+* ``model.pt`` — the best model so far by validation most-likely ADE (t = 8 protocol);
+* ``record.json`` — command, seed, data hash, git commit, wall time, per-epoch losses and
+  validation metrics.
+
+Each epoch's windows and order come from ``SeedSequence([seed, epoch])`` and torch's RNG state
+is checkpointed, so a resumed run ends bit-identical to an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from export import checkpoint
+from export.dataset import sample_windows, sequence_bank
+from export.losses import LossConfig, future_velocity_units, rt_loss
+from export.model import ResidualLSTM, RobotTrajectron, RTConfig
+from export.windows import ade_fde, chunk_windows
+from rtctl import data
+from rtctl.errors import ConfigError
+from rtctl.progress import Progress
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Optimisation settings (defaults: the authors', with the LR floor of spec §7.6)."""
+
+    model: str = "rt"
+    epochs: int = 10
+    batch_size: int = 256
+    lr: float = 1e-3
+    lr_decay: float = 0.9999
+    lr_min: float = 1e-5
+    grad_clip_value: float = 1.0
+    seed: int = 0
+    max_minutes: float | None = None
+    checkpoint_every_s: float = 180.0
+    threads: int = 2
+    loss: LossConfig = field(default_factory=LossConfig)
+    rt: RTConfig = field(default_factory=RTConfig)
+
+    def __post_init__(self) -> None:
+        if self.model not in checkpoint.MODELS:
+            raise ConfigError(
+                f"TrainConfig.model={self.model!r}; expected one of {sorted(checkpoint.MODELS)}"
+            )
+        if self.epochs < 1 or self.batch_size < 1:
+            raise ConfigError("TrainConfig: epochs and batch_size must be >= 1")
+
+    def lr_at(self, it: int) -> float:
+        return max(self.lr * self.lr_decay**it, self.lr_min)
+
+
+def _git_commit() -> str:
+    try:
+        return subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=True,
+            cwd=Path(__file__).parent,
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def data_hash(path: str | Path) -> str:
+    """sha256 of the dataset's manifest (directory) or file (.npz)."""
+    p = Path(path)
+    return data.sha256_file(p / data.MANIFEST if p.is_dir() else p)
+
+
+def batch_loss(
+    model: torch.nn.Module, kind: str, h: torch.Tensor, f: torch.Tensor, it: int, cfg: TrainConfig
+):
+    if kind == "rt":
+        return rt_loss(model, h, f, it, cfg.loss)
+    v, pos = model(h)
+    y = future_velocity_units(f, h, model.cfg.scale, model.cfg.dt)
+    loss = ((v - y) ** 2).mean()
+    return loss, {"loss": loss.item()}
+
+
+@torch.no_grad()
+def validate(model: torch.nn.Module, kind: str, windows) -> dict[str, float]:
+    """Most-likely ADE/FDE [mm] on evaluation windows."""
+    model.eval()
+    h = torch.from_numpy(windows.history.astype(np.float32))
+    pos = model.predict(h, mode="ml")["pos"][:, 0] if kind == "rt" else model(h)[1]
+    model.train()
+    a, f = ade_fde(pos.numpy().astype(np.float64), windows.future)
+    return {"ade_mm": round(1000 * a, 3), "fde_mm": round(1000 * f, 3)}
+
+
+def _build(cfg: TrainConfig) -> torch.nn.Module:
+    return RobotTrajectron(cfg.rt) if cfg.model == "rt" else ResidualLSTM(cfg.rt)
+
+
+def train(
+    data_path: str | Path,
+    out: str | Path,
+    cfg: TrainConfig,
+    resume: bool = False,
+    command: str = "",
+    progress: bool = True,
+    stop_after_iterations: int | None = None,
+) -> dict[str, Any]:
+    """Train (or resume) into ``out``; returns the training record.
+
+    ``stop_after_iterations`` ends the run early as if it were killed right after a checkpoint
+    (for tests of ``resume``).
+    """
+    out = Path(out)
+    ckpt_path = out / "checkpoint.pt"
+    if out.exists() and any(out.iterdir()) and not resume:
+        raise ConfigError(
+            f"{out}: already holds a run; pass --resume to continue it or pick another --out"
+        )
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(cfg.threads)
+    ts = data.load(data_path)
+    split = data.split_indices(len(ts))
+    bank = sequence_bank(ts.subset(split["train"]))
+    val = chunk_windows(ts.subset(split["val"]), present=8)
+    n_batches = -(-len(bank) // cfg.batch_size)
+
+    torch.manual_seed(cfg.seed)
+    model = _build(cfg)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    record: dict[str, Any] = {
+        "command": command,
+        "seed": cfg.seed,
+        "config": json.loads(json.dumps(asdict(cfg))),
+        "data": {
+            "path": str(data_path),
+            "sha256": data_hash(data_path),
+            "trajectories": len(ts),
+            "train_sequences": len(bank),
+            "val_windows": len(val),
+        },
+        "git_commit": _git_commit(),
+        "epochs": [],
+        "wall_s": 0.0,
+        "best": None,
+        "status": "running",
+    }
+    epoch, start_batch, it = 0, 0, 0
+    if resume and ckpt_path.is_file():
+        state = torch.load(ckpt_path, map_location="cpu", weights_only=False)
+        if state["record"]["config"] != json.loads(json.dumps(asdict(cfg))):
+            raise ConfigError(
+                f"{ckpt_path}: was made with other settings; cannot resume with these"
+            )
+        model.load_state_dict(state["model"])
+        opt.load_state_dict(state["optimizer"])
+        torch.set_rng_state(state["torch_rng"])
+        epoch, start_batch, it = state["epoch"], state["batch"], state["iteration"]
+        record = state["record"]
+        record["status"] = "running"
+    t_run = time.monotonic()
+    wall0 = record["wall_s"]
+    last_ckpt = time.monotonic()
+    bar = (
+        Progress(
+            cfg.epochs * n_batches,
+            desc=f"train {cfg.model}",
+            unit="it",
+            initial=epoch * n_batches + start_batch,
+        )
+        if progress
+        else None
+    )
+
+    def save_state(ep: int, b: int) -> None:
+        record["wall_s"] = round(wall0 + time.monotonic() - t_run, 2)
+        tmp = ckpt_path.with_name("checkpoint.pt.tmp")
+        torch.save(
+            {
+                "model": model.state_dict(),
+                "optimizer": opt.state_dict(),
+                "torch_rng": torch.get_rng_state(),
+                "epoch": ep,
+                "batch": b,
+                "iteration": it,
+                "record": record,
+            },
+            tmp,
+        )
+        tmp.replace(ckpt_path)
+        (out / "record.json").write_text(json.dumps(record, indent=1) + "\n")
+
+    model.train()
+    stopped = None
+    while epoch < cfg.epochs and stopped is None:
+        rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, epoch]))
+        w = sample_windows(bank, rng)
+        perm = rng.permutation(len(w))
+        H = torch.from_numpy(w.history.astype(np.float32))
+        F_ = torch.from_numpy(w.future.astype(np.float32))
+        sums: dict[str, float] = record.pop("_partial", {}) if start_batch else {}
+        for b in range(start_batch, n_batches):
+            idx = torch.from_numpy(perm[b * cfg.batch_size : (b + 1) * cfg.batch_size])
+            it += 1
+            for g in opt.param_groups:
+                g["lr"] = cfg.lr_at(it)
+            loss, terms = batch_loss(model, cfg.model, H[idx], F_[idx], it, cfg)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_value_(model.parameters(), cfg.grad_clip_value)
+            opt.step()
+            for k, v in terms.items():
+                sums[k] = sums.get(k, 0.0) + v
+            sums["n"] = sums.get("n", 0) + 1
+            if bar:
+                bar.update(extra=f"loss {terms['loss']:.3f} lr {cfg.lr_at(it):.1e}")
+            over_time = (
+                cfg.max_minutes is not None and (time.monotonic() - t_run) > 60 * cfg.max_minutes
+            )
+            killed = stop_after_iterations is not None and it >= stop_after_iterations
+            if time.monotonic() - last_ckpt > cfg.checkpoint_every_s or over_time or killed:
+                record["_partial"] = sums
+                save_state(epoch, b + 1)
+                record.pop("_partial")
+                last_ckpt = time.monotonic()
+                if over_time or killed:
+                    stopped = "time limit" if over_time else "stopped"
+                    break
+        if stopped:
+            break
+        n = sums.pop("n", 1)
+        metrics = validate(model, cfg.model, val)
+        entry = {
+            "epoch": epoch + 1,
+            "iterations": it,
+            "lr": cfg.lr_at(it),
+            "train": {k: round(v / n, 5) for k, v in sums.items()},
+            "val_t8_ml": metrics,
+        }
+        record["epochs"].append(entry)
+        if record["best"] is None or metrics["ade_mm"] < record["best"]["val_t8_ml"]["ade_mm"]:
+            record["best"] = entry
+            checkpoint.save(
+                out / "model.pt",
+                model,
+                cfg.model,
+                {
+                    "record": {
+                        k: record[k] for k in ("command", "seed", "config", "data", "git_commit")
+                    }
+                    | {"epoch": epoch + 1, "val_t8_ml": metrics}
+                },
+            )
+        epoch, start_batch = epoch + 1, 0
+        save_state(epoch, 0)
+        last_ckpt = time.monotonic()
+    if bar:
+        bar.close()
+    record["status"] = stopped or "finished"
+    if stopped:  # the checkpoint written at the stop already holds the position to resume from
+        (out / "record.json").write_text(json.dumps(record, indent=1) + "\n")
+    else:
+        save_state(epoch, 0)
+    return record

@@ -12,12 +12,12 @@ from typing import Any
 
 import torch
 
-from export.model import ResidualLSTM, RobotTrajectron, RTConfig
+from export.model import DirectMLP, ResidualLSTM, RobotTrajectron, RTConfig
 from rtctl.errors import ConfigError
 
 KIND = "rtctl.predictor-checkpoint"
 VERSION = 1
-MODELS = {"rt": RobotTrajectron, "lstm": ResidualLSTM}
+MODELS = {"rt": RobotTrajectron, "lstm": ResidualLSTM, "mlp": DirectMLP}
 
 
 def feature_facts(cfg: RTConfig) -> dict[str, Any]:

@@ -301,3 +301,29 @@ class ResidualLSTM(nn.Module):
         v = torch.stack(vs, 1)
         pos = (p0[:, None] + cfg.dt * torch.cumsum(v, 1)) / cfg.scale
         return v, pos
+
+
+class DirectMLP(nn.Module):
+    """A plain regressor baseline: the 8-frame standardised history (and its mask), flattened,
+    through a 2-hidden-layer MLP to the 12 future positions relative to the present [units]."""
+
+    def __init__(self, cfg: RTConfig | None = None, hidden: int = 256) -> None:
+        super().__init__()
+        self.cfg = cfg = cfg or RTConfig()
+        self.net = nn.Sequential(
+            nn.Linear(cfg.history * 10, hidden),
+            nn.ReLU(),
+            nn.Linear(hidden, hidden),
+            nn.ReLU(),
+            nn.Linear(hidden, cfg.horizon * 3),
+        )
+
+    def forward(self, history: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Velocities ``(B, T, 3)`` [units/s] (differences of the positions) and positions [m]."""
+        cfg = self.cfg
+        x_st, mask, _, p0 = standardise(history, cfg)
+        inp = torch.cat((x_st, mask[..., None]), -1).flatten(1)
+        rel = self.net(inp).reshape(-1, cfg.horizon, 3)  # units, relative to p0
+        pos_u = p0[:, None] + rel
+        prev = torch.cat((p0[:, None], pos_u[:, :-1]), 1)
+        return (pos_u - prev) / cfg.dt, pos_u / cfg.scale

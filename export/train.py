@@ -29,7 +29,7 @@ import torch
 from export import checkpoint
 from export.dataset import sample_windows, sequence_bank
 from export.losses import LossConfig, future_velocity_units, rt_loss
-from export.model import ResidualLSTM, RobotTrajectron, RTConfig
+from export.model import RTConfig
 from export.windows import ade_fde, chunk_windows
 from rtctl import data
 from rtctl.errors import ConfigError
@@ -91,8 +91,11 @@ def batch_loss(
     if kind == "rt":
         return rt_loss(model, h, f, it, cfg.loss)
     v, pos = model(h)
-    y = future_velocity_units(f, h, model.cfg.scale, model.cfg.dt)
-    loss = ((v - y) ** 2).mean()
+    if kind == "mlp":  # MSE on positions [units]
+        loss = (((pos - f) * model.cfg.scale) ** 2).mean()
+    else:  # residual LSTM: MSE on per-step velocities [units/s]
+        y = future_velocity_units(f, h, model.cfg.scale, model.cfg.dt)
+        loss = ((v - y) ** 2).mean()
     return loss, {"loss": loss.item()}
 
 
@@ -108,7 +111,7 @@ def validate(model: torch.nn.Module, kind: str, windows) -> dict[str, float]:
 
 
 def _build(cfg: TrainConfig) -> torch.nn.Module:
-    return RobotTrajectron(cfg.rt) if cfg.model == "rt" else ResidualLSTM(cfg.rt)
+    return checkpoint.MODELS[cfg.model](cfg.rt)
 
 
 def train(

@@ -89,6 +89,24 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    try:
+        from export.evaluate import evaluate, markdown
+    except ImportError as exc:
+        raise RtctlError(
+            f"`rtctl evaluate` needs the train extra (pip install 'rtctl[train]'): {exc}"
+        ) from exc
+    result = evaluate(args.models, args.data, n_samples=args.samples, seed=args.seed)
+    print(json.dumps(result, indent=1) if args.json else markdown(result))
+    if args.out:
+        from pathlib import Path
+
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
+        Path(args.out).with_suffix(".md").write_text(markdown(result) + "\n")
+    return 0
+
+
 def _format_info(path: str, stats: dict, manifest: dict | None) -> str:
     L, sp, eh = stats["length"], stats["speed_10hz"], stats["end_height"]
     s, e = stats["start_xyz"], stats["end_xyz"]
@@ -205,7 +223,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     t.add_argument("--data", required=True, help="dataset directory or .npz file")
     t.add_argument("--out", required=True, help="run directory, e.g. runs/rt-100k")
-    t.add_argument("--model", choices=("rt", "lstm"), default="rt")
+    t.add_argument(
+        "--model",
+        choices=("rt", "lstm", "mlp"),
+        default="rt",
+        help="rt = Robot Trajectron (default); lstm = residual LSTM; mlp = direct MLP regressor",
+    )
     t.add_argument("--epochs", type=_positive_int, default=10)
     t.add_argument("--batch-size", type=_positive_int, default=256)
     t.add_argument("--max-minutes", type=float, default=None, help="stop (resumably) after this")
@@ -213,6 +236,22 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--threads", type=_positive_int, default=2, help="torch intra-op threads")
     t.add_argument("--resume", action="store_true", help="continue the run in --out")
     t.set_defaults(func=_cmd_train)
+
+    e = sub.add_parser(
+        "evaluate",
+        help="ADE/FDE, best-of-N and NLL of trained models against the baselines",
+        description=(
+            "Evaluate checkpoints on a dataset's test split (a directory) or on every trajectory "
+            "of an .npz file, under the t = 8 and t = 3..7 protocols; prints a Markdown table."
+        ),
+    )
+    e.add_argument("models", nargs="+", help="checkpoint files (.pt)")
+    e.add_argument("--data", required=True, help="dataset directory or .npz file")
+    e.add_argument("--samples", type=_positive_int, default=20, help="N of best-of-N samples")
+    e.add_argument("--seed", type=_nonneg_int, default=0, help="seed of the samples")
+    e.add_argument("--json", action="store_true", help="print JSON instead of Markdown")
+    e.add_argument("--out", help="also write JSON here (and the Markdown next to it)")
+    e.set_defaults(func=_cmd_evaluate)
 
     d = sub.add_parser("data", help="inspect datasets", description="Inspect trajectory datasets.")
     dsub = d.add_subparsers(dest="data_command", metavar="SUBCOMMAND")

@@ -1,0 +1,151 @@
+"""Honest evaluation of trained predictors (specs/rt-model.md §4, fixes of §7.4).
+
+Protocols, both deterministic: ``t8`` (every 20-frame chunk, present index 8) and ``t3-7``
+(every chunk at each present index 3..7, enumerated, not sampled). Metrics in mm:
+
+* most likely: argmax p(z|x), mean feedback (the paper's ML numbers);
+* best-of-25 modes: every latent class decoded with mean feedback, best one (what the
+  authors' "best-of-20" really computed);
+* best-of-20 samples: z ~ p(z|x) and Gaussian feedback noise, seeded;
+* NLL: true negative log-likelihood [nats per step] of the future positions under the
+  predicted position mixture;
+* constant-velocity and zero-velocity baselines on the same windows.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from export import baselines, checkpoint
+from export.losses import nll_positions
+from export.windows import Windows, ade_fde, chunk_windows
+from rtctl import data
+
+PROTOCOLS = ("t8", "t3-7")
+
+
+def protocol_windows(ts: data.TrajectorySet, protocol: str) -> Windows:
+    """Windows of ``protocol`` over every trajectory of ``ts``."""
+    if protocol == "t8":
+        return chunk_windows(ts, present=8)
+    if protocol == "t3-7":
+        ws = [chunk_windows(ts, present=t) for t in range(3, 8)]
+        return Windows(
+            *(
+                np.concatenate([getattr(w, f) for w in ws])
+                for f in ("history", "n_history", "future", "traj")
+            )
+        )
+    raise ValueError(f"protocol {protocol!r}; expected one of {PROTOCOLS}")
+
+
+def _mm(pair: tuple[float, float]) -> dict[str, float]:
+    return {"ade_mm": round(1000 * pair[0], 2), "fde_mm": round(1000 * pair[1], 2)}
+
+
+@torch.no_grad()
+def predictor_metrics(
+    model: torch.nn.Module,
+    kind: str,
+    w: Windows,
+    n_samples: int = 20,
+    seed: int = 0,
+    batch: int = 2048,
+) -> dict[str, Any]:
+    """ADE/FDE (and for RT the multi-modal metrics and NLL) of a model on windows ``w``."""
+    model.eval()
+    gen = torch.Generator().manual_seed(seed)
+    ml, modes, samples, nll = [], [], [], []
+    for s in range(0, len(w), batch):
+        h = torch.from_numpy(w.history[s : s + batch].astype(np.float32))
+        if kind == "rt":
+            ml.append(model.predict(h, mode="ml")["pos"][:, 0].double().numpy())
+            modes.append(model.predict(h, mode="modes")["pos"].double().numpy())
+            samples.append(
+                model.predict(h, mode="samples", n_samples=n_samples, generator=gen)["pos"]
+                .double()
+                .numpy()
+            )
+            f = torch.from_numpy(w.future[s : s + batch].astype(np.float32))
+            nll.append(nll_positions(model, h, f).double().numpy())
+        else:
+            ml.append(model(h)[1].double().numpy())
+    out: dict[str, Any] = {"most_likely": _mm(ade_fde(np.concatenate(ml), w.future))}
+    if kind == "rt":
+        out["best_of_25_modes"] = _mm(ade_fde(np.concatenate(modes), w.future))
+        out[f"best_of_{n_samples}_samples"] = _mm(ade_fde(np.concatenate(samples), w.future))
+        out["nll_nats_per_step"] = round(float(np.concatenate(nll).mean()), 3)
+    return out
+
+
+def baseline_metrics(w: Windows) -> dict[str, Any]:
+    """The non-learned floors on the same windows."""
+    return {
+        "constant_velocity": _mm(ade_fde(baselines.constant_velocity(w), w.future)),
+        "zero_velocity": _mm(ade_fde(baselines.zero_velocity(w), w.future)),
+    }
+
+
+def evaluation_set(path: str | Path) -> tuple[data.TrajectorySet, str]:
+    """The test split of a dataset directory, or every trajectory of a single ``.npz``."""
+    ts = data.load(path)
+    if Path(path).is_dir():
+        return ts.subset(data.split_indices(len(ts))["test"]), "test split"
+    return ts, "all trajectories"
+
+
+def evaluate(
+    model_paths: list[str | Path], data_path: str | Path, n_samples: int = 20, seed: int = 0
+) -> dict[str, Any]:
+    """Evaluate checkpoints and the baselines on both protocols."""
+    ts, which = evaluation_set(data_path)
+    result: dict[str, Any] = {
+        "data": str(data_path),
+        "subset": which,
+        "trajectories": len(ts),
+        "protocols": {},
+    }
+    models = [(str(p), *checkpoint.load(p)) for p in model_paths]
+    for proto in PROTOCOLS:
+        w = protocol_windows(ts, proto)
+        entry: dict[str, Any] = {"windows": len(w), "baselines": baseline_metrics(w), "models": {}}
+        for name, model, blob in models:
+            entry["models"][name] = {
+                "kind": blob["model"],
+                **predictor_metrics(model, blob["model"], w, n_samples, seed),
+            }
+        result["protocols"][proto] = entry
+    return result
+
+
+def markdown(result: dict[str, Any]) -> str:
+    """A table per protocol: rows = predictors and modes, ADE/FDE [mm]."""
+    lines = [
+        f"Evaluation on {result['data']} "
+        f"({result['subset']}, {result['trajectories']} trajectories)",
+        "",
+    ]
+    for proto, e in result["protocols"].items():
+        lines += [
+            f"### protocol {proto} ({e['windows']} windows)",
+            "",
+            "| predictor | ADE [mm] | FDE [mm] | NLL |",
+            "|---|---|---|---|",
+        ]
+        for name, m in e["models"].items():
+            label = f"{m['kind']} `{Path(name).name}`"
+            for key, v in m.items():
+                if isinstance(v, dict):
+                    nll = m.get("nll_nats_per_step", "") if key == "most_likely" else ""
+                    lines.append(
+                        f"| {label} {key.replace('_', ' ')} | {v['ade_mm']:.2f} "
+                        f"| {v['fde_mm']:.2f} | {nll} |"
+                    )
+        for key, v in e["baselines"].items():
+            lines.append(f"| {key.replace('_', ' ')} | {v['ade_mm']:.2f} | {v['fde_mm']:.2f} | |")
+        lines.append("")
+    return "\n".join(lines)

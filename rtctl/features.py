@@ -58,3 +58,19 @@ def state_sequence(positions: np.ndarray, dt: float = MODEL_DT) -> np.ndarray:
     v = backward_diff(p, dt)
     a = backward_diff(v, dt)
     return np.concatenate((p, v, a), axis=1)
+
+
+def history_states(tail: np.ndarray, history: int = HISTORY, dt: float = MODEL_DT) -> np.ndarray:
+    """Model history ``(history, 9)`` from the most recent positions ``tail (n, 3) [m]``.
+
+    ``tail`` holds the last ``n`` positions at the model rate, oldest first, the present last.
+    With ``n >= history + 2`` the derivatives of the oldest kept frame need no start-of-sequence
+    convention; with fewer, ``tail`` must be the whole sequence so far (its start is the
+    trajectory's start). Either way the result equals the training window of the same present
+    index (tests/export/test_features.py), left-padded with NaN when ``n < history``.
+    """
+    tail = np.asarray(tail, dtype=np.float64)
+    s = state_sequence(tail[-(history + 2) :], dt)[-history:]
+    out = np.full((history, 9), np.nan)
+    out[history - s.shape[0] :] = s
+    return out

@@ -16,6 +16,7 @@ is checkpointed, so a resumed run ends bit-identical to an uninterrupted one.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import subprocess
 import time
@@ -80,9 +81,17 @@ def _git_commit() -> str:
 
 
 def data_hash(path: str | Path) -> str:
-    """sha256 of the dataset's manifest (directory) or file (.npz)."""
+    """Content hash of a dataset: sha256 of a ``.npz`` file, or of a directory's generator
+    settings plus its shard hashes (stable when the same command regenerates it; the
+    manifest's timing fields are left out)."""
     p = Path(path)
-    return data.sha256_file(p / data.MANIFEST if p.is_dir() else p)
+    if not p.is_dir():
+        return data.sha256_file(p)
+    m = data.read_manifest(p)
+    key = json.dumps(
+        {"config": m.get("config"), "shards": [s["sha256"] for s in m["shards"]]}, sort_keys=True
+    )
+    return hashlib.sha256(key.encode()).hexdigest()
 
 
 def batch_loss(

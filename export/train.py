@@ -178,6 +178,8 @@ def train(
             raise ConfigError(
                 f"{ckpt_path}: was made with other settings; cannot resume with these"
             )
+        if state["record"]["data"]["sha256"] != record["data"]["sha256"]:
+            raise ConfigError(f"{ckpt_path}: was trained on other data than {data_path}")
         model.load_state_dict(state["model"])
         opt.load_state_dict(state["optimizer"])
         torch.set_rng_state(state["torch_rng"])

@@ -7,49 +7,55 @@ commands never load torch or pybullet.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from types import ModuleType
 
 from rtctl.errors import RtctlError
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
+def _int_at_least(minimum: int, what: str) -> Callable[[str], int]:
+    """An argparse type: an integer >= ``minimum``, with a message naming what was expected."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {value}")
+        return value
+
+    return parse
 
 
-def _nonneg_int(text: str) -> int:
+_positive_int = _int_at_least(1, "a positive integer")
+_nonneg_int = _int_at_least(0, "an integer >= 0")
+
+
+def _extra(module: str, extra: str, command: str) -> ModuleType:
+    """Import ``module`` for ``rtctl command``, or say which extra installs it."""
     try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
-    return value
+        return importlib.import_module(module)
+    except ImportError as exc:
+        raise RtctlError(
+            f"`rtctl {command}` needs the {extra} extra (pip install 'rtctl[{extra}]'): {exc}"
+        ) from exc
 
 
 def _cmd_generate(args: argparse.Namespace) -> int:
-    try:
-        from hil.datagen import GeneratorConfig, generate
-        from hil.world import WorldConfig
-    except ImportError as exc:
-        raise RtctlError(
-            f"`rtctl generate` needs the sim extra (pip install 'rtctl[sim]'): {exc}"
-        ) from exc
-    config = GeneratorConfig(
+    datagen = _extra("hil.datagen", "sim", "generate")
+    WorldConfig = _extra("hil.world", "sim", "generate").WorldConfig
+    config = datagen.GeneratorConfig(
         n=args.n,
         seed=args.seed,
         noise=args.noise,
         shard_size=args.shard_size,
         world=WorldConfig(steps_per_tick=args.steps_per_tick),
     )
-    m = generate(config, args.out, workers=args.workers, progress=not args.quiet)
+    m = datagen.generate(config, args.out, workers=args.workers, progress=not args.quiet)
     print(
         f"{args.out}: {m['count']} trajectories in {len(m['shards'])} shards, "
         f"{m['discarded']} of {m['attempts']} attempts discarded "
@@ -60,13 +66,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    try:
-        from export.train import TrainConfig, train
-    except ImportError as exc:
-        raise RtctlError(
-            f"`rtctl train` needs the train extra (pip install 'rtctl[train]'): {exc}"
-        ) from exc
-    cfg = TrainConfig(
+    training = _extra("export.train", "train", "train")
+    cfg = training.TrainConfig(
         model=args.model,
         epochs=args.epochs,
         seed=args.seed,
@@ -75,7 +76,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         batch_size=args.batch_size,
     )
     command = "rtctl " + " ".join(sys.argv[1:]) if sys.argv else ""
-    rec = train(args.data, args.out, cfg, resume=args.resume, command=command)
+    rec = training.train(args.data, args.out, cfg, resume=args.resume, command=command)
     best = rec["best"]
     if best:
         m = best["val_t8_ml"]
@@ -90,20 +91,15 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
-    try:
-        from export.evaluate import evaluate, markdown
-    except ImportError as exc:
-        raise RtctlError(
-            f"`rtctl evaluate` needs the train extra (pip install 'rtctl[train]'): {exc}"
-        ) from exc
-    result = evaluate(args.models, args.data, n_samples=args.samples, seed=args.seed)
-    print(json.dumps(result, indent=1) if args.json else markdown(result))
+    ev = _extra("export.evaluate", "train", "evaluate")
+    result = ev.evaluate(args.models, args.data, n_samples=args.samples, seed=args.seed)
+    print(json.dumps(result, indent=1) if args.json else ev.markdown(result))
     if args.out:
         from pathlib import Path
 
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
-        Path(args.out).with_suffix(".md").write_text(markdown(result) + "\n")
+        Path(args.out).with_suffix(".md").write_text(ev.markdown(result) + "\n")
     return 0
 
 

@@ -60,10 +60,22 @@ def micro(ts: data.TrajectorySet, n_states: int = 3000) -> dict:
     out["kinematics_jacobians"] = _timeit(lambda it: kin.jacobians(it[0]), items)
     J = [kin.jacobians(it[0])[1] for it in items]
     out["manipulability_gradient"] = _timeit(manipulability_gradient, J)
-    out["mmc_tick"] = {}
-    for solver in SOLVERS:
-        mmc = MMC(kin, MMCConfig(solver=solver))
-        out["mmc_tick"][solver] = _timeit(lambda it, m=mmc: m.solve(it[0], it[1]), items)
+    # backends interleaved in rounds after a warm-up pass each, so none pays for going first
+    mmcs = {s: MMC(kin, MMCConfig(solver=s)) for s in SOLVERS}
+    for m in mmcs.values():
+        for it in items[:200]:
+            m.solve(*it)
+    times: dict[str, list[float]] = {s: [] for s in SOLVERS}
+    for _ in range(3):
+        for s, m in mmcs.items():
+            for it in items:
+                t = time.perf_counter_ns()
+                m.solve(*it)
+                times[s].append((time.perf_counter_ns() - t) / 1e3)
+    out["mmc_tick"] = {
+        s: {"median_us": round(float(np.median(v)), 2), "p90_us": round(float(np.percentile(v, 90)), 2)}
+        for s, v in times.items()
+    }
     with PandaWorld() as world:
         world.spawn_objects(np.random.default_rng(0))
         world.reset_arm(q[rows[0]])

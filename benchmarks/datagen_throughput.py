@@ -73,7 +73,10 @@ def micro(ts: data.TrajectorySet, n_states: int = 3000) -> dict:
                 m.solve(*it)
                 times[s].append((time.perf_counter_ns() - t) / 1e3)
     out["mmc_tick"] = {
-        s: {"median_us": round(float(np.median(v)), 2), "p90_us": round(float(np.percentile(v, 90)), 2)}
+        s: {
+            "median_us": round(float(np.median(v)), 2),
+            "p90_us": round(float(np.percentile(v, 90)), 2),
+        }
         for s, v in times.items()
     }
     with PandaWorld() as world:

@@ -88,6 +88,10 @@ def test_damper_engages_only_near_limits(kin):
 
 @pytest.mark.parametrize("solver", SOLVERS[1:])
 def test_backends_agree(kin, rng, solver):
+    import qpsolvers
+
+    if solver.split(":")[1] not in qpsolvers.available_solvers:
+        pytest.skip(f"{solver} is not installed")
     ref, other = MMC(kin), MMC(kin, MMCConfig(solver=solver))
     for target in reachable_targets(kin, rng, 3):
         q = Q_READY + rng.uniform(-0.3, 0.3, 7)

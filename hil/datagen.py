@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import json
 import multiprocessing as mp
-import os
 import signal
 import threading
 import time
@@ -134,13 +133,9 @@ def make_perturb(
     return None
 
 
-def approach_pose(
-    ee: Pose, cube: np.ndarray, rng: np.random.Generator, backoff: float
-) -> tuple[Pose, np.ndarray]:
-    """Target orientation and reaching point for a cube at ``cube (3,) [m]`` (module docstring).
-
-    Returns the target pose (its position is the reaching point) and the unit approach axis.
-    """
+def approach_pose(ee: Pose, cube: np.ndarray, rng: np.random.Generator, backoff: float) -> Pose:
+    """Target pose for a cube at ``cube (3,) [m]`` (module docstring): its rotation's z column
+    is the unit approach axis, its position the reaching point."""
     d = cube - ee.position + rng.uniform(-0.1, 0.1, 3)
     d /= np.linalg.norm(d)
     w = rng.uniform(0.0, 1.0)
@@ -153,8 +148,7 @@ def approach_pose(
     if np.linalg.det(R) < 0:
         U[:, -1] *= -1
         R = U @ Vt
-    axis = R[:, 2]
-    return Pose(position=cube - backoff * axis, rotation=R), axis
+    return Pose(position=cube - backoff * R[:, 2], rotation=R)
 
 
 def generate_shard(
@@ -189,7 +183,7 @@ def generate_shard(
             body = world.objects[int(rng.integers(len(world.objects)))]
             world.reset_arm(Q_READY + INIT_JOINT_SPREAD * rng.uniform(-1.0, 1.0, 7))
             cube = world.object_position(body)
-            target, _ = approach_pose(world.grasp_pose_matrix(), cube, rng, config.backoff)
+            target = approach_pose(world.grasp_pose_matrix(), cube, rng, config.backoff)
             ph["reset"] += pc() - t
             report.attempts += 1
             rows, jp, jv = [], [], []
@@ -407,11 +401,3 @@ def generate(
     _finish(out, m)
     _write_json(out / dataset.MANIFEST, m)
     return m
-
-
-def cpu_count() -> int:
-    """CPUs this process may use."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover
-        return os.cpu_count() or 1

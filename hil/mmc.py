@@ -144,11 +144,6 @@ class MMC:
         self._sense_eq[-6:] = 5
         self._no_rows = np.full(0, -1e30)
 
-    def error(self, q: np.ndarray, target: Pose) -> tuple[np.ndarray, float]:
-        """Pose error ``(6,)`` and ``eps`` for joints ``q`` and a target pose (base frame)."""
-        e = pose_error(self.kin.ee_pose(q), target)
-        return e, self._eps(e)
-
     def _eps(self, e: np.ndarray) -> float:
         a = np.abs(e).tolist()
         rot = a[3] + a[4] + a[5]

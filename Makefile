@@ -26,6 +26,7 @@ demo: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check rtctl export hil tests benchmarks
+	$(BIN)/mypy rtctl
 
 test: $(STAMP) lint
 	$(BIN)/python -m pytest -q

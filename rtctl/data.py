@@ -82,11 +82,11 @@ class TrajectorySet:
 
     def arrays(self) -> dict[str, np.ndarray]:
         """All fields as a dict ready for :func:`numpy.savez`."""
-        out = {
+        out: dict[str, np.ndarray] = {
             "ee": self.ee,
             "offsets": self.offsets,
             "target": self.target,
-            "frequency_hz": np.int64(self.frequency_hz),
+            "frequency_hz": np.asarray(self.frequency_hz, dtype=np.int64),
         }
         out.update(self.extras)
         return out

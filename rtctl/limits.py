@@ -24,7 +24,7 @@ FCI_DT = 1e-3
 PACKETS_LOST_TOLERANCE = 3
 
 
-def _ro(values: tuple[float, ...]) -> np.ndarray:
+def _ro(values: tuple[float, ...] | np.ndarray) -> np.ndarray:
     a = np.array(values, dtype=np.float64)
     a.setflags(write=False)
     return a
@@ -103,9 +103,9 @@ class PandaLimits:
         joint = JointLimits(
             q_min=j.q_min,
             q_max=j.q_max,
-            dq_max=_ro(tuple(vel(j.dq_max, j.ddq_max))),
-            ddq_max=_ro(tuple(j.ddq_max - e)),
-            dddq_max=_ro(tuple(j.dddq_max - e)),
+            dq_max=_ro(np.asarray(vel(j.dq_max, j.ddq_max))),
+            ddq_max=_ro(j.ddq_max - e),
+            dddq_max=_ro(j.dddq_max - e),
             tau_max=j.tau_max,
             dtau_max=j.dtau_max,
         )

@@ -91,6 +91,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
+    import numpy as np
+
     ev = _extra("export.evaluate", "train", "evaluate")
     result = ev.evaluate(args.models, args.data, n_samples=args.samples, seed=args.seed)
     print(json.dumps(result, indent=1) if args.json else ev.markdown(result))
@@ -100,6 +102,16 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
         Path(args.out).with_suffix(".md").write_text(ev.markdown(result) + "\n")
+    if args.figure:
+        fig = _extra("export.figures", "train", "evaluate")
+        ckpt = _extra("export.checkpoint", "train", "evaluate")
+        model, blob = ckpt.load(args.models[0])
+        if blob["model"] != "rt":
+            raise RtctlError(f"--figure draws an RT model; {args.models[0]} is {blob['model']!r}")
+        ts, _ = ev.evaluation_set(args.data)
+        w = ev.protocol_windows(ts, "t8")
+        rows = [int(r) for r in np.linspace(0, len(w) - 1, 4)]
+        print(f"wrote {fig.prediction_figure(model, w, rows, args.figure)}")
     return 0
 
 
@@ -247,6 +259,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--seed", type=_nonneg_int, default=0, help="seed of the samples")
     e.add_argument("--json", action="store_true", help="print JSON instead of Markdown")
     e.add_argument("--out", help="also write JSON here (and the Markdown next to it)")
+    e.add_argument("--figure", help="PNG of 4 t=8 windows: past, truth, most likely, samples")
     e.set_defaults(func=_cmd_evaluate)
 
     d = sub.add_parser("data", help="inspect datasets", description="Inspect trajectory datasets.")

@@ -382,8 +382,12 @@ def generate(
                         pending.remove(r)
                         record(r.get())
     except BaseException:
-        for tmp in out.glob("*.tmp"):
-            tmp.unlink(missing_ok=True)
+        # leave the directory exactly as the manifest describes it: no temporary files, and no
+        # shard a worker finished after the interrupt (its attempts/discards were never recorded)
+        listed = {s["file"] for s in m["shards"]}
+        for f in out.iterdir():
+            if f.name.endswith(".tmp") or (f.name.startswith("shard-") and f.name not in listed):
+                f.unlink(missing_ok=True)
         _write_json(out / dataset.MANIFEST, m)
         raise
     finally:

@@ -107,6 +107,21 @@ def gaussian_log_prob(
     return -0.5 * maha - norm - 1.5 * LOG_2PI
 
 
+def masked_lstm(
+    cell: nn.LSTMCell, x: torch.Tensor, mask: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Run ``cell`` over ``x (B, H, D)`` from a zero state; frames with ``mask (B, H)`` = 0 keep
+    the state unchanged. With left padding this equals running on the valid frames only
+    (packed-sequence semantics) in a fixed-length, exportable loop. Returns ``(h, c)``."""
+    h = x.new_zeros(x.shape[0], cell.hidden_size)
+    c = torch.zeros_like(h)
+    for k in range(x.shape[1]):
+        h1, c1 = cell(x[:, k], (h, c))
+        m = mask[:, k : k + 1]
+        h, c = m * h1 + (1 - m) * h, m * c1 + (1 - m) * c
+    return h, c
+
+
 class RobotTrajectron(nn.Module):
     """History LSTM -> categorical latent (K) -> GRU decoder -> per-step 3-D Gaussians over
     velocity, integrated to positions (single integrator)."""
@@ -140,14 +155,7 @@ class RobotTrajectron(nn.Module):
         Padded (left) frames keep the zero state, which equals running on the valid frames only
         (packed-sequence semantics) and exports as a fixed 8-step graph.
         """
-        B = x_st.shape[0]
-        h = x_st.new_zeros(B, self.cfg.enc_hidden)
-        c = torch.zeros_like(h)
-        for k in range(x_st.shape[1]):
-            h1, c1 = self.hist_cell(x_st[:, k], (h, c))
-            m = mask[:, k : k + 1]
-            h = m * h1 + (1 - m) * h
-            c = m * c1 + (1 - m) * c
+        h, _ = masked_lstm(self.hist_cell, x_st, mask)
         return F.dropout(h, self.cfg.enc_dropout, self.training)
 
     def prior_logits(self, h_x: torch.Tensor) -> torch.Tensor:
@@ -285,13 +293,7 @@ class ResidualLSTM(nn.Module):
         """Velocities ``(B, T, 3)`` [units/s] and positions ``(B, T, 3)`` [m]."""
         cfg = self.cfg
         x_st, mask, present, p0 = standardise(history, cfg)
-        B = x_st.shape[0]
-        h = x_st.new_zeros(B, self.hidden)
-        c = torch.zeros_like(h)
-        for k in range(x_st.shape[1]):
-            h1, c1 = self.enc(x_st[:, k], (h, c))
-            m = mask[:, k : k + 1]
-            h, c = m * h1 + (1 - m) * h, m * c1 + (1 - m) * c
+        h, c = masked_lstm(self.enc, x_st, mask)
         a = self.a0(present)
         vs = []
         for _ in range(cfg.horizon):

@@ -74,7 +74,7 @@ def load(path: str | Path) -> tuple[torch.nn.Module, dict[str, Any]]:
         raise ConfigError(
             f"{path}: unknown model kind {blob.get('model')!r}; expected one of {sorted(MODELS)}"
         )
-    cfg = RTConfig(**{k: tuple(v) if k == "std" else v for k, v in blob["config"].items()})
+    cfg = RTConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in blob["config"].items()})
     model = MODELS[blob["model"]](cfg)
     model.load_state_dict(blob["state_dict"])
     model.eval()

@@ -6,6 +6,11 @@
 mutual information of the prior; MSE_wta is the winner-takes-all MSE of the fed-back samples.
 The MI and MSE terms are not in the paper; each term has a switch. ``compat_det_bug`` brings back
 the authors' ``det`` in place of ``log det``.
+
+Two of our own terms, off by default: ``prior_nll`` weights ``-log sum_z p(z|x) prod_t
+N(y_t; mu_zt, Sigma_zt)``, the likelihood of the whole future under the *prior* mixture (the
+mixture the deployed model uses), which teaches p(z|x) to rank the modes by how well they explain
+a trajectory rather than only to match q; ``ml_mse`` weights the MSE of the prior's argmax mode.
 """
 
 from __future__ import annotations
@@ -34,6 +39,8 @@ class LossConfig:
     use_mi: bool = True
     use_wta_mse: bool = True
     compat_det_bug: bool = False
+    prior_nll: float = 0.0
+    ml_mse: float = 0.0
 
     def beta(self, it: int) -> float:
         """KL weight at iteration ``it``."""
@@ -92,6 +99,16 @@ def rt_loss(
         mse = ((out["a"] - y[:, None]) ** 2).mean((-1, -2)).min(1).values.mean()
         loss = loss + mse
         terms["mse"] = mse.item()
+    if cfg.prior_nll:
+        traj = torch.logsumexp(log_p + lp.sum(-1), 1).mean() / lp.shape[-1]
+        loss = loss - cfg.prior_nll * traj
+        terms["prior_ll"] = traj.item()
+    if cfg.ml_mse:
+        best = log_p.argmax(-1)
+        a_ml = out["a"][torch.arange(B), best]
+        ml = ((a_ml - y) ** 2).mean()
+        loss = loss + cfg.ml_mse * ml
+        terms["ml_mse"] = ml.item()
     terms["loss"] = loss.item()
     return loss, terms
 

@@ -38,6 +38,16 @@ class RTConfig:
     dt: float = 0.1
     std: tuple[float, ...] = (3.0, 3.0, 3.0, 2.0, 2.0, 2.0, 1.0, 1.0, 1.0)
     min_corr_det: float = 1e-4
+    #: Also feed each frame's absolute position (not in the paper; see ``standardise``).
+    absolute_position: bool = False
+    #: Centre [m] and spread [m] that standardise the absolute position.
+    workspace_center: tuple[float, float, float] = (0.45, 0.0, 0.3)
+    workspace_std: float = 0.2
+
+    @property
+    def input_dim(self) -> int:
+        """Channels per history frame: 9, or 12 with :attr:`absolute_position`."""
+        return 12 if self.absolute_position else 9
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -48,15 +58,24 @@ def standardise(
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """SI history ``(B, H, 9)`` (NaN-padded on the left) -> model inputs.
 
-    Returns ``x_st (B, H, 9)`` (padding -> 0), ``mask (B, H)`` (1 = valid), the present
-    standardised state ``(B, 9)`` = ``[0, 0, 0, v/2, a]`` in units, and the integration origin
-    ``p0 (B, 3)`` in units (the present position).
+    Returns ``x_st (B, H, D)`` (padding -> 0), ``mask (B, H)`` (1 = valid), the present
+    standardised state ``(B, D)`` = ``[0, 0, 0, v/2, a]`` in units, and the integration origin
+    ``p0 (B, 3)`` in units (the present position). ``D`` = :attr:`RTConfig.input_dim`.
+
+    The paper's model sees positions only relative to the present one, so it cannot tell how
+    high above the table the hand is, nor where in the workspace. With
+    ``cfg.absolute_position`` three channels ``(p - workspace_center) / workspace_std`` are
+    appended to every frame (base frame, so the model is tied to the workspace it was trained
+    in; the README's design section discusses this).
     """
     x = history * cfg.scale
     p0 = x[:, -1, :3]
     std = x.new_tensor(cfg.std)
     offset = torch.cat((p0, torch.zeros_like(x[:, -1, 3:])), dim=-1)
     x_st = (x - offset[:, None, :]) / std
+    if cfg.absolute_position:
+        c = x.new_tensor(cfg.workspace_center)
+        x_st = torch.cat((x_st, (history[..., :3] - c) / cfg.workspace_std), -1)
     mask = ~torch.isnan(x_st[..., 0])
     x_st = torch.nan_to_num(x_st, nan=0.0)
     return x_st, mask.to(x_st.dtype), x_st[:, -1], p0
@@ -129,10 +148,11 @@ class RobotTrajectron(nn.Module):
     def __init__(self, cfg: RTConfig | None = None) -> None:
         super().__init__()
         self.cfg = cfg = cfg or RTConfig()
-        self.hist_cell = nn.LSTMCell(9, cfg.enc_hidden)
+        d = cfg.input_dim
+        self.hist_cell = nn.LSTMCell(d, cfg.enc_hidden)
         self.fut_lstm = nn.LSTM(3, cfg.fut_hidden, batch_first=True, bidirectional=True)
-        self.fut_h0 = nn.Linear(9, cfg.fut_hidden)
-        self.fut_c0 = nn.Linear(9, cfg.fut_hidden)
+        self.fut_h0 = nn.Linear(d, cfg.fut_hidden)
+        self.fut_c0 = nn.Linear(d, cfg.fut_hidden)
         self.p_z = nn.Sequential(
             nn.Linear(cfg.enc_hidden, cfg.p_hidden),
             nn.ReLU(),
@@ -140,7 +160,7 @@ class RobotTrajectron(nn.Module):
             nn.Linear(cfg.p_hidden, cfg.K),
         )
         self.q_z = nn.Linear(cfg.enc_hidden + 4 * cfg.fut_hidden, cfg.K)
-        self.a0 = nn.Linear(9, 3)
+        self.a0 = nn.Linear(d, 3)
         zx = cfg.K + cfg.enc_hidden
         self.dec_init = nn.Linear(zx, cfg.dec_hidden)
         self.dec_cell = nn.GRUCell(zx + 3, cfg.dec_hidden)
@@ -168,7 +188,7 @@ class RobotTrajectron(nn.Module):
     ) -> torch.Tensor:
         """Zero-mean logits of q(z|x, y), ``(B, K)``.
 
-        ``y_st (B, T, 3)`` is the standardised future velocity; ``present (B, 9)`` the present
+        ``y_st (B, T, 3)`` is the standardised future velocity; ``present (B, D)`` the present
         standardised state, which initialises the forward LSTM direction.
         """
         B = y_st.shape[0]
@@ -194,7 +214,7 @@ class RobotTrajectron(nn.Module):
         Args:
             h_x: ``(B, enc_hidden)``.
             z: ``(B, S, K)`` one-hot latent classes.
-            present: ``(B, 9)`` present standardised state.
+            present: ``(B, D)`` present standardised state.
             eps: ``(B, S, T, 3)`` standard normal noise for the fed-back sample
                 ``a = mu + L eps``; ``None`` feeds back the mean.
 
@@ -284,10 +304,10 @@ class ResidualLSTM(nn.Module):
         super().__init__()
         self.cfg = cfg or RTConfig()
         self.hidden = hidden
-        self.enc = nn.LSTMCell(9, hidden)
+        self.enc = nn.LSTMCell(self.cfg.input_dim, hidden)
         self.dec = nn.LSTMCell(3, hidden)
         self.head = nn.Linear(hidden, 3)
-        self.a0 = nn.Linear(9, 3)
+        self.a0 = nn.Linear(self.cfg.input_dim, 3)
 
     def forward(self, history: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Velocities ``(B, T, 3)`` [units/s] and positions ``(B, T, 3)`` [m]."""
@@ -313,7 +333,7 @@ class DirectMLP(nn.Module):
         super().__init__()
         self.cfg = cfg = cfg or RTConfig()
         self.net = nn.Sequential(
-            nn.Linear(cfg.history * 10, hidden),
+            nn.Linear(cfg.history * (cfg.input_dim + 1), hidden),
             nn.ReLU(),
             nn.Linear(hidden, hidden),
             nn.ReLU(),

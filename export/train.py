@@ -67,6 +67,44 @@ class TrainConfig:
         return max(self.lr * self.lr_decay**it, self.lr_min)
 
 
+def apply_overrides(cfg: TrainConfig, items: list[str]) -> TrainConfig:
+    """``cfg`` with ``section.field=value`` settings applied (``rt.K=10``,
+    ``loss.use_wta_mse=false``, ``lr=5e-4``); values are parsed as the field's current type.
+    Unknown fields and unparsable values raise :class:`ConfigError` naming them."""
+    import dataclasses
+
+    for item in items:
+        key, sep, text = item.partition("=")
+        parts = key.strip().split(".")
+        if not sep or len(parts) > 2:
+            raise ConfigError(f"--set {item!r}: expected section.field=value or field=value")
+        target = cfg if len(parts) == 1 else getattr(cfg, parts[0], None)
+        name = parts[-1]
+        if not dataclasses.is_dataclass(target) or name not in {
+            f.name for f in dataclasses.fields(target)
+        }:
+            raise ConfigError(f"--set {item!r}: no setting {key!r}")
+        old = getattr(target, name)
+        try:
+            if isinstance(old, bool):
+                if text.lower() not in ("true", "false", "1", "0"):
+                    raise ValueError(text)
+                new: Any = text.lower() in ("true", "1")
+            elif isinstance(old, tuple):
+                new = tuple(float(v) for v in text.split(","))
+            elif old is None:
+                new = float(text)
+            else:
+                new = type(old)(text)
+        except ValueError:
+            raise ConfigError(
+                f"--set {item!r}: {text!r} is not a valid {type(old).__name__}"
+            ) from None
+        changed = dataclasses.replace(target, **{name: new})
+        cfg = changed if len(parts) == 1 else dataclasses.replace(cfg, **{parts[0]: changed})
+    return cfg
+
+
 def _git_commit() -> str:
     try:
         return subprocess.run(

@@ -75,6 +75,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         threads=args.threads,
         batch_size=args.batch_size,
     )
+    cfg = training.apply_overrides(cfg, args.set)
     command = "rtctl " + " ".join(sys.argv[1:]) if sys.argv else ""
     rec = training.train(args.data, args.out, cfg, resume=args.resume, command=command)
     best = rec["best"]
@@ -112,6 +113,20 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         w = ev.protocol_windows(ts, "t8")
         rows = [int(r) for r in np.linspace(0, len(w) - 1, 4)]
         print(f"wrote {fig.prediction_figure(model, w, rows, args.figure)}")
+    return 0
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    onnx_export = _extra("export.onnx", "train", "export")
+    from pathlib import Path
+
+    out = Path(args.output) if args.output else Path(args.model).with_suffix(".onnx")
+    meta = onnx_export.export(args.model, out, horizon=args.decode_steps)
+    print(
+        f"wrote {out} ({out.stat().st_size / 1e3:.0f} kB): K={meta['rtctl.K']}, "
+        f"history {meta['rtctl.history']} x {meta['rtctl.dt_s']} s, "
+        f"{meta['rtctl.decode_steps']} decode steps, opset {onnx_export.OPSET}"
+    )
     return 0
 
 
@@ -242,6 +257,14 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--max-minutes", type=float, default=None, help="stop (resumably) after this")
     t.add_argument("--seed", type=_nonneg_int, default=0)
     t.add_argument("--threads", type=_positive_int, default=2, help="torch intra-op threads")
+    t.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a setting, e.g. rt.absolute_position=true, loss.prior_nll=1, lr=5e-4 "
+        "(repeatable; the fields of TrainConfig, RTConfig and LossConfig)",
+    )
     t.add_argument("--resume", action="store_true", help="continue the run in --out")
     t.set_defaults(func=_cmd_train)
 
@@ -253,7 +276,7 @@ def build_parser() -> argparse.ArgumentParser:
             "of an .npz file, under the t = 8 and t = 3..7 protocols; prints a Markdown table."
         ),
     )
-    e.add_argument("models", nargs="+", help="checkpoint files (.pt)")
+    e.add_argument("models", nargs="+", help="checkpoint files (.pt) or exported RT graphs (.onnx)")
     e.add_argument("--data", required=True, help="dataset directory or .npz file")
     e.add_argument("--samples", type=_positive_int, default=20, help="N of best-of-N samples")
     e.add_argument("--seed", type=_nonneg_int, default=0, help="seed of the samples")
@@ -261,6 +284,27 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--out", help="also write JSON here (and the Markdown next to it)")
     e.add_argument("--figure", help="PNG of 4 t=8 windows: past, truth, most likely, samples")
     e.set_defaults(func=_cmd_evaluate)
+
+    x = sub.add_parser(
+        "export",
+        help="write an RT checkpoint as an ONNX graph for rtctl.Predictor",
+        description=(
+            "Export a trained RT checkpoint (.pt) to ONNX: encoder and decoder halves in one "
+            "stateless graph with SI inputs and outputs, metadata naming units, dt, history and "
+            "horizon, checked with onnx.checker (full check). The output appears whole or not "
+            "at all."
+        ),
+    )
+    x.add_argument("model", help="RT checkpoint, e.g. models/rt-traj100k.pt")
+    x.add_argument("-o", "--output", help="output file (default: MODEL with .onnx)")
+    x.add_argument(
+        "--decode-steps",
+        type=_positive_int,
+        default=30,
+        help="decoder steps in the graph (default 30 = 3 s; the first 12 are the prediction, "
+        "the rest feed the table-plane goal inference)",
+    )
+    x.set_defaults(func=_cmd_export)
 
     d = sub.add_parser("data", help="inspect datasets", description="Inspect trajectory datasets.")
     dsub = d.add_subparsers(dest="data_command", metavar="SUBCOMMAND")

@@ -82,6 +82,47 @@ def predictor_metrics(
     return out
 
 
+def onnx_metrics(
+    path: str | Path, w: Windows, n_samples: int = 20, seed: int = 0, batch: int = 2048
+) -> dict[str, Any]:
+    """The RT metrics of an exported ``.onnx`` model, run by :class:`rtctl.Predictor` (the
+    deploy path, no torch). Most likely, modes and NLL match the checkpoint's to rounding; the
+    samples are drawn by numpy, so best-of-N agrees only statistically."""
+    from rtctl.predictor import Predictor
+
+    p = Predictor(path)
+    rng = np.random.default_rng(seed)
+    ml, modes, samples, nll = [], [], [], []
+    for s in range(0, len(w), batch):
+        enc = p.encode_states(w.history[s : s + batch])
+        bp = p.decode(enc)
+        ml.append(bp.most_likely.astype(np.float64))
+        modes.append(bp.modes.astype(np.float64))
+        samples.append(p.sample(enc, n_samples, rng))
+        nll.append(mixture_nll(bp.mode_probs, bp.modes, bp.position_covs, w.future[s : s + batch]))
+    return {
+        "most_likely": _mm(ade_fde(np.concatenate(ml), w.future)),
+        "best_of_25_modes": _mm(ade_fde(np.concatenate(modes), w.future)),
+        f"best_of_{n_samples}_samples": _mm(ade_fde(np.concatenate(samples), w.future)),
+        "nll_nats_per_step": round(float(np.concatenate(nll).mean()), 3),
+    }
+
+
+def mixture_nll(probs, means, covs, future) -> np.ndarray:
+    """``-mean_t log sum_k p_k N(y_t; mu_kt, Sigma_kt)`` per window ``(B,)`` [nats/step];
+    ``probs (B, K)``, ``means (B, K, T, 3)`` [m], ``covs (B, K, T, 3, 3)`` [m^2],
+    ``future (B, T, 3)`` [m]."""
+    L = np.linalg.cholesky(covs.astype(np.float64))
+    d = (future[:, None] - means).astype(np.float64)[..., None]
+    u = np.linalg.solve(L, d)[..., 0]
+    logdet = np.log(np.diagonal(L, axis1=-2, axis2=-1)).sum(-1)
+    lp = -0.5 * (u**2).sum(-1) - logdet - 1.5 * np.log(2 * np.pi)
+    a = np.log(probs.astype(np.float64) + 1e-30)[:, :, None] + lp
+    m = a.max(1, keepdims=True)
+    mix = (m + np.log(np.exp(a - m).sum(1, keepdims=True)))[:, 0]
+    return -mix.mean(-1)
+
+
 def baseline_metrics(w: Windows) -> dict[str, Any]:
     """The non-learned floors on the same windows."""
     return {
@@ -109,15 +150,22 @@ def evaluate(
         "trajectories": len(ts),
         "protocols": {},
     }
-    models = [(str(p), *checkpoint.load(p)) for p in model_paths]
+    models = [
+        (str(p), None, {"model": "rt-onnx"})
+        if str(p).endswith(".onnx")
+        else (str(p), *checkpoint.load(p))
+        for p in model_paths
+    ]
     for proto in PROTOCOLS:
         w = protocol_windows(ts, proto)
         entry: dict[str, Any] = {"windows": len(w), "baselines": baseline_metrics(w), "models": {}}
         for name, model, blob in models:
-            entry["models"][name] = {
-                "kind": blob["model"],
-                **predictor_metrics(model, blob["model"], w, n_samples, seed),
-            }
+            metrics = (
+                onnx_metrics(name, w, n_samples, seed)
+                if model is None
+                else predictor_metrics(model, blob["model"], w, n_samples, seed)
+            )
+            entry["models"][name] = {"kind": blob["model"], **metrics}
         result["protocols"][proto] = entry
     return result
 

@@ -12,11 +12,27 @@ from rtctl.errors import (
     ConfigError,
     DataError,
     KinematicsError,
+    PredictorInputError,
     RtctlError,
 )
 from rtctl.limits import PANDA, CartesianLimits, JointLimits, PandaLimits
 
 __version__ = "0.1.0"
+
+_LAZY = {
+    "Predictor": "rtctl.predictor",
+    "Prediction": "rtctl.predictor",
+    "BatchPrediction": "rtctl.predictor",
+}
+
+
+def __getattr__(name: str):  # PEP 562: onnx/onnxruntime load on first use, not on import
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'rtctl' has no attribute {name!r}")
+
 
 __all__ = [
     "PANDA",
@@ -26,6 +42,9 @@ __all__ = [
     "JointLimits",
     "KinematicsError",
     "PandaLimits",
+    "Prediction",
+    "Predictor",
+    "PredictorInputError",
     "RtctlError",
     "__version__",
 ]

@@ -8,7 +8,8 @@ stale input, limit hit) come back as statuses instead.
     RtctlError
      ├── ConfigError       a bad value in a config, a CLI argument or a model file's metadata
      ├── DataError         a dataset file that is missing, truncated or of the wrong schema
-     └── KinematicsError   a robot model that cannot be found or built, a bad joint vector
+     ├── KinematicsError   a robot model that cannot be found or built, a bad joint vector
+     └── PredictorInputError  a history the predictor cannot use (shape, length, non-finite)
 """
 
 from __future__ import annotations
@@ -38,3 +39,8 @@ class DataError(RtctlError):
 
 class KinematicsError(RtctlError):
     """The robot model cannot be loaded or was given an invalid configuration."""
+
+
+class PredictorInputError(RtctlError, ValueError):
+    """A history given to :class:`rtctl.Predictor` has the wrong shape, is too short or holds
+    non-finite values."""

@@ -1,0 +1,315 @@
+"""ONNX export of a trained RT checkpoint (specs/rt-model.md §6): ``rtctl export MODEL.pt``.
+
+One file, one stateless graph with two independent halves, so any ONNX runtime (or Netron) can
+read it and :class:`rtctl.Predictor` can run the halves on different control ticks:
+
+encoder  ``history (B, 8, 9)`` SI states ``[p m, v m/s, a m/s^2]``, oldest first, present last,
+         left-padded; ``mask (B, 8)`` 1 = valid frame (padded frames may hold anything)
+         -> ``prior_probs (B, K)`` p(z|x); ``h_x (B, E)`` history encoding; ``present (B, D)``
+         standardised present state; ``origin (B, 3)`` present position [m].
+decoder  ``h_x``, ``present``, ``origin`` (fed back from the encoder), ``z (B, S, K)`` one-hot
+         latent classes, ``eps (B, S, H, 3)`` standard-normal noise of the fed-back sample
+         (zeros = mean feedback, the most-likely decode)
+         -> ``positions (B, S, H, 3)`` [m]; ``velocity_mean (B, S, H, 3)`` [m/s];
+         ``velocity_chol (B, S, H, 3, 3)`` [m/s] lower Cholesky factor of the velocity
+         covariance; ``position_cov (B, S, H, 3, 3)`` [m^2] from
+         ``Sigma_p,t = Sigma_p,t-1 + dt^2 Sigma_v,t``.
+
+The ×15 model scale and the standardisation live inside the graph: the boundary is SI. ``B`` and
+``S`` are dynamic; ``H`` (decode steps) is fixed at export (default 30 = 3 s, longer than the
+1.2 s training horizon so the table-plane goal inference can follow a mode to the table; the
+first 12 steps are exactly the 12-step prediction because the decoder is autoregressive).
+
+The file's metadata (``metadata_props``) records what a consumer needs: see :func:`metadata`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from export import checkpoint
+from export.model import RobotTrajectron, cholesky_factor
+from rtctl.errors import ConfigError
+from rtctl.predictor import (
+    DECODER_INPUTS,
+    DECODER_OUTPUTS,
+    ENCODER_INPUTS,
+    ENCODER_OUTPUTS,
+    GRAPH_VERSION,
+    SAMPLER_INPUTS,
+    SAMPLER_OUTPUTS,
+)
+from rtctl.predictor import MODEL_KIND as KIND
+
+#: ONNX opset of the exported graph.
+OPSET = 17
+
+
+class _Encoder(nn.Module):
+    """Encoder half: SI history and mask -> prior, encoding, present state, origin [m]."""
+
+    def __init__(self, model: RobotTrajectron) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(self, history: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        m, cfg = self.model, self.model.cfg
+        valid = mask[..., None] > 0.5
+        history = torch.where(valid, history, torch.zeros_like(history))
+        x = history * cfg.scale
+        origin_u = x[:, -1, :3]
+        offset = torch.cat((origin_u, torch.zeros_like(x[:, -1, 3:])), -1)
+        x_st = (x - offset[:, None, :]) / x.new_tensor(cfg.std)
+        if cfg.absolute_position:
+            c = x.new_tensor(cfg.workspace_center)
+            x_st = torch.cat((x_st, (history[..., :3] - c) / cfg.workspace_std), -1)
+        x_st = torch.where(valid, x_st, torch.zeros_like(x_st))
+        h_x = m.encode(x_st, mask)
+        probs = torch.softmax(m.prior_logits(h_x), -1)
+        return probs, h_x, x_st[:, -1], origin_u / cfg.scale
+
+
+class _Sampler(nn.Module):
+    """Sampling half: encoding, present, origin, latent one-hots and feedback noise -> the
+    sampled positions [m] (the decoder fed its own noisy samples, as in training)."""
+
+    def __init__(self, model: RobotTrajectron, horizon: int) -> None:
+        super().__init__()
+        self.model = model
+        self.horizon = horizon
+
+    def forward(self, h_x, present, origin, z, eps) -> torch.Tensor:
+        m, cfg = self.model, self.model.cfg
+        out = m.decode(h_x, z, present, eps, horizon=self.horizon)
+        return m.positions(out["a"], origin * cfg.scale)
+
+
+class _MeanDecoder(nn.Module):
+    """Mean-feedback half, algebraically rearranged for a short graph.
+
+    With mean feedback the decoder's input velocity is ``a_{t-1} = W_mu h_{t-1} + b_mu``, a
+    linear function of the previous hidden state, so its share of the GRU input projection folds
+    into the recurrent matrix: each step is one ``(128 x 512)`` MatMul and a few elementwise ops
+    (the r/u gates take input and recurrent terms summed; the candidate keeps them apart, as
+    ``GRUCell`` does). The heads (mean, sigma, correlation) run once on all steps after the loop.
+    Equal to ``RobotTrajectron.decode(eps=None)`` to float rounding (tests/export/test_onnx.py).
+    """
+
+    def __init__(self, model: RobotTrajectron, horizon: int) -> None:
+        super().__init__()
+        self.model = model
+        self.horizon = horizon
+        cell = model.dec_cell
+        Hd = cell.hidden_size
+        zxd = model.cfg.K + model.cfg.enc_hidden
+        W_i = cell.weight_ih.detach()  # (3Hd, zxd + 3), gate order r, u, n
+        W_a = W_i[:, zxd:]  # (3Hd, 3)
+        W_mu, b_mu = model.mu.weight.detach(), model.mu.bias.detach()
+        W_h, b_h = cell.weight_hh.detach(), cell.bias_hh.detach()
+        fold = W_a @ W_mu  # (3Hd, Hd): input share of a_{t-1} = W_mu h + b_mu
+        # columns: [r,u pre-activations (2Hd) | candidate recurrent (Hd) | candidate input (Hd)]
+        self.register_buffer(
+            "W_step",
+            torch.cat((W_h[: 2 * Hd] + fold[: 2 * Hd], W_h[2 * Hd :], fold[2 * Hd :]), 0).T.clone(),
+        )
+        self.register_buffer("W_zx", W_i[:, :zxd].T.clone())  # (zxd, 3Hd)
+        self.register_buffer("W_a", W_a.T.clone())  # (3, 3Hd)
+        self.register_buffer("c_mu", (W_a @ b_mu).clone())  # (3Hd,) input share of b_mu
+        self.register_buffer("b_i", cell.bias_ih.detach().clone())
+        self.register_buffer("b_h", b_h.clone())
+        self.Hd = Hd
+
+    def forward(self, h_x, present, origin, z) -> tuple[torch.Tensor, ...]:
+        m, cfg, Hd = self.model, self.model.cfg, self.Hd
+        B, S, _ = z.shape
+        zx = torch.cat((z, h_x[:, None].expand(B, S, h_x.shape[-1])), -1).reshape(B * S, -1)
+        h = m.dec_init(zx)
+        gz = zx @ self.W_zx + self.b_i  # (BS, 3Hd) constant input share
+        a0 = m.a0(present)[:, None].expand(B, S, 3).reshape(B * S, 3)
+        # step 0: the fed-back velocity is a0, not a function of h
+        gi = gz + a0 @ self.W_a
+        gh = h @ self.W_h0 + self.b_h
+        r, u = torch.sigmoid(gi[:, : 2 * Hd] + gh[:, : 2 * Hd]).chunk(2, -1)
+        n = torch.tanh(gi[:, 2 * Hd :] + r * gh[:, 2 * Hd :])
+        h = n + u * (h - n)
+        hs = [h]
+        c_ru = (gz + self.c_mu)[:, : 2 * Hd] + self.b_h[: 2 * Hd]
+        c_ni = (gz + self.c_mu)[:, 2 * Hd :]
+        b_hn = self.b_h[2 * Hd :]
+        for _ in range(1, self.horizon):
+            g = h @ self.W_step
+            r, u = torch.sigmoid(c_ru + g[:, : 2 * Hd]).chunk(2, -1)
+            n = torch.tanh(c_ni + g[:, 3 * Hd :] + r * (g[:, 2 * Hd : 3 * Hd] + b_hn))
+            h = n + u * (h - n)
+            hs.append(h)
+        H = torch.stack(hs, 1)  # (BS, T, Hd)
+        mu = m.mu(H)
+        L = cholesky_factor(m.log_sigma(H), torch.tanh(m.corr(H)), cfg.min_corr_det)
+        T = self.horizon
+        mu = mu.reshape(B, S, T, 3)
+        chol = L.reshape(B, S, T, 3, 3) / cfg.scale
+        positions = m.positions(mu, origin * cfg.scale)
+        position_cov = cfg.dt**2 * torch.cumsum(chol @ chol.transpose(-1, -2), 2)
+        return positions, mu / cfg.scale, chol, position_cov
+
+    @property
+    def W_h0(self) -> torch.Tensor:
+        return self.model.dec_cell.weight_hh.detach().T
+
+
+def _to_onnx(module: nn.Module, args: tuple, inputs, outputs, dyn: dict, opset: int):
+    import io
+    import warnings
+
+    import onnx
+
+    buf = io.BytesIO()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        torch.onnx.export(
+            module,
+            args,
+            buf,
+            input_names=list(inputs),
+            output_names=list(outputs),
+            dynamic_axes={k: v for k, v in dyn.items() if k in (*inputs, *outputs)},
+            opset_version=opset,
+            dynamo=False,
+        )
+    return onnx.load_from_string(buf.getvalue())
+
+
+def metadata(model: RobotTrajectron, blob: dict[str, Any], sha256: str, horizon: int) -> dict:
+    """The ``metadata_props`` of an exported file (all values are strings in ONNX)."""
+    cfg = model.cfg
+    rec = blob.get("record", {})
+    summary = {
+        k: rec.get(k) for k in ("command", "seed", "git_commit", "epoch", "val_t8_ml") if k in rec
+    }
+    if "data" in rec:
+        summary["data_sha256"] = rec["data"].get("sha256")
+    return {
+        "rtctl.model_kind": KIND,
+        "rtctl.graph_version": str(GRAPH_VERSION),
+        "rtctl.checkpoint_model": blob["model"],
+        "rtctl.checkpoint_version": str(blob["version"]),
+        "rtctl.checkpoint_sha256": sha256,
+        "rtctl.dt_s": repr(cfg.dt),
+        "rtctl.history": str(cfg.history),
+        "rtctl.min_history": "3",
+        "rtctl.train_horizon": str(cfg.horizon),
+        "rtctl.decode_steps": str(horizon),
+        "rtctl.K": str(cfg.K),
+        "rtctl.encoding_dim": str(cfg.enc_hidden),
+        "rtctl.state_dim": str(cfg.input_dim),
+        "rtctl.feature_layout": "history[..., 0:3] position m, 3:6 velocity m/s, "
+        "6:9 acceleration m/s^2 (backward differences, rtctl.features.state_sequence)",
+        "rtctl.frame": "robot base frame, grasp point (rtctl_ee)",
+        "rtctl.units": "inputs and outputs SI: m, m/s, m/s^2, m^2",
+        "rtctl.model_config": json.dumps(cfg.to_dict(), sort_keys=True),
+        "rtctl.training_record": json.dumps(summary, sort_keys=True),
+    }
+
+
+def export(
+    model_path: str | Path,
+    out: str | Path,
+    horizon: int = 30,
+    opset: int = OPSET,
+) -> dict[str, str]:
+    """Export the RT checkpoint ``model_path`` to ``out`` (ONNX); returns the metadata.
+
+    The graph is checked with ``onnx.checker.check_model(full_check=True)`` before it is
+    written; the file appears atomically (a temporary file renamed), never half-written.
+    """
+    import onnx
+
+    model_path, out = Path(model_path), Path(out)
+    if horizon < 1:
+        raise ConfigError(f"export horizon {horizon}; expected >= 1 decode steps")
+    model, blob = checkpoint.load(model_path)
+    if blob["model"] != "rt":
+        raise ConfigError(
+            f"{model_path}: a {blob['model']!r} checkpoint; only 'rt' models export to the "
+            "predictor graph"
+        )
+    assert isinstance(model, RobotTrajectron)
+    sha = hashlib.sha256(model_path.read_bytes()).hexdigest()
+    cfg = model.cfg
+    B, S = 2, 3
+    # symbolic axes; the sampler's draw axis has its own name (same name = same size in ONNX)
+    dyn: dict[str, dict[int, str]] = {n: {0: "batch"} for n in (*ENCODER_INPUTS, *ENCODER_OUTPUTS)}
+    dyn |= {n: {0: "batch", 1: "modes"} for n in ("z", *DECODER_OUTPUTS)}
+    dyn |= {n: {0: "batch", 1: "samples"} for n in (*SAMPLER_INPUTS[3:], *SAMPLER_OUTPUTS)}
+    enc = _to_onnx(
+        _Encoder(model).eval(),
+        (torch.zeros(B, cfg.history, 9), torch.ones(B, cfg.history)),
+        ENCODER_INPUTS,
+        ENCODER_OUTPUTS,
+        dyn,
+        opset,
+    )
+    S_args = (
+        torch.zeros(B, cfg.enc_hidden),
+        torch.zeros(B, cfg.input_dim),
+        torch.zeros(B, 3),
+        torch.zeros(B, S, cfg.K),
+    )
+    dec = _to_onnx(
+        _MeanDecoder(model, horizon).eval(), S_args, DECODER_INPUTS, DECODER_OUTPUTS, dyn, opset
+    )
+    smp = _to_onnx(
+        _Sampler(model, horizon).eval(),
+        (*S_args, torch.zeros(B, S, horizon, 3)),
+        SAMPLER_INPUTS,
+        SAMPLER_OUTPUTS,
+        dyn,
+        opset,
+    )
+    # One graph: the decoder and sampler halves read the encoder's named outputs, so any
+    # runtime can run it whole and rtctl.Predictor can cut it back into its halves
+    # (onnx.utils.Extractor).
+    parts = [
+        onnx.compose.add_prefix(
+            mp, f"{tag}/", rename_inputs=False, rename_outputs=False, rename_functions=False
+        )
+        for tag, mp in (("encoder", enc), ("decoder", dec), ("sampler", smp))
+    ]
+    link = [(n, n) for n in ("h_x", "present", "origin")]
+    proto = onnx.compose.merge_models(
+        parts[0],
+        parts[1],
+        io_map=link,
+        outputs=list(ENCODER_OUTPUTS + DECODER_OUTPUTS),
+        producer_name="rtctl",
+    )
+    proto = onnx.compose.merge_models(
+        proto,
+        parts[2],
+        io_map=link,
+        outputs=list(ENCODER_OUTPUTS + DECODER_OUTPUTS + SAMPLER_OUTPUTS),
+        producer_name="rtctl",
+    )
+    meta = metadata(model, blob, sha, horizon)
+    for k, v in meta.items():
+        proto.metadata_props.add(key=k, value=v)
+    proto.doc_string = (
+        "Robot Trajectron predictor exported by rtctl; the interface is in the "
+        "rtctl.* metadata and export/onnx.py."
+    )
+    onnx.checker.check_model(proto, full_check=True)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
+    try:
+        onnx.save(proto, str(tmp))
+        tmp.replace(out)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return meta

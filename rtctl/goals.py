@@ -1,0 +1,286 @@
+"""Table-plane goal inference: which object is the hand going to? (specs/rt-model.md §5)
+
+Each decoded latent mode ``c`` (weight ``alpha_c`` = p(z=c|x), renormalised over the decoded
+modes) is a sequence of 3-D position Gaussians ``N(mu_t, Sigma_t)``. :func:`infer_goals`
+
+1. finds where the mode's mean first goes below the plane ``z = plane_height`` (the present
+   position counts as step 0), interpolating mean and covariance linearly between the two
+   bracketing steps; when the decoded steps never get there, it extends the last step's mean
+   velocity linearly, up to ``max_extrapolation_s``, if the mode is descending; otherwise the mode
+   "does not cross" and its weight goes to ``none``;
+2. slices the Gaussian at the plane analytically: the x-y conditional given ``z = h``,
+   ``mu_xy + S_xz S_zz^-1 (h - mu_z)``, ``S_xy - S_xz S_zz^-1 S_zx`` (at an interpolated crossing
+   ``mu_z = h``, so the mean is the x-y mean, and the covariance shrinks by what z explains);
+3. integrates that 2-D Gaussian over each object's square footprint (half-size
+   ``footprint_half``) by 4 × 4 Gauss-Legendre quadrature, exact to ~1e-4 for Gaussians no
+   narrower than a quarter of the footprint.
+
+``raw[i] = sum_c alpha_c * mass_ci`` is the probability under the mixture that the hand crosses
+the plane on object ``i``; ``none = 1 - sum_i raw[i]`` (no crossing, or off every object);
+``probs = raw / sum(raw)``. When the mixture puts (numerically) no mass on any object,
+``probs`` falls back to the normalised crossing densities at the object centres, so the ranking
+still points at the nearest object (``fallback`` is then True).
+
+Choice of plane: the generator's reaches stop 5 cm behind the cube centre along the approach, so
+trajectories end 8–13 cm above the table (median 0.109 m) and never reach it. A plane at the
+table would make every mode extrapolate; the default 0.12 m sits just above the median end
+height, where most reaches still cross with real decoder output. The spec's weight
+``alpha_c N(h; mu_z, S_zz)`` is not used: at an interpolated crossing it only rescales each mode
+by ``1/sqrt(S_zz)``, which says nothing about where the hand crosses.
+
+``method="grid"`` reproduces the authors' map for fidelity studies: the density of the same
+crossing Gaussians on a 1 cm grid over x in [0, 1), y in [-0.5, 0.5) at the plane, + 1e-6,
+adaptive-average-pooled to 13 × 13 cells, normalised to sum 1; each object scores the
+inverse-3-D-distance-weighted sum of the cells within ±8 cm in x and y; no normalisation over
+objects (``probs`` are the raw scores, ``raw`` the same, ``none`` NaN).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rtctl.errors import ConfigError, PredictorInputError
+
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(4)
+
+
+@dataclass(frozen=True)
+class GoalConfig:
+    """Goal-inference settings.
+
+    Attributes:
+        plane_height: ``h_tab`` [m], base frame.
+        footprint_half: half-size [m] of each object's square footprint on the plane.
+        max_extrapolation_s: longest linear extension [s] past the last decoded step.
+        dt: model step [s] (the predictor's ``dt``).
+        method: ``"analytic"`` (default) or ``"grid"`` (the authors' map).
+    """
+
+    plane_height: float = 0.12
+    footprint_half: float = 0.04
+    max_extrapolation_s: float = 3.0
+    dt: float = 0.1
+    method: str = "analytic"
+
+    def __post_init__(self) -> None:
+        if self.method not in ("analytic", "grid"):
+            raise ConfigError(f"GoalConfig.method={self.method!r}; expected 'analytic' or 'grid'")
+        if not self.footprint_half > 0:
+            raise ConfigError(f"GoalConfig.footprint_half={self.footprint_half}; expected > 0")
+        if self.max_extrapolation_s < 0 or not self.dt > 0:
+            raise ConfigError("GoalConfig: max_extrapolation_s must be >= 0 and dt > 0")
+
+
+@dataclass(frozen=True)
+class GoalEstimate:
+    """Result of :func:`infer_goals` for ``G`` objects and ``S`` decoded modes.
+
+    Attributes:
+        probs: ``(G,)`` normalised over objects (sum 1), or the grid scores.
+        raw: ``(G,)`` mixture mass on each footprint.
+        none: mass of "no crossing or off every object".
+        fallback: True when ``probs`` come from centre densities (no mass on any object).
+        crossed: ``(S,)`` whether each mode crosses the plane (decoded or extrapolated).
+        crossing_mean: ``(S, 2)`` [m] x-y mean of each mode's crossing (NaN if none).
+        crossing_cov: ``(S, 2, 2)`` [m^2] its covariance.
+        crossing_time: ``(S,)`` [s] from now to the crossing (NaN if none).
+        weights: ``(S,)`` the modes' renormalised weights.
+    """
+
+    probs: np.ndarray
+    raw: np.ndarray
+    none: float
+    fallback: bool
+    crossed: np.ndarray
+    crossing_mean: np.ndarray
+    crossing_cov: np.ndarray
+    crossing_time: np.ndarray
+    weights: np.ndarray
+
+    @property
+    def best(self) -> int:
+        """Index of the most probable object."""
+        return int(np.argmax(self.probs))
+
+
+def _crossings(
+    origin: np.ndarray, means: np.ndarray, covs: np.ndarray, cfg: GoalConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Crossing Gaussians of ``S`` modes: ``means (S, T, 3)``, ``covs (S, T, 3, 3)``.
+
+    Returns ``crossed (S,)``, ``mu (S, 3)``, ``cov (S, 3, 3)``, ``t (S,)`` [steps]."""
+    S, T, _ = means.shape
+    h = cfg.plane_height
+    mu = np.concatenate((np.broadcast_to(origin, (S, 1, 3)), means), 1)  # step 0 = now
+    cv = np.concatenate((np.zeros((S, 1, 3, 3)), covs), 1)
+    below = mu[:, :, 2] <= h
+    any_below = below.any(1)
+    k = np.where(any_below, below.argmax(1), T)  # first step at or below the plane
+    rows = np.arange(S)
+    km = np.maximum(k - 1, 0)
+    z0, z1 = mu[rows, km, 2], mu[rows, np.minimum(k, T), 2]
+    dz = z0 - z1
+    lam = np.where(dz > 0, (z0 - h) / np.where(dz > 0, dz, 1.0), 1.0)
+    lam = np.where(k == 0, 1.0, np.clip(lam, 0.0, 1.0))
+    k1 = np.minimum(k, T)
+    m = mu[rows, km] + lam[:, None] * (mu[rows, k1] - mu[rows, km])
+    c = cv[rows, km] + lam[:, None, None] * (cv[rows, k1] - cv[rows, km])
+    t = np.where(k == 0, 0.0, km + lam)
+    # not crossed within the decode: extend the last mean velocity linearly
+    v = mu[:, T] - mu[:, T - 1]
+    steps = np.where(v[:, 2] < 0, (mu[:, T, 2] - h) / np.where(v[:, 2] < 0, -v[:, 2], 1.0), np.inf)
+    ok_ext = ~any_below & (steps <= cfg.max_extrapolation_s / cfg.dt)
+    m = np.where(ok_ext[:, None], mu[:, T] + np.where(ok_ext, steps, 0.0)[:, None] * v, m)
+    c = np.where(ok_ext[:, None, None], cv[:, T], c)
+    t = np.where(ok_ext, T + np.where(ok_ext, steps, 0.0), t)
+    crossed = any_below | ok_ext
+    return crossed, m, c, t
+
+
+def _slice(mu: np.ndarray, cov: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """x-y conditional ``N(m (S, 2), C (S, 2, 2))`` of ``N(mu (S, 3), cov (S, 3, 3))`` at z=h."""
+    szz = np.maximum(cov[:, 2, 2], 1e-12)
+    sxz = cov[:, :2, 2]
+    m = mu[:, :2] + sxz * ((h - mu[:, 2]) / szz)[:, None]
+    C = cov[:, :2, :2] - sxz[:, :, None] * sxz[:, None, :] / szz[:, None, None]
+    return m, C + 1e-10 * np.eye(2)
+
+
+def _gauss2(x: np.ndarray, m: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """Densities of ``N(m (S, 2), C (S, 2, 2))`` at points ``x (S, ..., 2)`` -> ``(S, ...)``."""
+    a, b, d = C[:, 0, 0], C[:, 0, 1], C[:, 1, 1]
+    det = np.maximum(a * d - b * b, 1e-30)
+    shape = (slice(None),) + (None,) * (x.ndim - 2)
+    dx = x[..., 0] - m[:, 0][shape]
+    dy = x[..., 1] - m[:, 1][shape]
+    q = (d[shape] * dx * dx - 2 * b[shape] * dx * dy + a[shape] * dy * dy) / det[shape]
+    return np.exp(-0.5 * q) / (2 * np.pi * np.sqrt(det[shape]))
+
+
+def _check(goals: np.ndarray) -> np.ndarray:
+    g = np.asarray(goals, dtype=np.float64)
+    if g.ndim != 2 or g.shape[1] not in (2, 3) or g.shape[0] < 1 or not np.all(np.isfinite(g)):
+        raise PredictorInputError(f"goals have shape {g.shape}; expected finite (G, 3) or (G, 2)")
+    return g
+
+
+def infer_goals(
+    origin: np.ndarray,
+    weights: np.ndarray,
+    means: np.ndarray,
+    covs: np.ndarray,
+    goals: np.ndarray,
+    cfg: GoalConfig = GoalConfig(),
+) -> GoalEstimate:
+    """Goal probabilities from ``S`` decoded modes.
+
+    Args:
+        origin: ``(3,)`` [m] present grasp-point position.
+        weights: ``(S,)`` mode weights (renormalised here).
+        means: ``(S, T, 3)`` [m] position means at ``cfg.dt`` spacing, step 1 first.
+        covs: ``(S, T, 3, 3)`` [m^2] position covariances.
+        goals: ``(G, 3)`` or ``(G, 2)`` [m] object positions (x, y used).
+    """
+    g = _check(goals)
+    w = np.asarray(weights, dtype=np.float64)
+    w = w / w.sum() if w.sum() > 0 else np.full(w.shape, 1.0 / w.size)
+    crossed, mu, cov, t = _crossings(np.asarray(origin, np.float64), means, covs, cfg)
+    m, C = _slice(mu, cov, cfg.plane_height)
+    S, G = len(w), len(g)
+    if cfg.method == "grid":
+        return _grid(g, w, crossed, mu, cov, m, C, t, cfg)
+    # 4x4 Gauss-Legendre nodes over each footprint: (G, 16, 2)
+    r = cfg.footprint_half
+    qx, qy = np.meshgrid(_GL_X, _GL_X, indexing="ij")
+    qw = (np.outer(_GL_W, _GL_W) * r * r).ravel()
+    pts = g[:, None, :2] + r * np.stack((qx.ravel(), qy.ravel()), -1)[None]
+    dens = _gauss2(np.broadcast_to(pts, (S, G, 16, 2)), m, C)  # (S, G, 16)
+    mass = np.clip((dens * qw).sum(-1), 0.0, 1.0)  # (S, G)
+    wc = np.where(crossed, w, 0.0)
+    raw = wc @ mass
+    total = raw.sum()
+    fallback = not total > 1e-12
+    if fallback:
+        centre = _gauss2(np.broadcast_to(g[None, :, :2], (S, G, 2)), m, C)  # (S, G)
+        score = wc @ centre if wc.sum() > 0 else np.zeros(G)
+        if score.sum() > 0:
+            probs = score / score.sum()
+        else:  # nothing crosses: nearest object to the present position in x-y
+            d = np.linalg.norm(g[:, :2] - np.asarray(origin)[:2], axis=1)
+            probs = np.exp(-(d - d.min()) / 0.05)
+            probs /= probs.sum()
+    else:
+        probs = raw / total
+    return GoalEstimate(
+        probs=probs,
+        raw=raw,
+        none=float(max(0.0, 1.0 - total)),
+        fallback=fallback,
+        crossed=crossed,
+        crossing_mean=np.where(crossed[:, None], m, np.nan),
+        crossing_cov=C,
+        crossing_time=np.where(crossed, t * cfg.dt, np.nan),
+        weights=w,
+    )
+
+
+# -- the authors' grid map ---------------------------------------------------------------------
+_GRID = 0.01
+_NX = 100
+_POOL = 13
+
+
+def _pool_edges(n: int, out: int) -> list[tuple[int, int]]:
+    """Bins of ``adaptive_avg_pool`` from ``n`` to ``out`` cells."""
+    return [(i * n // out, -(-(i + 1) * n // out)) for i in range(out)]
+
+
+def _grid(g, w, crossed, mu, cov, m, C, t, cfg: GoalConfig) -> GoalEstimate:
+    xs = (np.arange(_NX) + 0.5) * _GRID
+    ys = -0.5 + (np.arange(_NX) + 0.5) * _GRID
+    X, Y = np.meshgrid(xs, ys, indexing="ij")
+    pts = np.stack((X, Y), -1)  # (100, 100, 2)
+    S = len(w)
+    # 3-D density on the plane = alpha * N(h; mu_z, S_zz) * N2(xy | z = h)
+    szz = np.maximum(cov[:, 2, 2], 1e-12)
+    pz = np.exp(-0.5 * (cfg.plane_height - mu[:, 2]) ** 2 / szz) / np.sqrt(2 * np.pi * szz)
+    wc = np.where(crossed, w * pz, 0.0)
+    dens = np.tensordot(wc, _gauss2(np.broadcast_to(pts, (S, _NX, _NX, 2)), m, C), 1) + 1e-6
+    edges = _pool_edges(_NX, _POOL)
+    pooled = np.array([[dens[a:b, c:d].mean() for c, d in edges] for a, b in edges])
+    pooled /= pooled.sum()
+    cx = np.array([xs[a:b].mean() for a, b in edges])
+    cy = np.array([ys[a:b].mean() for a, b in edges])
+    scores = np.zeros(len(g))
+    for i, obj in enumerate(g):
+        ix = np.flatnonzero(np.abs(cx - obj[0]) <= 0.08)
+        iy = np.flatnonzero(np.abs(cy - obj[1]) <= 0.08)
+        if ix.size == 0 or iy.size == 0:
+            continue
+        CX, CY = np.meshgrid(cx[ix], cy[iy], indexing="ij")
+        oz = obj[2] if obj.size > 2 else cfg.plane_height
+        dist = np.sqrt((CX - obj[0]) ** 2 + (CY - obj[1]) ** 2 + (cfg.plane_height - oz) ** 2)
+        inv = 1.0 / np.maximum(dist, 1e-6)
+        scores[i] = float((inv / inv.sum() * pooled[np.ix_(ix, iy)]).sum())
+    return GoalEstimate(
+        probs=scores,
+        raw=scores,
+        none=float("nan"),
+        fallback=False,
+        crossed=crossed,
+        crossing_mean=np.where(crossed[:, None], m, np.nan),
+        crossing_cov=C,
+        crossing_time=np.where(crossed, t * cfg.dt, np.nan),
+        weights=w,
+    )
+
+
+def goals_from_prediction(prediction, goals: np.ndarray, cfg: GoalConfig = GoalConfig()):
+    """:func:`infer_goals` on a :class:`rtctl.predictor.Prediction` (every decoded mode, all
+    decoded steps, weights p(z|x) of the decoded classes)."""
+    w = prediction.mode_probs[prediction.mode_index]
+    return infer_goals(
+        prediction.origin, w, prediction.extended_means, prediction.extended_covs, goals, cfg
+    )

@@ -1,0 +1,307 @@
+"""The torch-free trajectory predictor: an exported RT graph run by onnxruntime.
+
+::
+
+    from rtctl import Predictor
+    p = Predictor("models/rt-traj100k.onnx")
+    out = p.predict(history)     # history (N, 3) [m], base frame, spaced p.dt, oldest first
+    out.most_likely              # (H, 3) [m]
+    out.modes, out.mode_probs    # (K, H, 3) [m], (K,)
+    out.position_means, out.position_covs   # (K, H, 3) [m], (K, H, 3, 3) [m^2]
+    out.sample(20, np.random.default_rng(0))  # (20, H, 3) [m]
+
+``H`` is the training horizon (12 steps = 1.2 s at ``p.dt`` = 0.1 s). The graph decodes
+``p.decode_steps`` (30) steps; :attr:`Prediction.extended_means` / ``extended_covs`` hold all of
+them for the table-plane goal inference (:mod:`rtctl.goals`), and the first ``H`` are exactly the
+``H``-step prediction because the decoder is autoregressive.
+
+The work splits in two halves that a fixed-rate controller may run on different ticks:
+:meth:`Predictor.encode` (history -> :class:`Encoding`, ~0.2 ms) and :meth:`Predictor.decode`
+(encoding -> :class:`BatchPrediction`, all modes or only the most likely; latency figures in
+results/predictor_latency.json).
+
+Runtime settings (specs/robot-and-bus.md §5): CPU provider, one intra-op and one inter-op
+thread, no spin-waiting, sequential execution, every graph optimisation; one warm-up run at
+construction so the first real call is not the slow one.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rtctl.errors import ConfigError, PredictorInputError
+from rtctl.features import history_states
+
+#: ``rtctl.model_kind`` of the exported graph (export/onnx.py writes it).
+MODEL_KIND = "rtctl.rt-predictor"
+#: Graph interface version this predictor reads.
+GRAPH_VERSION = 1
+#: Fewest past positions a prediction needs (the paper's minimum history of 3 frames).
+MIN_HISTORY = 3
+ENCODER_INPUTS = ("history", "mask")
+ENCODER_OUTPUTS = ("prior_probs", "h_x", "present", "origin")
+DECODER_INPUTS = ("h_x", "present", "origin", "z")
+DECODER_OUTPUTS = ("positions", "velocity_mean", "velocity_chol", "position_cov")
+SAMPLER_INPUTS = ("h_x", "present", "origin", "sample_z", "eps")
+SAMPLER_OUTPUTS = ("sample_positions",)
+
+
+@dataclass(frozen=True)
+class Encoding:
+    """Encoder output for ``B`` histories: ``probs (B, K)`` p(z|x) and the decoder's inputs."""
+
+    probs: np.ndarray
+    h_x: np.ndarray
+    present: np.ndarray
+    origin: np.ndarray
+
+    def __len__(self) -> int:
+        return self.probs.shape[0]
+
+
+class Prediction:
+    """The prediction for one history (see the module docstring for the fields).
+
+    ``modes`` holds the decoded latent classes ``mode_index`` (all K by default; only the
+    most likely with ``Predictor.decode(enc, modes="ml")``), ``mode_probs`` is always the full
+    ``(K,)`` prior p(z|x).
+    """
+
+    def __init__(self, predictor: Predictor, enc: Encoding, index: int, arrays: dict) -> None:
+        self._predictor = predictor
+        self._enc = enc
+        self._i = index
+        H = predictor.horizon
+        self.mode_probs: np.ndarray = enc.probs[index]
+        #: ``(S,)`` latent class of each decoded mode.
+        self.mode_index: np.ndarray = arrays["mode_index"][index]
+        #: ``(S, decode_steps, 3)`` [m] mean-feedback positions of the decoded modes, all steps.
+        self.extended_means: np.ndarray = arrays["positions"][index]
+        #: ``(S, decode_steps, 3, 3)`` [m^2] their position covariances, all steps.
+        self.extended_covs: np.ndarray = arrays["position_cov"][index]
+        self.modes: np.ndarray = self.extended_means[:, :H]
+        self.position_means: np.ndarray = self.modes
+        self.position_covs: np.ndarray = self.extended_covs[:, :H]
+        self.best_mode: int = int(np.argmax(self.mode_probs))
+        where = np.flatnonzero(self.mode_index == self.best_mode)
+        self.most_likely: np.ndarray = self.modes[int(where[0]) if where.size else 0]
+
+    @property
+    def origin(self) -> np.ndarray:
+        """The present position ``(3,)`` [m] the prediction starts from."""
+        return self._enc.origin[self._i]
+
+    def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """``n`` trajectories ``(n, H, 3)`` [m] drawn from the model: z ~ p(z|x) and Gaussian
+        velocity noise fed back through the decoder. Seeded by ``rng`` alone."""
+        one = Encoding(*(a[self._i : self._i + 1] for a in _fields(self._enc)))
+        return self._predictor.sample(one, n, rng)[0]
+
+
+def _fields(e: Encoding) -> tuple[np.ndarray, ...]:
+    return e.probs, e.h_x, e.present, e.origin
+
+
+class BatchPrediction:
+    """Predictions for ``B`` histories; ``bp[i]`` is the :class:`Prediction` of history ``i``.
+    ``most_likely (B, H, 3)``, ``modes (B, S, H, 3)``, ``position_covs (B, S, H, 3, 3)``,
+    ``mode_probs (B, K)``, ``mode_index (B, S)`` as arrays."""
+
+    def __init__(self, predictor: Predictor, enc: Encoding, arrays: dict) -> None:
+        self._predictor, self._enc, self._arrays = predictor, enc, arrays
+        H = predictor.horizon
+        self.mode_probs = enc.probs
+        self.mode_index = arrays["mode_index"]
+        self.modes = arrays["positions"][:, :, :H]
+        self.position_covs = arrays["position_cov"][:, :, :H]
+        p = np.take_along_axis(enc.probs, self.mode_index, 1)
+        best = np.argmax(p, -1)
+        self.most_likely = self.modes[np.arange(len(best)), best]
+
+    def __len__(self) -> int:
+        return len(self._enc)
+
+    def __getitem__(self, i: int) -> Prediction:
+        return Prediction(self._predictor, self._enc, i, self._arrays)
+
+
+class Predictor:
+    """Runs an exported RT graph (``rtctl export``) with onnxruntime.
+
+    Args:
+        path: the ``.onnx`` file.
+        threads: onnxruntime intra-op threads (1 for a control loop).
+
+    Raises:
+        ConfigError: the file is missing, is not ONNX, or is not an rtctl RT graph of this
+            interface version (the message names the file and the field).
+    """
+
+    def __init__(self, path: str | Path, threads: int = 1) -> None:
+        import onnx
+        import onnxruntime as ort
+        from onnx.utils import Extractor
+
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise ConfigError(f"{self.path}: no such model file")
+        try:
+            proto = onnx.load(str(self.path))
+        except Exception as exc:  # onnx raises DecodeError and others for junk
+            raise ConfigError(f"{self.path}: not an ONNX model ({type(exc).__name__})") from None
+        meta = {p.key: p.value for p in proto.metadata_props}
+        self.metadata: dict[str, str] = meta
+        if meta.get("rtctl.model_kind") != MODEL_KIND:
+            raise ConfigError(
+                f"{self.path}: metadata rtctl.model_kind={meta.get('rtctl.model_kind')!r}, "
+                f"expected {MODEL_KIND!r} (make one with `rtctl export MODEL.pt`)"
+            )
+        if meta.get("rtctl.graph_version") != str(GRAPH_VERSION):
+            raise ConfigError(
+                f"{self.path}: metadata rtctl.graph_version="
+                f"{meta.get('rtctl.graph_version')!r}, this rtctl reads {GRAPH_VERSION}"
+            )
+        try:
+            self.dt = float(meta["rtctl.dt_s"])
+            self.history = int(meta["rtctl.history"])
+            self.horizon = int(meta["rtctl.train_horizon"])
+            self.decode_steps = int(meta["rtctl.decode_steps"])
+            self.K = int(meta["rtctl.K"])
+            self.model_config: dict[str, Any] = json.loads(meta["rtctl.model_config"])
+            self.training_record: dict[str, Any] = json.loads(meta["rtctl.training_record"])
+        except (KeyError, ValueError) as exc:
+            raise ConfigError(f"{self.path}: metadata field {exc} missing or malformed") from None
+        ex = Extractor(proto)
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = threads
+        opts.inter_op_num_threads = 1
+        opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+        opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
+        opts.add_session_config_entry("session.inter_op.allow_spinning", "0")
+        prov = ["CPUExecutionProvider"]
+        self._enc = ort.InferenceSession(
+            ex.extract_model(list(ENCODER_INPUTS), list(ENCODER_OUTPUTS)).SerializeToString(),
+            opts,
+            providers=prov,
+        )
+        self._dec = ort.InferenceSession(
+            ex.extract_model(list(DECODER_INPUTS), list(DECODER_OUTPUTS)).SerializeToString(),
+            opts,
+            providers=prov,
+        )
+        self._smp = ort.InferenceSession(
+            ex.extract_model(list(SAMPLER_INPUTS), list(SAMPLER_OUTPUTS)).SerializeToString(),
+            opts,
+            providers=prov,
+        )
+        self._eye = np.eye(self.K, dtype=np.float32)
+        self._all = np.arange(self.K)[None]
+        warm = np.linspace(0, 0.01, self.history + 2)[:, None] + np.zeros(3)
+        self.sample(self.encode(warm), 2, np.random.default_rng(0))
+        self.decode(self.encode(warm), "ml")
+        self.predict(warm)
+
+    # -- inputs -------------------------------------------------------------------------------
+    def states(self, history: np.ndarray) -> np.ndarray:
+        """Model history ``(history, 9)`` (NaN-padded) of positions ``(N, 3)`` [m]."""
+        h = np.asarray(history, dtype=np.float64)
+        if h.ndim != 2 or h.shape[1] != 3:
+            raise PredictorInputError(f"history has shape {h.shape}; expected (N, 3) positions [m]")
+        if h.shape[0] < MIN_HISTORY:
+            raise PredictorInputError(
+                f"history has {h.shape[0]} positions; the model needs at least {MIN_HISTORY}"
+            )
+        tail = h[-(self.history + 2) :]
+        if not np.all(np.isfinite(tail)):
+            bad = int(np.argwhere(~np.isfinite(tail))[0, 0]) + h.shape[0] - tail.shape[0]
+            raise PredictorInputError(f"history row {bad} is not finite")
+        return history_states(tail, self.history, self.dt)
+
+    # -- the two halves -------------------------------------------------------------------------
+    def encode_states(self, states: np.ndarray) -> Encoding:
+        """Encode model histories ``(B, history, 9)`` (NaN rows = padding, on the left)."""
+        mask = np.isfinite(states[..., 0]).astype(np.float32)
+        x = np.nan_to_num(states).astype(np.float32)
+        probs, h_x, present, origin = self._enc.run(None, {"history": x, "mask": mask})
+        return Encoding(probs, h_x, present, origin)
+
+    def encode(self, history: np.ndarray) -> Encoding:
+        """Encode one position history ``(N, 3)`` [m] (batch of one)."""
+        return self.encode_states(self.states(history)[None])
+
+    def decode(self, enc: Encoding, modes: str | np.ndarray = "all") -> BatchPrediction:
+        """Decode latent modes of ``enc`` with mean feedback: ``"all"`` K classes, ``"ml"``
+        only the most likely, or an index array ``(B, S)`` of classes."""
+        B = len(enc)
+        if isinstance(modes, str):
+            if modes == "all":
+                idx = np.broadcast_to(self._all, (B, self.K))
+            elif modes == "ml":
+                idx = np.argmax(enc.probs, -1)[:, None]
+            else:
+                raise PredictorInputError(f"modes={modes!r}; expected 'all', 'ml' or indices")
+        else:
+            idx = np.asarray(modes)
+            if idx.ndim != 2 or idx.shape[0] != B or idx.min() < 0 or idx.max() >= self.K:
+                raise PredictorInputError(
+                    f"modes has shape {idx.shape}; expected ({B}, S) classes in [0, {self.K})"
+                )
+        out = self._dec.run(
+            None,
+            {"h_x": enc.h_x, "present": enc.present, "origin": enc.origin, "z": self._eye[idx]},
+        )
+        arrays = dict(zip(DECODER_OUTPUTS, out, strict=True))
+        arrays["mode_index"] = np.ascontiguousarray(idx)
+        return BatchPrediction(self, enc, arrays)
+
+    def sample(self, enc: Encoding, n: int, rng: np.random.Generator) -> np.ndarray:
+        """``n`` sampled trajectories per encoded history, ``(B, n, H, 3)`` [m]: z ~ p(z|x)
+        (inverse CDF of uniforms from ``rng``) and standard-normal velocity noise fed back
+        through the decoder, as in training."""
+        if n < 1:
+            raise PredictorInputError(f"sample: n={n}; expected >= 1")
+        B = len(enc)
+        cdf = np.cumsum(enc.probs.astype(np.float64), -1)
+        u = rng.random((B, n)) * cdf[:, -1:]
+        idx = np.minimum((u[:, :, None] > cdf[:, None, :]).sum(-1), self.K - 1)
+        eps = rng.standard_normal((B, n, self.decode_steps, 3)).astype(np.float32)
+        (pos,) = self._smp.run(
+            None,
+            {
+                "h_x": enc.h_x,
+                "present": enc.present,
+                "origin": enc.origin,
+                "sample_z": self._eye[idx],
+                "eps": eps,
+            },
+        )
+        return pos[:, :, : self.horizon].astype(np.float64)
+
+    # -- one call -----------------------------------------------------------------------------
+    def predict(self, history: np.ndarray) -> Prediction:
+        """Predict from one position history ``(N, 3)`` [m], spaced :attr:`dt`, oldest first.
+
+        Only the last ``history + 2`` positions are used (8 frames and the two their
+        derivatives need); with fewer, ``history`` must start at the start of the motion.
+        """
+        return self.decode(self.encode(history))[0]
+
+    def predict_batch(self, histories: np.ndarray, lengths: np.ndarray) -> BatchPrediction:
+        """Predict for ``histories (B, N, 3)`` [m] whose row ``b`` holds ``lengths[b]`` valid
+        positions first (oldest first); the rest of the row is ignored."""
+        hs = np.asarray(histories, dtype=np.float64)
+        ln = np.asarray(lengths)
+        if hs.ndim != 3 or hs.shape[2] != 3:
+            raise PredictorInputError(f"histories have shape {hs.shape}; expected (B, N, 3)")
+        if ln.shape != (hs.shape[0],):
+            raise PredictorInputError(f"lengths have shape {ln.shape}; expected ({hs.shape[0]},)")
+        if np.any(ln > hs.shape[1]):
+            raise PredictorInputError(f"a length exceeds the {hs.shape[1]} positions per row")
+        states = np.stack([self.states(hs[b, : int(ln[b])]) for b in range(hs.shape[0])])
+        return self.decode(self.encode_states(states))

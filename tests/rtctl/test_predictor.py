@@ -1,0 +1,123 @@
+"""rtctl.Predictor: the contract others build on (shapes, units, errors, seeding)."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from rtctl import ConfigError, PredictorInputError
+from rtctl.predictor import Predictor
+
+
+@pytest.fixture(scope="module")
+def pred(rt_onnx):
+    return Predictor(rt_onnx)
+
+
+def reach(n=12, start=(0.3, 0.0, 0.5), step=(0.01, 0.004, -0.012)):
+    return np.asarray(start) + np.arange(n)[:, None] * np.asarray(step)
+
+
+def test_shapes_and_units(pred):
+    out = pred.predict(reach())
+    K, H = pred.K, pred.horizon
+    assert (pred.dt, pred.history, H) == (0.1, 8, 12)
+    assert out.most_likely.shape == (H, 3)
+    assert out.modes.shape == (K, H, 3) and out.mode_probs.shape == (K,)
+    assert out.position_covs.shape == (K, H, 3, 3)
+    assert abs(out.mode_probs.sum() - 1) < 1e-5
+    assert np.allclose(out.origin, reach()[-1], atol=1e-6)
+    # covariances are symmetric positive definite and grow along the horizon
+    assert np.all(np.linalg.eigvalsh(out.position_covs) > 0)
+    tr = np.trace(out.position_covs, axis1=-2, axis2=-1)
+    assert np.all(np.diff(tr, axis=1) > 0)
+    assert np.array_equal(out.most_likely, out.modes[np.argmax(out.mode_probs)])
+
+
+def test_longer_history_uses_the_last_ten_positions(pred):
+    long = np.concatenate((np.random.default_rng(0).normal(size=(30, 3)), reach(10)))
+    a, b = pred.predict(long), pred.predict(reach(10))
+    assert np.array_equal(a.modes, b.modes)
+
+
+def test_batch_equals_single_calls(pred):
+    rng = np.random.default_rng(3)
+    hs = np.stack([reach(12, step=rng.normal(0, 0.01, 3)) for _ in range(5)])
+    lengths = np.array([3, 5, 8, 10, 12])
+    bp = pred.predict_batch(hs, lengths)
+    for i, n in enumerate(lengths):
+        single = pred.predict(hs[i, :n])
+        assert np.abs(bp[i].modes - single.modes).max() < 1e-6
+        assert np.abs(bp.most_likely[i] - single.most_likely).max() < 1e-6
+
+
+def test_ml_only_decode_matches_the_all_modes_decode(pred):
+    enc = pred.encode(reach())
+    ml, full = pred.decode(enc, "ml")[0], pred.decode(enc, "all")[0]
+    assert ml.modes.shape == (1, 12, 3)
+    assert np.abs(ml.most_likely - full.most_likely).max() < 1e-6
+
+
+def test_samples_are_seeded_and_spread(pred):
+    out = pred.predict(reach())
+    a = out.sample(20, np.random.default_rng(5))
+    b = out.sample(20, np.random.default_rng(5))
+    c = out.sample(20, np.random.default_rng(6))
+    assert a.shape == (20, 12, 3) and np.array_equal(a, b) and not np.array_equal(a, c)
+    assert a[:, -1].std(0).max() > 1e-4  # the samples differ from each other
+
+
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        (np.zeros((2, 3)), "at least 3"),
+        (np.zeros((5, 2)), r"expected \(N, 3\)"),
+        (np.zeros(9), r"expected \(N, 3\)"),
+        (np.array([[0, 0, 0], [0, np.nan, 0], [0, 0, 0.0]]), "row 1 is not finite"),
+    ],
+)
+def test_bad_histories_raise_named_errors(pred, bad, match):
+    with pytest.raises(PredictorInputError, match=match):
+        pred.predict(bad)
+
+
+def test_bad_model_files(tmp_path, rt_onnx):
+    with pytest.raises(ConfigError, match="no such model file"):
+        Predictor(tmp_path / "nope.onnx")
+    (tmp_path / "junk.onnx").write_bytes(b"\x00\x01garbage" * 100)
+    with pytest.raises(ConfigError, match="not an ONNX model"):
+        Predictor(tmp_path / "junk.onnx")
+    import onnx
+
+    proto = onnx.load(str(rt_onnx))
+    for p in proto.metadata_props:
+        if p.key == "rtctl.graph_version":
+            p.value = "99"
+    onnx.save(proto, str(tmp_path / "v99.onnx"))
+    with pytest.raises(ConfigError, match="graph_version='99'"):
+        Predictor(tmp_path / "v99.onnx")
+    del proto.metadata_props[:]
+    onnx.save(proto, str(tmp_path / "plain.onnx"))
+    with pytest.raises(ConfigError, match="model_kind=None"):
+        Predictor(tmp_path / "plain.onnx")
+
+
+def test_predicts_without_torch_pybullet_or_the_training_packages(rt_onnx):
+    """The deploy path in a process where torch, pybullet, export and hil cannot be imported."""
+    code = f"""
+import sys
+class Block:
+    def find_spec(self, name, path=None, target=None):
+        if name.split('.')[0] in ('torch', 'pybullet', 'export', 'hil'):
+            raise ImportError('blocked: ' + name)
+sys.meta_path.insert(0, Block())
+import numpy as np
+from rtctl import Predictor
+p = Predictor({str(rt_onnx)!r})
+out = p.predict(np.cumsum(np.full((10, 3), 0.01), 0))
+assert out.most_likely.shape == (12, 3) and np.isfinite(out.most_likely).all()
+print('ok')
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0 and "ok" in r.stdout, r.stderr

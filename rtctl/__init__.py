@@ -23,6 +23,13 @@ _LAZY = {
     "Predictor": "rtctl.predictor",
     "Prediction": "rtctl.predictor",
     "BatchPrediction": "rtctl.predictor",
+    "Controller": "rtctl.controller",
+    "StepOutput": "rtctl.controller",
+    "Status": "rtctl.controller",
+    "ControllerConfig": "rtctl.config",
+    "AssistConfig": "rtctl.assist",
+    "GoalConfig": "rtctl.goals",
+    "MaxEntConfig": "rtctl.intent",
 }
 
 
@@ -36,15 +43,22 @@ def __getattr__(name: str):  # PEP 562: onnx/onnxruntime load on first use, not 
 
 __all__ = [
     "PANDA",
+    "AssistConfig",
     "CartesianLimits",
+    "Controller",
+    "ControllerConfig",
     "ConfigError",
     "DataError",
+    "GoalConfig",
     "JointLimits",
     "KinematicsError",
+    "MaxEntConfig",
     "PandaLimits",
     "Prediction",
     "Predictor",
     "PredictorInputError",
     "RtctlError",
+    "Status",
+    "StepOutput",
     "__version__",
 ]

@@ -220,3 +220,81 @@ def manipulability_gradient(J_base: np.ndarray) -> np.ndarray:
     after[:-1] = suffix[1:]  # sum_{j>i} a_j
     upto = np.cumsum(b, axis=0)  # sum_{j<=i} b_j
     return w * (np.einsum("ij,ij->i", om, after) + np.einsum("ij,ij->i", v, upto))
+
+
+@dataclass(frozen=True)
+class TwistSolverConfig:
+    """Settings of :class:`TwistSolver`.
+
+    Attributes:
+        damping: DLS damping ``lambda`` [m] (``J^T (J J^T + lambda^2 I)^-1``).
+        orientation_gain: [1/s] of the orientation hold (rotation error -> angular velocity).
+        posture_gain: [1/s] of the null-space pull toward ``posture`` (keeps the elbow tidy).
+        posture: joint configuration [rad] the null space is pulled toward; default ready pose.
+        damper_influence: [rad] distance from a joint limit where the velocity damper starts.
+        damper_stop: [rad] distance from a joint limit where motion toward it is zero.
+        damper_gain: [1/s] of the damper (MMC's velocity damper: ``xi (d - d_s)/(d_i - d_s)``).
+    """
+
+    damping: float = 0.05
+    orientation_gain: float = 1.0
+    posture_gain: float = 0.5
+    posture: tuple[float, ...] | None = None
+    damper_influence: float = 0.3
+    damper_stop: float = 0.05
+    damper_gain: float = 1.0
+
+
+class TwistSolver:
+    """Grasp-point twist -> joint velocities: damped least squares on the 6-D task
+    ``[v_lin; w_hold]`` (``w_hold`` turns the hand back to a reference orientation), a posture
+    term in the Jacobian's null space, and joint-limit velocity dampers.
+
+    Not thread-safe (one Pinocchio workspace). All arrays base frame, SI.
+    """
+
+    def __init__(self, kin: PandaKinematics, cfg: TwistSolverConfig = TwistSolverConfig()):
+        from rtctl.limits import Q_READY
+
+        self.kin = kin
+        self.cfg = cfg
+        self.posture = np.asarray(cfg.posture if cfg.posture is not None else Q_READY, float)
+        self.R_ref = np.eye(3)
+        self._lam2 = cfg.damping**2 * np.eye(6)
+
+    def set_reference_orientation(self, R: np.ndarray) -> None:
+        """Orientation ``(3, 3)`` the hand is held at (e.g. the one at ``reset``)."""
+        self.R_ref = np.array(R, dtype=np.float64)
+
+    def solve(
+        self, q: np.ndarray, v_lin: np.ndarray, pose_J: tuple[Pose, np.ndarray] | None = None
+    ) -> np.ndarray:
+        """Joint velocities ``(7,)`` [rad/s] for grasp-point velocity ``v_lin (3,)`` [m/s]."""
+        c = self.cfg
+        if pose_J is None:
+            pose, J, _ = self.kin.jacobians(q)
+        else:
+            pose, J = pose_J
+        w = c.orientation_gain * pin.log3(self.R_ref @ pose.rotation.T)
+        task = np.concatenate((v_lin, w))
+        JJt = J @ J.T + self._lam2
+        dq = J.T @ np.linalg.solve(JJt, task)
+        if c.posture_gain:
+            # null-space projector of the damped inverse: I - J^+ J
+            null = c.posture_gain * (self.posture - q)
+            dq += null - J.T @ np.linalg.solve(JJt, J @ null)
+        return self.damp(q, dq)
+
+    def damp(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """Clip ``dq`` by the joint-limit velocity dampers."""
+        c, L = self.cfg, self.kin.limits.joint
+        span = c.damper_influence - c.damper_stop
+        d_up = L.q_max - q
+        d_dn = q - L.q_min
+        hi = np.where(
+            d_up < c.damper_influence, c.damper_gain * (d_up - c.damper_stop) / span, np.inf
+        )
+        lo = np.where(
+            d_dn < c.damper_influence, -c.damper_gain * (d_dn - c.damper_stop) / span, -np.inf
+        )
+        return np.minimum(np.maximum(dq, lo), np.maximum(hi, lo))

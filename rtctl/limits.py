@@ -149,3 +149,67 @@ PANDA = PandaLimits(
 
 #: The ready pose used by the data generator and the demos [rad].
 Q_READY = _ro((0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4))
+
+
+class JointCommandLimiter:
+    """Shapes a desired joint-velocity command so that it respects position, velocity,
+    acceleration and jerk limits, step after step (deterministic, no clock).
+
+    Each call takes the desired velocity ``dq_des (7,)`` [rad/s] and the measured position
+    ``q (7,)`` [rad] and returns the command. Per joint:
+
+    1. position: the velocity toward a limit is capped by ``sqrt(2 * b * d)`` where ``d`` is the
+       distance to the limit less ``position_margin`` and ``b = brake_fraction * ddq_max`` (a
+       braking distance the later steps can honour), and is zero at or beyond the margin;
+    2. velocity: clipped to ``dq_max``;
+    3. acceleration ``(v - v_prev) / dt`` clipped to ``ddq_max``, to the jerk band
+       ``a_prev ± dddq_max * dt``, and to what a jerk-limited stop can still take back before the
+       velocity limit (``|a| <= sqrt(2 * dddq_max * (dq_max - |v|))`` toward the limit);
+    4. the result is clipped once more to the velocity limit (only float rounding reaches it).
+
+    ``v_prev`` and ``a_prev`` are the limiter's own previous outputs, so the command sequence is
+    limited whatever the robot does. :meth:`reset` sets them (e.g. to the measured velocity).
+    """
+
+    def __init__(
+        self,
+        limits: JointLimits,
+        dt: float,
+        position_margin: float = 0.05,
+        brake_fraction: float = 0.5,
+    ) -> None:
+        self.limits = limits
+        self.dt = float(dt)
+        self.margin = float(position_margin)
+        self.brake = brake_fraction * np.asarray(limits.ddq_max)
+        self.v = np.zeros(7)
+        self.a = np.zeros(7)
+
+    def reset(self, dq: np.ndarray | None = None) -> None:
+        """Start from velocity ``dq`` (default rest) and zero acceleration."""
+        self.v = np.zeros(7) if dq is None else np.clip(dq, -self.limits.dq_max, self.limits.dq_max)
+        self.a = np.zeros(7)
+
+    def position_bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Velocity bounds ``(lo, hi)`` [rad/s] that keep ``q`` clear of its limits."""
+        L = self.limits
+        up = np.maximum(L.q_max - self.margin - q, 0.0)
+        dn = np.maximum(q - (L.q_min + self.margin), 0.0)
+        return -np.sqrt(2 * self.brake * dn), np.sqrt(2 * self.brake * up)
+
+    def __call__(self, q: np.ndarray, dq_des: np.ndarray) -> np.ndarray:
+        L, dt = self.limits, self.dt
+        lo, hi = self.position_bounds(q)
+        vmax = L.dq_max
+        v_t = np.clip(np.clip(dq_des, lo, hi), -vmax, vmax)
+        a = (v_t - self.v) / dt
+        jd = L.dddq_max * dt
+        room_up = np.sqrt(2 * L.dddq_max * np.maximum(vmax - self.v, 0.0))
+        room_dn = np.sqrt(2 * L.dddq_max * np.maximum(vmax + self.v, 0.0))
+        a_hi = np.minimum(np.minimum(self.a + jd, L.ddq_max), room_up)
+        a_lo = np.maximum(np.maximum(self.a - jd, -L.ddq_max), -room_dn)
+        a = np.minimum(np.maximum(a, a_lo), np.maximum(a_hi, a_lo))
+        v = np.clip(self.v + a * dt, -vmax, vmax)
+        self.a = (v - self.v) / dt
+        self.v = v
+        return v.copy()

@@ -1,0 +1,193 @@
+"""The assistance laws: how the user's command, the goal belief and the predicted trajectory
+become one Cartesian velocity (specs/shared-control.md §1.5–1.7, §2.2).
+
+RT (the authors' code, the defaults)::
+
+    v_g   = v_max * unit(sum_g p_g * unit(g - x))            goal attraction field (GAF)
+    w_g   = max(gamma * max_g p_g, 0.1)                      gamma = 1.3 (a floor, not a cap)
+    p_tr  = 4th predicted point below the current height     trajectory following field (TFF)
+    v_tr  = v_max * unit(p_tr - x)
+    w_tr  = clip(N_pred / (N_past + N_pred), 0.1, 0.7)       point counts, not metres
+    a_*   = max(cos(v_u, v_*), 0);  w_*' = sqrt(w_* * a_*)   agreement gates
+    v     = v_max * unit((1 - w_g') (v_u + w_tr' v_tr) + w_g' v_g)
+
+The paper's text differs in four places; each is a switch of :class:`AssistConfig`:
+``w_g_rule="min"`` (``min(gamma p, nu)``), ``goal_direction="argmax"`` (unit vector to the most
+probable goal only), ``tff_point=1`` (first point below), ``w_tr_rule="max"`` (``max(ratio,
+zeta)``). ``w_g_max`` (default 1.0) clips w_g so that ``1 - w_g'`` never turns negative; set it
+to ``None`` for the code's unclipped behaviour.
+
+MaxEnt (RT_ws ``staticExecute``): ``v = v_max * unit(v_max * unit(sum_g p_g unit(g - x)) + v_u)``.
+
+Every function returns finite vectors for any finite input: zero-length directions give zero
+vectors, never NaN.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from rtctl.errors import ConfigError
+
+_TINY = 1e-12
+
+
+@dataclass(frozen=True)
+class AssistConfig:
+    """Parameters and paper/code switches of the RT assistance law (see the module doc)."""
+
+    gamma: float = 1.3
+    w_g_floor: float = 0.1
+    w_g_rule: str = "max"
+    w_g_max: float | None = 1.0
+    goal_direction: str = "weighted"
+    tff_point: int = 4
+    w_tr_min: float = 0.1
+    w_tr_max: float = 0.7
+    w_tr_rule: str = "clip"
+
+    def __post_init__(self) -> None:
+        for name, value, allowed in (
+            ("w_g_rule", self.w_g_rule, ("max", "min")),
+            ("goal_direction", self.goal_direction, ("weighted", "argmax")),
+            ("w_tr_rule", self.w_tr_rule, ("clip", "max")),
+        ):
+            if value not in allowed:
+                raise ConfigError(f"AssistConfig.{name}={value!r}; expected one of {allowed}")
+        if self.tff_point < 1:
+            raise ConfigError(f"AssistConfig.tff_point={self.tff_point}; expected >= 1")
+        if self.gamma < 0 or self.w_g_floor < 0:
+            raise ConfigError("AssistConfig: gamma and w_g_floor must be >= 0")
+
+
+@dataclass(frozen=True)
+class AssistWeights:
+    """The blend's internals, logged every step (the paper's k_g, k_g', k_tr, k_tr')."""
+
+    w_g: float = 0.0
+    w_g_prime: float = 0.0
+    w_tr: float = 0.0
+    w_tr_prime: float = 0.0
+    a_g: float = 0.0
+    a_tr: float = 0.0
+
+
+def unit(v: np.ndarray) -> np.ndarray:
+    """``v / |v|``, or zeros when ``|v|`` is (numerically) zero."""
+    n = math.sqrt(float(v @ v))
+    return v / n if n > _TINY else np.zeros_like(v)
+
+
+def user_velocity(command: np.ndarray, v_max: float) -> np.ndarray:
+    """The user's velocity [m/s]: buttons ``{-1, 0, 1}^3`` (or any direction) rescaled to
+    exactly ``v_max``, as the authors' controller does; zero stays zero."""
+    return v_max * unit(np.asarray(command, dtype=np.float64))
+
+
+def goal_direction(
+    x: np.ndarray, goals: np.ndarray, probs: np.ndarray, v_max: float, rule: str = "weighted"
+) -> np.ndarray:
+    """GAF velocity ``(3,)`` [m/s] at position ``x`` toward ``goals (G, 3)`` weighted by
+    ``probs (G,)``: the probability-weighted sum of unit vectors (code) or the unit vector to the
+    argmax goal (paper). Zero if the probabilities are all zero or not finite."""
+    p = np.asarray(probs, dtype=np.float64)
+    if p.size == 0 or not np.all(np.isfinite(p)) or not p.max() > 0:
+        return np.zeros(3)
+    d = goals - x
+    n = np.sqrt((d * d).sum(1))
+    u = np.where(n[:, None] > _TINY, d / np.maximum(n, _TINY)[:, None], 0.0)
+    if rule == "argmax":
+        return v_max * u[int(np.argmax(p))]
+    return v_max * unit(p @ u)
+
+
+def goal_weight(probs: np.ndarray, cfg: AssistConfig) -> float:
+    """``w_g`` from the goal probabilities (0 when they are all zero or not finite)."""
+    p = np.asarray(probs, dtype=np.float64)
+    if p.size == 0 or not np.all(np.isfinite(p)) or not p.max() > 0:
+        return 0.0
+    g = cfg.gamma * float(p.max())
+    w = max(g, cfg.w_g_floor) if cfg.w_g_rule == "max" else min(g, cfg.w_g_floor)
+    return min(w, cfg.w_g_max) if cfg.w_g_max is not None else w
+
+
+def trajectory_target(x: np.ndarray, predicted: np.ndarray | None, k: int) -> np.ndarray | None:
+    """The TFF target: of the predicted points ``(N, 3)`` below the current height, the k-th
+    (or the last one if fewer qualify); None when none does."""
+    if predicted is None or len(predicted) == 0:
+        return None
+    below = predicted[predicted[:, 2] < x[2]]
+    if len(below) == 0:
+        return None
+    return below[min(k, len(below)) - 1]
+
+
+def trajectory_weight(n_past: int, n_pred: int, cfg: AssistConfig) -> float:
+    """``w_tr`` from point counts (0 without a prediction)."""
+    if n_pred <= 0:
+        return 0.0
+    r = n_pred / (n_past + n_pred)
+    if cfg.w_tr_rule == "max":
+        return max(r, cfg.w_tr_max)
+    return min(max(r, cfg.w_tr_min), cfg.w_tr_max)
+
+
+def agreement(v_u: np.ndarray, v: np.ndarray, v_max: float) -> float:
+    """``max(v_u . v / v_max^2, 0)``: the cosine of two ``v_max``-long vectors, floored at 0."""
+    return max(float(v_u @ v) / (v_max * v_max), 0.0)
+
+
+def rt_blend(
+    x: np.ndarray,
+    v_u: np.ndarray,
+    goals: np.ndarray,
+    probs: np.ndarray | None,
+    predicted: np.ndarray | None,
+    n_past: int,
+    n_pred: int,
+    v_max: float,
+    cfg: AssistConfig,
+) -> tuple[np.ndarray, AssistWeights]:
+    """The RT assisted velocity ``(3,)`` [m/s] and the weights that made it.
+
+    Args:
+        x: grasp-point position ``(3,)`` [m].
+        v_u: the user's velocity ``(3,)`` [m/s] (from :func:`user_velocity`).
+        goals: ``(G, 3)`` [m]; probs: ``(G,)`` or None (no belief yet).
+        predicted: most-likely future positions ``(N, 3)`` [m] or None.
+        n_past, n_pred: point counts for ``w_tr``.
+    """
+    if not float(v_u @ v_u) > 0:
+        return np.zeros(3), AssistWeights()
+    if probs is not None:
+        v_g = goal_direction(x, goals, probs, v_max, cfg.goal_direction)
+        w_g = goal_weight(probs, cfg) if float(v_g @ v_g) > 0 else 0.0
+    else:
+        v_g, w_g = np.zeros(3), 0.0
+    target = trajectory_target(x, predicted, cfg.tff_point)
+    if target is not None:
+        v_tr = v_max * unit(target - x)
+        w_tr = trajectory_weight(n_past, n_pred, cfg) if float(v_tr @ v_tr) > 0 else 0.0
+    else:
+        v_tr, w_tr = np.zeros(3), 0.0
+    a_g, a_tr = agreement(v_u, v_g, v_max), agreement(v_u, v_tr, v_max)
+    wg, wtr = math.sqrt(w_g * a_g), math.sqrt(w_tr * a_tr)
+    v = (1 - wg) * (v_u + wtr * v_tr) + wg * v_g
+    out = v_max * unit(v)
+    if not float(out @ out) > 0:  # the blend cancelled out exactly: keep the user's command
+        out = v_u.copy()
+    return out, AssistWeights(w_g, wg, w_tr, wtr, a_g, a_tr)
+
+
+def maxent_blend(
+    x: np.ndarray, v_u: np.ndarray, goals: np.ndarray, probs: np.ndarray, v_max: float
+) -> np.ndarray:
+    """RT_ws's MaxEnt blend: the user's velocity plus an equally long GAF, rescaled to
+    ``v_max`` (so the assistance never depends on the confidence)."""
+    if not float(v_u @ v_u) > 0:
+        return np.zeros(3)
+    v = v_max * unit(goal_direction(x, goals, probs, v_max) + v_u)
+    return v if float(v @ v) > 0 else v_u.copy()

@@ -1,0 +1,130 @@
+"""Controller configuration: frozen, validated at construction, every error names its field."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from rtctl.assist import AssistConfig
+from rtctl.errors import ConfigError
+from rtctl.features import MODEL_DT
+from rtctl.goals import GoalConfig
+from rtctl.intent import MaxEntConfig
+from rtctl.kinematics import TwistSolverConfig
+
+MODES = ("rt", "maxent", "teleop")
+
+#: The paper's four cubes (real setup, specs/shared-control.md §3.1), x-y [m], at z = 0.03 m.
+PAPER_CUBES: tuple[tuple[float, float, float], ...] = (
+    (0.6033, 0.0374, 0.03),
+    (0.5871, -0.1281, 0.03),
+    (0.4109, -0.1317, 0.03),
+    (0.4119, 0.0356, 0.03),
+)
+
+
+@dataclass(frozen=True)
+class Workspace:
+    """Axis-aligned box [m] (base frame) the grasp point is kept in and goals must lie in.
+
+    Our addition (the authors apply none): the command's component that would leave the box is
+    removed once the grasp point is outside it."""
+
+    lo: tuple[float, float, float] = (0.15, -0.5, 0.0)
+    hi: tuple[float, float, float] = (0.85, 0.5, 0.75)
+
+    def contains(self, p) -> bool:
+        return all(a <= v <= b for a, v, b in zip(self.lo, p, self.hi, strict=True))
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Everything a :class:`rtctl.Controller` needs.
+
+    Attributes:
+        rate_hz: control rate; ``rate_hz * 0.1 s`` must be a whole number of steps >= 3 (the
+            history is sampled every model step, and a prediction's work is spread over three
+            control steps).
+        mode: ``"rt"`` (Robot Trajectron assistance), ``"maxent"`` (MaxEnt-IOC baseline) or
+            ``"teleop"`` (the user's command only).
+        model: path of the exported ``.onnx`` model (mode ``"rt"``).
+        goals: object centres ``(x, y, z)`` [m], base frame.
+        v_max: assisted speed [m/s] (the authors' 0.1).
+        predict_every: model steps (0.1 s) between predictions (the authors: every 2nd pose).
+        goal_modes: latent modes used for the goal belief: ``"ml"`` (the authors' most-likely
+            trajectory) or ``"all"`` (the whole mixture).
+        history_reset_jump: [m] a history sample this far from the previous clears the history
+            (the authors' 0.2 m, e.g. after homing).
+        jump_factor: a joint moving more than ``jump_factor * dq_max / rate_hz + 1e-3`` rad
+            between two steps is a fault.
+        position_tolerance: [rad] how far outside its limits a measured joint may read before
+            it is a fault.
+        record_buffer: step records kept for a post-mortem.
+    """
+
+    rate_hz: float = 250.0
+    mode: str = "rt"
+    model: str | Path | None = None
+    goals: tuple[tuple[float, float, float], ...] = PAPER_CUBES
+    v_max: float = 0.1
+    predict_every: int = 2
+    goal_modes: str = "ml"
+    assist: AssistConfig = field(default_factory=AssistConfig)
+    goal: GoalConfig = field(default_factory=GoalConfig)
+    maxent: MaxEntConfig = field(default_factory=MaxEntConfig)
+    solver: TwistSolverConfig = field(default_factory=TwistSolverConfig)
+    workspace: Workspace = field(default_factory=Workspace)
+    history_reset_jump: float = 0.2
+    jump_factor: float = 2.0
+    position_tolerance: float = 0.02
+    record_buffer: int = 512
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ConfigError(f"ControllerConfig.mode={self.mode!r}; expected one of {MODES}")
+        steps = self.rate_hz * MODEL_DT
+        if not (math.isfinite(steps) and abs(steps - round(steps)) < 1e-9 and round(steps) >= 3):
+            raise ConfigError(
+                f"ControllerConfig.rate_hz={self.rate_hz}: rate_hz x {MODEL_DT} s must be a whole "
+                "number of steps >= 3 (e.g. 30, 100, 250, 1000 Hz)"
+            )
+        if self.mode == "rt":
+            if self.model is None:
+                raise ConfigError("ControllerConfig.model: mode 'rt' needs an exported .onnx model")
+            if not Path(self.model).is_file():
+                raise ConfigError(f"ControllerConfig.model={str(self.model)!r}: no such file")
+        if not 0 < self.v_max <= 1.0:
+            raise ConfigError(f"ControllerConfig.v_max={self.v_max}; expected 0 < v_max <= 1 m/s")
+        if self.predict_every < 1:
+            raise ConfigError(f"ControllerConfig.predict_every={self.predict_every}; expected >= 1")
+        if self.goal_modes not in ("ml", "all"):
+            raise ConfigError(
+                f"ControllerConfig.goal_modes={self.goal_modes!r}; expected 'ml' or 'all'"
+            )
+        check_goals(self.goals, self.workspace, "ControllerConfig.goals", self.mode != "teleop")
+        if self.record_buffer < 1:
+            raise ConfigError("ControllerConfig.record_buffer must be >= 1")
+
+    @property
+    def steps_per_tick(self) -> int:
+        """Control steps per model step (0.1 s)."""
+        return round(self.rate_hz * MODEL_DT)
+
+
+def check_goals(goals, workspace: Workspace, name: str, required: bool = True) -> None:
+    """Raise :class:`ConfigError` unless ``goals`` is a sequence of finite (x, y, z) in the
+    workspace (and non-empty when ``required``)."""
+    try:
+        gs = [tuple(float(v) for v in g) for g in goals]
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name}: expected a sequence of (x, y, z) in metres") from None
+    if required and not gs:
+        raise ConfigError(f"{name}: at least one goal is needed")
+    for i, g in enumerate(gs):
+        if len(g) != 3 or not all(math.isfinite(v) for v in g):
+            raise ConfigError(f"{name}[{i}]={g}: expected finite (x, y, z) [m]")
+        if not workspace.contains(g):
+            raise ConfigError(
+                f"{name}[{i}]={g}: outside the workspace {workspace.lo} .. {workspace.hi} m"
+            )

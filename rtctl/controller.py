@@ -1,0 +1,370 @@
+"""``Controller.step()``: the deterministic fixed-rate shared controller users embed.
+
+::
+
+    from rtctl import Controller, ControllerConfig
+    ctl = Controller(ControllerConfig(rate_hz=250, mode="rt", model="models/rt-traj100k.onnx"))
+    ctl.reset(q)
+    out = ctl.step(q, dq, user)     # every 1 / rate_hz
+    send(out.joint_velocity)
+
+Timing is by step count, never by the clock (specs/shared-control.md §1, robot-and-bus.md §1):
+
+* every ``steps_per_tick`` steps (0.1 s, the model's dt) the grasp-point position joins the
+  history (the last 10 are kept, cleared after a jump of ``history_reset_jump``);
+* every ``predict_every`` model ticks a prediction starts, and its work is spread over the next
+  three steps: encoder on the tick's step, decoder on the next, goal inference on the one after,
+  when the new belief and trajectory take effect; so no step carries more than one stage;
+* the assisted velocity is recomputed every step from the latest belief and the current pose, and
+  the MaxEnt belief updates on model ticks while the user is pressing.
+
+The clock is read only to *report* ``compute_us`` and ``overrun``; nothing depends on it, so
+identical inputs give bit-identical outputs.
+
+``user`` is either six-button state, an integer or boolean ``(3,)`` array in ``{-1, 0, 1}``
+(rescaled to ``v_max``, as the authors' controller does), or a float ``(3,)`` twist [m/s] whose
+direction is assisted and whose speed (capped at ``v_max``) is kept. Zero input gives a
+decelerating, then zero, command: the robot never moves on its own.
+"""
+
+from __future__ import annotations
+
+import collections
+import enum
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from rtctl.assist import AssistWeights, maxent_blend, rt_blend, unit, user_velocity
+from rtctl.config import ControllerConfig, check_goals
+from rtctl.errors import ConfigError, KinematicsError
+from rtctl.goals import goals_from_prediction
+from rtctl.intent import MaxEntPredictor
+from rtctl.kinematics import PandaKinematics, TwistSolver
+from rtctl.limits import PANDA, JointCommandLimiter
+
+if TYPE_CHECKING:
+    from rtctl.predictor import Encoding, Prediction
+
+#: History positions kept (the model's 8 frames plus the 2 their derivatives need).
+HISTORY_KEPT = 10
+
+
+class Status(enum.IntEnum):
+    """What a step did."""
+
+    OK = 0  #: assisted (or teleoperated) motion
+    IDLE = 1  #: no user input: decelerating or at rest
+    FAULT = 2  #: bad input seen; decelerating to rest until :meth:`Controller.reset`
+
+
+@dataclass(frozen=True)
+class StepOutput:
+    """One step's result.
+
+    Attributes:
+        joint_velocity: ``(7,)`` [rad/s] the command, always within the Panda's limits.
+        twist: ``(3,)`` [m/s] the assisted grasp-point velocity the command tracks.
+        goal_probs: ``(G,)`` current goal belief (None in teleop).
+        goal_index: argmax goal, or -1 without a belief.
+        weights: the RT blend's weights (zeros in the other modes).
+        prediction: ``(N, 3)`` [m] latest most-likely trajectory (None before the first).
+        status: :class:`Status`; fault: the reason when FAULT.
+        step: the step index since :meth:`Controller.reset`.
+        compute_us: wall time of this call [us] (reported only).
+        overrun: ``compute_us`` exceeded the period (reported only).
+    """
+
+    joint_velocity: np.ndarray
+    twist: np.ndarray
+    goal_probs: np.ndarray | None
+    goal_index: int
+    weights: AssistWeights
+    prediction: np.ndarray | None
+    status: Status
+    fault: str | None
+    step: int
+    compute_us: float
+    overrun: bool
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """What :meth:`Controller.records` keeps per step, for a post-mortem."""
+
+    step: int
+    q: np.ndarray
+    dq: np.ndarray
+    user: np.ndarray
+    joint_velocity: np.ndarray
+    twist: np.ndarray
+    status: int
+    fault: str | None
+    compute_us: float
+
+
+class Controller:
+    """The shared controller (see the module docstring). Not thread-safe; one per arm.
+
+    Raises:
+        ConfigError: at construction, for a bad config or model file.
+    """
+
+    def __init__(self, cfg: ControllerConfig) -> None:
+        self.cfg = cfg
+        self.limits = PANDA.with_margin()
+        self.kin = PandaKinematics()
+        self.solver = TwistSolver(self.kin, cfg.solver)
+        self.dt = 1.0 / cfg.rate_hz
+        self.limiter = JointCommandLimiter(self.limits.joint, self.dt)
+        self.goals = np.asarray(cfg.goals, dtype=np.float64).reshape(-1, 3)
+        self.predictor = None
+        if cfg.mode == "rt":
+            from rtctl.predictor import Predictor
+
+            self.predictor = Predictor(cfg.model)  # type: ignore[arg-type]
+            if abs(self.predictor.dt - 0.1) > 1e-9:
+                raise ConfigError(f"{cfg.model}: model dt {self.predictor.dt} s, expected 0.1 s")
+        self.maxent = MaxEntPredictor(self.goals, cfg.maxent) if cfg.mode == "maxent" else None
+        self._records: collections.deque[StepRecord] = collections.deque(maxlen=cfg.record_buffer)
+        self._max_jump = cfg.jump_factor * self.limits.joint.dq_max * self.dt + 1e-3
+        self._lo = np.asarray(cfg.workspace.lo)
+        self._hi = np.asarray(cfg.workspace.hi)
+        self.reset(np.asarray(self.limits_ready()))
+        self._warm_up()
+
+    @staticmethod
+    def limits_ready() -> np.ndarray:
+        from rtctl.limits import Q_READY
+
+        return np.asarray(Q_READY, dtype=np.float64)
+
+    def _warm_up(self) -> None:
+        """Run every code path once so the first real prediction tick is not the slow one."""
+        q = self.limits_ready()
+        n = self.cfg.steps_per_tick * self.cfg.predict_every * 2 + 4
+        for _ in range(n):
+            self.step(q, np.zeros(7), np.array([1, 0, -1]))
+        self.reset(q)
+        self._records.clear()
+
+    # -- state ----------------------------------------------------------------------------------
+    def reset(self, q: np.ndarray, dq: np.ndarray | None = None) -> None:
+        """Start a reach from joints ``q (7,)`` [rad]: history, belief and fault cleared; the
+        hand's current orientation is the one held."""
+        q = np.asarray(q, dtype=np.float64)
+        if q.shape != (7,) or not np.all(np.isfinite(q)):
+            raise KinematicsError(f"reset: q has shape {q.shape} or non-finite values")
+        pose = self.kin.ee_pose(q)
+        self.solver.set_reference_orientation(pose.rotation)
+        self.limiter.reset(dq)
+        self._q_prev = q.copy()
+        self._k = 0
+        self._history: collections.deque[np.ndarray] = collections.deque(maxlen=HISTORY_KEPT)
+        self._n_past = 0
+        self._stage = 0
+        self._enc: Encoding | None = None
+        self._pred: Prediction | None = None
+        self._prediction: np.ndarray | None = None
+        self._n_pred = 0
+        self._fault: str | None = None
+        n = len(self.goals)
+        self._probs: np.ndarray | None = None
+        if self.cfg.mode == "rt":
+            self._probs = np.full(n, 0.01 / n)  # the authors' initial belief
+        elif self.maxent is not None:
+            self.maxent.reset(pose.position)
+            self._probs = self.maxent.probs
+
+    def set_goals(self, goals) -> None:
+        """Replace the goals between steps (objects appear or are grasped); the belief restarts."""
+        check_goals(goals, self.cfg.workspace, "set_goals", self.cfg.mode != "teleop")
+        self.goals = np.asarray(goals, dtype=np.float64).reshape(-1, 3)
+        n = len(self.goals)
+        if self.cfg.mode == "rt":
+            self._probs = np.full(n, 0.01 / n)
+        elif self.maxent is not None:
+            self.maxent.set_goals(self.goals)
+            self._probs = self.maxent.probs
+
+    def records(self) -> list[StepRecord]:
+        """The last ``record_buffer`` step records, oldest first."""
+        return list(self._records)
+
+    def dump_records(self, path) -> None:
+        """Write :meth:`records` to an ``.npz`` file for a post-mortem."""
+        recs = self.records()
+        np.savez(
+            path,
+            step=np.array([r.step for r in recs]),
+            q=np.array([r.q for r in recs]).reshape(-1, 7),
+            dq=np.array([r.dq for r in recs]).reshape(-1, 7),
+            user=np.array([r.user for r in recs]).reshape(-1, 3),
+            joint_velocity=np.array([r.joint_velocity for r in recs]).reshape(-1, 7),
+            twist=np.array([r.twist for r in recs]).reshape(-1, 3),
+            status=np.array([r.status for r in recs]),
+            fault=np.array([r.fault or "" for r in recs]),
+            compute_us=np.array([r.compute_us for r in recs]),
+        )
+
+    # -- the step -------------------------------------------------------------------------------
+    def _check_inputs(self, q, dq, user) -> str | None:
+        if q.shape != (7,) or dq.shape != (7,) or user.shape != (3,):
+            return f"shapes q {q.shape}, dq {dq.shape}, user {user.shape}; expected (7,) (7,) (3,)"
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq)) and np.all(np.isfinite(user))):
+            return "non-finite input"
+        J = self.limits.joint
+        tol = self.cfg.position_tolerance
+        if np.any(q < J.q_min - tol) or np.any(q > J.q_max + tol):
+            return "joint position outside the limits"
+        if np.any(np.abs(dq) > PANDA.joint.dq_max * 1.5):
+            return "joint velocity beyond what the arm can do"
+        if np.any(np.abs(q - self._q_prev) > self._max_jump):
+            return "joint position jumped since the last step"
+        return None
+
+    def step(self, q, dq, user) -> StepOutput:
+        """One control step; call every ``1 / rate_hz``. See the module docstring."""
+        t0 = time.perf_counter()
+        q = np.asarray(q, dtype=np.float64)
+        dq = np.asarray(dq, dtype=np.float64)
+        u_raw = np.asarray(user)
+        buttons = u_raw.dtype.kind in "biu"
+        u = u_raw.astype(np.float64)
+        if self._fault is None:
+            self._fault = self._check_inputs(q, dq, u)
+        if self._fault is not None:
+            return self._finish_fault(q, dq, u, t0)
+        pose, J, _ = self.kin.jacobians(q)
+        x = pose.position
+        if buttons:
+            v_u = user_velocity(np.clip(u, -1, 1), self.cfg.v_max)
+            speed = self.cfg.v_max
+        else:
+            speed = min(float(np.sqrt(u @ u)), self.cfg.v_max)
+            v_u = self.cfg.v_max * unit(u)
+        active = bool(v_u @ v_u > 0)
+        self._model_work(x, v_u, active)
+        weights = AssistWeights()
+        mode = self.cfg.mode
+        if not active:
+            v = np.zeros(3)
+        elif mode == "rt":
+            v, weights = rt_blend(
+                x,
+                v_u,
+                self.goals,
+                self._probs,
+                self._prediction,
+                self._n_past,
+                self._n_pred,
+                self.cfg.v_max,
+                self.cfg.assist,
+            )
+        elif mode == "maxent":
+            v = maxent_blend(x, v_u, self.goals, self._probs, self.cfg.v_max)  # type: ignore[arg-type]
+        else:
+            v = v_u
+        if active and speed != self.cfg.v_max:
+            v = v * (speed / self.cfg.v_max)
+        v = self._keep_in_workspace(x, v)
+        dq_des = self.solver.solve(q, v, (pose, J)) if active else np.zeros(7)
+        cmd = self.limiter(q, dq_des)
+        self._q_prev = q
+        return self._finish(q, dq, u, cmd, v, Status.OK if active else Status.IDLE, weights, t0)
+
+    def _keep_in_workspace(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
+        out = (x <= self._lo) & (v < 0) | (x >= self._hi) & (v > 0)
+        return np.where(out, 0.0, v) if out.any() else v
+
+    def _model_work(self, x: np.ndarray, v_u: np.ndarray, active: bool) -> None:
+        """History sampling, the prediction pipeline and the MaxEnt update (by step count)."""
+        cfg = self.cfg
+        k = self._k
+        tick = k % cfg.steps_per_tick == 0
+        if tick:
+            if self._history and np.linalg.norm(x - self._history[-1]) > cfg.history_reset_jump:
+                self._history.clear()
+            self._history.append(x.copy())
+            if active:
+                self._n_past += 1
+            if self.maxent is not None and active:
+                self._probs = self.maxent.update(x, v_u)
+        if self.predictor is None:
+            return
+        p = self.predictor
+        if self._stage == 1:  # decoder on the step after the encoder
+            assert self._enc is not None
+            self._pred = p.decode(self._enc, cfg.goal_modes)[0]
+            self._stage = 2
+        elif self._stage == 2:  # goal inference on the next one; the results take effect
+            pred = self._pred
+            assert pred is not None
+            est = goals_from_prediction(pred, self.goals, cfg.goal)
+            self._probs = est.probs
+            ml = pred.extended_means[int(np.flatnonzero(pred.mode_index == pred.best_mode)[0])]
+            below = np.flatnonzero(ml[:, 2] <= cfg.goal.plane_height)
+            n = int(below[0]) + 1 if below.size else len(ml)
+            self._prediction = ml[:n].copy()
+            self._n_pred = n
+            self._stage = 0
+        if (
+            tick
+            and (k // cfg.steps_per_tick) % cfg.predict_every == 0
+            and len(self._history) >= 3
+            and self._stage == 0
+        ):
+            self._enc = p.encode(np.asarray(self._history))
+            self._stage = 1
+
+    def _finish(self, q, dq, u, cmd, v, status, weights, t0, fault=None) -> StepOutput:
+        probs = None if self._probs is None else self._probs.copy()
+        gi = int(np.argmax(probs)) if probs is not None and probs.max() > 0 else -1
+        us = (time.perf_counter() - t0) * 1e6
+        out = StepOutput(
+            joint_velocity=cmd,
+            twist=v,
+            goal_probs=probs,
+            goal_index=gi,
+            weights=weights,
+            prediction=self._prediction,
+            status=status,
+            fault=fault,
+            step=self._k,
+            compute_us=us,
+            overrun=us > 1e6 * self.dt,
+        )
+        self._records.append(
+            StepRecord(self._k, q.copy(), dq.copy(), u.copy(), cmd, v, int(status), fault, us)
+        )
+        self._k += 1
+        return out
+
+    def _finish_fault(self, q, dq, u, t0) -> StepOutput:
+        """Decelerate to rest within the limits, using the last good position."""
+        q_safe = self._q_prev
+        cmd = self.limiter(q_safe, np.zeros(7))
+        q_rec = q if q.shape == (7,) else np.full(7, np.nan)
+        dq_rec = dq if dq.shape == (7,) else np.full(7, np.nan)
+        u_rec = u if u.shape == (3,) else np.full(3, np.nan)
+        self._q_prev = q_safe + cmd * self.dt
+        return self._finish(
+            q_rec, dq_rec, u_rec, cmd, np.zeros(3), Status.FAULT, AssistWeights(), t0, self._fault
+        )
+
+    @property
+    def fault(self) -> str | None:
+        """The latched fault, if any (cleared by :meth:`reset`)."""
+        return self._fault
+
+    def info(self) -> dict[str, Any]:
+        """Static facts for logs."""
+        return {
+            "mode": self.cfg.mode,
+            "rate_hz": self.cfg.rate_hz,
+            "steps_per_tick": self.cfg.steps_per_tick,
+            "model": str(self.cfg.model) if self.cfg.model else None,
+            "goals": self.goals.tolist(),
+        }

@@ -1,0 +1,149 @@
+"""The assistance laws, the MaxEnt predictor and the command limiter."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from rtctl.assist import (
+    AssistConfig,
+    goal_direction,
+    goal_weight,
+    maxent_blend,
+    rt_blend,
+    trajectory_target,
+    trajectory_weight,
+    user_velocity,
+)
+from rtctl.intent import MaxEntConfig, MaxEntPredictor
+from rtctl.limits import PANDA, JointCommandLimiter
+
+GOALS = np.array([[0.6, 0.04, 0.03], [0.59, -0.13, 0.03], [0.41, -0.13, 0.03], [0.41, 0.04, 0.03]])
+X = np.array([0.307, 0.0, 0.485])
+
+
+def test_user_velocity_is_exactly_v_max_or_zero():
+    assert np.allclose(np.linalg.norm(user_velocity(np.array([1, -1, 1]), 0.1)), 0.1)
+    assert np.array_equal(user_velocity(np.zeros(3), 0.1), np.zeros(3))
+
+
+def test_goal_weight_code_floor_paper_cap_and_clip():
+    p = np.array([0.7, 0.1, 0.1, 0.1])
+    assert goal_weight(p, AssistConfig(w_g_max=None)) == pytest.approx(0.91)
+    assert goal_weight(np.full(4, 0.01), AssistConfig()) == pytest.approx(0.1)  # floor
+    assert goal_weight(p, AssistConfig(w_g_rule="min")) == pytest.approx(0.1)  # paper's cap
+    assert goal_weight(np.array([0.95, 0.05]), AssistConfig()) == 1.0  # our clip
+    assert goal_weight(np.array([0.95, 0.05]), AssistConfig(w_g_max=None)) > 1.0
+    assert goal_weight(np.zeros(4), AssistConfig()) == 0.0
+    assert goal_weight(np.array([np.nan, 1.0]), AssistConfig()) == 0.0
+
+
+def test_goal_direction_weighted_vs_argmax():
+    p = np.array([0.0, 0.0, 0.6, 0.4])
+    w = goal_direction(X, GOALS, p, 0.1, "weighted")
+    a = goal_direction(X, GOALS, p, 0.1, "argmax")
+    to2 = (GOALS[2] - X) / np.linalg.norm(GOALS[2] - X)
+    assert np.allclose(a, 0.1 * to2) and not np.allclose(w, a)
+    assert np.isclose(np.linalg.norm(w), 0.1)
+    assert np.array_equal(goal_direction(X, GOALS, np.zeros(4), 0.1), np.zeros(3))
+
+
+def test_trajectory_target_kth_point_below_and_first_point():
+    pred = X + np.outer(np.arange(1, 8), [0.01, 0.0, -0.01])
+    pred[0, 2] = X[2] + 0.01  # the first point is above the hand: skipped
+    assert np.allclose(trajectory_target(X, pred, 4), pred[4])
+    assert np.allclose(trajectory_target(X, pred, 1), pred[1])
+    assert np.allclose(trajectory_target(X, pred[:3], 4), pred[2])  # fewer than 4: the last
+    assert trajectory_target(X, pred + [0, 0, 1], 4) is None
+    assert trajectory_target(X, None, 4) is None
+
+
+def test_trajectory_weight_clip_and_paper_max():
+    assert trajectory_weight(0, 30, AssistConfig()) == 0.7
+    assert trajectory_weight(300, 30, AssistConfig()) == 0.1
+    assert trajectory_weight(30, 30, AssistConfig()) == 0.5
+    assert trajectory_weight(300, 30, AssistConfig(w_tr_rule="max")) == 0.7
+    assert trajectory_weight(5, 0, AssistConfig()) == 0.0
+
+
+def test_rt_blend_pulls_toward_the_believed_goal_and_keeps_speed():
+    v_u = user_velocity(np.array([1, 0, -1]), 0.1)
+    p = np.array([0.9, 0.05, 0.03, 0.02])
+    v, w = rt_blend(X, v_u, GOALS, p, None, 0, 0, 0.1, AssistConfig())
+    to0 = (GOALS[0] - X) / np.linalg.norm(GOALS[0] - X)
+    assert np.isclose(np.linalg.norm(v), 0.1)
+    assert v @ to0 > v_u @ to0  # turned toward the goal
+    assert w.w_g == 1.0 and w.w_tr == 0.0
+    # disagreement switches the goal field off: pressing away from every goal
+    v2, w2 = rt_blend(
+        X, user_velocity(np.array([-1, 0, 1]), 0.1), GOALS, p, None, 0, 0, 0.1, AssistConfig()
+    )
+    assert w2.w_g_prime == 0.0 and np.allclose(v2, user_velocity(np.array([-1, 0, 1]), 0.1))
+    # no input: no motion
+    v3, _ = rt_blend(X, np.zeros(3), GOALS, p, None, 0, 0, 0.1, AssistConfig())
+    assert np.array_equal(v3, np.zeros(3))
+
+
+@settings(max_examples=2000, deadline=None)
+@given(
+    x=st.lists(st.floats(-1, 1), min_size=3, max_size=3),
+    c=st.lists(st.integers(-1, 1), min_size=3, max_size=3),
+    p=st.lists(st.floats(0, 1), min_size=4, max_size=4),
+    n_past=st.integers(0, 500),
+    n_pred=st.integers(0, 60),
+    direction=st.sampled_from(["weighted", "argmax"]),
+    rule=st.sampled_from(["max", "min"]),
+)
+def test_blends_are_finite_and_never_faster_than_v_max(x, c, p, n_past, n_pred, direction, rule):
+    x = np.array(x)
+    v_u = user_velocity(np.array(c), 0.1)
+    pred = x + np.outer(np.arange(1, 13), [0.0, 0.0, -0.01]) if n_pred else None
+    cfg = AssistConfig(goal_direction=direction, w_g_rule=rule, w_g_max=None)
+    v, w = rt_blend(x, v_u, GOALS, np.array(p), pred, n_past, n_pred, 0.1, cfg)
+    assert np.all(np.isfinite(v)) and np.linalg.norm(v) <= 0.1 + 1e-12
+    assert np.isfinite([w.w_g, w.w_g_prime, w.w_tr, w.w_tr_prime]).all()
+    m = maxent_blend(x, v_u, GOALS, np.array(p), 0.1)
+    assert np.all(np.isfinite(m)) and np.linalg.norm(m) <= 0.1 + 1e-12
+    if not any(c):
+        assert not v.any() and not m.any()
+
+
+def test_maxent_constants_and_frozen_state():
+    me = MaxEntPredictor(GOALS)
+    d = np.array([0.05, 0.1, 0.2])
+    assert np.allclose(me.value(d), [7.5 * 0.0025 + 0.005, 0.075 + 0.01, 0.6 * (1.6 * 0.2 - 0.075)])
+    assert np.allclose(me.cost(np.array([0.05, 0.2])), [0.01 * (15 * 0.05 + 0.1), 0.016])
+    # pressing toward goal 0 from near it makes it the most probable
+    x = GOALS[0] + [-0.15, 0.0, 0.1]
+    v_u = 0.1 * (GOALS[0] - x) / np.linalg.norm(GOALS[0] - x)
+    live = MaxEntPredictor(GOALS)
+    frozen = MaxEntPredictor(GOALS, MaxEntConfig(frozen_state=True))
+    frozen.reset(np.array([0.307, 0.0, 0.485]))
+    for _ in range(30):
+        pl = live.update(x, v_u)
+        pf = frozen.update(x, v_u)
+        x = x + 0.1 * v_u * 0.3
+    assert np.argmax(pl) == 0 and pl.max() > 0.28  # MaxEnt learns slowly (~0.01 nat/step)
+    assert pf.max() < pl.max()  # the released (frozen) variant barely moves
+    assert abs(pl.sum() - 1) < 1e-9 and pl.max() <= 0.99 + 1e-12
+
+
+@settings(max_examples=300, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_limiter_keeps_velocity_acceleration_jerk_and_position(seed):
+    rng = np.random.default_rng(seed)
+    L = PANDA.with_margin().joint
+    dt = 0.004
+    lim = JointCommandLimiter(L, dt)
+    q = rng.uniform(L.q_min + 0.1, L.q_max - 0.1)
+    v_prev, a_prev = np.zeros(7), np.zeros(7)
+    for _ in range(200):
+        des = rng.normal(0, 3, 7) * rng.integers(0, 2)
+        v = lim(q, des)
+        a = (v - v_prev) / dt
+        assert np.all(np.abs(v) <= L.dq_max + 1e-12)
+        assert np.all(np.abs(a) <= L.ddq_max + 1e-6)
+        assert np.all(np.abs(a - a_prev) / dt <= L.dddq_max * (1 + 1e-6) + 1e-6)
+        q = q + v * dt
+        assert np.all(q >= PANDA.joint.q_min) and np.all(q <= PANDA.joint.q_max)
+        v_prev, a_prev = v, a

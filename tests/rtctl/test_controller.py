@@ -1,0 +1,209 @@
+"""Controller.step(): config checks, determinism, limits under any input, faults, closed loop."""
+
+import hashlib
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from rtctl import ConfigError, Controller, ControllerConfig, Status
+from rtctl.limits import PANDA, Q_READY
+
+LIM = PANDA.with_margin().joint
+CUBE = np.array([0.4109, -0.1317, 0.03])
+
+
+@pytest.fixture(scope="module")
+def rt(rt_onnx):
+    return Controller(ControllerConfig(model=str(rt_onnx)))
+
+
+@pytest.fixture(scope="module")
+def teleop():
+    return Controller(ControllerConfig(mode="teleop"))
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"mode": "fly"}, "mode='fly'"),
+        ({"mode": "teleop", "rate_hz": 255}, "rate_hz=255"),
+        ({"mode": "teleop", "rate_hz": 20}, "rate_hz=20"),
+        ({"mode": "maxent", "goals": ((2.0, 0.0, 0.03),)}, r"goals\[0\].*outside the workspace"),
+        ({"mode": "maxent", "goals": ()}, "at least one goal"),
+        ({"mode": "rt", "model": None}, "needs an exported"),
+        ({"mode": "rt", "model": "nope.onnx"}, "no such file"),
+        ({"mode": "teleop", "v_max": 0}, "v_max=0"),
+        ({"mode": "teleop", "goal_modes": "some"}, "goal_modes"),
+    ],
+)
+def test_bad_configs_name_the_field(kw, match):
+    with pytest.raises(ConfigError, match=match):
+        ControllerConfig(**kw)
+
+
+def scripted_buttons(x, target, deadband=0.01):
+    """A six-button operator: press each axis toward the target outside a dead band."""
+    d = target - x
+    return np.where(np.abs(d) > deadband, np.sign(d), 0).astype(int)
+
+
+def run(ctl, steps, seed=0, q0=None):
+    """Drive ``ctl`` on pure kinematics with seeded button presses; returns a digest."""
+    rng = np.random.default_rng(seed)
+    q = np.array(Q_READY if q0 is None else q0, float)
+    ctl.reset(q)
+    dq = np.zeros(7)
+    h = hashlib.sha256()
+    buttons = rng.integers(-1, 2, 3)
+    for k in range(steps):
+        if k % 200 == 0:
+            buttons = rng.integers(-1, 2, 3)
+        out = ctl.step(q, dq, buttons)
+        for a in (out.joint_velocity, out.twist, out.goal_probs):
+            if a is not None:
+                h.update(a.tobytes())
+        dq = out.joint_velocity
+        q = q + dq * ctl.dt
+    return h.hexdigest()
+
+
+def test_identical_inputs_give_bit_identical_outputs(rt):
+    assert run(rt, 10_000, seed=3) == run(rt, 10_000, seed=3)
+    assert run(rt, 2_000, seed=3) != run(rt, 2_000, seed=4)
+
+
+def test_bit_identical_across_processes(rt, rt_onnx):
+    code = f"""
+import sys
+sys.path.insert(0, {str(__file__.rsplit("/", 1)[0])!r})
+from test_controller import run
+from rtctl import Controller, ControllerConfig
+print(run(Controller(ControllerConfig(model={str(rt_onnx)!r})), 10_000, seed=3))
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert r.stdout.strip() == run(rt, 10_000, seed=3)
+
+
+joint = st.tuples(
+    *[st.floats(float(a), float(b)) for a, b in zip(LIM.q_min, LIM.q_max, strict=True)]
+)
+anyvel = st.lists(st.floats(-2.0, 2.0), min_size=7, max_size=7)
+buttons = st.lists(st.integers(-1, 1), min_size=3, max_size=3)
+
+
+@settings(max_examples=10_000, deadline=None, suppress_health_check=list(HealthCheck))
+@given(q=joint, dq=anyvel, b=buttons, steps=st.integers(1, 3))
+def test_any_finite_input_gives_a_command_within_limits(rt, q, dq, b, steps):
+    q = np.array(q)
+    rt.reset(q)
+    prev, a_prev = np.zeros(7), np.zeros(7)
+    for _ in range(steps):
+        out = rt.step(q, np.array(dq), np.array(b))
+        v = out.joint_velocity
+        assert np.all(np.isfinite(v)) and np.all(np.isfinite(out.twist))
+        assert np.all(np.abs(v) <= LIM.dq_max + 1e-12)
+        a = (v - prev) * rt.cfg.rate_hz
+        assert np.all(np.abs(a) <= LIM.ddq_max + 1e-6)
+        assert np.all(np.abs(a - a_prev) * rt.cfg.rate_hz <= LIM.dddq_max * (1 + 1e-6) + 1e-6)
+        prev, a_prev = v, a
+        if out.status == Status.FAULT:
+            break
+        q = q + v * rt.dt
+
+
+bad = st.sampled_from([np.nan, np.inf, -np.inf])
+
+
+@settings(max_examples=10_000, deadline=None, suppress_health_check=list(HealthCheck))
+@given(where=st.sampled_from(["q", "dq", "user"]), i=st.integers(0, 6), value=bad)
+def test_non_finite_input_gives_fault_and_a_safe_command(teleop, where, i, value):
+    q, dq, u = np.array(Q_READY, float), np.zeros(7), np.array([1.0, 0.0, 0.0]) * 0.1
+    teleop.reset(q)
+    for _ in range(30):  # get moving first
+        out = teleop.step(q, dq, u)
+        q = q + out.joint_velocity * teleop.dt
+        dq = out.joint_velocity
+    arr = {"q": q.copy(), "dq": dq.copy(), "user": u.copy()}
+    arr[where][i % arr[where].size] = value
+    out = teleop.step(arr["q"], arr["dq"], arr["user"])
+    assert out.status == Status.FAULT and out.fault == "non-finite input"
+    assert np.all(np.isfinite(out.joint_velocity))
+    assert np.abs(out.joint_velocity).sum() <= np.abs(dq).sum() + 1e-12  # decelerating
+
+
+def test_fault_latches_decelerates_to_rest_and_keeps_records(teleop, tmp_path):
+    q, dq = np.array(Q_READY, float), np.zeros(7)
+    teleop.reset(q)
+    for _ in range(100):
+        out = teleop.step(q, dq, np.array([0, 1, 0]))
+        q, dq = q + out.joint_velocity * teleop.dt, out.joint_velocity
+    speed = np.abs(dq).max()
+    assert speed > 0.05
+    out = teleop.step(q + 0.5, dq, np.array([0, 1, 0]))  # a jump no arm can make in 4 ms
+    assert out.status == Status.FAULT and "jumped" in out.fault
+    norms = []
+    for _ in range(300):
+        out = teleop.step(q, dq, np.array([0, 1, 0]))
+        assert out.status == Status.FAULT  # latched
+        norms.append(np.abs(out.joint_velocity).max())
+    assert norms[-1] == 0.0 and all(np.diff(norms) <= 1e-12)
+    recs = teleop.records()
+    assert len(recs) == teleop.cfg.record_buffer and recs[-1].status == Status.FAULT
+    teleop.dump_records(tmp_path / "post.npz")
+    d = np.load(tmp_path / "post.npz")
+    assert d["q"].shape == (teleop.cfg.record_buffer, 7) and "jumped" in str(d["fault"])
+    teleop.reset(q)
+    assert teleop.step(q, np.zeros(7), np.array([0, 1, 0])).status == Status.OK
+
+
+def test_no_input_means_no_motion(rt):
+    q = np.array(Q_READY, float)
+    rt.reset(q)
+    for _ in range(50):
+        out = rt.step(q, np.zeros(7), np.zeros(3, int))
+        assert out.status == Status.IDLE and not out.joint_velocity.any()
+
+
+def test_prediction_work_is_spread_over_three_steps(rt):
+    q = np.array(Q_READY, float)
+    rt.reset(q)
+    dq = np.zeros(7)
+    seen = []
+    for _ in range(300):
+        out = rt.step(q, dq, np.array([1, 0, -1]))
+        seen.append(out.prediction is not None)
+        q, dq = q + out.joint_velocity * rt.dt, out.joint_velocity
+    first = seen.index(True)
+    # 3 history samples (ticks at steps 0, 25, 50), encoder at 50, decoder 51, goals 52
+    assert first == 2 * rt.cfg.steps_per_tick + 2
+
+
+def reach(ctl, cube, max_steps=250 * 20):
+    """Closed loop on pure kinematics with the scripted operator; path length [m] or None."""
+    q, dq = np.array(Q_READY, float), np.zeros(7)
+    ctl.reset(q)
+    x = ctl.kin.ee_pose(q).position
+    target = cube + [0, 0, 0.05]
+    path = 0.0
+    for _ in range(max_steps):
+        out = ctl.step(q, dq, scripted_buttons(x, target))
+        q, dq = q + out.joint_velocity * ctl.dt, out.joint_velocity
+        x1 = ctl.kin.ee_pose(q).position
+        path += float(np.linalg.norm(x1 - x))
+        x = x1
+        if np.linalg.norm(x[:2] - cube[:2]) < 0.07 and x[2] < 0.1:
+            return path
+    return None
+
+
+def test_rt_reaches_a_cube_with_a_shorter_path_than_teleop(rt_onnx, teleop):
+    if rt_onnx.parent.name != "models":
+        pytest.skip("needs the shipped trained model (models/rt-traj100k.onnx)")
+    ctl = Controller(ControllerConfig(model=str(rt_onnx)))
+    p_rt, p_tel = reach(ctl, CUBE), reach(teleop, CUBE)
+    assert p_rt is not None and p_tel is not None
+    assert p_rt < p_tel

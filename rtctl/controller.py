@@ -130,6 +130,10 @@ class Controller:
         self.maxent = MaxEntPredictor(self.goals, cfg.maxent) if cfg.mode == "maxent" else None
         self._records: collections.deque[StepRecord] = collections.deque(maxlen=cfg.record_buffer)
         self._max_jump = cfg.jump_factor * self.limits.joint.dq_max * self.dt + 1e-3
+        J = self.limits.joint
+        self._q_mid = (J.q_max + J.q_min) / 2
+        self._q_half = (J.q_max - J.q_min) / 2 + cfg.position_tolerance
+        self._dq_bad = PANDA.joint.dq_max * 1.5
         self._lo = np.asarray(cfg.workspace.lo)
         self._hi = np.asarray(cfg.workspace.hi)
         self.reset(np.asarray(self.limits_ready()))
@@ -213,15 +217,13 @@ class Controller:
     def _check_inputs(self, q, dq, user) -> str | None:
         if q.shape != (7,) or dq.shape != (7,) or user.shape != (3,):
             return f"shapes q {q.shape}, dq {dq.shape}, user {user.shape}; expected (7,) (7,) (3,)"
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq)) and np.all(np.isfinite(user))):
+        if not np.isfinite(np.concatenate((q, dq, user))).all():
             return "non-finite input"
-        J = self.limits.joint
-        tol = self.cfg.position_tolerance
-        if np.any(q < J.q_min - tol) or np.any(q > J.q_max + tol):
+        if (np.abs(q - self._q_mid) > self._q_half).any():
             return "joint position outside the limits"
-        if np.any(np.abs(dq) > PANDA.joint.dq_max * 1.5):
+        if (np.abs(dq) > self._dq_bad).any():
             return "joint velocity beyond what the arm can do"
-        if np.any(np.abs(q - self._q_prev) > self._max_jump):
+        if (np.abs(q - self._q_prev) > self._max_jump).any():
             return "joint position jumped since the last step"
         return None
 

@@ -278,23 +278,24 @@ class TwistSolver:
         w = c.orientation_gain * pin.log3(self.R_ref @ pose.rotation.T)
         task = np.concatenate((v_lin, w))
         JJt = J @ J.T + self._lam2
-        dq = J.T @ np.linalg.solve(JJt, task)
         if c.posture_gain:
-            # null-space projector of the damped inverse: I - J^+ J
+            # posture pull projected by I - J^+ J of the damped inverse (one solve, two columns)
             null = c.posture_gain * (self.posture - q)
-            dq += null - J.T @ np.linalg.solve(JJt, J @ null)
+            sol = np.linalg.solve(JJt, np.stack((task, J @ null), 1))
+            dq = J.T @ (sol[:, 0] - sol[:, 1]) + null
+        else:
+            dq = J.T @ np.linalg.solve(JJt, task)
         return self.damp(q, dq)
 
     def damp(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Clip ``dq`` by the joint-limit velocity dampers."""
         c, L = self.cfg, self.kin.limits.joint
-        span = c.damper_influence - c.damper_stop
         d_up = L.q_max - q
         d_dn = q - L.q_min
-        hi = np.where(
-            d_up < c.damper_influence, c.damper_gain * (d_up - c.damper_stop) / span, np.inf
-        )
-        lo = np.where(
-            d_dn < c.damper_influence, -c.damper_gain * (d_dn - c.damper_stop) / span, -np.inf
-        )
+        near = min(d_up.min(), d_dn.min())
+        if near >= c.damper_influence:  # the common case: no joint near a limit
+            return dq
+        k = c.damper_gain / (c.damper_influence - c.damper_stop)
+        hi = np.where(d_up < c.damper_influence, k * (d_up - c.damper_stop), np.inf)
+        lo = np.where(d_dn < c.damper_influence, -k * (d_dn - c.damper_stop), -np.inf)
         return np.minimum(np.maximum(dq, lo), np.maximum(hi, lo))

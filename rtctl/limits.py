@@ -182,34 +182,38 @@ class JointCommandLimiter:
         self.dt = float(dt)
         self.margin = float(position_margin)
         self.brake = brake_fraction * np.asarray(limits.ddq_max)
+        # constants of the hot path
+        self._2b = 2 * self.brake
+        self._q_hi = limits.q_max - self.margin
+        self._q_lo = limits.q_min + self.margin
+        self._vmax = np.asarray(limits.dq_max, dtype=np.float64)
+        self._amax = np.asarray(limits.ddq_max, dtype=np.float64)
+        self._jd = limits.dddq_max * self.dt
+        self._2j = 2 * np.asarray(limits.dddq_max, dtype=np.float64)
         self.v = np.zeros(7)
         self.a = np.zeros(7)
 
     def reset(self, dq: np.ndarray | None = None) -> None:
         """Start from velocity ``dq`` (default rest) and zero acceleration."""
-        self.v = np.zeros(7) if dq is None else np.clip(dq, -self.limits.dq_max, self.limits.dq_max)
+        self.v = np.zeros(7) if dq is None else np.clip(dq, -self._vmax, self._vmax)
         self.a = np.zeros(7)
 
     def position_bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Velocity bounds ``(lo, hi)`` [rad/s] that keep ``q`` clear of its limits."""
-        L = self.limits
-        up = np.maximum(L.q_max - self.margin - q, 0.0)
-        dn = np.maximum(q - (L.q_min + self.margin), 0.0)
-        return -np.sqrt(2 * self.brake * dn), np.sqrt(2 * self.brake * up)
+        up = np.maximum(self._q_hi - q, 0.0)
+        dn = np.maximum(q - self._q_lo, 0.0)
+        return -np.sqrt(self._2b * dn), np.sqrt(self._2b * up)
 
     def __call__(self, q: np.ndarray, dq_des: np.ndarray) -> np.ndarray:
-        L, dt = self.limits, self.dt
+        dt, vmax, v0, a0 = self.dt, self._vmax, self.v, self.a
         lo, hi = self.position_bounds(q)
-        vmax = L.dq_max
         v_t = np.clip(np.clip(dq_des, lo, hi), -vmax, vmax)
-        a = (v_t - self.v) / dt
-        jd = L.dddq_max * dt
-        room_up = np.sqrt(2 * L.dddq_max * np.maximum(vmax - self.v, 0.0))
-        room_dn = np.sqrt(2 * L.dddq_max * np.maximum(vmax + self.v, 0.0))
-        a_hi = np.minimum(np.minimum(self.a + jd, L.ddq_max), room_up)
-        a_lo = np.maximum(np.maximum(self.a - jd, -L.ddq_max), -room_dn)
-        a = np.minimum(np.maximum(a, a_lo), np.maximum(a_hi, a_lo))
-        v = np.clip(self.v + a * dt, -vmax, vmax)
-        self.a = (v - self.v) / dt
+        room_up = np.sqrt(self._2j * np.maximum(vmax - v0, 0.0))
+        room_dn = np.sqrt(self._2j * np.maximum(vmax + v0, 0.0))
+        a_hi = np.minimum(np.minimum(a0 + self._jd, self._amax), room_up)
+        a_lo = np.maximum(np.maximum(a0 - self._jd, -self._amax), -room_dn)
+        a = np.clip((v_t - v0) / dt, a_lo, np.maximum(a_hi, a_lo))
+        v = np.clip(v0 + a * dt, -vmax, vmax)
+        self.a = (v - v0) / dt
         self.v = v
         return v.copy()

@@ -1,0 +1,189 @@
+"""``Controller.step()`` latency at 250 Hz, split by what the step did.
+
+    python -m benchmarks.bench_step --model models/rt-traj100k.onnx \
+        --checkpoint models/rt-traj100k.pt --steps 100000 --out results/bench_step.json
+
+The controller drives pure kinematics (q += dq * dt) with seeded six-button presses that change
+every 0.5 s, reset to home every 8 s. Step kinds, known from the step index (the schedule is by
+construction): ``plain``; ``encode`` (history sample + encoder); ``decode``; ``goals`` (goal
+inference, the new belief takes effect); ``sample`` (a history sample on a non-prediction tick).
+Reported per kind: count, p50 / p99 / max [us] of ``StepOutput.compute_us``. The same loop then
+runs with the PyTorch model (eager, 1 thread) in place of onnxruntime, and the ratios of the
+prediction steps are given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks._machine import machine
+
+
+class TorchPredictor:
+    """The checkpoint run by PyTorch eager behind the :class:`rtctl.Predictor` methods the
+    controller calls (``encode``, ``decode``), for the comparison."""
+
+    def __init__(self, onnx_path: str, checkpoint_path: str) -> None:
+        import torch
+
+        from export import checkpoint
+        from rtctl.predictor import Predictor
+
+        torch.set_num_threads(1)
+        self._torch = torch
+        self._meta = Predictor(onnx_path)
+        self.model, _ = checkpoint.load(checkpoint_path)
+        for k in ("dt", "history", "horizon", "decode_steps", "K"):
+            setattr(self, k, getattr(self._meta, k))
+        self._eye = torch.eye(self.K)
+
+    def encode(self, history):
+        from export.model import standardise
+        from rtctl.predictor import Encoding
+
+        torch = self._torch
+        with torch.no_grad():
+            x = torch.from_numpy(self._meta.states(history)[None]).float()
+            x_st, mask, present, p0 = standardise(x, self.model.cfg)
+            h = self.model.encode(x_st, mask)
+            probs = torch.softmax(self.model.prior_logits(h), -1)
+        return Encoding(
+            probs.numpy(), h.numpy(), present.numpy(), (p0 / self.model.cfg.scale).numpy()
+        )
+
+    def decode(self, enc, modes="all"):
+        from rtctl.predictor import BatchPrediction
+
+        torch, m = self._torch, self.model
+        idx = np.argmax(enc.probs, -1)[:, None] if modes == "ml" else np.arange(self.K)[None]
+        with torch.no_grad():
+            z = self._eye[torch.from_numpy(idx)]
+            o = m.decode(
+                torch.from_numpy(enc.h_x),
+                z,
+                torch.from_numpy(enc.present),
+                None,
+                horizon=self.decode_steps,
+            )
+            pos = m.positions(o["a"], torch.from_numpy(enc.origin) * m.cfg.scale)
+            L = o["L"] / m.cfg.scale
+            cov = m.cfg.dt**2 * torch.cumsum(L @ L.transpose(-1, -2), 2)
+        arrays = {"positions": pos.numpy(), "position_cov": cov.numpy(), "mode_index": idx}
+        return BatchPrediction(self, enc, arrays)  # type: ignore[arg-type]
+
+
+def kinds(cfg, steps_since_reset: np.ndarray) -> np.ndarray:
+    """The kind of every step from its index since the last reset."""
+    spt, pe = cfg.steps_per_tick, cfg.predict_every
+    k = steps_since_reset
+    tick = k % spt == 0
+    pred_tick = tick & ((k // spt) % pe == 0) & (k >= 2 * spt)  # >= 3 history samples
+    out = np.full(len(k), "plain", dtype=object)
+    out[tick] = "sample"
+    out[pred_tick] = "encode"
+    out[np.isin(k - 1, k[pred_tick]) & (k >= 1)] = "decode"
+    out[np.isin(k - 2, k[pred_tick]) & (k >= 2)] = "goals"
+    return out
+
+
+def run(ctl, steps: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    from rtctl.limits import Q_READY
+    from rtctl.progress import Progress
+
+    rng = np.random.default_rng(seed)
+    q0 = np.array(Q_READY, float)
+    us, since = np.empty(steps), np.empty(steps, dtype=np.int64)
+    period = round(8 * ctl.cfg.rate_hz)
+    bar = Progress(steps, desc=f"step {ctl.cfg.mode}", unit="step")
+    for i in range(steps):
+        if i % period == 0:
+            q, dq = q0.copy(), np.zeros(7)
+            ctl.reset(q)
+            buttons = np.array([1, 0, -1])
+        if i % 125 == 0:
+            buttons = np.where(rng.random(3) < 0.7, np.array([1, 0, -1]), rng.integers(-1, 2, 3))
+        out = ctl.step(q, dq, buttons)
+        dq = out.joint_velocity
+        q = q + dq * ctl.dt
+        us[i], since[i] = out.compute_us, out.step
+        bar.update()
+    bar.close()
+    return us, since
+
+
+def summarise(us: np.ndarray, kind: np.ndarray) -> dict:
+    res = {}
+    for k in ("plain", "sample", "encode", "decode", "goals"):
+        a = us[kind == k]
+        if a.size:
+            res[k] = {
+                "count": int(a.size),
+                "p50_us": round(float(np.percentile(a, 50)), 1),
+                "p99_us": round(float(np.percentile(a, 99)), 1),
+                "max_us": round(float(a.max()), 1),
+            }
+    return res
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--model", default="models/rt-traj100k.onnx")
+    ap.add_argument("--checkpoint", default="models/rt-traj100k.pt")
+    ap.add_argument("--steps", type=int, default=100_000)
+    ap.add_argument("--torch-steps", type=int, default=20_000)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default="results/bench_step.json")
+    args = ap.parse_args(argv)
+
+    from rtctl import Controller, ControllerConfig
+
+    cfg = ControllerConfig(rate_hz=250, mode="rt", model=args.model)
+    ctl = Controller(cfg)
+    us, since = run(ctl, args.steps, args.seed)
+    ort = summarise(us, kinds(cfg, since))
+    modes = {}
+    for mode in ("teleop", "maxent"):
+        c = Controller(ControllerConfig(rate_hz=250, mode=mode))
+        u2, s2 = run(c, args.steps // 5, args.seed)
+        modes[mode] = summarise(u2, kinds(cfg, s2))
+    tctl = Controller(cfg)
+    tctl.predictor = TorchPredictor(args.model, args.checkpoint)  # type: ignore[assignment]
+    ut, st = run(tctl, args.torch_steps, args.seed)
+    tor = summarise(ut, kinds(cfg, st))
+    ratio = {
+        k: round(tor[k]["p50_us"] / ort[k]["p50_us"], 2)
+        for k in ("encode", "decode", "goals")
+        if k in tor and k in ort
+    }
+    result = {
+        "benchmark": "bench_step",
+        "command": "python -m benchmarks.bench_step " + " ".join(argv or []),
+        "rate_hz": cfg.rate_hz,
+        "steps": args.steps,
+        "goal_modes": cfg.goal_modes,
+        "onnxruntime": ort,
+        "other_modes": modes,
+        "torch_eager": {"steps": args.torch_steps, **tor},
+        "torch_over_onnxruntime_p50": ratio,
+        "targets": {"plain_p99_us": 100, "prediction_tick_max_us": 1000},
+        "machine": machine(),
+    }
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
+    for name, table in (("onnxruntime", ort), ("torch eager", tor)):
+        for k, v in table.items():
+            if isinstance(v, dict):
+                print(
+                    f"{name:12s} {k:7s} n={v['count']:6d}  p50 {v['p50_us']:7.1f}  "
+                    f"p99 {v['p99_us']:7.1f}  max {v['max_us']:7.1f} us"
+                )
+    print(f"torch / onnxruntime (p50): {ratio} -> {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -12,12 +12,17 @@ from typing import Any
 
 import torch
 
-from export.model import DirectMLP, ResidualLSTM, RobotTrajectron, RTConfig
+from export.model import DirectMLP, ExponentialVelocity, ResidualLSTM, RobotTrajectron, RTConfig
 from rtctl.errors import ConfigError
 
 KIND = "rtctl.predictor-checkpoint"
 VERSION = 1
-MODELS = {"rt": RobotTrajectron, "lstm": ResidualLSTM, "mlp": DirectMLP}
+MODELS = {
+    "rt": RobotTrajectron,
+    "lstm": ResidualLSTM,
+    "mlp": DirectMLP,
+    "exp": ExponentialVelocity,
+}
 
 
 def feature_facts(cfg: RTConfig) -> dict[str, Any]:

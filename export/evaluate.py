@@ -55,8 +55,12 @@ def predictor_metrics(
     n_samples: int = 20,
     seed: int = 0,
     batch: int = 2048,
+    residual_cov: Any = None,
 ) -> dict[str, Any]:
-    """ADE/FDE (and for RT the multi-modal metrics and NLL) of a model on windows ``w``."""
+    """ADE/FDE (and for RT the multi-modal metrics and NLL) of a model on windows ``w``.
+
+    Deterministic predictors get an NLL too when their checkpoint holds the per-step Gaussian
+    of their training residuals (``residual_cov``)."""
     model.eval()
     gen = torch.Generator().manual_seed(seed)
     ml, modes, samples, nll = [], [], [], []
@@ -75,6 +79,10 @@ def predictor_metrics(
         else:
             ml.append(model(h)[1].double().numpy())
     out: dict[str, Any] = {"most_likely": _mm(ade_fde(np.concatenate(ml), w.future))}
+    if kind != "rt" and residual_cov is not None:
+        cov = np.broadcast_to(np.asarray(residual_cov)[None, None], (len(w), 1, 12, 3, 3))
+        nll_g = mixture_nll(np.ones((len(w), 1)), np.concatenate(ml)[:, None], cov, w.future)
+        out["nll_nats_per_step"] = round(float(nll_g.mean()), 3)
     if kind == "rt":
         out["best_of_25_modes"] = _mm(ade_fde(np.concatenate(modes), w.future))
         out[f"best_of_{n_samples}_samples"] = _mm(ade_fde(np.concatenate(samples), w.future))
@@ -163,7 +171,9 @@ def evaluate(
             metrics = (
                 onnx_metrics(name, w, n_samples, seed)
                 if model is None
-                else predictor_metrics(model, blob["model"], w, n_samples, seed)
+                else predictor_metrics(
+                    model, blob["model"], w, n_samples, seed, residual_cov=blob.get("residual_cov")
+                )
             )
             entry["models"][name] = {"kind": blob["model"], **metrics}
         result["protocols"][proto] = entry

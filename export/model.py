@@ -349,3 +349,24 @@ class DirectMLP(nn.Module):
         pos_u = p0[:, None] + rel
         prev = torch.cat((p0[:, None], pos_u[:, :-1]), 1)
         return (pos_u - prev) / cfg.dt, pos_u / cfg.scale
+
+
+class ExponentialVelocity(nn.Module):
+    """The controller-aware extrapolation baseline: the present velocity decaying as
+    ``exp(-k t)``, ``p(t) = p + v (1 - exp(-k t)) / k`` (the MMC servo converges roughly
+    exponentially). ``k`` [1/s] is fitted on the training split (``rtctl train --model exp``)."""
+
+    def __init__(self, cfg: RTConfig | None = None, k: float = 0.7) -> None:
+        super().__init__()
+        self.cfg = cfg or RTConfig()
+        self.register_buffer("k", torch.tensor(float(k)))
+
+    def forward(self, history: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Velocities ``(B, T, 3)`` [units/s] and positions ``(B, T, 3)`` [m]."""
+        cfg = self.cfg
+        p, v = history[:, -1, :3], history[:, -1, 3:6]
+        t = cfg.dt * torch.arange(1, cfg.horizon + 1, dtype=history.dtype)[None, :, None]
+        k = self.k.to(history.dtype)
+        pos = p[:, None] + v[:, None] * (1 - torch.exp(-k * t)) / k
+        prev = torch.cat((p[:, None], pos[:, :-1]), 1)
+        return (pos - prev) * cfg.scale / cfg.dt, pos

@@ -30,7 +30,7 @@ import torch
 from export import checkpoint
 from export.dataset import sample_windows, sequence_bank
 from export.losses import LossConfig, future_velocity_units, rt_loss
-from export.model import RTConfig
+from export.model import ExponentialVelocity, RTConfig
 from export.windows import ade_fde, chunk_windows
 from rtctl import data
 from rtctl.errors import ConfigError
@@ -157,6 +157,64 @@ def validate(model: torch.nn.Module, kind: str, windows) -> dict[str, float]:
     return {"ade_mm": round(1000 * a, 3), "fde_mm": round(1000 * f, 3)}
 
 
+@torch.no_grad()
+def residual_cov(model: torch.nn.Module, w) -> list:
+    """Per-step covariance ``(T, 3, 3)`` [m^2] of a deterministic predictor's errors on windows
+    ``w``: the Gaussian its NLL is scored with (``rtctl evaluate``)."""
+    model.eval()
+    pos = model(torch.from_numpy(w.history.astype(np.float32)))[1].double().numpy()
+    model.train()
+    r = w.future - pos
+    return (np.einsum("bti,btj->tij", r, r) / len(r)).tolist()
+
+
+def _fit_exponential(bank, val, out: Path, cfg: TrainConfig, data_path, command: str) -> dict:
+    """Fit the decay rate k [1/s] of :class:`~export.model.ExponentialVelocity` on the train
+    windows of epoch 0 (ADE, a grid over 0.05..10 1/s then a local refinement)."""
+    from export.baselines import exponential_velocity
+
+    t0 = time.monotonic()
+    rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, 0]))
+    w = sample_windows(bank, rng)
+
+    def ade(k: float) -> float:
+        return ade_fde(exponential_velocity(w, k), w.future)[0]
+
+    grid = np.geomspace(0.05, 10.0, 60)
+    k = float(grid[int(np.argmin([ade(g) for g in grid]))])
+    for _ in range(30):  # golden-section refinement around the best grid point
+        lo, hi = k / 1.15, k * 1.15
+        a, b = lo + 0.382 * (hi - lo), lo + 0.618 * (hi - lo)
+        k = a if ade(a) < ade(b) else b
+    model = ExponentialVelocity(cfg.rt, k)
+    metrics = validate(model, "exp", val)
+    entry = {"epoch": 1, "iterations": 0, "k_per_s": round(k, 4), "val_t8_ml": metrics}
+    record = {
+        "command": command,
+        "seed": cfg.seed,
+        "config": json.loads(json.dumps(asdict(cfg))),
+        "data": {
+            "path": str(data_path),
+            "sha256": data_hash(data_path),
+            "train_windows": len(w),
+            "val_windows": len(val),
+        },
+        "git_commit": _git_commit(),
+        "epochs": [entry],
+        "best": entry,
+        "wall_s": round(time.monotonic() - t0, 2),
+        "status": "finished",
+    }
+    checkpoint.save(
+        out / "model.pt",
+        model,
+        "exp",
+        {"record": record | {"val_t8_ml": metrics}, "residual_cov": residual_cov(model, w)},
+    )
+    (out / "record.json").write_text(json.dumps(record, indent=1) + "\n")
+    return record
+
+
 def _build(cfg: TrainConfig) -> torch.nn.Module:
     return checkpoint.MODELS[cfg.model](cfg.rt)
 
@@ -189,6 +247,8 @@ def train(
     val = chunk_windows(ts.subset(split["val"]), present=8)
     n_batches = -(-len(bank) // cfg.batch_size)
 
+    if cfg.model == "exp":
+        return _fit_exponential(bank, val, out, cfg, data_path, command)
     torch.manual_seed(cfg.seed)
     model = _build(cfg)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
@@ -299,6 +359,7 @@ def train(
         entry = {
             "epoch": epoch + 1,
             "iterations": it,
+            "wall_s": round(wall0 + time.monotonic() - t_run, 2),
             "lr": cfg.lr_at(it),
             "train": {k: round(v / n, 5) for k, v in sums.items()},
             "val_t8_ml": metrics,
@@ -306,17 +367,16 @@ def train(
         record["epochs"].append(entry)
         if record["best"] is None or metrics["ade_mm"] < record["best"]["val_t8_ml"]["ade_mm"]:
             record["best"] = entry
-            checkpoint.save(
-                out / "model.pt",
-                model,
-                cfg.model,
-                {
-                    "record": {
-                        k: record[k] for k in ("command", "seed", "config", "data", "git_commit")
-                    }
-                    | {"epoch": epoch + 1, "val_t8_ml": metrics}
-                },
-            )
+            extra: dict[str, Any] = {
+                "record": {
+                    k: record[k] for k in ("command", "seed", "config", "data", "git_commit")
+                }
+                | {"epoch": epoch + 1, "val_t8_ml": metrics}
+            }
+            if cfg.model != "rt":  # the Gaussian its NLL is scored with, from train windows
+                n = min(len(w), 20_000)
+                extra["residual_cov"] = residual_cov(model, w.take(np.arange(n)))
+            checkpoint.save(out / "model.pt", model, cfg.model, extra)
         epoch, start_batch = epoch + 1, 0
         save_state(epoch, 0)
         last_ckpt = time.monotonic()

@@ -43,6 +43,10 @@ class Windows:
         """``(B, 9)`` state of the last history frame."""
         return self.history[:, -1]
 
+    def take(self, idx: np.ndarray) -> Windows:
+        """The windows at ``idx``."""
+        return Windows(self.history[idx], self.n_history[idx], self.future[idx], self.traj[idx])
+
 
 def chunk_windows(ts: TrajectorySet, present: int = 8) -> Windows:
     """All 20-frame chunks of every trajectory with present index ``present`` (3..8)."""

@@ -248,9 +248,10 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--out", required=True, help="run directory, e.g. runs/rt-100k")
     t.add_argument(
         "--model",
-        choices=("rt", "lstm", "mlp"),
+        choices=("rt", "lstm", "mlp", "exp"),
         default="rt",
-        help="rt = Robot Trajectron (default); lstm = residual LSTM; mlp = direct MLP regressor",
+        help="rt = Robot Trajectron (default); lstm = residual LSTM; mlp = direct MLP "
+        "regressor; exp = exponential-decay extrapolation (k fitted, seconds)",
     )
     t.add_argument("--epochs", type=_positive_int, default=10)
     t.add_argument("--batch-size", type=_positive_int, default=256)

@@ -131,7 +131,11 @@ def test_resume_ends_identical_to_an_uninterrupted_run(tiny, tmp_path):
     b = train(tiny, tmp_path / "b", cfg, progress=False, stop_after_iterations=3)
     assert b["status"] == "stopped"
     b = train(tiny, tmp_path / "b", cfg, progress=False, resume=True)
-    assert b["status"] == "finished" and a["epochs"] == b["epochs"]
+
+    def results(rec):  # everything but the wall time
+        return [{k: v for k, v in e.items() if k != "wall_s"} for e in rec["epochs"]]
+
+    assert b["status"] == "finished" and results(a) == results(b)
     sa = torch.load(tmp_path / "a" / "checkpoint.pt", weights_only=False)["model"]
     sb = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)["model"]
     assert all(torch.equal(sa[k], sb[k]) for k in sa)
@@ -163,3 +167,19 @@ def test_loss_switches_change_the_loss():
     torch.manual_seed(1)
     b, tb = rt_loss(m, h, f, 10, LossConfig(use_mi=False, use_wta_mse=False))
     assert "mse" in ta and "mse" not in tb and a.item() != b.item()
+
+
+def test_exponential_baseline_is_fitted_and_scored_with_a_gaussian(tiny, tmp_path):
+    from export.evaluate import evaluate
+
+    rec = train(tiny, tmp_path / "exp", TrainConfig(model="exp"), progress=False)
+    k = rec["best"]["k_per_s"]
+    assert 0.05 <= k <= 10 and rec["status"] == "finished"
+    model, blob = checkpoint.load(tmp_path / "exp" / "model.pt")
+    assert float(model.k) == pytest.approx(k, abs=1e-4)  # the record rounds to 4 places
+    assert np.asarray(blob["residual_cov"]).shape == (12, 3, 3)
+    res = evaluate([tmp_path / "exp" / "model.pt"], tiny)
+    m = res["protocols"]["t8"]["models"][str(tmp_path / "exp" / "model.pt")]
+    cv = res["protocols"]["t8"]["baselines"]["constant_velocity"]
+    assert m["most_likely"]["ade_mm"] < cv["ade_mm"]  # a fitted decay beats constant velocity
+    assert np.isfinite(m["nll_nats_per_step"])

@@ -205,6 +205,20 @@ class MMC:
             return MMCSolution(np.zeros(n), np.zeros(6), e, eps, False)
         return MMCSolution(x[:n], x[n:], e, eps, True)
 
+    def solve_twist(self, q: np.ndarray, twist_ee: np.ndarray, eps: float) -> MMCSolution:
+        """One QP for a given end-effector-frame twist ``(6,)`` (no pose target); ``eps`` sets
+        the slack weight ``1 / eps`` (the generator's L1 pose error; use the twist's size)."""
+        n = self.kin.nq
+        pose, J_base, J_ee = self.kin.jacobians(q)
+        self._P_slack_diag[:] = 1.0 / max(eps, 1e-12)
+        self._c[:n] = -manipulability_gradient(J_base)
+        self._A[:, :n] = J_ee
+        G, h = self.damper(q)
+        x = self._qp(self._P, self._c, G, h, self._A, np.asarray(twist_ee, dtype=np.float64))
+        if x is None:
+            return MMCSolution(np.zeros(n), np.zeros(6), np.zeros(6), eps, False)
+        return MMCSolution(x[:n], x[n:], np.zeros(6), eps, True)
+
     def _qp(
         self,
         P: np.ndarray,
@@ -241,3 +255,30 @@ class MMC:
             self._ub,
             solver=solver.split(":", 1)[1],
         )
+
+
+class MMCTwistSolver:
+    """The MMC QP behind :class:`rtctl.kinematics.TwistSolver`'s interface, so a
+    :class:`rtctl.Controller` can use it (``Controller(cfg, solver=MMCTwistSolver(kin))``):
+    the grasp-point velocity and an orientation hold become an end-effector-frame twist, and the
+    QP maximises manipulability while tracking it (falls back to zero motion if infeasible)."""
+
+    def __init__(self, kin: PandaKinematics, orientation_gain: float = 1.0, **mmc) -> None:
+        import pinocchio as pin
+
+        self._log3 = pin.log3
+        self.kin = kin
+        self.mmc = MMC(kin, MMCConfig(**mmc))
+        self.gain = orientation_gain
+        self.R_ref = np.eye(3)
+
+    def set_reference_orientation(self, R: np.ndarray) -> None:
+        self.R_ref = np.array(R, dtype=np.float64)
+
+    def solve(self, q: np.ndarray, v_lin: np.ndarray, pose_J=None) -> np.ndarray:
+        pose = self.kin.ee_pose(q) if pose_J is None else pose_J[0]
+        R = pose.rotation
+        w = self.gain * self._log3(self.R_ref @ R.T)
+        twist = np.concatenate((R.T @ v_lin, R.T @ w))
+        sol = self.mmc.solve_twist(q, twist, float(np.abs(twist).sum()) + 1e-3)
+        return sol.dq

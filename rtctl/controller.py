@@ -112,11 +112,14 @@ class Controller:
         ConfigError: at construction, for a bad config or model file.
     """
 
-    def __init__(self, cfg: ControllerConfig) -> None:
+    def __init__(self, cfg: ControllerConfig, solver: Any = None) -> None:
+        """``solver``: an object with ``solve(q, v_lin, (pose, J)) -> dq`` and
+        ``set_reference_orientation(R)``, e.g. ``hil.mmc.MMCTwistSolver``; default the
+        damped-least-squares :class:`~rtctl.kinematics.TwistSolver`."""
         self.cfg = cfg
         self.limits = PANDA.with_margin()
         self.kin = PandaKinematics()
-        self.solver = TwistSolver(self.kin, cfg.solver)
+        self.solver = solver if solver is not None else TwistSolver(self.kin, cfg.solver)
         self.dt = 1.0 / cfg.rate_hz
         self.limiter = JointCommandLimiter(self.limits.joint, self.dt)
         self.goals = np.asarray(cfg.goals, dtype=np.float64).reshape(-1, 3)

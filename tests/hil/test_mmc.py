@@ -112,3 +112,22 @@ def test_bad_config():
         MMCConfig(solver="cvxopt")
     with pytest.raises(ConfigError, match="damper_stop"):
         MMCConfig(damper_stop=1.0)
+
+
+def test_mmc_behind_the_controllers_twist_solver_interface():
+    from hil.mmc import MMCTwistSolver
+    from rtctl import Controller, ControllerConfig
+    from rtctl.limits import PANDA, Q_READY
+
+    ctl = Controller(ControllerConfig(mode="teleop"), solver=None)
+    ctl = Controller(ControllerConfig(mode="teleop"), solver=MMCTwistSolver(ctl.kin))
+    q, dq = np.array(Q_READY, float), np.zeros(7)
+    ctl.reset(q)
+    x0 = ctl.kin.ee_pose(q).position
+    lim = PANDA.with_margin().joint
+    for _ in range(250):
+        out = ctl.step(q, dq, np.array([1, 0, -1]))
+        assert np.all(np.abs(out.joint_velocity) <= lim.dq_max + 1e-12)
+        q, dq = q + out.joint_velocity * ctl.dt, out.joint_velocity
+    d = ctl.kin.ee_pose(q).position - x0
+    assert d[0] > 0.05 and d[2] < -0.03 and abs(d[1]) < 0.01

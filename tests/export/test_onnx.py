@@ -148,3 +148,21 @@ def test_lstm_checkpoints_are_refused(tmp_path):
     checkpoint.save(tmp_path / "l.pt", ResidualLSTM(), "lstm", {})
     with pytest.raises(ConfigError, match="only 'rt' models export"):
         export(tmp_path / "l.pt", tmp_path / "l.onnx")
+
+
+def test_evaluate_gives_the_same_numbers_for_the_pt_and_the_onnx(exported):
+    from export.evaluate import onnx_metrics, predictor_metrics
+    from export.windows import Windows
+
+    model, path = exported
+    rng = np.random.default_rng(11)
+    B = 64
+    h = histories(rng, B, 20)
+    states = np.stack([history_states(h[b, :8]) for b in range(B)])
+    w = Windows(states, np.full(B, 8), h[:, 8:20], np.arange(B))
+    a = predictor_metrics(model, "rt", w)
+    b = onnx_metrics(path, w)
+    for key in ("most_likely", "best_of_25_modes"):
+        assert a[key] == pytest.approx(b[key], abs=0.011), key
+    # float32 (torch) vs float64 (numpy) Mahalanobis terms; trained models agree to 1e-3 nats
+    assert a["nll_nats_per_step"] == pytest.approx(b["nll_nats_per_step"], rel=5e-3)

@@ -1,0 +1,235 @@
+"""The HIL bus protocol: ``hil/franka.dbc`` is the contract, this module its hot-path codecs.
+
+CAN FD, 11-bit IDs, little-endian signals. Every frame carries a rolling 8-bit counter and, in
+its last byte, a CRC-8/SAE-J1850 (poly 0x1D, init 0xFF, xor-out 0xFF) over the other data bytes
+followed by the frame ID's two bytes (little-endian), so a frame copied to another ID fails the
+check, as in AUTOSAR E2E profiles.
+
+==========  ======  =====  ====================  ===================================
+ID          name    bytes  rate                  content
+==========  ======  =====  ====================  ===================================
+0x010       EStop   8      on event              engage (latched until reset)
+0x080       Status  8      50 Hz                 mode, error flags, rejected count
+0x100       Command 16     control rate (250)    dq1..7 int16 x 1e-4 rad/s
+0x180       State   48     state rate (250)      q1..7 int32 x 1e-7 rad, dq1..7 int16, mode
+0x200       Enable  8      on event              0 disable, 1 enable, 2 reset
+0x300       Buttons 8      50 Hz                 +x -x +y -y +z -z bits
+0x701-703   Heart.  8      10 Hz                 node, state
+==========  ======  =====  ====================  ===================================
+
+The codecs are precompiled :class:`struct.Struct` objects (cantools is ~30x slower per frame);
+tests/hil/test_protocol.py proves them byte-identical to cantools on the DBC for random in-range
+values. Decoders check length and CRC and raise :class:`ProtocolError`; counters and ranges are
+the receiving node's business.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rtctl.errors import RtctlError
+
+DBC_PATH = Path(__file__).with_name("franka.dbc")
+
+ESTOP, STATUS, COMMAND, STATE, ENABLE, BUTTONS = 0x010, 0x080, 0x100, 0x180, 0x200, 0x300
+HEARTBEAT = {"robot": 0x701, "driver": 0x702, "operator": 0x703}
+LENGTHS = {ESTOP: 8, STATUS: 8, COMMAND: 16, STATE: 48, ENABLE: 8, BUTTONS: 8}
+LENGTHS |= {i: 8 for i in HEARTBEAT.values()}
+
+Q_SCALE = 1e-7  # rad per count
+DQ_SCALE = 1e-4  # rad/s per count
+
+# modes (JointState.mode, RobotStatus.mode)
+DISABLED, ENABLED, COMM_FAULT, ESTOPPED, FAULT = range(5)
+MODE_NAMES = ("DISABLED", "ENABLED", "COMM_FAULT", "ESTOP", "FAULT")
+# RobotStatus.errors bits
+ERR_LIMIT, ERR_CHECKSUM, ERR_COUNTER, ERR_LENGTH, ERR_UNKNOWN_ID, ERR_WATCHDOG, ERR_ESTOP = (
+    1 << i for i in range(7)
+)
+
+_STATE = struct.Struct("<7i7hBB3xB")
+_COMMAND = struct.Struct("<7hBB")
+_STATUS = struct.Struct("<BHHxBB")
+_BYTE_FRAME = struct.Struct("<B5xBB")  # one u8 signal, counter, crc (EStop, Enable, Buttons)
+_HEART = struct.Struct("<BB4xBB")
+
+
+class ProtocolError(RtctlError):
+    """A frame that cannot be decoded: wrong length or failed CRC."""
+
+
+def _crc_table() -> tuple[int, ...]:
+    table = []
+    for b in range(256):
+        c = b
+        for _ in range(8):
+            c = ((c << 1) ^ 0x1D) & 0xFF if c & 0x80 else (c << 1) & 0xFF
+        table.append(c)
+    return tuple(table)
+
+
+_TABLE = _crc_table()
+
+
+def crc8(data: bytes, frame_id: int = 0, with_id: bool = True) -> int:
+    """CRC-8/SAE-J1850 of ``data`` (then the frame ID's two bytes, little-endian)."""
+    c = 0xFF
+    t = _TABLE
+    for b in data:
+        c = t[c ^ b]
+    if with_id:
+        c = t[c ^ (frame_id & 0xFF)]
+        c = t[c ^ ((frame_id >> 8) & 0xFF)]
+    return c ^ 0xFF
+
+
+def _seal(frame_id: int, body: bytearray) -> bytes:
+    body[-1] = crc8(bytes(body[:-1]), frame_id)
+    return bytes(body)
+
+
+def _open(frame_id: int, data: bytes | bytearray) -> None:
+    n = LENGTHS.get(frame_id)
+    if n is None:
+        raise ProtocolError(f"unknown frame ID 0x{frame_id:03X}")
+    if len(data) != n:
+        raise ProtocolError(f"frame 0x{frame_id:03X}: {len(data)} bytes, expected {n}")
+    if crc8(bytes(data[:-1]), frame_id) != data[-1]:
+        raise ProtocolError(f"frame 0x{frame_id:03X}: CRC mismatch")
+
+
+# -- JointState --------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class JointState:
+    q: np.ndarray  # (7,) rad
+    dq: np.ndarray  # (7,) rad/s
+    mode: int
+    counter: int
+
+
+def encode_state(q: np.ndarray, dq: np.ndarray, mode: int, counter: int) -> bytes:
+    qi = np.rint(np.asarray(q) / Q_SCALE).astype(np.int64).tolist()
+    di = np.rint(np.asarray(dq) / DQ_SCALE).astype(np.int64).tolist()
+    return _seal(STATE, bytearray(_STATE.pack(*qi, *di, counter & 0xFF, mode, 0)))
+
+
+def decode_state(data: bytes) -> JointState:
+    _open(STATE, data)
+    v = _STATE.unpack(data)
+    return JointState(
+        np.array(v[:7], dtype=np.float64) * Q_SCALE,
+        np.array(v[7:14], dtype=np.float64) * DQ_SCALE,
+        v[15],
+        v[14],
+    )
+
+
+# -- JointCommand ------------------------------------------------------------------------------
+def encode_command(dq: np.ndarray, counter: int) -> bytes:
+    di = np.rint(np.asarray(dq) / DQ_SCALE).astype(np.int64).tolist()
+    return _seal(COMMAND, bytearray(_COMMAND.pack(*di, counter & 0xFF, 0)))
+
+
+def decode_command(data: bytes) -> tuple[np.ndarray, int]:
+    """``(dq (7,) [rad/s], counter)``."""
+    _open(COMMAND, data)
+    v = _COMMAND.unpack(data)
+    return np.array(v[:7], dtype=np.float64) * DQ_SCALE, v[7]
+
+
+# -- RobotStatus -------------------------------------------------------------------------------
+def encode_status(mode: int, errors: int, rejected: int, counter: int) -> bytes:
+    body = _STATUS.pack(mode, errors & 0xFFFF, rejected & 0xFFFF, counter & 0xFF, 0)
+    return _seal(STATUS, bytearray(body))
+
+
+def decode_status(data: bytes) -> tuple[int, int, int, int]:
+    """``(mode, errors, rejected, counter)``."""
+    _open(STATUS, data)
+    mode, errors, rejected, counter, _ = _STATUS.unpack(data)
+    return mode, errors, rejected, counter
+
+
+# -- one-byte frames ---------------------------------------------------------------------------
+def encode_byte(frame_id: int, value: int, counter: int) -> bytes:
+    """EStop (engage), EnableRequest (request) or Buttons (bits +x -x +y -y +z -z)."""
+    return _seal(frame_id, bytearray(_BYTE_FRAME.pack(value, counter & 0xFF, 0)))
+
+
+def decode_byte(frame_id: int, data: bytes) -> tuple[int, int]:
+    """``(value, counter)`` of an EStop, EnableRequest or Buttons frame."""
+    _open(frame_id, data)
+    value, counter, _ = _BYTE_FRAME.unpack(data)
+    return value, counter
+
+
+def buttons_to_bits(direction: np.ndarray) -> int:
+    """``(3,)`` in {-1, 0, 1} -> the six button bits."""
+    bits = 0
+    for axis, d in enumerate(np.asarray(direction).tolist()):
+        if d > 0:
+            bits |= 1 << (2 * axis)
+        elif d < 0:
+            bits |= 1 << (2 * axis + 1)
+    return bits
+
+
+def bits_to_buttons(bits: int) -> np.ndarray:
+    """The six button bits -> ``(3,)`` int direction (a pressed pair cancels)."""
+    return np.array(
+        [((bits >> (2 * a)) & 1) - ((bits >> (2 * a + 1)) & 1) for a in range(3)], dtype=np.int64
+    )
+
+
+def encode_heartbeat(node: str, state: int, counter: int) -> bytes:
+    fid = HEARTBEAT[node]
+    return _seal(fid, bytearray(_HEART.pack(fid & 0xFF, state, counter & 0xFF, 0)))
+
+
+def decode_heartbeat(frame_id: int, data: bytes) -> tuple[int, int, int]:
+    """``(node, state, counter)``."""
+    _open(frame_id, data)
+    node, state, counter, _ = _HEART.unpack(data)
+    return node, state, counter
+
+
+# -- bus load ----------------------------------------------------------------------------------
+def frame_bits(length: int, fd: bool = True) -> tuple[int, int]:
+    """Worst-case bits of a base-format (11-bit) data frame with ``length`` data bytes:
+    ``(nominal-rate bits, data-rate bits)``.
+
+    Classic CAN: 47 + 8 n bits and worst-case stuffing of the 34 + 8 n stuffable bits
+    (``(34 + 8n - 1) // 4``), all at the nominal rate. CAN FD (ISO 11898-1:2015), base format:
+    arbitration and end phase at the nominal rate (SOF, 11 ID, RRS, IDE, FDF, res, BRS and the
+    ACK/EOF/IFS tail: 30 bits + their stuffing), and ESI, DLC, data, the stuff count and the
+    CRC (17 bits up to 16 bytes, 21 above) with fixed stuff bits at the data rate.
+    """
+    if not fd:
+        return 47 + 8 * length + (34 + 8 * length - 1) // 4, 0
+    crc = 17 if length <= 16 else 21
+    data_phase = 1 + 4 + 8 * length + 4 + crc
+    fixed_stuff = (crc + 4) // 4 + 1
+    stuff = (1 + 4 + 8 * length) // 4
+    return 30 + 4, data_phase + fixed_stuff + stuff
+
+
+def bus_load(
+    frames: dict[int, float], nominal_bps: float = 1e6, data_bps: float = 5e6, fd: bool = True
+) -> float:
+    """Share of the bus ``frames`` ({frame ID: frames per second}) take, worst case."""
+    t = 0.0
+    for fid, rate in frames.items():
+        nom, dat = frame_bits(LENGTHS[fid], fd)
+        t += rate * (nom / nominal_bps + (dat / data_bps if fd else 0.0))
+    return t
+
+
+def default_traffic(rate_hz: float = 250.0) -> dict[int, float]:
+    """Frames per second of a HIL run at control/state rate ``rate_hz``."""
+    t = {STATE: rate_hz, COMMAND: rate_hz, STATUS: 50.0, BUTTONS: 50.0}
+    t |= {fid: 10.0 for fid in HEARTBEAT.values()}
+    return t

@@ -1,0 +1,105 @@
+"""The bus protocol: struct codecs equal cantools on the DBC; CRC, lengths, ranges, bus load."""
+
+import numpy as np
+import pytest
+
+cantools = pytest.importorskip("cantools")
+
+from hil import protocol as P  # noqa: E402
+
+DB = cantools.database.load_file(str(P.DBC_PATH))
+
+
+def with_crc(frame_id, data: bytes) -> bytes:
+    """cantools' bytes with our CRC in the last byte (cantools encodes checksum=0 first)."""
+    return data[:-1] + bytes([P.crc8(data[:-1], frame_id)])
+
+
+def test_crc8_is_sae_j1850():
+    assert P.crc8(b"123456789", with_id=False) == 0x4B  # the catalogue check value
+
+
+def test_state_codec_equals_cantools(rng):
+    m = DB.get_message_by_frame_id(P.STATE)
+    for _ in range(500):
+        q = rng.uniform(-3.9, 3.9, 7)
+        dq = rng.uniform(-3.1, 3.1, 7)
+        counter, mode = int(rng.integers(256)), int(rng.integers(5))
+        ours = P.encode_state(q, dq, mode, counter)
+        sig = {f"q{i + 1}": round(q[i] / 1e-7) * 1e-7 for i in range(7)}
+        sig |= {f"dq{i + 1}": round(dq[i] / 1e-4) * 1e-4 for i in range(7)}
+        sig |= {"counter": counter, "mode": mode, "checksum": 0}
+        theirs = with_crc(P.STATE, m.encode(sig, strict=True))
+        assert ours == theirs
+        back = P.decode_state(ours)
+        assert np.abs(back.q - q).max() <= 0.5e-7 + 1e-12
+        assert np.abs(back.dq - dq).max() <= 0.5e-4 + 1e-12
+        assert (back.counter, back.mode) == (counter, mode)
+        dec = DB.decode_message(P.STATE, ours)
+        assert np.allclose([dec[f"q{i + 1}"] for i in range(7)], back.q, atol=1e-12)
+
+
+def test_command_status_byte_and_heartbeat_codecs_equal_cantools(rng):
+    cmd = DB.get_message_by_frame_id(P.COMMAND)
+    for _ in range(300):
+        dq, c = rng.uniform(-2.6, 2.6, 7), int(rng.integers(256))
+        sig = {f"dq{i + 1}": round(dq[i] / 1e-4) * 1e-4 for i in range(7)}
+        theirs = with_crc(P.COMMAND, cmd.encode(sig | {"counter": c, "checksum": 0}, strict=True))
+        assert P.encode_command(dq, c) == theirs
+        assert P.decode_command(theirs)[1] == c
+        st = DB.get_message_by_frame_id(P.STATUS)
+        mode, err, rej = (
+            int(rng.integers(5)),
+            int(rng.integers(1 << 16)),
+            int(rng.integers(1 << 16)),
+        )
+        s = {"mode": mode, "errors": err, "rejected": rej, "counter": c, "checksum": 0}
+        assert P.encode_status(mode, err, rej, c) == with_crc(P.STATUS, st.encode(s, strict=True))
+        bits = int(rng.integers(64))
+        b = DB.get_message_by_frame_id(P.BUTTONS)
+        names = ("x_pos", "x_neg", "y_pos", "y_neg", "z_pos", "z_neg")
+        s = {n: (bits >> i) & 1 for i, n in enumerate(names)} | {"counter": c, "checksum": 0}
+        assert P.encode_byte(P.BUTTONS, bits, c) == with_crc(P.BUTTONS, b.encode(s, strict=True))
+        hb = DB.get_message_by_frame_id(P.HEARTBEAT["driver"])
+        s = {"node": 2, "state": 1, "counter": c, "checksum": 0}
+        assert P.encode_heartbeat("driver", 1, c) == with_crc(
+            P.HEARTBEAT["driver"], hb.encode(s, strict=True)
+        )
+
+
+def test_cantools_strict_encoding_rejects_out_of_range_values():
+    cmd = DB.get_message_by_frame_id(P.COMMAND)
+    sig = {f"dq{i + 1}": 0.0 for i in range(7)} | {"counter": 0, "checksum": 0}
+    cmd.encode(sig, strict=True)
+    with pytest.raises(cantools.database.EncodeError):
+        cmd.encode(sig | {"dq3": 2.8}, strict=True)  # beyond the Panda's 2.61 rad/s
+    with pytest.raises(cantools.database.EncodeError):
+        cmd.encode(sig | {"counter": 256}, strict=True)
+
+
+def test_decoders_reject_corruption_wrong_length_and_foreign_ids():
+    good = P.encode_command(np.full(7, 0.1), 7)
+    bad = bytearray(good)
+    bad[3] ^= 0x10
+    with pytest.raises(P.ProtocolError, match="CRC"):
+        P.decode_command(bytes(bad))
+    with pytest.raises(P.ProtocolError, match="15 bytes, expected 16"):
+        P.decode_command(good[:-1])
+    # the same bytes are not a valid frame under another ID (the CRC covers the ID)
+    with pytest.raises(P.ProtocolError, match="CRC"):
+        P.decode_byte(P.ESTOP, P.encode_byte(P.ENABLE, 1, 3))
+    with pytest.raises(P.ProtocolError, match="unknown frame ID"):
+        P._open(0x7FF, bytes(8))
+
+
+def test_buttons_round_trip():
+    for d in ([1, 0, -1], [0, 0, 0], [-1, 1, 1]):
+        assert P.bits_to_buttons(P.buttons_to_bits(np.array(d))).tolist() == d
+    assert P.bits_to_buttons(0b11).tolist() == [0, 0, 0]  # +x and -x together cancel
+
+
+def test_bus_load_at_250_hz_is_far_below_half():
+    load = P.bus_load(P.default_traffic(250.0))
+    assert 0.05 < load < 0.5
+    classic_state = P.frame_bits(8, fd=False)[0]
+    assert classic_state == 47 + 64 + (34 + 64 - 1) // 4  # 135 bits, the textbook worst case

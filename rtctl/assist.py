@@ -75,6 +75,11 @@ class AssistWeights:
     a_tr: float = 0.0
 
 
+def _usable(p: np.ndarray) -> bool:
+    """Non-empty, all finite, some positive (one reduction for the finiteness)."""
+    return p.size > 0 and math.isfinite(float(p.sum())) and float(p.max()) > 0
+
+
 def unit(v: np.ndarray) -> np.ndarray:
     """``v / |v|``, or zeros when ``|v|`` is (numerically) zero."""
     n = math.sqrt(float(v @ v))
@@ -94,11 +99,10 @@ def goal_direction(
     ``probs (G,)``: the probability-weighted sum of unit vectors (code) or the unit vector to the
     argmax goal (paper). Zero if the probabilities are all zero or not finite."""
     p = np.asarray(probs, dtype=np.float64)
-    if p.size == 0 or not np.all(np.isfinite(p)) or not p.max() > 0:
+    if not _usable(p):
         return np.zeros(3)
     d = goals - x
-    n = np.sqrt((d * d).sum(1))
-    u = np.where(n[:, None] > _TINY, d / np.maximum(n, _TINY)[:, None], 0.0)
+    u = d / np.maximum(np.sqrt(np.einsum("ij,ij->i", d, d)), _TINY)[:, None]
     if rule == "argmax":
         return v_max * u[int(np.argmax(p))]
     return v_max * unit(p @ u)
@@ -107,7 +111,7 @@ def goal_direction(
 def goal_weight(probs: np.ndarray, cfg: AssistConfig) -> float:
     """``w_g`` from the goal probabilities (0 when they are all zero or not finite)."""
     p = np.asarray(probs, dtype=np.float64)
-    if p.size == 0 or not np.all(np.isfinite(p)) or not p.max() > 0:
+    if not _usable(p):
         return 0.0
     g = cfg.gamma * float(p.max())
     w = max(g, cfg.w_g_floor) if cfg.w_g_rule == "max" else min(g, cfg.w_g_floor)

@@ -245,7 +245,7 @@ class Controller:
         pose, J, _ = self.kin.jacobians(q)
         x = pose.position
         if buttons:
-            v_u = user_velocity(np.clip(u, -1, 1), self.cfg.v_max)
+            v_u = user_velocity(np.minimum(np.maximum(u, -1.0), 1.0), self.cfg.v_max)
             speed = self.cfg.v_max
         else:
             speed = min(float(np.sqrt(u @ u)), self.cfg.v_max)

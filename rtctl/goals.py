@@ -123,7 +123,7 @@ def _crossings(
     z0, z1 = mu[rows, km, 2], mu[rows, np.minimum(k, T), 2]
     dz = z0 - z1
     lam = np.where(dz > 0, (z0 - h) / np.where(dz > 0, dz, 1.0), 1.0)
-    lam = np.where(k == 0, 1.0, np.clip(lam, 0.0, 1.0))
+    lam = np.where(k == 0, 1.0, np.minimum(np.maximum(lam, 0.0), 1.0))
     k1 = np.minimum(k, T)
     m = mu[rows, km] + lam[:, None] * (mu[rows, k1] - mu[rows, km])
     c = cv[rows, km] + lam[:, None, None] * (cv[rows, k1] - cv[rows, km])
@@ -197,7 +197,7 @@ def infer_goals(
     qw = (np.outer(_GL_W, _GL_W) * r * r).ravel()
     pts = g[:, None, :2] + r * np.stack((qx.ravel(), qy.ravel()), -1)[None]
     dens = _gauss2(np.broadcast_to(pts, (S, G, 16, 2)), m, C)  # (S, G, 16)
-    mass = np.clip((dens * qw).sum(-1), 0.0, 1.0)  # (S, G)
+    mass = np.minimum(np.maximum((dens * qw).sum(-1), 0.0), 1.0)  # (S, G)
     wc = np.where(crossed, w, 0.0)
     raw = wc @ mass
     total = raw.sum()

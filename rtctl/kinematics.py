@@ -281,7 +281,10 @@ class TwistSolver:
         if c.posture_gain:
             # posture pull projected by I - J^+ J of the damped inverse (one solve, two columns)
             null = c.posture_gain * (self.posture - q)
-            sol = np.linalg.solve(JJt, np.stack((task, J @ null), 1))
+            rhs = np.empty((6, 2))
+            rhs[:, 0] = task
+            rhs[:, 1] = J @ null
+            sol = np.linalg.solve(JJt, rhs)
             dq = J.T @ (sol[:, 0] - sol[:, 1]) + null
         else:
             dq = J.T @ np.linalg.solve(JJt, task)

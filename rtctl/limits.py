@@ -207,13 +207,14 @@ class JointCommandLimiter:
     def __call__(self, q: np.ndarray, dq_des: np.ndarray) -> np.ndarray:
         dt, vmax, v0, a0 = self.dt, self._vmax, self.v, self.a
         lo, hi = self.position_bounds(q)
-        v_t = np.clip(np.clip(dq_des, lo, hi), -vmax, vmax)
+        # np.minimum/np.maximum, not np.clip: same result, a fifth of the call overhead
+        v_t = np.minimum(np.maximum(np.minimum(np.maximum(dq_des, lo), hi), -vmax), vmax)
         room_up = np.sqrt(self._2j * np.maximum(vmax - v0, 0.0))
         room_dn = np.sqrt(self._2j * np.maximum(vmax + v0, 0.0))
         a_hi = np.minimum(np.minimum(a0 + self._jd, self._amax), room_up)
         a_lo = np.maximum(np.maximum(a0 - self._jd, -self._amax), -room_dn)
-        a = np.clip((v_t - v0) / dt, a_lo, np.maximum(a_hi, a_lo))
-        v = np.clip(v0 + a * dt, -vmax, vmax)
+        a = np.minimum(np.maximum((v_t - v0) / dt, a_lo), np.maximum(a_hi, a_lo))
+        v = np.minimum(np.maximum(v0 + a * dt, -vmax), vmax)
         self.a = (v - v0) / dt
         self.v = v
         return v.copy()

@@ -1,0 +1,188 @@
+"""The simulated six-button operator (specs/shared-control.md §4): there are no participants.
+
+A closed-loop, goal-directed, noisy button presser. It looks at the grasp point every 0.1 s
+(``tick``), through a reaction delay and perception noise that grows with distance, decides every
+``m`` ticks, and otherwise holds its buttons. Output: a ``(3,)`` int direction in ``{-1, 0, 1}``.
+
+Policies (``OperatorConfig.policy``):
+
+* ``"greedy"``: one axis at a time, the one with the largest weighted error (z weighted 0.7, so
+  descending tends to come last), with hysteresis;
+* ``"multi"``: every axis whose error exceeds the dead band (diagonals);
+* ``"boltzmann"``: a noisily rational choice among the 26 directions, P(c) ∝ exp(beta cos(c, e)).
+
+``multi_prob`` mixes greedy and multi per trial. Slips (a wrong button for a few ticks), pauses
+(no button), fine taps near the target and an optional intent switch from goal A to goal B at a
+random fraction of the way (the tick is recorded) complete the model. Everything comes from the
+``numpy.random.Generator`` given to :meth:`Operator.reset`, so a seed fixes the whole behaviour.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from rtctl.errors import ConfigError
+
+_DIRS = np.array([c for c in itertools.product((-1, 0, 1), repeat=3) if any(c)], dtype=float)
+_SINGLE = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
+
+
+@dataclass(frozen=True)
+class OperatorConfig:
+    """One simulated participant's parameters (defaults: the spec's proposals)."""
+
+    policy: str = "greedy"
+    multi_prob: float = 0.5
+    delay_ticks: tuple[int, int] = (2, 3)
+    decide_every: tuple[int, int] = (1, 2)
+    sigma0: float = 0.005
+    sigma_gain: float = 0.05
+    depth_factor: float = 2.0
+    axis_weights: tuple[float, float, float] = (1.0, 1.0, 0.7)
+    z_last_prob: float = 0.5
+    deadband: float = 0.012
+    hysteresis: float = 1.5
+    p_slip: float = 0.05
+    p_pause: float = 0.03
+    beta: float = 10.0
+    aim_height: float = 0.07
+    switch_fraction: tuple[float, float] | None = None
+    switch_latency: tuple[int, int] = (2, 4)
+
+    def __post_init__(self) -> None:
+        if self.policy not in ("greedy", "multi", "boltzmann"):
+            raise ConfigError(
+                f"OperatorConfig.policy={self.policy!r}; expected greedy, multi or boltzmann"
+            )
+
+    @staticmethod
+    def draw(rng: np.random.Generator) -> OperatorConfig:
+        """A random participant (the spread of §4.6: dead band, noise, slips, diagonals)."""
+        return OperatorConfig(
+            multi_prob=float(rng.uniform(0.2, 0.8)),
+            sigma0=float(rng.uniform(0.003, 0.008)),
+            deadband=float(rng.uniform(0.008, 0.016)),
+            p_slip=float(rng.uniform(0.02, 0.08)),
+            p_pause=float(rng.uniform(0.01, 0.05)),
+            z_last_prob=float(rng.uniform(0.2, 0.8)),
+        )
+
+
+class Operator:
+    """Call :meth:`reset` per trial, then :meth:`tick` every 0.1 s with the true grasp point."""
+
+    def __init__(self, cfg: OperatorConfig = OperatorConfig()) -> None:
+        self.cfg = cfg
+
+    def reset(
+        self,
+        goal: np.ndarray,
+        rng: np.random.Generator,
+        start: np.ndarray,
+        switch_to: np.ndarray | None = None,
+    ) -> None:
+        c = self.cfg
+        self.rng = rng
+        self.goal = np.asarray(goal, dtype=float)
+        self.switch_to = None if switch_to is None else np.asarray(switch_to, dtype=float)
+        self.delay = int(rng.integers(c.delay_ticks[0], c.delay_ticks[1] + 1))
+        self.seen: deque[np.ndarray] = deque(maxlen=self.delay + 1)
+        self.multi = c.policy == "multi" or (c.policy == "greedy" and rng.random() < c.multi_prob)
+        w = np.array(c.axis_weights)
+        if rng.random() < c.z_last_prob:
+            w[2] *= 0.5
+        self.w = w
+        self.buttons = np.zeros(3, dtype=int)
+        self.axis: int | None = None
+        self.hold = 0
+        self.slip = 0
+        self.pause = 0
+        self.wait = 0
+        self.k = 0
+        self.switch_tick: int | None = None
+        self.d0 = float(np.linalg.norm(self.aim(self.goal) - np.asarray(start)))
+        self.switch_at = (
+            float(rng.uniform(*c.switch_fraction))
+            if (switch_to is not None and c.switch_fraction)
+            else None
+        )
+
+    def aim(self, goal: np.ndarray) -> np.ndarray:
+        return np.array([goal[0], goal[1], self.cfg.aim_height])
+
+    def _perceive(self, p: np.ndarray) -> np.ndarray:
+        c = self.cfg
+        self.seen.append(np.asarray(p, dtype=float).copy())
+        old = self.seen[0]
+        sig = c.sigma0 + c.sigma_gain * float(np.linalg.norm(self.aim(self.goal) - old))
+        s = np.array([sig * c.depth_factor, sig, sig])
+        return old + s * self.rng.standard_normal(3)
+
+    def tick(self, p: np.ndarray) -> np.ndarray:
+        """The buttons ``(3,)`` for the next 0.1 s, given the true grasp point ``p`` [m]."""
+        c, rng = self.cfg, self.rng
+        self.k += 1
+        est = self._perceive(p)
+        if self.switch_at is not None and self.switch_tick is None:
+            travelled = self.d0 - float(np.linalg.norm(self.aim(self.goal) - np.asarray(p)))
+            if travelled >= self.switch_at * self.d0:
+                self.goal, self.switch_to = self.switch_to, None  # type: ignore[assignment]
+                self.switch_tick = self.k
+                self.wait = int(rng.integers(c.switch_latency[0], c.switch_latency[1] + 1))
+        if self.wait > 0:
+            self.wait -= 1
+            return self.buttons.copy()
+        if self.pause > 0:
+            self.pause -= 1
+            self.buttons = np.zeros(3, dtype=int)
+            return self.buttons.copy()
+        if self.slip > 0:
+            self.slip -= 1
+            return self.buttons.copy()
+        if self.hold > 0:
+            self.hold -= 1
+            return self.buttons.copy()
+        self.hold = int(rng.integers(c.decide_every[0], c.decide_every[1] + 1)) - 1
+        if rng.random() < c.p_pause:
+            self.pause = int(rng.integers(1, 6)) - 1
+            self.buttons = np.zeros(3, dtype=int)
+            return self.buttons.copy()
+        if rng.random() < c.p_slip:
+            self.slip = int(rng.geometric(0.5)) - 1
+            self.buttons = _SINGLE[int(rng.integers(6))].copy()
+            return self.buttons.copy()
+        self.buttons = self._decide(self.aim(self.goal) - est)
+        return self.buttons.copy()
+
+    def _decide(self, e: np.ndarray) -> np.ndarray:
+        c = self.cfg
+        near = float(np.linalg.norm(e[:2])) < 3 * c.deadband
+        band = c.deadband / 2 if near else c.deadband
+        if near:
+            self.hold = 0  # fine approach: one-tick taps
+        if c.policy == "boltzmann":
+            n = float(np.linalg.norm(e))
+            if n < band:
+                return np.zeros(3, dtype=int)
+            cos = _DIRS @ e / (np.linalg.norm(_DIRS, axis=1) * n)
+            logits = c.beta * cos
+            p = np.exp(logits - logits.max())
+            return _DIRS[int(self.rng.choice(len(_DIRS), p=p / p.sum()))].astype(int)
+        if self.multi:
+            return np.where(np.abs(e) > band, np.sign(e), 0).astype(int)
+        score = np.abs(e) * self.w
+        best = int(np.argmax(score))
+        if self.axis is not None and abs(e[self.axis]) >= band:
+            if score[best] < c.hysteresis * score[self.axis]:
+                best = self.axis
+        if abs(e[best]) < band:
+            self.axis = None
+            return np.zeros(3, dtype=int)
+        self.axis = best
+        out = np.zeros(3, dtype=int)
+        out[best] = int(np.sign(e[best]))
+        return out

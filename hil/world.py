@@ -134,6 +134,20 @@ class PandaWorld:
             self.objects.append(body)
         self._settle()
 
+    def place_objects(self, centres: np.ndarray, scale: float = 1.0) -> list[int]:
+        """Remove all cubes and put fixed 5 cm cubes (times ``scale``) with their centres at
+        ``centres (n, 3)`` [m] (the HIL scene: the paper's cubes, static)."""
+        p = self.p
+        for body in self.objects:
+            p.removeBody(body)
+        self.objects = [
+            p.loadURDF(
+                "cube_small.urdf", [float(v) for v in c], useFixedBase=True, globalScaling=scale
+            )
+            for c in np.asarray(centres, dtype=float)
+        ]
+        return list(self.objects)
+
     def _settle(self) -> None:
         """Step ``settle_steps`` times, or until every cube sleeps.
 

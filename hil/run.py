@@ -1,0 +1,267 @@
+"""Hardware-in-the-loop run: ``Controller.step()`` driving a PyBullet Panda over a CAN bus.
+
+    python -m hil.run --mode rt [--rounds 1] [--seed 0] [--rate 250] [--json]
+
+Three nodes on one bus: the robot (``hil.robot``), the driver running the controller
+(``hil.driver``) and the simulated six-button operator (``hil.operator``), which watches the
+arm in the simulator (as a person watches the real one) and publishes its buttons. The bus is
+python-can's ``virtual`` interface (in-process) unless ``--interface socketcan`` is given and
+the kernel has CAN.
+
+Lockstep: each control cycle runs operator (every 0.1 s), driver, robot, in that order, as fast
+as the CPU allows, so a seed gives the same run bit for bit. A round visits the paper's 4 cubes
+in a seeded random order; a trial ends with the grasp trigger (grasp point within 7 cm of a cube
+in x-y and below 10 cm, the XY-nearest cube is "grasped" and removed) or after ``--max-trial-s``;
+the next trial starts from home.
+
+Per-trial metrics: time from the first press to the trigger [s], inputs (0.1 s operator ticks
+with a button held), path length of the grasp point [m], success, grasped cube; per round: the
+path summed over its trials.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import sys
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rtctl.config import PAPER_CUBES
+
+HOME_GRASP = (0.307, 0.0, 0.485)
+_channels = itertools.count()
+
+
+@dataclass
+class Trial:
+    round: int
+    goal: int
+    grasped: int | None
+    success: bool
+    time_s: float
+    inputs: int
+    path_m: float
+    straight_m: float
+    steps: int
+
+
+def make_bus(interface: str, channel: str | None):
+    import can
+
+    if interface == "virtual":
+        ch = channel or f"rtctl-hil-{next(_channels)}"
+        return [can.Bus(interface="virtual", channel=ch) for _ in range(3)], ch
+    return [can.Bus(interface=interface, channel=channel, fd=True) for _ in range(3)], channel
+
+
+def run(
+    mode: str = "rt",
+    model: str | None = "models/rt-traj100k.onnx",
+    rounds: int = 1,
+    seed: int = 0,
+    rate_hz: float = 250.0,
+    max_trial_s: float = 40.0,
+    interface: str = "virtual",
+    channel: str | None = None,
+    operator_cfg=None,
+    progress: bool = True,
+) -> dict:
+    """Run ``rounds`` rounds in lockstep; returns the metrics (see the module docstring)."""
+    from hil import protocol as P
+    from hil.driver import DriverNode
+    from hil.operator import Operator, OperatorConfig
+    from hil.robot import RobotConfig, RobotNode
+    from hil.world import PandaWorld, WorldConfig
+    from rtctl import Controller, ControllerConfig
+    from rtctl.limits import Q_READY
+    from rtctl.progress import Progress
+
+    (rbus, dbus, obus), ch = make_bus(interface, channel)
+    world = PandaWorld(WorldConfig(physics_dt=0.001, steps_per_tick=4))
+    cubes = np.array(PAPER_CUBES)
+    ctl = Controller(ControllerConfig(rate_hz=rate_hz, mode=mode, model=model))
+    robot = RobotNode(rbus, world, RobotConfig(rate_hz=rate_hz))
+    driver = DriverNode(dbus, ctl)
+    rng = np.random.default_rng(seed)
+    op = Operator(operator_cfg or OperatorConfig.draw(np.random.default_rng([seed, 1])))
+    spt = ctl.cfg.steps_per_tick
+    trials: list[Trial] = []
+    bar = Progress(rounds * 4, desc=f"hil {mode}", unit="trial") if progress else None
+    q_home = np.array(Q_READY, dtype=float)
+    tx = 0
+    try:
+        for r in range(rounds):
+            remaining = list(range(4))
+            bodies = world.place_objects(cubes, scale=1.0)
+            order = [int(i) for i in rng.permutation(4)]
+            for g in order:
+                world.reset_arm(q_home)
+                driver.reset_robot()
+                driver.enable()
+                robot.cycle()
+                driver.reset_state()
+                ctl.reset(q_home)
+                ctl.set_goals([tuple(cubes[i]) for i in remaining])
+                x = world.grasp_pose()[0]
+                start = x.copy()
+                op.reset(cubes[g], rng, x)
+                first, inputs, path, grasped = None, 0, 0.0, None
+                max_steps = int(max_trial_s * rate_hz)
+                for k in range(max_steps):
+                    if k % spt == 0:
+                        b = op.tick(x)
+                        if b.any():
+                            inputs += 1
+                            if first is None:
+                                first = k
+                        obus.send(
+                            _frame(P.BUTTONS, P.encode_byte(P.BUTTONS, P.buttons_to_bits(b), tx))
+                        )
+                        tx = (tx + 1) & 0xFF
+                    driver.cycle()
+                    robot.cycle()
+                    x1 = world.grasp_pose()[0]
+                    path += float(np.linalg.norm(x1 - x))
+                    x = x1
+                    d = np.linalg.norm(cubes[remaining, :2] - x[:2], axis=1)
+                    if x[2] < 0.1 and d.min() < 0.07:
+                        grasped = remaining[int(np.argmin(d))]
+                        break
+                steps = k + 1
+                straight = float(np.linalg.norm(np.array([*cubes[g, :2], 0.095]) - start))
+                trials.append(
+                    Trial(
+                        round=r,
+                        goal=g,
+                        grasped=grasped,
+                        success=grasped == g,
+                        time_s=(steps - (first or 0)) / rate_hz,
+                        inputs=inputs,
+                        path_m=path,
+                        straight_m=straight,
+                        steps=steps,
+                    )
+                )
+                if grasped is not None:
+                    world.remove_object(bodies[grasped])
+                    remaining.remove(grasped)
+                if bar:
+                    bar.update()
+    finally:
+        if bar:
+            bar.close()
+        world.close()
+        for b in (rbus, dbus, obus):
+            b.shutdown()
+    per_round = [sum(t.path_m for t in trials if t.round == r) for r in range(rounds)]
+    ok = [t for t in trials if t.success]
+    lat = np.array([s.compute_us for s in driver.log if s.status in ("ok", "idle")])
+    return {
+        "mode": mode,
+        "model": model if mode == "rt" else None,
+        "seed": seed,
+        "rate_hz": rate_hz,
+        "interface": interface,
+        "channel": ch,
+        "trials": [asdict(t) for t in trials],
+        "summary": {
+            "trials": len(trials),
+            "success": len(ok),
+            "time_s_mean": float(np.mean([t.time_s for t in ok])) if ok else None,
+            "inputs_mean": float(np.mean([t.inputs for t in ok])) if ok else None,
+            "path_per_round_m": per_round,
+            "path_over_straight": float(
+                np.sum([t.path_m for t in ok]) / np.sum([t.straight_m for t in ok])
+            )
+            if ok
+            else None,
+        },
+        "robot": {
+            "mode": P.MODE_NAMES[robot.mode],
+            "accepted": robot.accepted,
+            "rejected": robot.rejected,
+            "rejected_by_reason": robot.counts,
+        },
+        "driver": asdict(driver.counters),
+        "step_latency_us": {
+            "p50": float(np.percentile(lat, 50)) if lat.size else None,
+            "p99": float(np.percentile(lat, 99)) if lat.size else None,
+            "max": float(lat.max()) if lat.size else None,
+        },
+    }
+
+
+def _frame(fid: int, data: bytes):
+    import can
+
+    return can.Message(arbitration_id=fid, data=data, is_extended_id=False, is_fd=True)
+
+
+def _print(res: dict) -> None:
+    s = res["summary"]
+    print(
+        f"hil.run mode={res['mode']} seed={res['seed']} rate={res['rate_hz']:g} Hz "
+        f"bus={res['interface']}:{res['channel']}"
+    )
+    for t in res["trials"]:
+        print(
+            f"  round {t['round']} cube {t['goal']}: {'ok ' if t['success'] else 'MISS'} "
+            f"time {t['time_s']:5.2f} s  inputs {t['inputs']:3d}  path {t['path_m']:.3f} m "
+            f"(straight {t['straight_m']:.3f})"
+        )
+    if s["time_s_mean"] is not None:
+        print(
+            f"  mean time {s['time_s_mean']:.2f} s, inputs {s['inputs_mean']:.1f}, path per round "
+            f"{', '.join(f'{p:.3f}' for p in s['path_per_round_m'])} m, path/straight "
+            f"{s['path_over_straight']:.3f}; {s['success']}/{s['trials']} trials succeeded"
+        )
+    print(
+        f"  robot accepted {res['robot']['accepted']} commands, "
+        f"rejected {res['robot']['rejected']}; "
+        f"step latency p50 {res['step_latency_us']['p50']:.0f} us, p99 "
+        f"{res['step_latency_us']['p99']:.0f} us"
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="python -m hil.run", description=__doc__, formatter_class=argparse.RawTextHelpFormatter
+    )
+    ap.add_argument("--mode", choices=("rt", "maxent", "teleop"), default="rt")
+    ap.add_argument("--model", default="models/rt-traj100k.onnx", help="exported RT model")
+    ap.add_argument("--rounds", type=int, default=1)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--rate", type=float, default=250.0, help="control and state rate [Hz]")
+    ap.add_argument("--max-trial-s", type=float, default=40.0)
+    ap.add_argument("--interface", default="virtual", help="python-can interface (virtual)")
+    ap.add_argument("--channel", default=None)
+    ap.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    ap.add_argument("--out", help="also write the JSON here")
+    args = ap.parse_args(argv)
+    res = run(
+        mode=args.mode,
+        model=args.model,
+        rounds=args.rounds,
+        seed=args.seed,
+        rate_hz=args.rate,
+        max_trial_s=args.max_trial_s,
+        interface=args.interface,
+        channel=args.channel,
+        progress=not args.json and sys.stderr.isatty(),
+    )
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps(res, indent=1) + "\n")
+    if args.json:
+        print(json.dumps(res, indent=1))
+    else:
+        _print(res)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -54,6 +54,11 @@ class ControllerConfig:
         predict_every: model steps (0.1 s) between predictions (the authors: every 2nd pose).
         goal_modes: latent modes used for the goal belief: ``"ml"`` (the authors' most-likely
             trajectory) or ``"all"`` (the whole mixture).
+        goal: goal-inference settings. The default is the authors' grid map (unnormalised
+            table-plane mass), the scale gamma = 1.3 was tuned on: with the analytic,
+            normalised probabilities p_max is large from the start and the goal field pulls too
+            early (in HIL runs it grasped the wrong cube in 2-3 of 4 trials, against 0 of 8
+            with the grid); ``GoalConfig(method="analytic")`` needs a re-tuned gamma.
         history_reset_jump: [m] a history sample this far from the previous clears the history
             (the authors' 0.2 m, e.g. after homing).
         jump_factor: a joint moving more than ``jump_factor * dq_max / rate_hz + 1e-3`` rad
@@ -71,7 +76,7 @@ class ControllerConfig:
     predict_every: int = 2
     goal_modes: str = "ml"
     assist: AssistConfig = field(default_factory=AssistConfig)
-    goal: GoalConfig = field(default_factory=GoalConfig)
+    goal: GoalConfig = field(default_factory=lambda: GoalConfig(method="grid"))
     maxent: MaxEntConfig = field(default_factory=MaxEntConfig)
     solver: TwistSolverConfig = field(default_factory=TwistSolverConfig)
     workspace: Workspace = field(default_factory=Workspace)

@@ -237,6 +237,20 @@ def _pool_edges(n: int, out: int) -> list[tuple[int, int]]:
     return [(i * n // out, -(-(i + 1) * n // out)) for i in range(out)]
 
 
+_POOL_MATRIX: np.ndarray | None = None
+
+
+def _pool_matrix() -> np.ndarray:
+    """``(13, 100)`` averaging matrix of adaptive average pooling (built once)."""
+    global _POOL_MATRIX
+    if _POOL_MATRIX is None:
+        A = np.zeros((_POOL, _NX))
+        for i, (a, b) in enumerate(_pool_edges(_NX, _POOL)):
+            A[i, a:b] = 1.0 / (b - a)
+        _POOL_MATRIX = A
+    return _POOL_MATRIX
+
+
 def _grid(g, w, crossed, mu, cov, m, C, t, cfg: GoalConfig) -> GoalEstimate:
     xs = (np.arange(_NX) + 0.5) * _GRID
     ys = -0.5 + (np.arange(_NX) + 0.5) * _GRID
@@ -248,11 +262,10 @@ def _grid(g, w, crossed, mu, cov, m, C, t, cfg: GoalConfig) -> GoalEstimate:
     pz = np.exp(-0.5 * (cfg.plane_height - mu[:, 2]) ** 2 / szz) / np.sqrt(2 * np.pi * szz)
     wc = np.where(crossed, w * pz, 0.0)
     dens = np.tensordot(wc, _gauss2(np.broadcast_to(pts, (S, _NX, _NX, 2)), m, C), 1) + 1e-6
-    edges = _pool_edges(_NX, _POOL)
-    pooled = np.array([[dens[a:b, c:d].mean() for c, d in edges] for a, b in edges])
+    A = _pool_matrix()
+    pooled = A @ dens @ A.T  # adaptive average pooling 100 -> 13 per axis
     pooled /= pooled.sum()
-    cx = np.array([xs[a:b].mean() for a, b in edges])
-    cy = np.array([ys[a:b].mean() for a, b in edges])
+    cx, cy = A @ xs, A @ ys
     scores = np.zeros(len(g))
     for i, obj in enumerate(g):
         ix = np.flatnonzero(np.abs(cx - obj[0]) <= 0.08)

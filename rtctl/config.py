@@ -57,8 +57,9 @@ class ControllerConfig:
         goal: goal-inference settings. The default is the authors' grid map (unnormalised
             table-plane mass), the scale gamma = 1.3 was tuned on: with the analytic,
             normalised probabilities p_max is large from the start and the goal field pulls too
-            early (in HIL runs it grasped the wrong cube in 2-3 of 4 trials, against 0 of 8
-            with the grid); ``GoalConfig(method="analytic")`` needs a re-tuned gamma.
+            early (lockstep HIL, K=25 run-1 model, seeds 0-1: the wrong cube in 3 of 8 trials
+            and 2 time-outs, against 8 of 8 right with the grid);
+            ``GoalConfig(method="analytic")`` needs a re-tuned gamma.
         history_reset_jump: [m] a history sample this far from the previous clears the history
             (the authors' 0.2 m, e.g. after homing).
         jump_factor: a joint moving more than ``jump_factor * dq_max / rate_hz + 1e-3`` rad

@@ -47,6 +47,8 @@ class Trial:
     path_m: float
     straight_m: float
     steps: int
+    robot_mode_end: str
+    robot_errors: int
 
 
 def make_bus(interface: str, channel: str | None):
@@ -69,6 +71,7 @@ def run(
     channel: str | None = None,
     operator_cfg=None,
     progress: bool = True,
+    faults=None,
 ) -> dict:
     """Run ``rounds`` rounds in lockstep; returns the metrics (see the module docstring)."""
     from hil import protocol as P
@@ -85,7 +88,13 @@ def run(
     cubes = np.array(PAPER_CUBES)
     ctl = Controller(ControllerConfig(rate_hz=rate_hz, mode=mode, model=model))
     robot = RobotNode(rbus, world, RobotConfig(rate_hz=rate_hz))
-    driver = DriverNode(dbus, ctl)
+    from hil.faults import FaultConfig, FaultyBus
+
+    if isinstance(faults, str):
+        faults = FaultConfig.parse(faults, seed=seed)
+    fbus = FaultyBus(dbus, faults) if faults is not None else None
+    driver = DriverNode(fbus if fbus is not None else dbus, ctl)
+    cycles = 0
     rng = np.random.default_rng(seed)
     op = Operator(operator_cfg or OperatorConfig.draw(np.random.default_rng([seed, 1])))
     spt = ctl.cfg.steps_per_tick
@@ -122,8 +131,11 @@ def run(
                             _frame(P.BUTTONS, P.encode_byte(P.BUTTONS, P.buttons_to_bits(b), tx))
                         )
                         tx = (tx + 1) & 0xFF
+                    if fbus is not None:
+                        fbus.advance(cycles / rate_hz)
                     driver.cycle()
                     robot.cycle()
+                    cycles += 1
                     x1 = world.grasp_pose()[0]
                     path += float(np.linalg.norm(x1 - x))
                     x = x1
@@ -144,6 +156,8 @@ def run(
                         path_m=path,
                         straight_m=straight,
                         steps=steps,
+                        robot_mode_end=P.MODE_NAMES[robot.mode],
+                        robot_errors=robot.errors,
                     )
                 )
                 if grasped is not None:
@@ -187,6 +201,9 @@ def run(
             "rejected_by_reason": robot.counts,
         },
         "driver": asdict(driver.counters),
+        "driver_log_steps": len(driver.log),
+        "cycles": cycles,
+        "faults": None if fbus is None else asdict(fbus.counters),
         "step_latency_us": {
             "p50": float(np.percentile(lat, 50)) if lat.size else None,
             "p99": float(np.percentile(lat, 99)) if lat.size else None,
@@ -239,6 +256,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-trial-s", type=float, default=40.0)
     ap.add_argument("--interface", default="virtual", help="python-can interface (virtual)")
     ap.add_argument("--channel", default=None)
+    ap.add_argument(
+        "--faults",
+        default=None,
+        help="inject faults into the driver's commands, e.g. "
+        "drop=0.05,delay=2ms,corrupt=0.01,duplicate=0.01,reorder=0.01,silence=300ms@5s,estop=8s",
+    )
     ap.add_argument("--json", action="store_true", help="print the metrics as JSON")
     ap.add_argument("--out", help="also write the JSON here")
     args = ap.parse_args(argv)
@@ -252,6 +275,7 @@ def main(argv: list[str] | None = None) -> int:
         interface=args.interface,
         channel=args.channel,
         progress=not args.json and sys.stderr.isatty(),
+        faults=args.faults,
     )
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)

@@ -14,6 +14,9 @@ cheaper with five cubes (measured in benchmarks/datagen_throughput.py).
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -71,6 +74,19 @@ class WorldConfig:
         return self.physics_dt * self.steps_per_tick
 
 
+@contextlib.contextmanager
+def _c_stdout_to_stderr():
+    """Send what C code writes to file descriptor 1 to descriptor 2 for the duration."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
 class PandaWorld:
     """A PyBullet client holding the generator's scene. Close it with :meth:`close`.
 
@@ -81,7 +97,8 @@ class PandaWorld:
 
     def __init__(self, config: WorldConfig | None = None, gui: bool = False) -> None:
         self.config = config or WorldConfig()
-        self.p = BulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
+        with _c_stdout_to_stderr():  # pybullet prints "argv[0]=" on C stdout (breaks --json)
+            self.p = BulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
         p = self.p
         p.setAdditionalSearchPath(pybullet_data.getDataPath())
         p.setGravity(0, 0, -9.8)

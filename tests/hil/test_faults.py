@@ -1,0 +1,70 @@
+"""Every fault class injected into the driver's commands: the system does the safe thing, the
+step log is complete, and the counters say what happened."""
+
+import pytest
+
+pytest.importorskip("pybullet")
+pytest.importorskip("can")
+
+from hil.faults import FaultConfig  # noqa: E402
+from hil.run import run  # noqa: E402
+from rtctl import ConfigError  # noqa: E402
+
+
+def go(spec, seconds=3.0):
+    r = run(mode="teleop", rounds=1, seed=1, progress=False, faults=spec, max_trial_s=seconds)
+    assert r["driver_log_steps"] == r["cycles"]  # nothing lost from the step log
+    return r
+
+
+def test_corrupt_frames_are_rejected_by_crc():
+    r = go("corrupt=0.2")
+    assert r["faults"]["corrupted"] > 50
+    assert r["robot"]["rejected_by_reason"]["checksum"] == r["faults"]["corrupted"]
+    assert r["robot"]["mode"] == "ENABLED"
+
+
+def test_duplicates_and_reordering_are_rejected_by_the_counter():
+    r = go("duplicate=0.1,reorder=0.1")
+    f, rej = r["faults"], r["robot"]["rejected_by_reason"]
+    assert f["duplicated"] > 20 and f["reordered"] > 20
+    assert rej["counter"] >= f["duplicated"]  # each duplicate repeats a counter
+    assert rej["checksum"] == 0
+
+
+@pytest.mark.parametrize("kind, reason", [("bad_id", "unknown_id"), ("bad_length", "length")])
+def test_bad_ids_and_lengths_are_rejected_and_named(kind, reason):
+    r = go(f"{kind}=0.1")
+    assert r["faults"][kind] > 20
+    assert r["robot"]["rejected_by_reason"][reason] == r["faults"][kind]
+    assert r["robot"]["rejected"] == r["faults"][kind]
+
+
+def test_drops_and_delays_keep_the_arm_moving_safely():
+    r = go("drop=0.3,delay=8ms")
+    assert r["faults"]["dropped"] > 100 and r["faults"]["delayed"] > 100
+    assert r["robot"]["mode"] == "ENABLED"  # 30 % loss never leaves 20 silent cycles here
+    assert r["robot"]["rejected"] == 0
+
+
+def test_silence_trips_the_watchdog_and_the_arm_stops():
+    r = go("silence=300ms@1s")
+    assert r["faults"]["silenced"] >= 70
+    first = r["trials"][0]  # the silence falls in the first trial; the next one resets
+    assert first["robot_mode_end"] == "COMM_FAULT" and first["robot_errors"] & (1 << 5)
+    assert not first["success"]
+    assert r["trials"][1]["robot_mode_end"] == "ENABLED"
+
+
+def test_estop_latches():
+    r = go("estop=1s")
+    first = r["trials"][0]
+    assert r["faults"]["estops"] == 1 and first["robot_mode_end"] == "ESTOP"
+    assert first["robot_errors"] & (1 << 6) and not first["success"]
+
+
+def test_fault_spec_errors_name_the_key():
+    assert FaultConfig.parse("drop=0.05,delay=2ms,silence=300ms@5s").silence == (0.3, 5.0)
+    for bad, match in (("drop=2", "probability"), ("fly=1", "unknown"), ("silence=3s", "@")):
+        with pytest.raises(ConfigError, match=match):
+            FaultConfig.parse(bad)

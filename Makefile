@@ -1,5 +1,5 @@
 # rtctl: two entry points on a fresh machine, each sets itself up in ./.venv
-#   make demo   the main job (today: generate a few trajectories and print their statistics)
+#   make demo   the main job: one HIL round in RT mode on the shipped model, over the virtual CAN bus
 #   make test   lint + the whole test suite
 PY      ?= python3
 VENV    := .venv
@@ -20,12 +20,12 @@ $(STAMP): pyproject.toml
 	touch $@
 
 demo: $(STAMP)
-	$(BIN)/rtctl generate --n 20 --out runs/demo-data --workers 2 --seed 0 --shard-size 10
-	$(BIN)/rtctl data info runs/demo-data
+	$(BIN)/python -m hil.run --mode rt --model models/rt-traj100k.onnx --rounds 1 --seed 0 \
+		--out runs/demo/hil_rt.json --figure runs/demo/hil_rt.png
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/ruff format --check rtctl export hil tests benchmarks
+	$(BIN)/ruff format --check rtctl export hil tests benchmarks examples
 	$(BIN)/mypy rtctl
 
 test: $(STAMP) lint

@@ -72,6 +72,7 @@ def run(
     operator_cfg=None,
     progress: bool = True,
     faults=None,
+    figure: str | None = None,
 ) -> dict:
     """Run ``rounds`` rounds in lockstep; returns the metrics (see the module docstring)."""
     from hil import protocol as P
@@ -99,6 +100,7 @@ def run(
     op = Operator(operator_cfg or OperatorConfig.draw(np.random.default_rng([seed, 1])))
     spt = ctl.cfg.steps_per_tick
     trials: list[Trial] = []
+    traces: list[dict] = []
     bar = Progress(rounds * 4, desc=f"hil {mode}", unit="trial") if progress else None
     q_home = np.array(Q_READY, dtype=float)
     tx = 0
@@ -118,6 +120,7 @@ def run(
                 x = world.grasp_pose()[0]
                 start = x.copy()
                 op.reset(cubes[g], rng, x)
+                trace: dict[str, list] = {"x": [], "probs": [], "weights": [], "buttons": []}
                 first, inputs, path, grasped = None, 0, 0.0, None
                 max_steps = int(max_trial_s * rate_hz)
                 for k in range(max_steps):
@@ -133,18 +136,28 @@ def run(
                         tx = (tx + 1) & 0xFF
                     if fbus is not None:
                         fbus.advance(cycles / rate_hz)
-                    driver.cycle()
+                    rec = driver.cycle()
                     robot.cycle()
                     cycles += 1
                     x1 = world.grasp_pose()[0]
                     path += float(np.linalg.norm(x1 - x))
                     x = x1
+                    if figure is not None and r == 0:
+                        trace["x"].append(x.copy())
+                        trace["weights"].append(rec.weights)
+                        trace["buttons"].append(rec.buttons)
+                        probs = np.zeros(4)
+                        if rec.goal_probs is not None:
+                            probs[remaining] = rec.goal_probs[: len(remaining)]
+                        trace["probs"].append(probs)
                     d = np.linalg.norm(cubes[remaining, :2] - x[:2], axis=1)
                     if x[2] < 0.1 and d.min() < 0.07:
                         grasped = remaining[int(np.argmin(d))]
                         break
                 steps = k + 1
                 straight = float(np.linalg.norm(np.array([*cubes[g, :2], 0.095]) - start))
+                if figure is not None and r == 0:
+                    traces.append({"goal": g, **{k: np.array(v) for k, v in trace.items()}})
                 trials.append(
                     Trial(
                         round=r,
@@ -171,6 +184,10 @@ def run(
         world.close()
         for b in (rbus, dbus, obus):
             b.shutdown()
+    if figure is not None:
+        from hil.figures import round_figure
+
+        round_figure(traces, cubes, rate_hz, mode, figure)
     per_round = [sum(t.path_m for t in trials if t.round == r) for r in range(rounds)]
     ok = [t for t in trials if t.success]
     lat = np.array([s.compute_us for s in driver.log if s.status in ("ok", "idle")])
@@ -262,6 +279,7 @@ def main(argv: list[str] | None = None) -> int:
         help="inject faults into the driver's commands, e.g. "
         "drop=0.05,delay=2ms,corrupt=0.01,duplicate=0.01,reorder=0.01,silence=300ms@5s,estop=8s",
     )
+    ap.add_argument("--figure", help="PNG of the first round (path, weights, goal belief)")
     ap.add_argument("--json", action="store_true", help="print the metrics as JSON")
     ap.add_argument("--out", help="also write the JSON here")
     args = ap.parse_args(argv)
@@ -276,6 +294,7 @@ def main(argv: list[str] | None = None) -> int:
         channel=args.channel,
         progress=not args.json and sys.stderr.isatty(),
         faults=args.faults,
+        figure=args.figure,
     )
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
@@ -284,6 +303,8 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(res, indent=1))
     else:
         _print(res)
+        if args.figure:
+            print(f"  wrote {args.figure}")
     return 0
 
 

@@ -56,8 +56,8 @@ def make_bus(interface: str, channel: str | None):
 
     if interface == "virtual":
         ch = channel or f"rtctl-hil-{next(_channels)}"
-        return [can.Bus(interface="virtual", channel=ch) for _ in range(3)], ch
-    return [can.Bus(interface=interface, channel=channel, fd=True) for _ in range(3)], channel
+        return [can.Bus(interface="virtual", channel=ch) for _ in range(4)], ch
+    return [can.Bus(interface=interface, channel=channel, fd=True) for _ in range(4)], channel
 
 
 def run(
@@ -73,8 +73,12 @@ def run(
     progress: bool = True,
     faults=None,
     figure: str | None = None,
+    log: str | None = None,
+    realtime: bool = False,
 ) -> dict:
     """Run ``rounds`` rounds in lockstep; returns the metrics (see the module docstring)."""
+    import time
+
     from hil import protocol as P
     from hil.driver import DriverNode
     from hil.operator import Operator, OperatorConfig
@@ -84,7 +88,15 @@ def run(
     from rtctl.limits import Q_READY
     from rtctl.progress import Progress
 
-    (rbus, dbus, obus), ch = make_bus(interface, channel)
+    (rbus, dbus, obus, lbus), ch = make_bus(interface, channel)
+    logger = None
+    if log is not None:
+        import can
+
+        Path(log).parent.mkdir(parents=True, exist_ok=True)
+        logger = can.Logger(str(log))
+    logged = 0
+    misses, worst_late, t_start = 0, 0.0, None
     world = PandaWorld(WorldConfig(physics_dt=0.001, steps_per_tick=4))
     cubes = np.array(PAPER_CUBES)
     ctl = Controller(ControllerConfig(rate_hz=rate_hz, mode=mode, model=model))
@@ -139,6 +151,24 @@ def run(
                     rec = driver.cycle()
                     robot.cycle()
                     cycles += 1
+                    if logger is not None:  # bus time, not wall time: logs repeat for a seed
+                        while (m := lbus.recv(timeout=0.0)) is not None:
+                            m.timestamp = cycles / rate_hz
+                            m.channel = 0
+                            logger.on_message_received(m)
+                            logged += 1
+                    else:
+                        while lbus.recv(timeout=0.0) is not None:
+                            pass
+                    if realtime:
+                        if t_start is None:
+                            t_start = time.monotonic() - cycles / rate_hz
+                        late = time.monotonic() - (t_start + cycles / rate_hz)
+                        if late > 0:
+                            misses += 1
+                            worst_late = max(worst_late, late)
+                        else:
+                            time.sleep(-late)
                     x1 = world.grasp_pose()[0]
                     path += float(np.linalg.norm(x1 - x))
                     x = x1
@@ -182,7 +212,9 @@ def run(
         if bar:
             bar.close()
         world.close()
-        for b in (rbus, dbus, obus):
+        if logger is not None:
+            logger.stop()
+        for b in (rbus, dbus, obus, lbus):
             b.shutdown()
     if figure is not None:
         from hil.figures import round_figure
@@ -221,6 +253,10 @@ def run(
         "driver_log_steps": len(driver.log),
         "cycles": cycles,
         "faults": None if fbus is None else asdict(fbus.counters),
+        "logged_frames": logged if log is not None else None,
+        "realtime": {"deadline_misses": misses, "worst_lateness_ms": 1e3 * worst_late}
+        if realtime
+        else None,
         "step_latency_us": {
             "p50": float(np.percentile(lat, 50)) if lat.size else None,
             "p99": float(np.percentile(lat, 99)) if lat.size else None,
@@ -280,6 +316,14 @@ def main(argv: list[str] | None = None) -> int:
         "drop=0.05,delay=2ms,corrupt=0.01,duplicate=0.01,reorder=0.01,silence=300ms@5s,estop=8s",
     )
     ap.add_argument("--figure", help="PNG of the first round (path, weights, goal belief)")
+    ap.add_argument(
+        "--log", help="python-can log of every frame (.asc, .blf, .log; bus time stamps)"
+    )
+    pace = ap.add_mutually_exclusive_group()
+    pace.add_argument("--lockstep", action="store_true", help="as fast as the CPU allows (default)")
+    pace.add_argument(
+        "--realtime", action="store_true", help="pace cycles by the monotonic clock, count misses"
+    )
     ap.add_argument("--json", action="store_true", help="print the metrics as JSON")
     ap.add_argument("--out", help="also write the JSON here")
     args = ap.parse_args(argv)
@@ -295,6 +339,8 @@ def main(argv: list[str] | None = None) -> int:
         progress=not args.json and sys.stderr.isatty(),
         faults=args.faults,
         figure=args.figure,
+        log=args.log,
+        realtime=args.realtime,
     )
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)

@@ -22,3 +22,32 @@ def test_same_seed_same_run():
     b = run(mode="teleop", rounds=1, seed=4, progress=False)
     assert a["trials"] == b["trials"]
     assert a["robot"] == b["robot"]
+
+
+def test_logs_are_identical_for_a_seed_and_cantools_decodes_them(tmp_path):
+    import subprocess
+    import sys
+
+    a = run(mode="teleop", seed=6, progress=False, max_trial_s=1.0, log=str(tmp_path / "a.log"))
+    run(mode="teleop", seed=6, progress=False, max_trial_s=1.0, log=str(tmp_path / "b.log"))
+    la, lb = (tmp_path / "a.log").read_bytes(), (tmp_path / "b.log").read_bytes()
+    assert la == lb and a["logged_frames"] > 1000
+    head = b"\n".join(la.splitlines()[:40]) + b"\n"
+    r = subprocess.run(
+        [sys.executable, "-m", "cantools", "decode", "hil/franka.dbc"],
+        input=head,
+        capture_output=True,
+        cwd=str(__import__("pathlib").Path(__file__).resolve().parents[2]),
+    )
+    assert r.returncode == 0 and b"JointState(" in r.stdout and b"JointCommand(" in r.stdout
+
+
+def test_realtime_mode_paces_and_reports_misses():
+    import time
+
+    t = time.monotonic()
+    res = run(mode="teleop", seed=1, progress=False, max_trial_s=0.25, realtime=True)
+    wall = time.monotonic() - t
+    assert res["cycles"] == 4 * int(0.25 * 250)
+    assert wall >= 0.9 * res["cycles"] / 250  # paced, not as fast as possible
+    assert res["realtime"]["deadline_misses"] >= 0

@@ -51,6 +51,40 @@ class Trial:
     robot_errors: int
 
 
+VCAN_HELP = (
+    "sudo ip link add dev vcan0 type vcan && sudo ip link set vcan0 mtu 72 "
+    "&& sudo ip link set up vcan0"
+)
+
+
+def socketcan_available(channel: str = "vcan0") -> tuple[bool, str]:
+    """Whether the kernel has CAN sockets and ``channel`` exists, and why not."""
+    import socket
+
+    if not hasattr(socket, "AF_CAN"):
+        return False, "this Python has no AF_CAN"
+    try:
+        socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW).close()
+    except OSError as e:
+        return False, f"the kernel refuses CAN sockets ({e.strerror})"
+    if not Path(f"/sys/class/net/{channel}").exists():
+        return False, f"no network device {channel}"
+    return True, "ok"
+
+
+def default_interface(channel: str = "vcan0") -> tuple[str, str | None]:
+    """socketcan on ``channel`` when available, else python-can's virtual bus (with a notice)."""
+    ok, why = socketcan_available(channel)
+    if ok:
+        return "socketcan", channel
+    print(
+        f"hil.run: using python-can's virtual bus ({why}); for SocketCAN create vcan0 with: "
+        f"{VCAN_HELP}",
+        file=sys.stderr,
+    )
+    return "virtual", None
+
+
 def make_bus(interface: str, channel: str | None):
     import can
 
@@ -307,8 +341,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--rate", type=float, default=250.0, help="control and state rate [Hz]")
     ap.add_argument("--max-trial-s", type=float, default=40.0)
-    ap.add_argument("--interface", default="virtual", help="python-can interface (virtual)")
-    ap.add_argument("--channel", default=None)
+    ap.add_argument(
+        "--interface",
+        default=None,
+        choices=("socketcan", "virtual"),
+        help="default: socketcan on vcan0 when the kernel has CAN and vcan0 exists, else virtual",
+    )
+    ap.add_argument("--channel", default=None, help="socketcan device or virtual channel name")
     ap.add_argument(
         "--faults",
         default=None,
@@ -327,6 +366,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print the metrics as JSON")
     ap.add_argument("--out", help="also write the JSON here")
     args = ap.parse_args(argv)
+    if args.interface is None:
+        args.interface, ch = default_interface(args.channel or "vcan0")
+        args.channel = args.channel if args.interface == "socketcan" else None
     res = run(
         mode=args.mode,
         model=args.model,

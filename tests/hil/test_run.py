@@ -51,3 +51,26 @@ def test_realtime_mode_paces_and_reports_misses():
     assert res["cycles"] == 4 * int(0.25 * 250)
     assert wall >= 0.9 * res["cycles"] / 250  # paced, not as fast as possible
     assert res["realtime"]["deadline_misses"] >= 0
+
+
+def test_socketcan_detection_falls_back_to_virtual_with_a_notice(capsys):
+    from hil.run import default_interface, socketcan_available
+
+    ok, why = socketcan_available("vcan0")
+    iface, ch = default_interface("vcan0")
+    if ok:
+        assert (iface, ch) == ("socketcan", "vcan0")
+    else:
+        assert iface == "virtual" and ch is None
+        err = capsys.readouterr().err
+        assert why in err and "ip link add dev vcan0 type vcan" in err
+
+
+def test_socketcan_round(tmp_path):
+    from hil.run import socketcan_available
+
+    ok, why = socketcan_available("vcan0")
+    if not ok:
+        pytest.skip(f"SocketCAN unavailable: {why}")
+    res = run(mode="teleop", seed=1, progress=False, interface="socketcan", channel="vcan0")
+    assert res["summary"]["success"] == 4

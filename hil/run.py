@@ -109,6 +109,7 @@ def run(
     figure: str | None = None,
     log: str | None = None,
     realtime: bool = False,
+    gui: bool = False,
 ) -> dict:
     """Run ``rounds`` rounds in lockstep; returns the metrics (see the module docstring)."""
     import time
@@ -131,7 +132,7 @@ def run(
         logger = can.Logger(str(log))
     logged = 0
     misses, worst_late, t_start = 0, 0.0, None
-    world = PandaWorld(WorldConfig(physics_dt=0.001, steps_per_tick=4))
+    world = PandaWorld(WorldConfig(physics_dt=0.001, steps_per_tick=4), gui=gui)
     cubes = np.array(PAPER_CUBES)
     ctl = Controller(ControllerConfig(rate_hz=rate_hz, mode=mode, model=model))
     robot = RobotNode(rbus, world, RobotConfig(rate_hz=rate_hz))
@@ -355,6 +356,7 @@ def main(argv: list[str] | None = None) -> int:
         "drop=0.05,delay=2ms,corrupt=0.01,duplicate=0.01,reorder=0.01,silence=300ms@5s,estop=8s",
     )
     ap.add_argument("--figure", help="PNG of the first round (path, weights, goal belief)")
+    ap.add_argument("--gui", action="store_true", help="open PyBullet's window (use --realtime)")
     ap.add_argument(
         "--log", help="python-can log of every frame (.asc, .blf, .log; bus time stamps)"
     )
@@ -383,6 +385,7 @@ def main(argv: list[str] | None = None) -> int:
         figure=args.figure,
         log=args.log,
         realtime=args.realtime,
+        gui=args.gui,
     )
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)

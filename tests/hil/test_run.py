@@ -74,3 +74,13 @@ def test_socketcan_round(tmp_path):
         pytest.skip(f"SocketCAN unavailable: {why}")
     res = run(mode="teleop", seed=1, progress=False, interface="socketcan", channel="vcan0")
     assert res["summary"]["success"] == 4
+
+
+def test_rt_round_on_the_shipped_model():
+    from pathlib import Path
+
+    model = Path(__file__).resolve().parents[2] / "models" / "rt-traj100k.onnx"
+    if not model.is_file():
+        pytest.skip("needs the shipped model")
+    res = run(mode="rt", model=str(model), rounds=1, seed=0, progress=False)
+    assert res["summary"]["success"] >= 3 and res["robot"]["rejected"] == 0

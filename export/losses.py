@@ -10,7 +10,9 @@ the authors' ``det`` in place of ``log det``.
 Two of our own terms, off by default: ``prior_nll`` weights ``-log sum_z p(z|x) prod_t
 N(y_t; mu_zt, Sigma_zt)``, the likelihood of the whole future under the *prior* mixture (the
 mixture the deployed model uses), which teaches p(z|x) to rank the modes by how well they explain
-a trajectory rather than only to match q; ``ml_mse`` weights the MSE of the prior's argmax mode.
+a trajectory rather than only to match q; ``ml_mse`` weights the MSE of the prior's argmax mode,
+decoded with the fed-back samples (``ml_feedback="sample"``) or, as the deployed most-likely
+prediction is, with mean feedback (``"mean"``, one more decode of one mode).
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ class LossConfig:
     compat_det_bug: bool = False
     prior_nll: float = 0.0
     ml_mse: float = 0.0
+    ml_feedback: str = "sample"
 
     def beta(self, it: int) -> float:
         """KL weight at iteration ``it``."""
@@ -105,7 +108,11 @@ def rt_loss(
         terms["prior_ll"] = traj.item()
     if cfg.ml_mse:
         best = log_p.argmax(-1)
-        a_ml = out["a"][torch.arange(B), best]
+        if cfg.ml_feedback == "mean":  # decode the argmax mode as the deployed model does
+            zb = torch.eye(K, dtype=y.dtype)[best][:, None]
+            a_ml = model.decode(h_x, zb, present, None)["a"][:, 0]
+        else:
+            a_ml = out["a"][torch.arange(B), best]
         ml = ((a_ml - y) ** 2).mean()
         loss = loss + cfg.ml_mse * ml
         terms["ml_mse"] = ml.item()

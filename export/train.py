@@ -168,6 +168,11 @@ def residual_cov(model: torch.nn.Module, w) -> list:
     return (np.einsum("bti,btj->tij", r, r) / len(r)).tolist()
 
 
+def _record_head(cfg: TrainConfig, command: str) -> dict[str, Any]:
+    """The first fields of every training record."""
+    return {"command": command, "seed": cfg.seed, "config": json.loads(json.dumps(asdict(cfg)))}
+
+
 def _fit_exponential(bank, val, out: Path, cfg: TrainConfig, data_path, command: str) -> dict:
     """Fit the decay rate k [1/s] of :class:`~export.model.ExponentialVelocity` on the train
     windows of epoch 0 (ADE, a grid over 0.05..10 1/s then a local refinement)."""
@@ -190,9 +195,7 @@ def _fit_exponential(bank, val, out: Path, cfg: TrainConfig, data_path, command:
     metrics = validate(model, "exp", val)
     entry = {"epoch": 1, "iterations": 0, "k_per_s": round(k, 4), "val_t8_ml": metrics}
     record = {
-        "command": command,
-        "seed": cfg.seed,
-        "config": json.loads(json.dumps(asdict(cfg))),
+        **_record_head(cfg, command),
         "data": {
             "path": str(data_path),
             "sha256": data_hash(data_path),
@@ -253,9 +256,7 @@ def train(
     model = _build(cfg)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     record: dict[str, Any] = {
-        "command": command,
-        "seed": cfg.seed,
-        "config": json.loads(json.dumps(asdict(cfg))),
+        **_record_head(cfg, command),
         "data": {
             "path": str(data_path),
             "sha256": data_hash(data_path),

@@ -159,6 +159,21 @@ def _gauss2(x: np.ndarray, m: np.ndarray, C: np.ndarray) -> np.ndarray:
     return np.exp(-0.5 * q) / (2 * np.pi * np.sqrt(det[shape]))
 
 
+def _estimate(probs, raw, none, fallback, crossed, m, C, t, w, cfg: GoalConfig) -> GoalEstimate:
+    """A :class:`GoalEstimate`, with the crossing fields NaN for modes that do not cross."""
+    return GoalEstimate(
+        probs=probs,
+        raw=raw,
+        none=none,
+        fallback=fallback,
+        crossed=crossed,
+        crossing_mean=np.where(crossed[:, None], m, np.nan),
+        crossing_cov=C,
+        crossing_time=np.where(crossed, t * cfg.dt, np.nan),
+        weights=w,
+    )
+
+
 def _check(goals: np.ndarray) -> np.ndarray:
     g = np.asarray(goals, dtype=np.float64)
     if g.ndim != 2 or g.shape[1] not in (2, 3) or g.shape[0] < 1 or not np.all(np.isfinite(g)):
@@ -213,17 +228,7 @@ def infer_goals(
             probs /= probs.sum()
     else:
         probs = raw / total
-    return GoalEstimate(
-        probs=probs,
-        raw=raw,
-        none=float(max(0.0, 1.0 - total)),
-        fallback=fallback,
-        crossed=crossed,
-        crossing_mean=np.where(crossed[:, None], m, np.nan),
-        crossing_cov=C,
-        crossing_time=np.where(crossed, t * cfg.dt, np.nan),
-        weights=w,
-    )
+    return _estimate(probs, raw, float(max(0.0, 1.0 - total)), fallback, crossed, m, C, t, w, cfg)
 
 
 # -- the authors' grid map ---------------------------------------------------------------------
@@ -277,17 +282,7 @@ def _grid(g, w, crossed, mu, cov, m, C, t, cfg: GoalConfig) -> GoalEstimate:
         dist = np.sqrt((CX - obj[0]) ** 2 + (CY - obj[1]) ** 2 + (cfg.plane_height - oz) ** 2)
         inv = 1.0 / np.maximum(dist, 1e-6)
         scores[i] = float((inv / inv.sum() * pooled[np.ix_(ix, iy)]).sum())
-    return GoalEstimate(
-        probs=scores,
-        raw=scores,
-        none=float("nan"),
-        fallback=False,
-        crossed=crossed,
-        crossing_mean=np.where(crossed[:, None], m, np.nan),
-        crossing_cov=C,
-        crossing_time=np.where(crossed, t * cfg.dt, np.nan),
-        weights=w,
-    )
+    return _estimate(scores, scores, float("nan"), False, crossed, m, C, t, w, cfg)
 
 
 def goals_from_prediction(prediction, goals: np.ndarray, cfg: GoalConfig = GoalConfig()):

@@ -4,8 +4,8 @@ Protocols, both deterministic: ``t8`` (every 20-frame chunk, present index 8) an
 (every chunk at each present index 3..7, enumerated, not sampled). Metrics in mm:
 
 * most likely: argmax p(z|x), mean feedback (the paper's ML numbers);
-* best-of-25 modes: every latent class decoded with mean feedback, best one (what the
-  authors' "best-of-20" really computed);
+* best-of-K modes: every latent class decoded with mean feedback, best one (with K = 25, what
+  the authors' "best-of-20" really computed);
 * best-of-20 samples: z ~ p(z|x) and Gaussian feedback noise, seeded;
 * NLL: true negative log-likelihood [nats per step] of the future positions under the
   predicted position mixture;
@@ -84,7 +84,7 @@ def predictor_metrics(
         nll_g = mixture_nll(np.ones((len(w), 1)), np.concatenate(ml)[:, None], cov, w.future)
         out["nll_nats_per_step"] = round(float(nll_g.mean()), 3)
     if kind == "rt":
-        out["best_of_25_modes"] = _mm(ade_fde(np.concatenate(modes), w.future))
+        out[f"best_of_{model.cfg.K}_modes"] = _mm(ade_fde(np.concatenate(modes), w.future))
         out[f"best_of_{n_samples}_samples"] = _mm(ade_fde(np.concatenate(samples), w.future))
         out["nll_nats_per_step"] = round(float(np.concatenate(nll).mean()), 3)
     return out
@@ -110,7 +110,7 @@ def onnx_metrics(
         nll.append(mixture_nll(bp.mode_probs, bp.modes, bp.position_covs, w.future[s : s + batch]))
     return {
         "most_likely": _mm(ade_fde(np.concatenate(ml), w.future)),
-        "best_of_25_modes": _mm(ade_fde(np.concatenate(modes), w.future)),
+        f"best_of_{p.K}_modes": _mm(ade_fde(np.concatenate(modes), w.future)),
         f"best_of_{n_samples}_samples": _mm(ade_fde(np.concatenate(samples), w.future)),
         "nll_nats_per_step": round(float(np.concatenate(nll).mean()), 3),
     }

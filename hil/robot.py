@@ -59,6 +59,7 @@ class RobotNode:
         self._since_cmd = 0
         self._k = 0
         self._tx = 0
+        self.frames_sent = 0
 
     # -- receive ------------------------------------------------------------------------------
     def _reject(self, flag: int, key: str) -> None:
@@ -155,4 +156,5 @@ class RobotNode:
         self._k += 1
 
     def _send(self, fid: int, data: bytes) -> None:
+        self.frames_sent += 1
         self.bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False, is_fd=True))

@@ -101,6 +101,7 @@ def run(
     seed: int = 0,
     rate_hz: float = 250.0,
     max_trial_s: float = 40.0,
+    max_wall_s: float | None = None,
     interface: str = "virtual",
     channel: str | None = None,
     operator_cfg=None,
@@ -132,6 +133,7 @@ def run(
         logger = can.Logger(str(log))
     logged = 0
     misses, worst_late, t_start = 0, 0.0, None
+    tx_total = 0
     world = PandaWorld(WorldConfig(physics_dt=0.001, steps_per_tick=4), gui=gui)
     cubes = np.array(PAPER_CUBES)
     ctl = Controller(ControllerConfig(rate_hz=rate_hz, mode=mode, model=model))
@@ -152,7 +154,11 @@ def run(
     q_home = np.array(Q_READY, dtype=float)
     tx = 0
     try:
+        t_wall0 = time.monotonic()
+        out_of_time = False
         for r in range(rounds):
+            if out_of_time:
+                break
             remaining = list(range(4))
             bodies = world.place_objects(cubes, scale=1.0)
             order = [int(i) for i in rng.permutation(4)]
@@ -181,6 +187,7 @@ def run(
                             _frame(P.BUTTONS, P.encode_byte(P.BUTTONS, P.buttons_to_bits(b), tx))
                         )
                         tx = (tx + 1) & 0xFF
+                        tx_total += 1
                     if fbus is not None:
                         fbus.advance(cycles / rate_hz)
                     rec = driver.cycle()
@@ -195,6 +202,10 @@ def run(
                     else:
                         while lbus.recv(timeout=0.0) is not None:
                             pass
+                    if max_wall_s is not None and k % 250 == 0:
+                        out_of_time = time.monotonic() - t_wall0 > max_wall_s
+                        if out_of_time:
+                            break
                     if realtime:
                         if t_start is None:
                             t_start = time.monotonic() - cycles / rate_hz
@@ -219,6 +230,8 @@ def run(
                     if x[2] < 0.1 and d.min() < 0.07:
                         grasped = remaining[int(np.argmin(d))]
                         break
+                if out_of_time:  # a soak's time is up: drop the unfinished trial
+                    break
                 steps = k + 1
                 straight = float(np.linalg.norm(np.array([*cubes[g, :2], 0.095]) - start))
                 if figure is not None and r == 0:
@@ -289,6 +302,13 @@ def run(
         "cycles": cycles,
         "faults": None if fbus is None else asdict(fbus.counters),
         "logged_frames": logged if log is not None else None,
+        "frames": {
+            "robot_sent": robot.frames_sent,
+            "robot_received": robot.accepted + robot.rejected,
+            "driver_sent": driver.counters.tx_command,
+            "driver_received": driver.counters.rx_state + driver.counters.rx_buttons,
+            "operator_sent": tx_total,
+        },
         "realtime": {"deadline_misses": misses, "worst_lateness_ms": 1e3 * worst_late}
         if realtime
         else None,

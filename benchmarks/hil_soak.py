@@ -1,0 +1,84 @@
+"""Real-time soak of the HIL loop: deadline misses and step latency over minutes.
+
+    python -m benchmarks.hil_soak --minutes 10 --rate 250 --rates 500 1000
+
+Runs ``hil.run`` in ``--realtime`` mode (monotonic-clock pacing, RT mode on the shipped model,
+the virtual bus, a seeded operator) for ``--minutes`` at ``--rate``, then one minute at each of
+``--rates``. Reported per rate: cycles, deadline misses (count, share, worst lateness), driver
+step latency p50/p99/max, frames sent/received/rejected. Run it on an idle machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from benchmarks._machine import machine
+
+
+def soak(rate: float, seconds: float, model: str, seed: int) -> dict:
+    from hil.run import run
+
+    res = run(
+        mode="rt",
+        model=model,
+        rounds=10_000,
+        seed=seed,
+        rate_hz=rate,
+        realtime=True,
+        max_wall_s=seconds,
+        progress=False,
+    )
+    rt = res["realtime"]
+    return {
+        "rate_hz": rate,
+        "seconds": seconds,
+        "cycles": res["cycles"],
+        "trials": res["summary"]["trials"],
+        "success": res["summary"]["success"],
+        "deadline_misses": rt["deadline_misses"],
+        "miss_share": rt["deadline_misses"] / max(res["cycles"], 1),
+        "worst_lateness_ms": rt["worst_lateness_ms"],
+        "step_latency_us": res["step_latency_us"],
+        "frames": res["frames"],
+        "robot_rejected": res["robot"]["rejected"],
+        "driver_rejected": res["driver"]["rejected"],
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--minutes", type=float, default=10.0)
+    ap.add_argument("--rate", type=float, default=250.0)
+    ap.add_argument("--rates", type=float, nargs="*", default=[500.0, 1000.0])
+    ap.add_argument("--rate-seconds", type=float, default=60.0)
+    ap.add_argument("--model", default="models/rt-traj100k.onnx")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default="results/hil_soak.json")
+    args = ap.parse_args(argv)
+    runs = [soak(args.rate, 60 * args.minutes, args.model, args.seed)]
+    for r in args.rates:
+        runs.append(soak(r, args.rate_seconds, args.model, args.seed))
+    for r in runs:
+        print(
+            f"{r['rate_hz']:6.0f} Hz {r['seconds']:5.0f} s: {r['cycles']} cycles, "
+            f"{r['deadline_misses']} misses ({100 * r['miss_share']:.3f} %), worst "
+            f"{r['worst_lateness_ms']:.2f} ms late; step p50/p99/max "
+            f"{r['step_latency_us']['p50']:.0f}/{r['step_latency_us']['p99']:.0f}/"
+            f"{r['step_latency_us']['max']:.0f} us; rejected {r['robot_rejected']}"
+        )
+    result = {
+        "benchmark": "hil_soak",
+        "command": "python -m benchmarks.hil_soak " + " ".join(argv or []),
+        "runs": runs,
+        "machine": machine(),
+    }
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
+    print(f"-> {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -43,7 +43,7 @@ from rtctl.errors import ConfigError, KinematicsError
 from rtctl.goals import goals_from_prediction
 from rtctl.intent import MaxEntPredictor
 from rtctl.kinematics import PandaKinematics, TwistSolver
-from rtctl.limits import PANDA, JointCommandLimiter
+from rtctl.limits import PANDA, Q_READY, JointCommandLimiter
 
 if TYPE_CHECKING:
     from rtctl.predictor import Encoding, Prediction
@@ -139,18 +139,12 @@ class Controller:
         self._dq_bad = PANDA.joint.dq_max * 1.5
         self._lo = np.asarray(cfg.workspace.lo)
         self._hi = np.asarray(cfg.workspace.hi)
-        self.reset(np.asarray(self.limits_ready()))
+        self.reset(np.asarray(Q_READY, dtype=np.float64))
         self._warm_up()
-
-    @staticmethod
-    def limits_ready() -> np.ndarray:
-        from rtctl.limits import Q_READY
-
-        return np.asarray(Q_READY, dtype=np.float64)
 
     def _warm_up(self) -> None:
         """Run every code path once so the first real prediction tick is not the slow one."""
-        q = self.limits_ready()
+        q = np.asarray(Q_READY, dtype=np.float64)
         n = self.cfg.steps_per_tick * self.cfg.predict_every * 2 + 4
         for _ in range(n):
             self.step(q, np.zeros(7), np.array([1, 0, -1]))

@@ -144,6 +144,11 @@ def agreement(v_u: np.ndarray, v: np.ndarray, v_max: float) -> float:
     return max(float(v_u @ v) / (v_max * v_max), 0.0)
 
 
+def _unit3(a: float, b: float, c: float) -> tuple[float, float, float]:
+    n = math.sqrt(a * a + b * b + c * c)
+    return (a / n, b / n, c / n) if n > _TINY else (0.0, 0.0, 0.0)
+
+
 def rt_blend(
     x: np.ndarray,
     v_u: np.ndarray,
@@ -163,27 +168,60 @@ def rt_blend(
         goals: ``(G, 3)`` [m]; probs: ``(G,)`` or None (no belief yet).
         predicted: most-likely future positions ``(N, 3)`` [m] or None.
         n_past, n_pred: point counts for ``w_tr``.
+
+    It runs on every control step, so the 3-vector arithmetic is plain Python floats (a numpy
+    call per 3-vector operation cost 4x more); :func:`goal_direction`, :func:`goal_weight`,
+    :func:`trajectory_target` and :func:`agreement` are the same rules, vectorised.
     """
-    if not float(v_u @ v_u) > 0:
+    ux, uy, uz = v_u.tolist()
+    if not ux * ux + uy * uy + uz * uz > 0:
         return np.zeros(3), AssistWeights()
+    px, py, pz = x.tolist()
+    gx = gy = gz = 0.0
+    w_g = 0.0
     if probs is not None:
-        v_g = goal_direction(x, goals, probs, v_max, cfg.goal_direction)
-        w_g = goal_weight(probs, cfg) if float(v_g @ v_g) > 0 else 0.0
-    else:
-        v_g, w_g = np.zeros(3), 0.0
+        p = probs.tolist()
+        if p and math.isfinite(sum(p)) and max(p) > 0:
+            gl = goals.tolist()
+            if cfg.goal_direction == "argmax":
+                a, b, c = gl[p.index(max(p))]
+                sx, sy, sz = _unit3(a - px, b - py, c - pz)
+            else:
+                sx = sy = sz = 0.0
+                for pi, (a, b, c) in zip(p, gl, strict=True):
+                    dx, dy, dz = _unit3(a - px, b - py, c - pz)
+                    sx, sy, sz = sx + pi * dx, sy + pi * dy, sz + pi * dz
+            ex, ey, ez = _unit3(sx, sy, sz)
+            gx, gy, gz = v_max * ex, v_max * ey, v_max * ez
+            if gx or gy or gz:
+                g = cfg.gamma * max(p)
+                w_g = max(g, cfg.w_g_floor) if cfg.w_g_rule == "max" else min(g, cfg.w_g_floor)
+                if cfg.w_g_max is not None:
+                    w_g = min(w_g, cfg.w_g_max)
+    tx_ = ty_ = tz_ = 0.0
+    w_tr = 0.0
     target = trajectory_target(x, predicted, cfg.tff_point)
     if target is not None:
-        v_tr = v_max * unit(target - x)
-        w_tr = trajectory_weight(n_past, n_pred, cfg) if float(v_tr @ v_tr) > 0 else 0.0
-    else:
-        v_tr, w_tr = np.zeros(3), 0.0
-    a_g, a_tr = agreement(v_u, v_g, v_max), agreement(v_u, v_tr, v_max)
+        a, b, c = target.tolist()
+        ex, ey, ez = _unit3(a - px, b - py, c - pz)
+        tx_, ty_, tz_ = v_max * ex, v_max * ey, v_max * ez
+        if tx_ or ty_ or tz_:
+            w_tr = trajectory_weight(n_past, n_pred, cfg)
+    vm2 = v_max * v_max
+    a_g = max((ux * gx + uy * gy + uz * gz) / vm2, 0.0)
+    a_tr = max((ux * tx_ + uy * ty_ + uz * tz_) / vm2, 0.0)
     wg, wtr = math.sqrt(w_g * a_g), math.sqrt(w_tr * a_tr)
-    v = (1 - wg) * (v_u + wtr * v_tr) + wg * v_g
-    out = v_max * unit(v)
-    if not float(out @ out) > 0:  # the blend cancelled out exactly: keep the user's command
-        out = v_u.copy()
-    return out, AssistWeights(w_g, wg, w_tr, wtr, a_g, a_tr)
+    k = 1 - wg
+    ox, oy, oz = _unit3(
+        k * (ux + wtr * tx_) + wg * gx,
+        k * (uy + wtr * ty_) + wg * gy,
+        k * (uz + wtr * tz_) + wg * gz,
+    )
+    if not (ox or oy or oz):  # the blend cancelled out exactly: keep the user's command
+        return v_u.copy(), AssistWeights(w_g, wg, w_tr, wtr, a_g, a_tr)
+    return np.array((v_max * ox, v_max * oy, v_max * oz)), AssistWeights(
+        w_g, wg, w_tr, wtr, a_g, a_tr
+    )
 
 
 def maxent_blend(

@@ -259,14 +259,20 @@ def _pool_matrix() -> np.ndarray:
 def _grid(g, w, crossed, mu, cov, m, C, t, cfg: GoalConfig) -> GoalEstimate:
     xs = (np.arange(_NX) + 0.5) * _GRID
     ys = -0.5 + (np.arange(_NX) + 0.5) * _GRID
-    X, Y = np.meshgrid(xs, ys, indexing="ij")
-    pts = np.stack((X, Y), -1)  # (100, 100, 2)
-    S = len(w)
-    # 3-D density on the plane = alpha * N(h; mu_z, S_zz) * N2(xy | z = h)
+    # 3-D density on the plane = alpha * N(h; mu_z, S_zz) * N2(xy | z = h), summed over modes;
+    # the quadratic form is built from the 100 x and 100 y offsets (outer products), not from
+    # 10,000 stacked points
     szz = np.maximum(cov[:, 2, 2], 1e-12)
     pz = np.exp(-0.5 * (cfg.plane_height - mu[:, 2]) ** 2 / szz) / np.sqrt(2 * np.pi * szz)
     wc = np.where(crossed, w * pz, 0.0)
-    dens = np.tensordot(wc, _gauss2(np.broadcast_to(pts, (S, _NX, _NX, 2)), m, C), 1) + 1e-6
+    dens = np.full((_NX, _NX), 1e-6)
+    for s in np.flatnonzero(wc > 0):
+        a, b, d = C[s, 0, 0], C[s, 0, 1], C[s, 1, 1]
+        det = max(a * d - b * b, 1e-30)
+        dx = (xs - m[s, 0])[:, None]
+        dy = (ys - m[s, 1])[None, :]
+        q = (d * dx * dx - 2 * b * dx * dy + a * dy * dy) / det
+        dens += (wc[s] / (2 * np.pi * np.sqrt(det))) * np.exp(-0.5 * q)
     A = _pool_matrix()
     pooled = A @ dens @ A.T  # adaptive average pooling 100 -> 13 per axis
     pooled /= pooled.sum()

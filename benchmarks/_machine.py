@@ -29,3 +29,12 @@ def machine() -> dict[str, Any]:
         "date_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "git_commit": commit,
     }
+
+
+def save_json(result: dict, out) -> None:
+    """Write a benchmark result to ``out`` (parents made), as every benchmark does."""
+    import json
+    from pathlib import Path
+
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    Path(out).write_text(json.dumps(result, indent=1) + "\n")

@@ -15,12 +15,10 @@ prediction steps are given.
 from __future__ import annotations
 
 import argparse
-import json
-from pathlib import Path
 
 import numpy as np
 
-from benchmarks._machine import machine
+from benchmarks._machine import machine, save_json
 
 
 class TorchPredictor:
@@ -172,8 +170,7 @@ def main(argv: list[str] | None = None) -> int:
         "targets": {"plain_p99_us": 100, "prediction_tick_max_us": 1000},
         "machine": machine(),
     }
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
+    save_json(result, args.out)
     for name, table in (("onnxruntime", ort), ("torch eager", tor)):
         for k, v in table.items():
             if isinstance(v, dict):

@@ -12,11 +12,11 @@ Constant-velocity ADE/FDE uses the t = 8 protocol (specs/rt-model.md §2) on the
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 
+from benchmarks._machine import save_json
 from export import baselines
 from export.windows import ade_fde, chunk_windows
 from rtctl import data
@@ -137,8 +137,7 @@ def main() -> None:
         "median_relative_difference": rel,
         "all_medians_within_10pct": all(r <= 0.10 for r in rel.values()),
     }
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
+    save_json(result, args.out)
     print(f"\nwrote {args.out}")
 
 

@@ -17,11 +17,10 @@ import argparse
 import json
 import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 
-from benchmarks._machine import machine
+from benchmarks._machine import machine, save_json
 from hil.datagen import GeneratorConfig, generate
 from hil.mmc import MMC, SOLVERS, MMCConfig
 from hil.world import PandaWorld
@@ -130,8 +129,7 @@ def main() -> None:
         "per_simulated_tick_us": {k: round(v / sim_ticks * 1e6, 1) for k, v in phases.items()},
         "micro": mic,
     }
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
+    save_json(result, args.out)
     print(
         json.dumps(
             {

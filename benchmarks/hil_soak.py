@@ -11,10 +11,8 @@ step latency p50/p99/max, frames sent/received/rejected. Run it on an idle machi
 from __future__ import annotations
 
 import argparse
-import json
-from pathlib import Path
 
-from benchmarks._machine import machine
+from benchmarks._machine import machine, save_json
 
 
 def soak(rate: float, seconds: float, model: str, seed: int) -> dict:
@@ -74,8 +72,7 @@ def main(argv: list[str] | None = None) -> int:
         "runs": runs,
         "machine": machine(),
     }
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
+    save_json(result, args.out)
     print(f"-> {args.out}")
     return 0
 

@@ -14,13 +14,11 @@ hits both alike. Reported: p50 / p99 / max [ms] per variant, and the p50 ratio.
 from __future__ import annotations
 
 import argparse
-import json
 import time
-from pathlib import Path
 
 import numpy as np
 
-from benchmarks._machine import machine
+from benchmarks._machine import machine, save_json
 
 CUBES = np.array(
     [[0.603, 0.037, 0.03], [0.587, -0.128, 0.03], [0.45, 0.15, 0.03], [0.5, -0.3, 0.03]]
@@ -146,8 +144,7 @@ def main(argv: list[str] | None = None) -> int:
         "targets": {"ml_goals_p99_ms": 0.3, "all_modes_p99_ms": 1.0, "speedup": 5.0},
         "machine": machine(),
     }
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
+    save_json(result, args.out)
     for k, v in res.items():
         print(f"{k:22s} p50 {v['p50_ms']:.3f}  p99 {v['p99_ms']:.3f}  max {v['max_ms']:.3f} ms")
     print(f"speed-up (p50) {result['speedup_p50']}  -> {args.out}")

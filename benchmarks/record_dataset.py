@@ -10,9 +10,8 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 
-from benchmarks._machine import machine
+from benchmarks._machine import machine, save_json
 from rtctl import data
 
 
@@ -48,8 +47,7 @@ def main() -> None:
         "config": m["config"],
         "statistics": m["statistics"],
     }
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
+    save_json(result, args.out)
     print(
         json.dumps(
             {

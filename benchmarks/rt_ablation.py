@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks._machine import machine
+from benchmarks._machine import machine, save_json
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -85,8 +85,7 @@ def main(argv: list[str] | None = None) -> int:
         "runs": rows,
         "machine": machine(),
     }
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
+    save_json(result, args.out)
     lines = [
         f"RT ablations, t = 8 on {args.data} ({len(w)} windows); ADE / FDE [mm]",
         "",

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks._machine import machine
+from benchmarks._machine import machine, save_json
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -105,8 +105,7 @@ def main(argv: list[str] | None = None) -> int:
         "shipped_runs": shipped,
         "machine": machine(),
     }
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
+    save_json(result, args.out)
     print(f"-> {args.out}")
     return 0
 

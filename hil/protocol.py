@@ -92,7 +92,8 @@ def _seal(frame_id: int, body: bytearray) -> bytes:
     return bytes(body)
 
 
-def _open(frame_id: int, data: bytes | bytearray) -> None:
+def check_frame(frame_id: int, data: bytes | bytearray) -> None:
+    """Raise :class:`ProtocolError` for an unknown ID, a wrong length or a failed CRC."""
     n = LENGTHS.get(frame_id)
     if n is None:
         raise ProtocolError(f"unknown frame ID 0x{frame_id:03X}")
@@ -118,7 +119,7 @@ def encode_state(q: np.ndarray, dq: np.ndarray, mode: int, counter: int) -> byte
 
 
 def decode_state(data: bytes) -> JointState:
-    _open(STATE, data)
+    check_frame(STATE, data)
     v = _STATE.unpack(data)
     return JointState(
         np.array(v[:7], dtype=np.float64) * Q_SCALE,
@@ -136,7 +137,7 @@ def encode_command(dq: np.ndarray, counter: int) -> bytes:
 
 def decode_command(data: bytes) -> tuple[np.ndarray, int]:
     """``(dq (7,) [rad/s], counter)``."""
-    _open(COMMAND, data)
+    check_frame(COMMAND, data)
     v = _COMMAND.unpack(data)
     return np.array(v[:7], dtype=np.float64) * DQ_SCALE, v[7]
 
@@ -149,7 +150,7 @@ def encode_status(mode: int, errors: int, rejected: int, counter: int) -> bytes:
 
 def decode_status(data: bytes) -> tuple[int, int, int, int]:
     """``(mode, errors, rejected, counter)``."""
-    _open(STATUS, data)
+    check_frame(STATUS, data)
     mode, errors, rejected, counter, _ = _STATUS.unpack(data)
     return mode, errors, rejected, counter
 
@@ -162,7 +163,7 @@ def encode_byte(frame_id: int, value: int, counter: int) -> bytes:
 
 def decode_byte(frame_id: int, data: bytes) -> tuple[int, int]:
     """``(value, counter)`` of an EStop, EnableRequest or Buttons frame."""
-    _open(frame_id, data)
+    check_frame(frame_id, data)
     value, counter, _ = _BYTE_FRAME.unpack(data)
     return value, counter
 
@@ -192,7 +193,7 @@ def encode_heartbeat(node: str, state: int, counter: int) -> bytes:
 
 def decode_heartbeat(frame_id: int, data: bytes) -> tuple[int, int, int]:
     """``(node, state, counter)``."""
-    _open(frame_id, data)
+    check_frame(frame_id, data)
     node, state, counter, _ = _HEART.unpack(data)
     return node, state, counter
 

@@ -75,7 +75,7 @@ class RobotNode:
                 self._reject(P.ERR_UNKNOWN_ID, "unknown_id")
             return  # other nodes' traffic (buttons, heartbeats)
         try:
-            P._open(fid, data)
+            P.check_frame(fid, data)
         except P.ProtocolError as e:
             if "bytes" in str(e):
                 self._reject(P.ERR_LENGTH, "length")

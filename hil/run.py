@@ -85,13 +85,14 @@ def default_interface(channel: str = "vcan0") -> tuple[str, str | None]:
     return "virtual", None
 
 
-def make_bus(interface: str, channel: str | None):
+def make_bus(interface: str, channel: str | None, n: int = 3):
+    """``n`` bus handles on one channel (one per node, plus one for a logger)."""
     import can
 
     if interface == "virtual":
         ch = channel or f"rtctl-hil-{next(_channels)}"
-        return [can.Bus(interface="virtual", channel=ch) for _ in range(4)], ch
-    return [can.Bus(interface=interface, channel=channel, fd=True) for _ in range(4)], channel
+        return [can.Bus(interface="virtual", channel=ch) for _ in range(n)], ch
+    return [can.Bus(interface=interface, channel=channel, fd=True) for _ in range(n)], channel
 
 
 def run(
@@ -124,7 +125,9 @@ def run(
     from rtctl.limits import Q_READY
     from rtctl.progress import Progress
 
-    (rbus, dbus, obus, lbus), ch = make_bus(interface, channel)
+    buses, ch = make_bus(interface, channel, 4 if log is not None else 3)
+    rbus, dbus, obus = buses[:3]
+    lbus = buses[3] if log is not None else None
     logger = None
     if log is not None:
         import can
@@ -194,14 +197,11 @@ def run(
                     robot.cycle()
                     cycles += 1
                     if logger is not None:  # bus time, not wall time: logs repeat for a seed
-                        while (m := lbus.recv(timeout=0.0)) is not None:
+                        while (m := lbus.recv(timeout=0.0)) is not None:  # type: ignore[union-attr]
                             m.timestamp = cycles / rate_hz
                             m.channel = 0
                             logger.on_message_received(m)
                             logged += 1
-                    else:
-                        while lbus.recv(timeout=0.0) is not None:
-                            pass
                     if max_wall_s is not None and k % 250 == 0:
                         out_of_time = time.monotonic() - t_wall0 > max_wall_s
                         if out_of_time:
@@ -262,7 +262,7 @@ def run(
         world.close()
         if logger is not None:
             logger.stop()
-        for b in (rbus, dbus, obus, lbus):
+        for b in buses:
             b.shutdown()
     if figure is not None:
         from hil.figures import round_figure

@@ -89,7 +89,7 @@ def test_decoders_reject_corruption_wrong_length_and_foreign_ids():
     with pytest.raises(P.ProtocolError, match="CRC"):
         P.decode_byte(P.ESTOP, P.encode_byte(P.ENABLE, 1, 3))
     with pytest.raises(P.ProtocolError, match="unknown frame ID"):
-        P._open(0x7FF, bytes(8))
+        P.check_frame(0x7FF, bytes(8))
 
 
 def test_buttons_round_trip():

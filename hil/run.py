@@ -49,6 +49,9 @@ class Trial:
     steps: int
     robot_mode_end: str
     robot_errors: int
+    switch_goal: int | None = None
+    switch_tick: int | None = None
+    path: list[list[float]] | None = None
 
 
 VCAN_HELP = (
@@ -112,8 +115,20 @@ def run(
     log: str | None = None,
     realtime: bool = False,
     gui: bool = False,
+    controller: dict | None = None,
+    switch: bool = False,
+    record_paths: bool = False,
 ) -> dict:
-    """Run ``rounds`` rounds in lockstep; returns the metrics (see the module docstring)."""
+    """Run ``rounds`` rounds in lockstep; returns the metrics (see the module docstring).
+
+    ``controller``: extra :class:`rtctl.ControllerConfig` fields (e.g. ``{"maxent":
+    MaxEntConfig(frozen_state=True)}``). ``switch``: the operator changes its mind once per
+    trial, from the trial's goal to another remaining cube (drawn from the run's seed) at a
+    fraction ``OperatorConfig.switch_fraction`` of the way; the trial then counts as a success
+    when it grasps the new goal. ``record_paths``: each trial also carries ``path`` (the grasp
+    point [m] at every operator tick, 0.1 s apart, as nested lists), ``switch_tick`` (index into
+    ``path`` of the first tick aimed at the new goal, or ``None``) and ``switch_goal``.
+    """
     import time
 
     from hil import protocol as P
@@ -139,7 +154,9 @@ def run(
     tx_total = 0
     world = PandaWorld(WorldConfig(physics_dt=0.001, steps_per_tick=4), gui=gui)
     cubes = np.array(PAPER_CUBES)
-    ctl = Controller(ControllerConfig(rate_hz=rate_hz, mode=mode, model=model))
+    ctl = Controller(
+        ControllerConfig(rate_hz=rate_hz, mode=mode, model=model, **(controller or {}))
+    )
     robot = RobotNode(rbus, world, RobotConfig(rate_hz=rate_hz))
     from hil.faults import FaultConfig, FaultyBus
 
@@ -149,7 +166,12 @@ def run(
     driver = DriverNode(fbus if fbus is not None else dbus, ctl)
     cycles = 0
     rng = np.random.default_rng(seed)
-    op = Operator(operator_cfg or OperatorConfig.draw(np.random.default_rng([seed, 1])))
+    op_cfg = operator_cfg or OperatorConfig.draw(np.random.default_rng([seed, 1]))
+    if switch and op_cfg.switch_fraction is None:
+        from dataclasses import replace
+
+        op_cfg = replace(op_cfg, switch_fraction=(0.2, 0.8))
+    op = Operator(op_cfg)
     spt = ctl.cfg.steps_per_tick
     trials: list[Trial] = []
     traces: list[dict] = []
@@ -165,7 +187,15 @@ def run(
             remaining = list(range(4))
             bodies = world.place_objects(cubes, scale=1.0)
             order = [int(i) for i in rng.permutation(4)]
-            for g in order:
+            for _ in range(4):
+                # the next cube of the round's order still on the table (a switch or a wrong
+                # grasp may have taken a later one already)
+                pending = [i for i in order if i in remaining] or list(remaining)
+                if not pending:
+                    break
+                g = pending[0]
+                if g in order:
+                    order.remove(g)
                 world.reset_arm(q_home)
                 driver.reset_robot()
                 driver.enable()
@@ -175,12 +205,21 @@ def run(
                 ctl.set_goals([tuple(cubes[i]) for i in remaining])
                 x = world.grasp_pose()[0]
                 start = x.copy()
-                op.reset(cubes[g], rng, x)
+                target = g
+                switch_to = None
+                if switch and len(remaining) > 1:
+                    others = [i for i in remaining if i != g]
+                    target = others[int(rng.integers(len(others)))]
+                    switch_to = cubes[target]
+                op.reset(cubes[g], rng, x, switch_to=switch_to)
+                ticks: list[list[float]] = []
                 trace: dict[str, list] = {"x": [], "probs": [], "weights": [], "buttons": []}
                 first, inputs, path, grasped = None, 0, 0.0, None
                 max_steps = int(max_trial_s * rate_hz)
                 for k in range(max_steps):
                     if k % spt == 0:
+                        if record_paths:
+                            ticks.append([float(v) for v in x])
                         b = op.tick(x)
                         if b.any():
                             inputs += 1
@@ -233,7 +272,7 @@ def run(
                 if out_of_time:  # a soak's time is up: drop the unfinished trial
                     break
                 steps = k + 1
-                straight = float(np.linalg.norm(np.array([*cubes[g, :2], 0.095]) - start))
+                straight = float(np.linalg.norm(np.array([*cubes[target, :2], 0.095]) - start))
                 if figure is not None and r == 0:
                     traces.append({"goal": g, **{k: np.array(v) for k, v in trace.items()}})
                 trials.append(
@@ -241,7 +280,7 @@ def run(
                         round=r,
                         goal=g,
                         grasped=grasped,
-                        success=grasped == g,
+                        success=grasped == target,
                         time_s=(steps - (first or 0)) / rate_hz,
                         inputs=inputs,
                         path_m=path,
@@ -249,6 +288,9 @@ def run(
                         steps=steps,
                         robot_mode_end=P.MODE_NAMES[robot.mode],
                         robot_errors=robot.errors,
+                        switch_goal=target if switch_to is not None else None,
+                        switch_tick=None if op.switch_tick is None else op.switch_tick - 1,
+                        path=ticks if record_paths else None,
                     )
                 )
                 if grasped is not None:

@@ -25,7 +25,7 @@ demo: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/ruff format --check rtctl export hil tests benchmarks examples
+	$(BIN)/ruff format --check rtctl export hil studies tests benchmarks examples
 	$(BIN)/mypy rtctl
 
 test: $(STAMP) lint

@@ -193,6 +193,14 @@ def _cmd_data_info(args: argparse.Namespace) -> int:
     return 0
 
 
+STUDIES = ("accuracy", "shared-autonomy", "intent")
+
+
+def _cmd_study(args: argparse.Namespace) -> int:
+    module = _extra(f"studies.{args.study.replace('-', '_')}", "all", "study")
+    return int(module.main(args.args))
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for tests and docs)."""
     parser = argparse.ArgumentParser(
@@ -306,6 +314,19 @@ def build_parser() -> argparse.ArgumentParser:
         "the rest feed the table-plane goal inference)",
     )
     x.set_defaults(func=_cmd_export)
+
+    s = sub.add_parser(
+        "study",
+        help="reproduce one of the paper's experiments (accuracy, shared-autonomy, intent)",
+        description=(
+            "Run one of the paper's studies end to end and write results/study_NAME.{json,md} "
+            "and its figures, the paper's numbers beside ours. `rtctl study NAME --help` lists "
+            "a study's options; --quick is a small version for tests."
+        ),
+    )
+    s.add_argument("study", choices=STUDIES, help="which study")
+    s.add_argument("args", nargs=argparse.REMAINDER, help="the study's own options")
+    s.set_defaults(func=_cmd_study)
 
     d = sub.add_parser("data", help="inspect datasets", description="Inspect trajectory datasets.")
     dsub = d.add_subparsers(dest="data_command", metavar="SUBCOMMAND")

@@ -52,6 +52,7 @@ class Trial:
     switch_goal: int | None = None
     switch_tick: int | None = None
     path: list[list[float]] | None = None
+    buttons: list[list[int]] | None = None
 
 
 VCAN_HELP = (
@@ -126,8 +127,10 @@ def run(
     trial, from the trial's goal to another remaining cube (drawn from the run's seed) at a
     fraction ``OperatorConfig.switch_fraction`` of the way; the trial then counts as a success
     when it grasps the new goal. ``record_paths``: each trial also carries ``path`` (the grasp
-    point [m] at every operator tick, 0.1 s apart, as nested lists), ``switch_tick`` (index into
-    ``path`` of the first tick aimed at the new goal, or ``None``) and ``switch_goal``.
+    point [m] at every operator tick, 0.1 s apart, as nested lists), ``buttons`` (the direction
+    in {-1, 0, 1}^3 the operator chose at that tick, held for the next 0.1 s), ``switch_tick``
+    (index into ``path`` of the first tick aimed at the new goal, or ``None``) and
+    ``switch_goal``.
     """
     import time
 
@@ -213,6 +216,7 @@ def run(
                     switch_to = cubes[target]
                 op.reset(cubes[g], rng, x, switch_to=switch_to)
                 ticks: list[list[float]] = []
+                pressed: list[list[int]] = []
                 trace: dict[str, list] = {"x": [], "probs": [], "weights": [], "buttons": []}
                 first, inputs, path, grasped = None, 0, 0.0, None
                 max_steps = int(max_trial_s * rate_hz)
@@ -221,6 +225,8 @@ def run(
                         if record_paths:
                             ticks.append([float(v) for v in x])
                         b = op.tick(x)
+                        if record_paths:
+                            pressed.append([int(v) for v in b])
                         if b.any():
                             inputs += 1
                             if first is None:
@@ -291,6 +297,7 @@ def run(
                         switch_goal=target if switch_to is not None else None,
                         switch_tick=None if op.switch_tick is None else op.switch_tick - 1,
                         path=ticks if record_paths else None,
+                        buttons=pressed if record_paths else None,
                     )
                 )
                 if grasped is not None:

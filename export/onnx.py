@@ -38,13 +38,19 @@ from export import checkpoint
 from export.model import RobotTrajectron, cholesky_factor
 from rtctl.errors import ConfigError
 from rtctl.predictor import (
+    CHUNK_INPUTS,
+    CHUNK_OUTPUTS,
     DECODER_INPUTS,
     DECODER_OUTPUTS,
     ENCODER_INPUTS,
     ENCODER_OUTPUTS,
     GRAPH_VERSION,
+    HEADS_INPUTS,
+    HEADS_OUTPUTS,
     SAMPLER_INPUTS,
     SAMPLER_OUTPUTS,
+    START_INPUTS,
+    START_OUTPUTS,
 )
 from rtctl.predictor import MODEL_KIND as KIND
 
@@ -126,42 +132,93 @@ class _MeanDecoder(nn.Module):
         self.register_buffer("b_h", b_h.clone())
         self.Hd = Hd
 
-    def forward(self, h_x, present, origin, z) -> tuple[torch.Tensor, ...]:
-        m, cfg, Hd = self.model, self.model.cfg, self.Hd
+    def start(self, h_x, present, z) -> tuple[torch.Tensor, torch.Tensor]:
+        """Step 0 (its fed-back velocity is ``a0(present)``, not a function of ``h``) and the
+        per-row constant of every later step: ``h_0 (BS, Hd)``, ``c (BS, 4Hd)``."""
+        m, Hd = self.model, self.Hd
         B, S, _ = z.shape
         zx = torch.cat((z, h_x[:, None].expand(B, S, h_x.shape[-1])), -1).reshape(B * S, -1)
         h = m.dec_init(zx)
         gz = zx @ self.W_zx + self.b_i  # (BS, 3Hd) constant input share
         a0 = m.a0(present)[:, None].expand(B, S, 3).reshape(B * S, 3)
-        # step 0: the fed-back velocity is a0, not a function of h
         gi = gz + a0 @ self.W_a
         gh = h @ self.W_h0 + self.b_h
-        r, u = torch.sigmoid(gi[:, : 2 * Hd] + gh[:, : 2 * Hd]).chunk(2, -1)
+        r, u = torch.sigmoid(gi[:, : 2 * Hd] + gh[:, : 2 * Hd]).split(Hd, -1)
         n = torch.tanh(gi[:, 2 * Hd :] + r * gh[:, 2 * Hd :])
         h = n + u * (h - n)
-        hs = [h]
-        c_ru = (gz + self.c_mu)[:, : 2 * Hd] + self.b_h[: 2 * Hd]
-        c_ni = (gz + self.c_mu)[:, 2 * Hd :]
-        b_hn = self.b_h[2 * Hd :]
-        for _ in range(1, self.horizon):
-            g = h @ self.W_step
-            r, u = torch.sigmoid(c_ru + g[:, : 2 * Hd]).chunk(2, -1)
-            n = torch.tanh(c_ni + g[:, 3 * Hd :] + r * (g[:, 2 * Hd : 3 * Hd] + b_hn))
-            h = n + u * (h - n)
+        b_hn = self.b_h[2 * Hd :].expand(h.shape[0], Hd)
+        c = torch.cat(((gz + self.c_mu)[:, : 2 * Hd] + self.b_h[: 2 * Hd], b_hn), -1)
+        return h, torch.cat((c, (gz + self.c_mu)[:, 2 * Hd :]), -1)
+
+    def steps(self, h, c, n: int) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        """``n`` more steps from ``h (BS, Hd)``: the last hidden state and all ``n`` of them.
+
+        Each step is one Gemm (recurrent + folded feedback + all constant terms), one Split
+        into the four Hd-wide blocks [r | u | candidate recurrent | candidate input] and the
+        gate arithmetic: 10 graph nodes, so the runtime's per-node cost stays small beside the
+        ``(Hd x 4Hd)`` matrix-vector product."""
+        hs = []
+        for _ in range(n):
+            r, u, nh, nx = torch.addmm(c, h, self.W_step).split(self.Hd, -1)
+            g = torch.tanh(nx + torch.sigmoid(r) * nh)
+            h = g + torch.sigmoid(u) * (h - g)
             hs.append(h)
-        H = torch.stack(hs, 1)  # (BS, T, Hd)
+        return h, hs
+
+    def heads(self, H, origin) -> tuple[torch.Tensor, ...]:
+        """Hidden states ``H (B, S, T, Hd)`` -> the decoder outputs (module docstring)."""
+        m, cfg = self.model, self.model.cfg
         mu = m.mu(H)
-        L = cholesky_factor(m.log_sigma(H), torch.tanh(m.corr(H)), cfg.min_corr_det)
-        T = self.horizon
-        mu = mu.reshape(B, S, T, 3)
-        chol = L.reshape(B, S, T, 3, 3) / cfg.scale
+        chol = cholesky_factor(m.log_sigma(H), torch.tanh(m.corr(H)), cfg.min_corr_det) / cfg.scale
         positions = m.positions(mu, origin * cfg.scale)
         position_cov = cfg.dt**2 * torch.cumsum(chol @ chol.transpose(-1, -2), 2)
         return positions, mu / cfg.scale, chol, position_cov
 
+    def forward(self, h_x, present, origin, z) -> tuple[torch.Tensor, ...]:
+        B, S, _ = z.shape
+        h, c = self.start(h_x, present, z)
+        _, hs = self.steps(h, c, self.horizon - 1)
+        H = torch.cat([h, *hs], -1).reshape(B, S, self.horizon, self.Hd)
+        return self.heads(H, origin)
+
     @property
     def W_h0(self) -> torch.Tensor:
         return self.model.dec_cell.weight_hh.detach().T
+
+
+class _DecoderStart(nn.Module):
+    """Chunked decoding, part 1: step 0 and the step constant (``decoder_start`` half)."""
+
+    def __init__(self, dec: _MeanDecoder) -> None:
+        super().__init__()
+        self.dec = dec
+
+    def forward(self, h_x, present, z) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.dec.start(h_x, present, z)
+
+
+class _DecoderChunk(nn.Module):
+    """Chunked decoding, part 2: ``n`` more steps (``decoder_chunk`` half); the hidden states
+    come out as ``(BS, n, Hd)``."""
+
+    def __init__(self, dec: _MeanDecoder, n: int) -> None:
+        super().__init__()
+        self.dec, self.n = dec, n
+
+    def forward(self, h, c) -> tuple[torch.Tensor, torch.Tensor]:
+        h, hs = self.dec.steps(h, c, self.n)
+        return h, torch.cat(hs, -1).reshape(-1, self.n, self.dec.Hd)
+
+
+class _DecoderHeads(nn.Module):
+    """Chunked decoding, part 3: hidden states ``(B, S, T, Hd)`` -> the decoder's outputs."""
+
+    def __init__(self, dec: _MeanDecoder) -> None:
+        super().__init__()
+        self.dec = dec
+
+    def forward(self, H, origin) -> tuple[torch.Tensor, ...]:
+        return self.dec.heads(H, origin)
 
 
 def _to_onnx(module: nn.Module, args: tuple, inputs, outputs, dyn: dict, opset: int):
@@ -223,6 +280,7 @@ def export(
     out: str | Path,
     horizon: int = 30,
     opset: int = OPSET,
+    decode_chunk: int = 10,
 ) -> dict[str, str]:
     """Export the RT checkpoint ``model_path`` to ``out`` (ONNX); returns the metadata.
 
@@ -234,6 +292,10 @@ def export(
     model_path, out = Path(model_path), Path(out)
     if horizon < 1:
         raise ConfigError(f"export horizon {horizon}; expected >= 1 decode steps")
+    if not 1 <= decode_chunk <= max(horizon - 1, 1):
+        raise ConfigError(
+            f"export decode_chunk {decode_chunk}; expected 1..{max(horizon - 1, 1)} steps"
+        )
     model, blob = checkpoint.load(model_path)
     if blob["model"] != "rt":
         raise ConfigError(
@@ -246,7 +308,7 @@ def export(
     B, S = 2, 3
     # symbolic axes; the sampler's draw axis has its own name (same name = same size in ONNX)
     dyn: dict[str, dict[int, str]] = {n: {0: "batch"} for n in (*ENCODER_INPUTS, *ENCODER_OUTPUTS)}
-    dyn |= {n: {0: "batch", 1: "modes"} for n in ("z", *DECODER_OUTPUTS)}
+    dyn |= {n: {0: "batch", 1: "modes"} for n in ("z", "start_z", *DECODER_OUTPUTS)}
     dyn |= {n: {0: "batch", 1: "samples"} for n in (*SAMPLER_INPUTS[3:], *SAMPLER_OUTPUTS)}
     enc = _to_onnx(
         _Encoder(model).eval(),
@@ -262,8 +324,34 @@ def export(
         torch.zeros(B, 3),
         torch.zeros(B, S, cfg.K),
     )
-    dec = _to_onnx(
-        _MeanDecoder(model, horizon).eval(), S_args, DECODER_INPUTS, DECODER_OUTPUTS, dyn, opset
+    mean_dec = _MeanDecoder(model, horizon).eval()
+    dec = _to_onnx(mean_dec, S_args, DECODER_INPUTS, DECODER_OUTPUTS, dyn, opset)
+    Hd = mean_dec.Hd
+    dyn |= {n: {0: "rows"} for n in (*START_OUTPUTS, *CHUNK_INPUTS, *CHUNK_OUTPUTS)}
+    dyn |= {n: {0: "batch", 1: "modes", 2: "steps"} for n in ("heads_hs", *HEADS_OUTPUTS)}
+    start = _to_onnx(
+        _DecoderStart(mean_dec).eval(),
+        (S_args[0], S_args[1], S_args[3]),
+        START_INPUTS,
+        START_OUTPUTS,
+        dyn,
+        opset,
+    )
+    chunk = _to_onnx(
+        _DecoderChunk(mean_dec, decode_chunk).eval(),
+        (torch.zeros(B * S, Hd), torch.zeros(B * S, 4 * Hd)),
+        CHUNK_INPUTS,
+        CHUNK_OUTPUTS,
+        dyn,
+        opset,
+    )
+    heads = _to_onnx(
+        _DecoderHeads(mean_dec).eval(),
+        (torch.zeros(B, S, horizon, Hd), torch.zeros(B, 3)),
+        HEADS_INPUTS,
+        HEADS_OUTPUTS,
+        dyn,
+        opset,
     )
     smp = _to_onnx(
         _Sampler(model, horizon).eval(),
@@ -280,7 +368,14 @@ def export(
         onnx.compose.add_prefix(
             mp, f"{tag}/", rename_inputs=False, rename_outputs=False, rename_functions=False
         )
-        for tag, mp in (("encoder", enc), ("decoder", dec), ("sampler", smp))
+        for tag, mp in (
+            ("encoder", enc),
+            ("decoder", dec),
+            ("sampler", smp),
+            ("decoder_start", start),
+            ("decoder_chunk", chunk),
+            ("decoder_heads", heads),
+        )
     ]
     link = [(n, n) for n in ("h_x", "present", "origin")]
     proto = onnx.compose.merge_models(
@@ -290,14 +385,19 @@ def export(
         outputs=list(ENCODER_OUTPUTS + DECODER_OUTPUTS),
         producer_name="rtctl",
     )
-    proto = onnx.compose.merge_models(
-        proto,
-        parts[2],
-        io_map=link,
-        outputs=list(ENCODER_OUTPUTS + DECODER_OUTPUTS + SAMPLER_OUTPUTS),
-        producer_name="rtctl",
-    )
+    outputs = list(ENCODER_OUTPUTS + DECODER_OUTPUTS)
+    for part, names, links in (
+        (parts[2], SAMPLER_OUTPUTS, link),
+        (parts[3], START_OUTPUTS, link[:2]),
+        (parts[4], CHUNK_OUTPUTS, []),
+        (parts[5], HEADS_OUTPUTS, link[2:]),
+    ):
+        outputs += list(names)
+        proto = onnx.compose.merge_models(
+            proto, part, io_map=links, outputs=outputs, producer_name="rtctl"
+        )
     meta = metadata(model, blob, sha, horizon)
+    meta["rtctl.decode_chunk"] = str(decode_chunk)
     for k, v in meta.items():
         proto.metadata_props.add(key=k, value=v)
     proto.doc_string = (

@@ -121,7 +121,9 @@ def _cmd_export(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     out = Path(args.output) if args.output else Path(args.model).with_suffix(".onnx")
-    meta = onnx_export.export(args.model, out, horizon=args.decode_steps)
+    meta = onnx_export.export(
+        args.model, out, horizon=args.decode_steps, decode_chunk=args.decode_chunk
+    )
     print(
         f"wrote {out} ({out.stat().st_size / 1e3:.0f} kB): K={meta['rtctl.K']}, "
         f"history {meta['rtctl.history']} x {meta['rtctl.dt_s']} s, "
@@ -312,6 +314,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=30,
         help="decoder steps in the graph (default 30 = 3 s; the first 12 are the prediction, "
         "the rest feed the table-plane goal inference)",
+    )
+    x.add_argument(
+        "--decode-chunk",
+        type=_positive_int,
+        default=10,
+        help="steps per call of the chunked decoder parts, which let a control loop spread "
+        "one decode over several steps (default 10)",
     )
     x.set_defaults(func=_cmd_export)
 

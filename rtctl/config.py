@@ -44,14 +44,16 @@ class ControllerConfig:
 
     Attributes:
         rate_hz: control rate; ``rate_hz * 0.1 s`` must be a whole number of steps >= 3 (the
-            history is sampled every model step, and a prediction's work is spread over three
-            control steps).
+            history is sampled every model step).
         mode: ``"rt"`` (Robot Trajectron assistance), ``"maxent"`` (MaxEnt-IOC baseline) or
             ``"teleop"`` (the user's command only).
         model: path of the exported ``.onnx`` model (mode ``"rt"``).
         goals: object centres ``(x, y, z)`` [m], base frame.
         v_max: assisted speed [m/s] (the authors' 0.1).
         predict_every: model steps (0.1 s) between predictions (the authors: every 2nd pose).
+        decode_parts: control steps the decoder's work is spread over (1 = the whole decode on
+            one step). A prediction takes ``decode_parts + 2`` consecutive steps (encoder,
+            decoder parts, goal inference), which must fit between two predictions.
         goal_modes: latent modes used for the goal belief: ``"ml"`` (the authors' most-likely
             trajectory) or ``"all"`` (the whole mixture).
         goal: goal-inference settings. The default is the authors' grid map (unnormalised
@@ -75,6 +77,7 @@ class ControllerConfig:
     goals: tuple[tuple[float, float, float], ...] = PAPER_CUBES
     v_max: float = 0.1
     predict_every: int = 2
+    decode_parts: int = 4
     goal_modes: str = "ml"
     assist: AssistConfig = field(default_factory=AssistConfig)
     goal: GoalConfig = field(default_factory=lambda: GoalConfig(method="grid"))
@@ -104,6 +107,13 @@ class ControllerConfig:
             raise ConfigError(f"ControllerConfig.v_max={self.v_max}; expected 0 < v_max <= 1 m/s")
         if self.predict_every < 1:
             raise ConfigError(f"ControllerConfig.predict_every={self.predict_every}; expected >= 1")
+        spacing = self.predict_every * round(steps)
+        if not 1 <= self.decode_parts <= spacing - 2:
+            raise ConfigError(
+                f"ControllerConfig.decode_parts={self.decode_parts}; expected 1..{spacing - 2} "
+                f"(a prediction's {self.decode_parts} + 2 steps must fit in the {spacing} steps "
+                "between predictions)"
+            )
         if self.goal_modes not in ("ml", "all"):
             raise ConfigError(
                 f"ControllerConfig.goal_modes={self.goal_modes!r}; expected 'ml' or 'all'"

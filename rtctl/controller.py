@@ -12,9 +12,11 @@ Timing is by step count, never by the clock (specs/shared-control.md §1, robot-
 
 * every ``steps_per_tick`` steps (0.1 s, the model's dt) the grasp-point position joins the
   history (the last 10 are kept, cleared after a jump of ``history_reset_jump``);
-* every ``predict_every`` model ticks a prediction starts, and its work is spread over the next
-  three steps: encoder on the tick's step, decoder on the next, goal inference on the one after,
-  when the new belief and trajectory take effect; so no step carries more than one stage;
+* every ``predict_every`` model ticks a prediction starts, and its work is spread over
+  ``decode_parts + 2`` consecutive steps: the encoder on the tick's step, the decoder's parts
+  (:meth:`rtctl.Predictor.decode_job`, a chunk of GRU steps each) on the next ones, goal
+  inference on the step after, when the new belief and trajectory take effect; so no step
+  carries more than one bounded share of the model work;
 * the assisted velocity is recomputed every step from the latest belief and the current pose, and
   the MaxEnt belief updates on model ticks while the user is pressing.
 
@@ -46,7 +48,7 @@ from rtctl.kinematics import PandaKinematics, TwistSolver
 from rtctl.limits import PANDA, Q_READY, JointCommandLimiter
 
 if TYPE_CHECKING:
-    from rtctl.predictor import Encoding, Prediction
+    from rtctl.predictor import DecodeJob, Encoding, Prediction
 
 #: History positions kept (the model's 8 frames plus the 2 their derivatives need).
 HISTORY_KEPT = 10
@@ -167,6 +169,7 @@ class Controller:
         self._n_past = 0
         self._stage = 0
         self._enc: Encoding | None = None
+        self._job: DecodeJob | None = None
         self._pred: Prediction | None = None
         self._prediction: np.ndarray | None = None
         self._n_pred = 0
@@ -294,10 +297,14 @@ class Controller:
         if self.predictor is None:
             return
         p = self.predictor
-        if self._stage == 1:  # decoder on the step after the encoder
-            assert self._enc is not None
-            self._pred = p.decode(self._enc, cfg.goal_modes)[0]
-            self._stage = 2
+        if self._stage == 1:  # the decoder's parts on the steps after the encoder
+            if self._job is None:
+                assert self._enc is not None
+                self._pred = p.decode(self._enc, cfg.goal_modes)[0]
+                self._stage = 2
+            elif (done := self._job.advance()) is not None:
+                self._pred, self._job = done[0], None
+                self._stage = 2
         elif self._stage == 2:  # goal inference on the next one; the results take effect
             pred = self._pred
             assert pred is not None
@@ -316,6 +323,8 @@ class Controller:
             and self._stage == 0
         ):
             self._enc = p.encode(np.asarray(self._history))
+            if cfg.decode_parts > 1:
+                self._job = p.decode_job(self._enc, cfg.goal_modes, cfg.decode_parts)
             self._stage = 1
 
     def _finish(self, q, dq, u, cmd, v, status, weights, t0, fault=None) -> StepOutput:

@@ -40,7 +40,7 @@ from rtctl.features import history_states
 #: ``rtctl.model_kind`` of the exported graph (export/onnx.py writes it).
 MODEL_KIND = "rtctl.rt-predictor"
 #: Graph interface version this predictor reads.
-GRAPH_VERSION = 1
+GRAPH_VERSION = 2
 #: Fewest past positions a prediction needs (the paper's minimum history of 3 frames).
 MIN_HISTORY = 3
 ENCODER_INPUTS = ("history", "mask")
@@ -49,6 +49,15 @@ DECODER_INPUTS = ("h_x", "present", "origin", "z")
 DECODER_OUTPUTS = ("positions", "velocity_mean", "velocity_chol", "position_cov")
 SAMPLER_INPUTS = ("h_x", "present", "origin", "sample_z", "eps")
 SAMPLER_OUTPUTS = ("sample_positions",)
+# the mean-feedback decoder again, in three parts, so a caller can spread one decode over several
+# control steps (rtctl.Controller does): start (step 0), chunks of ``rtctl.decode_chunk`` steps,
+# heads (hidden states -> the DECODER_OUTPUTS); graph version 2
+START_INPUTS = ("h_x", "present", "start_z")
+START_OUTPUTS = ("start_h", "start_c")
+CHUNK_INPUTS = ("chunk_h", "chunk_c")
+CHUNK_OUTPUTS = ("chunk_h_next", "chunk_hs")
+HEADS_INPUTS = ("heads_hs", "origin")
+HEADS_OUTPUTS = ("heads_positions", "heads_velocity_mean", "heads_velocity_chol", "heads_cov")
 
 
 @dataclass(frozen=True)
@@ -101,6 +110,55 @@ class Prediction:
         velocity noise fed back through the decoder. Seeded by ``rng`` alone."""
         one = Encoding(*(a[self._i : self._i + 1] for a in _fields(self._enc)))
         return self._predictor.sample(one, n, rng)[0]
+
+
+class DecodeJob:
+    """A mean-feedback decode in parts (:meth:`Predictor.decode_job`): call :meth:`advance`
+    until it returns the :class:`BatchPrediction`; :attr:`parts` calls in all."""
+
+    def __init__(self, predictor: Predictor, enc: Encoding, idx: np.ndarray, parts: int) -> None:
+        p = predictor
+        chunks = -(-(p.decode_steps - 1) // p.decode_chunk)  # ceil
+        if parts < 2:
+            raise PredictorInputError(f"decode_job: parts={parts}; expected >= 2")
+        self.parts = min(parts, chunks + 1) if chunks else 1
+        self._p, self._enc, self._idx = p, enc, idx
+        self._chunks = chunks
+        # chunks run per advance: spread as evenly as the count allows, later calls lighter
+        # (the last one also runs the heads)
+        base, extra = divmod(chunks, self.parts)
+        self._plan = [base + (1 if i < extra else 0) for i in range(self.parts)]
+        self._done = 0
+        self._hs: list[np.ndarray] = []
+
+    @property
+    def done(self) -> bool:
+        return self._done >= self.parts
+
+    def advance(self) -> BatchPrediction | None:
+        """Run the next part; the prediction when it was the last, else ``None``."""
+        if self.done:
+            raise PredictorInputError("decode_job: already finished")
+        p = self._p
+        start, chunk, heads = p._parts
+        if self._done == 0:
+            e = self._enc
+            z = p._eye[self._idx]
+            self._h, self._c = start.run(None, {"h_x": e.h_x, "present": e.present, "start_z": z})
+            self._hs.append(self._h[:, None])
+        for _ in range(self._plan[self._done]):
+            self._h, hs = chunk.run(None, {"chunk_h": self._h, "chunk_c": self._c})
+            self._hs.append(hs)
+        self._done += 1
+        if not self.done:
+            return None
+        B, S = self._idx.shape
+        T = p.decode_steps
+        H = np.concatenate(self._hs, 1)[:, :T].reshape(B, S, T, -1)
+        out = heads.run(None, {"heads_hs": np.ascontiguousarray(H), "origin": self._enc.origin})
+        arrays = dict(zip(DECODER_OUTPUTS, out, strict=True))
+        arrays["mode_index"] = np.ascontiguousarray(self._idx)
+        return BatchPrediction(p, self._enc, arrays)
 
 
 def _fields(e: Encoding) -> tuple[np.ndarray, ...]:
@@ -172,6 +230,7 @@ class Predictor:
             self.horizon = int(meta["rtctl.train_horizon"])
             self.decode_steps = int(meta["rtctl.decode_steps"])
             self.K = int(meta["rtctl.K"])
+            self.decode_chunk = int(meta["rtctl.decode_chunk"])
             self.model_config: dict[str, Any] = json.loads(meta["rtctl.model_config"])
             self.training_record: dict[str, Any] = json.loads(meta["rtctl.training_record"])
         except (KeyError, ValueError) as exc:
@@ -200,12 +259,26 @@ class Predictor:
             opts,
             providers=prov,
         )
+        start, chunk, heads = (
+            ort.InferenceSession(
+                ex.extract_model(list(i), list(o)).SerializeToString(), opts, providers=prov
+            )
+            for i, o in (
+                (START_INPUTS, START_OUTPUTS),
+                (CHUNK_INPUTS, CHUNK_OUTPUTS),
+                (HEADS_INPUTS, HEADS_OUTPUTS),
+            )
+        )
+        self._parts = (start, chunk, heads)
         self._eye = np.eye(self.K, dtype=np.float32)
         self._all = np.arange(self.K)[None]
         warm = np.linspace(0, 0.01, self.history + 2)[:, None] + np.zeros(3)
         self.sample(self.encode(warm), 2, np.random.default_rng(0))
         self.decode(self.encode(warm), "ml")
         self.predict(warm)
+        job = self.decode_job(self.encode(warm), "ml")
+        while job.advance() is None:
+            pass
 
     # -- inputs -------------------------------------------------------------------------------
     def states(self, history: np.ndarray) -> np.ndarray:
@@ -238,6 +311,25 @@ class Predictor:
     def decode(self, enc: Encoding, modes: str | np.ndarray = "all") -> BatchPrediction:
         """Decode latent modes of ``enc`` with mean feedback: ``"all"`` K classes, ``"ml"``
         only the most likely, or an index array ``(B, S)`` of classes."""
+        idx = self._mode_indices(enc, modes)
+        out = self._dec.run(
+            None,
+            {"h_x": enc.h_x, "present": enc.present, "origin": enc.origin, "z": self._eye[idx]},
+        )
+        arrays = dict(zip(DECODER_OUTPUTS, out, strict=True))
+        arrays["mode_index"] = np.ascontiguousarray(idx)
+        return BatchPrediction(self, enc, arrays)
+
+    def decode_job(
+        self, enc: Encoding, modes: str | np.ndarray = "ml", parts: int = 3
+    ) -> DecodeJob:
+        """The same decode as :meth:`decode`, spread over ``parts`` calls of
+        :meth:`DecodeJob.advance` (at least 2), so a fixed-rate loop can give each of its steps
+        a bounded share: step 0 and the first chunk of ``decode_chunk`` steps, then chunks,
+        the output heads with the last one. Equal to :meth:`decode` to float rounding."""
+        return DecodeJob(self, enc, self._mode_indices(enc, modes), parts)
+
+    def _mode_indices(self, enc: Encoding, modes: str | np.ndarray) -> np.ndarray:
         B = len(enc)
         if isinstance(modes, str):
             if modes == "all":
@@ -252,13 +344,7 @@ class Predictor:
                 raise PredictorInputError(
                     f"modes has shape {idx.shape}; expected ({B}, S) classes in [0, {self.K})"
                 )
-        out = self._dec.run(
-            None,
-            {"h_x": enc.h_x, "present": enc.present, "origin": enc.origin, "z": self._eye[idx]},
-        )
-        arrays = dict(zip(DECODER_OUTPUTS, out, strict=True))
-        arrays["mode_index"] = np.ascontiguousarray(idx)
-        return BatchPrediction(self, enc, arrays)
+        return idx
 
     def sample(self, enc: Encoding, n: int, rng: np.random.Generator) -> np.ndarray:
         """``n`` sampled trajectories per encoded history, ``(B, n, H, 3)`` [m]: z ~ p(z|x)

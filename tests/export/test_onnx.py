@@ -102,6 +102,13 @@ def test_graph_passes_the_checker_and_matches_the_reference_evaluator(exported):
         "sample_z": np.tile(np.eye(25, dtype=np.float32)[None, 3:5], (2, 1, 1)),
         "eps": rng.standard_normal((2, 2, 16, 3)).astype(np.float32),
     }
+    Hd = model.cfg.dec_hidden
+    feeds |= {  # the chunked decoder's parts are independent inputs of the whole graph
+        "start_z": feeds["z"],
+        "chunk_h": rng.uniform(-1, 1, (6, Hd)).astype(np.float32),
+        "chunk_c": rng.standard_normal((6, 4 * Hd)).astype(np.float32),
+        "heads_hs": rng.uniform(-1, 1, (2, 3, 16, Hd)).astype(np.float32),
+    }
     import onnxruntime as ort
 
     names = [o.name for o in proto.graph.output]
@@ -117,6 +124,7 @@ def test_metadata_names_units_shapes_and_origin(exported):
     assert meta["rtctl.model_kind"] == "rtctl.rt-predictor"
     assert meta["rtctl.dt_s"] == "0.1" and meta["rtctl.history"] == "8"
     assert meta["rtctl.train_horizon"] == "12" and meta["rtctl.decode_steps"] == "16"
+    assert meta["rtctl.decode_chunk"] == "10" and meta["rtctl.graph_version"] == "2"
     assert meta["rtctl.K"] == "25" and "m/s" in meta["rtctl.units"]
     assert len(meta["rtctl.checkpoint_sha256"]) == 64
     assert '"epoch": 1' in meta["rtctl.training_record"]

@@ -3,6 +3,7 @@
 import hashlib
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -168,18 +169,37 @@ def test_no_input_means_no_motion(rt):
         assert out.status == Status.IDLE and not out.joint_velocity.any()
 
 
-def test_prediction_work_is_spread_over_three_steps(rt):
+def _first_prediction(ctl):
+    """Step index and value of the first prediction that takes effect on a scripted reach."""
     q = np.array(Q_READY, float)
-    rt.reset(q)
+    ctl.reset(q)
     dq = np.zeros(7)
-    seen = []
-    for _ in range(300):
-        out = rt.step(q, dq, np.array([1, 0, -1]))
-        seen.append(out.prediction is not None)
-        q, dq = q + out.joint_velocity * rt.dt, out.joint_velocity
-    first = seen.index(True)
-    # 3 history samples (ticks at steps 0, 25, 50), encoder at 50, decoder 51, goals 52
-    assert first == 2 * rt.cfg.steps_per_tick + 2
+    for k in range(300):
+        out = ctl.step(q, dq, np.array([1, 0, -1]))
+        if out.prediction is not None:
+            return k, out.prediction
+        q, dq = q + out.joint_velocity * ctl.dt, out.joint_velocity
+    raise AssertionError("no prediction in 300 steps")
+
+
+@pytest.mark.parametrize("parts", [1, 2, 4])
+def test_prediction_work_is_spread_over_consecutive_steps(rt, parts):
+    """Encoder on the tick, ``decode_parts`` decoder steps, goals on the next: the first
+    prediction takes effect ``parts + 1`` steps after the third history sample, and it does
+    not depend on how its work was split."""
+    ctl = rt if parts == rt.cfg.decode_parts else Controller(replace(rt.cfg, decode_parts=parts))
+    first, pred = _first_prediction(ctl)
+    # 3 history samples (ticks at steps 0, 25, 50), encoder at 50, decoder 51.., goals after
+    assert first == 2 * ctl.cfg.steps_per_tick + parts + 1
+    _, one_shot = _first_prediction(Controller(replace(rt.cfg, decode_parts=1)))
+    np.testing.assert_allclose(pred, one_shot, atol=1e-9)
+
+
+def test_decode_parts_must_fit_between_predictions():
+    with pytest.raises(ConfigError, match="decode_parts=9"):
+        ControllerConfig(mode="teleop", rate_hz=30, decode_parts=9)
+    with pytest.raises(ConfigError, match="decode_parts=0"):
+        ControllerConfig(mode="teleop", decode_parts=0)
 
 
 def reach(ctl, cube, max_steps=250 * 20):

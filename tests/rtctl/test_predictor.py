@@ -59,6 +59,27 @@ def test_ml_only_decode_matches_the_all_modes_decode(pred):
     assert np.abs(ml.most_likely - full.most_likely).max() < 1e-6
 
 
+@pytest.mark.parametrize("parts", [2, 3, 4, 9])
+def test_decode_job_equals_the_one_call_decode(pred, parts):
+    rng = np.random.default_rng(parts)
+    hs = np.stack([reach(10, step=rng.normal(0, 0.01, 3)) for _ in range(7)])
+    enc = pred.encode_states(np.stack([pred.states(h) for h in hs]))
+    one = pred.decode(enc, "all")
+    job = pred.decode_job(enc, "all", parts)
+    calls = 1
+    while (out := job.advance()) is None:
+        calls += 1
+    chunks = -(-(pred.decode_steps - 1) // pred.decode_chunk)
+    assert calls == job.parts == min(parts, chunks + 1)
+    for name in ("positions", "velocity_mean", "velocity_chol", "position_cov"):
+        a, b = one._arrays[name], out._arrays[name]
+        assert a.shape == b.shape and np.abs(a - b).max() <= 1e-6 * max(1.0, np.abs(a).max())
+    with pytest.raises(PredictorInputError, match="finished"):
+        job.advance()
+    with pytest.raises(PredictorInputError, match="parts=1"):
+        pred.decode_job(enc, "ml", 1)
+
+
 def test_samples_are_seeded_and_spread(pred):
     out = pred.predict(reach())
     a = out.sample(20, np.random.default_rng(5))

@@ -1,0 +1,197 @@
+"""`rtctl study intent`: the scoring rule, the remedy, the replay and a --quick run."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from studies import intent
+
+
+# -- scoring -----------------------------------------------------------------------------------
+def test_correct_counts_only_a_strict_argmax_on_the_intended_goal():
+    probs = np.array(
+        [
+            [0.25, 0.25, 0.25, 0.25],  # uniform prior: tie -> wrong
+            [0.1, 0.6, 0.2, 0.1],  # right
+            [0.5, 0.5, 0.0, 0.0],  # tie on the intended goal -> wrong
+            [0.4, 0.3, 0.2, 0.1],  # another goal wins -> wrong
+            [0.0, 0.0, 0.0, 0.0],  # no mass anywhere (RT's grid map, nothing crosses) -> wrong
+            [np.nan, 0.1, 0.1, 0.1],  # not finite -> wrong
+            [0.3, 0.3 * (1 - 1e-12), 0.1, 0.1],  # equal within the tolerance -> wrong
+            [0.3, 0.29, 0.1, 0.1],  # right
+            [0.01 / 3, 0.01 / 3, 0.01 / 3, 0.0],  # RT's initial 0.01/G (G = 3 here) -> wrong
+        ]
+    )
+    truth = np.array([0, 1, 0, 1, 0, 1, 0, 0, 2])
+    got = intent.correct(probs, truth)
+    assert got.tolist() == [False, True, False, False, False, False, False, True, False]
+    assert intent.ties(probs).tolist() == [True, False, True, False, True, False, True, False, True]
+
+
+def test_fuse_holds_through_ties_and_adapts_to_a_change():
+    G = 3
+    a = np.array([0.6, 0.1, 0.1])
+    b = np.array([0.1, 0.1, 0.6])
+    none = np.zeros(G)  # a tie: no information
+    s = np.vstack([none, a, a, a, none, none, a, b, b, b, b, b, b, b, b])
+    f = intent.fuse(s, 0.8)
+    assert np.allclose(f.sum(1), 1.0)
+    assert intent.ties(f[:1]).all()  # uniform before any information
+    assert (f[1:6].argmax(1) == 0).all()  # the ties at 4, 5 keep goal 0
+    assert f[7].argmax() == 0  # one tick of b does not flip a belief built over 4 ticks
+    assert (f[-4:].argmax(1) == 2).all()  # but forgetting lets the new goal win
+    # lam = 0 is the per-tick estimate (argmax-wise), lam close to 1 adapts later
+    assert (
+        intent.fuse(s, 0.0)[1:].argmax(1) == np.where(s[1:].sum(1) > 0, s[1:].argmax(1), 0)
+    ).all()
+    first = lambda p: int(np.flatnonzero(p.argmax(1) == 2)[0])  # noqa: E731
+    assert first(intent.fuse(s, 0.95)) > first(f)
+
+
+# -- recordings --------------------------------------------------------------------------------
+def _trial(goal, switch_goal, grasped, switch_tick, n):
+    path = [[0.3 + 0.01 * k, 0.0, 0.48 - 0.003 * k] for k in range(n)]
+    return {
+        "round": 0,
+        "goal": goal,
+        "switch_goal": switch_goal,
+        "grasped": grasped,
+        "switch_tick": switch_tick,
+        "path": path,
+        "buttons": [[1, 0, -1]] * n,
+    }
+
+
+def test_recordings_rebuild_the_cubes_on_the_table_and_drop_unusable_trials():
+    res = {
+        "seed": 7,
+        "trials": [
+            _trial(2, 0, 0, 6, 20),  # kept: cubes 0-3, A = cube 2, B = cube 0
+            _trial(1, 3, 1, 8, 20),  # dropped: grasped 1, not B; cube 1 leaves the table
+            _trial(3, 2, 2, 2, 20),  # dropped: 2 ticks before the switch
+            _trial(3, None, 3, None, 20),  # dropped: no switch
+        ],
+    }
+    recs, dropped = intent.recordings_from_run(res, min_ticks=5)
+    assert dropped == {"no_switch": 1, "missed_goal_b": 1, "short_zone": 1}
+    assert len(recs) == 1
+    r = recs[0]
+    assert (r.seed, r.trial, r.cubes, r.goal_a, r.goal_b) == (7, 0, (0, 1, 2, 3), 2, 0)
+    assert r.truth()[:6].tolist() == [2] * 6 and r.truth()[6:].tolist() == [0] * 14
+    res["trials"][1] = _trial(1, 3, 3, 8, 20)  # now grasps B = cube 3: kept, cubes 1-3
+    res["trials"][2] = _trial(1, 2, 2, 9, 20)  # cubes 1, 2 are left after 0 and 3 went
+    res["trials"][3] = _trial(1, None, 1, None, 20)  # the last cube: no alternative
+    recs, _ = intent.recordings_from_run(res, min_ticks=5)
+    assert [(x.cubes, x.goal_a, x.goal_b) for x in recs] == [
+        ((0, 1, 2, 3), 2, 0),
+        ((1, 2, 3), 0, 2),
+        ((1, 2), 0, 1),
+    ]
+    back = intent.Recording.from_json(json.loads(json.dumps(recs[1].to_json())))
+    assert back.cubes == recs[1].cubes and np.array_equal(back.path, recs[1].path)
+
+
+# -- estimators --------------------------------------------------------------------------------
+def test_rt_scores_are_the_controllers_calls_per_tick(rt_onnx):
+    from rtctl import ControllerConfig, Predictor
+    from rtctl.config import PAPER_CUBES
+    from rtctl.goals import goals_from_prediction
+
+    cfg = ControllerConfig(mode="rt", model=rt_onnx)
+    p = Predictor(rt_onnx)
+    goals = np.array(PAPER_CUBES)
+    t = np.arange(14)[:, None] * 0.1
+    path = np.array([0.307, 0.0, 0.485]) + t * np.array([0.06, 0.02, -0.08])
+    got = intent.rt_scores(p, path, goals, cfg)
+    assert np.allclose(got[:2], 0.01 / 4)  # fewer than 3 positions: the initial belief
+    for k in range(2, len(path)):
+        hist = path[max(0, k - 9) : k + 1]
+        want = goals_from_prediction(p.decode(p.encode(hist), cfg.goal_modes)[0], goals, cfg.goal)
+        assert np.allclose(got[k], want.probs, rtol=1e-4, atol=1e-9)
+    # a jump clears the history: the belief is held until 3 positions are back
+    jumped = path.copy()
+    jumped[8:] += [0.0, 0.3, 0.0]
+    starts = intent.history_starts(jumped, cfg.history_reset_jump)
+    assert starts[7] == 0 and starts[8] == 8 and starts[10] == 8 and starts[13] == 8
+    held = intent.rt_scores(p, jumped, goals, cfg)
+    assert np.array_equal(held[8], held[7]) and np.array_equal(held[9], held[7])
+
+
+def test_maxent_updates_only_while_a_button_is_held():
+    from rtctl.config import PAPER_CUBES
+    from rtctl.intent import MaxEntConfig
+
+    goals = np.array(PAPER_CUBES)
+    path = np.array([0.307, 0.0, 0.485]) + np.arange(6)[:, None] * np.array([0.01, 0.0, 0.0])
+    buttons = np.array([[1, 0, 0], [1, 0, 0], [0, 0, 0], [0, 0, 0], [1, 0, 0], [1, 0, 0]])
+    p = intent.maxent_probs(path, buttons, goals, MaxEntConfig(), 0.1)
+    assert np.array_equal(p[2], p[1]) and np.array_equal(p[3], p[1])
+    assert not np.array_equal(p[4], p[3])
+    assert p[-1].argmax() in (0, 1)  # +x points at the far cubes
+    frozen = intent.maxent_probs(path + 0.0, buttons, goals, MaxEntConfig(frozen_state=True), 0.1)
+    assert not np.allclose(frozen[-1], p[-1])
+
+
+def test_parser_help_names_the_command_and_the_options():
+    text = intent.build_parser().format_help()
+    assert text.startswith("usage: rtctl study intent")
+    for opt in ("--trajectories", "--noise-seeds", "--seed", "--model", "--out", "--quick"):
+        assert opt in text
+
+
+# -- the --quick run ---------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory, rt_onnx):
+    pytest.importorskip("pybullet")
+    pytest.importorskip("can")
+    pytest.importorskip("matplotlib")
+    out = tmp_path_factory.mktemp("intent")
+    argv = ["--quick", "--out", str(out), "--model", str(rt_onnx), "--no-progress"]
+    assert intent.main(argv) == 0
+    return out, json.loads((out / "study_intent.json").read_text()), rt_onnx
+
+
+def test_quick_run_writes_every_estimator_and_eps(quick):
+    out, res, _ = quick
+    assert (out / "study_intent.md").read_text().startswith("# Change-of-intent study")
+    assert (out / "study_intent.png").stat().st_size > 10_000
+    assert res["epsilons_m"] == list(intent.QUICK_EPSILONS)
+    assert res["n_trajectories"] == 3 and res["n_noise_seeds"] == 2
+    assert set(res["estimators"]) == set(intent.ESTIMATORS)
+    for r in res["estimators"].values():
+        assert [x["epsilon_m"] for x in r["robustness"]] == list(intent.QUICK_EPSILONS)
+        for x in [*r["robustness"], r["adaptability"]]:
+            assert 0.0 <= x["ci95_traj"][0] <= x["mean"] <= x["ci95_traj"][1] <= 1.0
+        assert r["robustness"][0]["sd_noise"] == 0.0  # eps = 0: no noise to vary
+    assert not set(res["seeds"]["recording"]) & set(res["seeds"]["tuning_recording"])
+    assert str(res["remedy"]["lambda"]) in {f"{x:g}" for x in intent.LAMBDAS} | {
+        str(x) for x in intent.LAMBDAS
+    }
+    assert len(res["model"]["sha256"]) == 64
+    assert res["provenance"]["command"].startswith("rtctl study intent --quick")
+    assert "tie" in res["protocol"]["tie_rule"] and res["ticks"]["robustness"] > 0
+    assert {c["zone"] for c in res["claims"]} == {"robustness", "adaptability"}
+
+
+def test_quick_run_replays_to_the_same_numbers(quick):
+    from rtctl import ControllerConfig, Predictor
+
+    out, res, model = quick
+    recs = intent.load_recordings(out / "study_intent_trajectories.json")
+    assert [r.seed for r in recs][:1] == res["seeds"]["recording"][:1] and len(recs) == 3
+    lam = res["remedy"]["lambda"]
+    cfg = ControllerConfig(mode="rt", model=model)
+    eps = res["epsilons_m"]
+    c = intent.evaluate(
+        recs, Predictor(model), cfg, eps, 2, res["seeds"]["noise"], [lam], "", False
+    )
+    c.robust["rt_fused"], c.adapt["rt_fused"] = (
+        c.robust[f"rt_fused@{lam:g}"],
+        c.adapt[f"rt_fused@{lam:g}"],
+    )
+    c.robust_ties["rt_fused"] = c.robust_ties[f"rt_fused@{lam:g}"]
+    for name in intent.ESTIMATORS:
+        assert intent.summarise(c, name, eps) == res["estimators"][name]

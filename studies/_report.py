@@ -4,7 +4,11 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
+import platform
+import subprocess
 import sys
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
@@ -18,10 +22,31 @@ def sha256(path: str | Path) -> str:
     return h.hexdigest()
 
 
+def machine() -> dict[str, Any]:
+    """CPU model, usable cores, Python, UTC date and git commit of this run."""
+    cpu = "unknown"
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        commit = "unknown"
+    return {
+        "cpu": cpu,
+        "cpus_usable": len(os.sched_getaffinity(0)),
+        "python": platform.python_version(),
+        "date_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "git_commit": commit,
+    }
+
+
 def provenance(name: str, argv: list[str] | None, wall_s: float, **extra: Any) -> dict[str, Any]:
     """The ``provenance`` block of a study's JSON: command line, machine, git commit, wall time."""
-    from benchmarks._machine import machine
-
     args = list(sys.argv[1:] if argv is None else argv)
     return {
         "command": " ".join(["rtctl", "study", name, *args]),

@@ -52,6 +52,10 @@ class OperatorConfig:
     aim_height: float = 0.07
     switch_fraction: tuple[float, float] | None = None
     switch_latency: tuple[int, int] = (2, 4)
+    noise_corr_s: float = 0.0
+    multi_hysteresis: bool = False
+    slip_on_press: bool = False
+    fine_3d: bool = False
 
     def __post_init__(self) -> None:
         if self.policy not in ("greedy", "multi", "boltzmann"):
@@ -91,6 +95,8 @@ class Operator:
         self.switch_to = None if switch_to is None else np.asarray(switch_to, dtype=float)
         self.delay = int(rng.integers(c.delay_ticks[0], c.delay_ticks[1] + 1))
         self.seen: deque[np.ndarray] = deque(maxlen=self.delay + 1)
+        self.noise_a = float(np.exp(-0.1 / c.noise_corr_s)) if c.noise_corr_s > 0 else 0.0
+        self.noise_z = rng.standard_normal(3) if self.noise_a > 0 else np.zeros(3)
         self.multi = c.policy == "multi" or (c.policy == "greedy" and rng.random() < c.multi_prob)
         w = np.array(c.axis_weights)
         if rng.random() < c.z_last_prob:
@@ -120,7 +126,9 @@ class Operator:
         old = self.seen[0]
         sig = c.sigma0 + c.sigma_gain * float(np.linalg.norm(self.aim(self.goal) - old))
         s = np.array([sig * c.depth_factor, sig, sig])
-        return old + s * self.rng.standard_normal(3)
+        a = self.noise_a
+        self.noise_z = a * self.noise_z + np.sqrt(1 - a * a) * self.rng.standard_normal(3)
+        return old + s * self.noise_z
 
     def tick(self, p: np.ndarray) -> np.ndarray:
         """The buttons ``(3,)`` for the next 0.1 s, given the true grasp point ``p`` [m]."""
@@ -151,16 +159,21 @@ class Operator:
             self.pause = int(rng.integers(1, 6)) - 1
             self.buttons = np.zeros(3, dtype=int)
             return self.buttons.copy()
-        if rng.random() < c.p_slip:
+        if not c.slip_on_press and rng.random() < c.p_slip:
             self.slip = int(rng.geometric(0.5)) - 1
             self.buttons = _SINGLE[int(rng.integers(6))].copy()
             return self.buttons.copy()
-        self.buttons = self._decide(self.aim(self.goal) - est)
+        new = self._decide(self.aim(self.goal) - est)
+        if c.slip_on_press and new.any() and not np.array_equal(new, self.buttons):
+            if rng.random() < c.p_slip:
+                self.slip = int(rng.geometric(0.5)) - 1
+                new = _SINGLE[int(rng.integers(6))].copy()
+        self.buttons = new
         return self.buttons.copy()
 
     def _decide(self, e: np.ndarray) -> np.ndarray:
         c = self.cfg
-        near = float(np.linalg.norm(e[:2])) < 3 * c.deadband
+        near = float(np.linalg.norm(e if c.fine_3d else e[:2])) < 3 * c.deadband
         band = c.deadband / 2 if near else c.deadband
         if near:
             self.hold = 0  # fine approach: one-tick taps
@@ -173,6 +186,9 @@ class Operator:
             p = np.exp(logits - logits.max())
             return _DIRS[int(self.rng.choice(len(_DIRS), p=p / p.sum()))].astype(int)
         if self.multi:
+            if c.multi_hysteresis:
+                held = (self.buttons != 0) & (np.sign(e) == self.buttons) & (np.abs(e) > band / 2)
+                return np.where(held | (np.abs(e) > band), np.sign(e), 0).astype(int)
             return np.where(np.abs(e) > band, np.sign(e), 0).astype(int)
         score = np.abs(e) * self.w
         best = int(np.argmax(score))

@@ -37,6 +37,7 @@ objects (``probs`` are the raw scores, ``raw`` the same, ``none`` NaN).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -242,23 +243,41 @@ def _pool_edges(n: int, out: int) -> list[tuple[int, int]]:
     return [(i * n // out, -(-(i + 1) * n // out)) for i in range(out)]
 
 
-_POOL_MATRIX: np.ndarray | None = None
+@functools.lru_cache(maxsize=1)
+def _grid_axes() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Cell centres ``xs``, ``ys (100,)`` [m] and the ``(13, 100)`` averaging matrix of
+    adaptive average pooling (built once)."""
+    A = np.zeros((_POOL, _NX))
+    for i, (a, b) in enumerate(_pool_edges(_NX, _POOL)):
+        A[i, a:b] = 1.0 / (b - a)
+    xs = (np.arange(_NX) + 0.5) * _GRID
+    ys = -0.5 + (np.arange(_NX) + 0.5) * _GRID
+    return xs, ys, A
 
 
-def _pool_matrix() -> np.ndarray:
-    """``(13, 100)`` averaging matrix of adaptive average pooling (built once)."""
-    global _POOL_MATRIX
-    if _POOL_MATRIX is None:
-        A = np.zeros((_POOL, _NX))
-        for i, (a, b) in enumerate(_pool_edges(_NX, _POOL)):
-            A[i, a:b] = 1.0 / (b - a)
-        _POOL_MATRIX = A
-    return _POOL_MATRIX
+@functools.lru_cache(maxsize=8)
+def _idw_weights(goals: tuple[tuple[float, ...], ...], plane: float) -> np.ndarray:
+    """``(G, 169)`` weights on the flattened pooled map: each object's normalised
+    inverse-3-D-distance weights of the pooled cells within ±8 cm in x and y (zero elsewhere),
+    so the scores are one matrix-vector product (cached: the objects change rarely)."""
+    xs, ys, A = _grid_axes()
+    cx, cy = A @ xs, A @ ys
+    W = np.zeros((len(goals), _POOL, _POOL))
+    for i, obj in enumerate(goals):
+        ix = np.flatnonzero(np.abs(cx - obj[0]) <= 0.08)
+        iy = np.flatnonzero(np.abs(cy - obj[1]) <= 0.08)
+        if ix.size == 0 or iy.size == 0:
+            continue
+        CX, CY = np.meshgrid(cx[ix], cy[iy], indexing="ij")
+        oz = obj[2] if len(obj) > 2 else plane
+        dist = np.sqrt((CX - obj[0]) ** 2 + (CY - obj[1]) ** 2 + (plane - oz) ** 2)
+        inv = 1.0 / np.maximum(dist, 1e-6)
+        W[i][np.ix_(ix, iy)] = inv / inv.sum()
+    return W.reshape(len(goals), -1)
 
 
 def _grid(g, w, crossed, mu, cov, m, C, t, cfg: GoalConfig) -> GoalEstimate:
-    xs = (np.arange(_NX) + 0.5) * _GRID
-    ys = -0.5 + (np.arange(_NX) + 0.5) * _GRID
+    xs, ys, A = _grid_axes()
     # 3-D density on the plane = alpha * N(h; mu_z, S_zz) * N2(xy | z = h), summed over modes;
     # the quadratic form is built from the 100 x and 100 y offsets (outer products), not from
     # 10,000 stacked points
@@ -269,25 +288,18 @@ def _grid(g, w, crossed, mu, cov, m, C, t, cfg: GoalConfig) -> GoalEstimate:
     for s in np.flatnonzero(wc > 0):
         a, b, d = C[s, 0, 0], C[s, 0, 1], C[s, 1, 1]
         det = max(a * d - b * b, 1e-30)
-        dx = (xs - m[s, 0])[:, None]
-        dy = (ys - m[s, 1])[None, :]
-        q = (d * dx * dx - 2 * b * dx * dy + a * dy * dy) / det
-        dens += (wc[s] / (2 * np.pi * np.sqrt(det))) * np.exp(-0.5 * q)
-    A = _pool_matrix()
+        dx = xs - m[s, 0]
+        dy = ys - m[s, 1]
+        # -q/2 = -(d dx^2 - 2 b dx dy + a dy^2) / (2 det), as (100, 100) sums of outer terms
+        e = np.multiply.outer(dx * (b / det), dy)
+        e += (dx * dx * (-0.5 * d / det))[:, None]
+        e += dy * dy * (-0.5 * a / det)
+        np.exp(e, out=e)
+        e *= wc[s] / (2 * np.pi * np.sqrt(det))
+        dens += e
     pooled = A @ dens @ A.T  # adaptive average pooling 100 -> 13 per axis
-    pooled /= pooled.sum()
-    cx, cy = A @ xs, A @ ys
-    scores = np.zeros(len(g))
-    for i, obj in enumerate(g):
-        ix = np.flatnonzero(np.abs(cx - obj[0]) <= 0.08)
-        iy = np.flatnonzero(np.abs(cy - obj[1]) <= 0.08)
-        if ix.size == 0 or iy.size == 0:
-            continue
-        CX, CY = np.meshgrid(cx[ix], cy[iy], indexing="ij")
-        oz = obj[2] if obj.size > 2 else cfg.plane_height
-        dist = np.sqrt((CX - obj[0]) ** 2 + (CY - obj[1]) ** 2 + (cfg.plane_height - oz) ** 2)
-        inv = 1.0 / np.maximum(dist, 1e-6)
-        scores[i] = float((inv / inv.sum() * pooled[np.ix_(ix, iy)]).sum())
+    key = tuple(tuple(float(v) for v in row) for row in g)
+    scores = _idw_weights(key, cfg.plane_height) @ pooled.ravel() / pooled.sum()
     return _estimate(scores, scores, float("nan"), False, crossed, m, C, t, w, cfg)
 
 

@@ -4,7 +4,8 @@ One file, one stateless graph with two independent halves, so any ONNX runtime (
 read it and :class:`rtctl.Predictor` can run the halves on different control ticks:
 
 encoder  ``history (B, 8, 9)`` SI states ``[p m, v m/s, a m/s^2]``, oldest first, present last,
-         left-padded; ``mask (B, 8)`` 1 = valid frame (padded frames may hold anything)
+         left-padded; ``mask (B, 8)`` 1 = valid frame, the valid frames a suffix of the row
+         (padded frames may hold anything)
          -> ``prior_probs (B, K)`` p(z|x); ``h_x (B, E)`` history encoding; ``present (B, D)``
          standardised present state; ``origin (B, 3)`` present position [m].
 decoder  ``h_x``, ``present``, ``origin`` (fed back from the encoder), ``z (B, S, K)`` one-hot
@@ -64,6 +65,27 @@ class _Encoder(nn.Module):
     def __init__(self, model: RobotTrajectron) -> None:
         super().__init__()
         self.model = model
+        cell = model.hist_cell
+        # the history cell as one sequence LSTM (one ONNX LSTM node instead of an unrolled loop
+        # of ~25 nodes a frame); same weights, same gate order
+        self.lstm = nn.LSTM(cell.input_size, cell.hidden_size, batch_first=True)
+        with torch.no_grad():
+            self.lstm.weight_ih_l0.copy_(cell.weight_ih)
+            self.lstm.weight_hh_l0.copy_(cell.weight_hh)
+            self.lstm.bias_ih_l0.copy_(cell.bias_ih)
+            self.lstm.bias_hh_l0.copy_(cell.bias_hh)
+
+    def encode(self, x_st: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """``RobotTrajectron.encode`` for left-padded histories: rotate each row so its valid
+        frames come first, run the LSTM over all frames, take the output at the last valid
+        one (later, padded frames cannot change it)."""
+        T = x_st.shape[1]
+        n = mask.sum(-1).round().long().clamp(1, T)  # valid frames per row
+        idx = (torch.arange(T)[None] + (T - n)[:, None]) % T  # (B, T)
+        x = torch.gather(x_st, 1, idx[..., None].expand(-1, -1, x_st.shape[-1]))
+        y, _ = self.lstm(x)  # (B, T, E)
+        last = (n - 1)[:, None, None].expand(-1, 1, y.shape[-1])
+        return torch.gather(y, 1, last)[:, 0]
 
     def forward(self, history: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, ...]:
         m, cfg = self.model, self.model.cfg
@@ -77,7 +99,7 @@ class _Encoder(nn.Module):
             c = x.new_tensor(cfg.workspace_center)
             x_st = torch.cat((x_st, (history[..., :3] - c) / cfg.workspace_std), -1)
         x_st = torch.where(valid, x_st, torch.zeros_like(x_st))
-        h_x = m.encode(x_st, mask)
+        h_x = self.encode(x_st, mask)
         probs = torch.softmax(m.prior_logits(h_x), -1)
         return probs, h_x, x_st[:, -1], origin_u / cfg.scale
 

@@ -5,16 +5,19 @@
 
 The controller drives pure kinematics (q += dq * dt) with seeded six-button presses that change
 every 0.5 s, reset to home every 8 s. Step kinds, known from the step index (the schedule is by
-construction): ``plain``; ``encode`` (history sample + encoder); ``decode``; ``goals`` (goal
-inference, the new belief takes effect); ``sample`` (a history sample on a non-prediction tick).
-Reported per kind: count, p50 / p99 / max [us] of ``StepOutput.compute_us``. The same loop then
-runs with the PyTorch model (eager, 1 thread) in place of onnxruntime, and the ratios of the
-prediction steps are given.
+construction): ``plain``; ``encode`` (history sample + encoder); ``decode`` (one of the
+``decode_parts`` steps the decoder's work is spread over); ``goals`` (goal inference, the new
+belief takes effect); ``sample`` (a history sample on a non-prediction tick). Reported per kind:
+count, p50 / p99 / max [us] of ``StepOutput.compute_us``, and ``prediction_tick`` = all steps that
+carry model work. The same loop then runs with the PyTorch model (eager, 1 thread, the whole
+decode on one step) in place of onnxruntime; the ratio is of the model work per prediction
+(encode + decode + goals steps, each less the plain-step median), p50.
 """
 
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 
 import numpy as np
 
@@ -76,15 +79,16 @@ class TorchPredictor:
 
 def kinds(cfg, steps_since_reset: np.ndarray) -> np.ndarray:
     """The kind of every step from its index since the last reset."""
-    spt, pe = cfg.steps_per_tick, cfg.predict_every
+    spt, pe, parts = cfg.steps_per_tick, cfg.predict_every, cfg.decode_parts
     k = steps_since_reset
     tick = k % spt == 0
     pred_tick = tick & ((k // spt) % pe == 0) & (k >= 2 * spt)  # >= 3 history samples
     out = np.full(len(k), "plain", dtype=object)
     out[tick] = "sample"
     out[pred_tick] = "encode"
-    out[np.isin(k - 1, k[pred_tick]) & (k >= 1)] = "decode"
-    out[np.isin(k - 2, k[pred_tick]) & (k >= 2)] = "goals"
+    for j in range(1, parts + 1):
+        out[np.isin(k - j, k[pred_tick]) & (k >= j)] = "decode"
+    out[np.isin(k - parts - 1, k[pred_tick]) & (k >= parts + 1)] = "goals"
     return out
 
 
@@ -115,8 +119,10 @@ def run(ctl, steps: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
 
 def summarise(us: np.ndarray, kind: np.ndarray) -> dict:
     res = {}
-    for k in ("plain", "sample", "encode", "decode", "goals"):
-        a = us[kind == k]
+    masks = {k: kind == k for k in ("plain", "sample", "encode", "decode", "goals")}
+    masks["prediction_tick"] = np.isin(kind, ("encode", "decode", "goals"))
+    for k, mask in masks.items():
+        a = us[mask]
         if a.size:
             res[k] = {
                 "count": int(a.size),
@@ -125,6 +131,17 @@ def summarise(us: np.ndarray, kind: np.ndarray) -> dict:
                 "max_us": round(float(a.max()), 1),
             }
     return res
+
+
+def model_work(table: dict, parts: int) -> float:
+    """p50 model work of one prediction [us]: its steps' medians less the plain step's."""
+    plain = table["plain"]["p50_us"]
+    return (
+        table["encode"]["p50_us"]
+        + parts * table["decode"]["p50_us"]
+        + table["goals"]["p50_us"]
+        - (parts + 2) * plain
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -148,14 +165,16 @@ def main(argv: list[str] | None = None) -> int:
         c = Controller(ControllerConfig(rate_hz=250, mode=mode))
         u2, s2 = run(c, args.steps // 5, args.seed)
         modes[mode] = summarise(u2, kinds(cfg, s2))
-    tctl = Controller(cfg)
+    tcfg = replace(cfg, decode_parts=1)
+    tctl = Controller(tcfg)
     tctl.predictor = TorchPredictor(args.model, args.checkpoint)  # type: ignore[assignment]
     ut, st = run(tctl, args.torch_steps, args.seed)
-    tor = summarise(ut, kinds(cfg, st))
+    tor = summarise(ut, kinds(tcfg, st))
     ratio = {
-        k: round(tor[k]["p50_us"] / ort[k]["p50_us"], 2)
-        for k in ("encode", "decode", "goals")
-        if k in tor and k in ort
+        "model_work_per_prediction": round(
+            model_work(tor, 1) / model_work(ort, cfg.decode_parts), 2
+        ),
+        "encode_step": round(tor["encode"]["p50_us"] / ort["encode"]["p50_us"], 2),
     }
     result = {
         "benchmark": "bench_step",
@@ -163,6 +182,7 @@ def main(argv: list[str] | None = None) -> int:
         "rate_hz": cfg.rate_hz,
         "steps": args.steps,
         "goal_modes": cfg.goal_modes,
+        "decode_parts": cfg.decode_parts,
         "onnxruntime": ort,
         "other_modes": modes,
         "torch_eager": {"steps": args.torch_steps, **tor},

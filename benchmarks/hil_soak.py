@@ -15,7 +15,7 @@ import argparse
 from benchmarks._machine import machine, save_json
 
 
-def soak(rate: float, seconds: float, model: str, seed: int) -> dict:
+def soak(rate: float, seconds: float, model: str, seed: int, spin_us: float) -> dict:
     from hil.run import run
 
     res = run(
@@ -27,11 +27,13 @@ def soak(rate: float, seconds: float, model: str, seed: int) -> dict:
         realtime=True,
         max_wall_s=seconds,
         progress=False,
+        spin_us=spin_us,
     )
     rt = res["realtime"]
     return {
         "rate_hz": rate,
         "seconds": seconds,
+        "spin_us": spin_us,
         "cycles": res["cycles"],
         "trials": res["summary"]["trials"],
         "success": res["summary"]["success"],
@@ -53,11 +55,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rate-seconds", type=float, default=60.0)
     ap.add_argument("--model", default="models/rt-traj100k.onnx")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--spin-us", type=float, default=500.0, help="busy-wait before deadlines")
     ap.add_argument("--out", default="results/hil_soak.json")
     args = ap.parse_args(argv)
-    runs = [soak(args.rate, 60 * args.minutes, args.model, args.seed)]
+    runs = [soak(args.rate, 60 * args.minutes, args.model, args.seed, args.spin_us)]
     for r in args.rates:
-        runs.append(soak(r, args.rate_seconds, args.model, args.seed))
+        runs.append(soak(r, args.rate_seconds, args.model, args.seed, args.spin_us))
     for r in runs:
         print(
             f"{r['rate_hz']:6.0f} Hz {r['seconds']:5.0f} s: {r['cycles']} cycles, "

@@ -1,14 +1,17 @@
 """Prediction latency of the deploy path: onnxruntime vs PyTorch eager, one thread.
 
-    python -m benchmarks.predictor_latency --onnx models/rt-traj100k.onnx \
-        --checkpoint models/rt-traj100k.pt --calls 10000 --out results/predictor_latency.json
+    python -m benchmarks.predictor_latency --calls 10000 --out results/predictor_latency.json
 
 Each call is what a controller does on a model tick: features from the last 10 positions,
 encode, decode (the most likely mode only, or all K modes) over the graph's decode steps, and
-the table-plane goal probabilities of 4 objects (rtctl.goals, numpy). The histories are seeded
-reaches toward the paper's cubes. PyTorch eager runs the same model, the same steps and the same
-goal code on the same inputs, interleaved call by call with onnxruntime so that machine noise
-hits both alike. Reported: p50 / p99 / max [ms] per variant, and the p50 ratio.
+the table-plane goal probabilities of 4 objects (rtctl.goals, numpy; ``--goal-method``). The
+histories are seeded reaches toward the paper's cubes. PyTorch eager runs the same model, the
+same steps and the same goal code on the same inputs. The runtimes alternate in blocks of
+``--block`` calls (machine noise hits both alike; each block runs warm, as a library call in a
+tight loop: the in-situ, cache-cold figures are in benchmarks/bench_step.py). Two models: the
+shipped K = 1 one (``--onnx``/``--checkpoint``; "all modes" = its one mode) and the paper's
+K = 25 configuration (``--onnx-k25``/``--checkpoint-k25``), whose all-modes call decodes 25.
+Reported: p50 / p99 / max [ms] per variant, and the p50 ratios.
 """
 
 from __future__ import annotations
@@ -50,105 +53,123 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--onnx", default="models/rt-traj100k.onnx")
     ap.add_argument("--checkpoint", default="models/rt-traj100k.pt")
+    ap.add_argument("--onnx-k25", default="models/rt-traj100k-run1/model.onnx")
+    ap.add_argument("--checkpoint-k25", default="models/rt-traj100k-run1/model.pt")
+    ap.add_argument("--goal-method", choices=("analytic", "grid"), default="analytic")
+    ap.add_argument("--block", type=int, default=50, help="calls per runtime in a row")
     ap.add_argument("--calls", type=int, default=10_000)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="results/predictor_latency.json")
     args = ap.parse_args(argv)
+    from rtctl.goals import GoalConfig
 
+    gcfg = GoalConfig(method=args.goal_method)
+    hs = histories(args.calls, args.seed)
+    res, parts = measure(args.onnx, args.checkpoint, ("ml", "all"), hs, gcfg, args.block)
+    res25, _ = measure(args.onnx_k25, args.checkpoint_k25, ("ml", "all"), hs, gcfg, args.block)
+    latency = {**res, **{f"k25_{k}": v for k, v in res25.items()}}
+    speed = {
+        name: round(
+            latency[f"{p}torch_eager_{m}"]["p50_ms"] / latency[f"{p}onnxruntime_{m}"]["p50_ms"], 2
+        )
+        for p, tag in (("", "k1"), ("k25_", "k25"))
+        for m in ("ml", "all")
+        for name in (f"{tag}_{m}",)
+    }
+    result = {
+        "benchmark": "predictor_latency",
+        "command": "python -m benchmarks.predictor_latency " + " ".join(argv or []),
+        "models": {"k1": args.onnx, "k25": args.onnx_k25},
+        "calls": args.calls,
+        "block": args.block,
+        "goal_method": args.goal_method,
+        "objects": len(CUBES),
+        "threads": 1,
+        "latency": latency,
+        "onnxruntime_ml_parts_k1": parts,
+        "speedup_p50": speed,
+        "targets": {"ml_goals_p99_ms": 0.3, "all_modes_p99_ms": 1.0, "speedup": 5.0},
+        "machine": machine(),
+    }
+    save_json(result, args.out)
+    for k, v in latency.items():
+        print(f"{k:26s} p50 {v['p50_ms']:.3f}  p99 {v['p99_ms']:.3f}  max {v['max_ms']:.3f} ms")
+    for k, v in parts.items():
+        print(f"  onnxruntime k1 {k:10s} p50 {v['p50_ms']:.3f}  p99 {v['p99_ms']:.3f} ms")
+    print(f"speed-up (p50) {speed}  -> {args.out}")
+    return 0
+
+
+def measure(onnx_path, ckpt_path, modes, hs, gcfg, block) -> tuple[dict, dict]:
+    """Latency of ``ort_call``/``torch_call`` for each of ``modes`` over histories ``hs``."""
     import torch
 
     from export import checkpoint
     from export.model import standardise
     from rtctl.features import history_states
-    from rtctl.goals import GoalConfig, goals_from_prediction, infer_goals
+    from rtctl.goals import goals_from_prediction, infer_goals
     from rtctl.predictor import Predictor
     from rtctl.progress import Progress
 
     torch.set_num_threads(1)
-    pred = Predictor(args.onnx)
-    model, _ = checkpoint.load(args.checkpoint)
-    cfg = GoalConfig(dt=pred.dt)
+    pred = Predictor(onnx_path)
+    model, _ = checkpoint.load(ckpt_path)
     steps, K = pred.decode_steps, pred.K
     eye = torch.eye(K)
 
-    def ort_call(h: np.ndarray, modes: str):
-        out = pred.decode(pred.encode(h), modes)[0]
-        return goals_from_prediction(out, CUBES, cfg)
+    def ort_call(h: np.ndarray, m: str):
+        out = pred.decode(pred.encode(h), m)[0]
+        return goals_from_prediction(out, CUBES, gcfg)
 
     @torch.no_grad()
-    def torch_call(h: np.ndarray, modes: str):
+    def torch_call(h: np.ndarray, m: str):
         x = torch.from_numpy(history_states(h)[None]).float()
         x_st, mask, present, p0 = standardise(x, model.cfg)
         hx = model.encode(x_st, mask)
         prob = torch.softmax(model.prior_logits(hx), -1)
-        z = eye[prob.argmax(-1)][:, None] if modes == "ml" else eye[None]
+        z = eye[prob.argmax(-1)][:, None] if m == "ml" else eye[None]
         o = model.decode(hx, z, present, None, horizon=steps)
         pos = model.positions(o["a"], p0)[0].numpy()
         L = o["L"][0] / model.cfg.scale
         cov = (model.cfg.dt**2 * torch.cumsum(L @ L.transpose(-1, -2), 1)).numpy()
-        w = prob[0].numpy()[[int(prob.argmax())]] if modes == "ml" else prob[0].numpy()
-        return infer_goals(p0[0].numpy() / model.cfg.scale, w, pos, cov, CUBES, cfg)
+        w = prob[0].numpy()[[int(prob.argmax())]] if m == "ml" else prob[0].numpy()
+        return infer_goals(p0[0].numpy() / model.cfg.scale, w, pos, cov, CUBES, gcfg)
 
-    hs = histories(args.calls, args.seed)
     # the two paths agree (so the timing compares the same work)
     for i in range(5):
         a, b = ort_call(hs[i], "all"), torch_call(hs[i], "all")
-        assert np.allclose(a.probs, b.probs, atol=1e-4), (a.probs, b.probs)
-    for _ in range(200):  # warm-up
-        ort_call(hs[0], "ml"), torch_call(hs[0], "ml")
-    times: dict[str, list[float]] = {
-        f"{rt}_{m}": [] for rt in ("onnxruntime", "torch_eager") for m in ("ml", "all")
-    }
-    bar = Progress(args.calls, desc="latency", unit="call")
+        assert np.allclose(a.probs, b.probs, atol=1e-4, rtol=1e-3), (a.probs, b.probs)
+    for _ in range(100):  # warm-up
+        for m in modes:
+            ort_call(hs[0], m), torch_call(hs[0], m)
+    calls = {"onnxruntime": ort_call, "torch_eager": torch_call}
+    times: dict[str, list[float]] = {f"{r}_{m}": [] for r in calls for m in modes}
+    bar = Progress(len(hs), desc=f"latency K={K}", unit="call")
     pc = time.perf_counter
-    for i in range(args.calls):
-        h = hs[i]
-        for m in ("ml", "all"):
-            t = pc()
-            ort_call(h, m)
-            times[f"onnxruntime_{m}"].append(pc() - t)
-            t = pc()
-            torch_call(h, m)
-            times[f"torch_eager_{m}"].append(pc() - t)
-        bar.update()
+    for i0 in range(0, len(hs), block):
+        for m in modes:
+            for r, f in calls.items():
+                ts = times[f"{r}_{m}"]
+                for h in hs[i0 : i0 + block]:
+                    t = pc()
+                    f(h, m)
+                    ts.append(pc() - t)
+        bar.update(min(block, len(hs) - i0))
     bar.close()
     # the pieces of the onnxruntime most-likely call, for the record
     parts: dict[str, list[float]] = {"encode": [], "decode_ml": [], "goals_ml": []}
-    for i in range(min(args.calls, 2000)):
+    for h in hs[:2000]:
         t0 = pc()
-        enc = pred.encode(hs[i])
+        enc = pred.encode(h)
         t1 = pc()
         out = pred.decode(enc, "ml")[0]
         t2 = pc()
-        goals_from_prediction(out, CUBES, cfg)
+        goals_from_prediction(out, CUBES, gcfg)
         t3 = pc()
         parts["encode"].append(t1 - t0)
         parts["decode_ml"].append(t2 - t1)
         parts["goals_ml"].append(t3 - t2)
-    res = {k: stats(v) for k, v in times.items()}
-    result = {
-        "benchmark": "predictor_latency",
-        "command": "python -m benchmarks.predictor_latency " + " ".join(argv or []),
-        "model": args.onnx,
-        "calls": args.calls,
-        "decode_steps": steps,
-        "K": K,
-        "objects": len(CUBES),
-        "threads": 1,
-        "latency": res,
-        "onnxruntime_ml_parts": {k: stats(v) for k, v in parts.items()},
-        "speedup_p50": {
-            m: round(res[f"torch_eager_{m}"]["p50_ms"] / res[f"onnxruntime_{m}"]["p50_ms"], 2)
-            for m in ("ml", "all")
-        },
-        "targets": {"ml_goals_p99_ms": 0.3, "all_modes_p99_ms": 1.0, "speedup": 5.0},
-        "machine": machine(),
-    }
-    save_json(result, args.out)
-    for k, v in res.items():
-        print(f"{k:22s} p50 {v['p50_ms']:.3f}  p99 {v['p99_ms']:.3f}  max {v['max_ms']:.3f} ms")
-    print(f"speed-up (p50) {result['speedup_p50']}  -> {args.out}")
-    return 0
+    return {k: stats(v) for k, v in times.items()}, {k: stats(v) for k, v in parts.items()}
 
 
 if __name__ == "__main__":

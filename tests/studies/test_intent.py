@@ -135,11 +135,102 @@ def test_maxent_updates_only_while_a_button_is_held():
     assert not np.allclose(frozen[-1], p[-1])
 
 
+def test_position_fed_maxent_input_is_a_tenth_of_the_unit_displacement():
+    from rtctl.config import PAPER_CUBES
+    from rtctl.intent import MaxEntConfig, MaxEntPredictor
+
+    goals = np.array(PAPER_CUBES)
+    path = np.array(
+        [
+            [0.30, 0.00, 0.48],  # tick 0: x_1 - x_0 = +x, 10 mm
+            [0.31, 0.00, 0.48],  # tick 1: standing, no displacement: no update
+            [0.31, 0.00, 0.48],  # tick 2: -y -2z
+            [0.31, -0.01, 0.46],  # tick 3: +3x -4z, |x_4 - x_3| = 50 mm
+            [0.34, -0.01, 0.42],  # tick 4: +x
+            [0.35, -0.01, 0.42],  # tick 5, the last: no successor, no update
+        ]
+    )
+    v, active = intent.position_velocities(path, 0.1)
+    want = np.array(
+        [
+            [0.1, 0.0, 0.0],
+            [0.0, 0.0, 0.0],
+            [0.0, -0.1, -0.2] / np.sqrt(5),
+            [0.06, 0.0, -0.08],
+            [0.1, 0.0, 0.0],
+            [0.0, 0.0, 0.0],
+        ]
+    )
+    assert np.allclose(v, want, rtol=0, atol=1e-12)
+    assert active.tolist() == [True, False, True, True, True, False]
+    for frozen in (False, True):
+        mcfg = MaxEntConfig(frozen_state=frozen)
+        got = intent.maxent_probs(path, None, goals, mcfg, 0.1, source="positions")
+        assert np.array_equal(got[1], got[0]) and np.array_equal(got[5], got[4])
+        # by hand: the predictor applies the x1.3 command gain once, u = 1.3 * 0.1 unit(dx)
+        m = MaxEntPredictor(goals, mcfg)
+        log_p = np.full(len(goals), -np.log(len(goals)))
+        for t in (0, 2, 3, 4):
+            x = path[0] if frozen else path[t]
+            d = np.linalg.norm(goals - x, axis=1)
+            d1 = np.linalg.norm(goals - (x + 0.1 * 1.3 * want[t]), axis=1)
+            log_p = log_p + m.value(d) - m.cost(d) - m.value(d1)
+            log_p -= np.logaddexp.reduce(log_p)
+            assert np.allclose(got[t], np.exp(log_p), rtol=1e-12)
+    # the button-fed variant ignores the positions' displacements
+    buttons = np.array([[0, 0, 0], [1, 0, 0]] * 3)
+    b = intent.maxent_probs(path, buttons, goals, MaxEntConfig(), 0.1, source="buttons")
+    assert intent.ties(b[:1]).all() and not np.allclose(b[1], b[0])
+    with pytest.raises(ValueError):
+        intent.maxent_probs(path, None, goals, MaxEntConfig(), 0.1, source="buttons")
+
+
+def _synthetic_recording() -> intent.Recording:
+    """Heads from above the table for cube 0 (A) for 20 ticks, then for cube 1 (B)."""
+    from rtctl.config import PAPER_CUBES
+
+    goals = np.array(PAPER_CUBES)
+    x, path = np.array([0.31, 0.0, 0.48]), []
+    for t in range(32):
+        path.append(x.copy())
+        g = goals[0] if t < 20 else goals[1]
+        x = x + 0.0095 * (g + [0, 0, 0.07] - x) / np.linalg.norm(g + [0, 0, 0.07] - x)
+    path = np.round(np.array(path), 6)
+    buttons = np.sign(np.round(np.diff(path, axis=0, append=path[-1:]) * 1e3)).astype(np.int64)
+    return intent.Recording(7, 0, 0, (0, 1, 2, 3), 0, 1, 20, path, buttons)
+
+
+def test_noise_now_reaches_the_position_fed_maxent(rt_onnx):
+    from rtctl import ControllerConfig, Predictor
+
+    rec = _synthetic_recording()
+    cfg = ControllerConfig(mode="rt", model=rt_onnx)
+    pred = Predictor(rt_onnx)
+    eps = (0.0, 1e-9, 0.03)
+    c = intent.evaluate([rec], pred, cfg, eps, 4, 3, [0.6], "", False)
+    for name in ("maxent", "maxent_frozen"):
+        r = c.robust[name][:, :, 0]  # (E, J)
+        # a vanishing eps replays the noise-free numbers: the noisy replay's last scored tick
+        # gets its successor x_s (noisy too), as the noise-free replay of the whole path does
+        assert np.array_equal(r[1], r[0])
+        assert r[2].mean() < r[0].mean()  # the noise reaches it through u_t
+    # the frozen button-fed variant sees the noise only through its start position
+    assert np.ptp(c.robust["maxent_frozen_buttons"][:, :, 0]) <= 1
+    again = intent.evaluate([rec], pred, cfg, eps, 4, 3, [0.6], "", False)
+    for name in intent.ESTIMATORS[2:]:
+        assert np.array_equal(again.robust[name], c.robust[name])
+        assert np.array_equal(again.adapt[name], c.adapt[name])
+
+
 def test_parser_help_names_the_command_and_the_options():
     text = intent.build_parser().format_help()
     assert text.startswith("usage: rtctl study intent")
     for opt in ("--trajectories", "--noise-seeds", "--seed", "--model", "--out", "--quick"):
         assert opt in text
+    assert "--maxent-input" in text
+    args = intent.build_parser().parse_args([])
+    assert args.maxent_input == intent.DEFAULT_MAXENT_INPUT == "positions"
+    assert intent.MAXENT_INPUTS["positions"] == ("maxent", "maxent_frozen")
 
 
 # -- the --quick run ---------------------------------------------------------------------------
@@ -174,6 +265,16 @@ def test_quick_run_writes_every_estimator_and_eps(quick):
     assert res["provenance"]["command"].startswith("rtctl study intent --quick")
     assert "tie" in res["protocol"]["tie_rule"] and res["ticks"]["robustness"] > 0
     assert {c["zone"] for c in res["claims"]} == {"robustness", "adaptability"}
+    assert res["maxent_input"]["judged_against"] == "positions"
+    for cl in res["claims"]:
+        assert cl["judged_against"] == ["maxent", "maxent_frozen"]
+        assert cl["agrees"] == (cl["agrees_vs_maxent"] and cl["agrees_vs_maxent_frozen"])
+        assert {f"ours_vs_{m}" for m in intent.ALL_MAXENT} <= set(cl)
+    assert res["beyond_paper_goal"]["rt"]["against"] == ["maxent", "maxent_frozen"]
+    assert res["beyond_paper_goal"]["vs_buttons_fed"]["rt"]["against"] == [
+        "maxent_buttons",
+        "maxent_frozen_buttons",
+    ]
 
 
 def test_quick_run_replays_to_the_same_numbers(quick):
@@ -188,10 +289,6 @@ def test_quick_run_replays_to_the_same_numbers(quick):
     c = intent.evaluate(
         recs, Predictor(model), cfg, eps, 2, res["seeds"]["noise"], [lam], "", False
     )
-    c.robust["rt_fused"], c.adapt["rt_fused"] = (
-        c.robust[f"rt_fused@{lam:g}"],
-        c.adapt[f"rt_fused@{lam:g}"],
-    )
-    c.robust_ties["rt_fused"] = c.robust_ties[f"rt_fused@{lam:g}"]
+    c.alias("rt_fused", f"rt_fused@{lam:g}")
     for name in intent.ESTIMATORS:
         assert intent.summarise(c, name, eps) == res["estimators"][name]

@@ -15,6 +15,13 @@ Policies (``OperatorConfig.policy``):
 (no button), fine taps near the target and an optional intent switch from goal A to goal B at a
 random fraction of the way (the tick is recorded) complete the model. Everything comes from the
 ``numpy.random.Generator`` given to :meth:`Operator.reset`, so a seed fixes the whole behaviour.
+
+Calibration (:data:`CALIBRATION`): the teleop path / straight-line ratio should be ≈ 1.35, the
+paper's teleop row (specs/shared-control.md §3.1, §4.3). Measured in teleop on operator seeds
+1000-1009 (one round each, disjoint from any study's reported seeds; ``rtctl study
+shared-autonomy`` re-measures it): the spec's proposals taken literally
+(:meth:`OperatorConfig.draw_uncalibrated`) gave 1.585; the four mechanism changes alone 1.374;
+with the multi-axis share shifted too (:meth:`OperatorConfig.draw`) 1.336.
 """
 
 from __future__ import annotations
@@ -29,18 +36,51 @@ from rtctl.errors import ConfigError
 
 _DIRS = np.array([c for c in itertools.product((-1, 0, 1), repeat=3) if any(c)], dtype=float)
 _SINGLE = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
+#: What the calibration changed (module doc), one item per change.
+CALIBRATION = (
+    "Perception noise is temporally correlated: an Ornstein-Uhlenbeck process with correlation "
+    "time noise_tau_s = 1 s and the spec's marginal sd (the spec's white noise is "
+    "noise_tau_s = 0). A misjudged position is a slowly drifting bias, not a fresh draw every "
+    "0.1 s; white noise of up to 5 cm made the operator flick the x/y buttons all the way down.",
+    "Its distance gain sigma_gain (kappa) is drawn from U(0.01, 0.03) per operator (default "
+    "0.02) instead of the spec's proposal 0.05, which with the x2 depth factor is a 4-5 cm depth "
+    "error at the start and made the operator wander +-5-10 cm in x.",
+    "A slip happens when the operator presses a new button combination (slip_on_press), not at "
+    "every re-decision while a button is simply held (every tick during the fine approach).",
+    "The fine approach (half dead band, one-tick taps) starts within 3 dead bands of the aim "
+    "point in 3-D (fine_3d), not in x-y only, which kept it on during the whole descent.",
+    "The multi-axis share per trial, the spec's calibration knob rho (multi_prob), is drawn "
+    "from U(0.4, 1.0) instead of U(0.2, 0.8).",
+)
+#: Uniform ranges of the per-participant draws: multi_prob (before calibration), sigma0 [m],
+#: deadband [m], p_slip, p_pause, z_last_prob.
+_DRAW_RANGES = (
+    (0.2, 0.8),
+    (0.003, 0.008),
+    (0.008, 0.016),
+    (0.02, 0.08),
+    (0.01, 0.05),
+    (0.2, 0.8),
+)
 
 
 @dataclass(frozen=True)
 class OperatorConfig:
-    """One simulated participant's parameters (defaults: the spec's proposals)."""
+    """One simulated participant's parameters (defaults: the spec's proposals, calibrated as the
+    module doc says).
+
+    Units: ``delay_ticks``, ``decide_every``, ``switch_latency`` in 0.1 s operator ticks;
+    ``sigma0``, ``deadband``, ``aim_height`` in m; ``sigma_gain`` in m of noise sd per m of
+    distance to the aim point; ``noise_tau_s`` [s] the noise's correlation time (0: white);
+    ``p_slip``, ``p_pause`` per decision (a slip per new press when ``slip_on_press``).
+    """
 
     policy: str = "greedy"
     multi_prob: float = 0.5
     delay_ticks: tuple[int, int] = (2, 3)
     decide_every: tuple[int, int] = (1, 2)
     sigma0: float = 0.005
-    sigma_gain: float = 0.05
+    sigma_gain: float = 0.02
     depth_factor: float = 2.0
     axis_weights: tuple[float, float, float] = (1.0, 1.0, 0.7)
     z_last_prob: float = 0.5
@@ -52,10 +92,9 @@ class OperatorConfig:
     aim_height: float = 0.07
     switch_fraction: tuple[float, float] | None = None
     switch_latency: tuple[int, int] = (2, 4)
-    noise_corr_s: float = 0.0
-    multi_hysteresis: bool = False
-    slip_on_press: bool = False
-    fine_3d: bool = False
+    noise_tau_s: float = 1.0
+    slip_on_press: bool = True
+    fine_3d: bool = True
 
     def __post_init__(self) -> None:
         if self.policy not in ("greedy", "multi", "boltzmann"):
@@ -65,14 +104,37 @@ class OperatorConfig:
 
     @staticmethod
     def draw(rng: np.random.Generator) -> OperatorConfig:
-        """A random participant (the spread of §4.6: dead band, noise, slips, diagonals)."""
+        """A random participant (the spread of §4.6: dead band, noise, slips, diagonals),
+        calibrated (module doc). The first six draws are those of :meth:`draw_uncalibrated`, so a
+        seed keeps its dead band, slip and pause rates."""
+        u = [float(rng.uniform(a, b)) for a, b in _DRAW_RANGES]
         return OperatorConfig(
-            multi_prob=float(rng.uniform(0.2, 0.8)),
-            sigma0=float(rng.uniform(0.003, 0.008)),
-            deadband=float(rng.uniform(0.008, 0.016)),
-            p_slip=float(rng.uniform(0.02, 0.08)),
-            p_pause=float(rng.uniform(0.01, 0.05)),
-            z_last_prob=float(rng.uniform(0.2, 0.8)),
+            multi_prob=u[0] + 0.2,  # U(0.4, 1.0)
+            sigma0=u[1],
+            deadband=u[2],
+            p_slip=u[3],
+            p_pause=u[4],
+            z_last_prob=u[5],
+            sigma_gain=float(rng.uniform(0.01, 0.03)),
+        )
+
+    @staticmethod
+    def draw_uncalibrated(rng: np.random.Generator) -> OperatorConfig:
+        """The participant :meth:`draw` gave before the calibration (the spec's proposals:
+        white noise with kappa = 0.05, a slip per decision, fine approach by x-y distance,
+        multi_prob from U(0.2, 0.8)); kept to report the calibration's "before"."""
+        u = [float(rng.uniform(a, b)) for a, b in _DRAW_RANGES]
+        return OperatorConfig(
+            multi_prob=u[0],
+            sigma0=u[1],
+            deadband=u[2],
+            p_slip=u[3],
+            p_pause=u[4],
+            z_last_prob=u[5],
+            sigma_gain=0.05,
+            noise_tau_s=0.0,
+            slip_on_press=False,
+            fine_3d=False,
         )
 
 
@@ -95,7 +157,8 @@ class Operator:
         self.switch_to = None if switch_to is None else np.asarray(switch_to, dtype=float)
         self.delay = int(rng.integers(c.delay_ticks[0], c.delay_ticks[1] + 1))
         self.seen: deque[np.ndarray] = deque(maxlen=self.delay + 1)
-        self.noise_a = float(np.exp(-0.1 / c.noise_corr_s)) if c.noise_corr_s > 0 else 0.0
+        # AR(1) factor of the standardised perception noise per 0.1 s tick (0: white noise)
+        self.noise_a = float(np.exp(-0.1 / c.noise_tau_s)) if c.noise_tau_s > 0 else 0.0
         self.noise_z = rng.standard_normal(3) if self.noise_a > 0 else np.zeros(3)
         self.multi = c.policy == "multi" or (c.policy == "greedy" and rng.random() < c.multi_prob)
         w = np.array(c.axis_weights)
@@ -127,7 +190,7 @@ class Operator:
         sig = c.sigma0 + c.sigma_gain * float(np.linalg.norm(self.aim(self.goal) - old))
         s = np.array([sig * c.depth_factor, sig, sig])
         a = self.noise_a
-        self.noise_z = a * self.noise_z + np.sqrt(1 - a * a) * self.rng.standard_normal(3)
+        self.noise_z = a * self.noise_z + np.sqrt(1.0 - a * a) * self.rng.standard_normal(3)
         return old + s * self.noise_z
 
     def tick(self, p: np.ndarray) -> np.ndarray:
@@ -165,7 +228,7 @@ class Operator:
             return self.buttons.copy()
         new = self._decide(self.aim(self.goal) - est)
         if c.slip_on_press and new.any() and not np.array_equal(new, self.buttons):
-            if rng.random() < c.p_slip:
+            if rng.random() < c.p_slip:  # a new press hits a random button instead
                 self.slip = int(rng.geometric(0.5)) - 1
                 new = _SINGLE[int(rng.integers(6))].copy()
         self.buttons = new
@@ -186,9 +249,6 @@ class Operator:
             p = np.exp(logits - logits.max())
             return _DIRS[int(self.rng.choice(len(_DIRS), p=p / p.sum()))].astype(int)
         if self.multi:
-            if c.multi_hysteresis:
-                held = (self.buttons != 0) & (np.sign(e) == self.buttons) & (np.abs(e) > band / 2)
-                return np.where(held | (np.abs(e) > band), np.sign(e), 0).astype(int)
             return np.where(np.abs(e) > band, np.sign(e), 0).astype(int)
         score = np.abs(e) * self.w
         best = int(np.argmax(score))

@@ -1,0 +1,177 @@
+"""The shared-autonomy study (Table II): statistics on hand-made data, the --quick run's files."""
+
+import json
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from studies import shared_autonomy as sa
+
+ROOT = Path(__file__).resolve().parents[2]
+MODEL = ROOT / "models" / "rt-traj100k.onnx"
+TEX = ROOT.parent / "shared" / "paper" / "robot-trajectron.tex"
+
+
+@pytest.mark.parametrize(
+    ("d", "p"),
+    [
+        # only the two all-same sign patterns reach |sum| = 15: 2 / 2^5
+        ([1, 2, 3, 4, 5], 2 / 32),
+        # |8 - 2 S| >= 8 for the negated subsets with S in {0, -1, 8, 9}: 4 / 2^4
+        ([2, 3, -1, 4], 4 / 16),
+        # the observed sum is 0, every pattern reaches it
+        ([1, -1], 1.0),
+        ([0.5] * 10, 2 / 1024),
+    ],
+)
+def test_sign_flip_test_gives_the_exact_p_value(d, p):
+    assert sa.sign_flip_test(np.array(d, float)) == pytest.approx(p, abs=1e-12)
+    assert sa.sign_flip_test(-np.array(d, float)) == pytest.approx(p, abs=1e-12)
+
+
+def test_sign_flip_test_above_the_exact_size_is_a_seeded_monte_carlo():
+    d = np.arange(1.0, 19.0)  # n = 18: exact p = 2 / 2^18, the Monte Carlo sees ~0 or 1 hits
+    p = sa.sign_flip_test(d)
+    assert p == sa.sign_flip_test(d) and 0 < p < 1e-3
+
+
+def test_paired_t_by_hand():
+    r = sa.paired_t(np.array([1.0, 2.0, 3.0]))  # mean 2, sd 1, t = 2 sqrt(3)
+    assert r["t"] == pytest.approx(2 * math.sqrt(3)) and r["df"] == 2
+    if r["p"] is not None:  # scipy present: 2 * (1 - T_2(3.4641)) = 0.07418
+        assert r["p"] == pytest.approx(0.07418, abs=1e-4)
+    assert sa.paired_t(np.array([1.0, 1.0]))["t"] is None  # sd 0: no statistic
+
+
+def test_press_events_count_rising_edges_of_each_button():
+    b = [[0, 0, 0], [1, 0, -1], [1, 0, -1], [1, 1, -1], [-1, 0, 0], [0, 0, 0], [0, 0, -1]]
+    # +x at 1, -z at 1, +y at 3, -x at 4, -z again at 6
+    assert sa.press_events(b) == 5
+    assert sa.press_events([]) == 0
+
+
+def _summary(values):
+    return {
+        m: {k: {"mean": v[i], "sd": 0.0} for i, k in enumerate(sa.METRICS)}
+        for m, v in values.items()
+    }
+
+
+def test_goal_is_met_per_metric():
+    s = _summary(
+        {
+            "teleop": (10.0, 40.0, 2.5),
+            "maxent-frozen": (8.0, 31.0, 2.1),
+            "maxent": (7.5, 29.0, 1.9),
+            "rt": (7.0, 30.0, 1.8),  # -30 %, -25 % but above maxent, -28 %
+        }
+    )
+    g = sa.evaluate_goal(s, "rt")
+    assert g["time_s"]["met"] and g["path_m"]["met"]
+    assert not g["inputs"]["met"] and not g["inputs"]["below_maxent"]
+    assert g["inputs"]["below_maxent-frozen"] and not g["all_met"]
+    assert g["time_s"]["reduction_pct"] == pytest.approx(30.0)
+    s["rt"]["path_m"]["mean"] = 2.1  # -16 %: below both MaxEnt? no, and not 20 % either
+    assert not sa.evaluate_goal(s, "rt")["path_m"]["met"]
+
+
+def test_paper_numbers_are_table_ii_of_the_tex():
+    if not TEX.is_file():
+        pytest.skip("the paper's source is not beside the checkout")
+    tex = TEX.read_text()
+    table = tex[: tex.index(r"\label{tab:real}")].rsplit(r"\begin{tabular}", 1)[1]
+    rows = {"Teleop": "teleop", "MaxEnt": "maxent", "Robot Trajectron": "rt"}
+    seen = set()
+    for line in table.splitlines():
+        for name, key in rows.items():
+            if line.strip().startswith(name):
+                pairs = re.findall(r"(\d+\.\d+)\$\\pm\$(\d+\.\d+)", line)
+                nums = [float(v) for pair in pairs for v in pair]
+                assert nums == [v for k in sa.METRICS for v in sa.PAPER[key][k]], name
+                seen.add(key)
+    assert seen == set(sa.PAPER)
+
+
+def test_seeds_overlapping_the_calibration_operators_are_refused(tmp_path):
+    with pytest.raises(SystemExit, match="overlap"):
+        sa.main(["--seed", "995", "--out", str(tmp_path)])
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    if not MODEL.is_file():
+        pytest.skip("needs the shipped model")
+    pytest.importorskip("pybullet")
+    out = tmp_path_factory.mktemp("sa")
+    assert sa.main(["--quick", "--out", str(out), "--model", str(MODEL)]) == 0
+    return out, json.loads((out / "study_shared_autonomy.json").read_text())
+
+
+def _finite(x):
+    return isinstance(x, (int, float)) and math.isfinite(x)
+
+
+def test_quick_run_writes_json_markdown_and_png_for_every_method(quick):
+    out, r = quick
+    assert r["methods"] == list(sa.METHODS) and len(r["operators"]) == 2
+    for m in sa.METHODS:
+        for k in (*sa.METRICS, "success_rate", "path_over_straight", "presses"):
+            assert _finite(r["summary"][m][k]["mean"]) and _finite(r["summary"][m][k]["sd"])
+        assert r["summary"][m]["time_s"]["mean"] > 1 and r["summary"][m]["inputs"]["mean"] > 10
+    for op in r["operators"]:
+        assert sorted(op["method_order"]) == sorted(sa.METHODS)
+        for m in sa.METHODS:
+            run = op["runs"][m]
+            assert len(run["trials"]) == 4 and len(run["path_per_round_m"]) == 1
+            assert run["path_per_round_m"][0] == pytest.approx(
+                sum(t["path_m"] for t in run["trials"])
+            )
+    for base in ("teleop", "maxent-frozen", "maxent"):
+        for k in sa.METRICS:
+            assert 0 < r["tests"]["rt"][base][k]["p_sign_flip"] <= 1
+    cal = r["calibration"]
+    assert _finite(cal["before"]["pooled"]) and _finite(cal["after"]["pooled"])
+    assert set(cal["seeds"]).isdisjoint(r["config"]["operator_seeds"])
+    assert r["paper"]["rows"]["teleop"]["time_s"] == [9.36, 0.71]
+    assert len(r["model"]["sha256"]) == 64 and "--quick" in r["provenance"]["command"]
+    md = (out / "study_shared_autonomy.md").read_text()
+    for word in (*sa.METHODS, "9.36 ± 0.71", "sign flip", "calibration", "met"):
+        assert word in md
+    assert (out / "study_shared_autonomy.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_worker_count_does_not_change_a_run(quick):
+    _, r = quick
+    jobs = [
+        {
+            "seed": op["seed"],
+            "method": "teleop",
+            "rounds": 1,
+            "model": str(MODEL),
+            "calibrated": True,
+            "rt_gamma": None,
+        }
+        for op in r["operators"]
+    ]
+    got = json.loads(json.dumps(sa.run_jobs(jobs, workers=2, desc="test")))
+    assert got == [op["runs"]["teleop"] for op in r["operators"]]
+
+
+def test_parser_help_names_the_command_and_the_options():
+    text = sa.build_parser().format_help()
+    assert text.startswith("usage: rtctl study shared-autonomy")
+    for opt in ("--operators", "--rounds", "--seed", "--model", "--out", "--quick", "--workers"):
+        assert opt in text
+
+
+def test_rt_assist_overrides_are_parsed_and_validated():
+    import argparse
+
+    assert sa._assist_overrides("gamma=1.6,tff_point=1") == {"gamma": 1.6, "tff_point": 1}
+    with pytest.raises(argparse.ArgumentTypeError, match="FIELD=VALUE"):
+        sa._assist_overrides("gama=1")
+    with pytest.raises(argparse.ArgumentTypeError, match="tff_point"):
+        sa._assist_overrides("tff_point=0")

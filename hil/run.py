@@ -447,6 +447,13 @@ def main(argv: list[str] | None = None) -> int:
     pace.add_argument(
         "--realtime", action="store_true", help="pace cycles by the monotonic clock, count misses"
     )
+    ap.add_argument(
+        "--spin-us",
+        type=float,
+        default=500.0,
+        help="with --realtime: busy-wait the last SPIN_US before each deadline instead of "
+        "sleeping (a sleeping core wakes with cold caches; default 500)",
+    )
     ap.add_argument("--json", action="store_true", help="print the metrics as JSON")
     ap.add_argument("--out", help="also write the JSON here")
     args = ap.parse_args(argv)

@@ -84,3 +84,17 @@ def test_rt_round_on_the_shipped_model():
         pytest.skip("needs the shipped model")
     res = run(mode="rt", model=str(model), rounds=1, seed=0, progress=False)
     assert res["summary"]["success"] >= 3 and res["robot"]["rejected"] == 0
+
+
+def test_the_command_line_runs_a_round_and_writes_its_json(tmp_path, capsys):
+    """``python -m hil.run`` end to end through ``main`` (the path ``make demo`` takes)."""
+    import json
+
+    from hil.run import main
+
+    out = tmp_path / "teleop.json"
+    rc = main(["--mode", "teleop", "--rounds", "1", "--seed", "0", "--out", str(out), "--json"])
+    assert rc == 0
+    res = json.loads(out.read_text())
+    assert res["mode"] == "teleop" and res["summary"]["trials"] >= 1
+    assert json.loads(capsys.readouterr().out)["summary"] == res["summary"]

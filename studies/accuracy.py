@@ -533,6 +533,37 @@ def run(args: argparse.Namespace, argv: list[str], t0: float) -> dict[str, Any]:
     }
 
 
+def figure(result: dict[str, Any], out: Path) -> Path:
+    """Grouped bars of t = 8 ADE and FDE [mm] per row: ours on the test split and on the
+    reference set, the paper's value as a black marker where it reports one."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = result["rows"]
+    labels = [r["label"] for r in rows]
+    x = np.arange(len(rows))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), sharey=False)
+    for ax, metric, title in zip(axes, ("ade_mm", "fde_mm"), ("ADE", "FDE"), strict=True):
+        for j, (split, name) in enumerate(
+            (("test", "ours, test split"), ("reference", "ours, ref."))
+        ):
+            vals = [r["ours"].get(split, {}).get("t8", {}).get(metric, np.nan) for r in rows]
+            ax.bar(x + (j - 0.5) * 0.38, vals, 0.38, label=name)
+        paper = [r["paper"][metric] if r["paper"] else np.nan for r in rows]
+        ax.plot(x, paper, "k_", markersize=22, mew=2.5, label="paper (its data)")
+        ax.set_xticks(x, labels, rotation=30, ha="right", fontsize=8)
+        ax.set_ylabel(f"{title} at t = 8 [mm]")
+        ax.set_title(f"{title}, lower is better")
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    path = Path(out) / "study_accuracy.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the study; returns 0, or 1 if a row holds a non-finite number. Bad options and
     missing files raise :class:`rtctl.errors.RtctlError` (the CLI prints it in one line)."""
@@ -542,8 +573,11 @@ def main(argv: list[str] | None = None) -> int:
     result = run(args, argv, t0)
     md = markdown(result)
     j, m = _report.write(args.out, "accuracy", result, md)
+    png = figure(result, Path(args.out))
     if not args.quiet:
-        sys.stdout.write(f"{md}\n\nwrote {j} and {m} in {result['provenance']['wall_s']} s\n")
+        sys.stdout.write(
+            f"{md}\n\nwrote {j}, {m} and {png} in {result['provenance']['wall_s']} s\n"
+        )
     bad = [row["id"] for row in result["rows"] if not _finite(row)]
     if bad:
         sys.stderr.write(f"rtctl study accuracy: non-finite ADE/FDE in rows {bad}\n")

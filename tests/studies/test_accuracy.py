@@ -93,6 +93,8 @@ def test_every_row_is_there_with_finite_numbers_on_both_sets(study):
     assert result["models"]["rt_modes"]["K"] == 25 and result["models"]["rt"]["K"] == 1
     assert len(result["models"]["rt"]["sha256"]) == 64
     assert result["seeds"]["training"] == {"rt": 0, "rt_modes": 1, "lstm": 2}
+    png = study[1].with_suffix(".png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
 
 
 def test_best_of_modes_is_no_worse_than_most_likely_of_the_same_model(study):

@@ -50,7 +50,10 @@ class ControllerConfig:
         model: path of the exported ``.onnx`` model (mode ``"rt"``).
         goals: object centres ``(x, y, z)`` [m], base frame.
         v_max: assisted speed [m/s] (the authors' 0.1).
-        predict_every: model steps (0.1 s) between predictions (the authors: every 2nd pose).
+        predict_every: history samples between predictions (the authors: every 2nd pose).
+        history: when a model tick (0.1 s) adds a history sample: ``"always"``, or
+            ``"pressing"`` only while the user presses (the authors' loop iterates only then, so
+            pauses leave no standing-still samples in the history).
         decode_parts: control steps the decoder's work is spread over (1 = the whole decode on
             one step). A prediction takes ``decode_parts + 2`` consecutive steps (encoder,
             decoder parts, goal inference), which must fit between two predictions.
@@ -77,6 +80,7 @@ class ControllerConfig:
     goals: tuple[tuple[float, float, float], ...] = PAPER_CUBES
     v_max: float = 0.1
     predict_every: int = 2
+    history: str = "always"
     decode_parts: int = 4
     goal_modes: str = "ml"
     assist: AssistConfig = field(default_factory=AssistConfig)
@@ -107,6 +111,10 @@ class ControllerConfig:
             raise ConfigError(f"ControllerConfig.v_max={self.v_max}; expected 0 < v_max <= 1 m/s")
         if self.predict_every < 1:
             raise ConfigError(f"ControllerConfig.predict_every={self.predict_every}; expected >= 1")
+        if self.history not in ("always", "pressing"):
+            raise ConfigError(
+                f"ControllerConfig.history={self.history!r}; expected 'always' or 'pressing'"
+            )
         spacing = self.predict_every * round(steps)
         if not 1 <= self.decode_parts <= spacing - 2:
             raise ConfigError(

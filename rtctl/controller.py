@@ -167,6 +167,7 @@ class Controller:
         self._k = 0
         self._history: collections.deque[np.ndarray] = collections.deque(maxlen=HISTORY_KEPT)
         self._n_past = 0
+        self._samples = 0
         self._stage = 0
         self._enc: Encoding | None = None
         self._job: DecodeJob | None = None
@@ -286,14 +287,18 @@ class Controller:
         cfg = self.cfg
         k = self._k
         tick = k % cfg.steps_per_tick == 0
+        if tick and self.maxent is not None and active:
+            self._probs = self.maxent.update(x, v_u)
+        # a history sample every model tick, or (history="pressing", as the authors' loop, which
+        # only iterates while a button is held) every model tick with the user pressing
+        tick = tick and (active or cfg.history == "always")
         if tick:
             if self._history and np.linalg.norm(x - self._history[-1]) > cfg.history_reset_jump:
                 self._history.clear()
             self._history.append(x.copy())
+            self._samples += 1
             if active:
                 self._n_past += 1
-            if self.maxent is not None and active:
-                self._probs = self.maxent.update(x, v_u)
         if self.predictor is None:
             return
         p = self.predictor
@@ -318,7 +323,7 @@ class Controller:
             self._stage = 0
         if (
             tick
-            and (k // cfg.steps_per_tick) % cfg.predict_every == 0
+            and (self._samples - 1) % cfg.predict_every == 0
             and len(self._history) >= 3
             and self._stage == 0
         ):

@@ -227,3 +227,26 @@ def test_rt_reaches_a_cube_with_a_shorter_path_than_teleop(rt_onnx, teleop):
     p_rt, p_tel = reach(ctl, CUBE), reach(teleop, CUBE)
     assert p_rt is not None and p_tel is not None
     assert p_rt < p_tel
+
+
+def test_history_pressing_skips_samples_while_the_user_pauses(rt):
+    """``history="pressing"``: a pause adds no history sample (the authors' loop), while
+    ``"always"`` keeps sampling; with no pause the two controllers agree bit for bit."""
+    press = Controller(replace(rt.cfg, history="pressing"))
+    q0 = np.array(Q_READY, float)
+    for ctl in (rt, press):
+        ctl.reset(q0)
+    q, dq = q0.copy(), np.zeros(7)
+    go = np.array([1, 0, -1])
+    for _ in range(120):  # pressing throughout: identical
+        a, b = rt.step(q, dq, go), press.step(q, dq, go)
+        assert np.array_equal(a.joint_velocity, b.joint_velocity)
+        q, dq = q + a.joint_velocity * rt.dt, a.joint_velocity
+    n_rt, n_press = len(rt._history), len(press._history)
+    for _ in range(3 * rt.cfg.steps_per_tick):  # a 0.3 s pause
+        a, b = rt.step(q, dq, np.zeros(3, int)), press.step(q, dq, np.zeros(3, int))
+        q, dq = q + a.joint_velocity * rt.dt, a.joint_velocity
+    assert len(press._history) == n_press and press._samples == 5
+    assert rt._samples == 8 and len(rt._history) == min(n_rt + 3, 10)
+    with pytest.raises(ConfigError, match="history='sometimes'"):
+        ControllerConfig(mode="teleop", history="sometimes")

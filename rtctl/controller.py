@@ -42,7 +42,7 @@ import numpy as np
 from rtctl.assist import AssistWeights, maxent_blend, rt_blend, unit, user_velocity
 from rtctl.config import ControllerConfig, check_goals
 from rtctl.errors import ConfigError, KinematicsError
-from rtctl.goals import goals_from_prediction
+from rtctl.goals import goals_from_prediction, prepare
 from rtctl.intent import MaxEntPredictor
 from rtctl.kinematics import PandaKinematics, TwistSolver
 from rtctl.limits import PANDA, Q_READY, JointCommandLimiter
@@ -189,6 +189,7 @@ class Controller:
         self.goals = np.asarray(goals, dtype=np.float64).reshape(-1, 3)
         n = len(self.goals)
         if self.cfg.mode == "rt":
+            prepare(self.goals, self.cfg.goal)
             self._probs = np.full(n, 0.01 / n)
         elif self.maxent is not None:
             self.maxent.set_goals(self.goals)

@@ -303,6 +303,14 @@ def _grid(g, w, crossed, mu, cov, m, C, t, cfg: GoalConfig) -> GoalEstimate:
     return _estimate(scores, scores, float("nan"), False, crossed, m, C, t, w, cfg)
 
 
+def prepare(goals: np.ndarray, cfg: GoalConfig = GoalConfig()) -> None:
+    """Build what inference on ``goals`` will reuse (the grid method's per-object weights), so
+    the first inference after the objects change costs no more than the others."""
+    if cfg.method == "grid":
+        g = _check(goals)
+        _idw_weights(tuple(tuple(float(v) for v in row) for row in g), cfg.plane_height)
+
+
 def goals_from_prediction(prediction, goals: np.ndarray, cfg: GoalConfig = GoalConfig()):
     """:func:`infer_goals` on a :class:`rtctl.predictor.Prediction` (every decoded mode, all
     decoded steps, weights p(z|x) of the decoded classes)."""

@@ -51,6 +51,9 @@ class ControllerConfig:
         goals: object centres ``(x, y, z)`` [m], base frame.
         v_max: assisted speed [m/s] (the authors' 0.1).
         predict_every: history samples between predictions (the authors: every 2nd pose).
+        goal_fusion: ``None`` (the authors: each prediction's goal map is the belief) or a
+            forgetting factor ``lam`` in [0, 1): the belief fuses the predictions' goal maps
+            recursively (:func:`rtctl.goals.fuse_step`; normalised probabilities).
         history: when a model tick (0.1 s) adds a history sample: ``"always"``, or
             ``"pressing"`` only while the user presses (the authors' loop iterates only then, so
             pauses leave no standing-still samples in the history).
@@ -81,6 +84,7 @@ class ControllerConfig:
     v_max: float = 0.1
     predict_every: int = 2
     history: str = "always"
+    goal_fusion: float | None = None
     decode_parts: int = 4
     goal_modes: str = "ml"
     assist: AssistConfig = field(default_factory=AssistConfig)
@@ -111,6 +115,10 @@ class ControllerConfig:
             raise ConfigError(f"ControllerConfig.v_max={self.v_max}; expected 0 < v_max <= 1 m/s")
         if self.predict_every < 1:
             raise ConfigError(f"ControllerConfig.predict_every={self.predict_every}; expected >= 1")
+        if self.goal_fusion is not None and not 0 <= self.goal_fusion < 1:
+            raise ConfigError(
+                f"ControllerConfig.goal_fusion={self.goal_fusion}; expected None or 0 <= lam < 1"
+            )
         if self.history not in ("always", "pressing"):
             raise ConfigError(
                 f"ControllerConfig.history={self.history!r}; expected 'always' or 'pressing'"

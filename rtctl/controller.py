@@ -42,7 +42,7 @@ import numpy as np
 from rtctl.assist import AssistWeights, maxent_blend, rt_blend, unit, user_velocity
 from rtctl.config import ControllerConfig, check_goals
 from rtctl.errors import ConfigError, KinematicsError
-from rtctl.goals import goals_from_prediction, prepare
+from rtctl.goals import fuse_step, goals_from_prediction, prepare
 from rtctl.intent import MaxEntPredictor
 from rtctl.kinematics import PandaKinematics, TwistSolver
 from rtctl.limits import PANDA, Q_READY, JointCommandLimiter
@@ -177,6 +177,7 @@ class Controller:
         self._fault: str | None = None
         n = len(self.goals)
         self._probs: np.ndarray | None = None
+        self._log_b = np.zeros(n)
         if self.cfg.mode == "rt":
             self._probs = np.full(n, 0.01 / n)  # the authors' initial belief
         elif self.maxent is not None:
@@ -188,6 +189,7 @@ class Controller:
         check_goals(goals, self.cfg.workspace, "set_goals", self.cfg.mode != "teleop")
         self.goals = np.asarray(goals, dtype=np.float64).reshape(-1, 3)
         n = len(self.goals)
+        self._log_b = np.zeros(n)
         if self.cfg.mode == "rt":
             prepare(self.goals, self.cfg.goal)
             self._probs = np.full(n, 0.01 / n)
@@ -315,7 +317,10 @@ class Controller:
             pred = self._pred
             assert pred is not None
             est = goals_from_prediction(pred, self.goals, cfg.goal)
-            self._probs = est.probs
+            if cfg.goal_fusion is None:
+                self._probs = est.probs
+            else:
+                self._log_b, self._probs = fuse_step(self._log_b, est.probs, cfg.goal_fusion)
             ml = pred.extended_means[int(np.flatnonzero(pred.mode_index == pred.best_mode)[0])]
             below = np.flatnonzero(ml[:, 2] <= cfg.goal.plane_height)
             n = int(below[0]) + 1 if below.size else len(ml)

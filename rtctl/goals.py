@@ -303,6 +303,29 @@ def _grid(g, w, crossed, mu, cov, m, C, t, cfg: GoalConfig) -> GoalEstimate:
     return _estimate(scores, scores, float("nan"), False, crossed, m, C, t, w, cfg)
 
 
+def fuse_step(
+    log_belief: np.ndarray, scores: np.ndarray, lam: float, outlier: float = 0.01
+) -> tuple[np.ndarray, np.ndarray]:
+    """One step of recursive Bayesian fusion with exponential forgetting of goal scores.
+
+    ``scores (G,)`` (any non-negative scale: grid scores, probabilities) are normalised over the
+    goals, ``q`` (uniform when they sum to 0: no information), and mixed with an outlier mass
+    per goal so one confident wrong prediction cannot veto a goal: ``L = (q + outlier) /
+    (1 + G outlier)``. ``log b' = lam log b + log L``, shifted so its max is 0: a Bayes filter
+    whose posterior is flattened by the power ``lam`` each step (exponential forgetting), so
+    evidence older than about ``1 / (1 - lam)`` steps fades and a change of intent can win.
+    Start from ``log_belief = zeros(G)`` (uniform). Returns ``(log b', b')``, ``b'`` normalised.
+    """
+    s = np.asarray(scores, dtype=np.float64)
+    G = s.shape[0]
+    tot = s.sum()
+    q = s / tot if np.isfinite(tot) and tot > 0 else np.full(G, 1.0 / G)
+    b = lam * np.asarray(log_belief, dtype=np.float64) + np.log((q + outlier) / (1 + G * outlier))
+    b = b - b.max()
+    p = np.exp(b)
+    return b, p / p.sum()
+
+
 def prepare(goals: np.ndarray, cfg: GoalConfig = GoalConfig()) -> None:
     """Build what inference on ``goals`` will reuse (the grid method's per-object weights), so
     the first inference after the objects change costs no more than the others."""

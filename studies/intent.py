@@ -457,20 +457,14 @@ def fuse(scores: np.ndarray, lam: float, outlier: float = OUTLIER) -> np.ndarray
     A tick without information (a tie) keeps the argmax. ``lam = 0`` is the per-tick estimate.
     Returns ``(T, G)`` probabilities.
     """
+    from rtctl.goals import fuse_step
+
     s = np.asarray(scores, dtype=np.float64)
-    G = s.shape[1]
-    tot = s.sum(axis=1, keepdims=True)
-    ok = np.isfinite(tot) & (tot > 0)
-    q = np.where(ok, s / np.where(ok, tot, 1.0), 1.0 / G)
-    ll = np.log((q + outlier) / (1.0 + G * outlier))
-    out = np.empty_like(ll)
-    b = np.zeros(G)
-    for t in range(len(ll)):
-        b = lam * b + ll[t]
-        b = b - b.max()
-        out[t] = b
-    p = np.exp(out)
-    return p / p.sum(axis=1, keepdims=True)
+    out = np.empty_like(s)
+    b = np.zeros(s.shape[1])
+    for t in range(len(s)):
+        b, out[t] = fuse_step(b, s[t], lam, outlier)
+    return out
 
 
 def correct(probs: np.ndarray, truth: np.ndarray, rtol: float = TIE_RTOL) -> np.ndarray:

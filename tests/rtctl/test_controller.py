@@ -250,3 +250,15 @@ def test_history_pressing_skips_samples_while_the_user_pauses(rt):
     assert rt._samples == 8 and len(rt._history) == min(n_rt + 3, 10)
     with pytest.raises(ConfigError, match="history='sometimes'"):
         ControllerConfig(mode="teleop", history="sometimes")
+
+
+def test_goal_fusion_gives_a_normalised_belief(rt):
+    fused = Controller(replace(rt.cfg, goal_fusion=0.5))
+    q, dq = np.array(Q_READY, float), np.zeros(7)
+    fused.reset(q)
+    for _ in range(200):
+        out = fused.step(q, dq, np.array([1, 0, -1]))
+        q, dq = q + out.joint_velocity * fused.dt, out.joint_velocity
+    assert out.prediction is not None and abs(out.goal_probs.sum() - 1) < 1e-12
+    with pytest.raises(ConfigError, match="goal_fusion=1.0"):
+        ControllerConfig(mode="teleop", goal_fusion=1.0)

@@ -120,3 +120,21 @@ def test_goals_on_a_real_prediction(rt_onnx):
     est = goals_from_prediction(out, CUBES)
     assert est.probs.shape == (4,) and abs(est.probs.sum() - 1) < 1e-9
     assert est.crossed.shape == (p.K,)
+
+
+def test_fuse_step_accumulates_forgets_and_survives_a_veto():
+    from rtctl.goals import fuse_step
+
+    b = np.zeros(3)
+    for _ in range(5):  # steady evidence for goal 0 sharpens the belief
+        b, p = fuse_step(b, np.array([0.6, 0.3, 0.1]), 0.7)
+    assert p.argmax() == 0 and p[0] > 0.6 and abs(p.sum() - 1) < 1e-12
+    b2, p2 = fuse_step(b, np.array([0.0, 1.0, 0.0]), 0.7)  # one confident contrary map
+    assert p2[0] > 1e-3  # the outlier mass keeps goal 0 alive
+    for _ in range(10):  # a lasting change of intent wins (forgetting)
+        b2, p2 = fuse_step(b2, np.array([0.0, 1.0, 0.0]), 0.7)
+    assert p2.argmax() == 1
+    _, flat = fuse_step(b, np.zeros(3), 0.7)  # no information: the argmax is kept
+    assert flat.argmax() == 0
+    _, once = fuse_step(np.zeros(3), np.array([2.0, 1.0, 1.0]), 0.0)  # lam 0: this map only
+    np.testing.assert_allclose(once, (np.array([0.5, 0.25, 0.25]) + 0.01) / 1.03)

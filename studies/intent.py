@@ -75,6 +75,8 @@ from typing import Any
 
 import numpy as np
 
+from rtctl.errors import ConfigError, RtctlError
+
 #: Noise half-widths eps [m] of the robustness zone (spec §3.2's recommendation).
 EPSILONS = (0.0, 0.005, 0.01, 0.015, 0.02)
 #: ``--quick``: two of them.
@@ -267,9 +269,7 @@ def record(n: int, first_seed: int, desc: str, progress: bool = True) -> tuple[l
     try:
         while len(recs) < n:
             if seed - first_seed > 4 * n + 10:
-                raise RuntimeError(
-                    f"only {len(recs)} of {n} switch trajectories after {seed} seeds"
-                )
+                raise RtctlError(f"only {len(recs)} of {n} switch trajectories after {seed} seeds")
             res = run(
                 mode="teleop",
                 model=None,
@@ -408,10 +408,10 @@ def maxent_probs(
         v, active = position_velocities(path, v_max)
     elif source == "buttons":
         if buttons is None or len(buttons) != len(path):
-            raise ValueError("maxent_probs: source='buttons' needs one button row per position")
+            raise ConfigError("maxent_probs: source='buttons' needs one button row per position")
         v, active = button_velocities(buttons, v_max)
     else:
-        raise ValueError(f"maxent_probs: source {source!r}; expected 'positions' or 'buttons'")
+        raise ConfigError(f"maxent_probs: source {source!r}; expected 'positions' or 'buttons'")
     m = MaxEntPredictor(goals, mcfg)
     m.reset(path[0])
     p = m.probs
@@ -1150,7 +1150,7 @@ def run_study(args: argparse.Namespace, argv: list[str], t0: float) -> dict[str,
     tune_first = args.seed + TUNE_SEED_OFFSET
     tune, tune_seeds, _ = record(st["tune_trajectories"], tune_first, "record (tuning)", prog)
     if set(seeds) & set(tune_seeds):
-        raise RuntimeError("tuning and reported seeds overlap; use fewer --trajectories")
+        raise ConfigError("tuning and reported seeds overlap; use fewer --trajectories")
     save_recordings(
         out / "study_intent_trajectories.json",
         {"reported": (recs, seeds), "tuning": (tune, tune_seeds)},

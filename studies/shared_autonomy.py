@@ -57,6 +57,8 @@ from typing import Any
 
 import numpy as np
 
+from rtctl.errors import ConfigError
+
 NAME = "shared_autonomy"
 METHODS = ("teleop", "maxent-frozen", "maxent", "rt")
 METRICS = ("time_s", "inputs", "path_m")
@@ -246,7 +248,7 @@ def run_kwargs(method: str, model: str, rt_assist: dict | None = None) -> dict[s
     if method == "rt-tuned":
         assist = AssistConfig(**(rt_assist or {}))
         return {"mode": "rt", "model": model, "controller": {"assist": assist}}
-    raise ValueError(f"unknown method {method!r}")
+    raise ConfigError(f"unknown method {method!r}")
 
 
 def press_events(buttons: list[list[int]]) -> int:

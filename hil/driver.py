@@ -9,6 +9,7 @@ stepping the controller on old data. :meth:`DriverNode.cycle` is one determinist
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import can
@@ -49,6 +50,9 @@ class DriverNode:
         self.stale_cycles = stale_cycles
         self.counters = DriverCounters()
         self.log: list[StepLog] = []
+        # called with every other frame (inside the CRC check: a ProtocolError it raises counts
+        # as a rejected frame); the separate driver process watches the Scene frames
+        self.on_other: Callable[[can.Message], None] | None = None
         self.reset_state()
 
     def reset_state(self) -> None:
@@ -84,6 +88,8 @@ class DriverNode:
                 bits, _ = P.decode_byte(fid, data)
                 self.buttons = P.bits_to_buttons(bits)
                 self.counters.rx_buttons += 1
+            elif self.on_other is not None:
+                self.on_other(msg)
         except P.ProtocolError as e:
             self._reject(str(e).split(": ", 1)[-1])
 
@@ -137,3 +143,9 @@ class DriverNode:
         self.log.append(rec)
         self._k += 1
         return rec
+
+
+if __name__ == "__main__":  # the node as its own process: hil/nodes.py
+    from hil.nodes import driver_main
+
+    raise SystemExit(driver_main())

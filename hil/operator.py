@@ -262,3 +262,9 @@ class Operator:
         out = np.zeros(3, dtype=int)
         out[best] = int(np.sign(e[best]))
         return out
+
+
+if __name__ == "__main__":  # the node as its own process: hil/nodes.py
+    from hil.nodes import operator_main
+
+    raise SystemExit(operator_main())

@@ -13,6 +13,7 @@ ID          name    bytes  rate                  content
 0x100       Command 16     control rate (250)    dq1..7 int16 x 1e-4 rad/s
 0x180       State   48     state rate (250)      q1..7 int32 x 1e-7 rad, dq1..7 int16, mode
 0x200       Enable  8      on event              0 disable, 1 enable, 2 reset
+0x280       Scene   8      10 Hz + on change     trial, round, cubes present, grasped, phase
 0x300       Buttons 8      50 Hz                 +x -x +y -y +z -z bits
 0x701-703   Heart.  8      10 Hz                 node, state
 ==========  ======  =====  ====================  ===================================
@@ -36,8 +37,9 @@ from rtctl.errors import RtctlError
 DBC_PATH = Path(__file__).with_name("franka.dbc")
 
 ESTOP, STATUS, COMMAND, STATE, ENABLE, BUTTONS = 0x010, 0x080, 0x100, 0x180, 0x200, 0x300
+SCENE = 0x280
 HEARTBEAT = {"robot": 0x701, "driver": 0x702, "operator": 0x703}
-LENGTHS = {ESTOP: 8, STATUS: 8, COMMAND: 16, STATE: 48, ENABLE: 8, BUTTONS: 8}
+LENGTHS = {ESTOP: 8, STATUS: 8, COMMAND: 16, STATE: 48, ENABLE: 8, BUTTONS: 8, SCENE: 8}
 LENGTHS |= {i: 8 for i in HEARTBEAT.values()}
 
 Q_SCALE = 1e-7  # rad per count
@@ -56,6 +58,11 @@ _COMMAND = struct.Struct("<7hBB")
 _STATUS = struct.Struct("<BHHxBB")
 _BYTE_FRAME = struct.Struct("<B5xBB")  # one u8 signal, counter, crc (EStop, Enable, Buttons)
 _HEART = struct.Struct("<BB4xBB")
+_SCENE = struct.Struct("<HBBBBBB")
+
+# Scene.phase
+RUNNING, TRIAL_OVER, DONE = range(3)
+NO_CUBE = 255  # Scene.grasped / HeartbeatOperator.state: none
 
 
 class ProtocolError(RtctlError):
@@ -198,6 +205,35 @@ def decode_heartbeat(frame_id: int, data: bytes) -> tuple[int, int, int]:
     return node, state, counter
 
 
+# -- Scene -------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Scene:
+    """What the simulated scene announces: ``present`` bit i = cube i on the table; ``grasped``
+    the cube the last trial took (:data:`NO_CUBE`: none); ``phase`` RUNNING / TRIAL_OVER / DONE."""
+
+    trial: int
+    round: int
+    present: int
+    grasped: int
+    phase: int
+    counter: int = 0
+
+    def cubes(self) -> list[int]:
+        """Indices of the cubes on the table, ascending."""
+        return [i for i in range(8) if self.present >> i & 1]
+
+
+def encode_scene(s: Scene, counter: int) -> bytes:
+    body = _SCENE.pack(s.trial, s.round, s.present, s.grasped, s.phase, counter & 0xFF, 0)
+    return _seal(SCENE, bytearray(body))
+
+
+def decode_scene(data: bytes) -> Scene:
+    check_frame(SCENE, data)
+    trial, rnd, present, grasped, phase, counter, _ = _SCENE.unpack(data)
+    return Scene(trial, rnd, present, grasped, phase, counter)
+
+
 # -- bus load ----------------------------------------------------------------------------------
 def frame_bits(length: int, fd: bool = True) -> tuple[int, int]:
     """Worst-case bits of a base-format (11-bit) data frame with ``length`` data bytes:
@@ -231,6 +267,6 @@ def bus_load(
 
 def default_traffic(rate_hz: float = 250.0) -> dict[int, float]:
     """Frames per second of a HIL run at control/state rate ``rate_hz``."""
-    t = {STATE: rate_hz, COMMAND: rate_hz, STATUS: 50.0, BUTTONS: 50.0}
+    t = {STATE: rate_hz, COMMAND: rate_hz, STATUS: 50.0, BUTTONS: 50.0, SCENE: 10.0}
     t |= {fid: 10.0 for fid in HEARTBEAT.values()}
     return t

@@ -19,6 +19,7 @@ never reads the clock.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import can
@@ -60,6 +61,8 @@ class RobotNode:
         self._k = 0
         self._tx = 0
         self.frames_sent = 0
+        # called with every valid-ID frame not for the robot (hil.scene watches the buttons)
+        self.on_other: Callable[[can.Message], None] | None = None
 
     # -- receive ------------------------------------------------------------------------------
     def _reject(self, flag: int, key: str) -> None:
@@ -73,6 +76,8 @@ class RobotNode:
         if fid not in (P.COMMAND, P.ESTOP, P.ENABLE):
             if fid not in P.LENGTHS:
                 self._reject(P.ERR_UNKNOWN_ID, "unknown_id")
+            elif self.on_other is not None:
+                self.on_other(msg)
             return  # other nodes' traffic (buttons, heartbeats)
         try:
             P.check_frame(fid, data)
@@ -158,3 +163,9 @@ class RobotNode:
     def _send(self, fid: int, data: bytes) -> None:
         self.frames_sent += 1
         self.bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False, is_fd=True))
+
+
+if __name__ == "__main__":  # the node as its own process: hil/nodes.py
+    from hil.nodes import robot_main
+
+    raise SystemExit(robot_main())

@@ -28,7 +28,6 @@ path summed over its trials.
 from __future__ import annotations
 
 import argparse
-import itertools
 import json
 import sys
 from dataclasses import asdict, dataclass
@@ -36,10 +35,10 @@ from pathlib import Path
 
 import numpy as np
 
+from hil.bus import default_interface, make_bus
 from rtctl.config import PAPER_CUBES
 
 HOME_GRASP = (0.307, 0.0, 0.485)
-_channels = itertools.count()
 
 
 @dataclass
@@ -59,50 +58,6 @@ class Trial:
     switch_tick: int | None = None
     path: list[list[float]] | None = None
     buttons: list[list[int]] | None = None
-
-
-VCAN_HELP = (
-    "sudo ip link add dev vcan0 type vcan && sudo ip link set vcan0 mtu 72 "
-    "&& sudo ip link set up vcan0"
-)
-
-
-def socketcan_available(channel: str = "vcan0") -> tuple[bool, str]:
-    """Whether the kernel has CAN sockets and ``channel`` exists, and why not."""
-    import socket
-
-    if not hasattr(socket, "AF_CAN"):
-        return False, "this Python has no AF_CAN"
-    try:
-        socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW).close()
-    except OSError as e:
-        return False, f"the kernel refuses CAN sockets ({e.strerror})"
-    if not Path(f"/sys/class/net/{channel}").exists():
-        return False, f"no network device {channel}"
-    return True, "ok"
-
-
-def default_interface(channel: str = "vcan0") -> tuple[str, str | None]:
-    """socketcan on ``channel`` when available, else python-can's virtual bus (with a notice)."""
-    ok, why = socketcan_available(channel)
-    if ok:
-        return "socketcan", channel
-    print(
-        f"hil.run: using python-can's virtual bus ({why}); for SocketCAN create vcan0 with: "
-        f"{VCAN_HELP}",
-        file=sys.stderr,
-    )
-    return "virtual", None
-
-
-def make_bus(interface: str, channel: str | None, n: int = 3):
-    """``n`` bus handles on one channel (one per node, plus one for a logger)."""
-    import can
-
-    if interface == "virtual":
-        ch = channel or f"rtctl-hil-{next(_channels)}"
-        return [can.Bus(interface="virtual", channel=ch) for _ in range(n)], ch
-    return [can.Bus(interface=interface, channel=channel, fd=True) for _ in range(n)], channel
 
 
 def run(
@@ -126,6 +81,8 @@ def run(
     switch: bool = False,
     record_paths: bool = False,
     spin_us: float = 500.0,
+    rt_priority: int = 0,
+    freeze_gc: bool = True,
 ) -> dict:
     """Run ``rounds`` rounds in lockstep; returns the metrics (see the module docstring).
 
@@ -138,7 +95,9 @@ def run(
     in {-1, 0, 1}^3 the operator chose at that tick, held for the next 0.1 s), ``switch_tick``
     (index into ``path`` of the first tick aimed at the new goal, or ``None``) and
     ``switch_goal``. ``spin_us``: in ``realtime``, busy-wait this long before each deadline
-    instead of sleeping through it.
+    instead of sleeping through it. ``rt_priority`` (1..99) and ``freeze_gc``: the real-time
+    process set-up of :func:`hil.pacing.prepare_realtime` (in ``realtime`` only; the garbage
+    collector is frozen again at every trial start).
     """
     import time
 
@@ -161,8 +120,10 @@ def run(
         Path(log).parent.mkdir(parents=True, exist_ok=True)
         logger = can.Logger(str(log))
     logged = 0
-    misses, worst_late, t_start = 0, 0.0, None
-    spin = spin_us * 1e-6
+    from hil.pacing import Pacer, gc_checkpoint, prepare_realtime, release_realtime
+
+    pacer = Pacer(rate_hz, spin_us) if realtime else None
+    rt_setup = None
     tx_total = 0
     world = PandaWorld(WorldConfig(physics_dt=0.001, steps_per_tick=4), gui=gui)
     cubes = np.array(PAPER_CUBES)
@@ -191,6 +152,8 @@ def run(
     q_home = np.array(Q_READY, dtype=float)
     tx = 0
     try:
+        if realtime:
+            rt_setup = prepare_realtime(rt_priority, freeze_gc)
         t_wall0 = time.monotonic()
         out_of_time = False
         for r in range(rounds):
@@ -215,6 +178,8 @@ def run(
                 driver.reset_state()
                 ctl.reset(q_home)
                 ctl.set_goals([tuple(cubes[i]) for i in remaining])
+                if realtime and freeze_gc:
+                    gc_checkpoint()
                 x = world.grasp_pose()[0]
                 start = x.copy()
                 target = g
@@ -260,19 +225,8 @@ def run(
                         out_of_time = time.monotonic() - t_wall0 > max_wall_s
                         if out_of_time:
                             break
-                    if realtime:
-                        if t_start is None:
-                            t_start = time.monotonic() - cycles / rate_hz
-                        late = time.monotonic() - (t_start + cycles / rate_hz)
-                        if late > 0:
-                            misses += 1
-                            worst_late = max(worst_late, late)
-                        else:  # sleep, then spin the last spin_us: a core that slept wakes
-                            deadline = time.monotonic() - late  # cold (module docstring)
-                            if -late > spin:
-                                time.sleep(-late - spin)
-                            while time.monotonic() < deadline:
-                                pass
+                    if pacer is not None:
+                        pacer.wait()
                     x1 = world.grasp_pose()[0]
                     path += float(np.linalg.norm(x1 - x))
                     x = x1
@@ -321,6 +275,8 @@ def run(
     finally:
         if bar:
             bar.close()
+        if realtime and freeze_gc:
+            release_realtime()
         world.close()
         if logger is not None:
             logger.stop()
@@ -330,8 +286,6 @@ def run(
         from hil.figures import round_figure
 
         round_figure(traces, cubes, rate_hz, mode, figure)
-    per_round = [sum(t.path_m for t in trials if t.round == r) for r in range(rounds)]
-    ok = [t for t in trials if t.success]
     lat = np.array([s.compute_us for s in driver.log if s.status in ("ok", "idle")])
     return {
         "mode": mode,
@@ -341,18 +295,7 @@ def run(
         "interface": interface,
         "channel": ch,
         "trials": [asdict(t) for t in trials],
-        "summary": {
-            "trials": len(trials),
-            "success": len(ok),
-            "time_s_mean": float(np.mean([t.time_s for t in ok])) if ok else None,
-            "inputs_mean": float(np.mean([t.inputs for t in ok])) if ok else None,
-            "path_per_round_m": per_round,
-            "path_over_straight": float(
-                np.sum([t.path_m for t in ok]) / np.sum([t.straight_m for t in ok])
-            )
-            if ok
-            else None,
-        },
+        "summary": summarize([asdict(t) for t in trials], rounds),
         "robot": {
             "mode": P.MODE_NAMES[robot.mode],
             "accepted": robot.accepted,
@@ -371,14 +314,38 @@ def run(
             "driver_received": driver.counters.rx_state + driver.counters.rx_buttons,
             "operator_sent": tx_total,
         },
-        "realtime": {"deadline_misses": misses, "worst_lateness_ms": 1e3 * worst_late}
-        if realtime
-        else None,
+        "realtime": None
+        if pacer is None
+        else {
+            "deadline_misses": pacer.stats.misses,
+            "worst_lateness_ms": pacer.stats.worst_lateness_ms,
+            **pacer.stats.as_dict(),
+            "setup": rt_setup,
+        },
         "step_latency_us": {
             "p50": float(np.percentile(lat, 50)) if lat.size else None,
             "p99": float(np.percentile(lat, 99)) if lat.size else None,
             "max": float(lat.max()) if lat.size else None,
         },
+    }
+
+
+def summarize(trials: list[dict], rounds: int) -> dict:
+    """Per-run summary of trial dicts: counts, means over successful trials, path per round."""
+    ok = [t for t in trials if t["success"]]
+    return {
+        "trials": len(trials),
+        "success": len(ok),
+        "time_s_mean": float(np.mean([t["time_s"] for t in ok])) if ok else None,
+        "inputs_mean": float(np.mean([t["inputs"] for t in ok])) if ok else None,
+        "path_per_round_m": [
+            sum(t["path_m"] for t in trials if t["round"] == r) for r in range(rounds)
+        ],
+        "path_over_straight": float(
+            np.sum([t["path_m"] for t in ok]) / np.sum([t["straight_m"] for t in ok])
+        )
+        if ok
+        else None,
     }
 
 
@@ -406,6 +373,13 @@ def _print(res: dict) -> None:
             f"{', '.join(f'{p:.3f}' for p in s['path_per_round_m'])} m, path/straight "
             f"{s['path_over_straight']:.3f}; {s['success']}/{s['trials']} trials succeeded"
         )
+    if res.get("realtime"):
+        rt = res["realtime"]
+        print(
+            f"  real time: {rt['deadline_misses']} of {rt['cycles']} cycles late "
+            f"({100 * rt['miss_share']:.3f} %, {rt['episodes']} episodes), worst "
+            f"{rt['worst_lateness_ms']:.2f} ms"
+        )
     print(
         f"  robot accepted {res['robot']['accepted']} commands, "
         f"rejected {res['robot']['rejected']}; "
@@ -427,8 +401,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--interface",
         default=None,
-        choices=("socketcan", "virtual"),
-        help="default: socketcan on vcan0 when the kernel has CAN and vcan0 exists, else virtual",
+        choices=("socketcan", "virtual", "local"),
+        help="default: socketcan on vcan0 when the kernel has CAN and vcan0 exists, else virtual "
+        "(local: machine-local sockets between processes, for --processes without CAN)",
+    )
+    ap.add_argument(
+        "--processes",
+        action="store_true",
+        help="run robot, driver and operator as separate processes (python -m hil.robot, ...; "
+        "real time; needs --interface socketcan or local; default local without CAN)",
     )
     ap.add_argument("--channel", default=None, help="socketcan device or virtual channel name")
     ap.add_argument(
@@ -454,29 +435,73 @@ def main(argv: list[str] | None = None) -> int:
         help="with --realtime: busy-wait the last SPIN_US before each deadline instead of "
         "sleeping (a sleeping core wakes with cold caches; default 500)",
     )
+    ap.add_argument(
+        "--rt-priority",
+        type=int,
+        default=0,
+        help="with --realtime: run under SCHED_FIFO at this priority 1..99 (needs root or "
+        "CAP_SYS_NICE; refused -> reported, normal priority; default 0: off)",
+    )
+    ap.add_argument(
+        "--no-gc-freeze",
+        action="store_true",
+        help="with --realtime: do not freeze the garbage collector after set-up and at each "
+        "trial (hil/pacing.py says why it is frozen)",
+    )
     ap.add_argument("--json", action="store_true", help="print the metrics as JSON")
     ap.add_argument("--out", help="also write the JSON here")
     args = ap.parse_args(argv)
     if args.interface is None:
-        args.interface, ch = default_interface(args.channel or "vcan0")
-        args.channel = args.channel if args.interface == "socketcan" else None
-    res = run(
-        mode=args.mode,
-        model=args.model,
-        rounds=args.rounds,
-        seed=args.seed,
-        rate_hz=args.rate,
-        max_trial_s=args.max_trial_s,
-        interface=args.interface,
-        channel=args.channel,
-        progress=not args.json and sys.stderr.isatty(),
-        faults=args.faults,
-        figure=args.figure,
-        log=args.log,
-        realtime=args.realtime,
-        spin_us=args.spin_us,
-        gui=args.gui,
-    )
+        if args.processes:
+            from hil.bus import socketcan_available
+
+            ok, _ = socketcan_available(args.channel or "vcan0")
+            args.interface = "socketcan" if ok else "local"
+        else:
+            args.interface, ch = default_interface(args.channel or "vcan0")
+            args.channel = args.channel if args.interface == "socketcan" else None
+    if args.processes:
+        from hil.processes import run_processes
+
+        bad = [f for f in ("figure", "log", "gui") if getattr(args, f)]
+        if bad or args.lockstep:
+            ap.error(
+                f"--processes runs in real time and does not support "
+                f"{', '.join('--' + b for b in bad) or '--lockstep'}"
+            )
+        res = run_processes(
+            mode=args.mode,
+            model=args.model,
+            rounds=args.rounds,
+            seed=args.seed,
+            rate_hz=args.rate,
+            max_trial_s=args.max_trial_s,
+            interface=args.interface,
+            channel=args.channel,
+            faults=args.faults,
+            rt_priority=args.rt_priority,
+            spin_us=args.spin_us,
+        )
+    else:
+        res = run(
+            mode=args.mode,
+            model=args.model,
+            rounds=args.rounds,
+            seed=args.seed,
+            rate_hz=args.rate,
+            max_trial_s=args.max_trial_s,
+            interface=args.interface,
+            channel=args.channel,
+            progress=not args.json and sys.stderr.isatty(),
+            faults=args.faults,
+            figure=args.figure,
+            log=args.log,
+            realtime=args.realtime,
+            spin_us=args.spin_us,
+            rt_priority=args.rt_priority,
+            freeze_gc=not args.no_gc_freeze,
+            gui=args.gui,
+        )
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(res, indent=1) + "\n")

@@ -67,6 +67,25 @@ def test_command_status_byte_and_heartbeat_codecs_equal_cantools(rng):
         )
 
 
+def test_scene_codec_equals_cantools(rng):
+    m = DB.get_message_by_frame_id(P.SCENE)
+    for _ in range(300):
+        sc = P.Scene(
+            trial=int(rng.integers(1 << 16)),
+            round=int(rng.integers(256)),
+            present=int(rng.integers(16)),
+            grasped=int(rng.choice([0, 1, 2, 3, P.NO_CUBE])),
+            phase=int(rng.integers(3)),
+        )
+        c = int(rng.integers(256))
+        sig = {k: getattr(sc, k) for k in ("trial", "round", "present", "grasped", "phase")}
+        theirs = with_crc(P.SCENE, m.encode(sig | {"counter": c, "checksum": 0}, strict=True))
+        assert P.encode_scene(sc, c) == theirs
+        back = P.decode_scene(theirs)
+        assert back == P.Scene(**sig, counter=c)
+        assert back.cubes() == [i for i in range(4) if sc.present >> i & 1]
+
+
 def test_cantools_strict_encoding_rejects_out_of_range_values():
     cmd = DB.get_message_by_frame_id(P.COMMAND)
     sig = {f"dq{i + 1}": 0.0 for i in range(7)} | {"counter": 0, "checksum": 0}

@@ -54,7 +54,7 @@ def test_realtime_mode_paces_and_reports_misses():
 
 
 def test_socketcan_detection_falls_back_to_virtual_with_a_notice(capsys):
-    from hil.run import default_interface, socketcan_available
+    from hil.bus import default_interface, socketcan_available
 
     ok, why = socketcan_available("vcan0")
     iface, ch = default_interface("vcan0")
@@ -67,7 +67,7 @@ def test_socketcan_detection_falls_back_to_virtual_with_a_notice(capsys):
 
 
 def test_socketcan_round(tmp_path):
-    from hil.run import socketcan_available
+    from hil.bus import socketcan_available
 
     ok, why = socketcan_available("vcan0")
     if not ok:

@@ -1,0 +1,77 @@
+"""Which CAN bus the HIL nodes share: SocketCAN where the kernel has it, else a stand-in.
+
+``hil.run`` (one process) defaults to SocketCAN ``vcan0`` when it exists and python-can's
+``virtual`` bus otherwise; the separate node processes (``python -m hil.robot`` ...) need a bus
+that crosses processes: SocketCAN, or :mod:`hil.localbus` where the kernel has no CAN.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import sys
+from pathlib import Path
+
+from rtctl.errors import ConfigError
+
+_channels = itertools.count()
+
+VCAN_HELP = (
+    "sudo ip link add dev vcan0 type vcan && sudo ip link set vcan0 mtu 72 "
+    "&& sudo ip link set up vcan0"
+)
+
+
+def socketcan_available(channel: str = "vcan0") -> tuple[bool, str]:
+    """Whether the kernel has CAN sockets and ``channel`` exists, and why not."""
+    import socket
+
+    if not hasattr(socket, "AF_CAN"):
+        return False, "this Python has no AF_CAN"
+    try:
+        socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW).close()
+    except OSError as e:
+        return False, f"the kernel refuses CAN sockets ({e.strerror})"
+    if not Path(f"/sys/class/net/{channel}").exists():
+        return False, f"no network device {channel}"
+    return True, "ok"
+
+
+def default_interface(channel: str = "vcan0") -> tuple[str, str | None]:
+    """socketcan on ``channel`` when available, else python-can's virtual bus (with a notice)."""
+    ok, why = socketcan_available(channel)
+    if ok:
+        return "socketcan", channel
+    print(
+        f"hil.run: using python-can's virtual bus ({why}); for SocketCAN create vcan0 with: "
+        f"{VCAN_HELP}",
+        file=sys.stderr,
+    )
+    return "virtual", None
+
+
+INTERFACES = ("socketcan", "virtual", "local")
+
+
+def make_bus(interface: str, channel: str | None, n: int = 3) -> tuple[list, str]:
+    """``n`` bus handles on one channel (one per node, plus one for a logger) and the channel.
+
+    ``virtual``: python-can's in-process bus (threads of one process); ``local``:
+    :class:`hil.localbus.LocalBus`, machine-local Unix sockets (separate processes without
+    kernel CAN); ``socketcan``: the kernel's CAN FD socket on ``channel`` (e.g. ``vcan0``).
+    """
+    import can
+
+    if interface == "virtual":
+        ch = channel or f"rtctl-hil-{next(_channels)}"
+        return [can.Bus(interface="virtual", channel=ch) for _ in range(n)], ch
+    if interface == "local":
+        from hil.localbus import LocalBus
+
+        ch = channel or f"rtctl-hil-{os.getpid()}-{next(_channels)}"
+        return [LocalBus(channel=ch) for _ in range(n)], ch
+    if interface != "socketcan":
+        raise ConfigError(f"interface: {interface!r} is not one of {', '.join(INTERFACES)}")
+    if channel is None:
+        raise ConfigError("interface socketcan needs a channel (e.g. vcan0)")
+    return [can.Bus(interface="socketcan", channel=channel, fd=True) for _ in range(n)], channel

@@ -1,0 +1,46 @@
+"""The HIL nodes as three processes on one bus (python -m hil.robot | hil.driver | hil.operator).
+
+Real time, so not bit-reproducible: the tests check what must hold in any run."""
+
+import pytest
+
+pytest.importorskip("pybullet")
+pytest.importorskip("can")
+
+from hil.processes import run_processes  # noqa: E402
+from rtctl.errors import RtctlError  # noqa: E402
+
+
+@pytest.mark.slow
+def test_three_processes_run_a_round_on_the_local_bus():
+    res = run_processes(mode="rt", rounds=1, seed=0, interface="local")
+    s = res["summary"]
+    assert res["processes"] and s["trials"] == 4 and s["success"] >= 3
+    # the operator's targets are its own seeded order, announced in its heartbeat
+    assert sorted(t["goal"] for t in res["trials"]) == [0, 1, 2, 3]
+    assert res["robot"]["rejected"] == 0 and res["driver"]["rejected"] == 0
+    assert res["nodes"]["driver"]["done"] and res["nodes"]["operator"]["done"]
+    f = res["frames"]
+    assert f["driver_received"] >= f["robot_received"] * 0.9  # one state in, one command out
+    assert res["step_latency_us"]["p50"] > 0 and res["realtime"]["cycles"] > 1000
+    assert 1.0 < s["path_over_straight"] < 2.0
+
+
+def test_a_failing_node_stops_the_run_with_its_error():
+    with pytest.raises(RtctlError, match=r"hil\.driver exited with 2: .*no-such\.onnx"):
+        run_processes(mode="rt", model="no-such.onnx", rounds=1, interface="local")
+
+
+def test_processes_need_a_bus_between_processes():
+    with pytest.raises(RtctlError, match="socketcan, or local"):
+        run_processes(interface="virtual")
+
+
+def test_socketcan_processes():
+    from hil.bus import socketcan_available
+
+    ok, why = socketcan_available("vcan0")
+    if not ok:
+        pytest.skip(f"SocketCAN unavailable: {why}")
+    res = run_processes(mode="teleop", rounds=1, interface="socketcan", channel="vcan0")
+    assert res["summary"]["success"] >= 3

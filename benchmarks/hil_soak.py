@@ -1,11 +1,17 @@
 """Real-time soak of the HIL loop: deadline misses and step latency over minutes.
 
-    python -m benchmarks.hil_soak --minutes 10 --rate 250 --rates 500 1000
+    python -m benchmarks.hil_soak --minutes 10 --rate 250 --rates 500 1000 --variants freeze fifo
 
 Runs ``hil.run`` in ``--realtime`` mode (monotonic-clock pacing, RT mode on the shipped model,
 the virtual bus, a seeded operator) for ``--minutes`` at ``--rate``, then one minute at each of
-``--rates``. Reported per rate: cycles, deadline misses (count, share, worst lateness), driver
-step latency p50/p99/max, frames sent/received/rejected. Run it on an idle machine.
+``--rates``, once per process set-up variant (hil/pacing.py):
+
+* ``freeze``: the default, the garbage collector frozen after set-up and at every trial;
+* ``fifo``: the same under ``SCHED_FIFO`` priority 10 (needs root; reported when refused);
+* ``nofreeze``: neither (the loop as it was before the freeze).
+
+Reported per run: cycles, deadline misses (count, share, episodes, lateness in periods, worst),
+driver step latency p50/p99/max, frames sent/received/rejected. Run it on an idle machine.
 """
 
 from __future__ import annotations
@@ -14,8 +20,14 @@ import argparse
 
 from benchmarks._machine import machine, save_json
 
+VARIANTS = {
+    "freeze": {"freeze_gc": True, "rt_priority": 0},
+    "fifo": {"freeze_gc": True, "rt_priority": 10},
+    "nofreeze": {"freeze_gc": False, "rt_priority": 0},
+}
 
-def soak(rate: float, seconds: float, model: str, seed: int, spin_us: float) -> dict:
+
+def soak(rate: float, seconds: float, model: str, seed: int, spin_us: float, variant: str) -> dict:
     from hil.run import run
 
     res = run(
@@ -28,9 +40,12 @@ def soak(rate: float, seconds: float, model: str, seed: int, spin_us: float) -> 
         max_wall_s=seconds,
         progress=False,
         spin_us=spin_us,
+        **VARIANTS[variant],
     )
     rt = res["realtime"]
     return {
+        "variant": variant,
+        "setup": rt["setup"],
         "rate_hz": rate,
         "seconds": seconds,
         "spin_us": spin_us,
@@ -39,6 +54,8 @@ def soak(rate: float, seconds: float, model: str, seed: int, spin_us: float) -> 
         "success": res["summary"]["success"],
         "deadline_misses": rt["deadline_misses"],
         "miss_share": rt["deadline_misses"] / max(res["cycles"], 1),
+        "episodes": rt["episodes"],
+        "late_periods": rt["late_periods"],
         "worst_lateness_ms": rt["worst_lateness_ms"],
         "step_latency_us": res["step_latency_us"],
         "frames": res["frames"],
@@ -56,15 +73,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--model", default="models/rt-traj100k.onnx")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--spin-us", type=float, default=500.0, help="busy-wait before deadlines")
+    ap.add_argument("--variants", nargs="+", choices=sorted(VARIANTS), default=["freeze", "fifo"])
     ap.add_argument("--out", default="results/hil_soak.json")
     args = ap.parse_args(argv)
-    runs = [soak(args.rate, 60 * args.minutes, args.model, args.seed, args.spin_us)]
-    for r in args.rates:
-        runs.append(soak(r, args.rate_seconds, args.model, args.seed, args.spin_us))
+    runs = []
+    for v in args.variants:
+        runs.append(soak(args.rate, 60 * args.minutes, args.model, args.seed, args.spin_us, v))
+        for r in args.rates:
+            runs.append(soak(r, args.rate_seconds, args.model, args.seed, args.spin_us, v))
+        print(f"{v}: done", flush=True)
     for r in runs:
         print(
-            f"{r['rate_hz']:6.0f} Hz {r['seconds']:5.0f} s: {r['cycles']} cycles, "
-            f"{r['deadline_misses']} misses ({100 * r['miss_share']:.3f} %), worst "
+            f"{r['variant']:8s} {r['rate_hz']:6.0f} Hz {r['seconds']:5.0f} s: {r['cycles']} "
+            f"cycles, {r['deadline_misses']} misses ({100 * r['miss_share']:.3f} %, "
+            f"{r['episodes']} episodes), worst "
             f"{r['worst_lateness_ms']:.2f} ms late; step p50/p99/max "
             f"{r['step_latency_us']['p50']:.0f}/{r['step_latency_us']['p99']:.0f}/"
             f"{r['step_latency_us']['max']:.0f} us; rejected {r['robot_rejected']}"

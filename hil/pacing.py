@@ -22,6 +22,7 @@ call takes 90 us back to back and 1.2 ms after a 180 ms sleep). A cycle that sta
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import os
 import time
@@ -117,6 +118,10 @@ def gc_checkpoint() -> None:
     gc.freeze()
 
 
-def release_realtime() -> None:
-    """Undo :func:`prepare_realtime`'s freeze (the scheduler policy stays with the process)."""
+def release_realtime(done: dict | None = None) -> None:
+    """Undo :func:`prepare_realtime`: unfreeze the collector and, when ``done`` (its report)
+    says SCHED_FIFO was set, go back to the normal scheduler."""
     gc.unfreeze()
+    if done and isinstance(done.get("sched_fifo"), int):
+        with contextlib.suppress(AttributeError, OSError):
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))

@@ -275,8 +275,8 @@ def run(
     finally:
         if bar:
             bar.close()
-        if realtime and freeze_gc:
-            release_realtime()
+        if realtime:
+            release_realtime(rt_setup)
         world.close()
         if logger is not None:
             logger.stop()

@@ -48,3 +48,14 @@ def test_prepare_realtime_freezes_the_collector_and_reports_the_scheduler():
 def test_bad_rate_is_refused():
     with pytest.raises(ValueError, match="rate_hz"):
         Pacer(0.0)
+
+
+def test_release_restores_the_normal_scheduler():
+    import os
+
+    done = prepare_realtime(priority=5, freeze_gc=False)
+    if not isinstance(done["sched_fifo"], int):
+        pytest.skip(f"SCHED_FIFO not permitted here: {done['sched_fifo']}")
+    assert os.sched_getscheduler(0) == os.SCHED_FIFO
+    release_realtime(done)
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER

@@ -17,6 +17,7 @@ import numpy as np
 
 from rtctl import Controller, ControllerConfig, Status
 from rtctl.limits import Q_READY
+from rtctl.realtime import prepare_realtime, release_realtime
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -33,6 +34,7 @@ def main(argv: list[str] | None = None) -> int:
     ctl = Controller(ControllerConfig(rate_hz=args.rate, mode=args.mode, model=args.model))
     q, dq = np.array(Q_READY, dtype=float), np.zeros(7)
     ctl.reset(q)
+    setup = prepare_realtime() if args.realtime else None  # after set-up, before the loop
     period = 1.0 / args.rate
     steps = int(args.seconds * args.rate)
     overruns = 0
@@ -52,6 +54,8 @@ def main(argv: list[str] | None = None) -> int:
                 time.sleep(slack)
             else:
                 overruns += 1
+    if setup is not None:
+        release_realtime(setup)
     x = ctl.kin.ee_pose(q).position
     print(
         f"{steps} steps at {args.rate:g} Hz, mode {args.mode}: grasp point now "

@@ -7,26 +7,18 @@ call takes 90 us back to back and 1.2 ms after a 180 ms sleep). A cycle that sta
 *miss*; it runs at once and no cycle is skipped, so one stall shows as a burst of misses, one
 *episode*. The pacer only measures and waits: nothing the nodes compute depends on the clock.
 
-:func:`prepare_realtime` is what a real-time Python process should do once its set-up is done:
-
-* ``gc.freeze()``: every object alive after set-up moves to the garbage collector's permanent
-  generation, so the collector never traverses it again. Without it the full collections of a
-  long run grow with the heap (the driver's step log): measured here 21 ms after 90 s of a soak
-  at 250 Hz, five missed cycles each. :func:`gc_checkpoint` freezes again at a quiet point
-  (a trial boundary), so a full collection only ever sees one trial's objects. Frozen objects
-  are still freed by reference counting; only garbage in reference cycles stays.
-* optionally ``SCHED_FIFO`` at ``priority`` (Linux, needs root or CAP_SYS_NICE), so other
-  processes on the machine cannot preempt the loop. It cannot stop a hypervisor from stealing
-  the virtual CPU.
+:func:`rtctl.realtime.prepare_realtime` (re-exported here) is the process set-up the HIL
+loops use: the garbage collector frozen, optionally ``SCHED_FIFO``.
 """
 
 from __future__ import annotations
 
-import contextlib
-import gc
-import os
 import time
 from dataclasses import asdict, dataclass
+
+from rtctl.realtime import gc_checkpoint, prepare_realtime, release_realtime
+
+__all__ = ["Pacer", "PacerStats", "gc_checkpoint", "prepare_realtime", "release_realtime"]
 
 
 @dataclass
@@ -89,39 +81,3 @@ class Pacer:
         while time.monotonic() < due:
             pass
         return late
-
-
-def prepare_realtime(priority: int = 0, freeze_gc: bool = True) -> dict:
-    """Set up this process for a real-time loop; returns what was done, for the run's report.
-
-    ``priority`` 1..99 asks for ``SCHED_FIFO`` at that priority (0: leave the scheduler alone);
-    when the OS refuses, the report says why and the loop runs at normal priority.
-    """
-    done: dict = {"gc_freeze": False, "sched_fifo": None}
-    if freeze_gc:
-        gc.collect()
-        gc.freeze()
-        done["gc_freeze"] = True
-    if priority:
-        if not 1 <= priority <= 99:
-            raise ValueError(f"priority must be 0 (off) or 1..99, got {priority}")
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-            done["sched_fifo"] = priority
-        except (AttributeError, OSError) as e:
-            done["sched_fifo"] = f"refused: {getattr(e, 'strerror', None) or e}"
-    return done
-
-
-def gc_checkpoint() -> None:
-    """Freeze what is alive now (cheap: no traversal), at a quiet point such as a trial start."""
-    gc.freeze()
-
-
-def release_realtime(done: dict | None = None) -> None:
-    """Undo :func:`prepare_realtime`: unfreeze the collector and, when ``done`` (its report)
-    says SCHED_FIFO was set, go back to the normal scheduler."""
-    gc.unfreeze()
-    if done and isinstance(done.get("sched_fifo"), int):
-        with contextlib.suppress(AttributeError, OSError):
-            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))

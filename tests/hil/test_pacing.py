@@ -1,11 +1,10 @@
-"""Real-time pacing: deadlines, miss accounting, the process set-up report."""
+"""Real-time pacing: deadlines and miss accounting."""
 
-import gc
 import time
 
 import pytest
 
-from hil.pacing import Pacer, prepare_realtime, release_realtime
+from hil.pacing import Pacer
 
 
 def test_pacer_holds_the_rate():
@@ -33,29 +32,6 @@ def test_a_stall_is_one_episode_of_misses_binned_by_periods():
     assert d["miss_share"] == s.misses / s.cycles
 
 
-def test_prepare_realtime_freezes_the_collector_and_reports_the_scheduler():
-    try:
-        done = prepare_realtime(priority=0)
-        assert done == {"gc_freeze": True, "sched_fifo": None}
-        assert gc.get_freeze_count() > 0
-    finally:
-        release_realtime()
-    assert gc.get_freeze_count() == 0
-    with pytest.raises(ValueError, match="1..99"):
-        prepare_realtime(priority=120, freeze_gc=False)
-
-
 def test_bad_rate_is_refused():
     with pytest.raises(ValueError, match="rate_hz"):
         Pacer(0.0)
-
-
-def test_release_restores_the_normal_scheduler():
-    import os
-
-    done = prepare_realtime(priority=5, freeze_gc=False)
-    if not isinstance(done["sched_fifo"], int):
-        pytest.skip(f"SCHED_FIFO not permitted here: {done['sched_fifo']}")
-    assert os.sched_getscheduler(0) == os.SCHED_FIFO
-    release_realtime(done)
-    assert os.sched_getscheduler(0) == os.SCHED_OTHER

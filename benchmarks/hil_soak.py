@@ -8,7 +8,11 @@ the virtual bus, a seeded operator) for ``--minutes`` at ``--rate``, then one mi
 
 * ``freeze``: the default, the garbage collector frozen after set-up and at every trial;
 * ``fifo``: the same under ``SCHED_FIFO`` priority 10 (needs root; reported when refused);
-* ``nofreeze``: neither (the loop as it was before the freeze).
+* ``nofreeze``: neither (the loop as it was before the freeze);
+* ``processes``: the three nodes as separate processes on the machine-local bus
+  (``hil.run --processes``; the robot process paces, with the default set-up);
+* ``empty``: no HIL at all, only the pacer waiting for the same deadlines (the default set-up):
+  the misses this machine gives a loop that does nothing.
 
 Reported per run: cycles, deadline misses (count, share, episodes, lateness in periods, worst),
 driver step latency p50/p99/max, frames sent/received/rejected. Run it on an idle machine.
@@ -17,6 +21,7 @@ driver step latency p50/p99/max, frames sent/received/rejected. Run it on an idl
 from __future__ import annotations
 
 import argparse
+import sys
 
 from benchmarks._machine import machine, save_json
 
@@ -24,24 +29,73 @@ VARIANTS = {
     "freeze": {"freeze_gc": True, "rt_priority": 0},
     "fifo": {"freeze_gc": True, "rt_priority": 10},
     "nofreeze": {"freeze_gc": False, "rt_priority": 0},
+    "empty": {},
+    "processes": {},
 }
 
 
+def soak_empty(rate: float, seconds: float, spin_us: float) -> dict:
+    """The pacer alone: ``seconds`` of empty cycles at ``rate``."""
+    import time
+
+    from hil.pacing import Pacer
+    from rtctl.realtime import prepare_realtime, release_realtime
+
+    setup = prepare_realtime()
+    pacer = Pacer(rate, spin_us)
+    t0 = time.monotonic()
+    try:
+        while time.monotonic() - t0 < seconds:
+            pacer.wait()
+    finally:
+        release_realtime(setup)
+    s = pacer.stats
+    return {
+        "variant": "empty",
+        "setup": setup,
+        "rate_hz": rate,
+        "seconds": seconds,
+        "spin_us": spin_us,
+        "cycles": s.cycles,
+        "deadline_misses": s.misses,
+        "miss_share": s.misses / max(s.cycles, 1),
+        "episodes": s.episodes,
+        "late_periods": list(s.late_periods),
+        "worst_lateness_ms": s.worst_lateness_ms,
+    }
+
+
 def soak(rate: float, seconds: float, model: str, seed: int, spin_us: float, variant: str) -> dict:
+    if variant == "empty":
+        return soak_empty(rate, seconds, spin_us)
     from hil.run import run
 
-    res = run(
-        mode="rt",
-        model=model,
-        rounds=10_000,
-        seed=seed,
-        rate_hz=rate,
-        realtime=True,
-        max_wall_s=seconds,
-        progress=False,
-        spin_us=spin_us,
-        **VARIANTS[variant],
-    )
+    if variant == "processes":
+        from hil.processes import run_processes
+
+        res = run_processes(
+            mode="rt",
+            model=model,
+            rounds=10_000,
+            seed=seed,
+            rate_hz=rate,
+            interface="local",
+            spin_us=spin_us,
+            session_s=seconds,
+        )
+    else:
+        res = run(
+            mode="rt",
+            model=model,
+            rounds=10_000,
+            seed=seed,
+            rate_hz=rate,
+            realtime=True,
+            max_wall_s=seconds,
+            progress=False,
+            spin_us=spin_us,
+            **VARIANTS[variant],
+        )
     rt = res["realtime"]
     return {
         "variant": variant,
@@ -60,8 +114,27 @@ def soak(rate: float, seconds: float, model: str, seed: int, spin_us: float, var
         "step_latency_us": res["step_latency_us"],
         "frames": res["frames"],
         "robot_rejected": res["robot"]["rejected"],
+        "late_commands": res["robot"].get("late_commands"),
         "driver_rejected": res["driver"]["rejected"],
     }
+
+
+def table(runs: list[dict]) -> str:
+    """The README's markdown rows for ``runs``."""
+    rows = []
+    for r in runs:
+        lat = r.get("step_latency_us") or {}
+        step = (
+            f"{lat['p50']:.0f} / {lat['p99']:,.0f} / {lat['max']:,.0f}" if lat.get("p50") else "–"
+        )
+        late = r.get("late_commands")
+        rows.append(
+            f"| {r['variant']} | {r['rate_hz']:.0f} Hz × {r['seconds'] / 60:g} min | "
+            f"{r['cycles']:,} | {r['deadline_misses']:,} | {100 * r['miss_share']:.3f} % | "
+            f"{r['episodes']} | {r['worst_lateness_ms']:.1f} ms | "
+            f"{'–' if late is None else f'{late:,}'} | {step} |"
+        )
+    return "\n".join(rows)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -75,7 +148,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--spin-us", type=float, default=500.0, help="busy-wait before deadlines")
     ap.add_argument("--variants", nargs="+", choices=sorted(VARIANTS), default=["freeze", "fifo"])
     ap.add_argument("--out", default="results/hil_soak.json")
+    ap.add_argument("--merge", action="store_true", help="add these runs to --out's runs")
+    ap.add_argument(
+        "--table", action="store_true", help="print --out's runs as markdown rows, run nothing"
+    )
     args = ap.parse_args(argv)
+    if args.table:
+        import json
+        from pathlib import Path
+
+        print(table(json.loads(Path(args.out).read_text())["runs"]))
+        return 0
     runs = []
     for v in args.variants:
         runs.append(soak(args.rate, 60 * args.minutes, args.model, args.seed, args.spin_us, v))
@@ -83,6 +166,13 @@ def main(argv: list[str] | None = None) -> int:
             runs.append(soak(r, args.rate_seconds, args.model, args.seed, args.spin_us, v))
         print(f"{v}: done", flush=True)
     for r in runs:
+        if r["variant"] == "empty":
+            print(
+                f"empty    {r['rate_hz']:6.0f} Hz {r['seconds']:5.0f} s: {r['cycles']} cycles, "
+                f"{r['deadline_misses']} misses ({100 * r['miss_share']:.3f} %, "
+                f"{r['episodes']} episodes), worst {r['worst_lateness_ms']:.2f} ms late"
+            )
+            continue
         print(
             f"{r['variant']:8s} {r['rate_hz']:6.0f} Hz {r['seconds']:5.0f} s: {r['cycles']} "
             f"cycles, {r['deadline_misses']} misses ({100 * r['miss_share']:.3f} %, "
@@ -91,9 +181,20 @@ def main(argv: list[str] | None = None) -> int:
             f"{r['step_latency_us']['p50']:.0f}/{r['step_latency_us']['p99']:.0f}/"
             f"{r['step_latency_us']['max']:.0f} us; rejected {r['robot_rejected']}"
         )
+    cmd = "python -m benchmarks.hil_soak " + " ".join(argv if argv is not None else sys.argv[1:])
+    for r in runs:
+        r["command"] = cmd
+    if args.merge:
+        import json
+        from pathlib import Path
+
+        if Path(args.out).exists():
+            old = json.loads(Path(args.out).read_text())
+            keep = [r for r in old["runs"] if r["variant"] not in args.variants]
+            runs = keep + runs
     result = {
         "benchmark": "hil_soak",
-        "command": "python -m benchmarks.hil_soak " + " ".join(argv or []),
+        "command": cmd,
         "runs": runs,
         "machine": machine(),
     }

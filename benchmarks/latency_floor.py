@@ -14,7 +14,8 @@ what the machine itself does to a tail, with no rtctl code in the loop:
   no spinning: the per-``run`` floor) and for a chain of 100 ``Add`` nodes on 128 floats
   (the per-node floor, from the slope).
 * ``matvec``: one (128 x 512) float32 matrix-vector product in numpy (the RT decoder does 29 of
-  them in sequence per prediction, one per step, each depending on the last).
+  them in sequence per prediction, one per step, each depending on the last), and the
+  (25 x 128) @ (128 x 512) product a 25-mode decode step needs.
 
 From these: the least a 30-step decode can cost (29 steps x (one matvec + 10 nodes)), and the
 p99 a plain step of the measured median would have with the machine's jitter ratio.
@@ -118,16 +119,22 @@ def ort_call(reps: int) -> dict:
     return res
 
 
-def matvec(reps: int) -> dict:
+def matvec(reps: int, rows: int = 1) -> dict:
+    """``rows`` hidden states (128) times the (128 x 512) recurrent matrix, float32."""
     rng = np.random.default_rng(0)
-    W = rng.standard_normal((512, 128)).astype(np.float32)
-    h = rng.standard_normal(128).astype(np.float32)
+    W = rng.standard_normal((128, 512)).astype(np.float32)
+    h = rng.standard_normal((rows, 128)).astype(np.float32)
+    if rows == 1:  # (512 x 128) @ (128,), as the earlier figure
+        W, h = np.ascontiguousarray(W.T), h[0]
+        a, b = W, h
+    else:  # (rows x 128) @ (128 x 512)
+        a, b = h, W
     for _ in range(500):
-        W @ h
+        a @ b
     ts = np.empty(reps)
     for i in range(reps):
         t0 = time.perf_counter()
-        W @ h
+        a @ b
         ts[i] = (time.perf_counter() - t0) * 1e6
     return _pct(ts)
 
@@ -144,15 +151,19 @@ def main(argv: list[str] | None = None) -> int:
     }
     oc = ort_call(args.reps)
     mv = matvec(args.reps)
+    mm = matvec(args.reps, rows=25)
     decode_floor = 29 * (mv["p50_us"] + 10 * oc["per_node_us"]) + oc["identity"]["p50_us"]
+    decode25_floor = 29 * (mm["p50_us"] + 10 * oc["per_node_us"]) + oc["identity"]["p50_us"]
     res = {
         "benchmark": "latency_floor",
         "command": "python -m benchmarks.latency_floor " + " ".join(argv or []),
         "fixed_work": fw,
         "ort_call": oc,
         "matvec_128x512": mv,
+        "matmul_25x128x512": mm,
         "derived": {
             "decode_30_steps_floor_us": round(decode_floor, 1),
+            "decode_30_steps_25_modes_floor_us": round(decode25_floor, 1),
             "jitter_p99_over_p50_paced": fw["paced_250hz"]["p99_over_p50"],
             "plain_step_p50_needed_for_p99_100us": round(
                 100.0 / fw["paced_250hz"]["p99_over_p50"], 1
@@ -164,6 +175,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"fixed work ({args.work_calls} numpy calls) {k}: {v}")
     print(f"onnxruntime: {oc}")
     print(f"matvec 128x512: {mv}")
+    print(f"matmul 25x128 @ 128x512: {mm}")
     print(f"derived: {res['derived']}")
     save_json(res, args.out)
     print(f"-> {args.out}")

@@ -102,6 +102,12 @@ def _robot(argv: list[str] | None) -> int:
     )
     _common(ap)
     ap.add_argument("--rounds", type=int, default=1)
+    ap.add_argument(
+        "--session-s",
+        type=float,
+        default=None,
+        help="end the session after this long (the unfinished trial is dropped; for soaks)",
+    )
     ap.add_argument("--max-trial-s", type=float, default=40.0)
     ap.add_argument("--watchdog-cycles", type=int, default=20)
     ap.add_argument("--wait-s", type=float, default=60.0, help="wait this long for the peers")
@@ -151,9 +157,13 @@ def _robot(argv: list[str] | None) -> int:
                 trials = len(scene.trials)
                 gc_checkpoint()
                 print(f"hil.robot: trial {trials}: {asdict(scene.trials[-1])}", file=sys.stderr)
-            if args.max_wall_s is not None and time.monotonic() - t0 > args.max_wall_s:
+            elapsed = time.monotonic() - t0
+            if args.session_s is not None and elapsed > args.session_s:
+                scene.finish()
+            elif args.max_wall_s is not None and elapsed > args.max_wall_s:
                 break
-            pacer.wait()
+            else:
+                pacer.wait()
         report = {
             "node": "robot",
             "interface": args.interface,
@@ -161,11 +171,13 @@ def _robot(argv: list[str] | None) -> int:
             "rate_hz": args.rate,
             "trials": [asdict(t) for t in scene.trials],
             "done": scene.done,
+            "rounds_completed": scene.round,
             "mode": P.MODE_NAMES[robot.mode],
             "accepted": robot.accepted,
             "rejected": robot.rejected,
             "rejected_by_reason": robot.counts,
             "frames_sent": robot.frames_sent,
+            "late_commands": robot.late_commands,
             "realtime": {**pacer.stats.as_dict(), "setup": setup},
         }
     finally:

@@ -31,6 +31,7 @@ def run_processes(
     rt_priority: int = 0,
     spin_us: float = 500.0,
     timeout_s: float | None = None,
+    session_s: float | None = None,
 ) -> dict:
     """Run ``rounds`` rounds with every node in its own process; returns :func:`hil.run.run`'s
     keys (``trials``, ``summary``, ``robot``, ``driver``, ``realtime``, ...) plus
@@ -38,6 +39,8 @@ def run_processes(
 
     ``timeout_s``: wall-clock limit for the whole run (default: generous, from ``rounds`` and
     ``max_trial_s``); past it the nodes are stopped and :class:`~rtctl.errors.RtctlError` raised.
+    ``session_s``: end the session after this long instead (the robot drops the unfinished trial
+    and announces the end; for soaks), whatever ``rounds`` says.
     """
     import json
 
@@ -49,7 +52,8 @@ def run_processes(
             "(socketcan, or local)"
         )
     channel = channel or (f"hil-{os.getpid()}" if interface == "local" else "vcan0")
-    timeout_s = timeout_s or 60.0 + 4 * rounds * (max_trial_s + 5.0)
+    if timeout_s is None:
+        timeout_s = 60.0 + (session_s if session_s else 4 * rounds * (max_trial_s + 5.0))
     common = ["--interface", interface, "--channel", channel, "--rate", f"{rate_hz:g}"]
     common += ["--max-wall-s", f"{timeout_s:g}"]
     with tempfile.TemporaryDirectory(prefix="rtctl-hil-") as tmp:
@@ -64,7 +68,8 @@ def run_processes(
                 str(rt_priority),
                 "--spin-us",
                 f"{spin_us:g}",
-            ],
+            ]
+            + (["--session-s", f"{session_s:g}"] if session_s else []),
             "driver": ["--mode", mode, "--seed", str(seed)]
             + (["--model", str(model)] if model else [])
             + (["--faults", faults] if faults else []),
@@ -103,7 +108,7 @@ def run_processes(
             for f in errs.values():
                 f.close()
     r, d, o = rep["robot"], rep["driver"], rep["operator"]
-    if not r["done"]:
+    if not r["done"] or (session_s is None and r["rounds_completed"] < rounds):
         raise RtctlError(f"hil.robot stopped before the last trial ({len(r['trials'])} done)")
     trials = [
         {**t, "goal": t["target"], "robot_errors": None, "robot_mode_end": None}
@@ -124,9 +129,11 @@ def run_processes(
             "accepted": r["accepted"],
             "rejected": r["rejected"],
             "rejected_by_reason": r["rejected_by_reason"],
+            "late_commands": r["late_commands"],
         },
         "driver": d["driver"],
         "driver_log_steps": d["driver_log_steps"],
+        "cycles": r["realtime"]["cycles"],
         "faults": d["faults"],
         "frames": {
             "robot_sent": r["frames_sent"],

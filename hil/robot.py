@@ -11,6 +11,8 @@ Like a real arm it protects itself. Per control cycle (``rate_hz``, physics at 1
   and the mode becomes ``COMM_FAULT`` until a reset;
 * ``EStop`` stops the arm at once (velocity targets zero on that cycle) and latches ``ESTOP``
   until ``EnableRequest(RESET)``; ``RESET`` then ``ENABLE`` resume;
+* an enabled cycle without a new command holds the previous one and counts in
+  ``late_commands`` (what a controller in another process shows as its deadline misses);
 * ``JointState`` goes out every cycle, ``RobotStatus`` at 50 Hz, a heartbeat at 10 Hz.
 
 :meth:`RobotNode.cycle` is one deterministic step (lockstep runs call it directly); the node
@@ -61,6 +63,9 @@ class RobotNode:
         self._k = 0
         self._tx = 0
         self.frames_sent = 0
+        # enabled cycles that found no new command since the last one (the controller was late;
+        # the previous command is held, as a real arm holds it until its watchdog trips)
+        self.late_commands = 0
         # called with every valid-ID frame not for the robot (hil.scene watches the buttons)
         self.on_other: Callable[[can.Message], None] | None = None
 
@@ -136,6 +141,8 @@ class RobotNode:
         self.poll()
         q, dq = self.world.joint_state()
         if self.mode == P.ENABLED:
+            if self._since_cmd > 0:
+                self.late_commands += 1
             if self._since_cmd > self.cfg.watchdog_cycles:
                 self.mode = P.COMM_FAULT
                 self.errors |= P.ERR_WATCHDOG

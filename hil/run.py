@@ -301,6 +301,7 @@ def run(
             "accepted": robot.accepted,
             "rejected": robot.rejected,
             "rejected_by_reason": robot.counts,
+            "late_commands": robot.late_commands,
         },
         "driver": asdict(driver.counters),
         "driver_log_steps": len(driver.log),

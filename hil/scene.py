@@ -177,8 +177,12 @@ class Scene:
                 self.world.remove_object(self._bodies[i])
             self.present = []
         if self.round >= self.rounds:
-            self.done = True
-            for _ in range(3):  # frames can be lost: say it more than once
-                self.announce(P.DONE)
+            self.finish()
             return
         self.begin()
+
+    def finish(self) -> None:
+        """End the session now (an unfinished trial is dropped): ``Scene(DONE)``."""
+        self.done = True
+        for _ in range(3):  # frames can be lost: say it more than once
+            self.announce(P.DONE)

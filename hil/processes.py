@@ -18,6 +18,24 @@ from pathlib import Path
 from rtctl.errors import RtctlError
 
 
+def _start_log(interface: str, channel: str, path: str):
+    """A listener on the bus writing every frame to ``path`` (any python-can log format)."""
+    import can
+
+    from hil.bus import make_bus
+
+    class Count(can.Listener):
+        n = 0
+
+        def on_message_received(self, msg: can.Message) -> None:
+            self.n += 1
+
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    (bus,), _ = make_bus(interface, channel, 1)
+    logger, count = can.Logger(str(path)), Count()
+    return can.Notifier(bus, [logger, count]), logger, bus, count
+
+
 def run_processes(
     mode: str = "rt",
     model: str | None = "models/rt-traj100k.onnx",
@@ -32,6 +50,7 @@ def run_processes(
     spin_us: float = 500.0,
     timeout_s: float | None = None,
     session_s: float | None = None,
+    log: str | None = None,
 ) -> dict:
     """Run ``rounds`` rounds with every node in its own process; returns :func:`hil.run.run`'s
     keys (``trials``, ``summary``, ``robot``, ``driver``, ``realtime``, ...) plus
@@ -40,7 +59,8 @@ def run_processes(
     ``timeout_s``: wall-clock limit for the whole run (default: generous, from ``rounds`` and
     ``max_trial_s``); past it the nodes are stopped and :class:`~rtctl.errors.RtctlError` raised.
     ``session_s``: end the session after this long instead (the robot drops the unfinished trial
-    and announces the end; for soaks), whatever ``rounds`` says.
+    and announces the end; for soaks), whatever ``rounds`` says. ``log``: a python-can log of
+    every frame on the bus (wall-clock time stamps), written by a listener in this process.
     """
     import json
 
@@ -76,6 +96,7 @@ def run_processes(
             "operator": ["--seed", str(seed)],
         }
         procs: dict[str, subprocess.Popen] = {}
+        logging = _start_log(interface, channel, log) if log else None
         errs = {n: open(Path(tmp) / f"{n}.err", "w+b") for n in out}  # noqa: SIM115
         try:
             for n in ("driver", "operator", "robot"):
@@ -107,6 +128,11 @@ def run_processes(
                         p.kill()
             for f in errs.values():
                 f.close()
+            if logging is not None:
+                notifier, logger, bus, count = logging
+                notifier.stop()
+                logger.stop()
+                bus.shutdown()
     r, d, o = rep["robot"], rep["driver"], rep["operator"]
     if not r["done"] or (session_s is None and r["rounds_completed"] < rounds):
         raise RtctlError(f"hil.robot stopped before the last trial ({len(r['trials'])} done)")
@@ -149,4 +175,5 @@ def run_processes(
         },
         "step_latency_us": d["step_latency_us"],
         "nodes": rep,
+        "logged_frames": None if logging is None else logging[3].n,
     }

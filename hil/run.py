@@ -464,7 +464,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.processes:
         from hil.processes import run_processes
 
-        bad = [f for f in ("figure", "log", "gui") if getattr(args, f)]
+        bad = [f for f in ("figure", "gui") if getattr(args, f)]
         if bad or args.lockstep:
             ap.error(
                 f"--processes runs in real time and does not support "
@@ -482,6 +482,7 @@ def main(argv: list[str] | None = None) -> int:
             faults=args.faults,
             rt_priority=args.rt_priority,
             spin_us=args.spin_us,
+            log=args.log,
         )
     else:
         res = run(

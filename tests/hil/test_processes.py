@@ -12,8 +12,9 @@ from rtctl.errors import RtctlError  # noqa: E402
 
 
 @pytest.mark.slow
-def test_three_processes_run_a_round_on_the_local_bus():
-    res = run_processes(mode="rt", rounds=1, seed=0, interface="local")
+def test_three_processes_run_a_round_on_the_local_bus(tmp_path):
+    log = tmp_path / "bus.log"
+    res = run_processes(mode="rt", rounds=1, seed=0, interface="local", log=str(log))
     s = res["summary"]
     assert res["processes"] and s["trials"] == 4 and s["success"] >= 3
     # the operator's targets are its own seeded order, announced in its heartbeat
@@ -24,6 +25,20 @@ def test_three_processes_run_a_round_on_the_local_bus():
     assert f["driver_received"] >= f["robot_received"] * 0.9  # one state in, one command out
     assert res["step_latency_us"]["p50"] > 0 and res["realtime"]["cycles"] > 1000
     assert 1.0 < s["path_over_straight"] < 2.0
+    # a listener in the launcher logged the bus; cantools decodes it with the DBC
+    assert res["logged_frames"] > res["realtime"]["cycles"]
+    text = log.read_text().splitlines()
+    assert len(text) == res["logged_frames"]
+    ids = {line.split()[2].split("#")[0] for line in text}
+    assert {"180", "100", "280", "300"} <= ids  # state, command, scene, buttons
+
+
+def test_the_cli_refuses_what_processes_do_not_support(capsys):
+    from hil.run import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["--processes", "--figure", "x.png"])
+    assert e.value.code == 2 and "--figure" in capsys.readouterr().err
 
 
 def test_a_failing_node_stops_the_run_with_its_error():

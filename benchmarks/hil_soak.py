@@ -11,6 +11,8 @@ the virtual bus, a seeded operator) for ``--minutes`` at ``--rate``, then one mi
 * ``nofreeze``: neither (the loop as it was before the freeze);
 * ``processes``: the three nodes as separate processes on the machine-local bus
   (``hil.run --processes``; the robot process paces, with the default set-up);
+* ``processes_fifo``: the same with the robot process under ``SCHED_FIFO`` priority 10, so the
+  driver and operator processes cannot preempt it;
 * ``empty``: no HIL at all, only the pacer waiting for the same deadlines (the default set-up):
   the misses this machine gives a loop that does nothing.
 
@@ -30,7 +32,8 @@ VARIANTS = {
     "fifo": {"freeze_gc": True, "rt_priority": 10},
     "nofreeze": {"freeze_gc": False, "rt_priority": 0},
     "empty": {},
-    "processes": {},
+    "processes": {"rt_priority": 0},
+    "processes_fifo": {"rt_priority": 10},
 }
 
 
@@ -70,10 +73,11 @@ def soak(rate: float, seconds: float, model: str, seed: int, spin_us: float, var
         return soak_empty(rate, seconds, spin_us)
     from hil.run import run
 
-    if variant == "processes":
+    if variant.startswith("processes"):
         from hil.processes import run_processes
 
         res = run_processes(
+            rt_priority=VARIANTS[variant]["rt_priority"],
             mode="rt",
             model=model,
             rounds=10_000,

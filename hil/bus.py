@@ -74,4 +74,10 @@ def make_bus(interface: str, channel: str | None, n: int = 3) -> tuple[list, str
         raise ConfigError(f"interface: {interface!r} is not one of {', '.join(INTERFACES)}")
     if channel is None:
         raise ConfigError("interface socketcan needs a channel (e.g. vcan0)")
+    ok, why = socketcan_available(channel)
+    if not ok:
+        raise ConfigError(
+            f"socketcan {channel}: {why}; create it with: {VCAN_HELP} "
+            "(or use --interface local on a machine without kernel CAN)"
+        )
     return [can.Bus(interface="socketcan", channel=channel, fd=True) for _ in range(n)], channel

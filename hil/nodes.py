@@ -46,7 +46,12 @@ from rtctl.errors import RtctlError
 
 
 def _common(ap: argparse.ArgumentParser) -> None:
-    ap.add_argument("--interface", choices=INTERFACES, default="socketcan")
+    ap.add_argument(
+        "--interface",
+        choices=[i for i in INTERFACES if i != "virtual"],  # virtual lives in one process
+        default="socketcan",
+        help="socketcan (kernel CAN, e.g. vcan0) or local (hil/localbus.py, no kernel CAN)",
+    )
     ap.add_argument("--channel", default="vcan0", help="SocketCAN device or local channel name")
     ap.add_argument("--rate", type=float, default=250.0, help="control and state rate [Hz]")
     ap.add_argument("--max-wall-s", type=float, default=None, help="stop after this long")
@@ -101,19 +106,21 @@ def _robot(argv: list[str] | None) -> int:
         description="The simulated Panda and its 4-cube scene as a CAN node (hil/nodes.py).",
     )
     _common(ap)
-    ap.add_argument("--rounds", type=int, default=1)
+    ap.add_argument("--rounds", type=int, default=1, help="rounds of 4 trials (one per cube)")
     ap.add_argument(
         "--session-s",
         type=float,
         default=None,
         help="end the session after this long (the unfinished trial is dropped; for soaks)",
     )
-    ap.add_argument("--max-trial-s", type=float, default=40.0)
-    ap.add_argument("--watchdog-cycles", type=int, default=20)
+    ap.add_argument("--max-trial-s", type=float, default=40.0, help="end a trial unfinished")
+    ap.add_argument(
+        "--watchdog-cycles", type=int, default=20, help="cycles without a command -> COMM_FAULT"
+    )
     ap.add_argument("--wait-s", type=float, default=60.0, help="wait this long for the peers")
-    ap.add_argument("--spin-us", type=float, default=500.0)
-    ap.add_argument("--rt-priority", type=int, default=0)
-    ap.add_argument("--gui", action="store_true")
+    ap.add_argument("--spin-us", type=float, default=500.0, help="busy-wait before deadlines")
+    ap.add_argument("--rt-priority", type=int, default=0, help="SCHED_FIFO priority (0: off)")
+    ap.add_argument("--gui", action="store_true", help="open PyBullet's window")
     args = ap.parse_args(argv)
 
     from hil.pacing import Pacer, gc_checkpoint, prepare_realtime

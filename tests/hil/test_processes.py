@@ -59,3 +59,15 @@ def test_socketcan_processes():
         pytest.skip(f"SocketCAN unavailable: {why}")
     res = run_processes(mode="teleop", rounds=1, interface="socketcan", channel="vcan0")
     assert res["summary"]["success"] >= 3
+
+
+def test_a_node_without_its_bus_says_how_to_make_it(capsys):
+    from hil.bus import socketcan_available
+    from hil.nodes import operator_main
+
+    ok, _ = socketcan_available("vcan9")
+    if ok:
+        pytest.skip("vcan9 exists here")
+    assert operator_main(["--interface", "socketcan", "--channel", "vcan9"]) == 2
+    err = capsys.readouterr().err
+    assert "hil.operator: socketcan vcan9" in err and "ip link add dev vcan0" in err

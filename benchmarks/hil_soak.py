@@ -152,7 +152,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--spin-us", type=float, default=500.0, help="busy-wait before deadlines")
     ap.add_argument("--variants", nargs="+", choices=sorted(VARIANTS), default=["freeze", "fifo"])
     ap.add_argument("--out", default="results/hil_soak.json")
-    ap.add_argument("--merge", action="store_true", help="add these runs to --out's runs")
+    ap.add_argument(
+        "--merge",
+        action="store_true",
+        help="add these runs to --out's runs (replacing same variant, rate and length)",
+    )
     ap.add_argument(
         "--table", action="store_true", help="print --out's runs as markdown rows, run nothing"
     )
@@ -194,7 +198,8 @@ def main(argv: list[str] | None = None) -> int:
 
         if Path(args.out).exists():
             old = json.loads(Path(args.out).read_text())
-            keep = [r for r in old["runs"] if r["variant"] not in args.variants]
+            new = {(r["variant"], r["rate_hz"], r["seconds"]) for r in runs}
+            keep = [r for r in old["runs"] if (r["variant"], r["rate_hz"], r["seconds"]) not in new]
             runs = keep + runs
     result = {
         "benchmark": "hil_soak",

@@ -175,6 +175,17 @@ def _estimate(probs, raw, none, fallback, crossed, m, C, t, w, cfg: GoalConfig) 
     )
 
 
+@functools.lru_cache(maxsize=4)
+def _footprint_nodes(r: float) -> tuple[np.ndarray, np.ndarray]:
+    """4x4 Gauss-Legendre offsets ``(16, 2)`` [m] and weights ``(16,)`` [m^2] over a square
+    footprint of half-side ``r`` [m] (built once per ``r``; read-only)."""
+    qx, qy = np.meshgrid(_GL_X, _GL_X, indexing="ij")
+    qw = (np.outer(_GL_W, _GL_W) * r * r).ravel()
+    off = r * np.stack((qx.ravel(), qy.ravel()), -1)
+    off.flags.writeable = qw.flags.writeable = False
+    return off, qw
+
+
 def _check(goals: np.ndarray) -> np.ndarray:
     g = np.asarray(goals, dtype=np.float64)
     if g.ndim != 2 or g.shape[1] not in (2, 3) or g.shape[0] < 1 or not np.all(np.isfinite(g)):
@@ -208,10 +219,8 @@ def infer_goals(
     if cfg.method == "grid":
         return _grid(g, w, crossed, mu, cov, m, C, t, cfg)
     # 4x4 Gauss-Legendre nodes over each footprint: (G, 16, 2)
-    r = cfg.footprint_half
-    qx, qy = np.meshgrid(_GL_X, _GL_X, indexing="ij")
-    qw = (np.outer(_GL_W, _GL_W) * r * r).ravel()
-    pts = g[:, None, :2] + r * np.stack((qx.ravel(), qy.ravel()), -1)[None]
+    off, qw = _footprint_nodes(cfg.footprint_half)
+    pts = g[:, None, :2] + off[None]
     dens = _gauss2(np.broadcast_to(pts, (S, G, 16, 2)), m, C)  # (S, G, 16)
     mass = np.minimum(np.maximum((dens * qw).sum(-1), 0.0), 1.0)  # (S, G)
     wc = np.where(crossed, w, 0.0)

@@ -80,3 +80,17 @@ def test_bad_channel_names_are_refused():
     for bad in ("", "../x", ".hidden", "a/b"):
         with pytest.raises(ValueError, match="plain name"):
             channel_dir(bad)
+
+
+def test_python_can_finds_it_as_a_plugin_interface(tmp_path):
+    ch = _name(tmp_path)
+    a = can.Bus(interface="rtctl_local", channel=ch)  # the entry point in pyproject.toml
+    b = LocalBus(ch)
+    try:
+        assert isinstance(a, LocalBus)
+        a.send(can.Message(arbitration_id=0x280, data=b"\x00" * 8, is_fd=True))
+        got = b.recv(timeout=1.0)
+        assert got is not None and got.arbitration_id == 0x280
+    finally:
+        a.shutdown()
+        b.shutdown()

@@ -64,7 +64,7 @@ def run_processes(
     """
     import json
 
-    from hil.run import summarize
+    from hil.trial import summarize
 
     if interface not in ("local", "socketcan"):
         raise RtctlError(
@@ -136,10 +136,7 @@ def run_processes(
     r, d, o = rep["robot"], rep["driver"], rep["operator"]
     if not r["done"] or (session_s is None and r["rounds_completed"] < rounds):
         raise RtctlError(f"hil.robot stopped before the last trial ({len(r['trials'])} done)")
-    trials = [
-        {**t, "goal": t["target"], "robot_errors": None, "robot_mode_end": None}
-        for t in r["trials"]
-    ]
+    trials = r["trials"]
     return {
         "mode": mode,
         "model": model if mode == "rt" else None,

@@ -30,34 +30,16 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 
 from hil.bus import default_interface, make_bus
+from hil.trial import Trial, grasp_trigger, summarize
 from rtctl.config import PAPER_CUBES
 
 HOME_GRASP = (0.307, 0.0, 0.485)
-
-
-@dataclass
-class Trial:
-    round: int
-    goal: int
-    grasped: int | None
-    success: bool
-    time_s: float
-    inputs: int
-    path_m: float
-    straight_m: float
-    steps: int
-    robot_mode_end: str
-    robot_errors: int
-    switch_goal: int | None = None
-    switch_tick: int | None = None
-    path: list[list[float]] | None = None
-    buttons: list[list[int]] | None = None
 
 
 def run(
@@ -238,9 +220,8 @@ def run(
                         if rec.goal_probs is not None:
                             probs[remaining] = rec.goal_probs[: len(remaining)]
                         trace["probs"].append(probs)
-                    d = np.linalg.norm(cubes[remaining, :2] - x[:2], axis=1)
-                    if x[2] < 0.1 and d.min() < 0.07:
-                        grasped = remaining[int(np.argmin(d))]
+                    grasped = grasp_trigger(x, cubes, remaining)
+                    if grasped is not None:
                         break
                 if out_of_time:  # a soak's time is up: drop the unfinished trial
                     break
@@ -328,25 +309,6 @@ def run(
             "p99": float(np.percentile(lat, 99)) if lat.size else None,
             "max": float(lat.max()) if lat.size else None,
         },
-    }
-
-
-def summarize(trials: list[dict], rounds: int) -> dict:
-    """Per-run summary of trial dicts: counts, means over successful trials, path per round."""
-    ok = [t for t in trials if t["success"]]
-    return {
-        "trials": len(trials),
-        "success": len(ok),
-        "time_s_mean": float(np.mean([t["time_s"] for t in ok])) if ok else None,
-        "inputs_mean": float(np.mean([t["inputs"] for t in ok])) if ok else None,
-        "path_per_round_m": [
-            sum(t["path_m"] for t in trials if t["round"] == r) for r in range(rounds)
-        ],
-        "path_over_straight": float(
-            np.sum([t["path_m"] for t in ok]) / np.sum([t["straight_m"] for t in ok])
-        )
-        if ok
-        else None,
     }
 
 
@@ -463,6 +425,20 @@ def main(argv: list[str] | None = None) -> int:
         else:
             args.interface, ch = default_interface(args.channel or "vcan0")
             args.channel = args.channel if args.interface == "socketcan" else None
+    common = {
+        "mode": args.mode,
+        "model": args.model,
+        "rounds": args.rounds,
+        "seed": args.seed,
+        "rate_hz": args.rate,
+        "max_trial_s": args.max_trial_s,
+        "interface": args.interface,
+        "channel": args.channel,
+        "faults": args.faults,
+        "rt_priority": args.rt_priority,
+        "spin_us": args.spin_us,
+        "log": args.log,
+    }
     if args.processes:
         from hil.processes import run_processes
 
@@ -472,37 +448,13 @@ def main(argv: list[str] | None = None) -> int:
                 f"--processes runs in real time and does not support "
                 f"{', '.join('--' + b for b in bad) or '--lockstep'}"
             )
-        res = run_processes(
-            mode=args.mode,
-            model=args.model,
-            rounds=args.rounds,
-            seed=args.seed,
-            rate_hz=args.rate,
-            max_trial_s=args.max_trial_s,
-            interface=args.interface,
-            channel=args.channel,
-            faults=args.faults,
-            rt_priority=args.rt_priority,
-            spin_us=args.spin_us,
-            log=args.log,
-        )
+        res = run_processes(**common)
     else:
         res = run(
-            mode=args.mode,
-            model=args.model,
-            rounds=args.rounds,
-            seed=args.seed,
-            rate_hz=args.rate,
-            max_trial_s=args.max_trial_s,
-            interface=args.interface,
-            channel=args.channel,
+            **common,
             progress=not args.json and sys.stderr.isatty(),
-            faults=args.faults,
             figure=args.figure,
-            log=args.log,
             realtime=args.realtime,
-            spin_us=args.spin_us,
-            rt_priority=args.rt_priority,
             freeze_gc=not args.no_gc_freeze,
             gui=args.gui,
         )

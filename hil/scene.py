@@ -22,37 +22,12 @@ non-zero ``Buttons`` frame to the trigger, inputs (``Buttons`` frames with a but
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import can
 import numpy as np
 
 from hil import protocol as P
 from hil.robot import RobotNode
-
-
-def grasp_trigger(x: np.ndarray, cubes: np.ndarray, present: list[int]) -> int | None:
-    """The cube grasped at grasp point ``x (3,) [m]``, or ``None`` (spec §1.8)."""
-    if not present or x[2] >= 0.1:
-        return None
-    d = np.linalg.norm(cubes[present, :2] - x[:2], axis=1)
-    return present[int(np.argmin(d))] if d.min() < 0.07 else None
-
-
-@dataclass
-class SceneTrial:
-    """One trial as the scene saw it."""
-
-    round: int
-    trial: int
-    target: int | None
-    grasped: int | None
-    success: bool
-    time_s: float
-    inputs: int
-    path_m: float
-    straight_m: float
-    steps: int
+from hil.trial import Trial, grasp_trigger
 
 
 class Scene:
@@ -76,7 +51,7 @@ class Scene:
         self.home = np.asarray(home, dtype=float)
         self.rounds, self.max_steps = rounds, int(max_trial_s * robot.cfg.rate_hz)
         self.rate_hz = robot.cfg.rate_hz
-        self.trials: list[SceneTrial] = []
+        self.trials: list[Trial] = []
         self.round, self.trial, self.done = 0, 0, False
         self.present: list[int] = []
         self._bodies: list[int] = []
@@ -152,10 +127,9 @@ class Scene:
             else float("nan")
         )
         self.trials.append(
-            SceneTrial(
+            Trial(
                 round=self.round,
-                trial=self.trial,
-                target=target,
+                goal=target,
                 grasped=grasped,
                 success=grasped is not None and grasped == target,
                 time_s=(self._k - (self._first or 0)) / self.rate_hz,
@@ -163,6 +137,8 @@ class Scene:
                 path_m=self._path,
                 straight_m=straight,
                 steps=self._k,
+                robot_mode_end=P.MODE_NAMES[self.robot.mode],
+                robot_errors=self.robot.errors,
             )
         )
         self._last_grasped = P.NO_CUBE if grasped is None else grasped

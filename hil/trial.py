@@ -1,0 +1,61 @@
+"""Trial records, the grasp trigger and the per-run summary, shared by the one-process HIL run
+(``hil.run``) and the scene of the separate robot process (``hil.scene``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def grasp_trigger(x: np.ndarray, cubes: np.ndarray, present: list[int]) -> int | None:
+    """The cube grasped at grasp point ``x (3,) [m]``, or ``None`` (spec §1.8)."""
+    if not present or x[2] >= 0.1:
+        return None
+    d = np.linalg.norm(cubes[present, :2] - x[:2], axis=1)
+    return present[int(np.argmin(d))] if d.min() < 0.07 else None
+
+
+@dataclass
+class Trial:
+    """One trial: the instructed ``goal`` cube (after a switch, ``switch_goal``), the cube
+    ``grasped`` (``None``: none before the time limit), ``time_s`` from the first press to the
+    trigger, ``inputs`` (0.1 s operator ticks with a button held), grasp-point ``path_m`` and the
+    ``straight_m`` line from the start to above the target, control ``steps``, the robot's mode
+    and error flags at the end; ``path``/``buttons`` only when recorded (``hil.run``'s
+    ``record_paths``)."""
+
+    round: int
+    goal: int | None
+    grasped: int | None
+    success: bool
+    time_s: float
+    inputs: int
+    path_m: float
+    straight_m: float
+    steps: int
+    robot_mode_end: str
+    robot_errors: int
+    switch_goal: int | None = None
+    switch_tick: int | None = None
+    path: list[list[float]] | None = None
+    buttons: list[list[int]] | None = None
+
+
+def summarize(trials: list[dict], rounds: int) -> dict:
+    """Per-run summary of trial dicts: counts, means over successful trials, path per round."""
+    ok = [t for t in trials if t["success"]]
+    return {
+        "trials": len(trials),
+        "success": len(ok),
+        "time_s_mean": float(np.mean([t["time_s"] for t in ok])) if ok else None,
+        "inputs_mean": float(np.mean([t["inputs"] for t in ok])) if ok else None,
+        "path_per_round_m": [
+            sum(t["path_m"] for t in trials if t["round"] == r) for r in range(rounds)
+        ],
+        "path_over_straight": float(
+            np.sum([t["path_m"] for t in ok]) / np.sum([t["straight_m"] for t in ok])
+        )
+        if ok
+        else None,
+    }

@@ -1,0 +1,58 @@
+"""The lockstep HIL run is pinned bit for bit: refactors of hil/ and rtctl/ must not change it.
+
+The digests were taken before the "one home per concept" refactor (issue 13) and are kept
+across it: every trial's record and every frame on the bus (a python-can log, bus time
+stamps) for a short round per mode. A change in behaviour changes a digest; if it is
+intended, say so in the commit and re-pin with ``python -m tests.hil.test_lockstep_digest``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import tempfile
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("pybullet")
+pytest.importorskip("can")
+
+#: mode -> sha256 of (trials JSON, bus log), for ``lockstep_digest(mode)``.
+PINNED = {
+    "rt": "612c8c5f3a513ecc9028fd8ab5e489d907bef1f5201651508b9f6f753dc36f45",
+    "maxent": "4e0cfd68dfe584f3d950ef94bdccac2c4907d0950584214e9ce05edfd00a635f",
+    "teleop": "fd50160563f07d297853764f5bc48e23d725c6fc5cebac55394ea43a86dd60a2",
+}
+
+MODEL = Path(__file__).resolve().parents[2] / "models" / "rt-traj100k.onnx"
+
+
+def lockstep_digest(mode: str) -> str:
+    """sha256 of a short lockstep round's trials and its whole bus log (seed 5, 2.5 s trials)."""
+    from hil.run import run
+
+    with tempfile.TemporaryDirectory() as tmp:
+        log = Path(tmp) / "bus.log"
+        res = run(
+            mode=mode,
+            model=str(MODEL),
+            rounds=1,
+            seed=5,
+            max_trial_s=2.5,
+            progress=False,
+            log=str(log),
+        )
+        h = hashlib.sha256(json.dumps(res["trials"], sort_keys=True).encode())
+        h.update(log.read_bytes())
+    return h.hexdigest()
+
+
+@pytest.mark.parametrize("mode", sorted(PINNED))
+def test_lockstep_run_is_bit_identical_to_the_pinned_one(mode):
+    assert lockstep_digest(mode) == PINNED[mode]
+
+
+if __name__ == "__main__":
+    for m in sorted(PINNED):
+        print(f'    "{m}": "{lockstep_digest(m)}",')

@@ -1,4 +1,8 @@
-"""Model input features: the one function that turns positions into what the RT model sees.
+"""The model facts (its step, history and horizon) and the one function that turns positions into
+what the RT model sees.
+
+Every other module reads the model's dt, history length and horizon from here; the predictor
+checks an exported file's metadata against them.
 
 Training windows (``export``) and the runtime history buffer (``rtctl.Controller``) both call
 :func:`state_sequence`, so train-time and run-time features cannot drift apart (the
@@ -24,6 +28,22 @@ MODEL_DT = 0.1
 HISTORY = 8
 #: Predicted frames (1.2 s).
 HORIZON = 12
+#: Fewest past positions a prediction needs (the paper's minimum history of 3 frames).
+MIN_HISTORY = 3
+#: Positions a runtime history keeps: the model's frames plus the 2 their derivatives need.
+HISTORY_KEPT = HISTORY + 2
+
+
+def steps_per_tick(rate_hz: float) -> int:
+    """Control steps per model step (``MODEL_DT``) at ``rate_hz``; raises :class:`ConfigError`
+    unless ``rate_hz * MODEL_DT`` is a whole number >= 1."""
+    steps = rate_hz * MODEL_DT
+    n = round(steps) if np.isfinite(steps) else 0
+    if n < 1 or abs(steps - n) > 1e-9:
+        raise ConfigError(
+            f"rate {rate_hz} Hz: rate x {MODEL_DT} s must be a whole number of steps >= 1"
+        )
+    return n
 
 
 def decimate(

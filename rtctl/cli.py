@@ -182,7 +182,7 @@ STUDIES = ("accuracy", "shared-autonomy", "intent")
 
 
 def _cmd_study(args: argparse.Namespace) -> int:
-    module = _extra(f"studies.{args.study.replace('-', '_')}", "all", "study")
+    module = _extra(f"studies.{args.study.replace('-', '_')}.cli", "all", "study")
     return int(module.main(args.args))
 
 

@@ -1,8 +1,8 @@
-"""What every study stores next to its numbers: the command, seeds, model hash, wall time."""
+"""What every study stores next to its numbers: the command, machine, git commit and wall time
+(file hashes: :func:`rtctl.data.sha256_file`), and where the JSON and Markdown go."""
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import platform
@@ -11,15 +11,6 @@ import sys
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
-
-
-def sha256(path: str | Path) -> str:
-    """Hex sha256 of a file (a model's identity in the report)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def machine() -> dict[str, Any]:

@@ -15,7 +15,7 @@ from export.evaluate import evaluate  # noqa: E402
 from export.model import ResidualLSTM, RobotTrajectron, RTConfig  # noqa: E402
 from rtctl import data  # noqa: E402
 from rtctl.errors import ConfigError, DataError  # noqa: E402
-from studies import accuracy  # noqa: E402
+from studies.accuracy import cli, settings  # noqa: E402
 from tests.export.test_features import random_set  # noqa: E402
 
 PAPER = Path(__file__).resolve().parents[3] / "shared" / "paper" / "robot-trajectron.tex"
@@ -71,13 +71,13 @@ def argv(opts: dict, **changes) -> list[str]:
 def study(inputs):
     d, opts = inputs
     out = d / "out"
-    assert accuracy.main([*argv(opts), "--quick", "--quiet", "--out", str(out)]) == 0
+    assert cli.main([*argv(opts), "--quick", "--quiet", "--out", str(out)]) == 0
     return json.loads((out / "study_accuracy.json").read_text()), (out / "study_accuracy.md")
 
 
 def test_every_row_is_there_with_finite_numbers_on_both_sets(study):
     result, _ = study
-    assert [r["id"] for r in result["rows"]] == [r.id for r in accuracy.ROWS]
+    assert [r["id"] for r in result["rows"]] == [r.id for r in settings.ROWS]
     labels = {r["id"]: r["label"] for r in result["rows"]}
     assert labels["rt_best_of_modes"] == "RT best-of-25 modes"
     assert labels["rt_best_of_samples"] == "RT best-of-20 samples"
@@ -176,7 +176,7 @@ def test_missing_input_names_path_and_option(inputs, tmp_path, option, error, ki
     bad = str(tmp_path / error)
     flag = "--" + option.replace("_", "-")
     with pytest.raises(kind, match=re.escape(flag)) as exc:
-        accuracy.main([*argv(opts, **{option: bad}), "--quick", "--quiet", "--out", str(tmp_path)])
+        cli.main([*argv(opts, **{option: bad}), "--quick", "--quiet", "--out", str(tmp_path)])
     assert error in str(exc.value) and "\n" not in str(exc.value)
     assert not (tmp_path / "study_accuracy.json").exists()
 
@@ -184,9 +184,9 @@ def test_missing_input_names_path_and_option(inputs, tmp_path, option, error, ki
 def test_single_mode_model_is_refused_for_the_modes_row(inputs, tmp_path):
     _, opts = inputs
     with pytest.raises(ConfigError, match="K > 1"):
-        accuracy.main([*argv(opts, rt_modes=opts["--rt"]), "--quick", "--out", str(tmp_path)])
+        cli.main([*argv(opts, rt_modes=opts["--rt"]), "--quick", "--out", str(tmp_path)])
     with pytest.raises(ConfigError, match="--lstm expects 'lstm'"):
-        accuracy.main([*argv(opts, lstm=opts["--rt"]), "--quick", "--out", str(tmp_path)])
+        cli.main([*argv(opts, lstm=opts["--rt"]), "--quick", "--out", str(tmp_path)])
 
 
 def test_cli_prints_a_one_line_error(inputs, tmp_path, capsys):
@@ -202,7 +202,7 @@ def test_cli_prints_a_one_line_error(inputs, tmp_path, capsys):
 
 def test_help_names_every_option(capsys):
     with pytest.raises(SystemExit):
-        accuracy.main(["--help"])
+        cli.main(["--help"])
     out = capsys.readouterr().out
     assert out.startswith("usage: rtctl study accuracy")
     for opt in ("--data", "--reference", "--rt", "--rt-modes", "--lstm", "--samples", "--quick"):

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from studies import intent
+from studies.intent import cli, estimators, evaluation, recording, settings
 
 
 # -- scoring -----------------------------------------------------------------------------------
@@ -26,9 +26,10 @@ def test_correct_counts_only_a_strict_argmax_on_the_intended_goal():
         ]
     )
     truth = np.array([0, 1, 0, 1, 0, 1, 0, 0, 2])
-    got = intent.correct(probs, truth)
+    got = estimators.correct(probs, truth)
     assert got.tolist() == [False, True, False, False, False, False, False, True, False]
-    assert intent.ties(probs).tolist() == [True, False, True, False, True, False, True, False, True]
+    tied = [True, False, True, False, True, False, True, False, True]
+    assert estimators.ties(probs).tolist() == tied
 
 
 def test_fuse_holds_through_ties_and_adapts_to_a_change():
@@ -37,18 +38,18 @@ def test_fuse_holds_through_ties_and_adapts_to_a_change():
     b = np.array([0.1, 0.1, 0.6])
     none = np.zeros(G)  # a tie: no information
     s = np.vstack([none, a, a, a, none, none, a, b, b, b, b, b, b, b, b])
-    f = intent.fuse(s, 0.8)
+    f = estimators.fuse(s, 0.8)
     assert np.allclose(f.sum(1), 1.0)
-    assert intent.ties(f[:1]).all()  # uniform before any information
+    assert estimators.ties(f[:1]).all()  # uniform before any information
     assert (f[1:6].argmax(1) == 0).all()  # the ties at 4, 5 keep goal 0
     assert f[7].argmax() == 0  # one tick of b does not flip a belief built over 4 ticks
     assert (f[-4:].argmax(1) == 2).all()  # but forgetting lets the new goal win
     # lam = 0 is the per-tick estimate (argmax-wise), lam close to 1 adapts later
     assert (
-        intent.fuse(s, 0.0)[1:].argmax(1) == np.where(s[1:].sum(1) > 0, s[1:].argmax(1), 0)
+        estimators.fuse(s, 0.0)[1:].argmax(1) == np.where(s[1:].sum(1) > 0, s[1:].argmax(1), 0)
     ).all()
     first = lambda p: int(np.flatnonzero(p.argmax(1) == 2)[0])  # noqa: E731
-    assert first(intent.fuse(s, 0.95)) > first(f)
+    assert first(estimators.fuse(s, 0.95)) > first(f)
 
 
 # -- recordings --------------------------------------------------------------------------------
@@ -75,7 +76,7 @@ def test_recordings_rebuild_the_cubes_on_the_table_and_drop_unusable_trials():
             _trial(3, None, 3, None, 20),  # dropped: no switch
         ],
     }
-    recs, dropped = intent.recordings_from_run(res, min_ticks=5)
+    recs, dropped = recording.recordings_from_run(res, min_ticks=5)
     assert dropped == {"no_switch": 1, "missed_goal_b": 1, "short_zone": 1}
     assert len(recs) == 1
     r = recs[0]
@@ -84,13 +85,13 @@ def test_recordings_rebuild_the_cubes_on_the_table_and_drop_unusable_trials():
     res["trials"][1] = _trial(1, 3, 3, 8, 20)  # now grasps B = cube 3: kept, cubes 1-3
     res["trials"][2] = _trial(1, 2, 2, 9, 20)  # cubes 1, 2 are left after 0 and 3 went
     res["trials"][3] = _trial(1, None, 1, None, 20)  # the last cube: no alternative
-    recs, _ = intent.recordings_from_run(res, min_ticks=5)
+    recs, _ = recording.recordings_from_run(res, min_ticks=5)
     assert [(x.cubes, x.goal_a, x.goal_b) for x in recs] == [
         ((0, 1, 2, 3), 2, 0),
         ((1, 2, 3), 0, 2),
         ((1, 2), 0, 1),
     ]
-    back = intent.Recording.from_json(json.loads(json.dumps(recs[1].to_json())))
+    back = recording.Recording.from_json(json.loads(json.dumps(recs[1].to_json())))
     assert back.cubes == recs[1].cubes and np.array_equal(back.path, recs[1].path)
 
 
@@ -105,7 +106,7 @@ def test_rt_scores_are_the_controllers_calls_per_tick(rt_onnx):
     goals = np.array(PAPER_CUBES)
     t = np.arange(14)[:, None] * 0.1
     path = np.array([0.307, 0.0, 0.485]) + t * np.array([0.06, 0.02, -0.08])
-    got = intent.rt_scores(p, path, goals, cfg)
+    got = estimators.rt_scores(p, path, goals, cfg)
     assert np.allclose(got[:2], 0.01 / 4)  # fewer than 3 positions: the initial belief
     for k in range(2, len(path)):
         hist = path[max(0, k - 9) : k + 1]
@@ -114,9 +115,9 @@ def test_rt_scores_are_the_controllers_calls_per_tick(rt_onnx):
     # a jump clears the history: the belief is held until 3 positions are back
     jumped = path.copy()
     jumped[8:] += [0.0, 0.3, 0.0]
-    starts = intent.history_starts(jumped, cfg.history_reset_jump)
+    starts = estimators.history_starts(jumped, cfg.history_reset_jump)
     assert starts[7] == 0 and starts[8] == 8 and starts[10] == 8 and starts[13] == 8
-    held = intent.rt_scores(p, jumped, goals, cfg)
+    held = estimators.rt_scores(p, jumped, goals, cfg)
     assert np.array_equal(held[8], held[7]) and np.array_equal(held[9], held[7])
 
 
@@ -127,11 +128,13 @@ def test_maxent_updates_only_while_a_button_is_held():
     goals = np.array(PAPER_CUBES)
     path = np.array([0.307, 0.0, 0.485]) + np.arange(6)[:, None] * np.array([0.01, 0.0, 0.0])
     buttons = np.array([[1, 0, 0], [1, 0, 0], [0, 0, 0], [0, 0, 0], [1, 0, 0], [1, 0, 0]])
-    p = intent.maxent_probs(path, buttons, goals, MaxEntConfig(), 0.1)
+    p = estimators.maxent_probs(path, buttons, goals, MaxEntConfig(), 0.1)
     assert np.array_equal(p[2], p[1]) and np.array_equal(p[3], p[1])
     assert not np.array_equal(p[4], p[3])
     assert p[-1].argmax() in (0, 1)  # +x points at the far cubes
-    frozen = intent.maxent_probs(path + 0.0, buttons, goals, MaxEntConfig(frozen_state=True), 0.1)
+    frozen = estimators.maxent_probs(
+        path + 0.0, buttons, goals, MaxEntConfig(frozen_state=True), 0.1
+    )
     assert not np.allclose(frozen[-1], p[-1])
 
 
@@ -150,7 +153,7 @@ def test_position_fed_maxent_input_is_a_tenth_of_the_unit_displacement():
             [0.35, -0.01, 0.42],  # tick 5, the last: no successor, no update
         ]
     )
-    v, active = intent.position_velocities(path, 0.1)
+    v, active = estimators.position_velocities(path, 0.1)
     want = np.array(
         [
             [0.1, 0.0, 0.0],
@@ -165,7 +168,7 @@ def test_position_fed_maxent_input_is_a_tenth_of_the_unit_displacement():
     assert active.tolist() == [True, False, True, True, True, False]
     for frozen in (False, True):
         mcfg = MaxEntConfig(frozen_state=frozen)
-        got = intent.maxent_probs(path, None, goals, mcfg, 0.1, source="positions")
+        got = estimators.maxent_probs(path, None, goals, mcfg, 0.1, source="positions")
         assert np.array_equal(got[1], got[0]) and np.array_equal(got[5], got[4])
         # by hand: the predictor applies the x1.3 command gain once, u = 1.3 * 0.1 unit(dx)
         m = MaxEntPredictor(goals, mcfg)
@@ -179,13 +182,13 @@ def test_position_fed_maxent_input_is_a_tenth_of_the_unit_displacement():
             assert np.allclose(got[t], np.exp(log_p), rtol=1e-12)
     # the button-fed variant ignores the positions' displacements
     buttons = np.array([[0, 0, 0], [1, 0, 0]] * 3)
-    b = intent.maxent_probs(path, buttons, goals, MaxEntConfig(), 0.1, source="buttons")
-    assert intent.ties(b[:1]).all() and not np.allclose(b[1], b[0])
+    b = estimators.maxent_probs(path, buttons, goals, MaxEntConfig(), 0.1, source="buttons")
+    assert estimators.ties(b[:1]).all() and not np.allclose(b[1], b[0])
     with pytest.raises(ValueError):
-        intent.maxent_probs(path, None, goals, MaxEntConfig(), 0.1, source="buttons")
+        estimators.maxent_probs(path, None, goals, MaxEntConfig(), 0.1, source="buttons")
 
 
-def _synthetic_recording() -> intent.Recording:
+def _synthetic_recording() -> recording.Recording:
     """Heads from above the table for cube 0 (A) for 20 ticks, then for cube 1 (B)."""
     from rtctl.config import PAPER_CUBES
 
@@ -197,7 +200,7 @@ def _synthetic_recording() -> intent.Recording:
         x = x + 0.0095 * (g + [0, 0, 0.07] - x) / np.linalg.norm(g + [0, 0, 0.07] - x)
     path = np.round(np.array(path), 6)
     buttons = np.sign(np.round(np.diff(path, axis=0, append=path[-1:]) * 1e3)).astype(np.int64)
-    return intent.Recording(7, 0, 0, (0, 1, 2, 3), 0, 1, 20, path, buttons)
+    return recording.Recording(7, 0, 0, (0, 1, 2, 3), 0, 1, 20, path, buttons)
 
 
 def test_noise_now_reaches_the_position_fed_maxent(rt_onnx):
@@ -207,7 +210,7 @@ def test_noise_now_reaches_the_position_fed_maxent(rt_onnx):
     cfg = ControllerConfig(mode="rt", model=rt_onnx)
     pred = Predictor(rt_onnx)
     eps = (0.0, 1e-9, 0.03)
-    c = intent.evaluate([rec], pred, cfg, eps, 4, 3, [0.6], "", False)
+    c = evaluation.evaluate([rec], pred, cfg, eps, 4, 3, [0.6], "", False)
     for name in ("maxent", "maxent_frozen"):
         r = c.robust[name][:, :, 0]  # (E, J)
         # a vanishing eps replays the noise-free numbers: the noisy replay's last scored tick
@@ -216,21 +219,21 @@ def test_noise_now_reaches_the_position_fed_maxent(rt_onnx):
         assert r[2].mean() < r[0].mean()  # the noise reaches it through u_t
     # the frozen button-fed variant sees the noise only through its start position
     assert np.ptp(c.robust["maxent_frozen_buttons"][:, :, 0]) <= 1
-    again = intent.evaluate([rec], pred, cfg, eps, 4, 3, [0.6], "", False)
-    for name in intent.ESTIMATORS[2:]:
+    again = evaluation.evaluate([rec], pred, cfg, eps, 4, 3, [0.6], "", False)
+    for name in settings.ESTIMATORS[2:]:
         assert np.array_equal(again.robust[name], c.robust[name])
         assert np.array_equal(again.adapt[name], c.adapt[name])
 
 
 def test_parser_help_names_the_command_and_the_options():
-    text = intent.build_parser().format_help()
+    text = cli.build_parser().format_help()
     assert text.startswith("usage: rtctl study intent")
     for opt in ("--trajectories", "--noise-seeds", "--seed", "--model", "--out", "--quick"):
         assert opt in text
     assert "--maxent-input" in text
-    args = intent.build_parser().parse_args([])
-    assert args.maxent_input == intent.DEFAULT_MAXENT_INPUT == "positions"
-    assert intent.MAXENT_INPUTS["positions"] == ("maxent", "maxent_frozen")
+    args = cli.build_parser().parse_args([])
+    assert args.maxent_input == settings.DEFAULT_MAXENT_INPUT == "positions"
+    assert settings.MAXENT_INPUTS["positions"] == ("maxent", "maxent_frozen")
 
 
 # -- the --quick run ---------------------------------------------------------------------------
@@ -241,7 +244,7 @@ def quick(tmp_path_factory, rt_onnx):
     pytest.importorskip("matplotlib")
     out = tmp_path_factory.mktemp("intent")
     argv = ["--quick", "--out", str(out), "--model", str(rt_onnx), "--no-progress"]
-    assert intent.main(argv) == 0
+    assert cli.main(argv) == 0
     return out, json.loads((out / "study_intent.json").read_text()), rt_onnx
 
 
@@ -249,17 +252,17 @@ def test_quick_run_writes_every_estimator_and_eps(quick):
     out, res, _ = quick
     assert (out / "study_intent.md").read_text().startswith("# Change-of-intent study")
     assert (out / "study_intent.png").stat().st_size > 10_000
-    assert res["epsilons_m"] == list(intent.QUICK_EPSILONS)
+    assert res["epsilons_m"] == list(settings.QUICK_EPSILONS)
     assert res["n_trajectories"] == 3 and res["n_noise_seeds"] == 2
-    assert set(res["estimators"]) == set(intent.ESTIMATORS)
+    assert set(res["estimators"]) == set(settings.ESTIMATORS)
     for r in res["estimators"].values():
-        assert [x["epsilon_m"] for x in r["robustness"]] == list(intent.QUICK_EPSILONS)
+        assert [x["epsilon_m"] for x in r["robustness"]] == list(settings.QUICK_EPSILONS)
         for x in [*r["robustness"], r["adaptability"]]:
             assert 0.0 <= x["ci95_traj"][0] <= x["mean"] <= x["ci95_traj"][1] <= 1.0
         assert r["robustness"][0]["sd_noise"] == 0.0  # eps = 0: no noise to vary
     assert not set(res["seeds"]["recording"]) & set(res["seeds"]["tuning_recording"])
-    assert str(res["remedy"]["lambda"]) in {f"{x:g}" for x in intent.LAMBDAS} | {
-        str(x) for x in intent.LAMBDAS
+    assert str(res["remedy"]["lambda"]) in {f"{x:g}" for x in settings.LAMBDAS} | {
+        str(x) for x in settings.LAMBDAS
     }
     assert len(res["model"]["sha256"]) == 64
     assert res["provenance"]["command"].startswith("rtctl study intent --quick")
@@ -269,7 +272,7 @@ def test_quick_run_writes_every_estimator_and_eps(quick):
     for cl in res["claims"]:
         assert cl["judged_against"] == ["maxent", "maxent_frozen"]
         assert cl["agrees"] == (cl["agrees_vs_maxent"] and cl["agrees_vs_maxent_frozen"])
-        assert {f"ours_vs_{m}" for m in intent.ALL_MAXENT} <= set(cl)
+        assert {f"ours_vs_{m}" for m in settings.ALL_MAXENT} <= set(cl)
     assert res["beyond_paper_goal"]["rt"]["against"] == ["maxent", "maxent_frozen"]
     assert res["beyond_paper_goal"]["vs_buttons_fed"]["rt"]["against"] == [
         "maxent_buttons",
@@ -281,14 +284,14 @@ def test_quick_run_replays_to_the_same_numbers(quick):
     from rtctl import ControllerConfig, Predictor
 
     out, res, model = quick
-    recs = intent.load_recordings(out / "study_intent_trajectories.json")
+    recs = recording.load_recordings(out / "study_intent_trajectories.json")
     assert [r.seed for r in recs][:1] == res["seeds"]["recording"][:1] and len(recs) == 3
     lam = res["remedy"]["lambda"]
     cfg = ControllerConfig(mode="rt", model=model)
     eps = res["epsilons_m"]
-    c = intent.evaluate(
+    c = evaluation.evaluate(
         recs, Predictor(model), cfg, eps, 2, res["seeds"]["noise"], [lam], "", False
     )
     c.alias("rt_fused", f"rt_fused@{lam:g}")
-    for name in intent.ESTIMATORS:
-        assert intent.summarise(c, name, eps) == res["estimators"][name]
+    for name in settings.ESTIMATORS:
+        assert evaluation.summarise(c, name, eps) == res["estimators"][name]

@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from studies import shared_autonomy as sa
+from studies import stats
+from studies.shared_autonomy import analysis, cli, run, settings
 
 ROOT = Path(__file__).resolve().parents[2]
 MODEL = ROOT / "models" / "rt-traj100k.onnx"
@@ -28,34 +29,34 @@ TEX = ROOT.parent / "shared" / "paper" / "robot-trajectron.tex"
     ],
 )
 def test_sign_flip_test_gives_the_exact_p_value(d, p):
-    assert sa.sign_flip_test(np.array(d, float)) == pytest.approx(p, abs=1e-12)
-    assert sa.sign_flip_test(-np.array(d, float)) == pytest.approx(p, abs=1e-12)
+    assert stats.sign_flip_test(np.array(d, float)) == pytest.approx(p, abs=1e-12)
+    assert stats.sign_flip_test(-np.array(d, float)) == pytest.approx(p, abs=1e-12)
 
 
 def test_sign_flip_test_above_the_exact_size_is_a_seeded_monte_carlo():
     d = np.arange(1.0, 19.0)  # n = 18: exact p = 2 / 2^18, the Monte Carlo sees ~0 or 1 hits
-    p = sa.sign_flip_test(d)
-    assert p == sa.sign_flip_test(d) and 0 < p < 1e-3
+    p = stats.sign_flip_test(d)
+    assert p == stats.sign_flip_test(d) and 0 < p < 1e-3
 
 
 def test_paired_t_by_hand():
-    r = sa.paired_t(np.array([1.0, 2.0, 3.0]))  # mean 2, sd 1, t = 2 sqrt(3)
+    r = stats.paired_t(np.array([1.0, 2.0, 3.0]))  # mean 2, sd 1, t = 2 sqrt(3)
     assert r["t"] == pytest.approx(2 * math.sqrt(3)) and r["df"] == 2
     if r["p"] is not None:  # scipy present: 2 * (1 - T_2(3.4641)) = 0.07418
         assert r["p"] == pytest.approx(0.07418, abs=1e-4)
-    assert sa.paired_t(np.array([1.0, 1.0]))["t"] is None  # sd 0: no statistic
+    assert stats.paired_t(np.array([1.0, 1.0]))["t"] is None  # sd 0: no statistic
 
 
 def test_press_events_count_rising_edges_of_each_button():
     b = [[0, 0, 0], [1, 0, -1], [1, 0, -1], [1, 1, -1], [-1, 0, 0], [0, 0, 0], [0, 0, -1]]
     # +x at 1, -z at 1, +y at 3, -x at 4, -z again at 6
-    assert sa.press_events(b) == 5
-    assert sa.press_events([]) == 0
+    assert run.press_events(b) == 5
+    assert run.press_events([]) == 0
 
 
 def _summary(values):
     return {
-        m: {k: {"mean": v[i], "sd": 0.0} for i, k in enumerate(sa.METRICS)}
+        m: {k: {"mean": v[i], "sd": 0.0} for i, k in enumerate(settings.METRICS)}
         for m, v in values.items()
     }
 
@@ -69,13 +70,13 @@ def test_goal_is_met_per_metric():
             "rt": (7.0, 30.0, 1.8),  # -30 %, -25 % but above maxent, -28 %
         }
     )
-    g = sa.evaluate_goal(s, "rt")
+    g = analysis.evaluate_goal(s, "rt")
     assert g["time_s"]["met"] and g["path_m"]["met"]
     assert not g["inputs"]["met"] and not g["inputs"]["below_maxent"]
     assert g["inputs"]["below_maxent-frozen"] and not g["all_met"]
     assert g["time_s"]["reduction_pct"] == pytest.approx(30.0)
     s["rt"]["path_m"]["mean"] = 2.1  # -16 %: below both MaxEnt? no, and not 20 % either
-    assert not sa.evaluate_goal(s, "rt")["path_m"]["met"]
+    assert not analysis.evaluate_goal(s, "rt")["path_m"]["met"]
 
 
 def test_paper_numbers_are_table_ii_of_the_tex():
@@ -90,14 +91,14 @@ def test_paper_numbers_are_table_ii_of_the_tex():
             if line.strip().startswith(name):
                 pairs = re.findall(r"(\d+\.\d+)\$\\pm\$(\d+\.\d+)", line)
                 nums = [float(v) for pair in pairs for v in pair]
-                assert nums == [v for k in sa.METRICS for v in sa.PAPER[key][k]], name
+                assert nums == [v for k in settings.METRICS for v in settings.PAPER[key][k]], name
                 seen.add(key)
-    assert seen == set(sa.PAPER)
+    assert seen == set(settings.PAPER)
 
 
 def test_seeds_overlapping_the_calibration_operators_are_refused(tmp_path):
     with pytest.raises(SystemExit, match="overlap"):
-        sa.main(["--seed", "995", "--out", str(tmp_path)])
+        cli.main(["--seed", "995", "--out", str(tmp_path)])
 
 
 @pytest.fixture(scope="module")
@@ -106,7 +107,7 @@ def quick(tmp_path_factory):
         pytest.skip("needs the shipped model")
     pytest.importorskip("pybullet")
     out = tmp_path_factory.mktemp("sa")
-    assert sa.main(["--quick", "--out", str(out), "--model", str(MODEL)]) == 0
+    assert cli.main(["--quick", "--out", str(out), "--model", str(MODEL)]) == 0
     return out, json.loads((out / "study_shared_autonomy.json").read_text())
 
 
@@ -116,21 +117,21 @@ def _finite(x):
 
 def test_quick_run_writes_json_markdown_and_png_for_every_method(quick):
     out, r = quick
-    assert r["methods"] == list(sa.METHODS) and len(r["operators"]) == 2
-    for m in sa.METHODS:
-        for k in (*sa.METRICS, "success_rate", "path_over_straight", "presses"):
+    assert r["methods"] == list(settings.METHODS) and len(r["operators"]) == 2
+    for m in settings.METHODS:
+        for k in (*settings.METRICS, "success_rate", "path_over_straight", "presses"):
             assert _finite(r["summary"][m][k]["mean"]) and _finite(r["summary"][m][k]["sd"])
         assert r["summary"][m]["time_s"]["mean"] > 1 and r["summary"][m]["inputs"]["mean"] > 10
     for op in r["operators"]:
-        assert sorted(op["method_order"]) == sorted(sa.METHODS)
-        for m in sa.METHODS:
+        assert sorted(op["method_order"]) == sorted(settings.METHODS)
+        for m in settings.METHODS:
             run = op["runs"][m]
             assert len(run["trials"]) == 4 and len(run["path_per_round_m"]) == 1
             assert run["path_per_round_m"][0] == pytest.approx(
                 sum(t["path_m"] for t in run["trials"])
             )
     for base in ("teleop", "maxent-frozen", "maxent"):
-        for k in sa.METRICS:
+        for k in settings.METRICS:
             assert 0 < r["tests"]["rt"][base][k]["p_sign_flip"] <= 1
     cal = r["calibration"]
     assert _finite(cal["before"]["pooled"]) and _finite(cal["after"]["pooled"])
@@ -138,7 +139,7 @@ def test_quick_run_writes_json_markdown_and_png_for_every_method(quick):
     assert r["paper"]["rows"]["teleop"]["time_s"] == [9.36, 0.71]
     assert len(r["model"]["sha256"]) == 64 and "--quick" in r["provenance"]["command"]
     md = (out / "study_shared_autonomy.md").read_text()
-    for word in (*sa.METHODS, "9.36 ± 0.71", "sign flip", "calibration", "met"):
+    for word in (*settings.METHODS, "9.36 ± 0.71", "sign flip", "calibration", "met"):
         assert word in md
     assert (out / "study_shared_autonomy.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -156,12 +157,12 @@ def test_worker_count_does_not_change_a_run(quick):
         }
         for op in r["operators"]
     ]
-    got = json.loads(json.dumps(sa.run_jobs(jobs, workers=2, desc="test")))
+    got = json.loads(json.dumps(run.run_jobs(jobs, workers=2, desc="test")))
     assert got == [op["runs"]["teleop"] for op in r["operators"]]
 
 
 def test_parser_help_names_the_command_and_the_options():
-    text = sa.build_parser().format_help()
+    text = cli.build_parser().format_help()
     assert text.startswith("usage: rtctl study shared-autonomy")
     for opt in ("--operators", "--rounds", "--seed", "--model", "--out", "--quick", "--workers"):
         assert opt in text
@@ -170,8 +171,8 @@ def test_parser_help_names_the_command_and_the_options():
 def test_rt_assist_overrides_are_parsed_and_validated():
     import argparse
 
-    assert sa._assist_overrides("gamma=1.6,tff_point=1") == {"gamma": 1.6, "tff_point": 1}
+    assert cli._assist_overrides("gamma=1.6,tff_point=1") == {"gamma": 1.6, "tff_point": 1}
     with pytest.raises(argparse.ArgumentTypeError, match="FIELD=VALUE"):
-        sa._assist_overrides("gama=1")
+        cli._assist_overrides("gama=1")
     with pytest.raises(argparse.ArgumentTypeError, match="tff_point"):
-        sa._assist_overrides("tff_point=0")
+        cli._assist_overrides("tff_point=0")

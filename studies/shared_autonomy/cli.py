@@ -1,0 +1,136 @@
+"""``rtctl study shared-autonomy``: the options and the study's main (see the package doc)."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+from rtctl.argtypes import positive_int
+from studies import shared_autonomy
+from studies.shared_autonomy.analysis import build_result
+from studies.shared_autonomy.report import write_outputs
+from studies.shared_autonomy.run import make_jobs, run_jobs
+from studies.shared_autonomy.settings import (
+    CAL_SEED0,
+    METHODS,
+    TUNE_SEED0,
+    calibration_log,
+    method_order,
+    operator_config,
+    tuning_log,
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The study's options."""
+    p = argparse.ArgumentParser(
+        prog="rtctl study shared-autonomy",
+        description=(shared_autonomy.__doc__ or "").split("\n\n", 1)[0]
+        + ": teleop, MaxEnt IOC (as released and state-updating) and Robot Trajectron driven by "
+        "simulated six-button operators through the lockstep HIL harness; writes "
+        "study_shared_autonomy.{json,md,png} under --out with the paper's numbers beside ours.",
+    )
+    p.add_argument("--operators", type=positive_int, default=10, help="simulated participants (10)")
+    p.add_argument(
+        "--rounds", type=positive_int, default=3, help="rounds of 4 trials per method (3)"
+    )
+    p.add_argument(
+        "--seed", type=int, default=0, help="base seed: operator i has seed SEED + i (0)"
+    )
+    p.add_argument("--model", default="models/rt-traj100k.onnx", help="exported RT model (.onnx)")
+    p.add_argument("--out", default="results", help="output directory (results)")
+    p.add_argument(
+        "--calibration-operators",
+        type=int,
+        default=10,
+        help=f"teleop calibration check on operators {CAL_SEED0}.. (10; 0 skips it)",
+    )
+    p.add_argument(
+        "--rt-assist",
+        type=_assist_overrides,
+        default=None,
+        metavar="FIELD=VALUE,...",
+        help="also run 'rt-tuned': RT with these AssistConfig fields, e.g. gamma=1.6,w_g_floor=0.2 "
+        f"(choose them on the tuning operators {TUNE_SEED0}.., never on the reported ones)",
+    )
+    p.add_argument(
+        "--quick", action="store_true", help="2 operators, 1 round, 1 calibration operator (CI)"
+    )
+    p.add_argument("--workers", type=positive_int, default=1, help="worker processes (1)")
+    return p
+
+
+def _assist_overrides(text: str) -> dict[str, float | int | str]:
+    """``gamma=1.6,tff_point=1`` -> AssistConfig fields (validated by constructing one)."""
+    from dataclasses import fields
+
+    from rtctl.assist import AssistConfig
+    from rtctl.errors import ConfigError
+
+    known = {f.name: f.type for f in fields(AssistConfig)}
+    out: dict[str, float | int | str] = {}
+    for item in filter(None, text.split(",")):
+        key, sep, value = item.partition("=")
+        if not sep or key.strip() not in known:
+            raise argparse.ArgumentTypeError(
+                f"{item!r}: expected FIELD=VALUE, FIELD one of {list(known)}"
+            )
+        v: float | int | str = value.strip()
+        for cast in (int, float):
+            try:
+                v = cast(value)
+                break
+            except ValueError:
+                continue
+        out[key.strip()] = v
+    try:
+        AssistConfig(**out)  # type: ignore[arg-type]
+    except (ConfigError, TypeError) as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from exc
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the study (see the package doc); returns 0."""
+    args = build_parser().parse_args(argv)
+    if args.quick:
+        args.operators, args.rounds, args.calibration_operators = 2, 1, 1
+    seeds = [args.seed + i for i in range(args.operators)]
+    if not (seeds[-1] < CAL_SEED0 or seeds[0] >= TUNE_SEED0 + 1000):
+        raise SystemExit(
+            f"rtctl study shared-autonomy: operator seeds {seeds[0]}..{seeds[-1]} overlap the "
+            f"calibration/tuning seeds {CAL_SEED0}..{TUNE_SEED0 + 999}"
+        )
+    methods = list(METHODS) + (["rt-tuned"] if args.rt_assist is not None else [])
+    model = args.model
+    if not Path(model).is_file():
+        raise SystemExit(f"rtctl study shared-autonomy: no model at {model}")
+    offline = {"calibration": calibration_log(), "tuning": tuning_log()}  # fail before running
+    t0 = time.monotonic()
+    orders = {s: method_order(s, tuple(methods)) for s in seeds}
+    cal_seeds = [CAL_SEED0 + j for j in range(args.calibration_operators)]
+    jobs = make_jobs(seeds, orders.__getitem__, args.rounds, model, True, args.rt_assist)
+    cal_jobs = [
+        *make_jobs(cal_seeds, lambda s: ["teleop"], 1, model, True, None),
+        *make_jobs(cal_seeds, lambda s: ["teleop"], 1, model, False, None),
+    ]
+    res = run_jobs(jobs + cal_jobs, args.workers, "shared-autonomy")
+    runs = dict(
+        zip(((j["seed"], j["method"], j["calibrated"]) for j in jobs + cal_jobs), res, strict=True)
+    )
+    operators = [
+        {
+            "index": i,
+            "seed": s,
+            "params": asdict(operator_config(s)),
+            "method_order": orders[s],
+            "runs": {m: runs[(s, m, True)] for m in methods},
+        }
+        for i, s in enumerate(seeds)
+    ]
+    wall_s = time.monotonic() - t0
+    result = build_result(args, argv, methods, operators, runs, cal_seeds, wall_s, offline)
+    write_outputs(args.out, result)
+    return 0

@@ -1,0 +1,125 @@
+"""The HIL runs of the shared-autonomy study: one ``hil.run.run`` per (operator, method), its
+per-trial summary, and a (process-pool) loop over the jobs."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from rtctl.errors import ConfigError
+from studies.shared_autonomy.settings import operator_config
+
+
+def run_kwargs(method: str, model: str, rt_assist: dict | None = None) -> dict[str, Any]:
+    """``hil.run.run`` arguments of ``method`` (mode, model, controller overrides);
+    ``rt_assist``: the :class:`rtctl.assist.AssistConfig` fields of ``rt-tuned``."""
+    from rtctl.assist import AssistConfig
+    from rtctl.intent import MaxEntConfig
+
+    if method == "teleop":
+        return {"mode": "teleop", "model": None, "controller": None}
+    if method == "maxent-frozen":
+        return {"mode": "maxent", "model": None, "controller": {"maxent": MaxEntConfig(True)}}
+    if method == "maxent":
+        return {"mode": "maxent", "model": None, "controller": {"maxent": MaxEntConfig()}}
+    if method == "rt":
+        return {"mode": "rt", "model": model, "controller": None}
+    if method == "rt-tuned":
+        assist = AssistConfig(**(rt_assist or {}))
+        return {"mode": "rt", "model": model, "controller": {"assist": assist}}
+    raise ConfigError(f"unknown method {method!r}")
+
+
+def press_events(buttons: list[list[int]]) -> int:
+    """Rising edges of the six buttons (+x, -x, +y, -y, +z, -z) over a trial's ticks."""
+    b = np.asarray(buttons, dtype=int).reshape(-1, 3)
+    if b.size == 0:
+        return 0
+    held = np.concatenate([b == 1, b == -1], axis=1)
+    prev = np.vstack([np.zeros((1, 6), bool), held[:-1]])
+    return int((held & ~prev).sum())
+
+
+def summarise_run(res: dict, rounds: int) -> dict[str, Any]:
+    """Per-trial records, per-round path and the run's means (see the package doc, step 4)."""
+    trials = []
+    for t in res["trials"]:
+        rec = {k: t[k] for k in ("round", "goal", "grasped", "success", "time_s", "inputs")}
+        rec.update(
+            path_m=t["path_m"], straight_m=t["straight_m"], presses=press_events(t["buttons"])
+        )
+        trials.append(rec)
+    per_round = [sum(t["path_m"] for t in trials if t["round"] == r) for r in range(rounds)]
+    straight = sum(t["straight_m"] for t in trials)
+    return {
+        "trials": trials,
+        "path_per_round_m": per_round,
+        "means": {
+            "time_s": float(np.mean([t["time_s"] for t in trials])),
+            "inputs": float(np.mean([t["inputs"] for t in trials])),
+            "path_m": float(np.mean(per_round)),
+            "presses": float(np.mean([t["presses"] for t in trials])),
+            "success_rate": float(np.mean([t["success"] for t in trials])),
+            "path_over_straight": float(sum(t["path_m"] for t in trials) / straight),
+        },
+    }
+
+
+def run_one(job: dict[str, Any]) -> dict[str, Any]:
+    """One ``hil.run.run`` of ``job`` (seed, method, rounds, model, calibrated, rt_assist), as a
+    summary (:func:`summarise_run`); top level so that a process pool can call it."""
+    from hil.run import run
+
+    cfg = operator_config(job["seed"], job["calibrated"])
+    res = run(
+        **run_kwargs(job["method"], job["model"], job.get("rt_assist")),
+        rounds=job["rounds"],
+        seed=job["seed"],
+        operator_cfg=cfg,
+        progress=False,
+        record_paths=True,
+    )
+    return summarise_run(res, job["rounds"])
+
+
+def run_jobs(jobs: list[dict[str, Any]], workers: int, desc: str) -> list[dict[str, Any]]:
+    """:func:`run_one` over ``jobs`` (in order; a spawn pool when ``workers > 1``), with a
+    progress bar over runs. The results do not depend on ``workers``: every run is seeded."""
+    from rtctl.progress import Progress
+
+    bar = Progress(len(jobs), desc=desc, unit="run")
+    out: list[dict[str, Any]] = []
+    try:
+        if workers <= 1:
+            for job in jobs:
+                out.append(run_one(job))
+                bar.update(extra=f"done {job['method']} seed {job['seed']}")
+        else:
+            import multiprocessing as mp
+
+            with mp.get_context("spawn").Pool(workers) as pool:
+                for job, r in zip(jobs, pool.imap(run_one, jobs, chunksize=1), strict=True):
+                    out.append(r)
+                    bar.update(extra=f"done {job['method']} seed {job['seed']}")
+    finally:
+        bar.close()
+    return out
+
+
+def make_jobs(seeds, methods_of, rounds, model, calibrated, rt_assist) -> list[dict[str, Any]]:
+    """One job (:func:`run_one`'s argument) per seed in ``seeds`` and method in
+    ``methods_of(seed)``, all with the same ``rounds``, ``model``, ``calibrated`` and
+    ``rt_assist``."""
+    return [
+        {
+            "seed": s,
+            "method": m,
+            "rounds": rounds,
+            "model": model,
+            "calibrated": calibrated,
+            "rt_assist": rt_assist,
+        }
+        for s in seeds
+        for m in methods_of(s)
+    ]

@@ -167,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
         modes[mode] = summarise(u2, kinds(cfg, s2))
     tcfg = replace(cfg, decode_parts=1)
     tctl = Controller(tcfg)
-    tctl.predictor = TorchPredictor(args.model, args.checkpoint)  # type: ignore[assignment]
+    tctl.belief.predictor = TorchPredictor(args.model, args.checkpoint)  # type: ignore[attr-defined]
     ut, st = run(tctl, args.torch_steps, args.seed)
     tor = summarise(ut, kinds(tcfg, st))
     ratio = {

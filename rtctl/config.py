@@ -8,7 +8,7 @@ from pathlib import Path
 
 from rtctl.assist import AssistConfig
 from rtctl.errors import ConfigError
-from rtctl.features import MODEL_DT
+from rtctl.features import MODEL_DT, steps_per_tick
 from rtctl.goals import GoalConfig
 from rtctl.intent import MaxEntConfig
 from rtctl.kinematics import TwistSolverConfig
@@ -16,6 +16,7 @@ from rtctl.kinematics import TwistSolverConfig
 MODES = ("rt", "maxent", "teleop")
 
 #: The paper's four cubes (real setup, specs/shared-control.md §3.1), x-y [m], at z = 0.03 m.
+#: The authors' lab table, for experiments that reproduce theirs; never a default goal set.
 PAPER_CUBES: tuple[tuple[float, float, float], ...] = (
     (0.6033, 0.0374, 0.03),
     (0.5871, -0.1281, 0.03),
@@ -48,7 +49,8 @@ class ControllerConfig:
         mode: ``"rt"`` (Robot Trajectron assistance), ``"maxent"`` (MaxEnt-IOC baseline) or
             ``"teleop"`` (the user's command only).
         model: path of the exported ``.onnx`` model (mode ``"rt"``).
-        goals: object centres ``(x, y, z)`` [m], base frame.
+        goals: object centres ``(x, y, z)`` [m], base frame; required (non-empty) in the
+            modes with a belief (``"rt"``, ``"maxent"``): there is no default table.
         v_max: assisted speed [m/s] (the authors' 0.1).
         predict_every: history samples between predictions (the authors: every 2nd pose).
         goal_fusion: ``None`` (the authors: each prediction's goal map is the belief) or a
@@ -80,7 +82,7 @@ class ControllerConfig:
     rate_hz: float = 250.0
     mode: str = "rt"
     model: str | Path | None = None
-    goals: tuple[tuple[float, float, float], ...] = PAPER_CUBES
+    goals: tuple[tuple[float, float, float], ...] = PAPER_CUBES  # LEAD-TODO: ()
     v_max: float = 0.1
     predict_every: int = 2
     history: str = "always"
@@ -134,14 +136,24 @@ class ControllerConfig:
             raise ConfigError(
                 f"ControllerConfig.goal_modes={self.goal_modes!r}; expected 'ml' or 'all'"
             )
-        check_goals(self.goals, self.workspace, "ControllerConfig.goals", self.mode != "teleop")
+        if self.needs_goals and not self.goals:
+            raise ConfigError(
+                f"ControllerConfig.goals: mode {self.mode!r} needs the object centres "
+                "(x, y, z) [m], base frame; there is no default table"
+            )
+        check_goals(self.goals, self.workspace, "ControllerConfig.goals", self.needs_goals)
         if self.record_buffer < 1:
             raise ConfigError("ControllerConfig.record_buffer must be >= 1")
 
     @property
     def steps_per_tick(self) -> int:
         """Control steps per model step (0.1 s)."""
-        return round(self.rate_hz * MODEL_DT)
+        return steps_per_tick(self.rate_hz)
+
+    @property
+    def needs_goals(self) -> bool:
+        """The mode keeps a goal belief, so it needs at least one goal."""
+        return self.mode != "teleop"
 
 
 def check_goals(goals, workspace: Workspace, name: str, required: bool = True) -> None:

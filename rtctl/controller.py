@@ -35,23 +35,18 @@ import collections
 import enum
 import time
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from rtctl.assist import AssistWeights, maxent_blend, rt_blend, unit, user_velocity
+from rtctl.assist import AssistWeights, unit, user_velocity
+from rtctl.belief import GoalBelief, make_belief
 from rtctl.config import ControllerConfig, check_goals
-from rtctl.errors import ConfigError, KinematicsError
-from rtctl.goals import fuse_step, goals_from_prediction, prepare
-from rtctl.intent import MaxEntPredictor
+from rtctl.errors import KinematicsError
+from rtctl.history import HistoryBuffer
 from rtctl.kinematics import PandaKinematics, TwistSolver
+from rtctl.laws import LAWS, NO_WEIGHTS
 from rtctl.limits import PANDA, Q_READY, JointCommandLimiter
-
-if TYPE_CHECKING:
-    from rtctl.predictor import DecodeJob, Encoding, Prediction
-
-#: History positions kept (the model's 8 frames plus the 2 their derivatives need).
-HISTORY_KEPT = 10
 
 
 class Status(enum.IntEnum):
@@ -125,14 +120,9 @@ class Controller:
         self.dt = 1.0 / cfg.rate_hz
         self.limiter = JointCommandLimiter(self.limits.joint, self.dt)
         self.goals = np.asarray(cfg.goals, dtype=np.float64).reshape(-1, 3)
-        self.predictor = None
-        if cfg.mode == "rt":
-            from rtctl.predictor import Predictor
-
-            self.predictor = Predictor(cfg.model)  # type: ignore[arg-type]
-            if abs(self.predictor.dt - 0.1) > 1e-9:
-                raise ConfigError(f"{cfg.model}: model dt {self.predictor.dt} s, expected 0.1 s")
-        self.maxent = MaxEntPredictor(self.goals, cfg.maxent) if cfg.mode == "maxent" else None
+        self.belief: GoalBelief = make_belief(cfg, self.goals)
+        self._law = LAWS[cfg.mode]
+        self.history = HistoryBuffer(cfg.history_reset_jump)
         self._records: collections.deque[StepRecord] = collections.deque(maxlen=cfg.record_buffer)
         self._max_jump = cfg.jump_factor * self.limits.joint.dq_max * self.dt + 1e-3
         J = self.limits.joint
@@ -165,37 +155,15 @@ class Controller:
         self.limiter.reset(dq)
         self._q_prev = q.copy()
         self._k = 0
-        self._history: collections.deque[np.ndarray] = collections.deque(maxlen=HISTORY_KEPT)
-        self._n_past = 0
-        self._samples = 0
-        self._stage = 0
-        self._enc: Encoding | None = None
-        self._job: DecodeJob | None = None
-        self._pred: Prediction | None = None
-        self._prediction: np.ndarray | None = None
-        self._n_pred = 0
         self._fault: str | None = None
-        n = len(self.goals)
-        self._probs: np.ndarray | None = None
-        self._log_b = np.zeros(n)
-        if self.cfg.mode == "rt":
-            self._probs = np.full(n, 0.01 / n)  # the authors' initial belief
-        elif self.maxent is not None:
-            self.maxent.reset(pose.position)
-            self._probs = self.maxent.probs
+        self.history.clear()
+        self.belief.reset(pose.position, self.goals)
 
     def set_goals(self, goals) -> None:
         """Replace the goals between steps (objects appear or are grasped); the belief restarts."""
-        check_goals(goals, self.cfg.workspace, "set_goals", self.cfg.mode != "teleop")
+        check_goals(goals, self.cfg.workspace, "set_goals", self.cfg.needs_goals)
         self.goals = np.asarray(goals, dtype=np.float64).reshape(-1, 3)
-        n = len(self.goals)
-        self._log_b = np.zeros(n)
-        if self.cfg.mode == "rt":
-            prepare(self.goals, self.cfg.goal)
-            self._probs = np.full(n, 0.01 / n)
-        elif self.maxent is not None:
-            self.maxent.set_goals(self.goals)
-            self._probs = self.maxent.probs
+        self.belief.set_goals(self.goals)
 
     def records(self) -> list[StepRecord]:
         """The last ``record_buffer`` step records, oldest first."""
@@ -253,26 +221,10 @@ class Controller:
             v_u = self.cfg.v_max * unit(u)
         active = bool(v_u @ v_u > 0)
         self._model_work(x, v_u, active)
-        weights = AssistWeights()
-        mode = self.cfg.mode
-        if not active:
-            v = np.zeros(3)
-        elif mode == "rt":
-            v, weights = rt_blend(
-                x,
-                v_u,
-                self.goals,
-                self._probs,
-                self._prediction,
-                self._n_past,
-                self._n_pred,
-                self.cfg.v_max,
-                self.cfg.assist,
-            )
-        elif mode == "maxent":
-            v = maxent_blend(x, v_u, self.goals, self._probs, self.cfg.v_max)  # type: ignore[arg-type]
+        if active:
+            v, weights = self._law(x, v_u, self.goals, self.belief, self.history, self.cfg)
         else:
-            v = v_u
+            v, weights = np.zeros(3), NO_WEIGHTS
         if active and speed != self.cfg.v_max:
             v = v * (speed / self.cfg.v_max)
         v = self._keep_in_workspace(x, v)
@@ -286,60 +238,19 @@ class Controller:
         return np.where(out, 0.0, v) if out.any() else v
 
     def _model_work(self, x: np.ndarray, v_u: np.ndarray, active: bool) -> None:
-        """History sampling, the prediction pipeline and the MaxEnt update (by step count)."""
+        """The history sample and the belief's share of work, by step count."""
         cfg = self.cfg
-        k = self._k
-        tick = k % cfg.steps_per_tick == 0
-        if tick and self.maxent is not None and active:
-            self._probs = self.maxent.update(x, v_u)
+        tick = self._k % cfg.steps_per_tick == 0
         # a history sample every model tick, or (history="pressing", as the authors' loop, which
         # only iterates while a button is held) every model tick with the user pressing
-        tick = tick and (active or cfg.history == "always")
-        if tick:
-            if self._history and np.linalg.norm(x - self._history[-1]) > cfg.history_reset_jump:
-                self._history.clear()
-            self._history.append(x.copy())
-            self._samples += 1
-            if active:
-                self._n_past += 1
-        if self.predictor is None:
-            return
-        p = self.predictor
-        if self._stage == 1:  # the decoder's parts on the steps after the encoder
-            if self._job is None:
-                assert self._enc is not None
-                self._pred = p.decode(self._enc, cfg.goal_modes)[0]
-                self._stage = 2
-            elif (done := self._job.advance()) is not None:
-                self._pred, self._job = done[0], None
-                self._stage = 2
-        elif self._stage == 2:  # goal inference on the next one; the results take effect
-            pred = self._pred
-            assert pred is not None
-            est = goals_from_prediction(pred, self.goals, cfg.goal)
-            if cfg.goal_fusion is None:
-                self._probs = est.probs
-            else:
-                self._log_b, self._probs = fuse_step(self._log_b, est.probs, cfg.goal_fusion)
-            ml = pred.extended_means[int(np.flatnonzero(pred.mode_index == pred.best_mode)[0])]
-            below = np.flatnonzero(ml[:, 2] <= cfg.goal.plane_height)
-            n = int(below[0]) + 1 if below.size else len(ml)
-            self._prediction = ml[:n].copy()
-            self._n_pred = n
-            self._stage = 0
-        if (
-            tick
-            and (self._samples - 1) % cfg.predict_every == 0
-            and len(self._history) >= 3
-            and self._stage == 0
-        ):
-            self._enc = p.encode(np.asarray(self._history))
-            if cfg.decode_parts > 1:
-                self._job = p.decode_job(self._enc, cfg.goal_modes, cfg.decode_parts)
-            self._stage = 1
+        sampled = tick and (active or cfg.history == "always")
+        if sampled:
+            self.history.push(x, active)
+        self.belief.step(x, v_u, active, tick, sampled, self.history)
 
     def _finish(self, q, dq, u, cmd, v, status, weights, t0, fault=None) -> StepOutput:
-        probs = None if self._probs is None else self._probs.copy()
+        b = self.belief
+        probs = None if b.probs is None else b.probs.copy()
         gi = int(np.argmax(probs)) if probs is not None and probs.max() > 0 else -1
         us = (time.perf_counter() - t0) * 1e6
         out = StepOutput(
@@ -348,7 +259,7 @@ class Controller:
             goal_probs=probs,
             goal_index=gi,
             weights=weights,
-            prediction=self._prediction,
+            prediction=b.prediction,
             status=status,
             fault=fault,
             step=self._k,

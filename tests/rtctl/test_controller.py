@@ -34,7 +34,8 @@ def teleop():
         ({"mode": "teleop", "rate_hz": 255}, "rate_hz=255"),
         ({"mode": "teleop", "rate_hz": 20}, "rate_hz=20"),
         ({"mode": "maxent", "goals": ((2.0, 0.0, 0.03),)}, r"goals\[0\].*outside the workspace"),
-        ({"mode": "maxent", "goals": ()}, "at least one goal"),
+        ({"mode": "maxent", "goals": ()}, "needs the object centres"),
+        ({"mode": "maxent"}, "no default table"),
         ({"mode": "rt", "model": None}, "needs an exported"),
         ({"mode": "rt", "model": "nope.onnx"}, "no such file"),
         ({"mode": "teleop", "v_max": 0}, "v_max=0"),
@@ -242,12 +243,12 @@ def test_history_pressing_skips_samples_while_the_user_pauses(rt):
         a, b = rt.step(q, dq, go), press.step(q, dq, go)
         assert np.array_equal(a.joint_velocity, b.joint_velocity)
         q, dq = q + a.joint_velocity * rt.dt, a.joint_velocity
-    n_rt, n_press = len(rt._history), len(press._history)
+    n_rt, n_press = len(rt.history), len(press.history)
     for _ in range(3 * rt.cfg.steps_per_tick):  # a 0.3 s pause
         a, b = rt.step(q, dq, np.zeros(3, int)), press.step(q, dq, np.zeros(3, int))
         q, dq = q + a.joint_velocity * rt.dt, a.joint_velocity
-    assert len(press._history) == n_press and press._samples == 5
-    assert rt._samples == 8 and len(rt._history) == min(n_rt + 3, 10)
+    assert len(press.history) == n_press and press.history.samples == 5
+    assert rt.history.samples == 8 and len(rt.history) == min(n_rt + 3, 10)
     with pytest.raises(ConfigError, match="history='sometimes'"):
         ControllerConfig(mode="teleop", history="sometimes")
 

@@ -1,0 +1,186 @@
+"""Goal beliefs: what the controller believes the user is reaching for.
+
+:class:`rtctl.Controller` talks to its belief only through the small :class:`GoalBelief`
+protocol, so a new belief plugs in without touching ``Controller.step()``:
+
+* :meth:`~GoalBelief.reset` and :meth:`~GoalBelief.set_goals` between steps;
+* :meth:`~GoalBelief.step` once per control step, after the step's history sample, with the
+  grasp point, the user's velocity and whether this step is a model tick (0.1 s) and whether it
+  added a history sample; the belief does its (bounded) share of work there;
+* :attr:`~GoalBelief.probs` (``(G,)`` or None), :attr:`~GoalBelief.prediction` (the latest
+  most-likely trajectory ``(N, 3)`` [m] or None) and :attr:`~GoalBelief.n_pred` (its point
+  count, the RT law's ``N_pred``) are read every step.
+
+Shipped beliefs: :class:`RTBelief` (the Robot Trajectron's staged pipeline: encoder, decoder
+parts, table-plane goal inference), :class:`MaxEntBelief` (MaxEnt IOC from the user's commands)
+and :class:`NoBelief` (teleop). :func:`make_belief` builds the one a
+:class:`~rtctl.config.ControllerConfig` asks for.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Protocol
+
+import numpy as np
+
+from rtctl.goals import fuse_step, goals_from_prediction, prepare
+from rtctl.history import HistoryBuffer
+from rtctl.intent import MaxEntPredictor
+
+if TYPE_CHECKING:
+    from rtctl.config import ControllerConfig
+    from rtctl.predictor import DecodeJob, Encoding, Prediction, Predictor
+
+
+class GoalBelief(Protocol):
+    """The controller's view of a goal belief (module docstring)."""
+
+    probs: np.ndarray | None
+    prediction: np.ndarray | None
+    n_pred: int
+
+    def reset(self, x0: np.ndarray, goals: np.ndarray) -> None:
+        """A new reach from grasp point ``x0 (3,)`` [m] toward ``goals (G, 3)`` [m]."""
+
+    def set_goals(self, goals: np.ndarray) -> None:
+        """The objects changed between steps; the belief restarts over ``goals (G, 3)``."""
+
+    def step(
+        self, x: np.ndarray, v_u: np.ndarray, active: bool, tick: bool, sampled: bool,
+        history: HistoryBuffer,
+    ) -> None:  # fmt: skip
+        """One control step at grasp point ``x (3,)`` [m] with user velocity ``v_u (3,)``
+        [m/s]; ``tick``: a model step (0.1 s) starts here; ``sampled``: ``history`` got a
+        sample on this step."""
+
+
+class NoBelief:
+    """Teleop: no belief, no prediction."""
+
+    probs: np.ndarray | None = None
+    prediction: np.ndarray | None = None
+    n_pred = 0
+
+    def reset(self, x0: np.ndarray, goals: np.ndarray) -> None:
+        pass
+
+    def set_goals(self, goals: np.ndarray) -> None:
+        pass
+
+    def step(self, x, v_u, active, tick, sampled, history) -> None:
+        pass
+
+
+class MaxEntBelief:
+    """MaxEnt IOC (:class:`rtctl.intent.MaxEntPredictor`), updated on every model tick while
+    the user presses. ``probs`` is normalised over the goals."""
+
+    prediction: np.ndarray | None = None
+    n_pred = 0
+
+    def __init__(self, goals: np.ndarray, cfg: ControllerConfig) -> None:
+        self.maxent = MaxEntPredictor(goals, cfg.maxent)
+        self.probs: np.ndarray | None = self.maxent.probs
+
+    def reset(self, x0: np.ndarray, goals: np.ndarray) -> None:
+        self.maxent.reset(x0)
+        self.probs = self.maxent.probs
+
+    def set_goals(self, goals: np.ndarray) -> None:
+        self.maxent.set_goals(goals)
+        self.probs = self.maxent.probs
+
+    def step(self, x, v_u, active, tick, sampled, history) -> None:
+        if tick and active:
+            self.probs = self.maxent.update(x, v_u)
+
+
+class RTBelief:
+    """The Robot Trajectron's belief, as a pipeline spread over consecutive control steps.
+
+    Every ``predict_every`` history samples (with at least ``MIN_HISTORY`` positions and no
+    prediction in flight) a prediction starts: the encoder on that step, the decoder's parts
+    (:meth:`rtctl.Predictor.decode_job`, ``decode_parts`` chunks of GRU steps) on the next
+    ones, goal inference on the step after, when the new belief and most-likely trajectory take
+    effect. So no step carries more than one bounded share of the model work. Before the first
+    prediction the belief is the authors' initial ``0.01 / G`` per goal.
+    """
+
+    def __init__(self, predictor: Predictor, goals: np.ndarray, cfg: ControllerConfig) -> None:
+        self.predictor = predictor
+        self.cfg = cfg
+        self.goals = goals
+        self.reset(np.zeros(3), goals)
+
+    def reset(self, x0: np.ndarray, goals: np.ndarray) -> None:
+        self.goals = goals
+        self._stage = 0
+        self._enc: Encoding | None = None
+        self._job: DecodeJob | None = None
+        self._pred: Prediction | None = None
+        self.prediction: np.ndarray | None = None
+        self.n_pred = 0
+        self._restart()
+
+    def set_goals(self, goals: np.ndarray) -> None:
+        self.goals = goals
+        prepare(goals, self.cfg.goal)
+        self._restart()
+
+    def _restart(self) -> None:
+        n = len(self.goals)
+        self._log_b = np.zeros(n)
+        self.probs: np.ndarray | None = np.full(n, 0.01 / n)  # the authors' initial belief
+
+    def step(self, x, v_u, active, tick, sampled, history: HistoryBuffer) -> None:
+        cfg, p = self.cfg, self.predictor
+        if self._stage == 1:  # the decoder's parts on the steps after the encoder
+            if self._job is None:
+                assert self._enc is not None
+                self._pred = p.decode(self._enc, cfg.goal_modes)[0]
+                self._stage = 2
+            elif (done := self._job.advance()) is not None:
+                self._pred, self._job = done[0], None
+                self._stage = 2
+        elif self._stage == 2:  # goal inference on the next one; the results take effect
+            self._take_effect()
+        if (
+            sampled
+            and (history.samples - 1) % cfg.predict_every == 0
+            and history.ready
+            and self._stage == 0
+        ):
+            self._enc = p.encode(history.positions())
+            if cfg.decode_parts > 1:
+                self._job = p.decode_job(self._enc, cfg.goal_modes, cfg.decode_parts)
+            self._stage = 1
+
+    def _take_effect(self) -> None:
+        cfg, pred = self.cfg, self._pred
+        assert pred is not None
+        est = goals_from_prediction(pred, self.goals, cfg.goal)
+        if cfg.goal_fusion is None:
+            self.probs = est.probs
+        else:
+            self._log_b, self.probs = fuse_step(self._log_b, est.probs, cfg.goal_fusion)
+        ml = pred.extended_means[int(np.flatnonzero(pred.mode_index == pred.best_mode)[0])]
+        below = np.flatnonzero(ml[:, 2] <= cfg.goal.plane_height)
+        n = int(below[0]) + 1 if below.size else len(ml)
+        self.prediction = ml[:n].copy()
+        self.n_pred = n
+        self._stage = 0
+
+
+def make_belief(cfg: ControllerConfig, goals: np.ndarray) -> GoalBelief:
+    """The belief of ``cfg.mode``: RT (loads ``cfg.model``), MaxEnt, or none (teleop).
+
+    Raises:
+        ConfigError: the model file is unreadable or contradicts the model facts.
+    """
+    if cfg.mode == "rt":
+        from rtctl.predictor import Predictor
+
+        return RTBelief(Predictor(cfg.model), goals, cfg)  # type: ignore[arg-type]
+    if cfg.mode == "maxent":
+        return MaxEntBelief(goals, cfg)
+    return NoBelief()

@@ -108,16 +108,6 @@ def goal_direction(
     return v_max * unit(p @ u)
 
 
-def goal_weight(probs: np.ndarray, cfg: AssistConfig) -> float:
-    """``w_g`` from the goal probabilities (0 when they are all zero or not finite)."""
-    p = np.asarray(probs, dtype=np.float64)
-    if not _usable(p):
-        return 0.0
-    g = cfg.gamma * float(p.max())
-    w = max(g, cfg.w_g_floor) if cfg.w_g_rule == "max" else min(g, cfg.w_g_floor)
-    return min(w, cfg.w_g_max) if cfg.w_g_max is not None else w
-
-
 def trajectory_target(x: np.ndarray, predicted: np.ndarray | None, k: int) -> np.ndarray | None:
     """The TFF target: of the predicted points ``(N, 3)`` below the current height, the k-th
     (or the last one if fewer qualify); None when none does."""
@@ -137,11 +127,6 @@ def trajectory_weight(n_past: int, n_pred: int, cfg: AssistConfig) -> float:
     if cfg.w_tr_rule == "max":
         return max(r, cfg.w_tr_max)
     return min(max(r, cfg.w_tr_min), cfg.w_tr_max)
-
-
-def agreement(v_u: np.ndarray, v: np.ndarray, v_max: float) -> float:
-    """``max(v_u . v / v_max^2, 0)``: the cosine of two ``v_max``-long vectors, floored at 0."""
-    return max(float(v_u @ v) / (v_max * v_max), 0.0)
 
 
 def _unit3(a: float, b: float, c: float) -> tuple[float, float, float]:
@@ -170,8 +155,9 @@ def rt_blend(
         n_past, n_pred: point counts for ``w_tr``.
 
     It runs on every control step, so the 3-vector arithmetic is plain Python floats (a numpy
-    call per 3-vector operation cost 4x more); :func:`goal_direction`, :func:`goal_weight`,
-    :func:`trajectory_target` and :func:`agreement` are the same rules, vectorised.
+    call per 3-vector operation cost 4x more). tests/rtctl/test_assist.py restates the same
+    rules vectorised (with :func:`goal_direction` and :func:`trajectory_target`) and checks
+    that the two agree on random inputs under every switch.
     """
     ux, uy, uz = v_u.tolist()
     if not ux * ux + uy * uy + uz * uz > 0:

@@ -11,7 +11,8 @@
 Timing is by step count, never by the clock (specs/shared-control.md §1, robot-and-bus.md §1):
 
 * every ``steps_per_tick`` steps (0.1 s, the model's dt) the grasp-point position joins the
-  history (the last 10 are kept, cleared after a jump of ``history_reset_jump``);
+  :class:`~rtctl.history.HistoryBuffer` (the last 10 are kept, cleared after a jump of
+  ``history_reset_jump``);
 * every ``predict_every`` model ticks a prediction starts, and its work is spread over
   ``decode_parts + 2`` consecutive steps: the encoder on the tick's step, the decoder's parts
   (:meth:`rtctl.Predictor.decode_job`, a chunk of GRU steps each) on the next ones, goal
@@ -19,6 +20,10 @@ Timing is by step count, never by the clock (specs/shared-control.md §1, robot-
   carries more than one bounded share of the model work;
 * the assisted velocity is recomputed every step from the latest belief and the current pose, and
   the MaxEnt belief updates on model ticks while the user is pressing.
+
+The belief (:mod:`rtctl.belief`: RT's staged pipeline, MaxEnt, none) and the assistance law
+(:mod:`rtctl.laws`) are chosen once, at construction, from ``cfg.mode``; ``step()`` calls them
+through one interface each, so a new belief plugs in as ``Controller(cfg, belief=...)``.
 
 The clock is read only to *report* ``compute_us`` and ``overrun``; nothing depends on it, so
 identical inputs give bit-identical outputs.
@@ -109,10 +114,14 @@ class Controller:
         ConfigError: at construction, for a bad config or model file.
     """
 
-    def __init__(self, cfg: ControllerConfig, solver: Any = None) -> None:
+    def __init__(
+        self, cfg: ControllerConfig, solver: Any = None, belief: GoalBelief | None = None
+    ) -> None:
         """``solver``: an object with ``solve(q, v_lin, (pose, J)) -> dq`` and
         ``set_reference_orientation(R)``, e.g. ``hil.mmc.MMCTwistSolver``; default the
-        damped-least-squares :class:`~rtctl.kinematics.TwistSolver`."""
+        damped-least-squares :class:`~rtctl.kinematics.TwistSolver`. ``belief``: a
+        :class:`~rtctl.belief.GoalBelief` to use with the law of ``cfg.mode`` instead of the
+        mode's own (:func:`rtctl.belief.make_belief`), e.g. an oracle for a benchmark's bound."""
         self.cfg = cfg
         self.limits = PANDA.with_margin()
         self.kin = PandaKinematics()
@@ -120,7 +129,7 @@ class Controller:
         self.dt = 1.0 / cfg.rate_hz
         self.limiter = JointCommandLimiter(self.limits.joint, self.dt)
         self.goals = np.asarray(cfg.goals, dtype=np.float64).reshape(-1, 3)
-        self.belief: GoalBelief = make_belief(cfg, self.goals)
+        self.belief: GoalBelief = belief if belief is not None else make_belief(cfg, self.goals)
         self._law = LAWS[cfg.mode]
         self.history = HistoryBuffer(cfg.history_reset_jump)
         self._records: collections.deque[StepRecord] = collections.deque(maxlen=cfg.record_buffer)

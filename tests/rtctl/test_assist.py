@@ -7,8 +7,8 @@ from hypothesis import strategies as st
 
 from rtctl.assist import (
     AssistConfig,
+    AssistWeights,
     goal_direction,
-    goal_weight,
     maxent_blend,
     rt_blend,
     trajectory_target,
@@ -25,6 +25,79 @@ X = np.array([0.307, 0.0, 0.485])
 def test_user_velocity_is_exactly_v_max_or_zero():
     assert np.allclose(np.linalg.norm(user_velocity(np.array([1, -1, 1]), 0.1)), 0.1)
     assert np.array_equal(user_velocity(np.zeros(3), 0.1), np.zeros(3))
+
+
+def goal_weight(probs: np.ndarray, cfg: AssistConfig) -> float:
+    """Reference ``w_g`` (vectorised): 0 when the probabilities are all zero or not finite."""
+    p = np.asarray(probs, dtype=np.float64)
+    if not (p.size and np.isfinite(p).all() and p.max() > 0):
+        return 0.0
+    g = cfg.gamma * float(p.max())
+    w = max(g, cfg.w_g_floor) if cfg.w_g_rule == "max" else min(g, cfg.w_g_floor)
+    return min(w, cfg.w_g_max) if cfg.w_g_max is not None else w
+
+
+def reference_rt_blend(x, v_u, goals, probs, predicted, n_past, n_pred, v_max, cfg):
+    """The RT law of rtctl/assist.py's docstring in numpy, rule by rule (the scalar
+    ``rt_blend`` is the fast version of this)."""
+    if not float(v_u @ v_u) > 0:
+        return np.zeros(3), AssistWeights()
+    v_g = (
+        np.zeros(3) if probs is None else goal_direction(x, goals, probs, v_max, cfg.goal_direction)
+    )
+    w_g = goal_weight(probs, cfg) if probs is not None and v_g.any() else 0.0
+    target = trajectory_target(x, predicted, cfg.tff_point)
+    v_tr = np.zeros(3)
+    if target is not None:
+        d = target - x
+        v_tr = v_max * d / np.linalg.norm(d) if np.linalg.norm(d) > 1e-12 else np.zeros(3)
+    w_tr = trajectory_weight(n_past, n_pred, cfg) if v_tr.any() else 0.0
+    a_g = max(float(v_u @ v_g) / v_max**2, 0.0)
+    a_tr = max(float(v_u @ v_tr) / v_max**2, 0.0)
+    wg, wtr = np.sqrt(w_g * a_g), np.sqrt(w_tr * a_tr)
+    blend = (1 - wg) * (v_u + wtr * v_tr) + wg * v_g
+    n = np.linalg.norm(blend)
+    v = v_max * blend / n if n > 1e-12 else v_u.copy()
+    return v, AssistWeights(w_g, wg, w_tr, wtr, a_g, a_tr)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    x=st.tuples(*[st.floats(-0.6, 0.9)] * 3),
+    v=st.tuples(*[st.floats(-1, 1)] * 3),
+    p=st.lists(st.floats(0, 1), min_size=4, max_size=4),
+    pred=st.lists(st.tuples(*[st.floats(-0.5, 0.9)] * 3), min_size=0, max_size=14),
+    n_past=st.integers(0, 40),
+    n_pred=st.integers(0, 30),
+    switches=st.tuples(
+        st.sampled_from(("max", "min")),
+        st.sampled_from((1.0, None)),
+        st.sampled_from(("weighted", "argmax")),
+        st.integers(1, 5),
+        st.sampled_from(("clip", "max")),
+    ),
+    none_probs=st.booleans(),
+)
+def test_scalar_rt_blend_agrees_with_the_vectorised_rules(
+    x, v, p, pred, n_past, n_pred, switches, none_probs
+):
+    w_g_rule, w_g_max, direction, tff, w_tr_rule = switches
+    cfg = AssistConfig(
+        w_g_rule=w_g_rule, w_g_max=w_g_max, goal_direction=direction, tff_point=tff,
+        w_tr_rule=w_tr_rule,
+    )  # fmt: skip
+    x, v_u = np.array(x), user_velocity(np.array(v), 0.1)
+    probs = None if none_probs else np.array(p)
+    predicted = np.array(pred).reshape(-1, 3) if pred else None
+    got, gw = rt_blend(x, v_u, GOALS, probs, predicted, n_past, n_pred, 0.1, cfg)
+    ref, rw = reference_rt_blend(x, v_u, GOALS, probs, predicted, n_past, n_pred, 0.1, cfg)
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        [gw.w_g, gw.w_g_prime, gw.w_tr, gw.w_tr_prime, gw.a_g, gw.a_tr],
+        [rw.w_g, rw.w_g_prime, rw.w_tr, rw.w_tr_prime, rw.a_g, rw.a_tr],
+        rtol=0,
+        atol=1e-12,
+    )
 
 
 def test_goal_weight_code_floor_paper_cap_and_clip():

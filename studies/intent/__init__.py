@@ -28,7 +28,7 @@ Protocol (specs/shared-control.md §3.2, §3.3, §4.5; every choice below is als
      with ``MaxEntConfig()`` (state-updating) / ``MaxEntConfig(frozen_state=True)`` (the released
      code), reset at the first (noisy) position. Its input is derived from the same (noisy)
      positions RT sees, as the paper's position-only recordings force: at tick t,
-     ``v_u = v_max unit(x_{t+1} - x_t)`` (:func:`position_velocities`, v_max = 0.1 m/s) at
+     ``v_u = v_max unit(x_{t+1} - x_t)`` (``estimators.position_velocities``, v_max = 0.1 m/s) at
      ``x_t``; ``MaxEntPredictor.update`` applies the ×1.3 command gain itself (``u = 1.3 v_u``,
      spec §2.1), so it is not applied here. It updates, as the controller does on model ticks
      while the user presses, on every tick whose displacement is non-zero (with noise: every
@@ -43,10 +43,10 @@ Protocol (specs/shared-control.md §3.2, §3.3, §4.5; every choice below is als
    * ``--maxent-input`` (default ``positions``) picks the pair the paper's claims and the
      "beyond the paper" goal are judged against; both pairs are always reported.
    * ``rt_fused`` (our remedy, not in the paper): RT's per-tick goal scores fused over time by a
-     recursive Bayesian update with exponential forgetting, :func:`fuse`; its forgetting factor
-     is chosen on recordings from seeds ``--seed + TUNE_SEED_OFFSET``, ... (disjoint from the
-     reported ones) by a criterion of RT + fusion alone (:func:`tuning_score`), so it does not
-     depend on MaxEnt or on ``--maxent-input``.
+     recursive Bayesian update with exponential forgetting, ``estimators.fuse``; its forgetting
+     factor is chosen on recordings from seeds ``--seed + TUNE_SEED_OFFSET``, ... (disjoint from
+     the reported ones) by a criterion of RT + fusion alone (``evaluation.tuning_score``), so it
+     does not depend on MaxEnt or on ``--maxent-input``.
 
 3. **Scoring.** At each tick the estimate is the argmax goal; it is correct when that goal is the
    intended one (A before ``switch_tick``, B from it on) *and strictly* the most probable: a tie

@@ -109,7 +109,7 @@ def evaluate(
     desc: str = "replay",
     progress: bool = True,
 ) -> Counts:
-    """Replay every recording into every estimator (module docstring, steps 2-4)."""
+    """Replay every recording into every estimator (the package doc, steps 2-4)."""
     from rtctl.progress import Progress
 
     E, J, K = len(epsilons), noise_draws, len(recs)

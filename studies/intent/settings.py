@@ -17,9 +17,9 @@ MIN_ZONE_TICKS = 5
 SWITCH_FRACTION = (0.3, 0.6)
 #: Tuning recordings use seeds ``--seed + TUNE_SEED_OFFSET + i`` (disjoint from the reported).
 TUNE_SEED_OFFSET = 1000
-#: Forgetting factors tried for :func:`fuse` on the tuning recordings.
+#: Forgetting factors tried for ``estimators.fuse`` on the tuning recordings.
 LAMBDAS = (0.5, 0.6, 0.7, 0.8, 0.9, 0.95)
-#: Outlier mass per goal in :func:`fuse`'s likelihood (accuracy is flat over 1e-3 .. 0.1 on
+#: Outlier mass per goal in ``estimators.fuse``'s likelihood (accuracy is flat over 1e-3 .. 0.1 on
 #: exploratory seeds 100-109, used for nothing else).
 OUTLIER = 0.01
 #: Relative tolerance under which two goal probabilities are a tie.

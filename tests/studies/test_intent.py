@@ -96,6 +96,7 @@ def test_recordings_rebuild_the_cubes_on_the_table_and_drop_unusable_trials():
 
 
 # -- estimators --------------------------------------------------------------------------------
+@pytest.mark.slow  # ~5-10 s: a batch of RT predictions
 def test_rt_scores_are_the_controllers_calls_per_tick(rt_onnx):
     from rtctl import ControllerConfig, Predictor
     from rtctl.config import PAPER_CUBES
@@ -248,6 +249,7 @@ def quick(tmp_path_factory, rt_onnx):
     return out, json.loads((out / "study_intent.json").read_text()), rt_onnx
 
 
+@pytest.mark.slow  # the --quick study: ~1.5-2 min of HIL recording
 def test_quick_run_writes_every_estimator_and_eps(quick):
     out, res, _ = quick
     assert (out / "study_intent.md").read_text().startswith("# Change-of-intent study")
@@ -280,6 +282,7 @@ def test_quick_run_writes_every_estimator_and_eps(quick):
     ]
 
 
+@pytest.mark.slow
 def test_quick_run_replays_to_the_same_numbers(quick):
     from rtctl import ControllerConfig, Predictor
 

@@ -115,6 +115,7 @@ def _finite(x):
     return isinstance(x, (int, float)) and math.isfinite(x)
 
 
+@pytest.mark.slow  # the --quick study: 10 HIL runs, ~4 min
 def test_quick_run_writes_json_markdown_and_png_for_every_method(quick):
     out, r = quick
     assert r["methods"] == list(settings.METHODS) and len(r["operators"]) == 2
@@ -144,6 +145,7 @@ def test_quick_run_writes_json_markdown_and_png_for_every_method(quick):
     assert (out / "study_shared_autonomy.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow
 def test_worker_count_does_not_change_a_run(quick):
     _, r = quick
     jobs = [

@@ -71,35 +71,30 @@ def soak_empty(rate: float, seconds: float, spin_us: float) -> dict:
 def soak(rate: float, seconds: float, model: str, seed: int, spin_us: float, variant: str) -> dict:
     if variant == "empty":
         return soak_empty(rate, seconds, spin_us)
-    from hil.run import run
+    from hil.config import RunConfig
 
+    opts = VARIANTS[variant]
+    cfg = RunConfig(
+        mode="rt",
+        model=model,
+        rounds=10_000,
+        seed=seed,
+        rate_hz=rate,
+        max_wall_s=seconds,
+        spin_us=spin_us,
+        rt_priority=opts["rt_priority"],
+        freeze_gc=opts.get("freeze_gc", True),
+        realtime=True,
+        interface="local" if variant.startswith("processes") else "virtual",
+    )
     if variant.startswith("processes"):
         from hil.processes import run_processes
 
-        res = run_processes(
-            rt_priority=VARIANTS[variant]["rt_priority"],
-            mode="rt",
-            model=model,
-            rounds=10_000,
-            seed=seed,
-            rate_hz=rate,
-            interface="local",
-            spin_us=spin_us,
-            session_s=seconds,
-        )
+        res = run_processes(cfg).to_dict()
     else:
-        res = run(
-            mode="rt",
-            model=model,
-            rounds=10_000,
-            seed=seed,
-            rate_hz=rate,
-            realtime=True,
-            max_wall_s=seconds,
-            progress=False,
-            spin_us=spin_us,
-            **VARIANTS[variant],
-        )
+        from hil.run import run
+
+        res = run(cfg).to_dict()
     rt = res["realtime"]
     return {
         "variant": variant,

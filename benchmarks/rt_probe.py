@@ -34,7 +34,7 @@ VARIANTS: dict[str, dict] = {
 def probe(name: str, seeds: range, model: str) -> dict:
     from dataclasses import replace
 
-    from hil.run import run
+    from hil.run import RunConfig, run
     from rtctl.assist import AssistConfig
 
     opts = dict(VARIANTS[name])
@@ -44,14 +44,10 @@ def probe(name: str, seeds: range, model: str) -> dict:
 
     times, inputs, paths, ok = [], [], [], 0
     for seed in seeds:
-        r = run(
-            mode=mode,
-            model=model if mode == "rt" else None,
-            rounds=1,
-            seed=seed,
-            controller=opts,
-            progress=False,
+        cfg = RunConfig(
+            mode=mode, model=model if mode == "rt" else None, seed=seed, controller=opts
         )
+        r = run(cfg).to_dict()
         good = [t for t in r["trials"] if t["success"]]
         ok += len(good)
         times.append(np.mean([t["time_s"] for t in good]))

@@ -1,27 +1,41 @@
 """The driver node: reads robot state and buttons off the bus, runs ``Controller.step()`` at the
-fixed rate, sends joint-velocity commands, and logs every step.
+fixed rate, sends joint-velocity commands, and keeps a bounded record of its steps.
 
-It trusts nothing it has not checked: frames with a bad length or CRC are dropped and counted;
-a ``JointState`` whose counter does not advance is ignored; with no fresh state for
-``stale_cycles`` cycles it *holds* (sends zero velocity, ``status`` "stale") instead of
-stepping the controller on old data. :meth:`DriverNode.cycle` is one deterministic step.
+It trusts nothing it has not checked: frames with a bad length or CRC, or an unknown ID, are
+dropped and counted (by :class:`hil.protocol.FrameError`); a ``JointState`` whose counter does
+not advance is ignored; with no fresh state for ``stale_cycles`` cycles it *holds* (sends zero
+velocity, ``status`` "stale") instead of stepping the controller on old data.
+:meth:`DriverNode.cycle` is one deterministic step (the lockstep run calls it directly).
+
+As its own process (``python -m hil.driver``, :func:`main`) it steps once per received
+``JointState``, follows the robot's ``Scene`` frames (a new trial: reset the controller on the
+cubes present, reset and enable the robot; ``DONE``: exit) and sends a heartbeat at 10 Hz.
+
+    python -m hil.driver --interface local --channel hil-1 --mode rt --out driver.json
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass, field
+import argparse
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
 
 import can
 import numpy as np
 
 from hil import protocol as P
+from hil.latency import LatencyHistogram
 from rtctl.controller import Controller
 
 
 @dataclass
 class StepLog:
-    """One driver step, as logged (numpy arrays are copies)."""
+    """One driver step, as kept (numpy arrays are copies): step index ``k`` in the trial, the
+    measured ``q (7,) [rad]``, the ``buttons (3,)`` in {-1, 0, 1}, the sent ``command (7,)
+    [rad/s]``, the step's status, the goal belief, the four blend weights and the controller's
+    compute time [us]."""
 
     k: int
     q: np.ndarray
@@ -35,6 +49,9 @@ class StepLog:
 
 @dataclass
 class DriverCounters:
+    """Frames the driver received, rejected (``by_reason``: :class:`~hil.protocol.FrameError`
+    values and ``repeated_state``), held cycles and commands sent."""
+
     rx_state: int = 0
     rx_buttons: int = 0
     rejected: int = 0
@@ -45,17 +62,25 @@ class DriverCounters:
 
 
 class DriverNode:
-    def __init__(self, bus: can.BusABC, controller: Controller, stale_cycles: int = 5) -> None:
+    """``Controller.step()`` on a bus. ``keep``: recent :class:`StepLog` records kept in
+    :attr:`log` (a bounded deque); every step's compute time goes into :attr:`latency`."""
+
+    def __init__(
+        self, bus: can.BusABC, controller: Controller, stale_cycles: int = 5, keep: int = 512
+    ) -> None:
         self.bus, self.ctl = bus, controller
         self.stale_cycles = stale_cycles
         self.counters = DriverCounters()
-        self.log: list[StepLog] = []
-        # called with every other frame (inside the CRC check: a ProtocolError it raises counts
-        # as a rejected frame); the separate driver process watches the Scene frames
+        self.log: deque[StepLog] = deque(maxlen=keep)
+        self.steps = 0  # cycles run, over every trial
+        self.latency = LatencyHistogram()  # compute_us of the steps that ran the controller
+        # called with every other valid-ID frame (inside the CRC check: a ProtocolError it
+        # raises counts as a rejected frame); the driver process watches the Scene frames
         self.on_other: Callable[[can.Message], None] | None = None
         self.reset_state()
 
     def reset_state(self) -> None:
+        """Forget the last state, buttons and counters (a new trial)."""
         self.q: np.ndarray | None = None
         self.dq = np.zeros(7)
         self.robot_mode = P.DISABLED
@@ -70,6 +95,7 @@ class DriverNode:
         self.counters.by_reason[why] = self.counters.by_reason.get(why, 0) + 1
 
     def handle(self, msg: can.Message) -> None:
+        """Check and take in one received frame."""
         fid, data = msg.arbitration_id, bytes(msg.data)
         try:
             if fid == P.STATE:
@@ -78,7 +104,7 @@ class DriverNode:
                     self._state_counter is not None
                     and (st.counter - self._state_counter) % 256 == 0
                 ):
-                    self._reject("repeated state")
+                    self._reject("repeated_state")
                     return
                 self._state_counter = st.counter
                 self.q, self.dq, self.robot_mode = st.q, st.dq, st.mode
@@ -88,29 +114,41 @@ class DriverNode:
                 bits, _ = P.decode_byte(fid, data)
                 self.buttons = P.bits_to_buttons(bits)
                 self.counters.rx_buttons += 1
+            elif fid not in P.LENGTHS:
+                self._reject(P.FrameError.UNKNOWN_ID.value)
             elif self.on_other is not None:
                 self.on_other(msg)
         except P.ProtocolError as e:
-            self._reject(str(e).split(": ", 1)[-1])
+            self._reject(e.reason.value)
 
     def poll(self) -> None:
         while (msg := self.bus.recv(timeout=0.0)) is not None:
             self.handle(msg)
 
     def send(self, fid: int, data: bytes) -> None:
-        self.bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False, is_fd=True))
+        self.bus.send(P.frame(fid, data))
 
     def enable(self) -> None:
-        self.send(P.ENABLE, P.encode_byte(P.ENABLE, 1, self._tx))
+        self.send(P.ENABLE, P.encode_byte(P.ENABLE, P.EnableRequest.ENABLE, self._tx))
 
     def reset_robot(self) -> None:
-        self.send(P.ENABLE, P.encode_byte(P.ENABLE, 2, self._tx))
+        self.send(P.ENABLE, P.encode_byte(P.ENABLE, P.EnableRequest.RESET, self._tx))
 
     def estop(self) -> None:
         self.send(P.ESTOP, P.encode_byte(P.ESTOP, 1, self._tx))
 
+    def begin_trial(self, q0: np.ndarray, goals: Sequence[Sequence[float]]) -> None:
+        """A new trial from the arm's pose ``q0 (7,) [rad]`` with ``goals`` (the cube centres on
+        the table [m]): reset and enable the robot, forget the last trial's state, reset the
+        controller."""
+        self.reset_robot()
+        self.enable()
+        self.reset_state()
+        self.ctl.reset(np.asarray(q0, dtype=float))
+        self.ctl.set_goals([tuple(float(v) for v in g) for g in goals])
+
     def cycle(self) -> StepLog:
-        """Poll, step the controller on fresh state (or hold), send the command, log."""
+        """Poll, step the controller on fresh state (or hold), send the command, record."""
         self._age += 1
         self.poll()
         q = self.q
@@ -141,11 +179,126 @@ class DriverNode:
             us,
         )
         self.log.append(rec)
+        if status in ("ok", "idle"):
+            self.latency.add(us)
+        self.steps += 1
         self._k += 1
         return rec
 
+    def report(self) -> dict:
+        """The driver's part of a run report: counters, steps run, step latency [us]."""
+        return {
+            "driver": asdict(self.counters),
+            "driver_log_steps": self.steps,
+            "step_latency_us": self.latency.summary(),
+        }
 
-if __name__ == "__main__":  # the node as its own process: hil/nodes.py
-    from hil.nodes import driver_main
 
-    raise SystemExit(driver_main())
+# -- the driver as its own process --------------------------------------------------------------
+def main(argv: list[str] | None = None) -> int:
+    """``python -m hil.driver``: the driver node as a process (module docstring)."""
+    from hil.nodecli import guarded
+
+    return guarded("driver", _main, argv)
+
+
+def _parser() -> argparse.ArgumentParser:
+    from hil.nodecli import common_options
+
+    ap = argparse.ArgumentParser(
+        prog="python -m hil.driver",
+        description="Controller.step() as a CAN node, one step per JointState (hil/driver.py).",
+    )
+    common_options(ap)
+    ap.add_argument("--mode", choices=("rt", "maxent", "teleop"), default="rt")
+    ap.add_argument("--model", default="models/rt-traj100k.onnx")
+    ap.add_argument("--faults", default=None, help="as hil.run --faults, on the driver's bus")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the fault injection")
+    return ap
+
+
+def _main(argv: list[str] | None) -> int:
+    from hil.bus import make_bus
+    from hil.faults import FaultConfig, FaultyBus
+    from hil.nodecli import write_report
+    from hil.pacing import prepare_realtime
+    from rtctl import ControllerConfig
+
+    args = _parser().parse_args(argv)
+    model = args.model if args.mode == "rt" else None
+    cfg = ControllerConfig(rate_hz=args.rate, mode=args.mode, model=model, goals=args.cubes)
+    ctl = Controller(cfg)
+    (raw,), _ = make_bus(args.interface, args.channel, 1)
+    fbus = FaultyBus(raw, FaultConfig.parse(args.faults, seed=args.seed)) if args.faults else None
+    driver = DriverNode(fbus if fbus is not None else raw, ctl)
+    setup = prepare_realtime(0)
+    try:
+        done = _serve(driver, fbus, args)
+    finally:
+        raw.shutdown()
+    report = {"node": "driver", "mode": args.mode, "model": model, "done": done}
+    report |= {"steps": driver.steps, **driver.report(), "setup": setup}
+    report["faults"] = None if fbus is None else asdict(fbus.counters)
+    write_report(report, args.out)
+    return 0
+
+
+def _serve(driver: DriverNode, fbus, args: argparse.Namespace) -> bool:
+    """The process loop: a step per ``JointState``, trials from the ``Scene`` frames; returns
+    whether the robot announced the end of the session."""
+    bus, rate = driver.bus, args.rate
+    scene: list[P.SceneFrame] = []
+
+    def on_other(m: can.Message) -> None:
+        if m.arbitration_id == P.SCENE:
+            scene.append(P.decode_scene(bytes(m.data)))
+
+    driver.on_other = on_other
+    hb_every = P.every(P.HEARTBEAT["driver"], rate)
+    trial, pending, seen = None, None, 0  # seen: JointStates received outside a trial
+    t0 = last_rx = time.monotonic()
+    while True:
+        msg = bus.recv(timeout=2.0 / rate)
+        now = time.monotonic()
+        if args.max_wall_s is not None and now - t0 > args.max_wall_s:
+            return False
+        if msg is not None:
+            last_rx = now
+            driver.handle(msg)
+        while scene:  # Scene frames, from handle() here or from the poll in cycle()
+            sc = scene.pop(0)
+            if sc.phase == P.DONE:
+                return True
+            if sc.phase == P.RUNNING and sc.trial != trial:
+                trial, pending = sc.trial, sc
+        if msg is None:
+            if now - last_rx > args.idle_s:
+                return False
+            if trial is not None:  # the robot went quiet: cycle anyway and hold
+                driver.cycle()
+            else:
+                driver.send(P.HEARTBEAT["driver"], P.encode_heartbeat("driver", 0, seen))
+            continue
+        if msg.arbitration_id != P.STATE:
+            continue
+        if trial is None:  # no trial yet: say we are here, command nothing
+            seen += 1
+            if seen % hb_every == 0:
+                driver.send(P.HEARTBEAT["driver"], P.encode_heartbeat("driver", 0, seen))
+            continue
+        if pending is not None and driver.q is not None:
+            driver.begin_trial(driver.q, [args.cubes[i] for i in pending.cubes()])
+            pending = None
+            from hil.pacing import gc_checkpoint
+
+            gc_checkpoint()
+        if fbus is not None:
+            fbus.advance(driver.steps / rate)
+        driver.cycle()
+        if driver.steps % hb_every == 0:
+            hb = P.encode_heartbeat("driver", 1, driver.steps)
+            driver.send(P.HEARTBEAT["driver"], hb)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -125,14 +125,7 @@ class FaultyBus:
         if c.estop_at_s is not None and not self._estop_sent and t >= c.estop_at_s:
             self._estop_sent = True
             self.counters.estops += 1
-            self._out(
-                can.Message(
-                    arbitration_id=P.ESTOP,
-                    data=P.encode_byte(P.ESTOP, 1, 0),
-                    is_extended_id=False,
-                    is_fd=True,
-                )
-            )
+            self._out(P.frame(P.ESTOP, P.encode_byte(P.ESTOP, 1, 0)))
         while self._held and self._held[0][0] <= t + 1e-12:
             self._out(self._held.popleft()[1])
 
@@ -164,7 +157,7 @@ class FaultyBus:
         if u[5] < c.bad_length:
             data = data[: len(data) // 2]
             n.bad_length += 1
-        out = can.Message(arbitration_id=fid, data=bytes(data), is_extended_id=False, is_fd=True)
+        out = P.frame(fid, bytes(data))
         copies = [out, out] if u[2] < c.duplicate else [out]
         if len(copies) == 2:
             n.duplicated += 1

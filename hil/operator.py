@@ -16,6 +16,12 @@ Policies (``OperatorConfig.policy``):
 random fraction of the way (the tick is recorded) complete the model. Everything comes from the
 ``numpy.random.Generator`` given to :meth:`Operator.reset`, so a seed fixes the whole behaviour.
 
+:class:`OperatorNode` puts the operator on the bus: it picks each trial's goal
+(:class:`hil.session.GoalOrder`), optionally an intent switch, and sends one ``Buttons`` frame per
+0.1 s tick. As its own process (``python -m hil.operator``, :func:`main`) it follows the robot's
+``Scene`` frames, sees the arm through the ``JointState`` frames (forward kinematics of the
+measured joints) and announces its target in its heartbeat.
+
 Calibration (:data:`CALIBRATION`): the teleop path / straight-line ratio should be ≈ 1.35, the
 paper's teleop row (specs/shared-control.md §3.1, §4.3). Measured in teleop on operator seeds
 1000-1009 (one round each, disjoint from any study's reported seeds; ``rtctl study
@@ -26,13 +32,18 @@ with the multi-axis share shifted too (:meth:`OperatorConfig.draw`) 1.336.
 
 from __future__ import annotations
 
+import argparse
 import itertools
+import time
 from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
+from hil import protocol as P
+from hil.session import GoalOrder, Instruction
 from rtctl.errors import ConfigError
+from rtctl.features import steps_per_tick
 
 _DIRS = np.array([c for c in itertools.product((-1, 0, 1), repeat=3) if any(c)], dtype=float)
 _SINGLE = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
@@ -264,7 +275,184 @@ class Operator:
         return out
 
 
-if __name__ == "__main__":  # the node as its own process: hil/nodes.py
-    from hil.nodes import operator_main
+class OperatorNode:
+    """An :class:`Operator` on a bus, for a scene of ``cubes (n, 3) [m]``.
 
-    raise SystemExit(operator_main())
+    Call :meth:`begin_trial` when a trial starts and :meth:`tick` every ``every`` control cycles
+    (one operator tick, 0.1 s: :func:`rtctl.features.steps_per_tick`); each tick sends one
+    ``Buttons`` frame. All draws (the goal order, the switch target, the operator's own) come
+    from ``rng``. ``switch``: in every trial with another cube on the table the operator changes
+    its mind once, to a cube drawn from ``rng`` (the operator's ``switch_fraction`` says
+    when). ``record``: keep the grasp point and the buttons of every tick
+    (:meth:`instruction`).
+    """
+
+    def __init__(
+        self,
+        bus,
+        operator: Operator,
+        cubes: np.ndarray,
+        rng: np.random.Generator,
+        rate_hz: float,
+        switch: bool = False,
+        record: bool = False,
+    ) -> None:
+        self.bus, self.op, self.rng = bus, operator, rng
+        self.cubes = np.asarray(cubes, dtype=float)
+        self.order = GoalOrder(len(self.cubes), rng)
+        self.every = steps_per_tick(rate_hz)
+        self.switch, self.record = switch, record
+        self.goal: int | None = None
+        self.target: int | None = None
+        self.active = False
+        self.inputs = 0  # ticks with a button held
+        self.frames_sent = 0
+        self._tx: dict[int, int] = {}
+        self._switched = False
+        self._path: list[list[float]] = []
+        self._pressed: list[list[int]] = []
+
+    def send(self, fid: int, data_of) -> None:
+        """Send frame ``fid`` with ``data_of(counter)`` (a rolling counter per frame ID)."""
+        c = self._tx.get(fid, 0)
+        self._tx[fid] = (c + 1) & 0xFF
+        self.bus.send(P.frame(fid, data_of(c)))
+        self.frames_sent += 1
+
+    def begin_trial(self, round_: int, present: list[int], x: np.ndarray) -> int | None:
+        """A trial of round ``round_`` starts with ``present`` cubes on the table and the grasp
+        point at ``x (3,) [m]``: pick the goal (and a switch target), reset the operator.
+        Returns the goal (``None``: the table is empty, nothing to do)."""
+        g = self.order.next(round_, present)
+        self.goal, self.target, self._switched = g, g, False
+        self._path, self._pressed = [], []
+        self.active = g is not None
+        if g is None:
+            return None
+        switch_to = None
+        if self.switch and len(present) > 1:
+            others = [i for i in present if i != g]
+            self.target = others[int(self.rng.integers(len(others)))]
+            switch_to = self.cubes[self.target]
+            self._switched = True
+        self.op.reset(self.cubes[g], self.rng, x, switch_to=switch_to)
+        return g
+
+    def tick(self, x: np.ndarray) -> np.ndarray:
+        """One operator tick: look at the grasp point ``x (3,) [m]``, press, send the buttons;
+        returns the direction ``(3,)`` in {-1, 0, 1} held for the next 0.1 s (zero when no
+        trial is running)."""
+        if self.active:
+            if self.record:
+                self._path.append([float(v) for v in x])
+            b = self.op.tick(x)
+            if self.record:
+                self._pressed.append([int(v) for v in b])
+        else:
+            b = np.zeros(3, dtype=int)
+        self.inputs += int(b.any())
+        bits = P.buttons_to_bits(b)
+        self.send(P.BUTTONS, lambda c: P.encode_byte(P.BUTTONS, bits, c))
+        return b
+
+    def end_trial(self) -> None:
+        """The trial is over: release every button."""
+        self.active = False
+        self.send(P.BUTTONS, lambda c: P.encode_byte(P.BUTTONS, 0, c))
+
+    def heartbeat(self) -> None:
+        """Say we are here, and which cube we aim for (``NO_CUBE``: none)."""
+        state = P.NO_CUBE if self.target is None else self.target
+        self.send(P.HEARTBEAT["operator"], lambda c: P.encode_heartbeat("operator", state, c))
+
+    def instruction(self) -> Instruction:
+        """What the operator was told in the current trial (:class:`hil.session.Instruction`)."""
+        tick = self.op.switch_tick if self.goal is not None else None
+        return Instruction(
+            goal=self.goal,
+            target=self.target,
+            switch_goal=self.target if self._switched else None,
+            switch_tick=None if tick is None else tick - 1,
+            path=self._path if self.record else None,
+            buttons=self._pressed if self.record else None,
+        )
+
+
+# -- the operator as its own process ------------------------------------------------------------
+def main(argv: list[str] | None = None) -> int:
+    """``python -m hil.operator``: the operator node as a process (module docstring)."""
+    from hil.nodecli import guarded
+
+    return guarded("operator", _main, argv)
+
+
+def _main(argv: list[str] | None) -> int:
+    from hil.bus import make_bus
+    from hil.nodecli import common_options, write_report
+
+    ap = argparse.ArgumentParser(
+        prog="python -m hil.operator",
+        description="The simulated six-button operator as a CAN node (hil/operator.py).",
+    )
+    common_options(ap)
+    ap.add_argument("--seed", type=int, default=0, help="the operator and its goal order")
+    args = ap.parse_args(argv)
+    op = Operator(OperatorConfig.draw(np.random.default_rng([args.seed, 1])))
+    (bus,), _ = make_bus(args.interface, args.channel, 1)
+    node = OperatorNode(bus, op, np.array(args.cubes), np.random.default_rng(args.seed), args.rate)
+    try:
+        done, states = _serve(node, args)
+    finally:
+        bus.shutdown()
+    report = {"node": "operator", "seed": args.seed, "done": done, "states_seen": states}
+    write_report(report | {"inputs": node.inputs, "frames_sent": node.frames_sent}, args.out)
+    return 0
+
+
+def _serve(node: OperatorNode, args: argparse.Namespace) -> tuple[bool, int]:
+    """The process loop: trials from the ``Scene`` frames, a tick every ``node.every``
+    ``JointState`` frames; returns (whether the session ended, states seen)."""
+    from rtctl.kinematics import PandaKinematics
+
+    kin, bus = PandaKinematics(), node.bus
+    trial, pending = None, None
+    states, ticks = 0, 0
+    t0 = last_rx = time.monotonic()
+    while True:
+        msg = bus.recv(timeout=0.5)
+        now = time.monotonic()
+        if args.max_wall_s is not None and now - t0 > args.max_wall_s:
+            return False, states
+        if msg is None:
+            if now - last_rx > args.idle_s:
+                return False, states
+            node.heartbeat()
+            continue
+        last_rx = now
+        fid, data = msg.arbitration_id, bytes(msg.data)
+        try:
+            if fid == P.SCENE:
+                sc = P.decode_scene(data)
+                if sc.phase == P.DONE:
+                    return True, states
+                if sc.phase == P.TRIAL_OVER and node.active:
+                    node.end_trial()
+                elif sc.phase == P.RUNNING and sc.trial != trial:
+                    trial, pending = sc.trial, sc
+                    node.active = False
+            elif fid == P.STATE:
+                q = P.decode_state(data).q
+                states += 1
+                if pending is not None:
+                    node.begin_trial(pending.round, pending.cubes(), kin.ee_pose(q).position)
+                    pending, ticks = None, 0
+                if ticks % node.every == 0:
+                    node.tick(kin.ee_pose(q).position)
+                    node.heartbeat()
+                ticks += 1
+        except P.ProtocolError:
+            pass  # a person ignores a garbled display; the robot counts bus errors
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,13 +1,15 @@
 """Start the three HIL node processes on one bus and merge their reports (``hil.run --processes``).
 
-Each node is its own ``python -m hil.robot|hil.driver|hil.operator`` process (hil/nodes.py);
-this module only launches them, waits, and folds the three JSON reports into the shape
-:func:`hil.run.run` returns, so a study or a test reads both the same way. If a node fails, the
-others are stopped and the error names the node and ends with its last stderr lines.
+Each node is its own ``python -m hil.robot|hil.driver|hil.operator`` process (each module's
+``main``); this module only launches them, waits, and folds the three JSON reports into the
+:class:`hil.report.RunReport` the lockstep :func:`hil.run.run` gives, so a study or a test
+reads both the same way. If a node fails, the others are stopped and the error names the node
+and ends with its last stderr lines.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -15,7 +17,13 @@ import tempfile
 import time
 from pathlib import Path
 
-from rtctl.errors import RtctlError
+from hil.config import RunConfig
+from hil.report import RunReport, realtime_report
+from hil.trial import Trial
+from rtctl.config import PAPER_CUBES
+from rtctl.errors import ConfigError, RtctlError
+
+NODES = ("robot", "driver", "operator")
 
 
 def _start_log(interface: str, channel: str, path: str):
@@ -36,88 +44,122 @@ def _start_log(interface: str, channel: str, path: str):
     return can.Notifier(bus, [logger, count]), logger, bus, count
 
 
-def run_processes(
-    mode: str = "rt",
-    model: str | None = "models/rt-traj100k.onnx",
-    rounds: int = 1,
-    seed: int = 0,
-    rate_hz: float = 250.0,
-    max_trial_s: float = 40.0,
-    interface: str = "local",
-    channel: str | None = None,
-    faults: str | None = None,
-    rt_priority: int = 0,
-    spin_us: float = 500.0,
-    timeout_s: float | None = None,
-    session_s: float | None = None,
-    log: str | None = None,
-) -> dict:
-    """Run ``rounds`` rounds with every node in its own process; returns :func:`hil.run.run`'s
-    keys (``trials``, ``summary``, ``robot``, ``driver``, ``realtime``, ...) plus
-    ``processes: True``. Real time only: the result is not bit-reproducible.
-
-    ``timeout_s``: wall-clock limit for the whole run (default: generous, from ``rounds`` and
-    ``max_trial_s``); past it the nodes are stopped and :class:`~rtctl.errors.RtctlError` raised.
-    ``session_s``: end the session after this long instead (the robot drops the unfinished trial
-    and announces the end; for soaks), whatever ``rounds`` says. ``log``: a python-can log of
-    every frame on the bus (wall-clock time stamps), written by a listener in this process.
-    """
-    import json
-
-    from hil.trial import summarize
-
-    if interface not in ("local", "socketcan"):
-        raise RtctlError(
-            f"interface {interface!r}: separate processes need a bus between processes "
-            "(socketcan, or local)"
+def _refuse_unsupported(cfg: RunConfig) -> None:
+    """What the node processes cannot do (yet) is refused, naming the field."""
+    if cfg.interface not in ("local", "socketcan"):
+        raise ConfigError(
+            f"RunConfig.interface={cfg.interface!r}: separate processes need a bus between "
+            "processes (socketcan, or local)"
         )
-    channel = channel or (f"hil-{os.getpid()}" if interface == "local" else "vcan0")
-    if timeout_s is None:
-        timeout_s = 60.0 + (session_s if session_s else 4 * rounds * (max_trial_s + 5.0))
-    common = ["--interface", interface, "--channel", channel, "--rate", f"{rate_hz:g}"]
+    default = RunConfig(mode=cfg.mode, model=cfg.model)
+    for name in ("operator", "switch", "record_paths", "controller"):
+        if getattr(cfg, name) != getattr(default, name):
+            raise ConfigError(
+                f"RunConfig.{name}={getattr(cfg, name)!r}: not supported by the node processes "
+                f"(expected {getattr(default, name)!r}; use the lockstep hil.run.run)"
+            )
+
+
+def _node_args(cfg: RunConfig, channel: str, timeout_s: float) -> dict[str, list[str]]:
+    """Each node process's command-line arguments."""
+    from hil.nodecli import cubes_arg
+
+    common = ["--interface", cfg.interface, "--channel", channel, "--rate", f"{cfg.rate_hz:g}"]
     common += ["--max-wall-s", f"{timeout_s:g}"]
+    if cfg.cubes != PAPER_CUBES:
+        common += ["--cubes", cubes_arg(cfg.cubes)]
+    robot = ["--rounds", str(cfg.rounds), "--max-trial-s", f"{cfg.max_trial_s:g}"]
+    robot += ["--rt-priority", str(cfg.rt_priority), "--spin-us", f"{cfg.spin_us:g}"]
+    if cfg.max_wall_s is not None:
+        robot += ["--session-s", f"{cfg.max_wall_s:g}"]
+    driver = ["--mode", cfg.mode, "--seed", str(cfg.seed)]
+    driver += (["--model", str(cfg.model)] if cfg.model else []) + (
+        ["--faults", cfg.faults] if cfg.faults else []
+    )
+    return {
+        "robot": common + robot,
+        "driver": common + driver,
+        "operator": common + ["--seed", str(cfg.seed)],
+    }
+
+
+def run_processes(cfg: RunConfig, *, timeout_s: float | None = None) -> RunReport:
+    """Run ``cfg`` with every node in its own process; the :class:`~hil.report.RunReport` of
+    :func:`hil.run.run`, with ``processes`` true and ``nodes`` the three node reports. Real time
+    only (``cfg.realtime`` is implied): the result is not bit-reproducible.
+
+    ``cfg.interface`` must cross processes (``"local"`` or ``"socketcan"``); ``operator``,
+    ``switch``, ``record_paths`` and ``controller`` overrides are lockstep-only and refused.
+    ``cfg.max_wall_s`` ends the session after that long (the robot drops the unfinished trial
+    and announces the end; for soaks), whatever ``rounds`` says. ``cfg.log``: a python-can log
+    of every frame on the bus (wall-clock time stamps), written by a listener in this process.
+    ``timeout_s``: wall-clock limit for the whole run (default: generous, from ``rounds`` and
+    ``max_trial_s``); past it the nodes are stopped and :class:`~rtctl.errors.RtctlError`
+    raised.
+    """
+    _refuse_unsupported(cfg)
+    channel = cfg.channel or (f"hil-{os.getpid()}" if cfg.interface == "local" else "vcan0")
+    if timeout_s is None:
+        per_round = len(cfg.cubes) * (cfg.max_trial_s + 5.0)
+        timeout_s = 60.0 + (cfg.max_wall_s or cfg.rounds * per_round)
+    args = _node_args(cfg, channel, timeout_s)
+    logging = _start_log(cfg.interface, channel, cfg.log) if cfg.log else None
+    try:
+        rep = _launch(args, timeout_s)
+    finally:
+        if logging is not None:
+            notifier, logger, bus, _ = logging
+            notifier.stop()
+            logger.stop()
+            bus.shutdown()
+    r, d, o = rep["robot"], rep["driver"], rep["operator"]
+    if not r["done"] or (cfg.max_wall_s is None and r["rounds_completed"] < cfg.rounds):
+        raise RtctlError(f"hil.robot stopped before the last trial ({len(r['trials'])} done)")
+    stats = dict(r["realtime"])
+    setup = stats.pop("setup", None)
+    return RunReport.build(
+        cfg,
+        channel,
+        [Trial(**t) for t in r["trials"]],
+        robot=r,
+        driver=d,
+        operator_sent=o["frames_sent"],
+        cycles=stats["cycles"],
+        faults=d["faults"],
+        logged_frames=None if logging is None else logging[3].n,
+        realtime=realtime_report(stats, setup),
+        processes=True,
+        nodes=rep,
+    )
+
+
+def _tail(f) -> str:
+    f.seek(0)
+    return " | ".join(f.read().decode(errors="replace").strip().splitlines()[-5:])
+
+
+def _launch(args: dict[str, list[str]], timeout_s: float) -> dict[str, dict]:
+    """Start the node processes, wait for them, return their JSON reports by node."""
     with tempfile.TemporaryDirectory(prefix="rtctl-hil-") as tmp:
-        out = {n: Path(tmp) / f"{n}.json" for n in ("robot", "driver", "operator")}
-        args = {
-            "robot": [
-                "--rounds",
-                str(rounds),
-                "--max-trial-s",
-                f"{max_trial_s:g}",
-                "--rt-priority",
-                str(rt_priority),
-                "--spin-us",
-                f"{spin_us:g}",
-            ]
-            + (["--session-s", f"{session_s:g}"] if session_s else []),
-            "driver": ["--mode", mode, "--seed", str(seed)]
-            + (["--model", str(model)] if model else [])
-            + (["--faults", faults] if faults else []),
-            "operator": ["--seed", str(seed)],
-        }
+        out = {n: Path(tmp) / f"{n}.json" for n in NODES}
         procs: dict[str, subprocess.Popen] = {}
-        logging = _start_log(interface, channel, log) if log else None
         errs = {n: open(Path(tmp) / f"{n}.err", "w+b") for n in out}  # noqa: SIM115
         try:
             for n in ("driver", "operator", "robot"):
-                cmd = [sys.executable, "-m", f"hil.{n}", *common, *args[n], "--out", str(out[n])]
+                cmd = [sys.executable, "-m", f"hil.{n}", *args[n], "--out", str(out[n])]
                 procs[n] = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=errs[n])
             t0 = time.monotonic()
             while any(p.poll() is None for p in procs.values()):
                 failed = [n for n, p in procs.items() if p.returncode not in (None, 0)]
                 if failed or time.monotonic() - t0 > timeout_s + 30:
                     n = failed[0] if failed else "robot"
-                    errs[n].seek(0)
-                    tail = errs[n].read().decode(errors="replace").strip().splitlines()[-5:]
                     why = f"exited with {procs[n].returncode}" if failed else "timed out"
-                    raise RtctlError(f"hil.{n} {why}: " + " | ".join(tail))
+                    raise RtctlError(f"hil.{n} {why}: {_tail(errs[n])}")
                 time.sleep(0.1)
             for n, p in procs.items():
                 if p.returncode != 0 or not out[n].exists():
-                    errs[n].seek(0)
-                    tail = errs[n].read().decode(errors="replace").strip().splitlines()[-5:]
-                    raise RtctlError(f"hil.{n} exited with {p.returncode}: " + " | ".join(tail))
-            rep = {n: json.loads(out[n].read_text()) for n in out}
+                    raise RtctlError(f"hil.{n} exited with {p.returncode}: {_tail(errs[n])}")
+            return {n: json.loads(out[n].read_text()) for n in out}
         finally:
             for p in procs.values():
                 if p.poll() is None:
@@ -128,49 +170,3 @@ def run_processes(
                         p.kill()
             for f in errs.values():
                 f.close()
-            if logging is not None:
-                notifier, logger, bus, count = logging
-                notifier.stop()
-                logger.stop()
-                bus.shutdown()
-    r, d, o = rep["robot"], rep["driver"], rep["operator"]
-    if not r["done"] or (session_s is None and r["rounds_completed"] < rounds):
-        raise RtctlError(f"hil.robot stopped before the last trial ({len(r['trials'])} done)")
-    trials = r["trials"]
-    return {
-        "mode": mode,
-        "model": model if mode == "rt" else None,
-        "seed": seed,
-        "rate_hz": rate_hz,
-        "interface": interface,
-        "channel": channel,
-        "processes": True,
-        "trials": trials,
-        "summary": summarize(trials, rounds),
-        "robot": {
-            "mode": r["mode"],
-            "accepted": r["accepted"],
-            "rejected": r["rejected"],
-            "rejected_by_reason": r["rejected_by_reason"],
-            "late_commands": r["late_commands"],
-        },
-        "driver": d["driver"],
-        "driver_log_steps": d["driver_log_steps"],
-        "cycles": r["realtime"]["cycles"],
-        "faults": d["faults"],
-        "frames": {
-            "robot_sent": r["frames_sent"],
-            "robot_received": r["accepted"] + r["rejected"],
-            "driver_sent": d["driver"]["tx_command"],
-            "driver_received": d["driver"]["rx_state"] + d["driver"]["rx_buttons"],
-            "operator_sent": o["frames_sent"],
-        },
-        "realtime": {
-            "deadline_misses": r["realtime"]["misses"],
-            "worst_lateness_ms": r["realtime"]["worst_lateness_ms"],
-            **r["realtime"],
-        },
-        "step_latency_us": d["step_latency_us"],
-        "nodes": rep,
-        "logged_frames": None if logging is None else logging[3].n,
-    }

@@ -14,18 +14,22 @@ ID          name    bytes  rate                  content
 0x180       State   48     state rate (250)      q1..7 int32 x 1e-7 rad, dq1..7 int16, mode
 0x200       Enable  8      on event              0 disable, 1 enable, 2 reset
 0x280       Scene   8      10 Hz + on change     trial, round, cubes present, grasped, phase
-0x300       Buttons 8      50 Hz                 +x -x +y -y +z -z bits
+0x300       Buttons 8      10 Hz                 +x -x +y -y +z -z bits (one per 0.1 s tick)
 0x701-703   Heart.  8      10 Hz                 node, state
 ==========  ======  =====  ====================  ===================================
 
 The codecs are precompiled :class:`struct.Struct` objects (cantools is ~30x slower per frame);
 tests/hil/test_protocol.py proves them byte-identical to cantools on the DBC for random in-range
-values. Decoders check length and CRC and raise :class:`ProtocolError`; counters and ranges are
-the receiving node's business.
+values. Decoders check length and CRC and raise :class:`ProtocolError` (its ``reason`` a
+:class:`FrameError`); counters and ranges are the receiving node's business. The send periods
+of the periodic frames are :data:`CYCLE_MS`, the DBC's ``GenMsgCycleTime`` (tests/hil/test_dbc.py
+checks the table against the DBC and against what the nodes send); :func:`frame` builds every
+frame a node puts on the bus.
 """
 
 from __future__ import annotations
 
+import enum
 import struct
 from dataclasses import dataclass
 from pathlib import Path
@@ -60,13 +64,57 @@ _BYTE_FRAME = struct.Struct("<B5xBB")  # one u8 signal, counter, crc (EStop, Ena
 _HEART = struct.Struct("<BB4xBB")
 _SCENE = struct.Struct("<HBBBBBB")
 
-# Scene.phase
+# SceneFrame.phase
 RUNNING, TRIAL_OVER, DONE = range(3)
-NO_CUBE = 255  # Scene.grasped / HeartbeatOperator.state: none
+NO_CUBE = 255  # SceneFrame.grasped / HeartbeatOperator.state: none
+
+
+#: Send period of each periodic frame [ms], the DBC's ``GenMsgCycleTime``; ``None``: every
+#: control cycle (the DBC writes :data:`CONTROL_CYCLE_MS`, the default 250 Hz). EStop and
+#: EnableRequest are sent on events only. Buttons go out once per operator tick, the model's
+#: 0.1 s (:data:`rtctl.features.MODEL_DT`).
+CYCLE_MS: dict[int, int | None] = {STATE: None, COMMAND: None, STATUS: 20, SCENE: 100}
+CYCLE_MS |= {BUTTONS: 100} | {i: 100 for i in HEARTBEAT.values()}
+#: The cycle time the DBC gives the control-rate frames (JointState, JointCommand): 250 Hz.
+CONTROL_CYCLE_MS = 4
+
+
+def every(frame_id: int, rate_hz: float) -> int:
+    """Control cycles between two sends of the periodic frame ``frame_id`` at ``rate_hz``
+    (:data:`CYCLE_MS`; at least 1)."""
+    ms = CYCLE_MS[frame_id]
+    return 1 if ms is None else max(1, round(ms * rate_hz / 1000))
+
+
+class EnableRequest(enum.IntEnum):
+    """``EnableRequest.request`` values (the DBC's value table)."""
+
+    DISABLE = 0
+    ENABLE = 1
+    RESET = 2  # clears a latched fault or e-stop
+
+
+class FrameError(enum.Enum):
+    """Why a frame failed :func:`check_frame`; the value is the receiving nodes' counter key."""
+
+    LENGTH = "length"
+    CHECKSUM = "checksum"
+    UNKNOWN_ID = "unknown_id"
 
 
 class ProtocolError(RtctlError):
-    """A frame that cannot be decoded: wrong length or failed CRC."""
+    """A frame that cannot be decoded; ``reason`` says why (count by it, not by the text)."""
+
+    def __init__(self, reason: FrameError, message: str) -> None:
+        super().__init__(message)
+        self.reason = reason
+
+
+def frame(frame_id: int, data: bytes):
+    """The ``can.Message`` of a HIL frame: CAN FD, 11-bit ID (every node sends through this)."""
+    import can
+
+    return can.Message(arbitration_id=frame_id, data=data, is_extended_id=False, is_fd=True)
 
 
 def _crc_table() -> tuple[int, ...]:
@@ -103,11 +151,13 @@ def check_frame(frame_id: int, data: bytes | bytearray) -> None:
     """Raise :class:`ProtocolError` for an unknown ID, a wrong length or a failed CRC."""
     n = LENGTHS.get(frame_id)
     if n is None:
-        raise ProtocolError(f"unknown frame ID 0x{frame_id:03X}")
+        raise ProtocolError(FrameError.UNKNOWN_ID, f"unknown frame ID 0x{frame_id:03X}")
     if len(data) != n:
-        raise ProtocolError(f"frame 0x{frame_id:03X}: {len(data)} bytes, expected {n}")
+        raise ProtocolError(
+            FrameError.LENGTH, f"frame 0x{frame_id:03X}: {len(data)} bytes, expected {n}"
+        )
     if crc8(bytes(data[:-1]), frame_id) != data[-1]:
-        raise ProtocolError(f"frame 0x{frame_id:03X}: CRC mismatch")
+        raise ProtocolError(FrameError.CHECKSUM, f"frame 0x{frame_id:03X}: CRC mismatch")
 
 
 # -- JointState --------------------------------------------------------------------------------
@@ -155,13 +205,6 @@ def encode_status(mode: int, errors: int, rejected: int, counter: int) -> bytes:
     return _seal(STATUS, bytearray(body))
 
 
-def decode_status(data: bytes) -> tuple[int, int, int, int]:
-    """``(mode, errors, rejected, counter)``."""
-    check_frame(STATUS, data)
-    mode, errors, rejected, counter, _ = _STATUS.unpack(data)
-    return mode, errors, rejected, counter
-
-
 # -- one-byte frames ---------------------------------------------------------------------------
 def encode_byte(frame_id: int, value: int, counter: int) -> bytes:
     """EStop (engage), EnableRequest (request) or Buttons (bits +x -x +y -y +z -z)."""
@@ -207,7 +250,7 @@ def decode_heartbeat(frame_id: int, data: bytes) -> tuple[int, int, int]:
 
 # -- Scene -------------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class Scene:
+class SceneFrame:
     """What the simulated scene announces: ``present`` bit i = cube i on the table; ``grasped``
     the cube the last trial took (:data:`NO_CUBE`: none); ``phase`` RUNNING / TRIAL_OVER / DONE."""
 
@@ -223,15 +266,15 @@ class Scene:
         return [i for i in range(8) if self.present >> i & 1]
 
 
-def encode_scene(s: Scene, counter: int) -> bytes:
+def encode_scene(s: SceneFrame, counter: int) -> bytes:
     body = _SCENE.pack(s.trial, s.round, s.present, s.grasped, s.phase, counter & 0xFF, 0)
     return _seal(SCENE, bytearray(body))
 
 
-def decode_scene(data: bytes) -> Scene:
+def decode_scene(data: bytes) -> SceneFrame:
     check_frame(SCENE, data)
     trial, rnd, present, grasped, phase, counter, _ = _SCENE.unpack(data)
-    return Scene(trial, rnd, present, grasped, phase, counter)
+    return SceneFrame(trial, rnd, present, grasped, phase, counter)
 
 
 # -- bus load ----------------------------------------------------------------------------------
@@ -266,7 +309,6 @@ def bus_load(
 
 
 def default_traffic(rate_hz: float = 250.0) -> dict[int, float]:
-    """Frames per second of a HIL run at control/state rate ``rate_hz``."""
-    t = {STATE: rate_hz, COMMAND: rate_hz, STATUS: 50.0, BUTTONS: 50.0, SCENE: 10.0}
-    t |= {fid: 10.0 for fid in HEARTBEAT.values()}
-    return t
+    """Frames per second of a HIL run at control/state rate ``rate_hz`` (every periodic frame of
+    :data:`CYCLE_MS`; the event frames EStop and EnableRequest are left out)."""
+    return {fid: rate_hz if ms is None else 1000.0 / ms for fid, ms in CYCLE_MS.items()}

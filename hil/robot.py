@@ -13,22 +13,40 @@ Like a real arm it protects itself. Per control cycle (``rate_hz``, physics at 1
   until ``EnableRequest(RESET)``; ``RESET`` then ``ENABLE`` resume;
 * an enabled cycle without a new command holds the previous one and counts in
   ``late_commands`` (what a controller in another process shows as its deadline misses);
-* ``JointState`` goes out every cycle, ``RobotStatus`` at 50 Hz, a heartbeat at 10 Hz.
+* ``JointState`` goes out every cycle, ``RobotStatus`` at 50 Hz, a heartbeat at 10 Hz (the
+  periods of :data:`hil.protocol.CYCLE_MS`).
 
 :meth:`RobotNode.cycle` is one deterministic step (lockstep runs call it directly); the node
 never reads the clock.
+
+As its own process (``python -m hil.robot``, :func:`main`) the robot also owns the experiment
+around the arm, a :class:`hil.session.TrialSession` (the cubes, the trials, the grasp trigger),
+and announces it in ``Scene`` frames: ``RUNNING`` at 10 Hz and at every trial start,
+``TRIAL_OVER`` at a trial's end, ``DONE`` when the session ends. It publishes its state until
+both peers' heartbeats are heard, then paces the cycles by the monotonic clock.
+
+    python -m hil.robot --interface local --channel hil-1 --rounds 1 --out robot.json
 """
 
 from __future__ import annotations
 
+import argparse
+import sys
+import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import can
 import numpy as np
 
 from hil import protocol as P
 from rtctl.limits import PANDA, JointCommandLimiter
+
+_FLAG = {
+    P.FrameError.LENGTH: P.ERR_LENGTH,
+    P.FrameError.CHECKSUM: P.ERR_CHECKSUM,
+    P.FrameError.UNKNOWN_ID: P.ERR_UNKNOWN_ID,
+}
 
 
 @dataclass(frozen=True)
@@ -51,12 +69,14 @@ class RobotNode:
         self.substeps = max(1, round(1.0 / steps))
         world.p.setTimeStep(cfg.physics_dt)
         self.dt = 1.0 / cfg.rate_hz
+        self._status_every = P.every(P.STATUS, cfg.rate_hz)
+        self._heartbeat_every = P.every(P.HEARTBEAT["robot"], cfg.rate_hz)
         self.brake = JointCommandLimiter(self.limits, self.dt)
         self.mode = P.DISABLED
         self.errors = 0
         self.rejected = 0
         self.accepted = 0
-        self.counts = {k: 0 for k in ("length", "checksum", "counter", "limit", "unknown_id")}
+        self.counts = {e.value: 0 for e in P.FrameError} | {"counter": 0, "limit": 0}
         self._last_counter: int | None = None
         self._cmd = np.zeros(7)
         self._since_cmd = 0
@@ -66,7 +86,7 @@ class RobotNode:
         # enabled cycles that found no new command since the last one (the controller was late;
         # the previous command is held, as a real arm holds it until its watchdog trips)
         self.late_commands = 0
-        # called with every valid-ID frame not for the robot (hil.scene watches the buttons)
+        # called with every valid-ID frame not for the robot (hil.session watches the buttons)
         self.on_other: Callable[[can.Message], None] | None = None
 
     # -- receive ------------------------------------------------------------------------------
@@ -87,10 +107,7 @@ class RobotNode:
         try:
             P.check_frame(fid, data)
         except P.ProtocolError as e:
-            if "bytes" in str(e):
-                self._reject(P.ERR_LENGTH, "length")
-            else:
-                self._reject(P.ERR_CHECKSUM, "checksum")
+            self._reject(_FLAG[e.reason], e.reason.value)
             return
         if fid == P.ESTOP:
             engage, _ = P.decode_byte(fid, data)
@@ -101,14 +118,14 @@ class RobotNode:
             return
         if fid == P.ENABLE:
             req, _ = P.decode_byte(fid, data)
-            if req == 2:  # reset a latched fault
+            if req == P.EnableRequest.RESET:  # clear a latched fault or e-stop
                 self.mode, self.errors = P.DISABLED, 0
-            elif req == 1 and self.mode == P.DISABLED:
+            elif req == P.EnableRequest.ENABLE and self.mode == P.DISABLED:
                 self.mode = P.ENABLED
                 self._since_cmd = 0
                 self._last_counter = None
                 self.brake.reset(self.world.joint_state()[1])
-            elif req == 0:
+            elif req == P.EnableRequest.DISABLE:
                 self.mode = P.DISABLED
             return
         dq, counter = P.decode_command(data)
@@ -159,20 +176,170 @@ class RobotNode:
         for _ in range(self.substeps):
             w.p.stepSimulation()
         q, dq = w.joint_state()
-        self._send(P.STATE, P.encode_state(q, dq, self.mode, self._tx))
-        if self._k % max(1, round(self.cfg.rate_hz / 50)) == 0:
-            self._send(P.STATUS, P.encode_status(self.mode, self.errors, self.rejected, self._tx))
-        if self._k % max(1, round(self.cfg.rate_hz / 10)) == 0:
-            self._send(P.HEARTBEAT["robot"], P.encode_heartbeat("robot", self.mode, self._tx))
+        self.send(P.STATE, P.encode_state(q, dq, self.mode, self._tx))
+        if self._k % self._status_every == 0:
+            self.send(P.STATUS, P.encode_status(self.mode, self.errors, self.rejected, self._tx))
+        if self._k % self._heartbeat_every == 0:
+            self.send(P.HEARTBEAT["robot"], P.encode_heartbeat("robot", self.mode, self._tx))
         self._tx = (self._tx + 1) & 0xFF
         self._k += 1
 
-    def _send(self, fid: int, data: bytes) -> None:
+    def send(self, fid: int, data: bytes) -> None:
+        """Put one frame on the bus (counted in :attr:`frames_sent`)."""
         self.frames_sent += 1
-        self.bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False, is_fd=True))
+        self.bus.send(P.frame(fid, data))
+
+    def home(self, q: np.ndarray) -> None:
+        """A homing motion: the arm is put at ``q (7,) [rad]`` and, as a real arm after homing,
+        the node falls back to ``DISABLED`` with its error flags cleared (the driver must reset
+        and enable it)."""
+        self.world.reset_arm(np.asarray(q, dtype=float))
+        self.mode, self.errors = P.DISABLED, 0
+
+    def report(self) -> dict:
+        """The robot's part of a run report: its mode, the commands it accepted and rejected."""
+        return {
+            "mode": P.MODE_NAMES[self.mode],
+            "accepted": self.accepted,
+            "rejected": self.rejected,
+            "rejected_by_reason": dict(self.counts),
+            "late_commands": self.late_commands,
+        }
 
 
-if __name__ == "__main__":  # the node as its own process: hil/nodes.py
-    from hil.nodes import robot_main
+# -- the robot and its scene as their own process -----------------------------------------------
+def main(argv: list[str] | None = None) -> int:
+    """``python -m hil.robot``: the robot node and its scene as a process (module docstring)."""
+    from hil.nodecli import guarded
 
-    raise SystemExit(robot_main())
+    return guarded("robot", _main, argv)
+
+
+def _parser() -> argparse.ArgumentParser:
+    from hil.nodecli import common_options
+
+    ap = argparse.ArgumentParser(
+        prog="python -m hil.robot",
+        description="The simulated Panda and its cube scene as a CAN node (hil/robot.py).",
+    )
+    common_options(ap)
+    ap.add_argument("--rounds", type=int, default=1, help="rounds of one trial per cube")
+    ap.add_argument(
+        "--session-s",
+        type=float,
+        default=None,
+        help="end the session after this long (the unfinished trial is dropped; for soaks)",
+    )
+    ap.add_argument("--max-trial-s", type=float, default=40.0, help="end a trial unfinished")
+    ap.add_argument(
+        "--watchdog-cycles", type=int, default=20, help="cycles without a command -> COMM_FAULT"
+    )
+    ap.add_argument("--wait-s", type=float, default=60.0, help="wait this long for the peers")
+    ap.add_argument("--spin-us", type=float, default=500.0, help="busy-wait before deadlines")
+    ap.add_argument("--rt-priority", type=int, default=0, help="SCHED_FIFO priority (0: off)")
+    ap.add_argument("--gui", action="store_true", help="open PyBullet's window")
+    return ap
+
+
+def _main(argv: list[str] | None) -> int:
+    from hil.bus import make_bus
+    from hil.nodecli import write_report
+    from hil.world import PandaWorld, WorldConfig
+
+    args = _parser().parse_args(argv)
+    (bus,), ch = make_bus(args.interface, args.channel, 1)
+    world = PandaWorld(WorldConfig(physics_dt=0.001, steps_per_tick=4), gui=args.gui)
+    try:
+        cfg = RobotConfig(rate_hz=args.rate, watchdog_cycles=args.watchdog_cycles)
+        robot = RobotNode(bus, world, cfg)
+        report = {"node": "robot", "interface": args.interface, "channel": ch}
+        report |= {"rate_hz": args.rate, **_serve(robot, args, ch)}
+    finally:
+        world.close()
+        bus.shutdown()
+    write_report(report, args.out)
+    return 0
+
+
+def _wait_for_peers(robot: RobotNode, args: argparse.Namespace, ch: str) -> None:
+    """Publish the (disabled) state until both peers' heartbeats are heard."""
+    from hil.pacing import Pacer
+    from rtctl.errors import RtctlError
+    from rtctl.limits import Q_READY
+
+    seen: set[int] = set()
+    peers = {P.HEARTBEAT["driver"], P.HEARTBEAT["operator"]}
+    robot.on_other = lambda m: seen.add(m.arbitration_id)
+    robot.home(np.array(Q_READY))
+    pacer = Pacer(args.rate, args.spin_us)
+    t0 = time.monotonic()
+    while not peers <= seen:
+        if time.monotonic() - t0 > args.wait_s:
+            missing = sorted(f"0x{i:03X}" for i in peers - seen)
+            raise RtctlError(
+                f"no heartbeat from {', '.join(missing)} "
+                f"on {args.interface}:{ch} within {args.wait_s:g} s"
+            )
+        robot.cycle()
+        pacer.wait()
+
+
+def _serve(robot: RobotNode, args: argparse.Namespace, ch: str) -> dict:
+    """The process loop: the session's trials, paced, announced in ``Scene`` frames; returns the
+    robot's report."""
+    from hil.pacing import Pacer, gc_checkpoint, prepare_realtime
+    from hil.session import TrialSession
+    from rtctl.limits import Q_READY
+
+    _wait_for_peers(robot, args, ch)
+    session = TrialSession(
+        robot, np.array(args.cubes), np.array(Q_READY), args.rounds, args.max_trial_s
+    )
+    scene_tx = 0
+
+    def announce(phase: int) -> None:
+        nonlocal scene_tx
+        robot.send(P.SCENE, P.encode_scene(session.frame(phase), scene_tx))
+        scene_tx += 1
+
+    setup = prepare_realtime(args.rt_priority)
+    pacer = Pacer(args.rate, args.spin_us)
+    scene_every = P.every(P.SCENE, args.rate)
+    session.begin()
+    session.start()
+    announce(P.RUNNING)
+    t0 = time.monotonic()
+    while not session.done:
+        if not session.cycle():
+            trial = session.end()
+            announce(P.TRIAL_OVER)
+            gc_checkpoint()
+            sys.stderr.write(f"hil.robot: trial {len(session.trials)}: {asdict(trial)}\n")
+            if not session.done:
+                session.begin()
+                session.start()
+                announce(P.RUNNING)
+        elif session.k % scene_every == 0:
+            announce(P.RUNNING)
+        elapsed = time.monotonic() - t0
+        if args.session_s is not None and elapsed > args.session_s:
+            session.finish()
+        elif args.max_wall_s is not None and elapsed > args.max_wall_s:
+            break
+        else:
+            pacer.wait()
+    if session.done:
+        for _ in range(3):  # frames can be lost: say it more than once
+            announce(P.DONE)
+    return {
+        "trials": [asdict(t) for t in session.trials],
+        "done": session.done,
+        "rounds_completed": session.round,
+        **robot.report(),
+        "frames_sent": robot.frames_sent,
+        "realtime": {**pacer.stats.as_dict(), "setup": setup},
+    }
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -4,15 +4,16 @@
 
 Three nodes on one bus: the robot (``hil.robot``), the driver running the controller
 (``hil.driver``) and the simulated six-button operator (``hil.operator``), which watches the
-arm in the simulator (as a person watches the real one) and publishes its buttons. The bus is
-python-can's ``virtual`` interface (in-process) unless ``--interface socketcan`` is given and
-the kernel has CAN.
+arm in the simulator (as a person watches the real one) and publishes its buttons. The trials
+around them are a ``hil.session.TrialSession``. The bus is python-can's ``virtual`` interface
+(in-process) unless ``--interface socketcan`` is given and the kernel has CAN; with
+``--processes`` each node is its own process (``hil.processes``).
 
 Lockstep: each control cycle runs operator (every 0.1 s), driver, robot, in that order, as fast
-as the CPU allows, so a seed gives the same run bit for bit. A round visits the paper's 4 cubes
-in a seeded random order; a trial ends with the grasp trigger (grasp point within 7 cm of a cube
-in x-y and below 10 cm, the XY-nearest cube is "grasped" and removed) or after ``--max-trial-s``;
-the next trial starts from home.
+as the CPU allows, so a seed gives the same run bit for bit. A round visits the cubes (the
+paper's 4) in a seeded random order; a trial ends with the grasp trigger (grasp point within
+7 cm of a cube in x-y and below 10 cm, the XY-nearest cube is "grasped" and removed) or after
+``--max-trial-s``; the next trial starts from home.
 
 Real time (``--realtime``): cycle ``n`` is due at ``t0 + n / rate``; the loop sleeps until
 ``--spin-us`` before it, then busy-waits. Sleeping through the whole gap costs more than it
@@ -30,328 +31,204 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from dataclasses import asdict
+import time
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from hil.bus import default_interface, make_bus
-from hil.trial import Trial, grasp_trigger, summarize
-from rtctl.config import PAPER_CUBES
+from hil.config import RunConfig
+from hil.report import RunReport, realtime_report
 
-HOME_GRASP = (0.307, 0.0, 0.485)
+__all__ = ["RunConfig", "RunReport", "main", "run"]
+
+
+@dataclass
+class _Rig:
+    """The nodes of a lockstep run on one bus, the session around them and the bus log."""
+
+    cfg: RunConfig
+    buses: list
+    channel: str | None
+    world: Any
+    robot: Any  # hil.robot.RobotNode
+    driver: Any  # hil.driver.DriverNode
+    operator: Any  # hil.operator.OperatorNode
+    session: Any  # hil.session.TrialSession
+    fbus: Any = None  # hil.faults.FaultyBus on the driver's bus, or None
+    logger: Any = None
+    pacer: Any = None
+    cycles: int = 0
+    logged: int = 0
+    traces: list[dict] = field(default_factory=list)
+
+    def drain_log(self) -> None:
+        """Write the frames on the bus to the log, stamped with bus time (so a seed's logs
+        are identical)."""
+        if self.logger is None:
+            return
+        lbus = self.buses[3]
+        while (m := lbus.recv(timeout=0.0)) is not None:
+            m.timestamp = self.cycles / self.cfg.rate_hz
+            m.channel = 0
+            self.logger.on_message_received(m)
+            self.logged += 1
+
+    def close(self) -> None:
+        self.world.close()
+        if self.logger is not None:
+            self.logger.stop()
+        for b in self.buses:
+            b.shutdown()
+
+
+def _build(cfg: RunConfig, gui: bool) -> _Rig:
+    from hil.bus import make_bus
+    from hil.driver import DriverNode
+    from hil.faults import FaultConfig, FaultyBus
+    from hil.operator import Operator, OperatorNode
+    from hil.pacing import Pacer
+    from hil.robot import RobotConfig, RobotNode
+    from hil.session import TrialSession
+    from hil.world import PandaWorld, WorldConfig
+    from rtctl import Controller
+    from rtctl.limits import Q_READY
+
+    buses, ch = make_bus(cfg.interface, cfg.channel, 4 if cfg.log is not None else 3)
+    rbus, dbus, obus = buses[:3]
+    logger = None
+    try:
+        if cfg.log is not None:
+            import can
+
+            Path(cfg.log).parent.mkdir(parents=True, exist_ok=True)
+            logger = can.Logger(str(cfg.log))
+        world = PandaWorld(WorldConfig(physics_dt=0.001, steps_per_tick=4), gui=gui)
+    except BaseException:
+        for b in buses:
+            b.shutdown()
+        raise
+    rig = _Rig(cfg, buses, ch, world, None, None, None, None, logger=logger)
+    try:
+        ctl = Controller(cfg.controller_config())
+        rig.robot = RobotNode(rbus, world, RobotConfig(rate_hz=cfg.rate_hz))
+        if cfg.faults is not None:
+            rig.fbus = FaultyBus(dbus, FaultConfig.parse(cfg.faults, seed=cfg.seed))
+        rig.driver = DriverNode(rig.fbus if rig.fbus is not None else dbus, ctl)
+        op = Operator(cfg.operator_config())
+        rng = np.random.default_rng(cfg.seed)
+        cubes = np.array(cfg.cubes)
+        rig.operator = OperatorNode(
+            obus, op, cubes, rng, cfg.rate_hz, switch=cfg.switch, record=cfg.record_paths
+        )
+        home = np.array(Q_READY, dtype=float)
+        rig.session = TrialSession(rig.robot, cubes, home, cfg.rounds, cfg.max_trial_s)
+        rig.pacer = Pacer(cfg.rate_hz, cfg.spin_us) if cfg.realtime else None
+    except BaseException:
+        rig.close()
+        raise
+    return rig
+
+
+def _trial(rig: _Rig, t0: float, trace: dict | None) -> bool:
+    """One lockstep trial, operator -> driver -> robot each cycle; returns ``False`` when the
+    session's wall-clock time ran out (the trial is dropped)."""
+    from hil.pacing import gc_checkpoint
+
+    cfg, s, d, o = rig.cfg, rig.session, rig.driver, rig.operator
+    s.begin()
+    present = list(s.present)
+    d.begin_trial(s.home, [cfg.cubes[i] for i in present])
+    rig.robot.cycle()  # the robot takes the reset and the enable
+    if cfg.realtime and cfg.freeze_gc:
+        gc_checkpoint()
+    s.start()
+    o.begin_trial(s.round, present, s.x)
+    going = True
+    while going:
+        if s.k % o.every == 0:
+            o.tick(s.x)
+        if rig.fbus is not None:
+            rig.fbus.advance(rig.cycles / cfg.rate_hz)
+        rec = d.cycle()
+        going = s.cycle()
+        rig.cycles += 1
+        rig.drain_log()
+        if trace is not None:
+            trace["x"].append(s.x.copy())
+            trace["weights"].append(rec.weights)
+            trace["buttons"].append(rec.buttons)
+            probs = np.zeros(len(cfg.cubes))
+            if rec.goal_probs is not None:
+                probs[present] = rec.goal_probs[: len(present)]
+            trace["probs"].append(probs)
+        if cfg.max_wall_s is not None and s.k % 250 == 0:
+            if time.monotonic() - t0 > cfg.max_wall_s:
+                s.finish()
+                return False
+        if rig.pacer is not None:
+            rig.pacer.wait()
+    s.end(o.instruction())
+    if trace is not None:
+        rig.traces.append({"goal": o.goal, **{k: np.array(v) for k, v in trace.items()}})
+    return True
 
 
 def run(
-    mode: str = "rt",
-    model: str | None = "models/rt-traj100k.onnx",
-    rounds: int = 1,
-    seed: int = 0,
-    rate_hz: float = 250.0,
-    max_trial_s: float = 40.0,
-    max_wall_s: float | None = None,
-    interface: str = "virtual",
-    channel: str | None = None,
-    operator_cfg=None,
-    progress: bool = True,
-    faults=None,
-    figure: str | None = None,
-    log: str | None = None,
-    realtime: bool = False,
-    gui: bool = False,
-    controller: dict | None = None,
-    switch: bool = False,
-    record_paths: bool = False,
-    spin_us: float = 500.0,
-    rt_priority: int = 0,
-    freeze_gc: bool = True,
-) -> dict:
-    """Run ``rounds`` rounds in lockstep; returns the metrics (see the module docstring).
+    cfg: RunConfig, *, progress: bool = False, figure: str | None = None, gui: bool = False
+) -> RunReport:
+    """Run ``cfg`` in lockstep (module docstring) and report it.
 
-    ``controller``: extra :class:`rtctl.ControllerConfig` fields (e.g. ``{"maxent":
-    MaxEntConfig(frozen_state=True)}``). ``switch``: the operator changes its mind once per
-    trial, from the trial's goal to another remaining cube (drawn from the run's seed) at a
-    fraction ``OperatorConfig.switch_fraction`` of the way; the trial then counts as a success
-    when it grasps the new goal. ``record_paths``: each trial also carries ``path`` (the grasp
-    point [m] at every operator tick, 0.1 s apart, as nested lists), ``buttons`` (the direction
-    in {-1, 0, 1}^3 the operator chose at that tick, held for the next 0.1 s), ``switch_tick``
-    (index into ``path`` of the first tick aimed at the new goal, or ``None``) and
-    ``switch_goal``. ``spin_us``: in ``realtime``, busy-wait this long before each deadline
-    instead of sleeping through it. ``rt_priority`` (1..99) and ``freeze_gc``: the real-time
-    process set-up of :func:`hil.pacing.prepare_realtime` (in ``realtime`` only; the garbage
-    collector is frozen again at every trial start).
+    ``progress``: a progress bar over trials on stderr. ``figure``: a PNG of the first round
+    (path, blend weights, goal belief; :func:`hil.figures.round_figure`). ``gui``: open
+    PyBullet's window (use ``cfg.realtime``).
     """
-    import time
-
-    from hil import protocol as P
-    from hil.driver import DriverNode
-    from hil.operator import Operator, OperatorConfig
-    from hil.robot import RobotConfig, RobotNode
-    from hil.world import PandaWorld, WorldConfig
-    from rtctl import Controller, ControllerConfig
-    from rtctl.limits import Q_READY
+    from hil.pacing import prepare_realtime, release_realtime
     from rtctl.progress import Progress
 
-    buses, ch = make_bus(interface, channel, 4 if log is not None else 3)
-    rbus, dbus, obus = buses[:3]
-    lbus = buses[3] if log is not None else None
-    logger = None
-    if log is not None:
-        import can
-
-        Path(log).parent.mkdir(parents=True, exist_ok=True)
-        logger = can.Logger(str(log))
-    logged = 0
-    from hil.pacing import Pacer, gc_checkpoint, prepare_realtime, release_realtime
-
-    pacer = Pacer(rate_hz, spin_us) if realtime else None
-    rt_setup = None
-    tx_total = 0
-    world = PandaWorld(WorldConfig(physics_dt=0.001, steps_per_tick=4), gui=gui)
-    cubes = np.array(PAPER_CUBES)
-    ctl = Controller(
-        ControllerConfig(rate_hz=rate_hz, mode=mode, model=model, **(controller or {}))
-    )
-    robot = RobotNode(rbus, world, RobotConfig(rate_hz=rate_hz))
-    from hil.faults import FaultConfig, FaultyBus
-
-    if isinstance(faults, str):
-        faults = FaultConfig.parse(faults, seed=seed)
-    fbus = FaultyBus(dbus, faults) if faults is not None else None
-    driver = DriverNode(fbus if fbus is not None else dbus, ctl)
-    cycles = 0
-    rng = np.random.default_rng(seed)
-    op_cfg = operator_cfg or OperatorConfig.draw(np.random.default_rng([seed, 1]))
-    if switch and op_cfg.switch_fraction is None:
-        from dataclasses import replace
-
-        op_cfg = replace(op_cfg, switch_fraction=(0.2, 0.8))
-    op = Operator(op_cfg)
-    spt = ctl.cfg.steps_per_tick
-    trials: list[Trial] = []
-    traces: list[dict] = []
-    bar = Progress(rounds * 4, desc=f"hil {mode}", unit="trial") if progress else None
-    q_home = np.array(Q_READY, dtype=float)
-    tx = 0
+    rig = _build(cfg, gui)
+    total = cfg.rounds * len(cfg.cubes)
+    bar = Progress(total, desc=f"hil {cfg.mode}", unit="trial") if progress else None
+    setup = None
     try:
-        if realtime:
-            rt_setup = prepare_realtime(rt_priority, freeze_gc)
-        t_wall0 = time.monotonic()
-        out_of_time = False
-        for r in range(rounds):
-            if out_of_time:
+        if cfg.realtime:
+            setup = prepare_realtime(cfg.rt_priority, cfg.freeze_gc)
+        t0 = time.monotonic()
+        while not rig.session.done:
+            record = figure is not None and rig.session.round == 0
+            trace = {"x": [], "probs": [], "weights": [], "buttons": []} if record else None
+            if not _trial(rig, t0, trace):
                 break
-            remaining = list(range(4))
-            bodies = world.place_objects(cubes, scale=1.0)
-            order = [int(i) for i in rng.permutation(4)]
-            for _ in range(4):
-                # the next cube of the round's order still on the table (a switch or a wrong
-                # grasp may have taken a later one already)
-                pending = [i for i in order if i in remaining] or list(remaining)
-                if not pending:
-                    break
-                g = pending[0]
-                if g in order:
-                    order.remove(g)
-                world.reset_arm(q_home)
-                driver.reset_robot()
-                driver.enable()
-                robot.cycle()
-                driver.reset_state()
-                ctl.reset(q_home)
-                ctl.set_goals([tuple(cubes[i]) for i in remaining])
-                if realtime and freeze_gc:
-                    gc_checkpoint()
-                x = world.grasp_pose()[0]
-                start = x.copy()
-                target = g
-                switch_to = None
-                if switch and len(remaining) > 1:
-                    others = [i for i in remaining if i != g]
-                    target = others[int(rng.integers(len(others)))]
-                    switch_to = cubes[target]
-                op.reset(cubes[g], rng, x, switch_to=switch_to)
-                ticks: list[list[float]] = []
-                pressed: list[list[int]] = []
-                trace: dict[str, list] = {"x": [], "probs": [], "weights": [], "buttons": []}
-                first, inputs, path, grasped = None, 0, 0.0, None
-                max_steps = int(max_trial_s * rate_hz)
-                for k in range(max_steps):
-                    if k % spt == 0:
-                        if record_paths:
-                            ticks.append([float(v) for v in x])
-                        b = op.tick(x)
-                        if record_paths:
-                            pressed.append([int(v) for v in b])
-                        if b.any():
-                            inputs += 1
-                            if first is None:
-                                first = k
-                        obus.send(
-                            _frame(P.BUTTONS, P.encode_byte(P.BUTTONS, P.buttons_to_bits(b), tx))
-                        )
-                        tx = (tx + 1) & 0xFF
-                        tx_total += 1
-                    if fbus is not None:
-                        fbus.advance(cycles / rate_hz)
-                    rec = driver.cycle()
-                    robot.cycle()
-                    cycles += 1
-                    if logger is not None:  # bus time, not wall time: logs repeat for a seed
-                        while (m := lbus.recv(timeout=0.0)) is not None:  # type: ignore[union-attr]
-                            m.timestamp = cycles / rate_hz
-                            m.channel = 0
-                            logger.on_message_received(m)
-                            logged += 1
-                    if max_wall_s is not None and k % 250 == 0:
-                        out_of_time = time.monotonic() - t_wall0 > max_wall_s
-                        if out_of_time:
-                            break
-                    if pacer is not None:
-                        pacer.wait()
-                    x1 = world.grasp_pose()[0]
-                    path += float(np.linalg.norm(x1 - x))
-                    x = x1
-                    if figure is not None and r == 0:
-                        trace["x"].append(x.copy())
-                        trace["weights"].append(rec.weights)
-                        trace["buttons"].append(rec.buttons)
-                        probs = np.zeros(4)
-                        if rec.goal_probs is not None:
-                            probs[remaining] = rec.goal_probs[: len(remaining)]
-                        trace["probs"].append(probs)
-                    grasped = grasp_trigger(x, cubes, remaining)
-                    if grasped is not None:
-                        break
-                if out_of_time:  # a soak's time is up: drop the unfinished trial
-                    break
-                steps = k + 1
-                straight = float(np.linalg.norm(np.array([*cubes[target, :2], 0.095]) - start))
-                if figure is not None and r == 0:
-                    traces.append({"goal": g, **{k: np.array(v) for k, v in trace.items()}})
-                trials.append(
-                    Trial(
-                        round=r,
-                        goal=g,
-                        grasped=grasped,
-                        success=grasped == target,
-                        time_s=(steps - (first or 0)) / rate_hz,
-                        inputs=inputs,
-                        path_m=path,
-                        straight_m=straight,
-                        steps=steps,
-                        robot_mode_end=P.MODE_NAMES[robot.mode],
-                        robot_errors=robot.errors,
-                        switch_goal=target if switch_to is not None else None,
-                        switch_tick=None if op.switch_tick is None else op.switch_tick - 1,
-                        path=ticks if record_paths else None,
-                        buttons=pressed if record_paths else None,
-                    )
-                )
-                if grasped is not None:
-                    world.remove_object(bodies[grasped])
-                    remaining.remove(grasped)
-                if bar:
-                    bar.update()
+            if bar:
+                bar.update()
     finally:
         if bar:
             bar.close()
-        if realtime:
-            release_realtime(rt_setup)
-        world.close()
-        if logger is not None:
-            logger.stop()
-        for b in buses:
-            b.shutdown()
+        if cfg.realtime:
+            release_realtime(setup)
+        rig.close()
     if figure is not None:
         from hil.figures import round_figure
 
-        round_figure(traces, cubes, rate_hz, mode, figure)
-    lat = np.array([s.compute_us for s in driver.log if s.status in ("ok", "idle")])
-    return {
-        "mode": mode,
-        "model": model if mode == "rt" else None,
-        "seed": seed,
-        "rate_hz": rate_hz,
-        "interface": interface,
-        "channel": ch,
-        "trials": [asdict(t) for t in trials],
-        "summary": summarize([asdict(t) for t in trials], rounds),
-        "robot": {
-            "mode": P.MODE_NAMES[robot.mode],
-            "accepted": robot.accepted,
-            "rejected": robot.rejected,
-            "rejected_by_reason": robot.counts,
-            "late_commands": robot.late_commands,
-        },
-        "driver": asdict(driver.counters),
-        "driver_log_steps": len(driver.log),
-        "cycles": cycles,
-        "faults": None if fbus is None else asdict(fbus.counters),
-        "logged_frames": logged if log is not None else None,
-        "frames": {
-            "robot_sent": robot.frames_sent,
-            "robot_received": robot.accepted + robot.rejected,
-            "driver_sent": driver.counters.tx_command,
-            "driver_received": driver.counters.rx_state + driver.counters.rx_buttons,
-            "operator_sent": tx_total,
-        },
-        "realtime": None
-        if pacer is None
-        else {
-            "deadline_misses": pacer.stats.misses,
-            "worst_lateness_ms": pacer.stats.worst_lateness_ms,
-            **pacer.stats.as_dict(),
-            "setup": rt_setup,
-        },
-        "step_latency_us": {
-            "p50": float(np.percentile(lat, 50)) if lat.size else None,
-            "p99": float(np.percentile(lat, 99)) if lat.size else None,
-            "max": float(lat.max()) if lat.size else None,
-        },
-    }
-
-
-def _frame(fid: int, data: bytes):
-    import can
-
-    return can.Message(arbitration_id=fid, data=data, is_extended_id=False, is_fd=True)
-
-
-def _print(res: dict) -> None:
-    s = res["summary"]
-    print(
-        f"hil.run mode={res['mode']} seed={res['seed']} rate={res['rate_hz']:g} Hz "
-        f"bus={res['interface']}:{res['channel']}"
-    )
-    for t in res["trials"]:
-        print(
-            f"  round {t['round']} cube {t['goal']}: {'ok ' if t['success'] else 'MISS'} "
-            f"time {t['time_s']:5.2f} s  inputs {t['inputs']:3d}  path {t['path_m']:.3f} m "
-            f"(straight {t['straight_m']:.3f})"
-        )
-    if s["time_s_mean"] is not None:
-        print(
-            f"  mean time {s['time_s_mean']:.2f} s, inputs {s['inputs_mean']:.1f}, path per round "
-            f"{', '.join(f'{p:.3f}' for p in s['path_per_round_m'])} m, path/straight "
-            f"{s['path_over_straight']:.3f}; {s['success']}/{s['trials']} trials succeeded"
-        )
-    if res.get("realtime"):
-        rt = res["realtime"]
-        print(
-            f"  real time: {rt['deadline_misses']} of {rt['cycles']} cycles late "
-            f"({100 * rt['miss_share']:.3f} %, {rt['episodes']} episodes), worst "
-            f"{rt['worst_lateness_ms']:.2f} ms"
-        )
-    print(
-        f"  robot accepted {res['robot']['accepted']} commands, "
-        f"rejected {res['robot']['rejected']}; "
-        f"step latency p50 {res['step_latency_us']['p50']:.0f} us, p99 "
-        f"{res['step_latency_us']['p99']:.0f} us"
+        round_figure(rig.traces, np.array(cfg.cubes), cfg.rate_hz, cfg.mode, figure)
+    r, p = rig.robot, rig.pacer
+    return RunReport.build(
+        cfg,
+        rig.channel,
+        rig.session.trials,
+        robot={**r.report(), "frames_sent": r.frames_sent},
+        driver=rig.driver.report(),
+        operator_sent=rig.operator.frames_sent,
+        cycles=rig.cycles,
+        faults=None if rig.fbus is None else asdict(rig.fbus.counters),
+        logged_frames=rig.logged if cfg.log is not None else None,
+        realtime=None if p is None else realtime_report(p.stats.as_dict(), setup),
     )
 
 
-def main(argv: list[str] | None = None) -> int:
+# -- the command line ---------------------------------------------------------------------------
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="python -m hil.run", description=__doc__, formatter_class=argparse.RawTextHelpFormatter
     )
@@ -415,56 +292,77 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--json", action="store_true", help="print the metrics as JSON")
     ap.add_argument("--out", help="also write the JSON here")
-    args = ap.parse_args(argv)
-    if args.interface is None:
-        if args.processes:
-            from hil.bus import socketcan_available
+    return ap
 
-            ok, _ = socketcan_available(args.channel or "vcan0")
-            args.interface = "socketcan" if ok else "local"
-        else:
-            args.interface, ch = default_interface(args.channel or "vcan0")
-            args.channel = args.channel if args.interface == "socketcan" else None
-    common = {
-        "mode": args.mode,
-        "model": args.model,
-        "rounds": args.rounds,
-        "seed": args.seed,
-        "rate_hz": args.rate,
-        "max_trial_s": args.max_trial_s,
-        "interface": args.interface,
-        "channel": args.channel,
-        "faults": args.faults,
-        "rt_priority": args.rt_priority,
-        "spin_us": args.spin_us,
-        "log": args.log,
-    }
+
+def _bus(args: argparse.Namespace) -> tuple[str, str | None]:
+    """The interface and channel: as given, else SocketCAN where the kernel has it."""
+    if args.interface is not None:
+        return args.interface, args.channel
     if args.processes:
-        from hil.processes import run_processes
+        from hil.bus import socketcan_available
 
+        ok, _ = socketcan_available(args.channel or "vcan0")
+        return ("socketcan" if ok else "local"), args.channel
+    from hil.bus import default_interface
+
+    iface, _ = default_interface(args.channel or "vcan0")
+    return iface, args.channel if iface == "socketcan" else None
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m hil.run``: the project's errors end it with one line and exit status 2."""
+    from rtctl.errors import RtctlError
+
+    try:
+        return _main(argv)
+    except RtctlError as e:
+        print(f"hil.run: {e}", file=sys.stderr)
+        return 2
+
+
+def _main(argv: list[str] | None) -> int:
+    ap = _parser()
+    args = ap.parse_args(argv)
+    if args.processes:
         bad = [f for f in ("figure", "gui") if getattr(args, f)]
         if bad or args.lockstep:
             ap.error(
                 f"--processes runs in real time and does not support "
                 f"{', '.join('--' + b for b in bad) or '--lockstep'}"
             )
-        res = run_processes(**common)
+    interface, channel = _bus(args)
+    cfg = RunConfig(
+        mode=args.mode,
+        model=args.model,
+        rounds=args.rounds,
+        seed=args.seed,
+        rate_hz=args.rate,
+        max_trial_s=args.max_trial_s,
+        interface=interface,
+        channel=channel,
+        faults=args.faults,
+        log=args.log,
+        realtime=args.realtime,
+        spin_us=args.spin_us,
+        rt_priority=args.rt_priority,
+        freeze_gc=not args.no_gc_freeze,
+    )
+    if args.processes:
+        from hil.processes import run_processes
+
+        report = run_processes(cfg)
     else:
-        res = run(
-            **common,
-            progress=not args.json and sys.stderr.isatty(),
-            figure=args.figure,
-            realtime=args.realtime,
-            freeze_gc=not args.no_gc_freeze,
-            gui=args.gui,
-        )
+        progress = not args.json and sys.stderr.isatty()
+        report = run(cfg, progress=progress, figure=args.figure, gui=args.gui)
+    res = report.to_dict()
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(res, indent=1) + "\n")
     if args.json:
         print(json.dumps(res, indent=1))
     else:
-        _print(res)
+        print("\n".join(report.lines()))
         if args.figure:
             print(f"  wrote {args.figure}")
     return 0

@@ -20,6 +20,7 @@ def shard():
     return generate_shard(GeneratorConfig(n=12, shard_size=12, seed=5), 0)
 
 
+@pytest.mark.slow  # ~8 s: generates a shard
 def test_episodes_follow_the_spec(shard, kin):
     ts, report = shard
     cfg = GeneratorConfig(n=12)
@@ -45,6 +46,7 @@ def test_episodes_follow_the_spec(shard, kin):
     np.testing.assert_allclose(np.linalg.norm(ts.ee[:, 3:], axis=1), 1.0, atol=1e-5)
 
 
+@pytest.mark.slow  # ~8 s
 def test_shard_is_deterministic(shard):
     again, _ = generate_shard(GeneratorConfig(n=12, shard_size=12, seed=5), 0)
     for k, v in shard[0].arrays().items():
@@ -73,6 +75,7 @@ def _hashes(out):
     return {s["file"]: s["sha256"] for s in data.read_manifest(out)["shards"]}
 
 
+@pytest.mark.slow  # ~10 s
 def test_same_files_for_any_worker_count_and_resume(tmp_path):
     cfg = GeneratorConfig(n=6, shard_size=2, seed=1)
     a = generate(cfg, tmp_path / "a", workers=1, progress=False)
@@ -125,6 +128,7 @@ def test_config_validation():
         GeneratorConfig(n=3, noise="gaussian")
 
 
+@pytest.mark.slow  # ~35 s
 def test_sigterm_stops_a_cli_run_cleanly_and_it_resumes(tmp_path):
     import os
     import signal

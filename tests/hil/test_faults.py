@@ -7,16 +7,18 @@ pytest.importorskip("pybullet")
 pytest.importorskip("can")
 
 from hil.faults import FaultConfig  # noqa: E402
-from hil.run import run  # noqa: E402
+from hil.run import RunConfig, run  # noqa: E402
 from rtctl import ConfigError  # noqa: E402
 
 
 def go(spec, seconds=3.0):
-    r = run(mode="teleop", rounds=1, seed=1, progress=False, faults=spec, max_trial_s=seconds)
-    assert r["driver_log_steps"] == r["cycles"]  # nothing lost from the step log
+    cfg = RunConfig(mode="teleop", model=None, seed=1, faults=spec, max_trial_s=seconds)
+    r = run(cfg).to_dict()
+    assert r["driver_log_steps"] == r["cycles"]  # every step counted
     return r
 
 
+@pytest.mark.slow  # ~10 s
 def test_corrupt_frames_are_rejected_by_crc():
     r = go("corrupt=0.2")
     assert r["faults"]["corrupted"] > 50
@@ -24,6 +26,7 @@ def test_corrupt_frames_are_rejected_by_crc():
     assert r["robot"]["mode"] == "ENABLED"
 
 
+@pytest.mark.slow  # ~10 s
 def test_duplicates_and_reordering_are_rejected_by_the_counter():
     r = go("duplicate=0.1,reorder=0.1")
     f, rej = r["faults"], r["robot"]["rejected_by_reason"]
@@ -32,6 +35,7 @@ def test_duplicates_and_reordering_are_rejected_by_the_counter():
     assert rej["checksum"] == 0
 
 
+@pytest.mark.slow  # ~10 s
 @pytest.mark.parametrize("kind, reason", [("bad_id", "unknown_id"), ("bad_length", "length")])
 def test_bad_ids_and_lengths_are_rejected_and_named(kind, reason):
     r = go(f"{kind}=0.1")
@@ -40,6 +44,7 @@ def test_bad_ids_and_lengths_are_rejected_and_named(kind, reason):
     assert r["robot"]["rejected"] == r["faults"][kind]
 
 
+@pytest.mark.slow  # ~10 s
 def test_drops_and_delays_keep_the_arm_moving_safely():
     r = go("drop=0.3,delay=8ms")
     assert r["faults"]["dropped"] > 100 and r["faults"]["delayed"] > 100
@@ -47,6 +52,7 @@ def test_drops_and_delays_keep_the_arm_moving_safely():
     assert r["robot"]["rejected"] == 0
 
 
+@pytest.mark.slow  # ~10 s
 def test_silence_trips_the_watchdog_and_the_arm_stops():
     r = go("silence=300ms@1s")
     assert r["faults"]["silenced"] >= 70
@@ -56,6 +62,7 @@ def test_silence_trips_the_watchdog_and_the_arm_stops():
     assert r["trials"][1]["robot_mode_end"] == "ENABLED"
 
 
+@pytest.mark.slow  # ~10 s
 def test_estop_latches():
     r = go("estop=1s")
     first = r["trials"][0]

@@ -30,25 +30,27 @@ MODEL = Path(__file__).resolve().parents[2] / "models" / "rt-traj100k.onnx"
 
 def lockstep_digest(mode: str) -> str:
     """sha256 of a short lockstep round's trials and its whole bus log (seed 5, 2.5 s trials)."""
-    from hil.run import run
+    from hil.run import RunConfig, run
 
     with tempfile.TemporaryDirectory() as tmp:
         log = Path(tmp) / "bus.log"
-        res = run(
-            mode=mode,
-            model=str(MODEL),
-            rounds=1,
-            seed=5,
-            max_trial_s=2.5,
-            progress=False,
-            log=str(log),
+        cfg = RunConfig(
+            mode=mode, model=str(MODEL), rounds=1, seed=5, max_trial_s=2.5, log=str(log)
         )
+        res = run(cfg).to_dict()
         h = hashlib.sha256(json.dumps(res["trials"], sort_keys=True).encode())
         h.update(log.read_bytes())
     return h.hexdigest()
 
 
-@pytest.mark.parametrize("mode", sorted(PINNED))
+@pytest.mark.parametrize(
+    "mode",
+    [  # teleop (~5 s) stays in the fast inner loop as the canary
+        pytest.param("rt", marks=pytest.mark.slow),
+        pytest.param("maxent", marks=pytest.mark.slow),
+        "teleop",
+    ],
+)
 def test_lockstep_run_is_bit_identical_to_the_pinned_one(mode):
     assert lockstep_digest(mode) == PINNED[mode]
 

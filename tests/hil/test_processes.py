@@ -7,14 +7,17 @@ import pytest
 pytest.importorskip("pybullet")
 pytest.importorskip("can")
 
+from hil import protocol as P  # noqa: E402
+from hil.config import RunConfig  # noqa: E402
 from hil.processes import run_processes  # noqa: E402
-from rtctl.errors import RtctlError  # noqa: E402
+from rtctl.errors import ConfigError, RtctlError  # noqa: E402
 
 
 @pytest.mark.slow
 def test_three_processes_run_a_round_on_the_local_bus(tmp_path):
     log = tmp_path / "bus.log"
-    res = run_processes(mode="rt", rounds=1, seed=0, interface="local", log=str(log))
+    cfg = RunConfig(mode="rt", rounds=1, seed=0, interface="local", log=str(log))
+    res = run_processes(cfg).to_dict()
     s = res["summary"]
     assert res["processes"] and s["trials"] == 4 and s["success"] >= 3
     # the operator's targets are its own seeded order, announced in its heartbeat
@@ -31,6 +34,14 @@ def test_three_processes_run_a_round_on_the_local_bus(tmp_path):
     assert len(text) == res["logged_frames"]
     ids = {line.split()[2].split("#")[0] for line in text}
     assert {"180", "100", "280", "300"} <= ids  # state, command, scene, buttons
+    # the frames only the processes send go out at their DBC cycle time (wall-clock stamps;
+    # the scene also on every change, the operator's heartbeat also while the bus is idle)
+    from tests.hil.test_dbc import DB, PROCESS_ONLY, frame_counts
+
+    counts, t0, t1 = frame_counts(log)
+    for fid in PROCESS_ONLY | {P.BUTTONS, P.STATUS}:
+        hz = 1000 / DB.get_message_by_frame_id(fid).cycle_time
+        assert 0.8 * hz < counts[fid] / (t1 - t0) < 1.25 * hz, hex(fid)
 
 
 def test_the_cli_refuses_what_processes_do_not_support(capsys):
@@ -41,14 +52,23 @@ def test_the_cli_refuses_what_processes_do_not_support(capsys):
     assert e.value.code == 2 and "--figure" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # ~6 s: a driver process starts and fails
 def test_a_failing_node_stops_the_run_with_its_error():
     with pytest.raises(RtctlError, match=r"hil\.driver exited with 2: .*no-such\.onnx"):
-        run_processes(mode="rt", model="no-such.onnx", rounds=1, interface="local")
+        run_processes(RunConfig(mode="rt", model="no-such.onnx", interface="local"))
 
 
 def test_processes_need_a_bus_between_processes():
-    with pytest.raises(RtctlError, match="socketcan, or local"):
-        run_processes(interface="virtual")
+    with pytest.raises(ConfigError, match="socketcan, or local"):
+        run_processes(RunConfig(interface="virtual"))
+
+
+@pytest.mark.parametrize(
+    "field, value", [("switch", True), ("record_paths", True), ("controller", {"v_max": 0.05})]
+)
+def test_what_only_the_lockstep_run_does_is_refused_by_name(field, value):
+    with pytest.raises(ConfigError, match=f"RunConfig.{field}=.*not supported"):
+        run_processes(RunConfig(interface="local", **{field: value}))
 
 
 def test_socketcan_processes():
@@ -57,17 +77,18 @@ def test_socketcan_processes():
     ok, why = socketcan_available("vcan0")
     if not ok:
         pytest.skip(f"SocketCAN unavailable: {why}")
-    res = run_processes(mode="teleop", rounds=1, interface="socketcan", channel="vcan0")
+    cfg = RunConfig(mode="teleop", model=None, interface="socketcan", channel="vcan0")
+    res = run_processes(cfg).to_dict()
     assert res["summary"]["success"] >= 3
 
 
 def test_a_node_without_its_bus_says_how_to_make_it(capsys):
     from hil.bus import socketcan_available
-    from hil.nodes import operator_main
+    from hil.operator import main
 
     ok, _ = socketcan_available("vcan9")
     if ok:
         pytest.skip("vcan9 exists here")
-    assert operator_main(["--interface", "socketcan", "--channel", "vcan9"]) == 2
+    assert main(["--interface", "socketcan", "--channel", "vcan9"]) == 2
     err = capsys.readouterr().err
     assert "hil.operator: socketcan vcan9" in err and "ip link add dev vcan0" in err

@@ -70,7 +70,7 @@ def test_command_status_byte_and_heartbeat_codecs_equal_cantools(rng):
 def test_scene_codec_equals_cantools(rng):
     m = DB.get_message_by_frame_id(P.SCENE)
     for _ in range(300):
-        sc = P.Scene(
+        sc = P.SceneFrame(
             trial=int(rng.integers(1 << 16)),
             round=int(rng.integers(256)),
             present=int(rng.integers(16)),
@@ -82,7 +82,7 @@ def test_scene_codec_equals_cantools(rng):
         theirs = with_crc(P.SCENE, m.encode(sig | {"counter": c, "checksum": 0}, strict=True))
         assert P.encode_scene(sc, c) == theirs
         back = P.decode_scene(theirs)
-        assert back == P.Scene(**sig, counter=c)
+        assert back == P.SceneFrame(**sig, counter=c)
         assert back.cubes() == [i for i in range(4) if sc.present >> i & 1]
 
 
@@ -100,15 +100,19 @@ def test_decoders_reject_corruption_wrong_length_and_foreign_ids():
     good = P.encode_command(np.full(7, 0.1), 7)
     bad = bytearray(good)
     bad[3] ^= 0x10
-    with pytest.raises(P.ProtocolError, match="CRC"):
+    with pytest.raises(P.ProtocolError, match="CRC") as e:
         P.decode_command(bytes(bad))
-    with pytest.raises(P.ProtocolError, match="15 bytes, expected 16"):
+    assert e.value.reason is P.FrameError.CHECKSUM
+    with pytest.raises(P.ProtocolError, match="15 bytes, expected 16") as e:
         P.decode_command(good[:-1])
+    assert e.value.reason is P.FrameError.LENGTH
     # the same bytes are not a valid frame under another ID (the CRC covers the ID)
-    with pytest.raises(P.ProtocolError, match="CRC"):
+    with pytest.raises(P.ProtocolError, match="CRC") as e:
         P.decode_byte(P.ESTOP, P.encode_byte(P.ENABLE, 1, 3))
-    with pytest.raises(P.ProtocolError, match="unknown frame ID"):
+    assert e.value.reason is P.FrameError.CHECKSUM
+    with pytest.raises(P.ProtocolError, match="unknown frame ID") as e:
         P.check_frame(0x7FF, bytes(8))
+    assert e.value.reason is P.FrameError.UNKNOWN_ID
 
 
 def test_buttons_round_trip():

@@ -31,7 +31,7 @@ def rig():
 
 
 def send(bus, fid, data):
-    bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False, is_fd=True))
+    bus.send(P.frame(fid, data))
 
 
 def drain(bus):
@@ -42,7 +42,7 @@ def drain(bus):
 
 
 def enable(node, bus):
-    send(bus, P.ENABLE, P.encode_byte(P.ENABLE, 1, 0))
+    send(bus, P.ENABLE, P.encode_byte(P.ENABLE, P.EnableRequest.ENABLE, 0))
     node.cycle()
 
 
@@ -99,7 +99,7 @@ def test_watchdog_decelerates_to_rest_and_latches_a_comm_fault(rig):
     send(bus, P.COMMAND, P.encode_command(dq, 41))  # commands do not resume a fault
     node.cycle()
     assert node.mode == P.COMM_FAULT
-    send(bus, P.ENABLE, P.encode_byte(P.ENABLE, 2, 1))
+    send(bus, P.ENABLE, P.encode_byte(P.ENABLE, P.EnableRequest.RESET, 1))
     node.cycle()
     enable(node, bus)
     assert node.mode == P.ENABLED
@@ -118,10 +118,11 @@ def test_estop_stops_at_once_and_latches_until_reset(rig):
     assert node.mode == P.ESTOPPED
     assert abs(node.world.joint_state()[1][0]) < 0.05
     send(bus, P.COMMAND, P.encode_command(dq, 31))
-    send(bus, P.ENABLE, P.encode_byte(P.ENABLE, 1, 1))  # enable alone does not clear it
+    # enable alone does not clear it
+    send(bus, P.ENABLE, P.encode_byte(P.ENABLE, P.EnableRequest.ENABLE, 1))
     node.cycle()
     assert node.mode == P.ESTOPPED
-    send(bus, P.ENABLE, P.encode_byte(P.ENABLE, 2, 2))
+    send(bus, P.ENABLE, P.encode_byte(P.ENABLE, P.EnableRequest.RESET, 2))
     node.cycle()
     enable(node, bus)
     assert node.mode == P.ENABLED

@@ -5,31 +5,42 @@ import pytest
 pytest.importorskip("pybullet")
 pytest.importorskip("can")
 
-from hil.run import run  # noqa: E402
+from hil.run import RunConfig, run  # noqa: E402
 
 
+def go(**kw) -> dict:
+    """A lockstep run of ``RunConfig(**kw)`` (mode teleop unless given), as its JSON dict."""
+    kw.setdefault("mode", "teleop")
+    if kw["mode"] != "rt":
+        kw.setdefault("model", None)
+    return run(RunConfig(**kw)).to_dict()
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["teleop", "maxent"])
 def test_a_lockstep_round_reaches_every_cube(mode):
-    res = run(mode=mode, rounds=1, seed=3, progress=False)
+    res = go(mode=mode, rounds=1, seed=3)
     s = res["summary"]
     assert s["trials"] == 4 and s["success"] == 4
     assert res["robot"]["rejected"] == 0 and res["driver"]["rejected"] == 0
     assert 1.0 < s["path_over_straight"] < 2.5
 
 
+@pytest.mark.slow
 def test_same_seed_same_run():
-    a = run(mode="teleop", rounds=1, seed=4, progress=False)
-    b = run(mode="teleop", rounds=1, seed=4, progress=False)
+    a = go(rounds=1, seed=4, max_trial_s=8.0)
+    b = go(rounds=1, seed=4, max_trial_s=8.0)
     assert a["trials"] == b["trials"]
     assert a["robot"] == b["robot"]
 
 
+@pytest.mark.slow
 def test_logs_are_identical_for_a_seed_and_cantools_decodes_them(tmp_path):
     import subprocess
     import sys
 
-    a = run(mode="teleop", seed=6, progress=False, max_trial_s=1.0, log=str(tmp_path / "a.log"))
-    run(mode="teleop", seed=6, progress=False, max_trial_s=1.0, log=str(tmp_path / "b.log"))
+    a = go(seed=6, max_trial_s=1.0, log=str(tmp_path / "a.log"))
+    go(seed=6, max_trial_s=1.0, log=str(tmp_path / "b.log"))
     la, lb = (tmp_path / "a.log").read_bytes(), (tmp_path / "b.log").read_bytes()
     assert la == lb and a["logged_frames"] > 1000
     head = b"\n".join(la.splitlines()[:40]) + b"\n"
@@ -42,15 +53,30 @@ def test_logs_are_identical_for_a_seed_and_cantools_decodes_them(tmp_path):
     assert r.returncode == 0 and b"JointState(" in r.stdout and b"JointCommand(" in r.stdout
 
 
-def test_realtime_mode_paces_and_reports_misses():
+def test_realtime_mode_paces_and_counts_a_stalled_cycle(monkeypatch):
     import time
 
+    from hil.driver import DriverNode
+
+    cycle, calls = DriverNode.cycle, []
+
+    def stalling(self):  # the 40th step takes 30 ms: 7 deadlines at 250 Hz pass
+        calls.append(1)
+        if len(calls) == 40:
+            time.sleep(0.03)
+        return cycle(self)
+
+    monkeypatch.setattr(DriverNode, "cycle", stalling)
     t = time.monotonic()
-    res = run(mode="teleop", seed=1, progress=False, max_trial_s=0.25, realtime=True)
+    res = go(seed=1, max_trial_s=0.25, realtime=True)
     wall = time.monotonic() - t
-    assert res["cycles"] == 4 * int(0.25 * 250)
+    rt = res["realtime"]
+    assert res["cycles"] == 4 * int(0.25 * 250) == rt["cycles"]
     assert wall >= 0.9 * res["cycles"] / 250  # paced, not as fast as possible
-    assert res["realtime"]["deadline_misses"] >= 0
+    assert 1 <= rt["episodes"] <= rt["deadline_misses"] <= rt["cycles"]
+    assert rt["worst_lateness_ms"] >= 20.0  # the stall, not just jitter
+    assert sum(rt["late_periods"]) == rt["deadline_misses"] and rt["late_periods"][-1] >= 1
+    assert rt["miss_share"] == rt["deadline_misses"] / rt["cycles"]
 
 
 def test_socketcan_detection_falls_back_to_virtual_with_a_notice(capsys):
@@ -72,20 +98,22 @@ def test_socketcan_round(tmp_path):
     ok, why = socketcan_available("vcan0")
     if not ok:
         pytest.skip(f"SocketCAN unavailable: {why}")
-    res = run(mode="teleop", seed=1, progress=False, interface="socketcan", channel="vcan0")
+    res = go(seed=1, interface="socketcan", channel="vcan0")
     assert res["summary"]["success"] == 4
 
 
+@pytest.mark.slow
 def test_rt_round_on_the_shipped_model():
     from pathlib import Path
 
     model = Path(__file__).resolve().parents[2] / "models" / "rt-traj100k.onnx"
     if not model.is_file():
         pytest.skip("needs the shipped model")
-    res = run(mode="rt", model=str(model), rounds=1, seed=0, progress=False)
+    res = go(mode="rt", model=str(model), rounds=1, seed=0)
     assert res["summary"]["success"] >= 3 and res["robot"]["rejected"] == 0
 
 
+@pytest.mark.slow
 def test_the_command_line_runs_a_round_and_writes_its_json(tmp_path, capsys):
     """``python -m hil.run`` end to end through ``main`` (the path ``make demo`` takes)."""
     import json

@@ -1,0 +1,74 @@
+"""What the three node processes (``python -m hil.robot|hil.driver|hil.operator``) share on
+their command lines: the bus and rate options, the scene's cubes, the one-line error exit and
+the JSON report. Each node's own ``main()`` lives in its module."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+from hil.bus import INTERFACES
+from rtctl.config import PAPER_CUBES
+from rtctl.errors import ConfigError, RtctlError
+
+
+def common_options(ap: argparse.ArgumentParser) -> None:
+    """The options every node process takes (``hil.processes`` passes the same to all three)."""
+    ap.add_argument(
+        "--interface",
+        choices=[i for i in INTERFACES if i != "virtual"],  # virtual lives in one process
+        default="socketcan",
+        help="socketcan (kernel CAN, e.g. vcan0) or local (hil/localbus.py, no kernel CAN)",
+    )
+    ap.add_argument("--channel", default="vcan0", help="SocketCAN device or local channel name")
+    ap.add_argument("--rate", type=float, default=250.0, help="control and state rate [Hz]")
+    ap.add_argument("--max-wall-s", type=float, default=None, help="stop after this long")
+    ap.add_argument("--idle-s", type=float, default=20.0, help="stop when the bus is silent")
+    ap.add_argument(
+        "--cubes",
+        type=parse_cubes,
+        default=PAPER_CUBES,
+        help="the scene's cube centres [m] as JSON, e.g. '[[0.5, 0.1, 0.03], ...]' "
+        "(default: the paper's four)",
+    )
+    ap.add_argument("--out", help="write this node's JSON report here")
+
+
+def parse_cubes(text: str) -> tuple[tuple[float, float, float], ...]:
+    """``--cubes`` JSON ``[[x, y, z], ...]`` [m] -> a tuple of triples."""
+    try:
+        cubes = tuple(tuple(float(v) for v in c) for c in json.loads(text))
+    except (ValueError, TypeError) as e:
+        raise ConfigError(f"--cubes {text!r}: expected JSON [[x, y, z], ...] ({e})") from None
+    if not cubes or any(len(c) != 3 for c in cubes):
+        raise ConfigError(f"--cubes {text!r}: expected one or more [x, y, z] triples")
+    return cubes
+
+
+def cubes_arg(cubes) -> str:
+    """The ``--cubes`` text of ``cubes``."""
+    return json.dumps([[float(v) for v in c] for c in cubes])
+
+
+def guarded(node: str, fn: Callable[[list[str] | None], int], argv: list[str] | None) -> int:
+    """Run a node's ``main``; the project's errors end it with one line and exit status 2."""
+    try:
+        return fn(argv)
+    except RtctlError as e:
+        sys.stderr.write(f"hil.{node}: {e}\n")
+        return 2
+
+
+def write_report(report: dict, out: str | None) -> None:
+    """Write a node's JSON report to ``out`` (atomically) or to stdout."""
+    text = json.dumps(report, indent=1) + "\n"
+    if out:
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(out).with_suffix(".tmp")
+        tmp.write_text(text)
+        tmp.replace(out)
+    else:
+        sys.stdout.write(text)

@@ -18,10 +18,9 @@ import numpy as np
 
 from export.windows import Windows
 from rtctl.data import TrajectorySet
-from rtctl.features import HISTORY, HORIZON, decimate, state_sequence
+from rtctl.features import HISTORY, HORIZON, MIN_HISTORY, decimate, state_sequence
 
 #: Shortest history the model is trained on (frames).
-MIN_HISTORY = 3
 
 
 @dataclass(frozen=True)

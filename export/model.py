@@ -18,6 +18,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from rtctl.errors import ConfigError
+from rtctl.features import HISTORY, HORIZON, MODEL_DT
+
 LOG_2PI = math.log(2 * math.pi)
 
 
@@ -43,6 +46,18 @@ class RTConfig:
     #: Centre [m] and spread [m] that standardise the absolute position.
     workspace_center: tuple[float, float, float] = (0.45, 0.0, 0.3)
     workspace_std: float = 0.2
+
+    def __post_init__(self) -> None:
+        # history, horizon and dt are the model facts (rtctl.features): the training windows and
+        # the runtime buffer use those, so a config that contradicts them would train one model
+        # and describe another in its exported metadata
+        for name, want in (("history", HISTORY), ("horizon", HORIZON), ("dt", MODEL_DT)):
+            got = getattr(self, name)
+            if abs(got - want) > 1e-12:
+                raise ConfigError(
+                    f"RTConfig.{name}={got!r}: fixed at {want!r} by the model facts "
+                    f"(rtctl.features), which the training windows and the runtime use"
+                )
 
     @property
     def input_dim(self) -> int:

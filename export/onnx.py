@@ -26,7 +26,6 @@ The file's metadata (``metadata_props``) records what a consumer needs: see :fun
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 from pathlib import Path
@@ -37,6 +36,7 @@ from torch import nn
 
 from export import checkpoint
 from export.model import RobotTrajectron, cholesky_factor
+from rtctl.data import sha256_file
 from rtctl.errors import ConfigError
 from rtctl.predictor import (
     CHUNK_INPUTS,
@@ -297,35 +297,9 @@ def metadata(model: RobotTrajectron, blob: dict[str, Any], sha256: str, horizon:
     }
 
 
-def export(
-    model_path: str | Path,
-    out: str | Path,
-    horizon: int = 30,
-    opset: int = OPSET,
-    decode_chunk: int = 10,
-) -> dict[str, str]:
-    """Export the RT checkpoint ``model_path`` to ``out`` (ONNX); returns the metadata.
-
-    The graph is checked with ``onnx.checker.check_model(full_check=True)`` before it is
-    written; the file appears atomically (a temporary file renamed), never half-written.
-    """
-    import onnx
-
-    model_path, out = Path(model_path), Path(out)
-    if horizon < 1:
-        raise ConfigError(f"export horizon {horizon}; expected >= 1 decode steps")
-    if not 1 <= decode_chunk <= max(horizon - 1, 1):
-        raise ConfigError(
-            f"export decode_chunk {decode_chunk}; expected 1..{max(horizon - 1, 1)} steps"
-        )
-    model, blob = checkpoint.load(model_path)
-    if blob["model"] != "rt":
-        raise ConfigError(
-            f"{model_path}: a {blob['model']!r} checkpoint; only 'rt' models export to the "
-            "predictor graph"
-        )
-    assert isinstance(model, RobotTrajectron)
-    sha = hashlib.sha256(model_path.read_bytes()).hexdigest()
+def _trace(model: RobotTrajectron, horizon: int, decode_chunk: int, opset: int) -> list:
+    """The six sub-graphs (encoder, decoder, sampler, decoder start/chunk/heads), traced from
+    ``model`` with symbolic batch, mode and sample axes."""
     cfg = model.cfg
     B, S = 2, 3
     # symbolic axes; the sampler's draw axis has its own name (same name = same size in ONNX)
@@ -383,6 +357,14 @@ def export(
         dyn,
         opset,
     )
+    return [enc, dec, smp, start, chunk, heads]
+
+
+def _merge(graphs: list):
+    """One graph from :func:`_trace`'s six."""
+    import onnx
+
+    enc, dec, smp, start, chunk, heads = graphs
     # One graph: the decoder and sampler halves read the encoder's named outputs, so any
     # runtime can run it whole and rtctl.Predictor can cut it back into its halves
     # (onnx.utils.Extractor).
@@ -418,6 +400,39 @@ def export(
         proto = onnx.compose.merge_models(
             proto, part, io_map=links, outputs=outputs, producer_name="rtctl"
         )
+    return proto
+
+
+def export(
+    model_path: str | Path,
+    out: str | Path,
+    horizon: int = 30,
+    opset: int = OPSET,
+    decode_chunk: int = 10,
+) -> dict[str, str]:
+    """Export the RT checkpoint ``model_path`` to ``out`` (ONNX); returns the metadata.
+
+    The graph is checked with ``onnx.checker.check_model(full_check=True)`` before it is
+    written; the file appears atomically (a temporary file renamed), never half-written.
+    """
+    import onnx
+
+    model_path, out = Path(model_path), Path(out)
+    if horizon < 1:
+        raise ConfigError(f"export horizon {horizon}; expected >= 1 decode steps")
+    if not 1 <= decode_chunk <= max(horizon - 1, 1):
+        raise ConfigError(
+            f"export decode_chunk {decode_chunk}; expected 1..{max(horizon - 1, 1)} steps"
+        )
+    model, blob = checkpoint.load(model_path)
+    if blob["model"] != "rt":
+        raise ConfigError(
+            f"{model_path}: a {blob['model']!r} checkpoint; only 'rt' models export to the "
+            "predictor graph"
+        )
+    assert isinstance(model, RobotTrajectron)
+    sha = sha256_file(model_path)
+    proto = _merge(_trace(model, horizon, decode_chunk, opset))
     meta = metadata(model, blob, sha, horizon)
     meta["rtctl.decode_chunk"] = str(decode_chunk)
     for k, v in meta.items():

@@ -222,6 +222,69 @@ def _build(cfg: TrainConfig) -> torch.nn.Module:
     return checkpoint.MODELS[cfg.model](cfg.rt)
 
 
+def _new_record(
+    cfg: TrainConfig, command: str, data_path, trajectories: int, sequences: int, windows: int
+) -> dict[str, Any]:
+    """The training record of a new run (``record.json``, and inside every checkpoint)."""
+    return {
+        **_record_head(cfg, command),
+        "data": {
+            "path": str(data_path),
+            "sha256": data_hash(data_path),
+            "trajectories": trajectories,
+            "train_sequences": sequences,
+            "val_windows": windows,
+        },
+        "git_commit": _git_commit(),
+        "epochs": [],
+        "wall_s": 0.0,
+        "best": None,
+        "status": "running",
+    }
+
+
+def _resume(ckpt_path: Path, cfg: TrainConfig, record: dict, model, opt, data_path):
+    """Load a run's checkpoint into ``model`` and ``opt``; returns ``(epoch, batch,
+    iteration, record)``. Refuses a checkpoint made with other settings or other data."""
+    state = torch.load(ckpt_path, map_location="cpu", weights_only=False)
+    if state["record"]["config"] != json.loads(json.dumps(asdict(cfg))):
+        raise ConfigError(f"{ckpt_path}: was made with other settings; cannot resume with these")
+    if state["record"]["data"]["sha256"] != record["data"]["sha256"]:
+        raise ConfigError(f"{ckpt_path}: was trained on other data than {data_path}")
+    model.load_state_dict(state["model"])
+    opt.load_state_dict(state["optimizer"])
+    torch.set_rng_state(state["torch_rng"])
+    record = state["record"]
+    record["status"] = "running"
+    return state["epoch"], state["batch"], state["iteration"], record
+
+
+def _save_best(out: Path, model, cfg: TrainConfig, record: dict, epoch: int, metrics, w) -> None:
+    """Write ``model.pt``: the best epoch so far, with its provenance (and, for the baselines,
+    the residual covariance their NLL is scored with, from training windows ``w``)."""
+    extra: dict[str, Any] = {
+        "record": {k: record[k] for k in ("command", "seed", "config", "data", "git_commit")}
+        | {"epoch": epoch + 1, "val_t8_ml": metrics}
+    }
+    if cfg.model != "rt":
+        n = min(len(w), 20_000)
+        extra["residual_cov"] = residual_cov(model, w.take(np.arange(n)))
+    checkpoint.save(out / "model.pt", model, cfg.model, extra)
+
+
+def _epoch_entry(epoch: int, it: int, wall_s: float, cfg, sums: dict, metrics: dict) -> dict:
+    """The record of a finished epoch: mean training terms and the validation metrics."""
+    n = sums.pop("n", 1)
+    return {
+        "epoch": epoch + 1,
+        "iterations": it,
+        "wall_s": round(wall_s, 2),
+        "lr": cfg.lr_at(it),
+        "train": {k: round(v / n, 5) for k, v in sums.items()},
+        "val_t8_ml": metrics,
+    }
+
+
 def train(
     data_path: str | Path,
     out: str | Path,
@@ -255,49 +318,15 @@ def train(
     torch.manual_seed(cfg.seed)
     model = _build(cfg)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
-    record: dict[str, Any] = {
-        **_record_head(cfg, command),
-        "data": {
-            "path": str(data_path),
-            "sha256": data_hash(data_path),
-            "trajectories": len(ts),
-            "train_sequences": len(bank),
-            "val_windows": len(val),
-        },
-        "git_commit": _git_commit(),
-        "epochs": [],
-        "wall_s": 0.0,
-        "best": None,
-        "status": "running",
-    }
+    record = _new_record(cfg, command, data_path, len(ts), len(bank), len(val))
     epoch, start_batch, it = 0, 0, 0
     if resume and ckpt_path.is_file():
-        state = torch.load(ckpt_path, map_location="cpu", weights_only=False)
-        if state["record"]["config"] != json.loads(json.dumps(asdict(cfg))):
-            raise ConfigError(
-                f"{ckpt_path}: was made with other settings; cannot resume with these"
-            )
-        if state["record"]["data"]["sha256"] != record["data"]["sha256"]:
-            raise ConfigError(f"{ckpt_path}: was trained on other data than {data_path}")
-        model.load_state_dict(state["model"])
-        opt.load_state_dict(state["optimizer"])
-        torch.set_rng_state(state["torch_rng"])
-        epoch, start_batch, it = state["epoch"], state["batch"], state["iteration"]
-        record = state["record"]
-        record["status"] = "running"
+        epoch, start_batch, it, record = _resume(ckpt_path, cfg, record, model, opt, data_path)
     t_run = time.monotonic()
     wall0 = record["wall_s"]
     last_ckpt = time.monotonic()
-    bar = (
-        Progress(
-            cfg.epochs * n_batches,
-            desc=f"train {cfg.model}",
-            unit="it",
-            initial=epoch * n_batches + start_batch,
-        )
-        if progress
-        else None
-    )
+    done = epoch * n_batches + start_batch
+    bar = Progress(cfg.epochs * n_batches, f"train {cfg.model}", "it", done) if progress else None
 
     def save_state(ep: int, b: int) -> None:
         record["wall_s"] = round(wall0 + time.monotonic() - t_run, 2)
@@ -355,29 +384,12 @@ def train(
                     break
         if stopped:
             break
-        n = sums.pop("n", 1)
         metrics = validate(model, cfg.model, val)
-        entry = {
-            "epoch": epoch + 1,
-            "iterations": it,
-            "wall_s": round(wall0 + time.monotonic() - t_run, 2),
-            "lr": cfg.lr_at(it),
-            "train": {k: round(v / n, 5) for k, v in sums.items()},
-            "val_t8_ml": metrics,
-        }
+        entry = _epoch_entry(epoch, it, wall0 + time.monotonic() - t_run, cfg, sums, metrics)
         record["epochs"].append(entry)
         if record["best"] is None or metrics["ade_mm"] < record["best"]["val_t8_ml"]["ade_mm"]:
             record["best"] = entry
-            extra: dict[str, Any] = {
-                "record": {
-                    k: record[k] for k in ("command", "seed", "config", "data", "git_commit")
-                }
-                | {"epoch": epoch + 1, "val_t8_ml": metrics}
-            }
-            if cfg.model != "rt":  # the Gaussian its NLL is scored with, from train windows
-                n = min(len(w), 20_000)
-                extra["residual_cov"] = residual_cov(model, w.take(np.arange(n)))
-            checkpoint.save(out / "model.pt", model, cfg.model, extra)
+            _save_best(out, model, cfg, record, epoch, metrics, w)
         epoch, start_batch = epoch + 1, 0
         save_state(epoch, 0)
         last_ckpt = time.monotonic()

@@ -43,6 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rtctl.errors import ConfigError, PredictorInputError
+from rtctl.features import MODEL_DT
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(4)
 
@@ -55,14 +56,12 @@ class GoalConfig:
         plane_height: ``h_tab`` [m], base frame.
         footprint_half: half-size [m] of each object's square footprint on the plane.
         max_extrapolation_s: longest linear extension [s] past the last decoded step.
-        dt: model step [s] (the predictor's ``dt``).
         method: ``"analytic"`` (default) or ``"grid"`` (the authors' map).
     """
 
     plane_height: float = 0.12
     footprint_half: float = 0.04
     max_extrapolation_s: float = 3.0
-    dt: float = 0.1
     method: str = "analytic"
 
     def __post_init__(self) -> None:
@@ -70,8 +69,10 @@ class GoalConfig:
             raise ConfigError(f"GoalConfig.method={self.method!r}; expected 'analytic' or 'grid'")
         if not self.footprint_half > 0:
             raise ConfigError(f"GoalConfig.footprint_half={self.footprint_half}; expected > 0")
-        if self.max_extrapolation_s < 0 or not self.dt > 0:
-            raise ConfigError("GoalConfig: max_extrapolation_s must be >= 0 and dt > 0")
+        if not self.max_extrapolation_s >= 0:
+            raise ConfigError(
+                f"GoalConfig.max_extrapolation_s={self.max_extrapolation_s}; expected >= 0 [s]"
+            )
 
 
 @dataclass(frozen=True)
@@ -132,7 +133,7 @@ def _crossings(
     # not crossed within the decode: extend the last mean velocity linearly
     v = mu[:, T] - mu[:, T - 1]
     steps = np.where(v[:, 2] < 0, (mu[:, T, 2] - h) / np.where(v[:, 2] < 0, -v[:, 2], 1.0), np.inf)
-    ok_ext = ~any_below & (steps <= cfg.max_extrapolation_s / cfg.dt)
+    ok_ext = ~any_below & (steps <= cfg.max_extrapolation_s / MODEL_DT)
     m = np.where(ok_ext[:, None], mu[:, T] + np.where(ok_ext, steps, 0.0)[:, None] * v, m)
     c = np.where(ok_ext[:, None, None], cv[:, T], c)
     t = np.where(ok_ext, T + np.where(ok_ext, steps, 0.0), t)
@@ -170,7 +171,7 @@ def _estimate(probs, raw, none, fallback, crossed, m, C, t, w, cfg: GoalConfig) 
         crossed=crossed,
         crossing_mean=np.where(crossed[:, None], m, np.nan),
         crossing_cov=C,
-        crossing_time=np.where(crossed, t * cfg.dt, np.nan),
+        crossing_time=np.where(crossed, t * MODEL_DT, np.nan),
         weights=w,
     )
 
@@ -206,7 +207,7 @@ def infer_goals(
     Args:
         origin: ``(3,)`` [m] present grasp-point position.
         weights: ``(S,)`` mode weights (renormalised here).
-        means: ``(S, T, 3)`` [m] position means at ``cfg.dt`` spacing, step 1 first.
+        means: ``(S, T, 3)`` [m] position means at ``MODEL_DT`` (0.1 s) spacing, step 1 first.
         covs: ``(S, T, 3, 3)`` [m^2] position covariances.
         goals: ``(G, 3)`` or ``(G, 2)`` [m] object positions (x, y used).
     """

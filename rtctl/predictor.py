@@ -35,14 +35,12 @@ from typing import Any
 import numpy as np
 
 from rtctl.errors import ConfigError, PredictorInputError
-from rtctl.features import history_states
+from rtctl.features import HISTORY, HORIZON, MIN_HISTORY, MODEL_DT, history_states
 
 #: ``rtctl.model_kind`` of the exported graph (export/onnx.py writes it).
 MODEL_KIND = "rtctl.rt-predictor"
 #: Graph interface version this predictor reads.
 GRAPH_VERSION = 2
-#: Fewest past positions a prediction needs (the paper's minimum history of 3 frames).
-MIN_HISTORY = 3
 ENCODER_INPUTS = ("history", "mask")
 ENCODER_OUTPUTS = ("prior_probs", "h_x", "present", "origin")
 DECODER_INPUTS = ("h_x", "present", "origin", "z")
@@ -235,6 +233,16 @@ class Predictor:
             self.training_record: dict[str, Any] = json.loads(meta["rtctl.training_record"])
         except (KeyError, ValueError) as exc:
             raise ConfigError(f"{self.path}: metadata field {exc} missing or malformed") from None
+        for key, got, want in (
+            ("rtctl.dt_s", self.dt, MODEL_DT),
+            ("rtctl.history", self.history, HISTORY),
+            ("rtctl.train_horizon", self.horizon, HORIZON),
+        ):
+            if abs(got - want) > 1e-9:
+                raise ConfigError(
+                    f"{self.path}: metadata {key}={got:g}, but rtctl's model facts say {want:g} "
+                    "(rtctl.features); re-export the model with this rtctl"
+                )
         ex = Extractor(proto)
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = threads

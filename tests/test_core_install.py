@@ -13,6 +13,8 @@ ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "models" / "rt-traj100k.onnx"
 
 
+@pytest.mark.slow
+@pytest.mark.network
 @pytest.mark.skipif(not SHIPPED.is_file(), reason="needs the shipped model")
 def test_core_install_imports_rtctl_and_predicts(tmp_path):
     env = tmp_path / "core"
@@ -26,7 +28,7 @@ from rtctl import Controller, ControllerConfig, Predictor
 p = Predictor({str(SHIPPED)!r})
 out = p.predict(np.cumsum(np.full((10, 3), 0.01), 0) + [0.3, 0.0, 0.4])
 assert out.most_likely.shape == (12, 3) and np.isfinite(out.most_likely).all()
-Controller(ControllerConfig(model={str(SHIPPED)!r}))
+Controller(ControllerConfig(model={str(SHIPPED)!r}, goals=((0.5, 0.0, 0.03),)))
 for m in ('torch', 'pybullet'):
     try:
         __import__(m)

@@ -99,6 +99,7 @@ def tiny(tmp_path_factory):
     return tiny_dataset(tmp_path_factory.mktemp("tiny"))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["rt", "lstm", "mlp"])
 def test_a_few_iterations_reduce_the_loss(tiny, kind):
     from export.dataset import sample_windows, sequence_bank
@@ -183,3 +184,15 @@ def test_exponential_baseline_is_fitted_and_scored_with_a_gaussian(tiny, tmp_pat
     cv = res["protocols"]["t8"]["baselines"]["constant_velocity"]
     assert m["most_likely"]["ade_mm"] < cv["ade_mm"]  # a fitted decay beats constant velocity
     assert np.isfinite(m["nll_nats_per_step"])
+
+
+@pytest.mark.parametrize("item", ["rt.history=10", "rt.horizon=20", "rt.dt=0.05"])
+def test_settings_that_contradict_the_model_facts_are_refused(item):
+    """The windows and the runtime use rtctl.features; a config that says otherwise would
+    export metadata describing a model it is not."""
+    from export.train import apply_overrides
+
+    field = item.split("=")[0].split(".")[1]
+    with pytest.raises(ConfigError, match=rf"RTConfig\.{field}=.*model facts"):
+        apply_overrides(TrainConfig(), [item])
+    assert apply_overrides(TrainConfig(), ["rt.K=10"]).rt.K == 10

@@ -157,6 +157,7 @@ def test_rt_blend_pulls_toward_the_believed_goal_and_keeps_speed():
     assert np.array_equal(v3, np.zeros(3))
 
 
+@pytest.mark.slow
 @settings(max_examples=2000, deadline=None)
 @given(
     x=st.lists(st.floats(-1, 1), min_size=3, max_size=3),
@@ -201,6 +202,7 @@ def test_maxent_constants_and_frozen_state():
     assert abs(pl.sum() - 1) < 1e-9 and pl.max() <= 0.99 + 1e-12
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1))
 def test_limiter_keeps_velocity_acceleration_jerk_and_position(seed):

@@ -73,11 +73,13 @@ def run(ctl, steps, seed=0, q0=None):
     return h.hexdigest()
 
 
+@pytest.mark.slow
 def test_identical_inputs_give_bit_identical_outputs(rt):
     assert run(rt, 10_000, seed=3) == run(rt, 10_000, seed=3)
     assert run(rt, 2_000, seed=3) != run(rt, 2_000, seed=4)
 
 
+@pytest.mark.slow
 def test_bit_identical_across_processes(rt, rt_onnx):
     code = f"""
 import sys
@@ -97,6 +99,7 @@ anyvel = st.lists(st.floats(-2.0, 2.0), min_size=7, max_size=7)
 buttons = st.lists(st.integers(-1, 1), min_size=3, max_size=3)
 
 
+@pytest.mark.slow
 @settings(max_examples=10_000, deadline=None, suppress_health_check=list(HealthCheck))
 @given(q=joint, dq=anyvel, b=buttons, steps=st.integers(1, 3))
 def test_any_finite_input_gives_a_command_within_limits(rt, q, dq, b, steps):
@@ -117,11 +120,16 @@ def test_any_finite_input_gives_a_command_within_limits(rt, q, dq, b, steps):
         q = q + v * rt.dt
 
 
-bad = st.sampled_from([np.nan, np.inf, -np.inf])
+#: Every (input, element, non-finite value): the whole space, 51 cases, each tried once.
+NON_FINITE = [
+    (where, i, value)
+    for where, n in (("q", 7), ("dq", 7), ("user", 3))
+    for i in range(n)
+    for value in (np.nan, np.inf, -np.inf)
+]
 
 
-@settings(max_examples=10_000, deadline=None, suppress_health_check=list(HealthCheck))
-@given(where=st.sampled_from(["q", "dq", "user"]), i=st.integers(0, 6), value=bad)
+@pytest.mark.parametrize("where, i, value", NON_FINITE)
 def test_non_finite_input_gives_fault_and_a_safe_command(teleop, where, i, value):
     q, dq, u = np.array(Q_READY, float), np.zeros(7), np.array([1.0, 0.0, 0.0]) * 0.1
     teleop.reset(q)
@@ -130,7 +138,7 @@ def test_non_finite_input_gives_fault_and_a_safe_command(teleop, where, i, value
         q = q + out.joint_velocity * teleop.dt
         dq = out.joint_velocity
     arr = {"q": q.copy(), "dq": dq.copy(), "user": u.copy()}
-    arr[where][i % arr[where].size] = value
+    arr[where][i] = value
     out = teleop.step(arr["q"], arr["dq"], arr["user"])
     assert out.status == Status.FAULT and out.fault == "non-finite input"
     assert np.all(np.isfinite(out.joint_velocity))

@@ -21,6 +21,7 @@ def line(start, end, T=12):
     return np.asarray(start) + s * (np.asarray(end) - np.asarray(start))
 
 
+@pytest.mark.slow
 def test_analytic_slice_matches_monte_carlo_conditioning():
     rng = np.random.default_rng(0)
     h = 0.12
@@ -36,6 +37,7 @@ def test_analytic_slice_matches_monte_carlo_conditioning():
         assert np.allclose(np.cov(keep.T), C[0], rtol=0.05, atol=2e-6)
 
 
+@pytest.mark.slow
 def test_footprint_mass_matches_monte_carlo():
     rng = np.random.default_rng(1)
     h = 0.12

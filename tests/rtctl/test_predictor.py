@@ -124,6 +124,22 @@ def test_bad_model_files(tmp_path, rt_onnx):
         Predictor(tmp_path / "plain.onnx")
 
 
+@pytest.mark.parametrize(
+    "key, value", [("rtctl.history", "10"), ("rtctl.train_horizon", "20"), ("rtctl.dt_s", "0.05")]
+)
+def test_a_model_that_contradicts_the_model_facts_is_refused(tmp_path, rt_onnx, key, value):
+    import onnx
+
+    proto = onnx.load(str(rt_onnx))
+    for p in proto.metadata_props:
+        if p.key == key:
+            p.value = value
+    onnx.save(proto, str(tmp_path / "odd.onnx"))
+    with pytest.raises(ConfigError, match=rf"metadata {key}=.*model facts") as e:
+        Predictor(tmp_path / "odd.onnx")
+    assert "\n" not in str(e.value)
+
+
 def test_predicts_without_torch_pybullet_or_the_training_packages(rt_onnx):
     """The deploy path in a process where torch, pybullet, export and hil cannot be imported."""
     code = f"""

@@ -117,7 +117,7 @@ def recordings_from_run(
 def record(n: int, first_seed: int, desc: str, progress: bool = True) -> tuple[list, list, dict]:
     """Run teleop rounds with a switch, seed ``first_seed``, ``first_seed + 1``, ..., until ``n``
     trajectories are kept. Returns the recordings, the seeds used and the drop counts."""
-    from hil.run import run
+    from hil.run import RunConfig, run
     from rtctl.progress import Progress
 
     recs: list[Recording] = []
@@ -130,15 +130,16 @@ def record(n: int, first_seed: int, desc: str, progress: bool = True) -> tuple[l
             if seed - first_seed > 4 * n + 10:
                 raise RtctlError(f"only {len(recs)} of {n} switch trajectories after {seed} seeds")
             res = run(
-                mode="teleop",
-                model=None,
-                rounds=1,
-                seed=seed,
-                switch=True,
-                record_paths=True,
-                progress=False,
-                operator_cfg=operator_config(seed),
-            )
+                RunConfig(
+                    mode="teleop",
+                    model=None,
+                    rounds=1,
+                    seed=seed,
+                    switch=True,
+                    record_paths=True,
+                    operator=operator_config(seed),
+                )
+            ).to_dict()
             got, d = recordings_from_run(res)
             got = got[: n - len(recs)]
             recs += got

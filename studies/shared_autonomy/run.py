@@ -69,17 +69,20 @@ def summarise_run(res: dict, rounds: int) -> dict[str, Any]:
 def run_one(job: dict[str, Any]) -> dict[str, Any]:
     """One ``hil.run.run`` of ``job`` (seed, method, rounds, model, calibrated, rt_assist), as a
     summary (:func:`summarise_run`); top level so that a process pool can call it."""
-    from hil.run import run
+    from hil.run import RunConfig, run
 
-    cfg = operator_config(job["seed"], job["calibrated"])
+    kw = run_kwargs(job["method"], job["model"], job.get("rt_assist"))
     res = run(
-        **run_kwargs(job["method"], job["model"], job.get("rt_assist")),
-        rounds=job["rounds"],
-        seed=job["seed"],
-        operator_cfg=cfg,
-        progress=False,
-        record_paths=True,
-    )
+        RunConfig(
+            mode=kw["mode"],
+            model=kw["model"],
+            controller=kw["controller"] or {},
+            rounds=job["rounds"],
+            seed=job["seed"],
+            operator=operator_config(job["seed"], job["calibrated"]),
+            record_paths=True,
+        )
+    ).to_dict()
     return summarise_run(res, job["rounds"])
 
 

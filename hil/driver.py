@@ -21,6 +21,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING
 
 import can
 import numpy as np
@@ -28,6 +29,9 @@ import numpy as np
 from hil import protocol as P
 from hil.latency import LatencyHistogram
 from rtctl.controller import Controller
+
+if TYPE_CHECKING:
+    from hil.faults import FaultyBus
 
 
 @dataclass
@@ -66,7 +70,11 @@ class DriverNode:
     :attr:`log` (a bounded deque); every step's compute time goes into :attr:`latency`."""
 
     def __init__(
-        self, bus: can.BusABC, controller: Controller, stale_cycles: int = 5, keep: int = 512
+        self,
+        bus: can.BusABC | FaultyBus,
+        controller: Controller,
+        stale_cycles: int = 5,
+        keep: int = 512,
     ) -> None:
         self.bus, self.ctl = bus, controller
         self.stale_cycles = stale_cycles

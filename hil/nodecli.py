@@ -40,12 +40,12 @@ def common_options(ap: argparse.ArgumentParser) -> None:
 def parse_cubes(text: str) -> tuple[tuple[float, float, float], ...]:
     """``--cubes`` JSON ``[[x, y, z], ...]`` [m] -> a tuple of triples."""
     try:
-        cubes = tuple(tuple(float(v) for v in c) for c in json.loads(text))
+        rows = [[float(v) for v in c] for c in json.loads(text)]
     except (ValueError, TypeError) as e:
         raise ConfigError(f"--cubes {text!r}: expected JSON [[x, y, z], ...] ({e})") from None
-    if not cubes or any(len(c) != 3 for c in cubes):
+    if not rows or any(len(c) != 3 for c in rows):
         raise ConfigError(f"--cubes {text!r}: expected one or more [x, y, z] triples")
-    return cubes
+    return tuple((x, y, z) for x, y, z in rows)
 
 
 def cubes_arg(cubes) -> str:

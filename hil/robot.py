@@ -242,11 +242,11 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _main(argv: list[str] | None) -> int:
+    args = _parser().parse_args(argv)
     from hil.bus import make_bus
     from hil.nodecli import write_report
     from hil.world import PandaWorld, WorldConfig
 
-    args = _parser().parse_args(argv)
     (bus,), ch = make_bus(args.interface, args.channel, 1)
     world = PandaWorld(WorldConfig(physics_dt=0.001, steps_per_tick=4), gui=args.gui)
     try:

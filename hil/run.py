@@ -197,7 +197,8 @@ def run(
         t0 = time.monotonic()
         while not rig.session.done:
             record = figure is not None and rig.session.round == 0
-            trace = {"x": [], "probs": [], "weights": [], "buttons": []} if record else None
+            keys = ("x", "probs", "weights", "buttons")
+            trace: dict[str, list] | None = {k: [] for k in keys} if record else None
             if not _trial(rig, t0, trace):
                 break
             if bar:

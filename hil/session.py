@@ -112,7 +112,14 @@ class TrialSession:
         self.last_grasped: int | None = None
         self.target: int | None = None  # the operator's target, as its heartbeat says
         self._bodies: list[int] = []
-        self.k = 0
+        # the current trial's books (start() opens them)
+        self.k = 0  # control cycles into the trial
+        self.x = np.zeros(3)  # grasp point now [m]
+        self.grasped: int | None = None
+        self._start = np.zeros(3)
+        self._first: int | None = None
+        self._inputs = 0
+        self._path = 0.0
         robot.on_other = self.observe
 
     # -- the bus ----------------------------------------------------------------------------------

@@ -254,6 +254,8 @@ def _main(argv: list[str] | None) -> int:
 def _serve(driver: DriverNode, fbus, args: argparse.Namespace) -> bool:
     """The process loop: a step per ``JointState``, trials from the ``Scene`` frames; returns
     whether the robot announced the end of the session."""
+    from hil.pacing import gc_checkpoint
+
     bus, rate = driver.bus, args.rate
     scene: list[P.SceneFrame] = []
 
@@ -297,8 +299,6 @@ def _serve(driver: DriverNode, fbus, args: argparse.Namespace) -> bool:
         if pending is not None and driver.q is not None:
             driver.begin_trial(driver.q, [args.cubes[i] for i in pending.cubes()])
             pending = None
-            from hil.pacing import gc_checkpoint
-
             gc_checkpoint()
         if fbus is not None:
             fbus.advance(driver.steps / rate)

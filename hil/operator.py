@@ -36,6 +36,7 @@ import argparse
 import itertools
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -312,8 +313,8 @@ class OperatorNode:
         self._path: list[list[float]] = []
         self._pressed: list[list[int]] = []
 
-    def send(self, fid: int, data_of) -> None:
-        """Send frame ``fid`` with ``data_of(counter)`` (a rolling counter per frame ID)."""
+    def send(self, fid: int, data_of: Callable[[int], bytes]) -> None:
+        """Send frame ``fid`` with the bytes ``data_of(counter)`` (a rolling counter per ID)."""
         c = self._tx.get(fid, 0)
         self._tx[fid] = (c + 1) & 0xFF
         self.bus.send(P.frame(fid, data_of(c)))

@@ -155,14 +155,15 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     from rtctl import Controller, ControllerConfig
+    from rtctl.config import PAPER_CUBES
 
-    cfg = ControllerConfig(rate_hz=250, mode="rt", model=args.model)
+    cfg = ControllerConfig(rate_hz=250, mode="rt", model=args.model, goals=PAPER_CUBES)
     ctl = Controller(cfg)
     us, since = run(ctl, args.steps, args.seed)
     ort = summarise(us, kinds(cfg, since))
     modes = {}
     for mode in ("teleop", "maxent"):
-        c = Controller(ControllerConfig(rate_hz=250, mode=mode))
+        c = Controller(ControllerConfig(rate_hz=250, mode=mode, goals=PAPER_CUBES))
         u2, s2 = run(c, args.steps // 5, args.seed)
         modes[mode] = summarise(u2, kinds(cfg, s2))
     tcfg = replace(cfg, decode_parts=1)

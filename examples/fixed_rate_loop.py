@@ -19,6 +19,10 @@ from rtctl import Controller, ControllerConfig, Status
 from rtctl.limits import Q_READY
 from rtctl.realtime import prepare_realtime, release_realtime
 
+#: The objects on your table: centres (x, y, z) [m] in the robot's base frame. There is no
+#: default: the controller's goal belief is over exactly these.
+GOALS = ((0.60, 0.04, 0.03), (0.59, -0.13, 0.03), (0.41, -0.13, 0.03), (0.41, 0.04, 0.03))
+
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
@@ -31,7 +35,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = ap.parse_args(argv)
 
-    ctl = Controller(ControllerConfig(rate_hz=args.rate, mode=args.mode, model=args.model))
+    ctl = Controller(
+        ControllerConfig(rate_hz=args.rate, mode=args.mode, model=args.model, goals=GOALS)
+    )
     q, dq = np.array(Q_READY, dtype=float), np.zeros(7)
     ctl.reset(q)
     setup = prepare_realtime() if args.realtime else None  # after set-up, before the loop

@@ -20,6 +20,10 @@ import numpy as np
 from rtctl import Controller, ControllerConfig, Status
 from rtctl.limits import Q_READY
 
+#: The objects on your table: centres (x, y, z) [m] in the robot's base frame. There is no
+#: default: the controller's goal belief is over exactly these.
+GOALS = ((0.60, 0.04, 0.03), (0.59, -0.13, 0.03), (0.41, -0.13, 0.03), (0.41, 0.04, 0.03))
+
 
 @dataclass
 class RobotState:  # the two fields of franka::RobotState this uses
@@ -57,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--model", default="models/rt-traj100k.onnx")
     ap.add_argument("--seconds", type=float, default=2.0)
     args = ap.parse_args(argv)
-    ctl = Controller(ControllerConfig(rate_hz=250, mode=args.mode, model=args.model))
+    ctl = Controller(ControllerConfig(rate_hz=250, mode=args.mode, model=args.model, goals=GOALS))
     state = RobotState(np.array(Q_READY, float), np.zeros(7))
     ctl.reset(state.q)
     t_ms = [0]

@@ -19,6 +19,10 @@ import numpy as np
 from rtctl import Controller, ControllerConfig, Status
 from rtctl.limits import Q_READY
 
+#: The objects on your table: centres (x, y, z) [m] in the robot's base frame. There is no
+#: default: the controller's goal belief is over exactly these.
+GOALS = ((0.60, 0.04, 0.03), (0.59, -0.13, 0.03), (0.41, -0.13, 0.03), (0.41, 0.04, 0.03))
+
 JOINTS = [f"panda_joint{i}" for i in range(1, 8)]
 
 
@@ -75,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     state |= {f"{j}/velocity": 0.0 for j in JOINTS}
     command = {f"{j}/velocity": 0.0 for j in JOINTS}
     node = SharedControlController(state, command)
-    node.on_configure({"rate_hz": rate, "mode": args.mode, "model": args.model})
+    node.on_configure({"rate_hz": rate, "mode": args.mode, "model": args.model, "goals": GOALS})
     node.on_activate()
     node.buttons = np.array([1, -1, -1])
     for k in range(int(args.seconds * rate)):

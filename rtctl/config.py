@@ -82,7 +82,7 @@ class ControllerConfig:
     rate_hz: float = 250.0
     mode: str = "rt"
     model: str | Path | None = None
-    goals: tuple[tuple[float, float, float], ...] = PAPER_CUBES  # LEAD-TODO: ()
+    goals: tuple[tuple[float, float, float], ...] = ()
     v_max: float = 0.1
     predict_every: int = 2
     history: str = "always"

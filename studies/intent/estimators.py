@@ -10,39 +10,39 @@ from rtctl.errors import ConfigError
 from studies.intent.settings import OUTLIER, TIE_RTOL
 
 
-def history_starts(path: np.ndarray, jump: float) -> np.ndarray:
-    """``(T,)`` index of the oldest position in the controller's history at each tick: the last
-    ``HISTORY_KEPT`` positions, the history cleared when a position is more than ``jump`` [m]
-    from the previous one (``Controller._model_work``)."""
-    from rtctl.features import HISTORY_KEPT
+def histories(path: np.ndarray, jump: float) -> list[np.ndarray]:
+    """The controller's history at each tick of ``path (T, 3)`` [m]: ``T`` arrays ``(n, 3)``
+    from the same :class:`rtctl.history.HistoryBuffer` the controller samples (the last
+    ``HISTORY_KEPT`` positions, started over after a jump of more than ``jump`` [m])."""
+    from rtctl.history import HistoryBuffer
 
-    starts = np.zeros(len(path), dtype=np.int64)
-    reset = 0
-    for t in range(1, len(path)):
-        if np.linalg.norm(path[t] - path[t - 1]) > jump:
-            reset = t
-        starts[t] = max(reset, t - HISTORY_KEPT + 1)
-    return starts
+    buf = HistoryBuffer(jump)
+    out = []
+    for x in np.asarray(path, dtype=np.float64):
+        buf.push(x)
+        out.append(buf.positions())
+    return out
 
 
 def rt_scores(predictor, path: np.ndarray, goals: np.ndarray, cfg) -> np.ndarray:
     """RT's goal belief ``(T, G)`` at every tick of ``path (T, 3)`` [m] for ``goals (G, 3)`` [m].
 
     ``cfg``: the :class:`rtctl.ControllerConfig` whose ``goal_modes``, ``goal`` and
-    ``history_reset_jump`` are used. Ticks with fewer than ``MIN_HISTORY`` positions keep the
-    previous belief (the controller's initial 0.01/G at the start). The ticks' histories are
-    encoded and decoded as one batch; each is the controller's ``encode`` / ``decode`` /
-    ``goals_from_prediction`` of that history.
+    ``history_reset_jump`` are used. Ticks whose history has fewer than ``MIN_HISTORY``
+    positions keep the previous belief (the controller's initial 0.01/G at the start). The
+    ticks' histories (:func:`histories`) are encoded and decoded as one batch; each is the
+    controller's ``encode`` / ``decode`` / ``goals_from_prediction`` of that history, at every
+    tick rather than the controller's every ``predict_every``-th.
     """
     from rtctl.features import MIN_HISTORY
     from rtctl.goals import goals_from_prediction
 
     T, G = len(path), len(goals)
     out = np.full((T, G), 0.01 / G)
-    starts = history_starts(path, cfg.history_reset_jump)
-    ticks = [t for t in range(T) if t - starts[t] + 1 >= MIN_HISTORY]
+    hist = histories(path, cfg.history_reset_jump)
+    ticks = [t for t in range(T) if len(hist[t]) >= MIN_HISTORY]
     if ticks:
-        states = np.stack([predictor.states(path[starts[t] : t + 1]) for t in ticks])
+        states = np.stack([predictor.states(hist[t]) for t in ticks])
         batch = predictor.decode(predictor.encode_states(states), cfg.goal_modes)
         have = np.zeros(T, dtype=bool)
         for i, t in enumerate(ticks):

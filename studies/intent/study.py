@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from rtctl.config import PAPER_CUBES
 from rtctl.errors import ConfigError
 from studies.intent.evaluation import (
     Counts,
@@ -72,7 +73,7 @@ def run_study(args: argparse.Namespace, argv: list[str], t0: float) -> dict[str,
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     prog = not args.no_progress
-    cfg = ControllerConfig(mode="rt", model=args.model)
+    cfg = ControllerConfig(mode="rt", model=args.model, goals=PAPER_CUBES)
     predictor = Predictor(args.model)
     recs, seeds, dropped = record(st["trajectories"], args.seed, "record", prog)
     tune_first = args.seed + TUNE_SEED_OFFSET

@@ -11,6 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from rtctl import ConfigError, Controller, ControllerConfig, Status
+from rtctl.config import PAPER_CUBES
 from rtctl.limits import PANDA, Q_READY
 
 LIM = PANDA.with_margin().joint
@@ -19,7 +20,7 @@ CUBE = np.array([0.4109, -0.1317, 0.03])
 
 @pytest.fixture(scope="module")
 def rt(rt_onnx):
-    return Controller(ControllerConfig(model=str(rt_onnx)))
+    return Controller(ControllerConfig(model=str(rt_onnx), goals=PAPER_CUBES))
 
 
 @pytest.fixture(scope="module")
@@ -86,7 +87,8 @@ import sys
 sys.path.insert(0, {str(__file__.rsplit("/", 1)[0])!r})
 from test_controller import run
 from rtctl import Controller, ControllerConfig
-print(run(Controller(ControllerConfig(model={str(rt_onnx)!r})), 10_000, seed=3))
+from rtctl.config import PAPER_CUBES
+print(run(Controller(ControllerConfig(model={str(rt_onnx)!r}, goals=PAPER_CUBES)), 10_000, seed=3))
 """
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert r.stdout.strip() == run(rt, 10_000, seed=3)
@@ -232,7 +234,7 @@ def reach(ctl, cube, max_steps=250 * 20):
 def test_rt_reaches_a_cube_with_a_shorter_path_than_teleop(rt_onnx, teleop):
     if rt_onnx.parent.name != "models":
         pytest.skip("needs the shipped trained model (models/rt-traj100k.onnx)")
-    ctl = Controller(ControllerConfig(model=str(rt_onnx)))
+    ctl = Controller(ControllerConfig(model=str(rt_onnx), goals=PAPER_CUBES))
     p_rt, p_tel = reach(ctl, CUBE), reach(teleop, CUBE)
     assert p_rt is not None and p_tel is not None
     assert p_rt < p_tel

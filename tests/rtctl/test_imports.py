@@ -10,7 +10,7 @@ def test_rtctl_does_not_import_torch_or_pybullet():
         "import rtctl.predictor, rtctl.goals, rtctl.assist, rtctl.intent, rtctl.controller\n"
         "from rtctl import Controller, ControllerConfig\n"
         "Controller(ControllerConfig(mode='teleop'))\n"
-        "Controller(ControllerConfig(mode='maxent'))\n"
+        "Controller(ControllerConfig(mode='maxent', goals=((0.5, 0.0, 0.03),)))\n"
         "bad = [m for m in ('torch', 'pybullet', 'hil', 'export') if m in sys.modules]\n"
         "assert not bad, bad\n"
     )

@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+from rtctl.config import PAPER_CUBES
 from studies.intent import cli, estimators, evaluation, recording, settings
 
 
@@ -102,7 +103,7 @@ def test_rt_scores_are_the_controllers_calls_per_tick(rt_onnx):
     from rtctl.config import PAPER_CUBES
     from rtctl.goals import goals_from_prediction
 
-    cfg = ControllerConfig(mode="rt", model=rt_onnx)
+    cfg = ControllerConfig(mode="rt", model=rt_onnx, goals=PAPER_CUBES)
     p = Predictor(rt_onnx)
     goals = np.array(PAPER_CUBES)
     t = np.arange(14)[:, None] * 0.1
@@ -116,8 +117,9 @@ def test_rt_scores_are_the_controllers_calls_per_tick(rt_onnx):
     # a jump clears the history: the belief is held until 3 positions are back
     jumped = path.copy()
     jumped[8:] += [0.0, 0.3, 0.0]
-    starts = estimators.history_starts(jumped, cfg.history_reset_jump)
-    assert starts[7] == 0 and starts[8] == 8 and starts[10] == 8 and starts[13] == 8
+    hist = estimators.histories(jumped, cfg.history_reset_jump)
+    assert np.array_equal(hist[7], jumped[:8]) and np.array_equal(hist[8], jumped[8:9])
+    assert np.array_equal(hist[13], jumped[8:14])
     held = estimators.rt_scores(p, jumped, goals, cfg)
     assert np.array_equal(held[8], held[7]) and np.array_equal(held[9], held[7])
 
@@ -208,7 +210,7 @@ def test_noise_now_reaches_the_position_fed_maxent(rt_onnx):
     from rtctl import ControllerConfig, Predictor
 
     rec = _synthetic_recording()
-    cfg = ControllerConfig(mode="rt", model=rt_onnx)
+    cfg = ControllerConfig(mode="rt", model=rt_onnx, goals=PAPER_CUBES)
     pred = Predictor(rt_onnx)
     eps = (0.0, 1e-9, 0.03)
     c = evaluation.evaluate([rec], pred, cfg, eps, 4, 3, [0.6], "", False)
@@ -290,7 +292,7 @@ def test_quick_run_replays_to_the_same_numbers(quick):
     recs = recording.load_recordings(out / "study_intent_trajectories.json")
     assert [r.seed for r in recs][:1] == res["seeds"]["recording"][:1] and len(recs) == 3
     lam = res["remedy"]["lambda"]
-    cfg = ControllerConfig(mode="rt", model=model)
+    cfg = ControllerConfig(mode="rt", model=model, goals=PAPER_CUBES)
     eps = res["epsilons_m"]
     c = evaluation.evaluate(
         recs, Predictor(model), cfg, eps, 2, res["seeds"]["noise"], [lam], "", False
@@ -298,3 +300,36 @@ def test_quick_run_replays_to_the_same_numbers(quick):
     c.alias("rt_fused", f"rt_fused@{lam:g}")
     for name in settings.ESTIMATORS:
         assert evaluation.summarise(c, name, eps) == res["estimators"][name]
+
+
+def test_rt_scores_equal_the_controllers_belief_where_it_predicts(rt_onnx):
+    """The study replays the controller's own belief (rtctl.belief.RTBelief on the shared
+    HistoryBuffer), not a copy: on the ticks where the controller starts a prediction, the
+    belief it ends with equals the study's score of that tick."""
+    from rtctl import ControllerConfig, Predictor
+    from rtctl.belief import RTBelief
+    from rtctl.history import HistoryBuffer
+
+    cfg = ControllerConfig(mode="rt", model=rt_onnx, goals=PAPER_CUBES)
+    p = Predictor(rt_onnx)
+    goals = np.array(PAPER_CUBES)
+    t = np.arange(16)[:, None] * 0.1
+    path = np.array([0.307, 0.0, 0.485]) + t * np.array([0.05, -0.03, -0.07])
+    path[9:] += [0.0, 0.25, 0.0]  # a jump: the history starts over
+    scores = estimators.rt_scores(p, path, goals, cfg)
+    belief, hist = RTBelief(p, goals, cfg), HistoryBuffer(cfg.history_reset_jump)
+    belief.reset(path[0], goals)
+    checked = 0
+    v = np.array([0.1, 0.0, 0.0])
+    for k, x in enumerate(path):
+        hist.push(x)
+        before = belief.probs.copy()
+        belief.step(x, v, True, True, True, hist)
+        for _ in range(cfg.decode_parts + 1):  # the rest of the pipeline, before the next tick
+            belief.step(x, v, True, False, False, hist)
+        if hist.ready and (hist.samples - 1) % cfg.predict_every == 0:
+            np.testing.assert_allclose(belief.probs, scores[k], rtol=1e-4, atol=1e-9)
+            checked += 1
+        else:
+            assert np.array_equal(belief.probs, before)
+    assert checked >= 5

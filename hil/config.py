@@ -57,8 +57,8 @@ class RunConfig:
         switch: the operator changes its mind once per trial, to another cube on the table.
         record_paths: each trial also carries the operator's ticks (``path``, ``buttons``).
         controller: :class:`rtctl.ControllerConfig` fields to override, by name (e.g.
-            ``{"maxent": MaxEntConfig(frozen_state=True)}``); ``rate_hz``, ``mode``, ``model``
-            and ``goals`` come from this config.
+            ``{"maxent": MaxEntConfig(frozen_state=True)}``; ``None``: none); ``rate_hz``,
+            ``mode``, ``model`` and ``goals`` come from this config.
         cubes: the scene's cube centres ``(x, y, z)`` [m], base frame (1 to 8 cubes).
     """
 
@@ -80,7 +80,7 @@ class RunConfig:
     freeze_gc: bool = True
     switch: bool = False
     record_paths: bool = False
-    controller: Mapping[str, Any] = field(default_factory=dict)
+    controller: Mapping[str, Any] | None = field(default_factory=dict)
     cubes: tuple[tuple[float, float, float], ...] = PAPER_CUBES
 
     def __post_init__(self) -> None:
@@ -149,6 +149,8 @@ class RunConfig:
             raise ConfigError(f"RunConfig.faults={self.faults!r}: {e}") from None
 
     def _check_controller(self) -> None:
+        if self.controller is None:  # as the old keyword's default: no overrides
+            object.__setattr__(self, "controller", {})
         if not isinstance(self.controller, Mapping):
             raise _fail("controller", self.controller, "a mapping of ControllerConfig fields")
         known = {f.name for f in fields(ControllerConfig)}

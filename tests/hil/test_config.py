@@ -57,6 +57,7 @@ def test_the_controller_gets_the_scenes_cubes_as_goals_and_the_overrides():
     c = cfg.controller_config()
     assert c.goals == cubes and c.mode == "maxent" and c.model is None and c.maxent.frozen_state
     assert RunConfig().controller_config().goals == PAPER_CUBES
+    assert RunConfig(controller=None).controller == {}
     with pytest.raises(dataclasses.FrozenInstanceError):
         cfg.seed = 3  # type: ignore[misc]
 

@@ -185,7 +185,7 @@ class RunConfig:
             mode=self.mode,
             model=self.model if self.mode == "rt" else None,
             goals=self.cubes,
-            **self.controller,
+            **(self.controller or {}),
         )
 
     def operator_config(self) -> OperatorConfig:

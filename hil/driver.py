@@ -28,27 +28,11 @@ import numpy as np
 
 from hil import protocol as P
 from hil.latency import LatencyHistogram
-from rtctl.controller import Controller
+from rtctl.controller import Controller, Status, StepRecord
+from rtctl.laws import NO_WEIGHTS
 
 if TYPE_CHECKING:
     from hil.faults import FaultyBus
-
-
-@dataclass
-class StepLog:
-    """One driver step, as kept (numpy arrays are copies): step index ``k`` in the trial, the
-    measured ``q (7,) [rad]``, the ``buttons (3,)`` in {-1, 0, 1}, the sent ``command (7,)
-    [rad/s]``, the step's status, the goal belief, the four blend weights and the controller's
-    compute time [us]."""
-
-    k: int
-    q: np.ndarray
-    buttons: np.ndarray
-    command: np.ndarray
-    status: str
-    goal_probs: np.ndarray | None
-    weights: tuple[float, float, float, float]
-    compute_us: float
 
 
 @dataclass
@@ -66,8 +50,10 @@ class DriverCounters:
 
 
 class DriverNode:
-    """``Controller.step()`` on a bus. ``keep``: recent :class:`StepLog` records kept in
-    :attr:`log` (a bounded deque); every step's compute time goes into :attr:`latency`."""
+    """``Controller.step()`` on a bus. ``keep``: recent cycles kept in :attr:`log` (a bounded
+    deque of :class:`rtctl.controller.StepRecord`, the controller's own record type; ``step``
+    is the cycle's index in the trial, a held cycle has status ``Status.HOLD``); every step's
+    compute time goes into :attr:`latency`."""
 
     def __init__(
         self,
@@ -79,7 +65,7 @@ class DriverNode:
         self.bus, self.ctl = bus, controller
         self.stale_cycles = stale_cycles
         self.counters = DriverCounters()
-        self.log: deque[StepLog] = deque(maxlen=keep)
+        self.log: deque[StepRecord] = deque(maxlen=keep)
         self.steps = 0  # cycles run, over every trial
         self.latency = LatencyHistogram()  # compute_us of the steps that ran the controller
         # called with every other valid-ID frame (inside the CRC check: a ProtocolError it
@@ -155,40 +141,51 @@ class DriverNode:
         self.ctl.reset(np.asarray(q0, dtype=float))
         self.ctl.set_goals([tuple(float(v) for v in g) for g in goals])
 
-    def cycle(self) -> StepLog:
+    def cycle(self) -> StepRecord:
         """Poll, step the controller on fresh state (or hold), send the command, record."""
         self._age += 1
         self.poll()
         q = self.q
         if q is None or self._age > self.stale_cycles:
-            cmd, status, probs, w, us = np.zeros(7), "stale", None, (0.0,) * 4, 0.0
+            cmd = np.zeros(7)
             self.counters.holds += 1
             if q is not None:
                 self.counters.stale_state += 1
+            rec = StepRecord(
+                self._k,
+                np.zeros(7) if q is None else q.copy(),
+                self.dq.copy(),
+                self.buttons.copy(),
+                cmd,
+                np.zeros(3),
+                int(Status.HOLD),
+                None,
+                0.0,
+                None,
+                NO_WEIGHTS,
+            )
         else:
             out = self.ctl.step(q, self.dq, self.buttons)
-            cmd, status, probs = out.joint_velocity, out.status.name.lower(), out.goal_probs
-            ww = out.weights
-            w = (ww.w_g, ww.w_g_prime, ww.w_tr, ww.w_tr_prime)
-            us = out.compute_us
-            if out.fault:
-                status = f"fault: {out.fault}"
+            cmd = out.joint_velocity
+            rec = StepRecord(
+                self._k,
+                q.copy(),
+                self.dq.copy(),
+                self.buttons.copy(),
+                cmd,
+                out.twist,
+                int(out.status),
+                out.fault,
+                out.compute_us,
+                out.goal_probs,
+                out.weights,
+            )
         self.send(P.COMMAND, P.encode_command(cmd, self._tx))
         self.counters.tx_command += 1
         self._tx = (self._tx + 1) & 0xFF
-        rec = StepLog(
-            self._k,
-            np.zeros(7) if q is None else q.copy(),
-            self.buttons.copy(),
-            cmd,
-            status,
-            probs,
-            w,
-            us,
-        )
         self.log.append(rec)
-        if status in ("ok", "idle"):
-            self.latency.add(us)
+        if rec.status <= Status.IDLE:  # OK or IDLE: the controller ran on good input
+            self.latency.add(rec.compute_us)
         self.steps += 1
         self._k += 1
         return rec

@@ -157,8 +157,9 @@ def _trial(rig: _Rig, t0: float, trace: dict | None) -> bool:
         rig.drain_log()
         if trace is not None:
             trace["x"].append(s.x.copy())
-            trace["weights"].append(rec.weights)
-            trace["buttons"].append(rec.buttons)
+            w = rec.weights
+            trace["weights"].append((w.w_g, w.w_g_prime, w.w_tr, w.w_tr_prime))
+            trace["buttons"].append(rec.user)
             probs = np.zeros(len(cfg.cubes))
             if rec.goal_probs is not None:
                 probs[present] = rec.goal_probs[: len(present)]

@@ -62,6 +62,9 @@ class Status(enum.IntEnum):
     OK = 0  #: assisted (or teleoperated) motion
     IDLE = 1  #: no user input: decelerating or at rest
     FAULT = 2  #: bad input seen; decelerating to rest until :meth:`Controller.reset`
+    #: not a step: an embedding held (zero velocity) without calling ``step()``, e.g. on stale
+    #: robot state; it logs such cycles as :class:`StepRecord` with this status
+    HOLD = 3
 
 
 @dataclass(frozen=True)
@@ -96,7 +99,15 @@ class StepOutput:
 
 @dataclass(frozen=True)
 class StepRecord:
-    """What :meth:`Controller.records` keeps per step, for a post-mortem."""
+    """One control cycle as kept for a post-mortem: by :meth:`Controller.records` (the last
+    ``record_buffer`` steps) and by embeddings that keep their own bounded log (the HIL driver).
+
+    Attributes: ``step`` index; measured ``q (7,) [rad]``, ``dq (7,) [rad/s]``; the ``user``
+    input ``(3,)``; the sent ``joint_velocity (7,) [rad/s]`` and its ``twist (3,) [m/s]``;
+    ``status`` (a :class:`Status` value) and ``fault``; ``compute_us`` of the step; the goal
+    belief ``goal_probs (G,)`` (None without one) and the blend's ``weights``. Arrays are not
+    copied again: treat them as read-only.
+    """
 
     step: int
     q: np.ndarray
@@ -107,6 +118,8 @@ class StepRecord:
     status: int
     fault: str | None
     compute_us: float
+    goal_probs: np.ndarray | None = None
+    weights: AssistWeights = NO_WEIGHTS
 
 
 class Controller:
@@ -175,6 +188,11 @@ class Controller:
         check_goals(goals, self.cfg.workspace, "set_goals", self.cfg.needs_goals)
         self.goals = np.asarray(goals, dtype=np.float64).reshape(-1, 3)
         self.belief.set_goals(self.goals)
+
+    @property
+    def last_record(self) -> StepRecord:
+        """The latest step's record (after at least one :meth:`step`)."""
+        return self._records[-1]
 
     def records(self) -> list[StepRecord]:
         """The last ``record_buffer`` step records, oldest first."""
@@ -278,7 +296,19 @@ class Controller:
             overrun=us > 1e6 * self.dt,
         )
         self._records.append(
-            StepRecord(self._k, q.copy(), dq.copy(), u.copy(), cmd, v, int(status), fault, us)
+            StepRecord(
+                self._k,
+                q.copy(),
+                dq.copy(),
+                u.copy(),
+                cmd,
+                v,
+                int(status),
+                fault,
+                us,
+                probs,
+                weights,
+            )  # fmt: skip
         )
         self._k += 1
         return out

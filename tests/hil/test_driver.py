@@ -11,6 +11,7 @@ can = pytest.importorskip("can")
 from hil import protocol as P  # noqa: E402
 from hil.driver import DriverNode  # noqa: E402
 from rtctl import Controller, ControllerConfig  # noqa: E402
+from rtctl.controller import Status, StepRecord  # noqa: E402
 from rtctl.limits import Q_READY  # noqa: E402
 
 _chan = itertools.count()
@@ -67,9 +68,17 @@ def test_the_step_record_is_bounded_and_the_latency_summary_streams(rig):
     for c in range(100):
         bus.send(P.frame(P.STATE, state(c)))
         rec = node.cycle()
-    assert len(node.log) == 16 and node.log[-1] is rec and node.log[0].k == 84
+    assert len(node.log) == 16 and node.log[-1] is rec and node.log[0].step == 84
+    assert isinstance(rec, StepRecord)  # the controller's record type, not a second one
     assert node.steps == 100 and node.latency.n == 100  # teleop steps are "ok"
+    node.cycle()
+    node.cycle()  # no new state: the driver steps on the last one ...
+    for _ in range(6):
+        held = node.cycle()  # ... until it is stale: a hold, zero command, no latency sample
+    assert held.status == Status.HOLD and not held.joint_velocity.any()
+    assert node.latency.n == 100 + 2 + 3
     rep = node.report()
-    assert rep["driver_log_steps"] == 100 and rep["driver"]["tx_command"] == 100
+    assert rep["driver_log_steps"] == 108 and rep["driver"]["tx_command"] == 108
+    assert rep["driver"]["holds"] == 3
     lat = rep["step_latency_us"]
     assert 0 < lat["p50"] <= lat["p99"] <= lat["max"]

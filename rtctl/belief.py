@@ -103,7 +103,8 @@ class RTBelief:
     (:meth:`rtctl.Predictor.decode_job`, ``decode_parts`` chunks of GRU steps) on the next
     ones, goal inference on the step after, when the new belief and most-likely trajectory take
     effect. So no step carries more than one bounded share of the model work. Before the first
-    prediction the belief is the authors' initial ``0.01 / G`` per goal.
+    prediction the belief is the authors' initial ``0.01 / G`` per goal; a lone goal is
+    certain (``probs == [1]``) throughout.
     """
 
     def __init__(self, predictor: Predictor, goals: np.ndarray, cfg: ControllerConfig) -> None:
@@ -130,7 +131,9 @@ class RTBelief:
     def _restart(self) -> None:
         n = len(self.goals)
         self._log_b = np.zeros(n)
-        self.probs: np.ndarray | None = np.full(n, 0.01 / n)  # the authors' initial belief
+        # the authors' initial belief; a lone goal is certain (their grid score of one object
+        # is ~0.18, so w_g stayed near its floor on every 4th trial: issue 14, defect 3)
+        self.probs: np.ndarray | None = np.ones(1) if n == 1 else np.full(n, 0.01 / n)
 
     def step(self, x, v_u, active, tick, sampled, history: HistoryBuffer) -> None:
         cfg, p = self.cfg, self.predictor
@@ -159,7 +162,9 @@ class RTBelief:
         cfg, pred = self.cfg, self._pred
         assert pred is not None
         est = goals_from_prediction(pred, self.goals, cfg.goal)
-        if cfg.goal_fusion is None:
+        if len(self.goals) == 1:
+            self.probs = np.ones(1)
+        elif cfg.goal_fusion is None:
             self.probs = est.probs
         else:
             self._log_b, self.probs = fuse_step(self._log_b, est.probs, cfg.goal_fusion)

@@ -130,6 +130,13 @@ def _crossings(
     m = mu[rows, km] + lam[:, None] * (mu[rows, k1] - mu[rows, km])
     c = cv[rows, km] + lam[:, None, None] * (cv[rows, k1] - cv[rows, km])
     t = np.where(k == 0, 0.0, km + lam)
+    # the hand is already at or below the plane: it crosses here and now, on the plane, with
+    # the uncertainty of the first decoded step (step 0's zero covariance would be a spike that
+    # misses every grid cell, so every object scored the same: issue 14, defect 2)
+    now = k == 0
+    if now.any():
+        m = np.where(now[:, None], np.concatenate((m[:, :2], np.full((S, 1), h)), 1), m)
+        c = np.where(now[:, None, None], cv[:, 1], c)
     # not crossed within the decode: extend the last mean velocity linearly
     v = mu[:, T] - mu[:, T - 1]
     steps = np.where(v[:, 2] < 0, (mu[:, T, 2] - h) / np.where(v[:, 2] < 0, -v[:, 2], 1.0), np.inf)

@@ -24,9 +24,14 @@ import numpy as np
 from rtctl.errors import ConfigError
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class MaxEntConfig:
-    """Constants of the Huber-cost MaxEnt goal predictor (Gottardi's, as RT_ws used them)."""
+    """Constants of the Huber-cost MaxEnt goal predictor (Gottardi's, as RT_ws used them).
+
+    Keyword-only: ``MaxEntConfig(True)`` once meant ``L=True`` where ``frozen_state`` was
+    meant. ``frozen_state`` keeps the pose given to :meth:`MaxEntPredictor.reset` (the
+    controller resets with the start pose of every reach); before a reset with a pose it uses
+    the live position."""
 
     L: float = 1.5
     delta: float = 0.10

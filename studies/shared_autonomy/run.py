@@ -20,7 +20,11 @@ def run_kwargs(method: str, model: str, rt_assist: dict | None = None) -> dict[s
     if method == "teleop":
         return {"mode": "teleop", "model": None, "controller": None}
     if method == "maxent-frozen":
-        return {"mode": "maxent", "model": None, "controller": {"maxent": MaxEntConfig(True)}}
+        return {
+            "mode": "maxent",
+            "model": None,
+            "controller": {"maxent": MaxEntConfig(frozen_state=True)},
+        }
     if method == "maxent":
         return {"mode": "maxent", "model": None, "controller": {"maxent": MaxEntConfig()}}
     if method == "rt":

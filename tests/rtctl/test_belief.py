@@ -78,3 +78,20 @@ def test_a_custom_belief_plugs_in_without_touching_step():
     to_goal = np.asarray(PAPER_CUBES[2]) - ctl.kin.ee_pose(q).position
     cos = lambda a, b: a @ b / np.linalg.norm(a) / np.linalg.norm(b)  # noqa: E731
     assert cos(out.twist, to_goal) > cos(ref.twist, to_goal)
+
+
+def test_a_lone_goal_is_certain_in_rt(rt_onnx):
+    """Issue 14, defect 3: with one cube left MaxEnt's belief is 1, RT's grid score was ~0.18
+    (w_g ~0.23, near its floor): a lone goal is certain in both."""
+    cube = PAPER_CUBES[2]
+    for mode in ("rt", "maxent"):
+        ctl = Controller(ControllerConfig(mode=mode, model=str(rt_onnx), goals=(cube,)))
+        q, dq = np.array(Q_READY, dtype=float), np.zeros(7)
+        ctl.reset(q)
+        out = None
+        for _ in range(300):  # 1.2 s: several predictions take effect
+            out = ctl.step(q, dq, np.array([1, -1, -1]))
+            q, dq = q + out.joint_velocity * ctl.dt, out.joint_velocity
+            assert np.array_equal(out.goal_probs, [1.0]), mode
+        if mode == "rt":
+            assert out.weights.w_g == 1.0  # gamma * 1, clipped at w_g_max

@@ -140,3 +140,21 @@ def test_fuse_step_accumulates_forgets_and_survives_a_veto():
     assert flat.argmax() == 0
     _, once = fuse_step(np.zeros(3), np.array([2.0, 1.0, 1.0]), 0.0)  # lam 0: this map only
     np.testing.assert_allclose(once, (np.array([0.5, 0.25, 0.25]) + 0.01) / 1.03)
+
+
+@pytest.mark.parametrize("method", ["grid", "analytic"])
+def test_a_hand_already_below_the_plane_scores_the_object_under_it(method):
+    """Issue 14, defect 2: with the grasp point at or below the plane the crossing was the
+    present position with zero covariance, so the grid map tied every object."""
+    goals = np.array(
+        [[0.60, 0.04, 0.03], [0.59, -0.13, 0.03], [0.41, -0.13, 0.03], [0.41, 0.04, 0.03]]
+    )
+    origin = np.array([0.415, -0.125, 0.10])  # above cube 2, under the 0.12 m plane
+    T = 12
+    steps = np.arange(1, T + 1)[:, None] * np.array([0.0, 0.0, -0.004])
+    means = (origin + steps)[None]
+    covs = (np.eye(3) * (0.01**2) * np.arange(1, T + 1)[:, None, None])[None]
+    est = infer_goals(origin, np.ones(1), means, covs, goals, GoalConfig(method=method))
+    assert est.best == 2
+    assert est.probs[2] > 2 * np.delete(est.probs, 2).max()
+    assert est.crossing_time[0] == 0.0

@@ -178,3 +178,15 @@ def test_rt_assist_overrides_are_parsed_and_validated():
         cli._assist_overrides("gama=1")
     with pytest.raises(argparse.ArgumentTypeError, match="tff_point"):
         cli._assist_overrides("tff_point=0")
+
+
+def test_the_frozen_baseline_is_frozen_and_keeps_its_constants():
+    """Issue 14, defect 1: ``MaxEntConfig(True)`` set the first field ``L`` to 1, not
+    ``frozen_state``: the "maxent-frozen" row ran a state-updating MaxEnt with L = 1."""
+    from rtctl.intent import MaxEntConfig
+
+    frozen = run.run_kwargs("maxent-frozen", "unused.onnx")["controller"]["maxent"]
+    assert frozen.frozen_state is True and frozen.L == MaxEntConfig().L
+    assert run.run_kwargs("maxent", "unused.onnx")["controller"]["maxent"] == MaxEntConfig()
+    with pytest.raises(TypeError):
+        MaxEntConfig(True)  # type: ignore[misc]  # keyword-only: the trap is closed

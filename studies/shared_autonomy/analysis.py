@@ -20,7 +20,7 @@ from studies.stats import EXACT_FLIPS_MAX_N, mean_sd, paired_t, sign_flip_test
 
 def aggregate(operators: list[dict], methods: list[str]) -> dict[str, dict[str, Any]]:
     """Mean ± sd across operators of each method's per-operator means."""
-    keys = (*METRICS, "presses", "success_rate", "path_over_straight")
+    keys = ("success_rate", *METRICS, "time_penalised_s", "presses", "path_over_straight")
     return {
         m: {k: mean_sd([op["runs"][m]["means"][k] for op in operators]) for k in keys}
         for m in methods
@@ -123,15 +123,18 @@ def build_result(
         },
         "methods": methods,
         "metrics": {
-            "time_s": "per-trial time from the first press to the grasp trigger [s]",
-            "inputs": "per-trial operator ticks (0.1 s) with a button held",
-            "path_m": "per-round sum over 4 trials of the grasp point's path length [m]",
-            "presses": "per-trial rising edges of the six buttons (secondary)",
-            "success_rate": "fraction of trials that triggered on the intended cube",
-            "path_over_straight": "sum of trial paths / sum of straight lines from home to "
-            "(cube x, y, 0.095 m)",
-            "aggregation": "per-operator means (all trials), then mean and sd (ddof 1) across "
-            "operators",
+            "success_rate": "fraction of trials that triggered on the intended cube (first: "
+            "the other metrics are over successful trials)",
+            "time_s": "per successful trial, time from the first press to the grasp trigger [s]",
+            "inputs": "per successful trial, operator ticks (0.1 s) with a button held",
+            "path_m": "a round's worth of path: the mean successful trial's grasp-point path "
+            "length x 4 trials [m]",
+            "time_penalised_s": "per trial, the time with a failure counted as the 40 s "
+            "time-out [s]",
+            "presses": "per successful trial, rising edges of the six buttons (secondary)",
+            "path_over_straight": "over successful trials, sum of paths / sum of straight "
+            "lines from home to (cube x, y, 0.095 m)",
+            "aggregation": "per-operator means, then mean and sd (ddof 1) across operators",
         },
         "summary": summary,
         "relative_change_vs_teleop_pct": {rt: relative_change(summary, rt) for rt in rts},

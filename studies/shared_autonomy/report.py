@@ -42,23 +42,24 @@ def markdown(result: dict) -> str:
         f"{cfg['rounds']} round(s) × 4 trials per method (lockstep HIL, PyBullet Panda, virtual "
         f"CAN bus); model `{cfg['model']}` (sha256 `{result['model']['sha256'][:12]}…`).",
         "",
-        "Ours: mean ± sd across operators of per-operator means. Time and inputs per trial, path "
-        "per round (4 trials); inputs are 0.1 s operator ticks with a button held. Paper: Table II "
-        "(10 people, real FR3); its MaxEnt IOC row ran the released (frozen-state) code, so it "
-        "stands beside maxent-frozen.",
+        "Ours: mean ± sd across operators of per-operator means. Success (the intended cube "
+        "grasped) first; time and inputs per successful trial, path per round (the mean "
+        "successful trial x 4); time with penalty counts a failure as the 40 s time-out. Inputs "
+        "are 0.1 s operator ticks with a button held. Paper: Table II (10 people, real FR3); its "
+        "MaxEnt IOC row ran the released (frozen-state) code, so it stands beside maxent-frozen.",
         "",
-        "| method | time [s] | paper | inputs | paper | path/round [m] | paper | success | "
-        "path/straight | presses |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| method | success | time [s] | paper | inputs | paper | path/round [m] | paper | "
+        "time w/ penalty [s] | path/straight | presses |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for m in result["methods"]:
-        row = [m]
+        row = [m, f"{100 * s[m]['success_rate']['mean']:.0f} %"]
         for k in METRICS:
             row.append(_fmt(s[m][k], _ND[k]))
             pr = PAPER_ROW.get(m)
             row.append(_fmt(PAPER[pr][k], _ND[k]) if pr else "–")
         row += [
-            f"{100 * s[m]['success_rate']['mean']:.0f} %",
+            f"{s[m]['time_penalised_s']['mean']:.2f}",
             f"{s[m]['path_over_straight']['mean']:.3f}",
             f"{s[m]['presses']['mean']:.1f}",
         ]

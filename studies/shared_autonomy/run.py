@@ -45,8 +45,15 @@ def press_events(buttons: list[list[int]]) -> int:
     return int((held & ~prev).sum())
 
 
-def summarise_run(res: dict, rounds: int) -> dict[str, Any]:
-    """Per-trial records, per-round path and the run's means (see the package doc, step 4)."""
+def summarise_run(res: dict, rounds: int, max_trial_s: float = 40.0) -> dict[str, Any]:
+    """Per-trial records, per-round path and the run's means (see the package doc, step 4).
+
+    Success (the intended cube grasped) comes first; time, inputs, presses and path are over
+    the successful trials only (a wrong grasp is often short: a far cube intended, the near
+    one on the same line grasped), path as a round's worth (the mean successful trial's path x
+    the trials per round); ``time_penalised_s`` is the mean over every trial with a failure
+    costing ``max_trial_s`` [s], the run's time-out (issue 14, defect 4). Without a success
+    the over-success means are NaN."""
     trials = []
     for t in res["trials"]:
         rec = {k: t[k] for k in ("round", "goal", "grasped", "success", "time_s", "inputs")}
@@ -55,17 +62,29 @@ def summarise_run(res: dict, rounds: int) -> dict[str, Any]:
         )
         trials.append(rec)
     per_round = [sum(t["path_m"] for t in trials if t["round"] == r) for r in range(rounds)]
-    straight = sum(t["straight_m"] for t in trials)
+    ok = [t for t in trials if t["success"]]
+    per_trial = len(trials) / rounds if rounds else 0.0
+
+    def over_ok(key: str) -> float:
+        return float(np.mean([t[key] for t in ok])) if ok else float("nan")
+
     return {
         "trials": trials,
         "path_per_round_m": per_round,
         "means": {
-            "time_s": float(np.mean([t["time_s"] for t in trials])),
-            "inputs": float(np.mean([t["inputs"] for t in trials])),
-            "path_m": float(np.mean(per_round)),
-            "presses": float(np.mean([t["presses"] for t in trials])),
             "success_rate": float(np.mean([t["success"] for t in trials])),
-            "path_over_straight": float(sum(t["path_m"] for t in trials) / straight),
+            "time_s": over_ok("time_s"),
+            "inputs": over_ok("inputs"),
+            "path_m": over_ok("path_m") * per_trial,
+            "presses": over_ok("presses"),
+            "time_penalised_s": float(
+                np.mean([t["time_s"] if t["success"] else max_trial_s for t in trials])
+            ),
+            "path_over_straight": float(
+                sum(t["path_m"] for t in ok) / sum(t["straight_m"] for t in ok)
+            )
+            if ok
+            else float("nan"),
         },
     }
 

@@ -190,3 +190,26 @@ def test_the_frozen_baseline_is_frozen_and_keeps_its_constants():
     assert run.run_kwargs("maxent", "unused.onnx")["controller"]["maxent"] == MaxEntConfig()
     with pytest.raises(TypeError):
         MaxEntConfig(True)  # type: ignore[misc]  # keyword-only: the trap is closed
+
+
+def test_failed_trials_do_not_count_in_time_inputs_and_path():
+    """Issue 14, defect 4: a wrong grasp is often short, so it flattered strong-pull settings.
+    Success comes first; time, inputs and path are over successful trials; the penalised time
+    counts a failure as the time-out."""
+
+    def trial(success, time_s, inputs, path_m):
+        return {"round": 0, "goal": 0, "grasped": 0 if success else 1, "success": success,
+                "time_s": time_s, "inputs": inputs, "path_m": path_m, "straight_m": 0.5,
+                "buttons": [[1, 0, 0]]}  # fmt: skip
+
+    res = {
+        "trials": [trial(True, 6.0, 60, 0.6), trial(True, 4.0, 40, 0.4), trial(False, 1.0, 5, 0.1)]
+    }
+    m = run.summarise_run(res, rounds=1, max_trial_s=40.0)["means"]
+    assert list(m)[0] == "success_rate" and m["success_rate"] == pytest.approx(2 / 3)
+    assert m["time_s"] == 5.0 and m["inputs"] == 50.0
+    assert m["path_m"] == pytest.approx(0.5 * 3)  # the mean successful trial x 3 trials a round
+    assert m["path_over_straight"] == pytest.approx(1.0)
+    assert m["time_penalised_s"] == pytest.approx((6 + 4 + 40) / 3)
+    none = run.summarise_run({"trials": [trial(False, 1.0, 5, 0.1)]}, rounds=1)["means"]
+    assert math.isnan(none["time_s"]) and none["time_penalised_s"] == 40.0

@@ -20,7 +20,7 @@ import argparse
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import can
@@ -165,21 +165,11 @@ class DriverNode:
                 NO_WEIGHTS,
             )
         else:
-            out = self.ctl.step(q, self.dq, self.buttons)
-            cmd = out.joint_velocity
-            rec = StepRecord(
-                self._k,
-                q.copy(),
-                self.dq.copy(),
-                self.buttons.copy(),
-                cmd,
-                out.twist,
-                int(out.status),
-                out.fault,
-                out.compute_us,
-                out.goal_probs,
-                out.weights,
-            )
+            self.ctl.step(q, self.dq, self.buttons)
+            # the controller's own record (its arrays are already copies), renumbered by the
+            # driver's cycle so that held cycles and steps share one index
+            rec = replace(self.ctl.last_record, step=self._k)
+            cmd = rec.joint_velocity
         self.send(P.COMMAND, P.encode_command(cmd, self._tx))
         self.counters.tx_command += 1
         self._tx = (self._tx + 1) & 0xFF

@@ -28,11 +28,35 @@ height, where most reaches still cross with real decoder output. The spec's weig
 ``alpha_c N(h; mu_z, S_zz)`` is not used: at an interpolated crossing it only rescales each mode
 by ``1/sqrt(S_zz)``, which says nothing about where the hand crosses.
 
-``method="grid"`` reproduces the authors' map for fidelity studies: the density of the same
-crossing Gaussians on a 1 cm grid over x in [0, 1), y in [-0.5, 0.5) at the plane, + 1e-6,
-adaptive-average-pooled to 13 × 13 cells, normalised to sum 1; each object scores the
-inverse-3-D-distance-weighted sum of the cells within ±8 cm in x and y; no normalisation over
-objects (``probs`` are the raw scores, ``raw`` the same, ``none`` NaN).
+``method="grid"`` builds the authors' kind of map from the same crossing Gaussians: the 3-D
+mixture density ``sum_c alpha_c N3(x, y, h)`` on a 100 × 100 grid at the plane over
+x in [0, 1), y in [-0.5, 0.5), + 1e-6, adaptive-average-pooled to 13 × 13 cells, normalised to
+sum 1; each object scores the inverse-3-D-distance-weighted sum of the pooled cells at the
+coarse points within ±8 cm of it in x and y; no normalisation over objects (``probs`` are the
+raw scores, ``raw`` the same, ``none`` NaN). Two lattices (``GoalConfig.lattice``):
+
+- ``"centred"`` (default; ours): the fine grid on the 1 cm cells' centres, the coarse points at
+  the pooled bins' centroids, everything in metres (the floor 1e-6 is per m^3, the weights
+  ``1 / max(dist, 1e-6)``). It is not the authors' arithmetic: their fine grid is 5 mm off
+  (corners) and their coarse points up to 4 cm off, which changes the most likely of 4 random
+  objects in 2 % (Gaussian aimed near an object) to 17 % (anywhere) of one-Gaussian maps.
+- ``"authors"``: their arithmetic (RT_ws ``trajectron_node.py``): the fine grid on the corners
+  ``arange(0, 1, 0.01) × arange(-0.5, 0.5, 0.01)``, the coarse points on the corner lattice
+  ``arange(0, 1, 0.08) × arange(-0.5, 0.5, 0.08)`` (13 × 13; the corner of each 8 cm step, not
+  the pooled bins' centroids; the same pooling bins), all in their units, metres × 15: the
+  Gaussians are scaled, the 1e-6 floor is added to densities per unit^3, the window is
+  ±15 × 0.08, the weights are ``1 / (dist + 1e-6)`` in units.
+
+The authors' two Gaussian bugs are switches, off by default (spec §7.1, §7.2), applied in the
+lattice's units: ``compat_det_bug`` uses ``-det(S)/2`` in place of ``-log det(S)/2`` in the
+log-density; ``compat_corr_bug`` first rebuilds each covariance as their
+``GMM3D.from_log_pis_mus_cov_mats`` does (``rho_ij = S_ij / v_i * v_j`` on the variances
+``v``, the clamps of ``1 - rho^2`` terms to [1e-5, 1], ``L L^T``). :data:`AUTHORS_GRID` (the
+paper's configuration) turns on both with ``lattice="authors"``. What stays ours in every grid
+variant: the crossing (above: the mixture over the decoded modes, interpolated at the plane;
+the authors decode only the most likely mode until its mean falls below the plane and blend
+its last two steps with softmax weights, then evaluate that one final Gaussian) and the plane
+height (``plane_height``, theirs 0.04 m). The switches are rejected with ``method="analytic"``.
 """
 
 from __future__ import annotations
@@ -56,13 +80,22 @@ class GoalConfig:
         plane_height: ``h_tab`` [m], base frame.
         footprint_half: half-size [m] of each object's square footprint on the plane.
         max_extrapolation_s: longest linear extension [s] past the last decoded step.
-        method: ``"analytic"`` (default) or ``"grid"`` (the authors' map).
+        method: ``"analytic"`` (default) or ``"grid"`` (the authors' kind of map).
+        lattice: with ``method="grid"``, ``"centred"`` (ours: cell centres, pooled-bin
+            centroids, metres) or ``"authors"`` (their corner grids, metres x 15).
+        compat_det_bug: with ``method="grid"``, the authors' density normaliser
+            ``-det(S)/2`` in place of ``-log det(S)/2`` (spec §7.1).
+        compat_corr_bug: with ``method="grid"``, the covariance rebuilt through the authors'
+            precedence bug ``cov01 / v1 * v2`` and its clamps (spec §7.2).
     """
 
     plane_height: float = 0.12
     footprint_half: float = 0.04
     max_extrapolation_s: float = 3.0
     method: str = "analytic"
+    lattice: str = "centred"
+    compat_det_bug: bool = False
+    compat_corr_bug: bool = False
 
     def __post_init__(self) -> None:
         if self.method not in ("analytic", "grid"):
@@ -73,6 +106,33 @@ class GoalConfig:
             raise ConfigError(
                 f"GoalConfig.max_extrapolation_s={self.max_extrapolation_s}; expected >= 0 [s]"
             )
+        if self.lattice not in ("centred", "authors"):
+            raise ConfigError(
+                f"GoalConfig.lattice={self.lattice!r}; expected 'centred' or 'authors'"
+            )
+        for name in ("compat_det_bug", "compat_corr_bug"):
+            value = getattr(self, name)
+            if not isinstance(value, bool):
+                raise ConfigError(f"GoalConfig.{name}={value!r}; expected True or False")
+        if self.method == "analytic":
+            for name, off in (
+                ("lattice", "centred"),
+                ("compat_det_bug", False),
+                ("compat_corr_bug", False),
+            ):
+                if getattr(self, name) != off:
+                    raise ConfigError(
+                        f"GoalConfig.{name}={getattr(self, name)!r} with method='analytic'; "
+                        f"expected {off!r} (it shapes only the grid map: use method='grid')"
+                    )
+
+
+#: The paper's configuration: the authors' arithmetic (their corner lattices in metres x 15,
+#: their 1e-6 floor and +1e-6 distance, both of their Gaussian bugs). The crossing step and
+#: the plane height stay ours (module docstring).
+AUTHORS_GRID = GoalConfig(
+    method="grid", lattice="authors", compat_det_bug=True, compat_corr_bug=True
+)
 
 
 @dataclass(frozen=True)
@@ -148,13 +208,16 @@ def _crossings(
     return crossed, m, c, t
 
 
-def _slice(mu: np.ndarray, cov: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
-    """x-y conditional ``N(m (S, 2), C (S, 2, 2))`` of ``N(mu (S, 3), cov (S, 3, 3))`` at z=h."""
+def _slice(
+    mu: np.ndarray, cov: np.ndarray, h: float, reg: float = 1e-10
+) -> tuple[np.ndarray, np.ndarray]:
+    """x-y conditional ``N(m (S, 2), C (S, 2, 2))`` of ``N(mu (S, 3), cov (S, 3, 3))`` at z=h,
+    with ``reg`` added to the diagonal of ``C``."""
     szz = np.maximum(cov[:, 2, 2], 1e-12)
     sxz = cov[:, :2, 2]
     m = mu[:, :2] + sxz * ((h - mu[:, 2]) / szz)[:, None]
     C = cov[:, :2, :2] - sxz[:, :, None] * sxz[:, None, :] / szz[:, None, None]
-    return m, C + 1e-10 * np.eye(2)
+    return m, (C + reg * np.eye(2) if reg else C)
 
 
 def _gauss2(x: np.ndarray, m: np.ndarray, C: np.ndarray) -> np.ndarray:
@@ -249,10 +312,13 @@ def infer_goals(
     return _estimate(probs, raw, float(max(0.0, 1.0 - total)), fallback, crossed, m, C, t, w, cfg)
 
 
-# -- the authors' grid map ---------------------------------------------------------------------
+# -- the grid map ------------------------------------------------------------------------------
 _GRID = 0.01
 _NX = 100
 _POOL = 13
+_COARSE = 0.08  # the authors' coarse lattice step and the scoring window half-width [m]
+#: the authors' units: metres x 15 (their grid, goals and Gaussians are all in these)
+AUTHORS_SCALE = 15.0
 
 
 def _pool_edges(n: int, out: int) -> list[tuple[int, int]]:
@@ -260,48 +326,101 @@ def _pool_edges(n: int, out: int) -> list[tuple[int, int]]:
     return [(i * n // out, -(-(i + 1) * n // out)) for i in range(out)]
 
 
-@functools.lru_cache(maxsize=1)
-def _grid_axes() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Cell centres ``xs``, ``ys (100,)`` [m] and the ``(13, 100)`` averaging matrix of
-    adaptive average pooling (built once)."""
+@functools.lru_cache(maxsize=2)
+def _grid_axes(lattice: str = "centred") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Fine-grid ``xs``, ``ys (100,)`` in the lattice's units (metres for ``"centred"``: the
+    cell centres; metres x 15 for ``"authors"``: the corners ``arange(0, 1, 0.01)``,
+    ``arange(-0.5, 0.5, 0.01)``) and the ``(13, 100)`` averaging matrix of adaptive average
+    pooling (built once per lattice; read-only)."""
     A = np.zeros((_POOL, _NX))
     for i, (a, b) in enumerate(_pool_edges(_NX, _POOL)):
         A[i, a:b] = 1.0 / (b - a)
-    xs = (np.arange(_NX) + 0.5) * _GRID
-    ys = -0.5 + (np.arange(_NX) + 0.5) * _GRID
+    xs: np.ndarray
+    ys: np.ndarray
+    if lattice == "authors":
+        xs = np.arange(0.0, 1.0, _GRID) * AUTHORS_SCALE
+        ys = np.arange(-0.5, 0.5, _GRID) * AUTHORS_SCALE
+        assert xs.size == ys.size == _NX
+    else:
+        xs = (np.arange(_NX) + 0.5) * _GRID
+        ys = -0.5 + (np.arange(_NX) + 0.5) * _GRID
+    xs.flags.writeable = ys.flags.writeable = A.flags.writeable = False
     return xs, ys, A
 
 
 @functools.lru_cache(maxsize=8)
-def _idw_weights(goals: tuple[tuple[float, ...], ...], plane: float) -> np.ndarray:
+def _idw_weights(
+    goals: tuple[tuple[float, ...], ...], plane: float, lattice: str = "centred"
+) -> np.ndarray:
     """``(G, 169)`` weights on the flattened pooled map: each object's normalised
-    inverse-3-D-distance weights of the pooled cells within ±8 cm in x and y (zero elsewhere),
-    so the scores are one matrix-vector product (cached: the objects change rarely)."""
-    xs, ys, A = _grid_axes()
-    cx, cy = A @ xs, A @ ys
+    inverse-3-D-distance weights of the coarse points within ±8 cm in x and y (zero elsewhere),
+    so the scores are one matrix-vector product (cached: the objects change rarely).
+
+    ``"centred"``: the pooled bins' centroids, metres, ``1 / max(dist, 1e-6)``; ``"authors"``:
+    the corner lattice ``arange(0, 1, 0.08) x arange(-0.5, 0.5, 0.08)``, metres x 15,
+    ``1 / (dist + 1e-6)``. A 2-D object sits on the plane."""
+    if lattice == "authors":
+        u = AUTHORS_SCALE
+        cx = np.arange(0.0, 1.0, _COARSE) * u
+        cy = np.arange(-0.5, 0.5, _COARSE) * u
+        assert cx.size == cy.size == _POOL
+    else:
+        u = 1.0
+        xs, ys, A = _grid_axes()
+        cx, cy = A @ xs, A @ ys
     W = np.zeros((len(goals), _POOL, _POOL))
     for i, obj in enumerate(goals):
-        ix = np.flatnonzero(np.abs(cx - obj[0]) <= 0.08)
-        iy = np.flatnonzero(np.abs(cy - obj[1]) <= 0.08)
+        oz = obj[2] if len(obj) > 2 else plane
+        ox, oy = (obj[0] * u, obj[1] * u) if u != 1.0 else (obj[0], obj[1])
+        ix = np.flatnonzero(np.abs(cx - ox) <= _COARSE * u)
+        iy = np.flatnonzero(np.abs(cy - oy) <= _COARSE * u)
         if ix.size == 0 or iy.size == 0:
             continue
         CX, CY = np.meshgrid(cx[ix], cy[iy], indexing="ij")
-        oz = obj[2] if len(obj) > 2 else plane
-        dist = np.sqrt((CX - obj[0]) ** 2 + (CY - obj[1]) ** 2 + (plane - oz) ** 2)
-        inv = 1.0 / np.maximum(dist, 1e-6)
+        if lattice == "authors":
+            dist = np.sqrt((CX - ox) ** 2 + (CY - oy) ** 2 + (plane * u - oz * u) ** 2)
+            inv = 1.0 / (dist + 1e-6)
+        else:
+            dist = np.sqrt((CX - ox) ** 2 + (CY - oy) ** 2 + (plane - oz) ** 2)
+            inv = 1.0 / np.maximum(dist, 1e-6)
         W[i][np.ix_(ix, iy)] = inv / inv.sum()
-    return W.reshape(len(goals), -1)
+    out = W.reshape(len(goals), -1)
+    out.flags.writeable = False
+    return out
 
 
-def _grid(g, w, crossed, mu, cov, m, C, t, cfg: GoalConfig) -> GoalEstimate:
-    xs, ys, A = _grid_axes()
-    # 3-D density on the plane = alpha * N(h; mu_z, S_zz) * N2(xy | z = h), summed over modes;
-    # the quadratic form is built from the 100 x and 100 y offsets (outer products), not from
-    # 10,000 stacked points
-    szz = np.maximum(cov[:, 2, 2], 1e-12)
-    pz = np.exp(-0.5 * (cfg.plane_height - mu[:, 2]) ** 2 / szz) / np.sqrt(2 * np.pi * szz)
-    wc = np.where(crossed, w * pz, 0.0)
-    dens = np.full((_NX, _NX), 1e-6)
+def _corr_bug_cov(cov: np.ndarray) -> np.ndarray:
+    """``(S, 3, 3)`` covariances as the authors' position-GMM rebuild returns them (spec §7.2):
+    variances clamped at 1e-8, "correlations" ``rho_ij = (S_ij / v_i) * v_j`` (the precedence
+    bug: it should be ``S_ij / (sd_i sd_j)``), then the Cholesky-style factor built from the
+    standard deviations and those rhos with ``1 - rho_01^2`` and
+    ``1 - rho_01^2 - rho_02^2 - rho_12^2 + 2 rho_01 rho_02 rho_12`` clamped to [1e-5, 1], and
+    ``L L^T``. With the fix (true correlations) this would give back ``cov``."""
+    v = np.maximum(np.diagonal(cov, axis1=1, axis2=2), 1e-8)  # (S, 3)
+    sd = np.sqrt(v)
+    r01 = cov[:, 0, 1] / v[:, 0] * v[:, 1]
+    r02 = cov[:, 0, 2] / v[:, 0] * v[:, 2]
+    r12 = cov[:, 1, 2] / v[:, 1] * v[:, 2]
+    a = np.sqrt(np.clip(1.0 - r01**2, 1e-5, 1.0))
+    b = np.sqrt(np.clip(1.0 - (r01**2 + r02**2 + r12**2) + 2.0 * r01 * r02 * r12, 1e-5, 1.0))
+    L = np.zeros_like(cov)
+    L[:, 0, 0] = sd[:, 0]
+    L[:, 1, 0] = sd[:, 1] * r01
+    L[:, 1, 1] = sd[:, 1] * a
+    L[:, 2, 0] = sd[:, 2] * r02
+    L[:, 2, 1] = -sd[:, 2] * (r01 * r02 - r12) / a
+    L[:, 2, 2] = sd[:, 2] * b / a
+    return L @ np.swapaxes(L, 1, 2)
+
+
+def _plane_density(
+    xs: np.ndarray, ys: np.ndarray, wc: np.ndarray, m: np.ndarray, C: np.ndarray
+) -> np.ndarray:
+    """``1e-6 + sum_s wc_s N2(m_s, C_s)`` on the ``(100, 100)`` grid ``xs x ys``.
+
+    The quadratic form is built from the 100 x and 100 y offsets (outer products), not from
+    10,000 stacked points."""
+    dens = np.full((xs.size, ys.size), 1e-6)
     for s in np.flatnonzero(wc > 0):
         a, b, d = C[s, 0, 0], C[s, 0, 1], C[s, 1, 1]
         det = max(a * d - b * b, 1e-30)
@@ -314,9 +433,34 @@ def _grid(g, w, crossed, mu, cov, m, C, t, cfg: GoalConfig) -> GoalEstimate:
         np.exp(e, out=e)
         e *= wc[s] / (2 * np.pi * np.sqrt(det))
         dens += e
+    return dens
+
+
+def _grid(g, w, crossed, mu, cov, m, C, t, cfg: GoalConfig) -> GoalEstimate:
+    # the 3-D density on the plane, alpha * N3(x, y, h), is computed as
+    # alpha * N(h; mu_z, S_zz) * N2(xy | z = h), summed over the crossing modes
+    authors = cfg.lattice == "authors"
+    u = AUTHORS_SCALE if authors else 1.0
+    h = cfg.plane_height * u
+    mu_u, cov_u, m_u, C_u = mu, cov, m, C  # in the lattice's units
+    if authors:
+        mu_u, cov_u = mu * u, cov * (u * u)
+    if cfg.compat_corr_bug:
+        cov_u = _corr_bug_cov(cov_u)
+    if authors or cfg.compat_corr_bug:
+        m_u, C_u = _slice(mu_u, cov_u, h, reg=0.0 if authors else 1e-10)
+    szz = np.maximum(cov_u[:, 2, 2], 1e-12)
+    pz = np.exp(-0.5 * (h - mu_u[:, 2]) ** 2 / szz) / np.sqrt(2 * np.pi * szz)
+    wc = np.where(crossed, w * pz, 0.0)
+    if cfg.compat_det_bug:  # exp(-det/2) in place of det^(-1/2) in the normaliser
+        det = np.maximum(np.linalg.det(cov_u), 0.0)
+        wc = wc * (np.sqrt(det) * np.exp(-0.5 * det))
+    xs, ys, A = _grid_axes(cfg.lattice)
+    dens = _plane_density(xs, ys, wc, m_u, C_u)
     pooled = A @ dens @ A.T  # adaptive average pooling 100 -> 13 per axis
     key = tuple(tuple(float(v) for v in row) for row in g)
-    scores = _idw_weights(key, cfg.plane_height) @ pooled.ravel() / pooled.sum()
+    W = _idw_weights(key, cfg.plane_height, cfg.lattice)
+    scores = W @ pooled.ravel() / pooled.sum()
     return _estimate(scores, scores, float("nan"), False, crossed, m, C, t, w, cfg)
 
 
@@ -348,7 +492,8 @@ def prepare(goals: np.ndarray, cfg: GoalConfig = GoalConfig()) -> None:
     the first inference after the objects change costs no more than the others."""
     if cfg.method == "grid":
         g = _check(goals)
-        _idw_weights(tuple(tuple(float(v) for v in row) for row in g), cfg.plane_height)
+        key = tuple(tuple(float(v) for v in row) for row in g)
+        _idw_weights(key, cfg.plane_height, cfg.lattice)
 
 
 def goals_from_prediction(prediction, goals: np.ndarray, cfg: GoalConfig = GoalConfig()):

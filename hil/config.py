@@ -17,6 +17,8 @@ from rtctl.errors import ConfigError
 if TYPE_CHECKING:
     from hil.operator import OperatorConfig
 
+#: ``RunConfig.belief`` values: the mode's own belief, or a benchmark bound.
+BELIEFS = ("own", "oracle", "uniform")
 #: ControllerConfig fields a RunConfig sets itself (``controller`` may not override them).
 _OWN = {"rate_hz": "rate_hz", "mode": "mode", "model": "model", "goals": "cubes"}
 
@@ -60,6 +62,10 @@ class RunConfig:
             ``{"maxent": MaxEntConfig(frozen_state=True)}``; ``None``: none); ``rate_hz``,
             ``mode``, ``model`` and ``goals`` come from this config.
         cubes: the scene's cube centres ``(x, y, z)`` [m], base frame (1 to 8 cubes).
+        belief: ``"own"`` (the mode's belief), or a benchmark bound that replaces the goal
+            probabilities the mode's law sees (lockstep only): ``"oracle"`` (the cube the
+            operator is reaching for, certain; :class:`rtctl.belief.OracleBelief`) or
+            ``"uniform"`` (every cube equally likely; :class:`rtctl.belief.UniformBelief`).
     """
 
     mode: str = "rt"
@@ -82,6 +88,7 @@ class RunConfig:
     record_paths: bool = False
     controller: Mapping[str, Any] | None = field(default_factory=dict)
     cubes: tuple[tuple[float, float, float], ...] = PAPER_CUBES
+    belief: str = "own"
 
     def __post_init__(self) -> None:
         from hil.bus import INTERFACES
@@ -120,6 +127,10 @@ class RunConfig:
         for name in ("realtime", "freeze_gc", "switch", "record_paths"):
             if not isinstance(getattr(self, name), bool):
                 raise _fail(name, getattr(self, name), "True or False")
+        if self.belief not in BELIEFS:
+            raise _fail("belief", self.belief, f"one of {', '.join(BELIEFS)}")
+        if self.belief != "own" and self.mode == "teleop":
+            raise _fail("belief", self.belief, "'own' in mode 'teleop' (it has no belief)")
         self._check_operator()
         self._check_faults()
         self._check_controller()

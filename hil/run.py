@@ -111,7 +111,7 @@ def _build(cfg: RunConfig, gui: bool) -> _Rig:
         raise
     rig = _Rig(cfg, buses, ch, world, None, None, None, None, logger=logger)
     try:
-        ctl = Controller(cfg.controller_config())
+        ctl = Controller(cfg.controller_config(), belief=_bound_belief(cfg, rig))
         rig.robot = RobotNode(rbus, world, RobotConfig(rate_hz=cfg.rate_hz))
         if cfg.faults is not None:
             rig.fbus = FaultyBus(dbus, FaultConfig.parse(cfg.faults, seed=cfg.seed))
@@ -129,6 +129,26 @@ def _build(cfg: RunConfig, gui: bool) -> _Rig:
         rig.close()
         raise
     return rig
+
+
+def _bound_belief(cfg: RunConfig, rig: _Rig):
+    """The benchmark bound ``cfg.belief`` asks for, wrapping the mode's own belief (None:
+    the controller builds its own). The oracle reads the operator's current goal every step,
+    so it knows a change of mind the moment the operator makes it."""
+    if cfg.belief == "own":
+        return None
+    from rtctl.belief import OracleBelief, UniformBelief, make_belief
+
+    ccfg = cfg.controller_config()
+    inner = make_belief(ccfg, np.asarray(ccfg.goals, dtype=float).reshape(-1, 3))
+    if cfg.belief == "uniform":
+        return UniformBelief(inner)
+
+    def intent():
+        op = None if rig.operator is None else rig.operator.op
+        return getattr(op, "goal", None) if op is not None and rig.operator.active else None
+
+    return OracleBelief(inner, intent)
 
 
 def _trial(rig: _Rig, t0: float, trace: dict | None) -> bool:

@@ -33,6 +33,7 @@ from rtctl.intent import MaxEntConfig
         ("faults", "drop=2", "probability"),
         ("cubes", ((0.5, 0.1),), "(x, y, z)"),
         ("cubes", (), "1 to 8"),
+        ("belief", "perfect", "one of own, oracle, uniform"),
     ],
 )
 def test_a_bad_value_is_refused_naming_the_field_the_value_and_what_was_expected(
@@ -91,3 +92,9 @@ def test_the_report_keeps_the_json_shape_the_readers_use():
     assert d["summary"]["success"] == 1 and d["frames"]["robot_received"] == 10
     assert d["frames"]["driver_received"] == 12 and d["frames"]["operator_sent"] == 2
     assert "frames_sent" not in d["robot"]
+
+
+def test_a_bound_needs_a_belief_to_replace():
+    with pytest.raises(ConfigError, match="RunConfig.belief='oracle'; expected 'own' in mode"):
+        RunConfig(mode="teleop", belief="oracle")
+    assert RunConfig(mode="maxent", belief="uniform").belief == "uniform"

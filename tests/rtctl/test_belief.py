@@ -95,3 +95,51 @@ def test_a_lone_goal_is_certain_in_rt(rt_onnx):
             assert np.array_equal(out.goal_probs, [1.0]), mode
         if mode == "rt":
             assert out.weights.w_g == 1.0  # gamma * 1, clipped at w_g_max
+
+
+def _drive(ctl, user, steps):
+    q, dq = np.array(Q_READY, dtype=float), np.zeros(7)
+    ctl.reset(q)
+    outs = []
+    for _ in range(steps):
+        out = ctl.step(q, dq, np.asarray(user))
+        q, dq = q + out.joint_velocity * ctl.dt, out.joint_velocity
+        outs.append(out)
+    return outs
+
+
+def test_the_oracle_bound_is_certain_of_the_intended_goal_and_follows_a_change_of_mind():
+    from rtctl.belief import MaxEntBelief, OracleBelief
+
+    cfg = ControllerConfig(mode="maxent", goals=PAPER_CUBES)
+    goals = np.asarray(PAPER_CUBES)
+    intent = {"goal": None}
+    oracle = OracleBelief(MaxEntBelief(goals, cfg), lambda: intent["goal"])
+    ctl = Controller(cfg, belief=oracle)
+    outs = _drive(ctl, [0, 0, -1], 5)
+    assert np.allclose(outs[-1].goal_probs, 0.25)  # no intent known yet: uniform
+    intent["goal"] = goals[1] + 0.004  # the operator's goal, matched to the nearest cube
+    out = ctl.step(ctl.last_record.q, np.zeros(7), np.array([0, 0, -1]))
+    assert np.array_equal(out.goal_probs, np.eye(4)[1]) and out.goal_index == 1
+    intent["goal"] = goals[3]  # a change of mind is known on the next step
+    out = ctl.step(ctl.last_record.q, np.zeros(7), np.array([0, 0, -1]))
+    assert out.goal_index == 3
+    ctl.set_goals(PAPER_CUBES[2:])  # cube 3 is now index 1 of two
+    out = ctl.step(ctl.last_record.q, np.zeros(7), np.array([0, 0, -1]))
+    assert np.array_equal(out.goal_probs, [0.0, 1.0])
+
+
+def test_the_uniform_bound_ignores_the_input_but_keeps_rts_prediction(rt_onnx):
+    from rtctl.belief import RTBelief, UniformBelief
+    from rtctl.predictor import Predictor
+
+    cfg = ControllerConfig(mode="rt", model=str(rt_onnx), goals=PAPER_CUBES)
+    inner = RTBelief(Predictor(cfg.model), np.asarray(PAPER_CUBES), cfg)
+    ctl = Controller(cfg, belief=UniformBelief(inner))
+    plain = Controller(cfg)
+    outs = _drive(ctl, [1, -1, -1], 200)
+    ref = _drive(plain, [1, -1, -1], 200)
+    assert all(np.allclose(o.goal_probs, 0.25) for o in outs)
+    assert not np.allclose(ref[-1].goal_probs, 0.25)  # the model's own belief moved
+    assert outs[-1].prediction is not None and len(outs[-1].prediction) > 0  # TFF still fed
+    assert outs[-1].weights.w_g == pytest.approx(max(cfg.assist.gamma * 0.25, 0.1))

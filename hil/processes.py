@@ -89,7 +89,8 @@ def run_processes(cfg: RunConfig, *, timeout_s: float | None = None) -> RunRepor
     only (``cfg.realtime`` is implied): the result is not bit-reproducible.
 
     ``cfg.interface`` must cross processes (``"local"`` or ``"socketcan"``); ``operator``,
-    ``switch``, ``record_paths``, ``belief`` and ``controller`` overrides are lockstep-only and refused.
+    ``switch``, ``record_paths``, ``belief`` and ``controller`` overrides are lockstep-only
+    and refused.
     ``cfg.max_wall_s`` ends the session after that long (the robot drops the unfinished trial
     and announces the end; for soaks), whatever ``rounds`` says. ``cfg.log``: a python-can log
     of every frame on the bus (wall-clock time stamps), written by a listener in this process.

@@ -1,5 +1,12 @@
-"""The driver node: reads robot state and buttons off the bus, runs ``Controller.step()`` at the
-fixed rate, sends joint-velocity commands, and keeps a bounded record of its steps.
+"""The driver node: reads robot state and the operator's input off the bus, runs
+``Controller.step()`` at the fixed rate, sends joint-velocity commands, and keeps a bounded record
+of its steps.
+
+The operator's input is the latest ``Buttons`` or ``Twist`` frame, whichever came last
+(:attr:`DriverNode.buttons`): a ``Buttons`` frame gives the int ``(3,)`` direction in
+{-1, 0, 1} (rescaled to ``v_max`` by the controller), a ``Twist`` frame a float ``(3,)``
+grasp-point velocity [m/s], base frame (the controller assists its direction and keeps its
+speed, capped at ``v_max``). The input array's dtype is what tells the controller which it is.
 
 It trusts nothing it has not checked: frames with a bad length or CRC, or an unknown ID, are
 dropped and counted (by :class:`hil.protocol.FrameError`); a ``JointState`` whose counter does
@@ -38,10 +45,13 @@ if TYPE_CHECKING:
 @dataclass
 class DriverCounters:
     """Frames the driver received, rejected (``by_reason``: :class:`~hil.protocol.FrameError`
-    values and ``repeated_state``), held cycles and commands sent."""
+    values and ``repeated_state``), held cycles and commands sent. ``rx_buttons`` counts every
+    valid user-input frame, ``Buttons`` and ``Twist`` alike (so ``rx_state + rx_buttons`` is
+    what the driver took in); ``rx_twist`` the ``Twist`` frames among them."""
 
     rx_state: int = 0
     rx_buttons: int = 0
+    rx_twist: int = 0
     rejected: int = 0
     stale_state: int = 0
     holds: int = 0
@@ -74,11 +84,12 @@ class DriverNode:
         self.reset_state()
 
     def reset_state(self) -> None:
-        """Forget the last state, buttons and counters (a new trial)."""
+        """Forget the last state, user input and counters (a new trial)."""
         self.q: np.ndarray | None = None
         self.dq = np.zeros(7)
         self.robot_mode = P.DISABLED
-        self.buttons = np.zeros(3, dtype=np.int64)
+        # the latest user input: int (3,) buttons or float (3,) twist [m/s] (module docstring)
+        self.buttons: np.ndarray = np.zeros(3, dtype=np.int64)
         self._state_counter: int | None = None
         self._age = 10**9
         self._tx = 0
@@ -108,6 +119,10 @@ class DriverNode:
                 bits, _ = P.decode_byte(fid, data)
                 self.buttons = P.bits_to_buttons(bits)
                 self.counters.rx_buttons += 1
+            elif fid == P.TWIST:
+                self.buttons, _ = P.decode_twist(data)
+                self.counters.rx_buttons += 1
+                self.counters.rx_twist += 1
             elif fid not in P.LENGTHS:
                 self._reject(P.FrameError.UNKNOWN_ID.value)
             elif self.on_other is not None:

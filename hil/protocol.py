@@ -15,6 +15,7 @@ ID          name    bytes  rate                  content
 0x200       Enable  8      on event              0 disable, 1 enable, 2 reset
 0x280       Scene   8      10 Hz + on change     trial, round, cubes present, grasped, phase
 0x300       Buttons 8      10 Hz                 +x -x +y -y +z -z bits (one per 0.1 s tick)
+0x301       Twist   8      10 Hz                 vx vy vz int16 x 1e-5 m/s, base frame
 0x701-703   Heart.  8      10 Hz                 node, state
 ==========  ======  =====  ====================  ===================================
 
@@ -25,6 +26,12 @@ values. Decoders check length and CRC and raise :class:`ProtocolError` (its ``re
 of the periodic frames are :data:`CYCLE_MS`, the DBC's ``GenMsgCycleTime`` (tests/hil/test_dbc.py
 checks the table against the DBC and against what the nodes send); :func:`frame` builds every
 frame a node puts on the bus.
+
+The operator's input is one of two frames, by its kind (``hil.operator``,
+``OperatorConfig.input``): a six-button operator sends ``Buttons``, a continuous one
+(joystick, SpaceMouse) a ``Twist``, the grasp-point velocity it asks for [m/s] in the robot's
+base frame, quantised to :data:`TWIST_SCALE` (:func:`quantize_twist`: what the operator
+records is exactly what the driver decodes).
 """
 
 from __future__ import annotations
@@ -41,13 +48,15 @@ from rtctl.errors import RtctlError
 DBC_PATH = Path(__file__).with_name("franka.dbc")
 
 ESTOP, STATUS, COMMAND, STATE, ENABLE, BUTTONS = 0x010, 0x080, 0x100, 0x180, 0x200, 0x300
-SCENE = 0x280
+SCENE, TWIST = 0x280, 0x301
 HEARTBEAT = {"robot": 0x701, "driver": 0x702, "operator": 0x703}
 LENGTHS = {ESTOP: 8, STATUS: 8, COMMAND: 16, STATE: 48, ENABLE: 8, BUTTONS: 8, SCENE: 8}
+LENGTHS |= {TWIST: 8}
 LENGTHS |= {i: 8 for i in HEARTBEAT.values()}
 
 Q_SCALE = 1e-7  # rad per count
 DQ_SCALE = 1e-4  # rad/s per count
+TWIST_SCALE = 1e-5  # m/s per count (int16: +-0.32767 m/s per axis)
 
 # modes (JointState.mode, RobotStatus.mode)
 DISABLED, ENABLED, COMM_FAULT, ESTOPPED, FAULT = range(5)
@@ -63,6 +72,7 @@ _STATUS = struct.Struct("<BHHxBB")
 _BYTE_FRAME = struct.Struct("<B5xBB")  # one u8 signal, counter, crc (EStop, Enable, Buttons)
 _HEART = struct.Struct("<BB4xBB")
 _SCENE = struct.Struct("<HBBBBBB")
+_TWIST = struct.Struct("<3hBB")
 
 # SceneFrame.phase
 RUNNING, TRIAL_OVER, DONE = range(3)
@@ -71,10 +81,12 @@ NO_CUBE = 255  # SceneFrame.grasped / HeartbeatOperator.state: none
 
 #: Send period of each periodic frame [ms], the DBC's ``GenMsgCycleTime``; ``None``: every
 #: control cycle (the DBC writes :data:`CONTROL_CYCLE_MS`, the default 250 Hz). EStop and
-#: EnableRequest are sent on events only. Buttons go out once per operator tick, the model's
-#: 0.1 s (:data:`rtctl.features.MODEL_DT`).
+#: EnableRequest are sent on events only. Buttons (or Twist, by the operator's kind) go out once
+#: per operator tick, the model's 0.1 s (:data:`rtctl.features.MODEL_DT`).
 CYCLE_MS: dict[int, int | None] = {STATE: None, COMMAND: None, STATUS: 20, SCENE: 100}
-CYCLE_MS |= {BUTTONS: 100} | {i: 100 for i in HEARTBEAT.values()}
+CYCLE_MS |= {BUTTONS: 100, TWIST: 100} | {i: 100 for i in HEARTBEAT.values()}
+#: The operator's input frame of each ``OperatorConfig.input`` kind (a run sends one of them).
+USER_INPUT = {"buttons": BUTTONS, "twist": TWIST}
 #: The cycle time the DBC gives the control-rate frames (JointState, JointCommand): 250 Hz.
 CONTROL_CYCLE_MS = 4
 
@@ -248,6 +260,38 @@ def decode_heartbeat(frame_id: int, data: bytes) -> tuple[int, int, int]:
     return node, state, counter
 
 
+# -- Twist -------------------------------------------------------------------------------------
+def quantize_twist(v: np.ndarray) -> np.ndarray:
+    """``v (3,) [m/s]`` rounded to the Twist frame's :data:`TWIST_SCALE` (what
+    :func:`decode_twist` gives back, bit for bit); :class:`ValueError` beyond +-0.32767 m/s or
+    not finite (out-of-range values fail loudly at encode time, as cantools' ``strict``)."""
+    n = np.rint(np.asarray(v, dtype=np.float64) / TWIST_SCALE)
+    if n.shape != (3,) or not np.isfinite(n).all() or np.abs(n).max() > 32767:
+        raise ValueError(f"twist {v!r}: expected (3,) finite [m/s] within +-0.32767 m/s")
+    return n * TWIST_SCALE
+
+
+def encode_twist(v: np.ndarray, counter: int) -> bytes:
+    """The Twist frame of ``v (3,) [m/s]`` (base frame; rounded as :func:`quantize_twist`)."""
+    n = np.rint(quantize_twist(v) / TWIST_SCALE).astype(np.int64).tolist()
+    return _seal(TWIST, bytearray(_TWIST.pack(*n, counter & 0xFF, 0)))
+
+
+def decode_twist(data: bytes) -> tuple[np.ndarray, int]:
+    """``(v (3,) [m/s] float64, counter)`` of a Twist frame."""
+    check_frame(TWIST, data)
+    v = _TWIST.unpack(data)
+    return np.array(v[:3], dtype=np.float64) * TWIST_SCALE, v[3]
+
+
+def encode_input(frame_id: int, user: np.ndarray, counter: int) -> bytes:
+    """The operator's input frame: ``Buttons`` of a ``(3,)`` direction in {-1, 0, 1} or
+    ``Twist`` of a ``(3,) [m/s]`` twist, by ``frame_id`` (:data:`USER_INPUT`)."""
+    if frame_id == TWIST:
+        return encode_twist(user, counter)
+    return encode_byte(BUTTONS, buttons_to_bits(user), counter)
+
+
 # -- Scene -------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class SceneFrame:
@@ -308,7 +352,15 @@ def bus_load(
     return t
 
 
-def default_traffic(rate_hz: float = 250.0) -> dict[int, float]:
+def default_traffic(rate_hz: float = 250.0, user_input: str = "buttons") -> dict[int, float]:
     """Frames per second of a HIL run at control/state rate ``rate_hz`` (every periodic frame of
-    :data:`CYCLE_MS`; the event frames EStop and EnableRequest are left out)."""
-    return {fid: rate_hz if ms is None else 1000.0 / ms for fid, ms in CYCLE_MS.items()}
+    :data:`CYCLE_MS` but the other kind of operator input than ``user_input``, "buttons" or
+    "twist" (:data:`USER_INPUT`); the event frames EStop and EnableRequest are left out)."""
+    other = {fid for kind, fid in USER_INPUT.items() if kind != user_input}
+    if len(other) != len(USER_INPUT) - 1:
+        raise ValueError(f"user_input={user_input!r}; expected one of {', '.join(USER_INPUT)}")
+    return {
+        fid: rate_hz if ms is None else 1000.0 / ms
+        for fid, ms in CYCLE_MS.items()
+        if fid not in other
+    }

@@ -82,3 +82,38 @@ def test_the_step_record_is_bounded_and_the_latency_summary_streams(rig):
     assert rep["driver"]["holds"] == 3
     lat = rep["step_latency_us"]
     assert 0 < lat["p50"] <= lat["p99"] <= lat["max"]
+
+
+def test_twist_frames_are_the_float_input_and_the_latest_input_frame_wins(rig):
+    node, bus = rig
+    v = P.quantize_twist(np.array([0.04, -0.03, 0.0]))  # as a twist operator sends it
+    bus.send(P.frame(P.STATE, state(1)))
+    bus.send(P.frame(P.TWIST, P.encode_twist(v, 0)))
+    rec = node.cycle()
+    assert node.buttons.dtype == np.float64 and np.array_equal(node.buttons, v)
+    assert np.array_equal(rec.user, v)
+    # teleop keeps a twist's speed (0.05 m/s here), where buttons always give v_max = 0.1 m/s
+    assert np.linalg.norm(rec.twist) == pytest.approx(0.05, abs=1e-6)
+    assert np.allclose(rec.twist / 0.05, v / 0.05, atol=1e-6)
+    bus.send(P.frame(P.STATE, state(2)))
+    bus.send(P.frame(P.BUTTONS, P.encode_byte(P.BUTTONS, 0b01, 1)))  # +x
+    rec = node.cycle()
+    assert node.buttons.dtype.kind == "i" and node.buttons.tolist() == [1, 0, 0]
+    assert np.linalg.norm(rec.twist) == pytest.approx(node.ctl.cfg.v_max, abs=1e-6)
+    c = node.counters
+    assert (c.rx_buttons, c.rx_twist, c.rejected) == (2, 1, 0)  # rx_buttons: every input frame
+    assert node.report()["driver"]["rx_twist"] == 1
+
+
+def test_a_bad_twist_frame_is_rejected_counted_and_ignored(rig):
+    node, bus = rig
+    good = P.encode_twist(np.array([0.05, 0.0, 0.0]), 4)
+    bad_crc = bytearray(good)
+    bad_crc[0] ^= 0x02
+    bus.send(P.frame(P.TWIST, bytes(bad_crc)))
+    bus.send(P.frame(P.TWIST, good[:6]))  # wrong length
+    bus.send(P.frame(P.TWIST, good + b"\x00"))  # wrong length
+    node.poll()
+    c = node.counters
+    assert c.by_reason == {"checksum": 1, "length": 2} and c.rejected == 3
+    assert (c.rx_buttons, c.rx_twist) == (0, 0) and not node.buttons.any()

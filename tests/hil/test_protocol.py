@@ -126,3 +126,53 @@ def test_bus_load_at_250_hz_is_far_below_half():
     assert 0.05 < load < 0.5
     classic_state = P.frame_bits(8, fd=False)[0]
     assert classic_state == 47 + 64 + (34 + 64 - 1) // 4  # 135 bits, the textbook worst case
+
+
+def test_twist_codec_equals_cantools_and_round_trips_exactly(rng):
+    m = DB.get_message_by_frame_id(P.TWIST)
+    assert P.LENGTHS[P.TWIST] == m.length == 8 and P.CYCLE_MS[P.TWIST] == m.cycle_time == 100
+    for _ in range(300):
+        v, c = rng.uniform(-0.32, 0.32, 3), int(rng.integers(256))
+        sig = {f"v{a}": round(v[i] / 1e-5) * 1e-5 for i, a in enumerate("xyz")}
+        theirs = with_crc(P.TWIST, m.encode(sig | {"counter": c, "checksum": 0}, strict=True))
+        assert P.encode_twist(v, c) == theirs
+        back, counter = P.decode_twist(theirs)
+        assert counter == c and back.dtype == np.float64
+        assert np.array_equal(back, P.quantize_twist(v))  # what the operator records, exactly
+        assert np.abs(back - v).max() <= 0.5e-5 + 1e-12
+        dec = DB.decode_message(P.TWIST, theirs)
+        assert np.allclose([dec["vx"], dec["vy"], dec["vz"]], back, atol=1e-12)
+    # the input frame of each kind
+    assert P.encode_input(P.TWIST, np.array([0.1, 0, -0.05]), 3) == P.encode_twist(
+        np.array([0.1, 0, -0.05]), 3
+    )
+    assert P.encode_input(P.BUTTONS, np.array([1, 0, -1]), 3) == P.encode_byte(
+        P.BUTTONS, 0b100001, 3
+    )
+
+
+def test_a_twist_out_of_range_fails_at_encode_and_bad_frames_fail_at_decode():
+    for bad in ([0.33, 0.0, 0.0], [0.0, -0.4, 0.0], [np.nan, 0.0, 0.0], [0.1, 0.1]):
+        with pytest.raises(ValueError, match="twist"):
+            P.encode_twist(np.array(bad), 0)
+    good = P.encode_twist(np.array([0.05, -0.02, 0.01]), 9)
+    with pytest.raises(P.ProtocolError) as e:
+        P.decode_twist(good[:7])
+    assert e.value.reason is P.FrameError.LENGTH
+    flipped = bytearray(good)
+    flipped[1] ^= 0x01
+    with pytest.raises(P.ProtocolError) as e:
+        P.decode_twist(bytes(flipped))
+    assert e.value.reason is P.FrameError.CHECKSUM
+    with pytest.raises(P.ProtocolError) as e:  # Buttons bytes are no Twist (the CRC covers the ID)
+        P.decode_twist(P.encode_byte(P.BUTTONS, 1, 9))
+    assert e.value.reason is P.FrameError.CHECKSUM
+
+
+def test_a_run_sends_one_kind_of_input_frame():
+    buttons, twist = P.default_traffic(250.0), P.default_traffic(250.0, "twist")
+    assert P.BUTTONS in buttons and P.TWIST not in buttons
+    assert P.TWIST in twist and P.BUTTONS not in twist
+    assert P.bus_load(buttons) == pytest.approx(P.bus_load(twist))  # both 8 bytes at 10 Hz
+    with pytest.raises(ValueError, match="user_input"):
+        P.default_traffic(250.0, "pedals")

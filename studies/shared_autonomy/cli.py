@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -32,9 +33,17 @@ def build_parser() -> argparse.ArgumentParser:
         "simulated six-button operators through the lockstep HIL harness; writes "
         "study_shared_autonomy.{json,md,png} under --out with the paper's numbers beside ours.",
     )
-    p.add_argument("--operators", type=positive_int, default=10, help="simulated participants (10)")
     p.add_argument(
-        "--rounds", type=positive_int, default=3, help="rounds of 4 trials per method (3)"
+        "--operators",
+        type=positive_int,
+        default=None,
+        help="simulated participants (Table II: 10; benchmark: 1 per cell)",
+    )
+    p.add_argument(
+        "--rounds",
+        type=positive_int,
+        default=None,
+        help="rounds (one trial per cube) per method (Table II: 3; benchmark: 1)",
     )
     p.add_argument(
         "--seed", type=int, default=0, help="base seed: operator i has seed SEED + i (0)"
@@ -56,9 +65,43 @@ def build_parser() -> argparse.ArgumentParser:
         f"(choose them on the tuning operators {TUNE_SEED0}.., never on the reported ones)",
     )
     p.add_argument(
-        "--quick", action="store_true", help="2 operators, 1 round, 1 calibration operator (CI)"
+        "--quick",
+        action="store_true",
+        help="Table II: 2 operators, 1 round, 1 calibration operator; benchmark: cells "
+        "paper/six_button and wide/continuous, teleop and the MaxEnt law (CI)",
     )
     p.add_argument("--workers", type=positive_int, default=1, help="worker processes (1)")
+    b = p.add_argument_group(
+        "benchmark",
+        "the shared-autonomy benchmark (studies/shared_autonomy/bench.py): every method with its "
+        "law's oracle and uniform bounds, per scene x operator-style cell; any of these options "
+        "selects it; writes study_shared_autonomy_benchmark.{json,md,png}",
+    )
+    b.add_argument(
+        "--benchmark", action="store_true", help="run the benchmark (every built-in cell)"
+    )
+    b.add_argument(
+        "--scenes",
+        metavar="FILE.json",
+        help='scenes from a file, {"scenes": [{"name": ..., "cubes": [[x, y, z], ...]}]} (cube '
+        "centres [m], base frame), instead of the built-in paper, wide, cluttered, same_line, "
+        "random",
+    )
+    b.add_argument(
+        "--styles",
+        metavar="A,B",
+        help="operator styles (hil/styles.py; default all: six_button, continuous, noisy, "
+        "laggy, single_axis, hesitant, switch)",
+    )
+    b.add_argument(
+        "--cells", metavar="GLOBS", help="cells to run, e.g. 'paper/*,*/noisy' (default all)"
+    )
+    b.add_argument(
+        "--methods",
+        metavar="A,B",
+        help="methods (default teleop, maxent-frozen, maxent, maxent-uniform, maxent-oracle, "
+        "rt, rt-paper, rt-uniform, rt-oracle; also rt-fusion, rt-analytic)",
+    )
     return p
 
 
@@ -95,6 +138,17 @@ def _assist_overrides(text: str) -> dict[str, float | int | str]:
 def main(argv: list[str] | None = None) -> int:
     """Run the study (see the package doc); returns 0."""
     args = build_parser().parse_args(argv)
+    from rtctl.errors import ConfigError
+    from studies.shared_autonomy import bench_cli
+
+    if bench_cli.wants_benchmark(args):
+        try:
+            return bench_cli.main(args, argv)
+        except ConfigError as e:
+            sys.stderr.write(f"rtctl study shared-autonomy: {e}\n")
+            return 2
+    args.operators = 10 if args.operators is None else args.operators
+    args.rounds = 3 if args.rounds is None else args.rounds
     if args.quick:
         args.operators, args.rounds, args.calibration_operators = 2, 1, 1
     seeds = [args.seed + i for i in range(args.operators)]

@@ -36,8 +36,9 @@ def run_kwargs(method: str, model: str, rt_assist: dict | None = None) -> dict[s
 
 
 def press_events(buttons: list[list[int]]) -> int:
-    """Rising edges of the six buttons (+x, -x, +y, -y, +z, -z) over a trial's ticks."""
-    b = np.asarray(buttons, dtype=int).reshape(-1, 3)
+    """Rising edges of the six buttons (+x, -x, +y, -y, +z, -z) over a trial's ticks; a
+    continuous input (a twist per tick) counts the sign of each axis as its button."""
+    b = np.sign(np.asarray(buttons, dtype=float)).astype(int).reshape(-1, 3)
     if b.size == 0:
         return 0
     held = np.concatenate([b == 1, b == -1], axis=1)

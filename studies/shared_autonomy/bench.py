@@ -1,0 +1,215 @@
+"""The shared-autonomy benchmark's runs: methods, cells (scene x operator style), jobs, and a
+resumable, parallel loop over them.
+
+A **method** is a law and a belief (:data:`METHODS`):
+
+* ``teleop``: the operator's command alone;
+* ``maxent`` / ``maxent-frozen``: the MaxEnt-IOC law with its belief, state-updating
+  (``MaxEntConfig()``) or as the authors released it (``MaxEntConfig(frozen_state=True)``);
+* ``rt``: the shipped default ``ControllerConfig(mode="rt")`` on ``--model``;
+* ``rt-paper``: the paper's configuration, the authors' arithmetic: their grid goal map
+  (:data:`rtctl.goals.AUTHORS_GRID`: corner lattice, scaled units, both Gaussian bugs) and
+  their unclipped goal weight (``AssistConfig(w_g_max=None)``);
+* the **bounds** of each law: ``rt-oracle`` / ``maxent-oracle`` (the law fed the cube the
+  operator is reaching for, certain: :class:`rtctl.belief.OracleBelief`) and ``rt-uniform`` /
+  ``maxent-uniform`` (every cube equally likely: :class:`rtctl.belief.UniformBelief`); the RT
+  bounds keep RT's predicted trajectory for the trajectory-following field;
+* further shipped options as ``rt-<option>``: ``rt-fusion`` (the goal maps fused recursively,
+  ``goal_fusion=0.9``), ``rt-analytic`` (normalised analytic goal probabilities).
+
+A **cell** is ``"<scene>/<style>"``: a table (:mod:`studies.shared_autonomy.scenes`) and an
+operator style (:mod:`hil.styles`). In every cell operator ``i`` has the seed ``seed + i``
+(its parameters ``hil.styles.style_config(style, seed)``, its random table if the scene is
+drawn) and every method of it runs with that run seed, so the methods see the same
+first-round cube order. A **job** is one ``hil.run.run`` of (cell, operator seed, method).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from rtctl.errors import ConfigError
+from studies.shared_autonomy.run import summarise_run
+from studies.shared_autonomy.scenes import Scene
+
+#: Every method the benchmark knows, in report order.
+METHODS = (
+    "teleop",
+    "maxent-frozen",
+    "maxent",
+    "maxent-uniform",
+    "maxent-oracle",
+    "rt",
+    "rt-paper",
+    "rt-fusion",
+    "rt-analytic",
+    "rt-uniform",
+    "rt-oracle",
+)
+#: The methods of a default run (the budget: ``rt-fusion`` and ``rt-analytic`` on request).
+DEFAULT_METHODS = (
+    "teleop",
+    "maxent-frozen",
+    "maxent",
+    "maxent-uniform",
+    "maxent-oracle",
+    "rt",
+    "rt-paper",
+    "rt-uniform",
+    "rt-oracle",
+)
+#: The law each method runs, whose oracle its captured share is measured against.
+LAW = {m: ("teleop" if m == "teleop" else m.split("-")[0]) for m in METHODS}
+BOUNDS = {"rt": ("rt-uniform", "rt-oracle"), "maxent": ("maxent-uniform", "maxent-oracle")}
+
+
+def method_run_kwargs(method: str, model: str) -> dict[str, Any]:
+    """The :class:`hil.config.RunConfig` fields of ``method`` (mode, model, belief,
+    controller overrides)."""
+    from rtctl.assist import AssistConfig
+    from rtctl.goals import AUTHORS_GRID, GoalConfig
+    from rtctl.intent import MaxEntConfig
+
+    if method not in METHODS:
+        raise ConfigError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
+    if method == "teleop":
+        return {"mode": "teleop", "model": None, "belief": "own", "controller": {}}
+    if LAW[method] == "maxent":
+        frozen = method == "maxent-frozen"
+        belief = method.split("-")[1] if method in BOUNDS["maxent"] else "own"
+        ctl = {"maxent": MaxEntConfig(frozen_state=frozen)}
+        return {"mode": "maxent", "model": None, "belief": belief, "controller": ctl}
+    belief = method.split("-")[1] if method in BOUNDS["rt"] else "own"
+    overrides: dict[str, dict[str, Any]] = {
+        "rt-paper": {"goal": AUTHORS_GRID, "assist": AssistConfig(w_g_max=None)},
+        "rt-fusion": {"goal_fusion": 0.9},
+        "rt-analytic": {"goal": GoalConfig(method="analytic")},
+    }
+    return {"mode": "rt", "model": model, "belief": belief, "controller": overrides.get(method, {})}
+
+
+def parse_list(text: str, known: tuple[str, ...], what: str) -> tuple[str, ...]:
+    """``"a,b"`` -> ``("a", "b")``, each checked against ``known`` (one-line error)."""
+    items = tuple(t.strip() for t in text.split(",") if t.strip())
+    bad = [t for t in items if t not in known]
+    if bad or not items:
+        raise ConfigError(f"{what} {','.join(bad) or text!r}: expected some of {', '.join(known)}")
+    return items
+
+
+def select_cells(scenes: list[Scene], styles: tuple[str, ...], patterns: str | None) -> list[str]:
+    """Cell names ``scene/style`` of every scene x style, filtered by ``patterns`` (comma
+    separated shell globs, e.g. ``"paper/*,*/noisy"``); an empty selection is an error."""
+    import fnmatch
+
+    cells = [f"{s.name}/{st}" for s in scenes for st in styles]
+    if patterns is None:
+        return cells
+    pats = [p.strip() for p in patterns.split(",") if p.strip()]
+    out = [c for c in cells if any(fnmatch.fnmatchcase(c, p) for p in pats)]
+    if not out:
+        raise ConfigError(f"--cells {patterns!r} selects none of {', '.join(cells)}")
+    return out
+
+
+def make_jobs(
+    cells: list[str], scenes: dict[str, Scene], seeds: list[int], methods: tuple[str, ...],
+    rounds: int, model: str,
+) -> list[dict[str, Any]]:  # fmt: skip
+    """One job per cell, operator seed and method (plain JSON-able dicts)."""
+    jobs = []
+    for cell in cells:
+        scene_name, style = cell.split("/")
+        scene = scenes[scene_name]
+        for seed in seeds:
+            cubes = [list(c) for c in scene.cubes_for(seed)]
+            for m in methods:
+                jobs.append(
+                    {
+                        "cell": cell,
+                        "style": style,
+                        "cubes": cubes,
+                        "seed": seed,
+                        "method": m,
+                        "rounds": rounds,
+                        "model": model,
+                    }
+                )
+    return jobs
+
+
+def run_bench_job(job: dict[str, Any]) -> dict[str, Any]:
+    """One lockstep ``hil.run.run`` of ``job``, summarised (:func:`summarise_run`); top level
+    so that a process pool can call it."""
+    from hil.run import RunConfig, run
+    from hil.styles import style_config
+
+    kw = method_run_kwargs(job["method"], job["model"])
+    cfg = RunConfig(
+        rounds=job["rounds"],
+        seed=job["seed"],
+        operator=style_config(job["style"], job["seed"]),
+        switch=job["style"] == "switch",
+        record_paths=True,
+        cubes=tuple(tuple(c) for c in job["cubes"]),
+        **kw,
+    )
+    out = summarise_run(run(cfg).to_dict(), job["rounds"], cfg.max_trial_s)
+    return {"job": {k: job[k] for k in ("cell", "seed", "method")}, **out}
+
+
+def job_key(job: dict[str, Any], model_sha: str) -> str:
+    """A job's cache key: the hash of everything that decides its result."""
+    blob = json.dumps({**job, "model": model_sha}, sort_keys=True).encode()
+    return hashlib.sha256(blob).hexdigest()[:20]
+
+
+def run_cached(
+    jobs: list[dict[str, Any]], workers: int, cache: Path, model_sha: str,
+    fn: Callable[[dict[str, Any]], dict[str, Any]] = run_bench_job,
+) -> list[dict[str, Any]]:  # fmt: skip
+    """``fn`` over ``jobs`` (in order), each result also written to ``cache/<key>.json``
+    (atomically) as it arrives, so an interrupted benchmark resumes where it stopped; results
+    already in the cache are not rerun. Every run is seeded, so neither the cache nor
+    ``workers`` changes a result."""
+    from rtctl.progress import Progress
+
+    cache.mkdir(parents=True, exist_ok=True)
+    keys = [job_key(j, model_sha) for j in jobs]
+    done: dict[str, dict[str, Any]] = {}
+    for k in keys:
+        f = cache / f"{k}.json"
+        if f.is_file():
+            try:
+                done[k] = json.loads(f.read_text())
+            except (OSError, json.JSONDecodeError):
+                pass  # a torn file from a kill: rerun it
+    todo = [(k, j) for k, j in zip(keys, jobs, strict=True) if k not in done]
+    bar = Progress(len(jobs), desc="shared-autonomy benchmark", unit="run", initial=len(done))
+
+    def keep(k: str, j: dict[str, Any], r: dict[str, Any]) -> None:
+        tmp = cache / f".{k}.tmp"
+        tmp.write_text(json.dumps(r))
+        os.replace(tmp, cache / f"{k}.json")
+        done[k] = r
+        bar.update(extra=f"{j['cell']} {j['method']} seed {j['seed']}")
+
+    try:
+        if workers <= 1 or len(todo) <= 1:
+            for k, j in todo:
+                keep(k, j, fn(j))
+        else:
+            import multiprocessing as mp
+
+            with mp.get_context("spawn").Pool(workers) as pool:
+                results = pool.imap(fn, [j for _, j in todo], chunksize=1)
+                for (k, j), r in zip(todo, results, strict=True):
+                    keep(k, j, r)
+    finally:
+        bar.close()
+    return [done[k] for k in keys]

@@ -1,0 +1,199 @@
+"""The shared-autonomy benchmark's numbers: per cell and overall, each method's success, time,
+inputs and path, the share of its law's oracle gain it captures, and paired tests against
+both MaxEnt variants.
+
+Per cell (scene x style), per method: ``success`` is the fraction of the cell's trials that
+grasped the intended cube; ``time_s``, ``inputs`` are the mean over operators of each
+operator's mean over its successful trials, ``path_m`` the same for the path per round (the
+mean successful trial's path x the trials per round), ``time_penalised_s`` the mean over
+operators of the time with a failure costing the 40 s time-out.
+``captured_time = (teleop - method) / (teleop - oracle)`` (and ``captured_path``), with the
+oracle of the method's own law (``rt-oracle`` for every ``rt*`` row, ``maxent-oracle`` for
+``maxent*``): 0 is teleop, 1 is the oracle; ``None`` where a needed row was not run or the
+oracle gains nothing (|teleop - oracle| < 1e-9). ``p_vs_<maxent>``: the exact sign-flip test
+over operators of the per-operator time difference; ``time_vs_<maxent>``: the mean
+difference [s] over trials and its 95 % interval (normal approximation of the difference of
+two means over successful trials; the operators' runs are seeded alike, so it is slightly
+conservative). ``belief_gap``: per law, ``uniform - oracle`` time and path, what a perfect
+belief is worth in this cell.
+
+Overall: every cell weighted equally (the mean of the cell means; success the mean of the
+cells' rates; captured shares from those means); the tests and intervals over the
+(cell, operator) units, each unit's difference being that operator's per-trial mean
+difference.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from studies.shared_autonomy.bench import BOUNDS, LAW
+from studies.stats import sign_flip_test
+
+BASELINES = ("maxent", "maxent-frozen")
+_METRICS = ("time_s", "inputs", "path_m", "time_penalised_s")
+
+
+def _nanmean(v: list[float]) -> float:
+    a = np.asarray(v, dtype=float)
+    a = a[np.isfinite(a)]
+    return float(a.mean()) if a.size else float("nan")
+
+
+def _num(x: float) -> float | None:
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+def _captured(rows: dict[str, dict], m: str, key: str) -> float | None:
+    law = LAW[m]
+    if law == "teleop":
+        return 0.0
+    oracle = BOUNDS[law][1]
+    if "teleop" not in rows or oracle not in rows:
+        return None
+    t, o, v = rows["teleop"][key], rows[oracle][key], rows[m][key]
+    if not all(isinstance(x, float) and math.isfinite(x) for x in (t, o, v)) or abs(t - o) < 1e-9:
+        return None
+    return float((t - v) / (t - o))
+
+
+def _welch(a: list[float], b: list[float]) -> dict[str, Any]:
+    """Mean of ``a`` minus mean of ``b`` and its normal-approximation 95 % interval."""
+    x, y = np.asarray(a, float), np.asarray(b, float)
+    if x.size < 2 or y.size < 2:
+        return {"diff": None, "ci95": None}
+    d = float(x.mean() - y.mean())
+    h = 1.96 * math.sqrt(x.var(ddof=1) / x.size + y.var(ddof=1) / y.size)
+    return {"diff": d, "ci95": [d - h, d + h]}
+
+
+def cell_table(runs: dict[str, list[dict]]) -> dict[str, dict[str, Any]]:
+    """``runs``: method -> its runs in the cell (one per operator, same operator order) ->
+    the cell's rows (module doc)."""
+    rows: dict[str, dict[str, Any]] = {}
+    for m, rs in runs.items():
+        trials = [t for r in rs for t in r["trials"]]
+        rows[m] = {
+            "success": float(np.mean([t["success"] for t in trials])) if trials else float("nan"),
+            **{k: _nanmean([r["means"][k] for r in rs]) for k in _METRICS},
+            "n_trials": len(trials),
+            "n_operators": len(rs),
+        }
+    for m in rows:
+        rows[m]["captured_time"] = _captured(rows, m, "time_s")
+        rows[m]["captured_path"] = _captured(rows, m, "path_m")
+        for base in BASELINES:
+            if base not in runs or m == base:
+                continue
+            d = [
+                a["means"]["time_s"] - b["means"]["time_s"]
+                for a, b in zip(runs[m], runs[base], strict=True)
+            ]
+            d = [v for v in d if math.isfinite(v)]
+            rows[m][f"p_vs_{base}"] = sign_flip_test(np.array(d)) if d else None
+            ok = [
+                [t["time_s"] for r in runs[x] for t in r["trials"] if t["success"]]
+                for x in (m, base)
+            ]
+            rows[m][f"time_vs_{base}"] = _welch(*ok)
+    for row in rows.values():
+        for k, v in row.items():
+            if isinstance(v, float):
+                row[k] = _num(v)
+    return rows
+
+
+def belief_gap(rows: dict[str, dict]) -> dict[str, dict[str, float | None]]:
+    """Per law with both bounds run: ``uniform - oracle`` time [s] and path [m], and the time
+    gap as a share of teleop - oracle (what a perfect belief adds over no information)."""
+    out: dict[str, dict[str, float | None]] = {}
+    for law, (uni, ora) in BOUNDS.items():
+        if uni in rows and ora in rows:
+            u, o = rows[uni], rows[ora]
+            gt = None if u["time_s"] is None or o["time_s"] is None else u["time_s"] - o["time_s"]
+            gp = None if u["path_m"] is None or o["path_m"] is None else u["path_m"] - o["path_m"]
+            t = rows.get("teleop", {}).get("time_s")
+            share = None
+            if (
+                gt is not None
+                and t is not None
+                and o["time_s"] is not None
+                and t - o["time_s"] > 1e-9
+            ):
+                share = gt / (t - o["time_s"])
+            out[law] = {"time_s": gt, "path_m": gp, "share_of_oracle_gain": share}
+    return out
+
+
+def overall_table(
+    cells: dict[str, dict[str, dict]], runs: dict[str, dict[str, list[dict]]]
+) -> dict[str, dict[str, Any]]:
+    """Cells pooled, each weighted equally (module doc)."""
+    methods = list(next(iter(cells.values())))
+    rows: dict[str, dict[str, Any]] = {}
+    for m in methods:
+        col = [cells[c][m] for c in cells]
+        rows[m] = {
+            "success": _num(_nanmean([r["success"] for r in col])),
+            **{
+                k: _num(_nanmean([r[k] if r[k] is not None else math.nan for r in col]))
+                for k in _METRICS
+            },
+            "n_trials": int(sum(r["n_trials"] for r in col)),
+            "n_cells": len(col),
+        }
+    for m in rows:
+        rows[m]["captured_time"] = _captured(rows, m, "time_s")
+        rows[m]["captured_path"] = _captured(rows, m, "path_m")
+        for base in BASELINES:
+            if base not in rows or m == base:
+                continue
+            d = np.array(
+                [
+                    a["means"]["time_s"] - b["means"]["time_s"]
+                    for c in runs
+                    for a, b in zip(runs[c][m], runs[c][base], strict=True)
+                ]
+            )
+            d = d[np.isfinite(d)]
+            rows[m][f"p_vs_{base}"] = sign_flip_test(d) if d.size else None
+            if d.size > 1:
+                h = 1.96 * float(d.std(ddof=1)) / math.sqrt(d.size)
+                ci = [float(d.mean() - h), float(d.mean() + h)]
+                rows[m][f"time_vs_{base}"] = {
+                    "diff": float(d.mean()),
+                    "ci95": ci,
+                    "n_units": int(d.size),
+                }
+            else:
+                rows[m][f"time_vs_{base}"] = {"diff": None, "ci95": None, "n_units": int(d.size)}
+    return rows
+
+
+def group_runs(results: list[dict], cells: list[str], methods: tuple[str, ...], seeds: list[int]):
+    """``results`` (one per job) -> ``{cell: {method: [run per seed, in seed order]}}``."""
+    by = {(r["job"]["cell"], r["job"]["method"], r["job"]["seed"]): r for r in results}
+    return {c: {m: [by[(c, m, s)] for s in seeds] for m in methods} for c in cells}
+
+
+def analyse(results: list[dict], cells: list[str], methods: tuple[str, ...], seeds: list[int]):
+    """``(cells, overall, gaps)``: the per-cell rows, the overall rows and the per-cell belief
+    gaps (module doc)."""
+    runs = group_runs(results, cells, methods, seeds)
+    tables = {c: cell_table(runs[c]) for c in cells}
+    gaps = {c: belief_gap(tables[c]) for c in cells}
+    return tables, overall_table(tables, runs), gaps
+
+
+def precision(tables: dict[str, dict[str, dict]], method: str = "rt", base: str = "maxent"):
+    """The median over cells of the 95 % interval's half-width of ``method - base`` time [s]
+    (what one cell of this size can resolve), or None."""
+    hw = []
+    for rows in tables.values():
+        ci = (rows.get(method, {}).get(f"time_vs_{base}") or {}).get("ci95")
+        if ci:
+            hw.append((ci[1] - ci[0]) / 2)
+    return float(np.median(hw)) if hw else None

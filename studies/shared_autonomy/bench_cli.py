@@ -1,0 +1,126 @@
+"""``rtctl study shared-autonomy --benchmark``: the benchmark's main (the options are in
+:mod:`studies.shared_autonomy.cli`; the runs in :mod:`~studies.shared_autonomy.bench`).
+
+    rtctl study shared-autonomy --benchmark --workers 2          # every built-in cell
+    rtctl study shared-autonomy --scenes FILE.json --styles six_button --operators 2 --rounds 1
+
+Writes ``study_shared_autonomy_benchmark.{json,md,png}`` under ``--out`` and keeps each run's
+summary under ``--out/.benchmark_cache/`` so that an interrupted benchmark resumes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from rtctl.errors import ConfigError
+from studies.shared_autonomy import bench
+from studies.shared_autonomy.bench_analysis import analyse, precision
+from studies.shared_autonomy.bench_report import write_bench
+from studies.shared_autonomy.scenes import builtin, load_scenes
+from studies.shared_autonomy.settings import CAL_SEED0
+
+#: Operators x rounds per cell and method of a default benchmark run (the 45 min budget on 2
+#: cores: 35 cells x 9 methods x 1 operator x 1 round is ~1,500 trials at ~3 s of CPU each).
+DEFAULT_OPERATORS, DEFAULT_ROUNDS = 1, 1
+#: ``--quick``: two cells, the cheapest methods that still show the bounds.
+QUICK_CELLS = "paper/six_button,wide/continuous"
+QUICK_METHODS = "teleop,maxent,maxent-uniform,maxent-oracle"
+
+
+def wants_benchmark(args: argparse.Namespace) -> bool:
+    """Any benchmark option given (else the command reproduces Table II)."""
+    return bool(args.benchmark or args.scenes or args.cells or args.styles or args.methods)
+
+
+def resolve(args: argparse.Namespace) -> dict[str, Any]:
+    """The benchmark's scenes, styles, cells, methods and seeds from ``args`` (one-line
+    :class:`ConfigError` for anything wrong)."""
+    from hil.styles import STYLES
+
+    if args.quick:
+        args.cells = args.cells or QUICK_CELLS
+        args.methods = args.methods or QUICK_METHODS
+    scenes = load_scenes(args.scenes) if args.scenes else list(builtin().values())
+    styles = bench.parse_list(args.styles, STYLES, "--styles") if args.styles else STYLES
+    methods = (
+        bench.parse_list(args.methods, bench.METHODS, "--methods")
+        if args.methods
+        else bench.DEFAULT_METHODS
+    )
+    cells = bench.select_cells(scenes, styles, args.cells)
+    operators = args.operators if args.operators is not None else DEFAULT_OPERATORS
+    rounds = args.rounds if args.rounds is not None else DEFAULT_ROUNDS
+    seeds = [args.seed + i for i in range(operators)]
+    if not seeds[-1] < CAL_SEED0:
+        raise ConfigError(
+            f"operator seeds {seeds[0]}..{seeds[-1]} reach the calibration/tuning seeds "
+            f"{CAL_SEED0}.. (the operator styles are tuned on 3000..)"
+        )
+    if any(m.startswith("rt") for m in methods) and not Path(args.model).is_file():
+        raise ConfigError(f"no model at {args.model} (the rt methods need --model)")
+    return {
+        "scenes": {s.name: s for s in scenes},
+        "styles": styles,
+        "cells": cells,
+        "methods": methods,
+        "seeds": seeds,
+        "rounds": rounds,
+    }
+
+
+def main(args: argparse.Namespace, argv: list[str] | None) -> int:
+    """Run the benchmark ``args`` asks for and write its files; returns 0."""
+    from rtctl.data import sha256_file
+    from studies import _report
+
+    sel = resolve(args)
+    has_rt = any(m.startswith("rt") for m in sel["methods"])
+    model_sha = sha256_file(args.model) if has_rt else "none"
+    jobs = bench.make_jobs(
+        sel["cells"], sel["scenes"], sel["seeds"], sel["methods"], sel["rounds"], args.model
+    )
+    t0 = time.monotonic()
+    cache = Path(args.out) / ".benchmark_cache"
+    results = bench.run_cached(jobs, args.workers, cache, model_sha)
+    wall_s = time.monotonic() - t0
+    tables, overall, gaps = analyse(results, sel["cells"], sel["methods"], sel["seeds"])
+    scenes = {
+        n: ("random per operator seed" if s.random else [list(c) for c in s.cubes])
+        for n, s in sel["scenes"].items()
+    }
+    result = {
+        "study": "shared_autonomy_benchmark",
+        "settings": {
+            "cells": sel["cells"],
+            "scenes": scenes,
+            "styles": list(sel["styles"]),
+            "methods": list(sel["methods"]),
+            "operators": len(sel["seeds"]),
+            "seeds": sel["seeds"],
+            "rounds": sel["rounds"],
+            "run_seed": "the operator's seed, for every method of a cell (common random numbers)",
+            "max_trial_s": 40.0,
+            "model": args.model,
+            "model_sha256": model_sha,
+            "workers": args.workers,
+            "precision_cell_s": precision(tables),
+            "random_cubes": {
+                f"{c}/{s}": [list(x) for x in sel["scenes"][c.split("/")[0]].cubes_for(s)]
+                for c in sel["cells"]
+                if sel["scenes"][c.split("/")[0]].random
+                for s in sel["seeds"]
+            },
+        },
+        "cells": tables,
+        "overall": overall,
+        "belief_gap": gaps,
+        "runs": results,
+        "provenance": _report.provenance("shared-autonomy", argv, wall_s),
+    }
+    for p in write_bench(args.out, result):
+        sys.stdout.write(f"wrote {p}\n")
+    return 0

@@ -1,0 +1,167 @@
+"""The shared-autonomy benchmark: scenes (and what a scene file may not say), the captured
+share and tests on hand-made runs, the resumable job loop, and one small end-to-end run."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from rtctl.errors import ConfigError
+from studies.shared_autonomy import bench, bench_analysis, cli, scenes
+
+
+def test_the_built_in_scenes_are_what_their_names_say():
+    b = scenes.builtin()
+    assert set(b) == {"paper", "wide", "cluttered", "same_line", "random"}
+    clut = np.array(b["cluttered"].cubes)
+    assert 6 <= len(clut) <= 8
+    d = np.linalg.norm(clut[:, None, :2] - clut[None, :, :2], axis=-1)
+    close = {tuple(sorted(p)) for p in zip(*np.nonzero((d < 0.10) & (d > 0)), strict=True)}
+    assert len(close) >= 2
+    # same_line: two pairs, each on one ray from the home grasp point
+    sl = np.array(b["same_line"].cubes)[:, :2] - np.array(scenes.HOME_XY)
+    for a, c in ((0, 1), (2, 3)):
+        cross = sl[a, 0] * sl[c, 1] - sl[a, 1] * sl[c, 0]
+        assert abs(cross) < 1e-3 and sl[a] @ sl[c] > 0
+    # random: a different valid table per operator seed, the same for every method of it
+    r0, r1 = b["random"].cubes_for(0), b["random"].cubes_for(1)
+    assert r0 == b["random"].cubes_for(0) and r0 != r1
+    for t in (r0, r1):
+        assert scenes.check_scene("random", t) == t
+
+
+def _write(tmp_path, doc) -> str:
+    p = tmp_path / "scenes.json"
+    p.write_text(doc if isinstance(doc, str) else json.dumps(doc))
+    return str(p)
+
+
+@pytest.mark.parametrize(
+    "doc, expected",
+    [
+        ({"scenes": [{"name": "far", "cubes": [[0.5, 0, 0.03], [0.95, 0, 0.03]]}]},
+         "scene 'far' cube 1 (0.95, 0.0, 0.03): outside the workspace"),
+        ({"scenes": [{"name": "fly", "cubes": [[0.5, 0, 0.03], [0.4, 0.2, 0.2]]}]},
+         "scene 'fly' cube 1 (0.4, 0.2, 0.2): not on the table"),
+        ({"scenes": [{"name": "pile", "cubes": [[0.5, 0, 0.03], [0.53, 0.02, 0.03]]}]},
+         "scene 'pile' cube 1 (0.53, 0.02, 0.03): overlaps cube 0"),
+        ({"scenes": [{"name": "one", "cubes": [[0.5, 0, 0.03]]}]},
+         "scene 'one': 1 cubes; expected 2"),
+        ({"scenes": [{"name": "xy", "cubes": [[0.5, 0], [0.4, 0.2, 0.03]]}]},
+         "scene 'xy' cube 0: [0.5, 0]; expected [x, y, z]"),
+        ({"scenes": [{"cubes": [[0.5, 0, 0.03], [0.4, 0.2, 0.03]]}]},
+         "scenes[0] needs a non-empty"),
+        ({"tables": []}, 'expected {"scenes"'),
+        ("{not json", "not a readable JSON scene file"),
+    ],
+)  # fmt: skip
+def test_a_bad_scene_file_is_one_line_naming_the_scene_the_cube_and_the_problem(
+    tmp_path, doc, expected
+):
+    path = _write(tmp_path, doc)
+    with pytest.raises(ConfigError) as e:
+        scenes.load_scenes(path)
+    msg = str(e.value)
+    assert expected in msg and msg.startswith(path) and "\n" not in msg
+
+
+def test_the_command_refuses_a_bad_scene_file_with_one_line(tmp_path, capsys):
+    path = _write(tmp_path, {"scenes": [{"name": "far", "cubes": [[0.5, 0, 0.03], [2, 0, 0.03]]}]})
+    assert cli.main(["--scenes", path, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "scene 'far' cube 1" in err and "outside the workspace" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_unknown_styles_methods_and_empty_cells_are_refused():
+    with pytest.raises(ConfigError, match="--methods"):
+        bench.parse_list("rt,psychic", bench.METHODS, "--methods")
+    with pytest.raises(ConfigError, match="selects none"):
+        bench.select_cells(list(scenes.builtin().values()), ("six_button",), "kitchen/*")
+    cells = bench.select_cells(list(scenes.builtin().values()), ("six_button", "noisy"), "*/noisy")
+    assert cells == [f"{s}/noisy" for s in scenes.builtin()]
+
+
+def _run(times, ok=None, path=None):
+    ok = ok or [True] * len(times)
+    trials = [{"time_s": t, "success": s, "inputs": 10 * t} for t, s in zip(times, ok, strict=True)]
+    good = [t for t, s in zip(times, ok, strict=True) if s] or [math.nan]
+    return {
+        "trials": trials,
+        "means": {
+            "time_s": float(np.mean(good)),
+            "inputs": 10 * float(np.mean(good)),
+            "path_m": path if path is not None else float(np.mean(good)) / 3,
+            "time_penalised_s": float(
+                np.mean([t if s else 40 for t, s in zip(times, ok, strict=True)])
+            ),
+        },
+    }  # fmt: skip
+
+
+def test_the_captured_share_is_zero_at_teleop_one_at_the_oracle_and_reads_the_laws_own_oracle():
+    runs = {
+        "teleop": [_run([8, 8]), _run([10, 10])],
+        "maxent": [_run([7, 7]), _run([9, 9])],
+        "maxent-oracle": [_run([6, 6]), _run([8, 8])],
+        "rt": [_run([5, 5]), _run([8, 8])],
+        "rt-oracle": [_run([4, 4]), _run([6, 6])],
+        "rt-uniform": [_run([6, 6]), _run([8, 8], ok=[True, False])],
+    }
+    rows = bench_analysis.cell_table(runs)
+    assert rows["teleop"]["captured_time"] == 0.0
+    assert rows["maxent-oracle"]["captured_time"] == pytest.approx(1.0)
+    assert rows["maxent"]["captured_time"] == pytest.approx(0.5)  # (9 - 8) / (9 - 7)
+    assert rows["rt"]["captured_time"] == pytest.approx((9 - 6.5) / (9 - 5))  # rt's oracle
+    assert rows["rt-uniform"]["success"] == 0.75 and rows["rt-uniform"]["n_trials"] == 4
+    assert rows["rt"]["p_vs_maxent"] == pytest.approx(0.5)  # 2 operators, both faster
+    gap = bench_analysis.belief_gap(rows)
+    assert gap["rt"]["time_s"] == pytest.approx(7 - 5) and "maxent" not in gap
+    cells = {"a/x": rows, "b/x": bench_analysis.cell_table({k: v[:1] for k, v in runs.items()})}
+    overall = bench_analysis.overall_table(
+        cells, {"a/x": runs, "b/x": {k: v[:1] for k, v in runs.items()}}
+    )
+    assert overall["teleop"]["time_s"] == pytest.approx((9 + 8) / 2)  # cells weighted equally
+    assert overall["rt"]["time_vs_maxent"]["n_units"] == 3
+
+
+def test_the_job_loop_resumes_from_its_cache_without_rerunning(tmp_path):
+    calls = []
+
+    def fake(job):
+        calls.append(job["seed"])
+        return {"job": job, "trials": [], "means": {}}
+
+    jobs = [{"cell": "a/x", "seed": s, "method": "teleop"} for s in range(3)]
+    first = bench.run_cached(jobs[:2], 1, tmp_path, "sha", fn=fake)
+    again = bench.run_cached(jobs, 1, tmp_path, "sha", fn=fake)
+    assert calls == [0, 1, 2] and again[:2] == first
+    bench.run_cached(jobs, 1, tmp_path, "another-model", fn=fake)
+    assert calls == [0, 1, 2, 0, 1, 2]  # a different model is a different job
+
+
+def test_a_small_benchmark_on_a_scene_file_writes_the_tables_the_json_and_the_heat_map(tmp_path):
+    path = _write(
+        tmp_path, {"scenes": [{"name": "pair", "cubes": [[0.45, 0.2, 0.03], [0.45, -0.2, 0.03]]}]}
+    )
+    out = tmp_path / "out"
+    methods = "teleop,maxent,maxent-uniform,maxent-oracle"
+    argv = ["--scenes", path, "--styles", "six_button", "--operators", "1", "--rounds", "1",
+            "--methods", methods, "--out", str(out)]  # fmt: skip
+    assert cli.main(argv) == 0
+    res = json.loads((out / "study_shared_autonomy_benchmark.json").read_text())
+    assert list(res["cells"]) == ["pair/six_button"]
+    rows = res["cells"]["pair/six_button"]
+    for m in ("teleop", "maxent", "maxent-uniform", "maxent-oracle"):
+        assert {"success", "time_s", "inputs", "path_m", "captured_time", "captured_path",
+                "n_trials"} <= set(rows[m]) and rows[m]["n_trials"] == 2  # fmt: skip
+        assert set(res["overall"][m]) >= {"success", "captured_time", "n_trials"}
+    assert rows["teleop"]["captured_time"] == 0.0
+    if rows["maxent-oracle"]["captured_time"] is not None:
+        assert rows["maxent-oracle"]["captured_time"] == pytest.approx(1.0)
+    md = (out / "study_shared_autonomy_benchmark.md").read_text()
+    assert "## Where beliefs matter" in md and "### pair/six_button" in md
+    png = (out / "study_shared_autonomy_benchmark.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    assert res["provenance"]["command"].startswith("rtctl study shared-autonomy --scenes")

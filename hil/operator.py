@@ -2,7 +2,8 @@
 
 A closed-loop, goal-directed, noisy button presser. It looks at the grasp point every 0.1 s
 (``tick``), through a reaction delay and perception noise that grows with distance, decides every
-``m`` ticks, and otherwise holds its buttons. Output: a ``(3,)`` int direction in ``{-1, 0, 1}``.
+``m`` ticks, and otherwise holds its buttons. Output: a ``(3,)`` int direction in ``{-1, 0, 1}``
+(base frame), or with ``input="twist"`` a float ``(3,)`` twist [m/s] (:mod:`hil.twist_operator`).
 
 Policies (``OperatorConfig.policy``):
 
@@ -13,14 +14,18 @@ Policies (``OperatorConfig.policy``):
 
 ``multi_prob`` mixes greedy and multi per trial. Slips (a wrong button for a few ticks), pauses
 (no button), fine taps near the target and an optional intent switch from goal A to goal B at a
-random fraction of the way (the tick is recorded) complete the model. Everything comes from the
-``numpy.random.Generator`` given to :meth:`Operator.reset`, so a seed fixes the whole behaviour.
+random fraction of the way (the tick is recorded) complete the model; for the benchmark's
+styles (:mod:`hil.styles`) a laggy repeat of the last command and a hesitation before a new
+press (:class:`OperatorConfig`). Everything comes from the ``numpy.random.Generator`` given to
+:meth:`Operator.reset`, so a seed fixes the whole behaviour (a mechanism that is off draws
+nothing, so the default configs draw as before).
 
 :class:`OperatorNode` puts the operator on the bus: it picks each trial's goal
-(:class:`hil.session.GoalOrder`), optionally an intent switch, and sends one ``Buttons`` frame per
-0.1 s tick. As its own process (``python -m hil.operator``, :func:`main`) it follows the robot's
-``Scene`` frames, sees the arm through the ``JointState`` frames (forward kinematics of the
-measured joints) and announces its target in its heartbeat.
+(:class:`hil.session.GoalOrder`), optionally an intent switch, and sends one ``Buttons`` frame
+(``Twist`` with ``input="twist"``) per 0.1 s tick. As its own process (``python -m
+hil.operator``, :func:`main`) it follows the robot's ``Scene`` frames, sees the arm through the
+``JointState`` frames (forward kinematics of the measured joints) and announces its target in
+its heartbeat.
 
 Calibration (:data:`CALIBRATION`): the teleop path / straight-line ratio should be ≈ 1.35, the
 paper's teleop row (specs/shared-control.md §3.1, §4.3). Measured in teleop on operator seeds
@@ -43,10 +48,12 @@ import numpy as np
 
 from hil import protocol as P
 from hil.session import GoalOrder, Instruction
+from hil.twist_operator import TwistConfig, TwistHand
 from rtctl.errors import ConfigError
 from rtctl.features import steps_per_tick
 
 _DIRS = np.array([c for c in itertools.product((-1, 0, 1), repeat=3) if any(c)], dtype=float)
+_POLICIES = ("greedy", "multi", "boltzmann")
 _SINGLE = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
 #: What the calibration changed (module doc), one item per change.
 CALIBRATION = (
@@ -64,16 +71,24 @@ CALIBRATION = (
     "The multi-axis share per trial, the spec's calibration knob rho (multi_prob), is drawn "
     "from U(0.4, 1.0) instead of U(0.2, 0.8).",
 )
-#: Uniform ranges of the per-participant draws: multi_prob (before calibration), sigma0 [m],
-#: deadband [m], p_slip, p_pause, z_last_prob.
-_DRAW_RANGES = (
-    (0.2, 0.8),
-    (0.003, 0.008),
-    (0.008, 0.016),
-    (0.02, 0.08),
-    (0.01, 0.05),
-    (0.2, 0.8),
-)
+#: Uniform ranges of the per-participant draws, in draw order: multi_prob (before calibration),
+#: sigma0 [m], deadband [m], p_slip, p_pause, z_last_prob.
+_DRAW_RANGES = {
+    "multi_prob": (0.2, 0.8),
+    "sigma0": (0.003, 0.008),
+    "deadband": (0.008, 0.016),
+    "p_slip": (0.02, 0.08),
+    "p_pause": (0.01, 0.05),
+    "z_last_prob": (0.2, 0.8),
+}
+
+#: What :meth:`OperatorConfig.draw_uncalibrated` sets: the spec's proposals (module doc).
+_UNCALIBRATED = {"sigma_gain": 0.05, "noise_tau_s": 0.0, "slip_on_press": False, "fine_3d": False}
+
+
+def _draw_spread(rng: np.random.Generator) -> dict[str, float]:
+    """The six per-participant draws of :data:`_DRAW_RANGES`, in order."""
+    return {name: float(rng.uniform(a, b)) for name, (a, b) in _DRAW_RANGES.items()}
 
 
 @dataclass(frozen=True)
@@ -85,6 +100,12 @@ class OperatorConfig:
     ``sigma0``, ``deadband``, ``aim_height`` in m; ``sigma_gain`` in m of noise sd per m of
     distance to the aim point; ``noise_tau_s`` [s] the noise's correlation time (0: white);
     ``p_slip``, ``p_pause`` per decision (a slip per new press when ``slip_on_press``).
+
+    For the styles (all off by default): ``input`` "buttons" or "twist" (a continuous hand,
+    ``twist`` its :class:`~hil.twist_operator.TwistConfig`; no slips or policy); ``p_repeat``
+    the probability per tick of repeating the last command (Reddy et al. 2018's laggy pilot);
+    ``p_hesitate`` the probability per new press of first releasing everything for
+    ``hesitate_ticks`` (lo, hi) ticks and re-aiming on a fresh look.
     """
 
     policy: str = "greedy"
@@ -107,47 +128,40 @@ class OperatorConfig:
     noise_tau_s: float = 1.0
     slip_on_press: bool = True
     fine_3d: bool = True
+    input: str = "buttons"
+    p_repeat: float = 0.0
+    p_hesitate: float = 0.0
+    hesitate_ticks: tuple[int, int] = (2, 6)
+    twist: TwistConfig = TwistConfig()
 
     def __post_init__(self) -> None:
-        if self.policy not in ("greedy", "multi", "boltzmann"):
-            raise ConfigError(
-                f"OperatorConfig.policy={self.policy!r}; expected greedy, multi or boltzmann"
-            )
+        lo, hi = self.hesitate_ticks
+        ok = {
+            "policy": (self.policy in _POLICIES, "greedy, multi or boltzmann"),
+            "input": (self.input in P.USER_INPUT, "buttons or twist"),
+            "p_repeat": (0.0 <= self.p_repeat < 1.0, "a probability in [0, 1)"),
+            "p_hesitate": (0.0 <= self.p_hesitate < 1.0, "a probability in [0, 1)"),
+            "hesitate_ticks": (1 <= lo <= hi, "ticks 1 <= lo <= hi"),
+        }
+        for name, (good, why) in ok.items():
+            if not good:
+                raise ConfigError(f"OperatorConfig.{name}={getattr(self, name)!r}; expected {why}")
 
     @staticmethod
     def draw(rng: np.random.Generator) -> OperatorConfig:
         """A random participant (the spread of §4.6: dead band, noise, slips, diagonals),
         calibrated (module doc). The first six draws are those of :meth:`draw_uncalibrated`, so a
         seed keeps its dead band, slip and pause rates."""
-        u = [float(rng.uniform(a, b)) for a, b in _DRAW_RANGES]
-        return OperatorConfig(
-            multi_prob=u[0] + 0.2,  # U(0.4, 1.0)
-            sigma0=u[1],
-            deadband=u[2],
-            p_slip=u[3],
-            p_pause=u[4],
-            z_last_prob=u[5],
-            sigma_gain=float(rng.uniform(0.01, 0.03)),
-        )
+        u = _draw_spread(rng)
+        u["multi_prob"] += 0.2  # U(0.4, 1.0)
+        return OperatorConfig(**u, sigma_gain=float(rng.uniform(0.01, 0.03)))
 
     @staticmethod
     def draw_uncalibrated(rng: np.random.Generator) -> OperatorConfig:
         """The participant :meth:`draw` gave before the calibration (the spec's proposals:
         white noise with kappa = 0.05, a slip per decision, fine approach by x-y distance,
         multi_prob from U(0.2, 0.8)); kept to report the calibration's "before"."""
-        u = [float(rng.uniform(a, b)) for a, b in _DRAW_RANGES]
-        return OperatorConfig(
-            multi_prob=u[0],
-            sigma0=u[1],
-            deadband=u[2],
-            p_slip=u[3],
-            p_pause=u[4],
-            z_last_prob=u[5],
-            sigma_gain=0.05,
-            noise_tau_s=0.0,
-            slip_on_press=False,
-            fine_3d=False,
-        )
+        return OperatorConfig(**_draw_spread(rng), **_UNCALIBRATED)
 
 
 class Operator:
@@ -177,7 +191,8 @@ class Operator:
         if rng.random() < c.z_last_prob:
             w[2] *= 0.5
         self.w = w
-        self.buttons = np.zeros(3, dtype=int)
+        # the command held now: int (3,) buttons, or a float (3,) twist [m/s] with input "twist"
+        self.buttons = np.zeros(3, dtype=float if c.input == "twist" else int)
         self.axis: int | None = None
         self.hold = 0
         self.slip = 0
@@ -191,6 +206,9 @@ class Operator:
             if (switch_to is not None and c.switch_fraction)
             else None
         )
+        # the style mechanisms draw after everything above, and only when on
+        self.hand = TwistHand(c.twist, rng) if c.input == "twist" else None
+        self.hesitated = False
 
     def aim(self, goal: np.ndarray) -> np.ndarray:
         return np.array([goal[0], goal[1], self.cfg.aim_height])
@@ -205,8 +223,13 @@ class Operator:
         self.noise_z = a * self.noise_z + np.sqrt(1.0 - a * a) * self.rng.standard_normal(3)
         return old + s * self.noise_z
 
+    def _release(self) -> np.ndarray:
+        self.buttons = np.zeros(3, dtype=self.buttons.dtype)
+        return self.buttons.copy()
+
     def tick(self, p: np.ndarray) -> np.ndarray:
-        """The buttons ``(3,)`` for the next 0.1 s, given the true grasp point ``p`` [m]."""
+        """The command for the next 0.1 s, given the true grasp point ``p (3,) [m]``: int
+        ``(3,)`` buttons in {-1, 0, 1}, or a float ``(3,)`` twist [m/s] (``input="twist"``)."""
         c, rng = self.cfg, self.rng
         self.k += 1
         est = self._perceive(p)
@@ -219,10 +242,11 @@ class Operator:
         if self.wait > 0:
             self.wait -= 1
             return self.buttons.copy()
+        if c.p_repeat > 0 and rng.random() < c.p_repeat:
+            return self.buttons.copy()  # laggy: the last command once more
         if self.pause > 0:
             self.pause -= 1
-            self.buttons = np.zeros(3, dtype=int)
-            return self.buttons.copy()
+            return self._release()
         if self.slip > 0:
             self.slip -= 1
             return self.buttons.copy()
@@ -232,14 +256,23 @@ class Operator:
         self.hold = int(rng.integers(c.decide_every[0], c.decide_every[1] + 1)) - 1
         if rng.random() < c.p_pause:
             self.pause = int(rng.integers(1, 6)) - 1
-            self.buttons = np.zeros(3, dtype=int)
+            return self._release()
+        if self.hand is not None:
+            self.buttons = self.hand.push(self.aim(self.goal) - est, c.deadband)
             return self.buttons.copy()
         if not c.slip_on_press and rng.random() < c.p_slip:
             self.slip = int(rng.geometric(0.5)) - 1
             self.buttons = _SINGLE[int(rng.integers(6))].copy()
             return self.buttons.copy()
         new = self._decide(self.aim(self.goal) - est)
-        if c.slip_on_press and new.any() and not np.array_equal(new, self.buttons):
+        pressing = new.any() and not np.array_equal(new, self.buttons)
+        if c.p_hesitate > 0 and pressing and not self.hesitated and rng.random() < c.p_hesitate:
+            lo, hi = c.hesitate_ticks  # let go, look again, then press on a fresh decision
+            self.pause, self.hold, self.axis = int(rng.integers(lo, hi + 1)) - 1, 0, None
+            self.hesitated = True
+            return self._release()
+        self.hesitated = False
+        if c.slip_on_press and pressing:
             if rng.random() < c.p_slip:  # a new press hits a random button instead
                 self.slip = int(rng.geometric(0.5)) - 1
                 new = _SINGLE[int(rng.integers(6))].copy()
@@ -281,11 +314,12 @@ class OperatorNode:
 
     Call :meth:`begin_trial` when a trial starts and :meth:`tick` every ``every`` control cycles
     (one operator tick, 0.1 s: :func:`rtctl.features.steps_per_tick`); each tick sends one
-    ``Buttons`` frame. All draws (the goal order, the switch target, the operator's own) come
+    ``Buttons`` frame (``Twist`` with ``input="twist"``). All draws (the goal order, the switch
+    target, the operator's own) come
     from ``rng``. ``switch``: in every trial with another cube on the table the operator changes
     its mind once, to a cube drawn from ``rng`` (the operator's ``switch_fraction`` says
-    when). ``record``: keep the grasp point and the buttons of every tick
-    (:meth:`instruction`).
+    when). ``record``: keep the grasp point and the input of every tick (:meth:`instruction`;
+    int buttons, or the twist [m/s] as floats, exactly as sent).
     """
 
     def __init__(
@@ -306,12 +340,13 @@ class OperatorNode:
         self.goal: int | None = None
         self.target: int | None = None
         self.active = False
-        self.inputs = 0  # ticks with a button held
+        self.inputs = 0  # ticks with a non-zero input (a button held, the stick pushed)
+        self.twist = operator.cfg.input == "twist"
         self.frames_sent = 0
         self._tx: dict[int, int] = {}
         self._switched = False
         self._path: list[list[float]] = []
-        self._pressed: list[list[int]] = []
+        self._pressed: list[list] = []  # int buttons or float twists, per tick
 
     def send(self, fid: int, data_of: Callable[[int], bytes]) -> None:
         """Send frame ``fid`` with the bytes ``data_of(counter)`` (a rolling counter per ID)."""
@@ -340,26 +375,31 @@ class OperatorNode:
         return g
 
     def tick(self, x: np.ndarray) -> np.ndarray:
-        """One operator tick: look at the grasp point ``x (3,) [m]``, press, send the buttons;
-        returns the direction ``(3,)`` in {-1, 0, 1} held for the next 0.1 s (zero when no
-        trial is running)."""
+        """One operator tick: look at the grasp point ``x (3,) [m]``, press, send the input; returns
+        what is held for the next 0.1 s (zero outside a trial): the direction ``(3,)`` in {-1, 0,
+        1}, or the twist ``(3,) [m/s]`` as the Twist frame carries it (``quantize_twist``)."""
         if self.active:
             if self.record:
                 self._path.append([float(v) for v in x])
             b = self.op.tick(x)
+            if self.twist:
+                b = P.quantize_twist(b)
             if self.record:
-                self._pressed.append([int(v) for v in b])
+                self._pressed.append([float(v) if self.twist else int(v) for v in b])
         else:
-            b = np.zeros(3, dtype=int)
+            b = np.zeros(3, dtype=float if self.twist else int)
         self.inputs += int(b.any())
-        bits = P.buttons_to_bits(b)
-        self.send(P.BUTTONS, lambda c: P.encode_byte(P.BUTTONS, bits, c))
+        self._send_input(b)
         return b
 
+    def _send_input(self, b: np.ndarray) -> None:
+        fid = P.TWIST if self.twist else P.BUTTONS
+        self.send(fid, lambda c: P.encode_input(fid, b, c))
+
     def end_trial(self) -> None:
-        """The trial is over: release every button."""
+        """The trial is over: release every button (centre the stick)."""
         self.active = False
-        self.send(P.BUTTONS, lambda c: P.encode_byte(P.BUTTONS, 0, c))
+        self._send_input(np.zeros(3, dtype=float if self.twist else int))
 
     def heartbeat(self) -> None:
         """Say we are here, and which cube we aim for (``NO_CUBE``: none)."""

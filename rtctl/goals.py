@@ -110,21 +110,16 @@ class GoalConfig:
             raise ConfigError(
                 f"GoalConfig.lattice={self.lattice!r}; expected 'centred' or 'authors'"
             )
-        for name in ("compat_det_bug", "compat_corr_bug"):
+        off = {"lattice": "centred", "compat_det_bug": False, "compat_corr_bug": False}
+        for name, default in off.items():
             value = getattr(self, name)
-            if not isinstance(value, bool):
+            if name != "lattice" and not isinstance(value, bool):
                 raise ConfigError(f"GoalConfig.{name}={value!r}; expected True or False")
-        if self.method == "analytic":
-            for name, off in (
-                ("lattice", "centred"),
-                ("compat_det_bug", False),
-                ("compat_corr_bug", False),
-            ):
-                if getattr(self, name) != off:
-                    raise ConfigError(
-                        f"GoalConfig.{name}={getattr(self, name)!r} with method='analytic'; "
-                        f"expected {off!r} (it shapes only the grid map: use method='grid')"
-                    )
+            if self.method == "analytic" and value != default:
+                raise ConfigError(
+                    f"GoalConfig.{name}={value!r} with method='analytic'; expected {default!r} "
+                    "(it shapes only the grid map: use method='grid')"
+                )
 
 
 #: The paper's configuration: the authors' arithmetic (their corner lattices in metres x 15,
@@ -371,18 +366,14 @@ def _idw_weights(
     W = np.zeros((len(goals), _POOL, _POOL))
     for i, obj in enumerate(goals):
         oz = obj[2] if len(obj) > 2 else plane
-        ox, oy = (obj[0] * u, obj[1] * u) if u != 1.0 else (obj[0], obj[1])
+        ox, oy = obj[0] * u, obj[1] * u  # x 1.0 is exact: "centred" keeps its floats
         ix = np.flatnonzero(np.abs(cx - ox) <= _COARSE * u)
         iy = np.flatnonzero(np.abs(cy - oy) <= _COARSE * u)
         if ix.size == 0 or iy.size == 0:
             continue
         CX, CY = np.meshgrid(cx[ix], cy[iy], indexing="ij")
-        if lattice == "authors":
-            dist = np.sqrt((CX - ox) ** 2 + (CY - oy) ** 2 + (plane * u - oz * u) ** 2)
-            inv = 1.0 / (dist + 1e-6)
-        else:
-            dist = np.sqrt((CX - ox) ** 2 + (CY - oy) ** 2 + (plane - oz) ** 2)
-            inv = 1.0 / np.maximum(dist, 1e-6)
+        dist = np.sqrt((CX - ox) ** 2 + (CY - oy) ** 2 + (plane * u - oz * u) ** 2)
+        inv = 1.0 / (dist + 1e-6) if lattice == "authors" else 1.0 / np.maximum(dist, 1e-6)
         W[i][np.ix_(ix, iy)] = inv / inv.sum()
     out = W.reshape(len(goals), -1)
     out.flags.writeable = False

@@ -83,10 +83,10 @@ _DRAW_RANGES = {
 }
 
 #: What :meth:`OperatorConfig.draw_uncalibrated` sets: the spec's proposals (module doc).
-_UNCALIBRATED = {"sigma_gain": 0.05, "noise_tau_s": 0.0, "slip_on_press": False, "fine_3d": False}
+_UNCALIBRATED: dict = dict(sigma_gain=0.05, noise_tau_s=0.0, slip_on_press=False, fine_3d=False)
 
 
-def _draw_spread(rng: np.random.Generator) -> dict[str, float]:
+def _draw_spread(rng: np.random.Generator) -> dict:
     """The six per-participant draws of :data:`_DRAW_RANGES`, in order."""
     return {name: float(rng.uniform(a, b)) for name, (a, b) in _DRAW_RANGES.items()}
 

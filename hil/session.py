@@ -18,8 +18,9 @@ earlier (a wrong grasp may take a cube a later trial was meant for). A trial:
    the table and moves on to the next trial, round, or the end of the session.
 
 The books are what an observer of the bus and the world can measure: the time from the first
-non-zero ``Buttons`` frame the robot receives to the trigger, inputs (``Buttons`` frames with a
-button held, one per 0.1 s operator tick), the grasp-point path length, the grasped cube. What
+non-zero input frame the robot receives to the trigger, inputs (``Buttons`` frames with a
+button held or non-zero ``Twist`` frames, one per 0.1 s operator tick), the grasp-point path
+length, the grasped cube. What
 the operator was told (its goal, an intent switch, its recorded path) comes from the operator
 as an :class:`Instruction`: directly in the lockstep run, from its heartbeat as processes.
 
@@ -54,7 +55,7 @@ class Instruction:
     switch_goal: int | None = None
     switch_tick: int | None = None
     path: list[list[float]] | None = None
-    buttons: list[list[int]] | None = None
+    buttons: list[list[float]] | None = None
 
 
 class GoalOrder:
@@ -127,9 +128,12 @@ class TrialSession:
         """Count the operator's presses and read its target off its heartbeat."""
         fid, data = msg.arbitration_id, bytes(msg.data)
         try:
-            if fid == P.BUTTONS:
-                bits, _ = P.decode_byte(fid, data)
-                if bits and self.running:
+            if fid in (P.BUTTONS, P.TWIST):
+                if fid == P.BUTTONS:
+                    pressed = bool(P.decode_byte(fid, data)[0])
+                else:
+                    pressed = bool(P.decode_twist(data)[0].any())
+                if pressed and self.running:
                     self._inputs += 1
                     if self._first is None:
                         self._first = self.k

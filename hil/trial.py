@@ -39,7 +39,7 @@ class Trial:
     switch_goal: int | None = None
     switch_tick: int | None = None
     path: list[list[float]] | None = None
-    buttons: list[list[int]] | None = None
+    buttons: list[list[float]] | None = None
 
 
 def summarize(trials: list[dict], rounds: int) -> dict:

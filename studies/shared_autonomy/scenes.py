@@ -10,9 +10,10 @@ cubes, resting at z = 0.03 m). Built-in scenes (:data:`BUILTIN`):
   neighbour is the usual wrong grasp;
 * ``same_line``: two pairs of cubes, each pair on one ray from the home grasp point (17 and
   34 cm along it): from home, near and far look the same, and far-vs-near is the hard call;
-* ``random``: a table drawn per operator (4 to 6 cubes, x in [0.30, 0.70], y in [-0.30, 0.30],
-  no two closer than 8 cm in x and y) from ``default_rng([seed, 7])``; every method of that
-  operator sees the same table, so methods stay paired.
+* ``random``: a table drawn per operator (4 cubes, as many as the paper's, x in
+  [0.30, 0.70], y in [-0.30, 0.30], no two closer than 8 cm in x and y) from
+  ``default_rng([seed, 7])``; every method of that operator sees the same table, so methods
+  stay paired.
 
 A scene file (``--scenes FILE.json``) is ``{"scenes": [{"name": str, "cubes": [[x, y, z],
 ...]}]}``; :func:`load_scenes` validates it (:func:`check_scene`) and every problem is one line
@@ -97,9 +98,9 @@ def builtin() -> dict[str, Scene]:
 
 
 def random_cubes(seed: int) -> tuple[tuple[float, float, float], ...]:
-    """Operator ``seed``'s random table (module doc): 4 to 6 cubes, drawn by rejection."""
+    """Operator ``seed``'s random table (module doc): 4 cubes, drawn by rejection."""
     rng = np.random.default_rng([seed, 7])
-    n = int(rng.integers(4, 7))
+    n = 4
     cubes: list[tuple[float, float, float]] = []
     while len(cubes) < n:
         x, y = float(rng.uniform(0.30, 0.70)), float(rng.uniform(-0.30, 0.30))

@@ -62,6 +62,17 @@ def test_the_goal_is_the_next_of_the_rounds_order_still_on_the_table():
     assert again in range(4) and len(order.order) == 3
 
 
+def test_a_continuous_operators_twist_frames_count_as_inputs_from_the_first_non_zero_one():
+    s = TrialSession(Robot(World(above(2))), CUBES, np.zeros(7), rounds=1, max_trial_s=2.0)
+    s.begin()
+    s.start()
+    s.observe(P.frame(P.TWIST, P.encode_twist(np.zeros(3), 0)))  # a still stick: not an input
+    while s.cycle():
+        s.observe(P.frame(P.TWIST, P.encode_twist(np.array([0.0, 0.05, -0.02]), 1)))
+    t = s.end(Instruction(goal=2, target=2))
+    assert t.inputs == 2 and t.time_s == pytest.approx((3 - 1) / 10)
+
+
 def test_a_trial_is_booked_and_its_cube_leaves_the_table():
     world = World(above(2))
     robot = Robot(world)

@@ -55,6 +55,42 @@ from rtctl.kinematics import PandaKinematics, TwistSolver
 from rtctl.laws import LAWS, NO_WEIGHTS
 from rtctl.limits import PANDA, Q_READY, JointCommandLimiter
 
+#: dtype kinds ``step`` and ``reset`` take as numbers: bool, signed and unsigned int, float.
+_REAL = "biuf"
+#: What each input of :meth:`Controller.step` must be (for the fault reasons).
+_EXPECTED = {
+    "q": "(7,) joint positions [rad] (real numbers)",
+    "dq": "(7,) joint velocities [rad/s] (real numbers)",
+    "user": "(3,) buttons in {-1, 0, 1} (int or bool) or a float twist [m/s]",
+}
+
+
+def _real(x: Any) -> tuple[np.ndarray | None, str | None]:
+    """``x`` as a float64 array, or ``None`` and why not: it is not an array of real numbers
+    (objects, complex, strings, ragged nesting are refused, never converted)."""
+    try:
+        a = np.asarray(x)
+    except (TypeError, ValueError, OverflowError):
+        return None, "is not a rectangular array of numbers"
+    if a.dtype.kind not in _REAL:
+        r = repr(x)
+        return None, f"has dtype {a.dtype} ({r if len(r) <= 40 else r[:37] + '...'})"
+    return a.astype(np.float64), None
+
+
+def _joint_vector(x: Any, name: str, unit: str) -> np.ndarray:
+    """``x`` as 7 finite float64 joint values, else a :class:`KinematicsError` naming it."""
+    a, why = _real(x)
+    if a is None:
+        raise KinematicsError(f"reset: {name} {why}; expected 7 finite joint values {unit}")
+    if a.shape != (7,):
+        raise KinematicsError(f"reset: {name} has shape {a.shape}; expected (7,) {unit}")
+    if not np.isfinite(a).all():
+        raise KinematicsError(
+            f"reset: {name}={a.tolist()} is not finite; expected 7 finite joint values {unit}"
+        )
+    return a
+
 
 class Status(enum.IntEnum):
     """What a step did."""
@@ -169,11 +205,17 @@ class Controller:
 
     # -- state ----------------------------------------------------------------------------------
     def reset(self, q: np.ndarray, dq: np.ndarray | None = None) -> None:
-        """Start a reach from joints ``q (7,)`` [rad]: history, belief and fault cleared; the
-        hand's current orientation is the one held."""
-        q = np.asarray(q, dtype=np.float64)
-        if q.shape != (7,) or not np.all(np.isfinite(q)):
-            raise KinematicsError(f"reset: q has shape {q.shape} or non-finite values")
+        """Start a reach from joints ``q (7,)`` [rad], moving at ``dq (7,)`` [rad/s] (default at
+        rest; clipped to the velocity limits): history, belief and fault cleared; the hand's
+        current orientation is the one held.
+
+        Raises:
+            KinematicsError: ``q`` or ``dq`` is not 7 finite real numbers (the message names
+                it, its shape or values and what was expected).
+        """
+        q = _joint_vector(q, "q", "[rad]")
+        if dq is not None:
+            dq = _joint_vector(dq, "dq", "[rad/s]")
         pose = self.kin.ee_pose(q)
         self.solver.set_reference_orientation(pose.rotation)
         self.limiter.reset(dq)
@@ -215,11 +257,13 @@ class Controller:
         )
 
     # -- the step -------------------------------------------------------------------------------
-    def _check_inputs(self, q, dq, user) -> str | None:
+    def _check_inputs(self, q, dq, user, buttons: bool) -> str | None:
         if q.shape != (7,) or dq.shape != (7,) or user.shape != (3,):
             return f"shapes q {q.shape}, dq {dq.shape}, user {user.shape}; expected (7,) (7,) (3,)"
         if not np.isfinite(np.concatenate((q, dq, user))).all():
             return "non-finite input"
+        if buttons and (np.abs(user) > 1.0).any():
+            return f"user buttons {[int(b) for b in user]}; expected each -1, 0 or 1"
         if (np.abs(q - self._q_mid) > self._q_half).any():
             return "joint position outside the limits"
         if (np.abs(dq) > self._dq_bad).any():
@@ -229,21 +273,41 @@ class Controller:
         return None
 
     def step(self, q, dq, user) -> StepOutput:
-        """One control step; call every ``1 / rate_hz``. See the module docstring."""
+        """One control step; call every ``1 / rate_hz`` (see the module docstring).
+
+        Args:
+            q: ``(7,)`` [rad] measured joint positions.
+            dq: ``(7,)`` [rad/s] measured joint velocities.
+            user: ``(3,)`` the operator's input in the robot base frame (x, y, z): six-button
+                state, an int or bool array in ``{-1, 0, 1}`` (each axis pressed down, not at
+                all, or up; rescaled to ``v_max``), or a float twist [m/s] (its direction is
+                assisted, its speed capped at ``v_max`` is kept).
+
+        Returns:
+            The :class:`StepOutput`. Bad input never raises: a wrong shape, a non-finite value,
+            a non-real dtype (object, complex, string), a button outside ``{-1, 0, 1}``, a joint
+            outside its limits or a jump gives ``Status.FAULT`` with the reason in ``fault``,
+            latched (decelerating to rest) until :meth:`reset`.
+        """
         t0 = time.perf_counter()
-        q = np.asarray(q, dtype=np.float64)
-        dq = np.asarray(dq, dtype=np.float64)
-        u_raw = np.asarray(user)
+        try:
+            q_a, dq_a, u_raw = np.asarray(q), np.asarray(dq), np.asarray(user)
+        except (TypeError, ValueError, OverflowError):  # ragged nesting and the like
+            return self._finish_not_real(q, dq, user, t0)
+        if not (q_a.dtype.kind in _REAL and dq_a.dtype.kind in _REAL and u_raw.dtype.kind in _REAL):
+            return self._finish_not_real(q, dq, user, t0)
+        q = np.asarray(q_a, dtype=np.float64)
+        dq = np.asarray(dq_a, dtype=np.float64)
         buttons = u_raw.dtype.kind in "biu"
         u = u_raw.astype(np.float64)
         if self._fault is None:
-            self._fault = self._check_inputs(q, dq, u)
+            self._fault = self._check_inputs(q, dq, u, buttons)
         if self._fault is not None:
             return self._finish_fault(q, dq, u, t0)
         pose, J, _ = self.kin.jacobians(q)
         x = pose.position
-        if buttons:
-            v_u = user_velocity(np.minimum(np.maximum(u, -1.0), 1.0), self.cfg.v_max)
+        if buttons:  # each -1, 0 or 1 (checked)
+            v_u = user_velocity(u, self.cfg.v_max)
             speed = self.cfg.v_max
         else:
             speed = min(float(np.sqrt(u @ u)), self.cfg.v_max)
@@ -324,6 +388,19 @@ class Controller:
         return self._finish(
             q_rec, dq_rec, u_rec, cmd, np.zeros(3), Status.FAULT, AssistWeights(), t0, self._fault
         )
+
+    def _finish_not_real(self, q, dq, user, t0) -> StepOutput:
+        """A fault for inputs that are not arrays of real numbers (never converted); what
+        can be read of them goes into the record, NaN for the rest."""
+        rec, why = [], []
+        for name, x, n in (("q", q, 7), ("dq", dq, 7), ("user", user, 3)):
+            a, problem = _real(x)
+            if problem is not None:
+                why.append(f"{name} {problem}; expected {_EXPECTED[name]}")
+            rec.append(a if a is not None and a.shape == (n,) else np.full(n, np.nan))
+        if self._fault is None:
+            self._fault = "; ".join(why)
+        return self._finish_fault(rec[0], rec[1], rec[2], t0)
 
     @property
     def fault(self) -> str | None:

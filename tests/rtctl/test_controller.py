@@ -1,8 +1,10 @@
 """Controller.step(): config checks, determinism, limits under any input, faults, closed loop."""
 
 import hashlib
+import re
 import subprocess
 import sys
+import warnings
 from dataclasses import replace
 
 import numpy as np
@@ -10,7 +12,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from rtctl import ConfigError, Controller, ControllerConfig, Status
+from rtctl import ConfigError, Controller, ControllerConfig, KinematicsError, Status
 from rtctl.config import PAPER_CUBES
 from rtctl.limits import PANDA, Q_READY
 
@@ -273,3 +275,97 @@ def test_goal_fusion_gives_a_normalised_belief(rt):
     assert out.prediction is not None and abs(out.goal_probs.sum() - 1) < 1e-12
     with pytest.raises(ConfigError, match="goal_fusion=1.0"):
         ControllerConfig(mode="teleop", goal_fusion=1.0)
+
+
+@pytest.mark.parametrize(
+    "dq, match",
+    [
+        (np.full(7, np.nan), r"dq=\[nan, .*not finite"),
+        (np.r_[np.zeros(6), np.inf], r"dq=\[0.0, .*inf\] is not finite"),
+        (np.r_[-np.inf, np.zeros(6)], r"dq=\[-inf, .*not finite"),
+        (np.zeros(6), r"dq has shape \(6,\); expected \(7,\) \[rad/s\]"),
+        (np.zeros(7, complex), "dq has dtype complex128"),
+        (["0"] * 7, "dq has dtype <U1"),
+    ],
+)
+def test_reset_refuses_a_dq_that_is_not_seven_finite_numbers(teleop, dq, match):
+    """A NaN dq used to make every later command NaN (status IDLE, no fault), an inf one a
+    ~2 rad/s command on every joint with no input."""
+    q = np.array(Q_READY, float)
+    with pytest.raises(KinematicsError, match=match) as e:
+        teleop.reset(q, dq)
+    assert str(e.value).startswith("reset: dq")
+    assert np.isfinite(teleop.limiter.v).all()  # nothing reached the limiter
+    teleop.reset(q)
+    for _ in range(5):
+        out = teleop.step(q, np.zeros(7), np.zeros(3, int))
+        assert out.status == Status.IDLE and not out.joint_velocity.any()
+
+
+GO = np.array([0, 1, 0])
+
+
+@pytest.mark.parametrize(
+    "where, value, match",
+    [
+        ("user", np.array([1, 0, 0], dtype=object), "user has dtype object"),
+        ("user", np.array([0.05 + 1j, 0, 0]), "user has dtype complex128"),
+        ("user", "up", "user has dtype <U2"),
+        ("user", np.array([255, 0, 0], dtype=np.uint8), r"user buttons \[255, 0, 0\]; expected"),
+        ("user", np.array([0, -2, 0]), r"user buttons \[0, -2, 0\]; expected each -1, 0 or 1"),
+        ("user", [1, [0, 0]], "user is not a rectangular array"),
+        ("q", np.array(Q_READY, complex), "q has dtype complex128"),
+        ("dq", np.zeros(7, dtype=object), "dq has dtype object"),
+        ("dq", [None] * 7, "dq has dtype object"),
+    ],
+)
+def test_a_non_real_or_out_of_range_input_is_a_fault_not_an_exception(teleop, where, value, match):
+    """Objects, complex numbers (whose imaginary part used to be dropped), strings (which
+    raised ValueError) and buttons outside {-1, 0, 1} (uint8 255 used to be +1)."""
+    q, dq = np.array(Q_READY, float), np.zeros(7)
+    teleop.reset(q)
+    for _ in range(30):  # get moving first
+        out = teleop.step(q, dq, GO)
+        q, dq = q + out.joint_velocity * teleop.dt, out.joint_velocity
+    args = {"q": q, "dq": dq, "user": GO} | {where: value}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no ComplexWarning: nothing is converted
+        out = teleop.step(args["q"], args["dq"], args["user"])
+    assert out.status == Status.FAULT and re.search(match, out.fault), out.fault
+    assert np.isfinite(out.joint_velocity).all()
+    assert np.abs(out.joint_velocity).sum() <= np.abs(dq).sum() + 1e-12  # decelerating
+    assert teleop.step(q, dq, GO).fault == out.fault  # latched
+    assert teleop.last_record.user.shape == (3,) and teleop.last_record.q.dtype == np.float64
+
+
+def test_valid_inputs_give_the_same_commands_whatever_their_dtype(teleop):
+    """Every accepted form of a valid input steps exactly as the plain float/int64 arrays do,
+    and a seeded run is bit for bit what it was before the input checks (pinned)."""
+    assert run(teleop, 1000, seed=5) == (
+        "542885c54a182e830e60016493dcacd01a41752c79b42ef57243366b5c3c4b7b"
+    )
+
+    def commands(to_q, to_user, user):
+        teleop.reset(np.array(Q_READY, float))
+        q, dq, out = np.array(Q_READY, float), np.zeros(7), []
+        for _ in range(40):
+            o = teleop.step(to_q(q), to_q(dq), to_user(user))
+            assert o.status == Status.OK
+            out.append(o.joint_velocity)
+            q, dq = q + o.joint_velocity * teleop.dt, o.joint_velocity
+        return np.array(out)
+
+    def same(x):
+        return x
+
+    ref = commands(same, same, np.array([1, 0, -1]))
+    for to_user in (list, lambda u: u.astype(np.int8), lambda u: u.astype(np.float64).astype(int)):
+        assert np.array_equal(commands(list, to_user, np.array([1, 0, -1])), ref)
+    assert np.array_equal(
+        commands(same, lambda u: u.astype(bool), np.array([1, 0, 1])),
+        commands(same, same, np.array([1, 0, 1])),
+    )
+    twist = np.array([0.02, -0.01, 0.03], np.float32)
+    assert np.array_equal(
+        commands(same, same, twist), commands(same, same, twist.astype(np.float64))
+    )

@@ -56,6 +56,110 @@ CHUNK_INPUTS = ("chunk_h", "chunk_c")
 CHUNK_OUTPUTS = ("chunk_h_next", "chunk_hs")
 HEADS_INPUTS = ("heads_hs", "origin")
 HEADS_OUTPUTS = ("heads_positions", "heads_velocity_mean", "heads_velocity_chol", "heads_cov")
+#: The tensors the predictor cuts the graph at.
+_PARTS: tuple[tuple[str, ...], ...] = (
+    *(ENCODER_INPUTS, ENCODER_OUTPUTS, DECODER_INPUTS, DECODER_OUTPUTS, SAMPLER_INPUTS),
+    *(SAMPLER_OUTPUTS, START_INPUTS, START_OUTPUTS, CHUNK_INPUTS, CHUNK_OUTPUTS),
+    *(HEADS_INPUTS, HEADS_OUTPUTS),
+)
+#: (tensor, axis, metadata field): the graph's static shapes that must agree with the metadata.
+GRAPH_SHAPES = (
+    ("history", 1, "rtctl.history"),
+    ("mask", 1, "rtctl.history"),
+    ("prior_probs", 1, "rtctl.K"),
+    ("z", 2, "rtctl.K"),
+    ("sample_z", 2, "rtctl.K"),
+    ("start_z", 2, "rtctl.K"),
+    ("eps", 2, "rtctl.decode_steps"),
+    ("positions", 2, "rtctl.decode_steps"),
+    ("sample_positions", 2, "rtctl.decode_steps"),
+)
+
+
+def load_model(path: str | Path) -> tuple[Any, dict[str, Any]]:
+    """Load an exported RT graph with onnx and check it without running it: the file, its kind
+    and version, and its metadata against rtctl's model facts (:mod:`rtctl.features`) and the
+    graph's own tensor names and shapes. Returns the ``onnx.ModelProto`` and the parsed
+    metadata facts (``dt_s`` [s], ``history``, ``train_horizon``, ``decode_steps``, ``K``,
+    ``decode_chunk``, ``model_config``, ``training_record``).
+
+    Raises:
+        ConfigError: naming the file, the field, its value and what was expected.
+    """
+    import onnx
+
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such model file")
+    try:
+        proto = onnx.load(str(path))
+    except Exception as exc:  # onnx raises DecodeError and others for junk
+        raise ConfigError(f"{path}: not an ONNX model ({type(exc).__name__})") from None
+    meta = {p.key: p.value for p in proto.metadata_props}
+    if meta.get("rtctl.model_kind") != MODEL_KIND:
+        raise ConfigError(
+            f"{path}: metadata rtctl.model_kind={meta.get('rtctl.model_kind')!r}, "
+            f"expected {MODEL_KIND!r} (make one with `rtctl export MODEL.pt`)"
+        )
+    if meta.get("rtctl.graph_version") != str(GRAPH_VERSION):
+        raise ConfigError(
+            f"{path}: metadata rtctl.graph_version="
+            f"{meta.get('rtctl.graph_version')!r}, this rtctl reads {GRAPH_VERSION}"
+        )
+
+    def field(key: str, kind: Any, expected: str) -> Any:
+        if key not in meta:
+            raise ConfigError(f"{path}: metadata {key} is missing; expected {expected}")
+        try:
+            return kind(meta[key])
+        except ValueError:
+            raise ConfigError(
+                f"{path}: metadata {key}={meta[key]!r}; expected {expected}"
+            ) from None
+
+    facts: dict[str, Any] = {
+        "dt_s": field("rtctl.dt_s", float, f"the model step {MODEL_DT} [s]"),
+        "history": field("rtctl.history", int, f"{HISTORY} frames"),
+        "train_horizon": field("rtctl.train_horizon", int, f"{HORIZON} steps"),
+        "decode_steps": field("rtctl.decode_steps", int, f"an integer >= {HORIZON}"),
+        "K": field("rtctl.K", int, "an integer >= 1 (latent classes)"),
+        "decode_chunk": field("rtctl.decode_chunk", int, "an integer >= 1 (steps per chunk)"),
+        "model_config": field("rtctl.model_config", json.loads, "a JSON object"),
+        "training_record": field("rtctl.training_record", json.loads, "a JSON object"),
+    }
+    for key, want in (("dt_s", MODEL_DT), ("history", HISTORY), ("train_horizon", HORIZON)):
+        if not abs(facts[key] - want) <= 1e-9:  # NaN fails too
+            raise ConfigError(
+                f"{path}: metadata rtctl.{key}={facts[key]:g}, but rtctl's model facts say "
+                f"{want:g} (rtctl.features); re-export the model with this rtctl"
+            )
+    for key, low in (("decode_steps", HORIZON), ("K", 1), ("decode_chunk", 1)):
+        if facts[key] < low:
+            raise ConfigError(f"{path}: metadata rtctl.{key}={facts[key]}; expected >= {low}")
+    _check_graph(path, proto.graph, facts)
+    return proto, facts
+
+
+def _check_graph(path: Path, graph: Any, facts: dict[str, Any]) -> None:
+    """The tensors the predictor cuts the graph at exist, and their static shapes agree with
+    the metadata (a contradiction would surface as an onnxruntime error on the first call)."""
+    names = {v.name for v in graph.input} | {o for n in graph.node for o in n.output}
+    missing = [t for part in _PARTS for t in part if t not in names]
+    if missing:
+        raise ConfigError(
+            f"{path}: the graph has no tensor {', '.join(missing)}; expected an rtctl RT graph "
+            f"version {GRAPH_VERSION} (re-export the model with this rtctl)"
+        )
+    shapes = {v.name: v.type.tensor_type.shape.dim for v in (*graph.input, *graph.output)}
+    for tensor, axis, key in GRAPH_SHAPES:
+        dims = shapes.get(tensor)
+        got = dims[axis].dim_value if dims is not None and len(dims) > axis else 0
+        want = facts[key.removeprefix("rtctl.")]
+        if got and got != want:  # 0: a dynamic or unknown size
+            raise ConfigError(
+                f"{path}: metadata {key}={want}, but the graph's {tensor!r} has {got} on axis "
+                f"{axis}; expected them equal (re-export the model with this rtctl)"
+            )
 
 
 @dataclass(frozen=True)
@@ -199,50 +303,33 @@ class Predictor:
     """
 
     def __init__(self, path: str | Path, threads: int = 1) -> None:
-        import onnx
+        self.path = Path(path)
+        proto, facts = load_model(self.path)
+        self.metadata: dict[str, str] = {p.key: p.value for p in proto.metadata_props}
+        self.dt: float = facts["dt_s"]
+        self.history: int = facts["history"]
+        self.horizon: int = facts["train_horizon"]
+        self.decode_steps: int = facts["decode_steps"]
+        self.K: int = facts["K"]
+        self.decode_chunk: int = facts["decode_chunk"]
+        self.model_config: dict[str, Any] = facts["model_config"]
+        self.training_record: dict[str, Any] = facts["training_record"]
+        try:
+            self._open(proto, threads)
+        except ConfigError:
+            raise
+        except Exception as exc:  # onnxruntime's own errors, re-raised as ours
+            first = str(exc).strip().splitlines()[0][:200] if str(exc).strip() else ""
+            raise ConfigError(
+                f"{self.path}: onnxruntime cannot run the graph as its metadata describes "
+                f"({type(exc).__name__}: {first})"
+            ) from exc
+
+    def _open(self, proto: Any, threads: int) -> None:
+        """The sessions of the graph's parts, and one warm-up run of each."""
         import onnxruntime as ort
         from onnx.utils import Extractor
 
-        self.path = Path(path)
-        if not self.path.is_file():
-            raise ConfigError(f"{self.path}: no such model file")
-        try:
-            proto = onnx.load(str(self.path))
-        except Exception as exc:  # onnx raises DecodeError and others for junk
-            raise ConfigError(f"{self.path}: not an ONNX model ({type(exc).__name__})") from None
-        meta = {p.key: p.value for p in proto.metadata_props}
-        self.metadata: dict[str, str] = meta
-        if meta.get("rtctl.model_kind") != MODEL_KIND:
-            raise ConfigError(
-                f"{self.path}: metadata rtctl.model_kind={meta.get('rtctl.model_kind')!r}, "
-                f"expected {MODEL_KIND!r} (make one with `rtctl export MODEL.pt`)"
-            )
-        if meta.get("rtctl.graph_version") != str(GRAPH_VERSION):
-            raise ConfigError(
-                f"{self.path}: metadata rtctl.graph_version="
-                f"{meta.get('rtctl.graph_version')!r}, this rtctl reads {GRAPH_VERSION}"
-            )
-        try:
-            self.dt = float(meta["rtctl.dt_s"])
-            self.history = int(meta["rtctl.history"])
-            self.horizon = int(meta["rtctl.train_horizon"])
-            self.decode_steps = int(meta["rtctl.decode_steps"])
-            self.K = int(meta["rtctl.K"])
-            self.decode_chunk = int(meta["rtctl.decode_chunk"])
-            self.model_config: dict[str, Any] = json.loads(meta["rtctl.model_config"])
-            self.training_record: dict[str, Any] = json.loads(meta["rtctl.training_record"])
-        except (KeyError, ValueError) as exc:
-            raise ConfigError(f"{self.path}: metadata field {exc} missing or malformed") from None
-        for key, got, want in (
-            ("rtctl.dt_s", self.dt, MODEL_DT),
-            ("rtctl.history", self.history, HISTORY),
-            ("rtctl.train_horizon", self.horizon, HORIZON),
-        ):
-            if abs(got - want) > 1e-9:
-                raise ConfigError(
-                    f"{self.path}: metadata {key}={got:g}, but rtctl's model facts say {want:g} "
-                    "(rtctl.features); re-export the model with this rtctl"
-                )
         ex = Extractor(proto)
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = threads
@@ -278,6 +365,13 @@ class Predictor:
             )
         )
         self._parts = (start, chunk, heads)
+        rows = {i.name: np.zeros((1, i.shape[1]), np.float32) for i in chunk.get_inputs()}
+        steps = chunk.run(None, rows)[1].shape[1]
+        if steps != self.decode_chunk:
+            raise ConfigError(
+                f"{self.path}: metadata rtctl.decode_chunk={self.decode_chunk}, but the graph's "
+                f"chunk part decodes {steps} steps; expected them equal"
+            )
         self._eye = np.eye(self.K, dtype=np.float32)
         self._all = np.arange(self.K)[None]
         warm = np.linspace(0, 0.01, self.history + 2)[:, None] + np.zeros(3)

@@ -158,3 +158,63 @@ print('ok')
 """
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0 and "ok" in r.stdout, r.stderr
+
+
+def _altered(rt_onnx, tmp_path, key, value):
+    """A copy of the exported graph whose metadata ``key`` says ``value`` (None: removed)."""
+    import onnx
+
+    proto = onnx.load(str(rt_onnx))
+    meta = {p.key: p.value for p in proto.metadata_props}
+    if callable(value):
+        value = value(meta[key])
+    del proto.metadata_props[:]
+    for k, v in meta.items():
+        if k != key:
+            proto.metadata_props.add(key=k, value=v)
+    if value is not None:
+        proto.metadata_props.add(key=key, value=value)
+    path = tmp_path / "altered.onnx"
+    onnx.save(proto, str(path))
+    return path, value
+
+
+@pytest.mark.parametrize(
+    "key, value, match",
+    [
+        ("rtctl.dt_s", "nan", "model facts say 0.1"),
+        ("rtctl.dt_s", "0.1s", r"expected the model step 0.1 \[s\]"),
+        ("rtctl.K", lambda v: str(int(v) + 1), "the graph's 'prior_probs' has"),
+        ("rtctl.K", "0", "expected >= 1"),
+        ("rtctl.decode_steps", lambda v: str(int(v) + 10), "the graph's 'eps' has"),
+        ("rtctl.decode_steps", "5", "expected >= 12"),
+        ("rtctl.decode_steps", "1.5", "expected an integer >= 12"),
+        ("rtctl.decode_chunk", lambda v: str(int(v) + 1), "the graph's chunk part decodes"),
+        ("rtctl.decode_chunk", "0", "expected >= 1"),
+        ("rtctl.history", "eight", "expected 8 frames"),
+        ("rtctl.decode_chunk", None, "is missing"),
+        ("rtctl.model_config", "{", "expected a JSON object"),
+    ],
+)
+def test_metadata_that_contradicts_the_graph_or_the_facts_is_a_config_error(
+    tmp_path, rt_onnx, key, value, match
+):
+    """A NaN dt used to be accepted (and changed the belief); a K, decode_steps or
+    decode_chunk the graph does not have gave raw onnxruntime/numpy exceptions."""
+    path, value = _altered(rt_onnx, tmp_path, key, value)
+    with pytest.raises(ConfigError, match=match) as e:
+        Predictor(path)
+    msg = str(e.value)
+    assert msg.startswith(f"{path}: metadata {key}") and "\n" not in msg
+    if value is not None:
+        assert f"{key}={value!r}" in msg or f"{key}={value}" in msg
+
+
+def test_load_model_checks_a_file_without_building_sessions(rt_onnx, tmp_path):
+    from rtctl.predictor import load_model
+
+    proto, facts = load_model(rt_onnx)
+    assert facts["dt_s"] == 0.1 and facts["history"] == 8 and facts["K"] >= 1
+    path, _ = _altered(rt_onnx, tmp_path, "rtctl.dt_s", "nan")
+    with pytest.raises(ConfigError, match="rtctl.dt_s=nan"):
+        load_model(path)

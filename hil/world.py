@@ -15,17 +15,56 @@ cheaper with five cubes (measured in benchmarks/datagen_throughput.py).
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import os
 import sys
+import tempfile
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet
-import pybullet_data
-from pybullet_utils.bullet_client import BulletClient
 
 from rtctl.errors import ConfigError
 from rtctl.kinematics import Pose
+
+#: What pybullet's C code prints on every use: its build banner (to stderr, on import) and
+#: ``argv[0]=`` (to stdout, on connect); lines starting so are dropped, everything else kept.
+_PYBULLET_NOISE = (b"pybullet build time:", b"argv[0]=")
+
+
+def _flush_c_stdio() -> None:
+    """Flush the C library's stdio buffers (a non-tty stdout is block-buffered)."""
+    with contextlib.suppress(Exception):  # no libc to load (Windows): nothing buffered to lose
+        ctypes.CDLL(None).fflush(None)
+
+
+@contextlib.contextmanager
+def _pybullet_quiet(fd: int, to: int) -> Iterator[None]:
+    """Collect what C code writes to file descriptor ``fd`` for the duration and pass it on to
+    descriptor ``to``, less pybullet's noise lines (:data:`_PYBULLET_NOISE`); real messages
+    (errors, warnings) come through whole, after the block."""
+    for f in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            f.flush()
+    saved = os.dup(fd)
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), fd)
+        try:
+            yield
+        finally:
+            _flush_c_stdio()
+            os.dup2(saved, fd)
+            os.close(saved)
+            tmp.seek(0)
+            kept = [ln for ln in tmp.read().splitlines(True) if not ln.startswith(_PYBULLET_NOISE)]
+            if kept:
+                os.write(to, b"".join(kept))
+
+
+with _pybullet_quiet(2, 2):  # the banner
+    import pybullet
+    import pybullet_data
+    from pybullet_utils.bullet_client import BulletClient
 
 #: PyBullet joint indices of the arm (0-6), the fingers (9, 10) and the grasp frame (link 11).
 ARM_JOINTS = tuple(range(7))
@@ -74,19 +113,6 @@ class WorldConfig:
         return self.physics_dt * self.steps_per_tick
 
 
-@contextlib.contextmanager
-def _c_stdout_to_stderr():
-    """Send what C code writes to file descriptor 1 to descriptor 2 for the duration."""
-    sys.stdout.flush()
-    saved = os.dup(1)
-    try:
-        os.dup2(2, 1)
-        yield
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
-
-
 class PandaWorld:
     """A PyBullet client holding the generator's scene. Close it with :meth:`close`.
 
@@ -97,7 +123,7 @@ class PandaWorld:
 
     def __init__(self, config: WorldConfig | None = None, gui: bool = False) -> None:
         self.config = config or WorldConfig()
-        with _c_stdout_to_stderr():  # pybullet prints "argv[0]=" on C stdout (breaks --json)
+        with _pybullet_quiet(1, 2):  # "argv[0]="; anything else pybullet says goes to stderr
             self.p = BulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
         p = self.p
         p.setAdditionalSearchPath(pybullet_data.getDataPath())

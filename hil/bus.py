@@ -10,7 +10,9 @@ from __future__ import annotations
 import itertools
 import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from rtctl.errors import ConfigError
 
@@ -31,23 +33,41 @@ def socketcan_available(channel: str = "vcan0") -> tuple[bool, str]:
     try:
         socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW).close()
     except OSError as e:
-        return False, f"the kernel refuses CAN sockets ({e.strerror})"
+        return False, f"this kernel has no CAN sockets ({e.strerror})"
     if not Path(f"/sys/class/net/{channel}").exists():
         return False, f"no network device {channel}"
     return True, "ok"
 
 
-def default_interface(channel: str = "vcan0") -> tuple[str, str | None]:
-    """socketcan on ``channel`` when available, else python-can's virtual bus (with a notice)."""
+def socketcan_help(channel: str, why: str) -> str:
+    """One line saying why SocketCAN ``channel`` cannot be used and what to do instead."""
+    return (
+        f"socketcan {channel}: {why}; on a kernel with CAN create a virtual bus with: "
+        f"{VCAN_HELP} (then --channel vcan0); without kernel CAN use --interface virtual "
+        "(one process) or --interface local (--processes)"
+    )
+
+
+def choose_interface(channel: str = "vcan0") -> tuple[str, str | None, str | None]:
+    """socketcan on ``channel`` when available, else python-can's virtual bus; the third item
+    is the notice to show when it fell back (None on SocketCAN)."""
     ok, why = socketcan_available(channel)
     if ok:
-        return "socketcan", channel
-    print(
+        return "socketcan", channel, None
+    notice = (
         f"hil.run: using python-can's virtual bus ({why}); for SocketCAN create vcan0 with: "
-        f"{VCAN_HELP}",
-        file=sys.stderr,
+        f"{VCAN_HELP}"
     )
-    return "virtual", None
+    return "virtual", None, notice
+
+
+def default_interface(channel: str = "vcan0") -> tuple[str, str | None]:
+    """socketcan on ``channel`` when available, else python-can's virtual bus (with a notice
+    on stderr)."""
+    iface, ch, notice = choose_interface(channel)
+    if notice is not None:
+        print(notice, file=sys.stderr)
+    return iface, ch
 
 
 INTERFACES = ("socketcan", "virtual", "local")
@@ -64,20 +84,34 @@ def make_bus(interface: str, channel: str | None, n: int = 3) -> tuple[list, str
 
     if interface == "virtual":
         ch = channel or f"rtctl-hil-{next(_channels)}"
-        return [can.Bus(interface="virtual", channel=ch) for _ in range(n)], ch
+        return _open(n, lambda: can.Bus(interface="virtual", channel=ch)), ch
     if interface == "local":
         from hil.localbus import LocalBus
 
         ch = channel or f"rtctl-hil-{os.getpid()}-{next(_channels)}"
-        return [LocalBus(channel=ch) for _ in range(n)], ch
+        return _open(n, lambda: LocalBus(channel=ch)), ch
     if interface != "socketcan":
         raise ConfigError(f"interface: {interface!r} is not one of {', '.join(INTERFACES)}")
     if channel is None:
+        ok, why = socketcan_available()
+        if not ok:
+            raise ConfigError(socketcan_help("vcan0", why))
         raise ConfigError("interface socketcan needs a channel (e.g. vcan0)")
     ok, why = socketcan_available(channel)
     if not ok:
-        raise ConfigError(
-            f"socketcan {channel}: {why}; create it with: {VCAN_HELP} "
-            "(or use --interface local on a machine without kernel CAN)"
-        )
-    return [can.Bus(interface="socketcan", channel=channel, fd=True) for _ in range(n)], channel
+        raise ConfigError(socketcan_help(channel, why))
+    sock = channel
+    return _open(n, lambda: can.Bus(interface="socketcan", channel=sock, fd=True)), channel
+
+
+def _open(n: int, make: Callable[[], Any]) -> list:
+    """``n`` buses from ``make``; those already open are shut down if a later one fails."""
+    buses: list = []
+    try:
+        for _ in range(n):
+            buses.append(make())
+    except BaseException:
+        for b in buses:
+            b.shutdown()
+        raise
+    return buses

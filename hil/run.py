@@ -250,12 +250,32 @@ def run(
 
 
 # -- the command line ---------------------------------------------------------------------------
+#: ``--model``'s default: the shipped model, found from this file (not the working directory).
+DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "models" / "rt-traj100k.onnx"
+#: The option that sets each RunConfig field (the one-line errors name the option).
+_OPTIONS = {
+    "mode": "--mode",
+    "rounds": "--rounds",
+    "seed": "--seed",
+    "rate_hz": "--rate",
+    "max_trial_s": "--max-trial-s",
+    "channel": "--channel",
+    "faults": "--faults",
+    "spin_us": "--spin-us",
+    "rt_priority": "--rt-priority",
+}
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="python -m hil.run", description=__doc__, formatter_class=argparse.RawTextHelpFormatter
     )
     ap.add_argument("--mode", choices=("rt", "maxent", "teleop"), default="rt")
-    ap.add_argument("--model", default="models/rt-traj100k.onnx", help="exported RT model")
+    ap.add_argument(
+        "--model",
+        default=None,
+        help="exported RT model (--mode rt; default: the repository's models/rt-traj100k.onnx)",
+    )
     ap.add_argument("--rounds", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--rate", type=float, default=250.0, help="control and state rate [Hz]")
@@ -317,33 +337,72 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _bus(args: argparse.Namespace) -> tuple[str, str | None]:
-    """The interface and channel: as given, else SocketCAN where the kernel has it."""
+def _bus(args: argparse.Namespace) -> tuple[str, str | None, str | None]:
+    """The interface and channel: as given, else SocketCAN where the kernel has it; and the
+    notice to show once the rest of the command line is known good (None: none)."""
+    from hil.bus import choose_interface, socketcan_available, socketcan_help
+    from rtctl.errors import ConfigError
+
+    if args.interface == "socketcan":
+        ch = args.channel or "vcan0"
+        ok, why = socketcan_available(ch)
+        if not ok:
+            raise ConfigError(f"--interface {socketcan_help(ch, why)}")
+        return "socketcan", ch, None
     if args.interface is not None:
-        return args.interface, args.channel
+        return args.interface, args.channel, None
     if args.processes:
-        from hil.bus import socketcan_available
-
         ok, _ = socketcan_available(args.channel or "vcan0")
-        return ("socketcan" if ok else "local"), args.channel
-    from hil.bus import default_interface
+        return ("socketcan" if ok else "local"), args.channel, None
+    iface, _, notice = choose_interface(args.channel or "vcan0")
+    return iface, args.channel if iface == "socketcan" else None, notice
 
-    iface, _ = default_interface(args.channel or "vcan0")
-    return iface, args.channel if iface == "socketcan" else None
+
+def _model(args: argparse.Namespace) -> str | None:
+    """The model file of mode rt, checked (onnx only, fast) before anything is built."""
+    if args.mode != "rt":
+        return args.model
+    from rtctl.errors import ConfigError
+    from rtctl.predictor import load_model
+
+    path = Path(args.model) if args.model is not None else DEFAULT_MODEL
+    if not path.is_file():
+        given = f"--model {args.model}" if args.model is not None else f"default model {path}"
+        raise ConfigError(
+            f"{given}: no such file; export one from a checkpoint with `rtctl export "
+            "models/rt-traj100k.pt -o models/rt-traj100k.onnx` (the repository ships both), "
+            "or run --mode teleop or maxent, which need none"
+        )
+    load_model(path)
+    return str(path)
+
+
+def _option_error(e: Exception) -> str:
+    """A RunConfig error as the command line's: ``RunConfig.rate_hz=333.0; ...`` reads
+    ``--rate 333.0; ...``."""
+    msg = str(e)
+    field_name, eq, rest = msg.removeprefix("RunConfig.").partition("=")
+    option = _OPTIONS.get(field_name) if msg.startswith("RunConfig.") and eq else None
+    if option is None:
+        return msg
+    return rest[rest.index(option) :] if option in rest else f"{option} {rest}"
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m hil.run``: the project's errors end it with one line and exit status 2."""
+    """``python -m hil.run``: a bad option value and any of the project's errors end it with
+    one line on stderr and exit status 2 (argparse's own usage errors also exit with 2)."""
     from rtctl.errors import RtctlError
 
     try:
         return _main(argv)
     except RtctlError as e:
-        print(f"hil.run: {e}", file=sys.stderr)
+        print(f"hil.run: error: {e}", file=sys.stderr)
         return 2
 
 
 def _main(argv: list[str] | None) -> int:
+    from rtctl.errors import ConfigError
+
     ap = _parser()
     args = ap.parse_args(argv)
     if args.processes:
@@ -353,23 +412,14 @@ def _main(argv: list[str] | None) -> int:
                 f"--processes runs in real time and does not support "
                 f"{', '.join('--' + b for b in bad) or '--lockstep'}"
             )
-    interface, channel = _bus(args)
-    cfg = RunConfig(
-        mode=args.mode,
-        model=args.model,
-        rounds=args.rounds,
-        seed=args.seed,
-        rate_hz=args.rate,
-        max_trial_s=args.max_trial_s,
-        interface=interface,
-        channel=channel,
-        faults=args.faults,
-        log=args.log,
-        realtime=args.realtime,
-        spin_us=args.spin_us,
-        rt_priority=args.rt_priority,
-        freeze_gc=not args.no_gc_freeze,
-    )
+    model = _model(args)
+    interface, channel, notice = _bus(args)
+    try:
+        cfg = _config(args, model, interface, channel)
+    except ConfigError as e:
+        raise ConfigError(_option_error(e)) from None
+    if notice is not None:
+        print(notice, file=sys.stderr)
     if args.processes:
         from hil.processes import run_processes
 
@@ -388,6 +438,28 @@ def _main(argv: list[str] | None) -> int:
         if args.figure:
             print(f"  wrote {args.figure}")
     return 0
+
+
+def _config(
+    args: argparse.Namespace, model: str | None, interface: str, channel: str | None
+) -> RunConfig:
+    """The run the command line asks for (RunConfig validates it)."""
+    return RunConfig(
+        mode=args.mode,
+        model=model,
+        rounds=args.rounds,
+        seed=args.seed,
+        rate_hz=args.rate,
+        max_trial_s=args.max_trial_s,
+        interface=interface,
+        channel=channel,
+        faults=args.faults,
+        log=args.log,
+        realtime=args.realtime,
+        spin_us=args.spin_us,
+        rt_priority=args.rt_priority,
+        freeze_gc=not args.no_gc_freeze,
+    )
 
 
 if __name__ == "__main__":

@@ -8,9 +8,10 @@ check, as in AUTOSAR E2E profiles.
 ==========  ======  =====  ====================  ===================================
 ID          name    bytes  rate                  content
 ==========  ======  =====  ====================  ===================================
-0x010       EStop   8      on event              engage (latched until reset)
-0x080       Status  8      50 Hz                 mode, error flags, rejected count
-0x100       Command 16     control rate (250)    dq1..7 int16 x 1e-4 rad/s
+0x010       EStop   8      on event              engage 1 (latched), 0 (released by its source)
+0x080       Status  8      50 Hz                 mode, error flags, rejected count (saturating)
+0x100       Command 16     control rate (250)    dq1..7 int16 x 1e-4 rad/s, counter of the
+                                                 JointState it answers
 0x180       State   48     state rate (250)      q1..7 int32 x 1e-7 rad, dq1..7 int16, mode
 0x200       Enable  8      on event              0 disable, 1 enable, 2 reset
 0x280       Scene   8      10 Hz + on change     trial, round, cubes present, grasped, phase
@@ -22,7 +23,18 @@ ID          name    bytes  rate                  content
 The codecs are precompiled :class:`struct.Struct` objects (cantools is ~30x slower per frame);
 tests/hil/test_protocol.py proves them byte-identical to cantools on the DBC for random in-range
 values. Decoders check length and CRC and raise :class:`ProtocolError` (its ``reason`` a
-:class:`FrameError`); counters and ranges are the receiving node's business. The send periods
+:class:`FrameError`); counters and ranges are the receiving node's business. IDs are 11-bit:
+the nodes refuse a frame under an extended (29-bit) ID, whatever its number.
+
+The CRC and the counter guard against faults, not senders: CAN has no authentication, and a
+sender that behaves exactly like the genuine one (the next counter, a valid CRC) cannot be told
+apart. What can be refused is. A ``JointCommand``'s counter is the counter of the
+``JointState`` it was computed from, so the robot accepts only an answer to a state it
+published since its last enable, in the last ``watchdog_cycles`` cycles, newer than the last
+answer it took (``hil.robot``): a jump ahead answers a state not yet sent, a replay or a frame
+held from the last trial an old one, and neither moves the reference the genuine driver's next
+answer is checked against. The periodic frames of a sender's own clock (the operator's input,
+the robot's state and scene at the driver) go through :class:`RollingCounter`. The send periods
 of the periodic frames are :data:`CYCLE_MS`, the DBC's ``GenMsgCycleTime`` (tests/hil/test_dbc.py
 checks the table against the DBC and against what the nodes send); :func:`frame` builds every
 frame a node puts on the bus.
@@ -58,13 +70,26 @@ Q_SCALE = 1e-7  # rad per count
 DQ_SCALE = 1e-4  # rad/s per count
 TWIST_SCALE = 1e-5  # m/s per count (int16: +-0.32767 m/s per axis)
 
-# modes (JointState.mode, RobotStatus.mode)
-DISABLED, ENABLED, COMM_FAULT, ESTOPPED, FAULT = range(5)
-MODE_NAMES = ("DISABLED", "ENABLED", "COMM_FAULT", "ESTOP", "FAULT")
+# modes (JointState.mode, RobotStatus.mode); REFLEX: a libfranka-like reflex latched until RESET
+DISABLED, ENABLED, COMM_FAULT, ESTOPPED, FAULT, REFLEX = range(6)
+MODE_NAMES = ("DISABLED", "ENABLED", "COMM_FAULT", "ESTOP", "FAULT", "REFLEX")
 # RobotStatus.errors bits
 ERR_LIMIT, ERR_CHECKSUM, ERR_COUNTER, ERR_LENGTH, ERR_UNKNOWN_ID, ERR_WATCHDOG, ERR_ESTOP = (
     1 << i for i in range(7)
 )
+# the robot's reflexes on the commanded signal (libfranka's names in REFLEX_NAMES): acceleration
+# beyond ddq_max, jerk beyond dddq_max, a command the arm could not stop from within its limits
+ERR_VELOCITY_DISCONTINUITY, ERR_ACCELERATION_DISCONTINUITY, ERR_POSITION_LIMITS = (
+    1 << i for i in range(7, 10)
+)
+#: Reflex error bit -> libfranka's ``franka::Errors`` name of it.
+REFLEX_NAMES = {
+    ERR_VELOCITY_DISCONTINUITY: "joint_motion_generator_velocity_discontinuity",
+    ERR_ACCELERATION_DISCONTINUITY: "joint_motion_generator_acceleration_discontinuity",
+    ERR_POSITION_LIMITS: "joint_motion_generator_position_limits_violation",
+}
+#: The largest value of a 16-bit counter signal (``RobotStatus.rejected`` saturates there).
+U16_MAX = 0xFFFF
 
 _STATE = struct.Struct("<7i7hBB3xB")
 _COMMAND = struct.Struct("<7hBB")
@@ -120,6 +145,41 @@ class ProtocolError(RtctlError):
     def __init__(self, reason: FrameError, message: str) -> None:
         super().__init__(message)
         self.reason = reason
+
+
+class RollingCounter:
+    """The receiving side of a sender's rolling 8-bit counter (a sender of its own clock: the
+    operator's inputs, the robot's state and scene at the driver).
+
+    A frame is fresh when its counter advances on the last accepted one by at least 1 and at
+    most ``1 + slack + elapsed // period``, ``elapsed`` the receiver's cycles since it accepted
+    the last one and ``period`` the sender's period in those cycles: lost frames are covered
+    (their time passed), a jump ahead is not, and a refused frame leaves the reference where it
+    was, so the genuine sender's next frame is still fresh (a spoofed jump cannot lock it out,
+    a replay is behind). The first frame (or the first after :meth:`reset`) sets the reference.
+    """
+
+    def __init__(self, period: int = 1, slack: int = 2) -> None:
+        self.period, self.slack = max(1, int(period)), int(slack)
+        self.last: int | None = None
+        self._at = 0
+
+    def reset(self) -> None:
+        """Forget the reference: the next frame sets it."""
+        self.last = None
+
+    def check(self, counter: int, now: int) -> str | None:
+        """``None`` and the reference moves to ``counter`` when it is fresh at receiver cycle
+        ``now``; else why not: ``"repeated"`` (did not advance) or ``"counter"`` (behind, or
+        further ahead than the time since the last frame allows)."""
+        if self.last is not None:
+            step = (counter - self.last) % 256
+            if step == 0:
+                return "repeated"
+            if step > 1 + self.slack + max(0, now - self._at) // self.period:
+                return "counter"
+        self.last, self._at = counter & 0xFF, now
+        return None
 
 
 def frame(frame_id: int, data: bytes):
@@ -213,8 +273,16 @@ def decode_command(data: bytes) -> tuple[np.ndarray, int]:
 
 # -- RobotStatus -------------------------------------------------------------------------------
 def encode_status(mode: int, errors: int, rejected: int, counter: int) -> bytes:
-    body = _STATUS.pack(mode, errors & 0xFFFF, rejected & 0xFFFF, counter & 0xFF, 0)
+    """``rejected`` saturates at :data:`U16_MAX` (a wrapped count would read as few rejections)."""
+    body = _STATUS.pack(mode, errors & U16_MAX, min(rejected, U16_MAX), counter & 0xFF, 0)
     return _seal(STATUS, bytearray(body))
+
+
+def decode_status(data: bytes) -> tuple[int, int, int, int]:
+    """``(mode, errors, rejected, counter)`` of a RobotStatus frame."""
+    check_frame(STATUS, data)
+    mode, errors, rejected, counter, _ = _STATUS.unpack(data)
+    return mode, errors, rejected, counter
 
 
 # -- one-byte frames ---------------------------------------------------------------------------

@@ -176,3 +176,21 @@ def test_a_run_sends_one_kind_of_input_frame():
     assert P.bus_load(buttons) == pytest.approx(P.bus_load(twist))  # both 8 bytes at 10 Hz
     with pytest.raises(ValueError, match="user_input"):
         P.default_traffic(250.0, "pedals")
+
+
+def test_status_decodes_and_its_rejected_count_saturates():
+    assert P.decode_status(P.encode_status(P.REFLEX, 0x3FF, 1234, 7)) == (P.REFLEX, 0x3FF, 1234, 7)
+    for n, want in ((65_535, 65_535), (65_536, 65_535), (70_000, 65_535), (10**9, 65_535)):
+        assert P.decode_status(P.encode_status(P.ENABLED, 0, n, 0))[2] == want
+
+
+def test_a_rolling_counter_takes_lost_frames_but_no_jump_and_no_repeat():
+    rc = P.RollingCounter(period=25, slack=2)
+    assert rc.check(250, now=0) is None  # the first frame sets the reference
+    assert rc.check(250, now=1) == "repeated"
+    assert rc.check(4, now=1) == "counter"  # 10 ahead, 1 cycle later: a jump
+    assert rc.check(249, now=1) == "counter"  # behind: a replay
+    assert rc.check(251, now=25) is None and rc.last == 251  # the next one
+    assert rc.check(0, now=25 + 3 * 25) is None  # 5 ahead after 3 periods (2 lost + slack)
+    assert rc.check(9, now=101) == "counter"  # a refused frame leaves the reference ...
+    assert rc.check(1, now=125) is None  # ... so the genuine next one is taken

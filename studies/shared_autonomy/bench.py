@@ -29,6 +29,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -51,6 +52,11 @@ METHODS = (
     "rt-uniform",
     "rt-oracle",
 )
+#: The operator styles of a default run: every style but ``single_axis`` (close to
+#: ``six_button``'s greedy half) and ``hesitant`` (the slowest, 1.7x six_button's trial time),
+#: which the 45-minute budget on 2 cores leaves out (measured: the 35-cell grid ran at ~5 runs
+#: per minute, 60 min); ``--styles`` adds them.
+DEFAULT_STYLES = ("six_button", "continuous", "noisy", "laggy", "switch")
 #: The methods of a default run (the budget: ``rt-fusion`` and ``rt-analytic`` on request).
 DEFAULT_METHODS = (
     "teleop",
@@ -159,8 +165,10 @@ def run_bench_job(job: dict[str, Any]) -> dict[str, Any]:
         cubes=tuple(tuple(c) for c in job["cubes"]),
         **kw,
     )
+    t0 = time.monotonic()
     out = summarise_run(run(cfg).to_dict(), job["rounds"], cfg.max_trial_s)
-    return {"job": {k: job[k] for k in ("cell", "seed", "method")}, **out}
+    wall = round(time.monotonic() - t0, 2)
+    return {"job": {k: job[k] for k in ("cell", "seed", "method")}, "wall_s": wall, **out}
 
 
 def job_key(job: dict[str, Any], model_sha: str) -> str:

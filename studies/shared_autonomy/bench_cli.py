@@ -24,7 +24,7 @@ from studies.shared_autonomy.scenes import builtin, load_scenes
 from studies.shared_autonomy.settings import CAL_SEED0
 
 #: Operators x rounds per cell and method of a default benchmark run (the 45 min budget on 2
-#: cores: 35 cells x 9 methods x 1 operator x 1 round is ~1,500 trials at ~3 s of CPU each).
+#: cores: 25 cells x 9 methods x 1 operator x 1 round, ~1,000 trials).
 DEFAULT_OPERATORS, DEFAULT_ROUNDS = 1, 1
 #: ``--quick``: two cells, the cheapest methods that still show the bounds.
 QUICK_CELLS = "paper/six_button,wide/continuous"
@@ -45,7 +45,9 @@ def resolve(args: argparse.Namespace) -> dict[str, Any]:
         args.cells = args.cells or QUICK_CELLS
         args.methods = args.methods or QUICK_METHODS
     scenes = load_scenes(args.scenes) if args.scenes else list(builtin().values())
-    styles = bench.parse_list(args.styles, STYLES, "--styles") if args.styles else STYLES
+    styles = (
+        bench.parse_list(args.styles, STYLES, "--styles") if args.styles else bench.DEFAULT_STYLES
+    )
     methods = (
         bench.parse_list(args.methods, bench.METHODS, "--methods")
         if args.methods
@@ -108,6 +110,7 @@ def main(args: argparse.Namespace, argv: list[str] | None) -> int:
             "model_sha256": model_sha,
             "workers": args.workers,
             "precision_cell_s": precision(tables),
+            "runs_wall_s_sum": round(sum(r.get("wall_s", 0.0) for r in results), 1),
             "random_cubes": {
                 f"{c}/{s}": [list(x) for x in sel["scenes"][c.split("/")[0]].cubes_for(s)]
                 for c in sel["cells"]

@@ -77,7 +77,9 @@ def markdown(result: dict) -> str:
     lines = [
         "# Shared-autonomy benchmark",
         "",
-        f"Command: `{pv['command']}` ({pv['wall_s']:.0f} s, git {pv['machine']['git_commit']}); "
+        f"Command: `{pv['command']}` ({pv['wall_s']:.0f} s wall, "
+        f"{s.get('runs_wall_s_sum', 0):.0f} s summed over the runs; "
+        f"git {pv['machine']['git_commit']}); "
         f"model `{s['model']}` sha256 `{s['model_sha256'][:16]}…`.",
         f"{len(result['cells'])} cells (scene × operator style), {s['operators']} operator(s) "
         f"(seeds {s['seeds'][0]}–{s['seeds'][-1]}) × {s['rounds']} round(s) per cell and method; "

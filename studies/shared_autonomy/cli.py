@@ -90,8 +90,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument(
         "--styles",
         metavar="A,B",
-        help="operator styles (hil/styles.py; default all: six_button, continuous, noisy, "
-        "laggy, single_axis, hesitant, switch)",
+        help="operator styles (hil/styles.py: six_button, continuous, noisy, laggy, "
+        "single_axis, hesitant, switch; default all but single_axis and hesitant, the budget)",
     )
     b.add_argument(
         "--cells", metavar="GLOBS", help="cells to run, e.g. 'paper/*,*/noisy' (default all)"

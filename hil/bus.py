@@ -55,7 +55,7 @@ def choose_interface(channel: str = "vcan0") -> tuple[str, str | None, str | Non
     if ok:
         return "socketcan", channel, None
     notice = (
-        f"hil.run: using python-can's virtual bus ({why}); for SocketCAN create vcan0 with: "
+        f"hil.run: bus: python-can's virtual bus ({why}); for SocketCAN create vcan0 with: "
         f"{VCAN_HELP}"
     )
     return "virtual", None, notice

@@ -339,7 +339,8 @@ def _parser() -> argparse.ArgumentParser:
 
 def _bus(args: argparse.Namespace) -> tuple[str, str | None, str | None]:
     """The interface and channel: as given, else SocketCAN where the kernel has it; and the
-    notice to show once the rest of the command line is known good (None: none)."""
+    notice that says why not, shown after the run (None: none), so that an error stays the
+    only line."""
     from hil.bus import choose_interface, socketcan_available, socketcan_help
     from rtctl.errors import ConfigError
 
@@ -418,8 +419,6 @@ def _main(argv: list[str] | None) -> int:
         cfg = _config(args, model, interface, channel)
     except ConfigError as e:
         raise ConfigError(_option_error(e)) from None
-    if notice is not None:
-        print(notice, file=sys.stderr)
     if args.processes:
         from hil.processes import run_processes
 
@@ -437,6 +436,8 @@ def _main(argv: list[str] | None) -> int:
         print("\n".join(report.lines()))
         if args.figure:
             print(f"  wrote {args.figure}")
+    if notice is not None:
+        print(notice, file=sys.stderr)
     return 0
 
 

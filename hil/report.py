@@ -4,8 +4,9 @@
 :meth:`RunReport.to_dict` is the JSON of ``hil.run --json`` / ``--out``: ``mode``, ``model``,
 ``seed``, ``rate_hz``, ``interface``, ``channel``, ``trials`` (one :class:`hil.trial.Trial`
 each), ``summary`` (:func:`hil.trial.summarize`), ``robot`` (its mode at the end, commands
-accepted / rejected and why, late commands), ``driver`` (frames received, rejected and why,
-holds, commands sent), ``driver_log_steps`` (driver steps run), ``cycles`` (control cycles),
+accepted / rejected and why, the reflexes it tripped by libfranka's names, late commands),
+``driver`` (frames received, rejected and why, holds, commands sent, trial starts that left an
+e-stopped robot alone), ``driver_log_steps`` (driver steps run), ``cycles`` (control cycles),
 ``faults`` (what was injected, or ``None``), ``logged_frames`` (with a log), ``frames`` (sent
 and received per node), ``realtime`` (the pacer's deadline misses and the process set-up, or
 ``None`` unpaced), ``step_latency_us`` (``p50``/``p99``/``max`` of the controller's compute
@@ -77,7 +78,7 @@ class RunReport:
             channel=channel,
             trials=trials,
             summary=summarize([asdict(t) for t in trials], cfg.rounds),
-            robot={k: robot[k] for k in keys},
+            robot={k: robot[k] for k in keys} | {"reflexes": robot.get("reflexes", {})},
             driver=counters,
             driver_log_steps=driver["driver_log_steps"],
             cycles=cycles,

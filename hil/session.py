@@ -14,8 +14,10 @@ earlier (a wrong grasp may take a cube a later trial was meant for). A trial:
 3. :meth:`TrialSession.cycle` every control cycle: the robot node's cycle, the grasp-point path,
    the grasp trigger (:func:`hil.trial.grasp_trigger`: within 7 cm of a cube in x-y and below
    10 cm, the XY-nearest cube is grasped) and the time limit;
-4. :meth:`TrialSession.end` books the :class:`~hil.trial.Trial`, takes the grasped cube off
-   the table and moves on to the next trial, round, or the end of the session.
+4. :meth:`TrialSession.end` books the :class:`~hil.trial.Trial` (its ``robot_errors``: every
+   error flag the robot raised since the books opened, :attr:`hil.robot.RobotNode.errors_seen`,
+   so an e-stop or a fault cleared by a later reset stays in the record), takes the grasped
+   cube off the table and moves on to the next trial, round, or the end of the session.
 
 The books are what an observer of the bus and the world can measure: the time from the first
 non-zero input frame the robot receives to the trigger, inputs (``Buttons`` frames with a
@@ -121,18 +123,28 @@ class TrialSession:
         self._first: int | None = None
         self._inputs = 0
         self._path = 0.0
+        # the operator's input counters (hil.protocol.RollingCounter, by frame ID): a spoofed
+        # input frame that does not advance them counts no press
+        every = P.every(P.BUTTONS, self.rate_hz)
+        self._inputs_rx = {fid: P.RollingCounter(every) for fid in (P.BUTTONS, P.TWIST)}
         robot.on_other = self.observe
 
     # -- the bus ----------------------------------------------------------------------------------
     def observe(self, msg: can.Message) -> None:
-        """Count the operator's presses and read its target off its heartbeat."""
+        """Count the operator's presses and read its target off its heartbeat (frames whose
+        counter does not advance as the operator's, :class:`hil.protocol.RollingCounter`, are
+        not the operator's presses)."""
         fid, data = msg.arbitration_id, bytes(msg.data)
         try:
             if fid in (P.BUTTONS, P.TWIST):
                 if fid == P.BUTTONS:
-                    pressed = bool(P.decode_byte(fid, data)[0])
+                    bits, counter = P.decode_byte(fid, data)
+                    pressed = bool(bits)
                 else:
-                    pressed = bool(P.decode_twist(data)[0].any())
+                    v, counter = P.decode_twist(data)
+                    pressed = bool(v.any())
+                if self._inputs_rx[fid].check(counter, self.robot.cycles) is not None:
+                    return
                 if pressed and self.running:
                     self._inputs += 1
                     if self._first is None:
@@ -165,6 +177,7 @@ class TrialSession:
         self.x = self.world.grasp_pose()[0]
         self._start = self.x.copy()
         self.running = True
+        self.robot.open_books()
 
     def cycle(self) -> bool:
         """One control cycle: the robot node's, then the path, the trigger and the time limit;
@@ -201,7 +214,7 @@ class TrialSession:
             straight_m=straight,
             steps=self.k,
             robot_mode_end=P.MODE_NAMES[self.robot.mode],
-            robot_errors=self.robot.errors,
+            robot_errors=self.robot.errors_seen,
             switch_goal=told.switch_goal,
             switch_tick=told.switch_tick,
             path=told.path,

@@ -22,7 +22,8 @@ class Trial:
     ``grasped`` (``None``: none before the time limit), ``time_s`` from the first press to the
     trigger, ``inputs`` (0.1 s operator ticks with a button held), grasp-point ``path_m`` and the
     ``straight_m`` line from the start to above the target, control ``steps``, the robot's mode
-    and error flags at the end; ``path``/``buttons`` only when recorded (``hil.run``'s
+    at the end and every error flag it raised in the trial (``robot_errors``: an e-stop or fault
+    cleared by a reset stays in it); ``path``/``buttons`` only when recorded (``hil.run``'s
     ``record_paths``)."""
 
     round: int

@@ -71,15 +71,16 @@ def test_the_step_record_is_bounded_and_the_latency_summary_streams(rig):
     assert len(node.log) == 16 and node.log[-1] is rec and node.log[0].step == 84
     assert isinstance(rec, StepRecord)  # the controller's record type, not a second one
     assert node.steps == 100 and node.latency.n == 100  # teleop steps are "ok"
-    node.cycle()
-    node.cycle()  # no new state: the driver steps on the last one ...
-    for _ in range(6):
-        held = node.cycle()  # ... until it is stale: a hold, zero command, no latency sample
+    drain = list(iter(lambda: bus.recv(0.0), None))
+    assert len(drain) == 100  # one command per state ...
+    assert [P.decode_command(bytes(m.data))[1] for m in drain] == list(range(100))  # answering it
+    for _ in range(8):
+        held = node.cycle()  # no new state: a hold, no command, no latency sample
     assert held.status == Status.HOLD and not held.joint_velocity.any()
-    assert node.latency.n == 100 + 2 + 3
+    assert bus.recv(0.0) is None and node.latency.n == 100
     rep = node.report()
-    assert rep["driver_log_steps"] == 108 and rep["driver"]["tx_command"] == 108
-    assert rep["driver"]["holds"] == 3
+    assert rep["driver_log_steps"] == 108 and rep["driver"]["tx_command"] == 100
+    assert rep["driver"]["holds"] == 8 and rep["driver"]["stale_state"] == 3  # ages 6, 7, 8
     lat = rep["step_latency_us"]
     assert 0 < lat["p50"] <= lat["p99"] <= lat["max"]
 

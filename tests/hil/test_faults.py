@@ -49,7 +49,11 @@ def test_drops_and_delays_keep_the_arm_moving_safely():
     r = go("drop=0.3,delay=8ms")
     assert r["faults"]["dropped"] > 100 and r["faults"]["delayed"] > 100
     assert r["robot"]["mode"] == "ENABLED"  # 30 % loss never leaves 20 silent cycles here
-    assert r["robot"]["rejected"] == 0
+    # the only refusals: commands held past a trial's end, answering states from before the
+    # next enable (8 ms = 2 cycles: at most 2 per trial start)
+    rej = r["robot"]["rejected_by_reason"]
+    assert r["robot"]["rejected"] == rej["stale"] <= 2 * (len(r["trials"]) - 1)
+    assert set(r["robot"]["reflexes"].values()) == {0}
 
 
 @pytest.mark.slow  # ~10 s
@@ -68,6 +72,10 @@ def test_estop_latches():
     first = r["trials"][0]
     assert r["faults"]["estops"] == 1 and first["robot_mode_end"] == "ESTOP"
     assert first["robot_errors"] & (1 << 6) and not first["success"]
+    # nobody released it: every later trial stays stopped, the driver never reset it
+    for t in r["trials"][1:]:
+        assert t["robot_mode_end"] == "ESTOP" and t["robot_errors"] & (1 << 6)
+    assert r["driver"]["estop_holds"] == len(r["trials"]) - 1
 
 
 def test_fault_spec_errors_name_the_key():

@@ -1,4 +1,7 @@
-"""The robot node protects itself: rejects bad frames, watchdog, e-stop latch, reset."""
+"""The robot node protects itself: rejects bad frames, watchdog, e-stop latch, reset.
+
+A command's counter is that of the state it answers (``answer``); speeds are ramped within the
+Panda's acceleration limits (``ramp``) so that no test trips a reflex it does not mean to."""
 
 import itertools
 
@@ -46,48 +49,77 @@ def enable(node, bus):
     node.cycle()
 
 
+def answer(node, dq) -> bytes:
+    """A command answering the newest state the robot published."""
+    return P.encode_command(np.asarray(dq, dtype=float), node.state_counter)
+
+
+def ramp(node, bus, joint, v, accel=5.0, hold=0):
+    """Command joint ``joint`` from rest to ``v`` [rad/s] at ``accel`` [rad/s^2], then hold it
+    ``hold`` cycles; returns the commands sent."""
+    dq, sent = np.zeros(7), []
+    while abs(dq[joint] - v) > 1e-12 or hold > 0:
+        if abs(dq[joint] - v) <= 1e-12:
+            hold -= 1
+        step = accel * node.dt
+        dq[joint] += float(np.clip(v - dq[joint], -step, step))
+        send(bus, P.COMMAND, answer(node, dq))
+        node.cycle()
+        sent.append(dq.copy())
+    return sent
+
+
 def test_commands_move_the_arm_and_state_is_published(rig):
     node, bus = rig
     enable(node, bus)
     assert node.mode == P.ENABLED
-    dq = np.array([0.2, 0, 0, 0, 0, 0, 0])
-    for c in range(1, 51):
-        send(bus, P.COMMAND, P.encode_command(dq, c))
-        node.cycle()
+    sent = ramp(node, bus, 0, 0.2, hold=40)
     msgs = [m for m in drain(bus) if m.arbitration_id == P.STATE]
     st = P.decode_state(bytes(msgs[-1].data))
-    assert st.mode == P.ENABLED and st.q[0] == pytest.approx(0.2 * 50 / 250, abs=0.01)
-    assert node.rejected == 0 and node.accepted == 50
+    moved = sum(c[0] for c in sent) * node.dt
+    assert st.mode == P.ENABLED and st.q[0] - Q_READY[0] == pytest.approx(moved, abs=0.01)
+    assert node.rejected == 0 and node.accepted == len(sent)
+    assert st.counter == node.state_counter  # what the next answer carries
 
 
 def test_bad_frames_are_rejected_and_counted(rig):
     node, bus = rig
     enable(node, bus)
-    good = P.encode_command(np.full(7, 0.1), 1)
+    good = answer(node, np.full(7, 0.01))
     send(bus, P.COMMAND, good)
     node.cycle()
-    corrupt = bytearray(P.encode_command(np.full(7, 0.1), 2))
+    newest = node.state_counter
+    corrupt = bytearray(P.encode_command(np.full(7, 0.01), newest))
     corrupt[0] ^= 1
     send(bus, P.COMMAND, bytes(corrupt))  # bad CRC
     send(bus, P.COMMAND, good)  # repeated counter
-    send(bus, P.COMMAND, P.encode_command(np.full(7, 0.1), 0))  # stale counter
-    send(bus, P.COMMAND, P.encode_command(np.array([3.0, 0, 0, 0, 0, 0, 0]), 2))  # beyond limit
+    send(bus, P.COMMAND, P.encode_command(np.zeros(7), newest - 25))  # too old a state
+    send(bus, P.COMMAND, P.encode_command(np.zeros(7), newest + 5))  # a state not yet sent
+    send(bus, P.COMMAND, P.encode_command(np.array([3.0, 0, 0, 0, 0, 0, 0]), newest))  # limit
     send(bus, P.COMMAND, good[:8])  # wrong length
     send(bus, 0x123, bytes(8))  # unknown ID
+    bus.send(can.Message(arbitration_id=P.COMMAND, data=good, is_extended_id=True, is_fd=True))
     node.cycle()
-    assert node.counts == {"length": 1, "checksum": 1, "counter": 2, "limit": 1, "unknown_id": 1}
-    assert node.rejected == 6 and node.accepted == 1
+    assert {k: v for k, v in node.counts.items() if v} == {
+        "length": 1,
+        "checksum": 1,
+        "counter": 1,
+        "stale": 1,
+        "future": 1,
+        "limit": 1,
+        "unknown_id": 1,
+        "extended_id": 1,
+    }
+    assert node.rejected == 8 and node.accepted == 1
     for flag in (P.ERR_CHECKSUM, P.ERR_COUNTER, P.ERR_LIMIT, P.ERR_LENGTH, P.ERR_UNKNOWN_ID):
         assert node.errors & flag
+    assert node.mode == P.ENABLED  # bad frames are refused, not reflexes
 
 
 def test_watchdog_decelerates_to_rest_and_latches_a_comm_fault(rig):
     node, bus = rig
     enable(node, bus)
-    dq = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
-    for c in range(1, 40):
-        send(bus, P.COMMAND, P.encode_command(dq, c))
-        node.cycle()
+    last = ramp(node, bus, 6, 1.0, accel=10.0, hold=10)[-1]
     for _ in range(20):  # silence within the window: still enabled
         node.cycle()
     assert node.mode == P.ENABLED
@@ -96,33 +128,45 @@ def test_watchdog_decelerates_to_rest_and_latches_a_comm_fault(rig):
     for _ in range(250):
         node.cycle()
     assert np.abs(node.world.joint_state()[1]).max() < 1e-2
-    send(bus, P.COMMAND, P.encode_command(dq, 41))  # commands do not resume a fault
+    send(bus, P.COMMAND, answer(node, last))  # commands do not resume a fault
     node.cycle()
     assert node.mode == P.COMM_FAULT
     send(bus, P.ENABLE, P.encode_byte(P.ENABLE, P.EnableRequest.RESET, 1))
     node.cycle()
     enable(node, bus)
-    assert node.mode == P.ENABLED
+    assert node.mode == P.ENABLED and node.errors_seen & P.ERR_WATCHDOG
 
 
-def test_estop_stops_at_once_and_latches_until_reset(rig):
+def test_estop_stops_at_once_and_latches_until_released_and_reset(rig):
     node, bus = rig
     enable(node, bus)
-    dq = np.array([0.5, 0, 0, 0, 0, 0, 0])
-    for c in range(1, 30):
-        send(bus, P.COMMAND, P.encode_command(dq, c))
-        node.cycle()
+    last = ramp(node, bus, 0, 0.5, accel=10.0)[-1]
     send(bus, P.ESTOP, P.encode_byte(P.ESTOP, 1, 0))
     node.cycle()
     node.cycle()
-    assert node.mode == P.ESTOPPED
+    assert node.mode == P.ESTOPPED and node.estop_engaged
     assert abs(node.world.joint_state()[1][0]) < 0.05
-    send(bus, P.COMMAND, P.encode_command(dq, 31))
-    # enable alone does not clear it
+    send(bus, P.COMMAND, answer(node, last))
+    # enable alone does not clear it, nor a reset while it is engaged, nor homing
     send(bus, P.ENABLE, P.encode_byte(P.ENABLE, P.EnableRequest.ENABLE, 1))
-    node.cycle()
-    assert node.mode == P.ESTOPPED
     send(bus, P.ENABLE, P.encode_byte(P.ENABLE, P.EnableRequest.RESET, 2))
     node.cycle()
+    node.home(np.array(Q_READY))
+    assert node.mode == P.ESTOPPED and node.counts["estop_engaged"] == 1
+    send(bus, P.ESTOP, P.encode_byte(P.ESTOP, 0, 1))  # its source releases it ...
+    node.cycle()
+    assert node.mode == P.ESTOPPED and not node.estop_engaged  # ... still latched ...
+    send(bus, P.ENABLE, P.encode_byte(P.ENABLE, P.EnableRequest.RESET, 3))  # ... until a reset
+    node.cycle()
     enable(node, bus)
-    assert node.mode == P.ENABLED
+    assert node.mode == P.ENABLED and node.errors == 0
+    assert node.errors_seen & P.ERR_ESTOP  # the record keeps it
+
+
+def test_status_reports_mode_errors_and_the_rejected_count(rig):
+    node, bus = rig
+    send(bus, 0x123, bytes(8))
+    node.cycle()
+    (status,) = [m for m in drain(bus) if m.arbitration_id == P.STATUS]
+    mode, errors, rejected, _ = P.decode_status(bytes(status.data))
+    assert (mode, errors, rejected) == (P.DISABLED, P.ERR_UNKNOWN_ID, 1)

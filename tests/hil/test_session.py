@@ -34,7 +34,15 @@ class Robot:
 
     def __init__(self, world):
         self.world, self.mode, self.errors, self.homed = world, P.ENABLED, 5, 0
+        self.errors_seen = self.errors
         self.on_other = None
+
+    @property
+    def cycles(self):
+        return self.world.i
+
+    def open_books(self):
+        self.errors_seen = self.errors
 
     def home(self, q):
         self.mode, self.errors, self.homed = P.DISABLED, 0, self.homed + 1
@@ -67,8 +75,8 @@ def test_a_continuous_operators_twist_frames_count_as_inputs_from_the_first_non_
     s.begin()
     s.start()
     s.observe(P.frame(P.TWIST, P.encode_twist(np.zeros(3), 0)))  # a still stick: not an input
-    while s.cycle():
-        s.observe(P.frame(P.TWIST, P.encode_twist(np.array([0.0, 0.05, -0.02]), 1)))
+    while s.cycle():  # the operator's counter advances with every frame
+        s.observe(P.frame(P.TWIST, P.encode_twist(np.array([0.0, 0.05, -0.02]), s.k)))
     t = s.end(Instruction(goal=2, target=2))
     assert t.inputs == 2 and t.time_s == pytest.approx((3 - 1) / 10)
 
@@ -82,7 +90,8 @@ def test_a_trial_is_booked_and_its_cube_leaves_the_table():
     s.start()
     s.observe(P.frame(P.BUTTONS, P.encode_byte(P.BUTTONS, 0, 0)))  # none held: not an input
     while s.cycle():
-        s.observe(P.frame(P.BUTTONS, P.encode_byte(P.BUTTONS, 0b10, 1)))
+        s.observe(P.frame(P.BUTTONS, P.encode_byte(P.BUTTONS, 0b10, s.k)))
+        s.observe(P.frame(P.BUTTONS, P.encode_byte(P.BUTTONS, 0b10, s.k)))  # a repeat: no input
     t = s.end(Instruction(goal=2, target=2))
     assert (t.grasped, t.success, t.steps, t.inputs) == (2, True, 3, 2)
     assert t.time_s == pytest.approx((3 - 1) / 10) and t.path_m == pytest.approx(0.25)

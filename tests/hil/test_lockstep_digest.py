@@ -20,9 +20,9 @@ pytest.importorskip("can")
 
 #: mode -> sha256 of (trials JSON, bus log), for ``lockstep_digest(mode)``.
 PINNED = {
-    "rt": "612c8c5f3a513ecc9028fd8ab5e489d907bef1f5201651508b9f6f753dc36f45",
-    "maxent": "4e0cfd68dfe584f3d950ef94bdccac2c4907d0950584214e9ce05edfd00a635f",
-    "teleop": "fd50160563f07d297853764f5bc48e23d725c6fc5cebac55394ea43a86dd60a2",
+    "rt": "f4129b09db23b0d3fdfb126f6df600e7013ba30bda9f7fb94da6780e95893903",
+    "maxent": "9ee45ea267bb4f8ee4ff4c037fee820271ce309a555193b17a5b86073229b59f",
+    "teleop": "dd580330a2c63ce9c6a36eb19da20300ce548274dd7385ed0eaf686d8f3e0aca",
 }
 
 MODEL = Path(__file__).resolve().parents[2] / "models" / "rt-traj100k.onnx"

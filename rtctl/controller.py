@@ -57,6 +57,7 @@ from rtctl.limits import PANDA, Q_READY, JointCommandLimiter
 
 #: dtype kinds ``step`` and ``reset`` take as numbers: bool, signed and unsigned int, float.
 _REAL = "biuf"
+_F64 = np.dtype(np.float64)
 #: What each input of :meth:`Controller.step` must be (for the fault reasons).
 _EXPECTED = {
     "q": "(7,) joint positions [rad] (real numbers)",
@@ -262,7 +263,8 @@ class Controller:
             return f"shapes q {q.shape}, dq {dq.shape}, user {user.shape}; expected (7,) (7,) (3,)"
         if not np.isfinite(np.concatenate((q, dq, user))).all():
             return "non-finite input"
-        if buttons and (np.abs(user) > 1.0).any():
+        # integer buttons: one outside {-1, 0, 1} has a square >= 4, so the sum exceeds 3
+        if buttons and user @ user > 3.0:
             return f"user buttons {[int(b) for b in user]}; expected each -1, 0 or 1"
         if (np.abs(q - self._q_mid) > self._q_half).any():
             return "joint position outside the limits"
@@ -294,11 +296,12 @@ class Controller:
             q_a, dq_a, u_raw = np.asarray(q), np.asarray(dq), np.asarray(user)
         except (TypeError, ValueError, OverflowError):  # ragged nesting and the like
             return self._finish_not_real(q, dq, user, t0)
-        if not (q_a.dtype.kind in _REAL and dq_a.dtype.kind in _REAL and u_raw.dtype.kind in _REAL):
+        uk = u_raw.dtype.kind
+        if not (q_a.dtype.kind in _REAL and dq_a.dtype.kind in _REAL and uk in _REAL):
             return self._finish_not_real(q, dq, user, t0)
-        q = np.asarray(q_a, dtype=np.float64)
-        dq = np.asarray(dq_a, dtype=np.float64)
-        buttons = u_raw.dtype.kind in "biu"
+        q = q_a if q_a.dtype is _F64 else q_a.astype(_F64)
+        dq = dq_a if dq_a.dtype is _F64 else dq_a.astype(_F64)
+        buttons = uk in "biu"
         u = u_raw.astype(np.float64)
         if self._fault is None:
             self._fault = self._check_inputs(q, dq, u, buttons)

@@ -29,6 +29,8 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import signal
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -184,7 +186,7 @@ def run_cached(
     """``fn`` over ``jobs`` (in order), each result also written to ``cache/<key>.json``
     (atomically) as it arrives, so an interrupted benchmark resumes where it stopped; results
     already in the cache are not rerun. Every run is seeded, so neither the cache nor
-    ``workers`` changes a result."""
+    ``workers`` changes a result. Ctrl-C or SIGTERM stops the workers and keeps what finished."""
     from rtctl.progress import Progress
 
     cache.mkdir(parents=True, exist_ok=True)
@@ -207,6 +209,8 @@ def run_cached(
         done[k] = r
         bar.update(extra=f"{j['cell']} {j['method']} seed {j['seed']}")
 
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _interrupt) if main_thread else None
     try:
         if workers <= 1 or len(todo) <= 1:
             for k, j in todo:
@@ -214,10 +218,22 @@ def run_cached(
         else:
             import multiprocessing as mp
 
-            with mp.get_context("spawn").Pool(workers) as pool:
+            # leaving the with-block (also by Ctrl-C or SIGTERM) terminates the workers
+            with mp.get_context("spawn").Pool(workers, _ignore_sigint) as pool:
                 results = pool.imap(fn, [j for _, j in todo], chunksize=1)
                 for (k, j), r in zip(todo, results, strict=True):
                     keep(k, j, r)
     finally:
         bar.close()
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
     return [done[k] for k in keys]
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    """SIGTERM stops a benchmark like Ctrl-C: finished runs stay in the cache."""
+    raise KeyboardInterrupt
+
+
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C

@@ -165,3 +165,48 @@ def test_a_small_benchmark_on_a_scene_file_writes_the_tables_the_json_and_the_he
     png = (out / "study_shared_autonomy_benchmark.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
     assert res["provenance"]["command"].startswith("rtctl study shared-autonomy --scenes")
+
+
+def slow_job(job):
+    """A run that takes a while (top level: the spawn pool imports it)."""
+    import time
+
+    time.sleep(0.4 if job["seed"] < 2 else 30)
+    return {"job": job, "trials": [], "means": {}}
+
+
+def test_sigterm_stops_the_workers_and_keeps_the_finished_runs(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    code = (
+        "from pathlib import Path; from studies.shared_autonomy import bench; "
+        "from tests.studies.test_shared_autonomy_bench import slow_job; "
+        "jobs = [{'cell': 'a/x', 'seed': s, 'method': 'teleop'} for s in range(6)]; "
+        f"bench.run_cached(jobs, 2, Path({str(tmp_path)!r}), 'sha', fn=slow_job)"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", code], start_new_session=True)
+    deadline = time.monotonic() + 60
+    while len(list(tmp_path.glob("*.json"))) < 2 and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(1.0)  # the workers are inside the 30 s jobs now
+    proc.send_signal(signal.SIGTERM)
+    try:
+        proc.wait(timeout=20)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode != 0
+    assert len(list(tmp_path.glob("*.json"))) == 2  # the two finished runs, no torn file
+    left = "?"
+    for _ in range(50):  # the pool's workers (spawn_main) are gone within a few seconds
+        ps = subprocess.run(["pgrep", "-g", str(proc.pid), "-f", "spawn_main"],
+                            capture_output=True, text=True)  # fmt: skip
+        left = ps.stdout.strip()
+        if not left:
+            break
+        time.sleep(0.1)
+    assert left == "", f"workers still running: {left}"

@@ -20,7 +20,8 @@ belief is worth in this cell.
 Overall: every cell weighted equally (the mean of the cell means; success the mean of the
 cells' rates; captured shares from those means); the tests and intervals over the
 (cell, operator) units, each unit's difference being that operator's per-trial mean
-difference.
+difference; besides both MaxEnt variants, every method of a law is also compared with that
+law's uniform bound (``p_vs_rt-uniform``, ``time_vs_rt-uniform``: what its belief adds).
 """
 
 from __future__ import annotations
@@ -148,8 +149,9 @@ def overall_table(
     for m in rows:
         rows[m]["captured_time"] = _captured(rows, m, "time_s")
         rows[m]["captured_path"] = _captured(rows, m, "path_m")
-        for base in BASELINES:
-            if base not in rows or m == base:
+        uniform = BOUNDS.get(LAW[m], (None,))[0]
+        for base in (*BASELINES, uniform):
+            if base is None or base not in rows or m == base:
                 continue
             d = np.array(
                 [

@@ -33,7 +33,8 @@ QUICK_METHODS = "teleop,maxent,maxent-uniform,maxent-oracle"
 
 def wants_benchmark(args: argparse.Namespace) -> bool:
     """Any benchmark option given (else the command reproduces Table II)."""
-    return bool(args.benchmark or args.scenes or args.cells or args.styles or args.methods)
+    opts = (args.benchmark, args.scenes, args.cells, args.styles, args.methods, args.reanalyse)
+    return any(bool(o) for o in opts)
 
 
 def resolve(args: argparse.Namespace) -> dict[str, Any]:
@@ -74,10 +75,32 @@ def resolve(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+def reanalyse(path: str, out: str) -> int:
+    """Rebuild the tables, the Markdown and the heat map of a benchmark JSON from its runs
+    (after a change to the analysis), keeping its settings and provenance."""
+    import json
+
+    try:
+        result = json.loads(Path(path).read_text())
+        s = result["settings"]
+        runs = result["runs"]
+    except (OSError, ValueError, KeyError) as e:
+        raise ConfigError(f"--reanalyse {path}: not a benchmark result ({e})") from None
+    tables, overall, gaps = analyse(runs, s["cells"], tuple(s["methods"]), s["seeds"])
+    result |= {"cells": tables, "overall": overall, "belief_gap": gaps}
+    result["settings"]["precision_cell_s"] = precision(tables)
+    for p in write_bench(out, result):
+        sys.stdout.write(f"wrote {p}\n")
+    return 0
+
+
 def main(args: argparse.Namespace, argv: list[str] | None) -> int:
     """Run the benchmark ``args`` asks for and write its files; returns 0."""
     from rtctl.data import sha256_file
     from studies import _report
+
+    if args.reanalyse:
+        return reanalyse(args.reanalyse, args.out)
 
     sel = resolve(args)
     has_rt = any(m.startswith("rt") for m in sel["methods"])

@@ -28,21 +28,29 @@ def _p(x: float | None) -> str:
     return "–" if x is None else (f"{x:.3f}" if x >= 0.001 else "<0.001")
 
 
+def _uniform(r: dict) -> str:
+    for k, v in r.items():
+        if k.startswith("time_vs_") and k.endswith("-uniform"):
+            p = r.get("p_vs_" + k[len("time_vs_") :])
+            return f"{_ci(v)} (p {_p(p)})" if v and v.get("diff") is not None else "–"
+    return "–"
+
+
 def method_table(rows: dict[str, dict[str, Any]]) -> list[str]:
     """One Markdown table of ``rows`` (method -> row of :mod:`bench_analysis`)."""
     head = (
         "| method | success | time [s] | time w/ penalty [s] | inputs | path/round [m] | "
         "captured time | captured path | Δ time vs maxent [s, 95 %] | p vs maxent | "
-        "p vs maxent-frozen | trials |"
+        "p vs maxent-frozen | Δ time vs its law's uniform bound [s, 95 %] | trials |"
     )
-    out = [head, "|" + "---|" * 12]
+    out = [head, "|" + "---|" * 13]
     for m, r in rows.items():
         out.append(
             f"| {m} | {_f(r['success'], pct=True)} | {_f(r['time_s'])} | "
             f"{_f(r['time_penalised_s'])} | {_f(r['inputs'], 1)} | {_f(r['path_m'], 3)} | "
             f"{_f(r['captured_time'], pct=True)} | {_f(r['captured_path'], pct=True)} | "
             f"{_ci(r.get('time_vs_maxent'))} | {_p(r.get('p_vs_maxent'))} | "
-            f"{_p(r.get('p_vs_maxent-frozen'))} | {r['n_trials']} |"
+            f"{_p(r.get('p_vs_maxent-frozen'))} | {_uniform(r)} | {r['n_trials']} |"
         )
     return out
 

@@ -94,6 +94,12 @@ def build_parser() -> argparse.ArgumentParser:
         "single_axis, hesitant, switch; default all but single_axis and hesitant, the budget)",
     )
     b.add_argument(
+        "--reanalyse",
+        metavar="FILE.json",
+        help="rebuild a benchmark JSON's tables, Markdown and heat map from its runs into --out "
+        "(no runs)",
+    )
+    b.add_argument(
         "--cells", metavar="GLOBS", help="cells to run, e.g. 'paper/*,*/noisy' (default all)"
     )
     b.add_argument(

@@ -165,6 +165,11 @@ def test_a_small_benchmark_on_a_scene_file_writes_the_tables_the_json_and_the_he
     png = (out / "study_shared_autonomy_benchmark.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
     assert res["provenance"]["command"].startswith("rtctl study shared-autonomy --scenes")
+    again = tmp_path / "again"
+    assert cli.main(["--reanalyse", str(out / "study_shared_autonomy_benchmark.json"),
+                     "--out", str(again)]) == 0  # fmt: skip
+    res2 = json.loads((again / "study_shared_autonomy_benchmark.json").read_text())
+    assert res2["cells"] == res["cells"] and res2["provenance"] == res["provenance"]
 
 
 def slow_job(job):

@@ -368,6 +368,7 @@ def _serve(driver: DriverNode, fbus, args: argparse.Namespace) -> bool:
     driver.on_other = on_other
     hb_every = P.every(P.HEARTBEAT["driver"], rate)
     trial, pending, seen = None, None, 0  # seen: JointStates received outside a trial
+    states_in_trial = 0
     t0 = last_rx = time.monotonic()
     while True:
         msg = bus.recv(timeout=2.0 / rate)
@@ -405,7 +406,8 @@ def _serve(driver: DriverNode, fbus, args: argparse.Namespace) -> bool:
         if fbus is not None:
             fbus.advance(driver.steps / rate)
         driver.cycle()
-        if driver.steps % hb_every == 0:
+        states_in_trial += 1  # by received state, not by step: a cycle may step nothing
+        if states_in_trial % hb_every == 0:
             hb = P.encode_heartbeat("driver", 1, driver.steps)
             driver.send(P.HEARTBEAT["driver"], hb)
 

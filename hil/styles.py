@@ -35,7 +35,8 @@ style on the tuning seeds 3000.. (disjoint from the reported seeds 0..999, the o
 calibration seeds 1000.. and the RT tuning seeds 2000..), written to
 ``results/operator_styles.json``. Time per trial is from the first non-zero input to the grasp
 trigger, inputs the 0.1 s ticks with a non-zero input (a button held, the stick pushed),
-both from the operator's recorded ticks (the trial books count ``Buttons`` frames only), and
+both from the operator's recorded ticks (the same figures the trial books count from the
+``Buttons`` and ``Twist`` frames), and
 path / straight is summed over successful trials, as :func:`hil.trial.summarize` does.
 """
 

@@ -59,7 +59,10 @@ def test_drops_and_delays_keep_the_arm_moving_safely():
 @pytest.mark.slow  # ~10 s
 def test_silence_trips_the_watchdog_and_the_arm_stops():
     r = go("silence=300ms@1s")
-    assert r["faults"]["silenced"] >= 70
+    # the driver's commands go silent for longer than the robot's 20-cycle watchdog; once the
+    # robot has faulted, the driver (which steps only on states of an enabled robot) sends no
+    # more, so the injector silences ~the watchdog window, not the whole 75 cycles
+    assert r["faults"]["silenced"] >= 20
     first = r["trials"][0]  # the silence falls in the first trial; the next one resets
     assert first["robot_mode_end"] == "COMM_FAULT" and first["robot_errors"] & (1 << 5)
     assert not first["success"]

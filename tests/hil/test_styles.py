@@ -92,9 +92,7 @@ def test_each_style_completes_a_short_lockstep_teleop_trial(style):
     assert ticks.dtype == (np.float64 if twist else np.int64)
     assert (res.driver["rx_twist"] > 0) == twist
     f = trial_figures(res.to_dict()["trials"][0], steps_per_tick(cfg.rate_hz), cfg.rate_hz)
-    if not twist:  # the trial books count Buttons frames: the same figures
-        assert (f["inputs"], f["time_s"]) == (t.inputs, t.time_s)
-    else:
-        assert f["inputs"] > 0 and t.inputs == 0  # the books see no Buttons frame
+    # the trial books count non-zero Buttons and Twist frames: the same figures
+    assert f["inputs"] > 0 and (f["inputs"], f["time_s"]) == (t.inputs, t.time_s)
     if style == "switch":
         assert t.switch_goal is not None and t.grasped == t.switch_goal

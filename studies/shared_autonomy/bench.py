@@ -59,18 +59,10 @@ METHODS = (
 #: which the 45-minute budget on 2 cores leaves out (measured: the 35-cell grid ran at ~5 runs
 #: per minute, 60 min); ``--styles`` adds them.
 DEFAULT_STYLES = ("six_button", "continuous", "noisy", "laggy", "switch")
-#: The methods of a default run (the budget: ``rt-fusion`` and ``rt-analytic`` on request).
-DEFAULT_METHODS = (
-    "teleop",
-    "maxent-frozen",
-    "maxent",
-    "maxent-uniform",
-    "maxent-oracle",
-    "rt",
-    "rt-paper",
-    "rt-uniform",
-    "rt-oracle",
-)
+#: Methods run only on request (``--methods``): the budget leaves them out of a default run.
+ON_REQUEST = ("rt-fusion", "rt-analytic")
+#: The methods of a default run: every method but :data:`ON_REQUEST`, in report order.
+DEFAULT_METHODS = tuple(m for m in METHODS if m not in ON_REQUEST)
 #: The law each method runs, whose oracle its captured share is measured against.
 LAW = {m: ("teleop" if m == "teleop" else m.split("-")[0]) for m in METHODS}
 BOUNDS = {"rt": ("rt-uniform", "rt-oracle"), "maxent": ("maxent-uniform", "maxent-oracle")}

@@ -20,6 +20,14 @@ from typing import Any
 
 from hil.trial import Trial, summarize
 
+#: What :meth:`RunReport.lines` calls a trial's path and its straight line (``Trial.path_m``,
+#: ``Trial.straight_m``; hil/session.py): the straight line is no lower bound on the path.
+STRAIGHT_NOTE = (
+    "path = the grasp point's travel; straight line = from its start to 0.095 m above the "
+    "target cube's centre",
+    "(the grasp triggers within 7 cm of that centre, below 0.1 m: a path can be shorter)",
+)
+
 
 @dataclass
 class RunReport:
@@ -101,17 +109,20 @@ class RunReport:
             f"hil.run mode={self.mode} seed={self.seed} rate={self.rate_hz:g} Hz "
             f"bus={self.interface}:{self.channel}"
         ]
+        if self.trials:
+            out += [f"  {line}" for line in STRAIGHT_NOTE]
         for t in self.trials:
             out.append(
                 f"  round {t.round} cube {t.goal}: {'ok ' if t.success else 'MISS'} "
                 f"time {t.time_s:5.2f} s  inputs {t.inputs:3d}  path {t.path_m:.3f} m "
-                f"(straight {t.straight_m:.3f})"
+                f"(straight line {t.straight_m:.3f} m)"
             )
         if s["time_s_mean"] is not None:
             out.append(
                 f"  mean time {s['time_s_mean']:.2f} s, inputs {s['inputs_mean']:.1f}, path per "
-                f"round {', '.join(f'{p:.3f}' for p in s['path_per_round_m'])} m, path/straight "
-                f"{s['path_over_straight']:.3f}; {s['success']}/{s['trials']} trials succeeded"
+                f"round {', '.join(f'{p:.3f}' for p in s['path_per_round_m'])} m, "
+                f"path/straight line {s['path_over_straight']:.3f}; "
+                f"{s['success']}/{s['trials']} trials succeeded"
             )
         if self.realtime:
             rt = self.realtime

@@ -52,6 +52,9 @@ class RunReport:
     step_latency_us: dict[str, float | None]
     processes: bool = False
     nodes: dict[str, Any] | None = field(default=None, repr=False)
+    #: the authenticated mode (``hil.secoc``): the key's id and what each node's layer refused,
+    #: by reason; ``None``: the plain protocol
+    auth: dict[str, Any] | None = None
 
     @staticmethod
     def build(
@@ -137,6 +140,18 @@ class RunReport:
             f"  robot accepted {self.robot['accepted']} commands, rejected "
             f"{self.robot['rejected']}; step latency {step}"
         )
+        if self.auth is not None:
+            refused = {
+                f"{node} {why}": n
+                for node, counts in self.auth.items()
+                if isinstance(counts, dict)
+                for why, n in counts.items()
+                if n
+            }
+            out.append(
+                f"  authenticated frames (key {self.auth['key_id']}): "
+                + (", ".join(f"{k} {v}" for k, v in refused.items()) or "nothing refused")
+            )
         return out
 
 

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from rtctl.errors import DataError
+from rtctl.progress import plural
 
 MANIFEST = "manifest.json"
 FORMAT_NAME = "rtctl.trajectories"
@@ -256,6 +257,18 @@ def load(path: str | Path, verify: bool = True) -> TrajectorySet:
             sets.append(read_npz(f))
         return concatenate(sets)
     return read_npz(path)
+
+
+def require(ts: TrajectorySet, path: str | Path, at_least: int, purpose: str) -> TrajectorySet:
+    """``ts`` if it holds at least ``at_least`` trajectories; otherwise a :class:`DataError`
+    naming ``path``, the count and what ``purpose`` (e.g. ``"training"``) needs."""
+    if len(ts) < at_least:
+        raise DataError(
+            path,
+            f"holds {plural(len(ts), 'trajectory', 'trajectories')}; {purpose} needs at least "
+            f"{plural(at_least, 'trajectory', 'trajectories')}",
+        )
+    return ts
 
 
 #: Seed of the project's fixed split (the authors' train_test_split used random_state=42 too).

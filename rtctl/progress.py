@@ -1,4 +1,5 @@
-"""A small dependency-free progress bar for long commands (stderr).
+"""A small dependency-free progress bar for long commands (stderr), and :func:`plural` for
+the counts in their messages.
 
 On a terminal it redraws one line at most 5 times a second; elsewhere (CI logs, pipes) it
 prints a plain line every ``log_every_s`` seconds, so logs stay readable.
@@ -9,6 +10,12 @@ from __future__ import annotations
 import sys
 import time
 from typing import TextIO
+
+
+def plural(n: int, word: str, many: str | None = None) -> str:
+    """``"1 shard"``, ``"3 shards"``: ``n`` and ``word`` in the number ``n`` asks for
+    (``many`` where adding an "s" is wrong, e.g. ``plural(n, "trajectory", "trajectories")``)."""
+    return f"{n} {word if n == 1 else (many or word + 's')}"
 
 
 def _hms(seconds: float) -> str:

@@ -91,10 +91,15 @@ def load_model(path: str | Path) -> tuple[Any, dict[str, Any]]:
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{path}: no such model file")
+    expected = "expected an RT graph made by `rtctl export MODEL.pt`"
+    if path.stat().st_size == 0:
+        raise ConfigError(f"{path}: is empty (0 bytes); {expected}")
     try:
         proto = onnx.load(str(path))
     except Exception as exc:  # onnx raises DecodeError and others for junk
-        raise ConfigError(f"{path}: not an ONNX model ({type(exc).__name__})") from None
+        raise ConfigError(f"{path}: not an ONNX model ({type(exc).__name__}); {expected}") from None
+    if proto.ir_version == 0 or not proto.graph.node:  # protobuf parses some junk as a message
+        raise ConfigError(f"{path}: not an ONNX model (no IR version or no graph); {expected}")
     meta = {p.key: p.value for p in proto.metadata_props}
     if meta.get("rtctl.model_kind") != MODEL_KIND:
         raise ConfigError(

@@ -288,6 +288,60 @@ def _raise_interrupt(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
+def _flat(d: Any, prefix: str = "") -> dict[str, Any]:
+    """``{"world": {"steps_per_tick": 5}}`` -> ``{"world.steps_per_tick": 5}``."""
+    if not isinstance(d, dict):
+        return {prefix: d}
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        out |= _flat(v, f"{prefix}.{k}" if prefix else str(k))
+    return out
+
+
+def settings_differences(made: Any, asked: dict[str, Any]) -> str:
+    """``"seed=1, this run asks seed=2"``: the fields where a directory's generator settings
+    ``made`` and this run's ``asked`` differ (dotted names, both values)."""
+    a, b = _flat(made if isinstance(made, dict) else {}), _flat(asked)
+    keys = [k for k in b if a.get(k, "<absent>") != b[k]] + [k for k in a if k not in b]
+    if not keys:
+        return "other settings"
+    return (
+        ", ".join(f"{k}={a.get(k, '<absent>')}" for k in keys)
+        + ", this run asks "
+        + ", ".join(f"{k}={b.get(k, '<absent>')}" for k in keys)
+    )
+
+
+def check_out(out: str | Path, config: GeneratorConfig) -> None:
+    """Refuse, before any work, an ``out`` that generating ``config`` cannot use: a file, a
+    directory holding other files but no manifest, or a dataset made with other settings.
+
+    Raises:
+        ConfigError: ``out`` is a file or a foreign directory.
+        DataError: ``out`` holds a dataset made with other settings (naming the fields).
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"{out}: exists and is not a directory; --out expects a directory")
+    if not out.is_dir():
+        return
+    if not (out / dataset.MANIFEST).is_file():
+        if any(not f.name.endswith(".tmp") for f in out.iterdir()):
+            raise ConfigError(
+                f"{out}: holds files but no {dataset.MANIFEST}, so it is no dataset directory; "
+                "use a new or empty directory for --out"
+            )
+        return
+    m = dataset.read_manifest(out)
+    cfg = json.loads(json.dumps(config.to_dict()))
+    if m.get("config") != cfg:
+        raise DataError(
+            out,
+            f"made with different settings: {settings_differences(m.get('config'), cfg)}; "
+            "use another --out or the same settings",
+        )
+
+
 def _resume_state(out: Path, config: GeneratorConfig) -> dict[str, Any]:
     """Load an existing manifest for ``config`` (or start one); keep only verified shards."""
     cfg = json.loads(json.dumps(config.to_dict()))
@@ -296,9 +350,9 @@ def _resume_state(out: Path, config: GeneratorConfig) -> dict[str, Any]:
         m = dataset.read_manifest(out)
         if m.get("config") != cfg:
             raise DataError(
-                path,
-                "this directory holds a dataset made with different settings "
-                f"(field 'config' = {m.get('config')}); use another --out or delete it",
+                out,
+                f"made with different settings: {settings_differences(m.get('config'), cfg)}; "
+                "use another --out or the same settings",
             )
         good = []
         for s in m["shards"]:
@@ -341,6 +395,7 @@ def generate(
     if workers < 1:
         raise ConfigError(f"workers={workers}; expected >= 1")
     out = Path(out)
+    check_out(out, config)
     out.mkdir(parents=True, exist_ok=True)
     for tmp in out.glob("*.tmp"):
         tmp.unlink()

@@ -18,7 +18,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+import signal
 import subprocess
+import threading
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -33,7 +35,7 @@ from export.losses import LossConfig, future_velocity_units, rt_loss
 from export.model import ExponentialVelocity, RTConfig
 from export.windows import ade_fde, chunk_windows
 from rtctl import data
-from rtctl.errors import ConfigError
+from rtctl.errors import ConfigError, DataError
 from rtctl.progress import Progress
 
 
@@ -243,14 +245,44 @@ def _new_record(
     }
 
 
-def _resume(ckpt_path: Path, cfg: TrainConfig, record: dict, model, opt, data_path):
-    """Load a run's checkpoint into ``model`` and ``opt``; returns ``(epoch, batch,
-    iteration, record)``. Refuses a checkpoint made with other settings or other data."""
-    state = torch.load(ckpt_path, map_location="cpu", weights_only=False)
-    if state["record"]["config"] != json.loads(json.dumps(asdict(cfg))):
+#: What a training checkpoint holds (``train``'s ``save_state``).
+CHECKPOINT_KEYS = ("model", "optimizer", "torch_rng", "epoch", "batch", "iteration", "record")
+
+
+def read_checkpoint(ckpt_path: Path, cfg: TrainConfig, data_path) -> dict[str, Any]:
+    """A run's ``checkpoint.pt``, checked before any work: readable and whole, made with
+    ``cfg`` and on the data at ``data_path``.
+
+    Raises:
+        ConfigError: one line naming the file and what is wrong with it.
+    """
+    try:
+        state = torch.load(ckpt_path, map_location="cpu", weights_only=False)
+    except Exception as exc:  # torch raises many kinds for a truncated or foreign file
+        raise ConfigError(
+            f"{ckpt_path}: cannot be read as a training checkpoint ({type(exc).__name__}: "
+            "truncated or corrupt); delete it to start the run over"
+        ) from None
+    try:
+        made, trained_on = state["record"]["config"], state["record"]["data"]["sha256"]
+        whole = all(k in state for k in CHECKPOINT_KEYS)
+    except (KeyError, TypeError, IndexError):
+        whole = False
+    if not whole:
+        raise ConfigError(
+            f"{ckpt_path}: lacks the fields of a training checkpoint ({', '.join(CHECKPOINT_KEYS)}"
+            "); delete it to start the run over"
+        )
+    if made != json.loads(json.dumps(asdict(cfg))):
         raise ConfigError(f"{ckpt_path}: was made with other settings; cannot resume with these")
-    if state["record"]["data"]["sha256"] != record["data"]["sha256"]:
+    if trained_on != data_hash(data_path):
         raise ConfigError(f"{ckpt_path}: was trained on other data than {data_path}")
+    return state
+
+
+def _resume(state: dict[str, Any], model, opt):
+    """Load a checkpoint :func:`read_checkpoint` gave into ``model`` and ``opt``; returns
+    ``(epoch, batch, iteration, record)``."""
     model.load_state_dict(state["model"])
     opt.load_state_dict(state["optimizer"])
     torch.set_rng_state(state["torch_rng"])
@@ -285,6 +317,55 @@ def _epoch_entry(epoch: int, it: int, wall_s: float, cfg, sums: dict, metrics: d
     }
 
 
+class StopSignals:
+    """While active (in the main thread), Ctrl-C and SIGTERM ask the training loop to stop at
+    the next whole batch, where it writes a checkpoint, instead of killing it mid-step; a
+    second Ctrl-C interrupts at once. ``received`` is the first signal's number, or ``None``."""
+
+    def __init__(self) -> None:
+        self.received: int | None = None
+        self._previous: dict[int, Any] = {}
+
+    def _handle(self, signum: int, frame: object) -> None:
+        if self.received is not None and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        self.received = signum
+
+    def __enter__(self) -> StopSignals:
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+
+def _prepare(data_path, out: Path, cfg: TrainConfig, resume: bool):
+    """Check ``out``, the data and (with ``resume``) the checkpoint before any work; returns
+    ``(ts, bank, val, state)`` (``state`` the checkpoint to resume from, or ``None``)."""
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"{out}: exists and is not a directory; --out expects a run directory")
+    if out.is_dir() and any(out.iterdir()) and not resume:
+        raise ConfigError(
+            f"{out}: already holds a run; pass --resume to continue it or pick another --out"
+        )
+    ts = data.require(data.load(data_path), data_path, 3, "training (train/val/test splits)")
+    ckpt_path = out / "checkpoint.pt"
+    state = read_checkpoint(ckpt_path, cfg, data_path) if resume and ckpt_path.is_file() else None
+    split = data.split_indices(len(ts))
+    bank = sequence_bank(ts.subset(split["train"]))
+    val = chunk_windows(ts.subset(split["val"]), present=8)
+    if not len(bank) or not len(val):
+        raise DataError(
+            data_path,
+            f"its {'train' if not len(bank) else 'validation'} split has no trajectory long "
+            "enough for a window (1.5 s for training, 2 s for validation, at 10 Hz)",
+        )
+    return ts, bank, val, state
+
+
 def train(
     data_path: str | Path,
     out: str | Path,
@@ -297,20 +378,14 @@ def train(
     """Train (or resume) into ``out``; returns the training record.
 
     ``stop_after_iterations`` ends the run early as if it were killed right after a checkpoint
-    (for tests of ``resume``).
+    (for tests of ``resume``). Ctrl-C or SIGTERM stop it the same way (status
+    ``"interrupted"``, :class:`StopSignals`). Everything is checked before ``out`` is made.
     """
     out = Path(out)
     ckpt_path = out / "checkpoint.pt"
-    if out.exists() and any(out.iterdir()) and not resume:
-        raise ConfigError(
-            f"{out}: already holds a run; pass --resume to continue it or pick another --out"
-        )
+    ts, bank, val, state = _prepare(data_path, out, cfg, resume)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(cfg.threads)
-    ts = data.load(data_path)
-    split = data.split_indices(len(ts))
-    bank = sequence_bank(ts.subset(split["train"]))
-    val = chunk_windows(ts.subset(split["val"]), present=8)
     n_batches = -(-len(bank) // cfg.batch_size)
 
     if cfg.model == "exp":
@@ -320,8 +395,8 @@ def train(
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     record = _new_record(cfg, command, data_path, len(ts), len(bank), len(val))
     epoch, start_batch, it = 0, 0, 0
-    if resume and ckpt_path.is_file():
-        epoch, start_batch, it, record = _resume(ckpt_path, cfg, record, model, opt, data_path)
+    if state is not None:
+        epoch, start_batch, it, record = _resume(state, model, opt)
     t_run = time.monotonic()
     wall0 = record["wall_s"]
     last_ckpt = time.monotonic()
@@ -348,51 +423,55 @@ def train(
 
     model.train()
     stopped = None
-    while epoch < cfg.epochs and stopped is None:
-        rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, epoch]))
-        w = sample_windows(bank, rng)
-        perm = rng.permutation(len(w))
-        H = torch.from_numpy(w.history.astype(np.float32))
-        F_ = torch.from_numpy(w.future.astype(np.float32))
-        sums: dict[str, float] = record.pop("_partial", {}) if start_batch else {}
-        for b in range(start_batch, n_batches):
-            idx = torch.from_numpy(perm[b * cfg.batch_size : (b + 1) * cfg.batch_size])
-            it += 1
-            for g in opt.param_groups:
-                g["lr"] = cfg.lr_at(it)
-            loss, terms = batch_loss(model, cfg.model, H[idx], F_[idx], it, cfg)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_value_(model.parameters(), cfg.grad_clip_value)
-            opt.step()
-            for k, v in terms.items():
-                sums[k] = sums.get(k, 0.0) + v
-            sums["n"] = sums.get("n", 0) + 1
-            if bar:
-                bar.update(extra=f"loss {terms['loss']:.3f} lr {cfg.lr_at(it):.1e}")
-            over_time = (
-                cfg.max_minutes is not None and (time.monotonic() - t_run) > 60 * cfg.max_minutes
-            )
-            killed = stop_after_iterations is not None and it >= stop_after_iterations
-            if time.monotonic() - last_ckpt > cfg.checkpoint_every_s or over_time or killed:
-                record["_partial"] = sums
-                save_state(epoch, b + 1)
-                record.pop("_partial")
-                last_ckpt = time.monotonic()
-                if over_time or killed:
-                    stopped = "time limit" if over_time else "stopped"
-                    break
-        if stopped:
-            break
-        metrics = validate(model, cfg.model, val)
-        entry = _epoch_entry(epoch, it, wall0 + time.monotonic() - t_run, cfg, sums, metrics)
-        record["epochs"].append(entry)
-        if record["best"] is None or metrics["ade_mm"] < record["best"]["val_t8_ml"]["ade_mm"]:
-            record["best"] = entry
-            _save_best(out, model, cfg, record, epoch, metrics, w)
-        epoch, start_batch = epoch + 1, 0
-        save_state(epoch, 0)
-        last_ckpt = time.monotonic()
+    with StopSignals() as signals:
+        while epoch < cfg.epochs and stopped is None:
+            rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, epoch]))
+            w = sample_windows(bank, rng)
+            perm = rng.permutation(len(w))
+            H = torch.from_numpy(w.history.astype(np.float32))
+            F_ = torch.from_numpy(w.future.astype(np.float32))
+            sums: dict[str, float] = record.pop("_partial", {}) if start_batch else {}
+            for b in range(start_batch, n_batches):
+                idx = torch.from_numpy(perm[b * cfg.batch_size : (b + 1) * cfg.batch_size])
+                it += 1
+                for g in opt.param_groups:
+                    g["lr"] = cfg.lr_at(it)
+                loss, terms = batch_loss(model, cfg.model, H[idx], F_[idx], it, cfg)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                torch.nn.utils.clip_grad_value_(model.parameters(), cfg.grad_clip_value)
+                opt.step()
+                for k, v in terms.items():
+                    sums[k] = sums.get(k, 0.0) + v
+                sums["n"] = sums.get("n", 0) + 1
+                if bar:
+                    bar.update(extra=f"loss {terms['loss']:.3f} lr {cfg.lr_at(it):.1e}")
+                run_s = time.monotonic() - t_run
+                over_time = cfg.max_minutes is not None and run_s > 60 * cfg.max_minutes
+                killed = stop_after_iterations is not None and it >= stop_after_iterations
+                killed = killed or signals.received is not None
+                if time.monotonic() - last_ckpt > cfg.checkpoint_every_s or over_time or killed:
+                    record["_partial"] = sums
+                    save_state(epoch, b + 1)
+                    record.pop("_partial")
+                    last_ckpt = time.monotonic()
+                    if over_time or killed:
+                        stopped = "time limit" if over_time else "stopped"
+                        stopped = "interrupted" if signals.received else stopped
+                        break
+            if stopped:
+                break
+            metrics = validate(model, cfg.model, val)
+            entry = _epoch_entry(epoch, it, wall0 + time.monotonic() - t_run, cfg, sums, metrics)
+            record["epochs"].append(entry)
+            if record["best"] is None or metrics["ade_mm"] < record["best"]["val_t8_ml"]["ade_mm"]:
+                record["best"] = entry
+                _save_best(out, model, cfg, record, epoch, metrics, w)
+            epoch, start_batch = epoch + 1, 0
+            save_state(epoch, 0)
+            last_ckpt = time.monotonic()
+            if signals.received is not None:  # came during the validation: stop here
+                stopped = "interrupted"
     if bar:
         bar.close()
     record["status"] = stopped or "finished"

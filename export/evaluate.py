@@ -14,6 +14,7 @@ Protocols, both deterministic: ``t8`` (every 20-frame chunk, present index 8) an
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -24,8 +25,28 @@ from export import baselines, checkpoint
 from export.losses import nll_positions
 from export.windows import Windows, ade_fde, chunk_windows
 from rtctl import data
+from rtctl.errors import DataError
+from rtctl.progress import Progress, plural
 
 PROTOCOLS = ("t8", "t3-7")
+#: Passes over each batch of windows an RT model makes (most likely, modes, samples, NLL).
+RT_PASSES = 4
+#: Called with a number of windows just evaluated (a progress bar's ``update``).
+OnProgress = Callable[[int], None]
+
+
+def _passes(n: int, passes: int, on_progress: OnProgress | None) -> Callable[[], None]:
+    """A function to call after each of ``passes`` passes over ``n`` windows: together the
+    calls report the ``n`` windows to ``on_progress`` in nearly equal whole parts."""
+    done = 0
+
+    def step() -> None:
+        nonlocal done
+        if on_progress is not None:
+            on_progress(n * (done + 1) // passes - n * done // passes)
+        done += 1
+
+    return step
 
 
 def protocol_windows(ts: data.TrajectorySet, protocol: str) -> Windows:
@@ -56,28 +77,35 @@ def predictor_metrics(
     seed: int = 0,
     batch: int = 2048,
     residual_cov: Any = None,
+    on_progress: OnProgress | None = None,
 ) -> dict[str, Any]:
     """ADE/FDE (and for RT the multi-modal metrics and NLL) of a model on windows ``w``.
 
     Deterministic predictors get an NLL too when their checkpoint holds the per-step Gaussian
-    of their training residuals (``residual_cov``)."""
+    of their training residuals (``residual_cov``). ``on_progress`` hears of the windows done."""
     model.eval()
     gen = torch.Generator().manual_seed(seed)
     ml, modes, samples, nll = [], [], [], []
     for s in range(0, len(w), batch):
         h = torch.from_numpy(w.history[s : s + batch].astype(np.float32))
         if kind == "rt":
+            step = _passes(len(h), RT_PASSES, on_progress)
             ml.append(model.predict(h, mode="ml")["pos"][:, 0].double().numpy())
+            step()
             modes.append(model.predict(h, mode="modes")["pos"].double().numpy())
+            step()
             samples.append(
                 model.predict(h, mode="samples", n_samples=n_samples, generator=gen)["pos"]
                 .double()
                 .numpy()
             )
+            step()
             f = torch.from_numpy(w.future[s : s + batch].astype(np.float32))
             nll.append(nll_positions(model, h, f).double().numpy())
+            step()
         else:
             ml.append(model(h)[1].double().numpy())
+            _passes(len(h), 1, on_progress)()
     out: dict[str, Any] = {"most_likely": _mm(ade_fde(np.concatenate(ml), w.future))}
     if kind != "rt" and residual_cov is not None:
         cov = np.broadcast_to(np.asarray(residual_cov)[None, None], (len(w), 1, 12, 3, 3))
@@ -91,23 +119,33 @@ def predictor_metrics(
 
 
 def onnx_metrics(
-    path: str | Path, w: Windows, n_samples: int = 20, seed: int = 0, batch: int = 2048
+    path: Any,
+    w: Windows,
+    n_samples: int = 20,
+    seed: int = 0,
+    batch: int = 2048,
+    on_progress: OnProgress | None = None,
 ) -> dict[str, Any]:
-    """The RT metrics of an exported ``.onnx`` model, run by :class:`rtctl.Predictor` (the
-    deploy path, no torch). Most likely, modes and NLL match the checkpoint's to rounding; the
-    samples are drawn by numpy, so best-of-N agrees only statistically."""
+    """The RT metrics of an exported ``.onnx`` model (a path, or a :class:`rtctl.Predictor`
+    already made of one), run by :class:`rtctl.Predictor` (the deploy path, no torch). Most
+    likely, modes and NLL match the checkpoint's to rounding; the samples are drawn by numpy,
+    so best-of-N agrees only statistically."""
     from rtctl.predictor import Predictor
 
-    p = Predictor(path)
+    p = path if isinstance(path, Predictor) else Predictor(path)
     rng = np.random.default_rng(seed)
     ml, modes, samples, nll = [], [], [], []
     for s in range(0, len(w), batch):
+        step = _passes(len(w.history[s : s + batch]), RT_PASSES - 1, on_progress)
         enc = p.encode_states(w.history[s : s + batch])
         bp = p.decode(enc)
         ml.append(bp.most_likely.astype(np.float64))
         modes.append(bp.modes.astype(np.float64))
+        step()
         samples.append(p.sample(enc, n_samples, rng))
+        step()
         nll.append(mixture_nll(bp.mode_probs, bp.modes, bp.position_covs, w.future[s : s + batch]))
+        step()
     return {
         "most_likely": _mm(ade_fde(np.concatenate(ml), w.future)),
         f"best_of_{p.K}_modes": _mm(ade_fde(np.concatenate(modes), w.future)),
@@ -140,43 +178,78 @@ def baseline_metrics(w: Windows) -> dict[str, Any]:
 
 
 def evaluation_set(path: str | Path) -> tuple[data.TrajectorySet, str]:
-    """The test split of a dataset directory, or every trajectory of a single ``.npz``."""
+    """The test split of a dataset directory, or every trajectory of a single ``.npz``.
+
+    Raises:
+        DataError: too few trajectories to evaluate on (3 for a directory's split, else 1).
+    """
     ts = data.load(path)
     if Path(path).is_dir():
+        data.require(ts, path, 3, "evaluation (on its test split)")
         return ts.subset(data.split_indices(len(ts))["test"]), "test split"
-    return ts, "all trajectories"
+    return data.require(ts, path, 1, "evaluation"), "all trajectories"
+
+
+def load_models(model_paths: list[str | Path]) -> list[tuple[str, Any, dict[str, Any]]]:
+    """``(name, model, blob)`` of each ``.pt`` checkpoint or ``.onnx`` graph (a
+    :class:`rtctl.Predictor`, blob ``{"model": "rt-onnx"}``); every file is checked first."""
+    from rtctl.predictor import Predictor
+
+    return [
+        (str(p), Predictor(p), {"model": "rt-onnx"})
+        if str(p).endswith(".onnx")
+        else (str(p), *checkpoint.load(p))
+        for p in model_paths
+    ]
 
 
 def evaluate(
-    model_paths: list[str | Path], data_path: str | Path, n_samples: int = 20, seed: int = 0
+    model_paths: list[str | Path],
+    data_path: str | Path,
+    n_samples: int = 20,
+    seed: int = 0,
+    progress: bool = False,
 ) -> dict[str, Any]:
-    """Evaluate checkpoints and the baselines on both protocols."""
+    """Evaluate checkpoints and the baselines on both protocols (with a progress bar on
+    stderr if ``progress``). The model files are checked before the data is read."""
+    models = load_models(model_paths)
     ts, which = evaluation_set(data_path)
+    windows = {proto: protocol_windows(ts, proto) for proto in PROTOCOLS}
+    if not len(windows["t8"]):
+        raise DataError(
+            data_path,
+            f"no trajectory of its {which} is long enough for one 20-frame window "
+            "(2 s at 10 Hz); evaluation needs at least one",
+        )
     result: dict[str, Any] = {
         "data": str(data_path),
         "subset": which,
         "trajectories": len(ts),
         "protocols": {},
     }
-    models = [
-        (str(p), None, {"model": "rt-onnx"})
-        if str(p).endswith(".onnx")
-        else (str(p), *checkpoint.load(p))
-        for p in model_paths
-    ]
-    for proto in PROTOCOLS:
-        w = protocol_windows(ts, proto)
+    total = len(models) * sum(len(w) for w in windows.values())
+    bar = Progress(total, desc="evaluate", unit="window") if progress else None
+    tick = bar.update if bar else None
+    for proto, w in windows.items():
         entry: dict[str, Any] = {"windows": len(w), "baselines": baseline_metrics(w), "models": {}}
         for name, model, blob in models:
             metrics = (
-                onnx_metrics(name, w, n_samples, seed)
-                if model is None
+                onnx_metrics(model, w, n_samples, seed, on_progress=tick)
+                if blob["model"] == "rt-onnx"
                 else predictor_metrics(
-                    model, blob["model"], w, n_samples, seed, residual_cov=blob.get("residual_cov")
+                    model,
+                    blob["model"],
+                    w,
+                    n_samples,
+                    seed,
+                    residual_cov=blob.get("residual_cov"),
+                    on_progress=tick,
                 )
             )
             entry["models"][name] = {"kind": blob["model"], **metrics}
         result["protocols"][proto] = entry
+    if bar:
+        bar.close()
     return result
 
 
@@ -184,12 +257,12 @@ def markdown(result: dict[str, Any]) -> str:
     """A table per protocol: rows = predictors and modes, ADE/FDE [mm]."""
     lines = [
         f"Evaluation on {result['data']} "
-        f"({result['subset']}, {result['trajectories']} trajectories)",
+        f"({result['subset']}, {plural(result['trajectories'], 'trajectory', 'trajectories')})",
         "",
     ]
     for proto, e in result["protocols"].items():
         lines += [
-            f"### protocol {proto} ({e['windows']} windows)",
+            f"### protocol {proto} ({plural(e['windows'], 'window')})",
             "",
             "| predictor | ADE [mm] | FDE [mm] | NLL |",
             "|---|---|---|---|",

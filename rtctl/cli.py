@@ -9,13 +9,22 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import shlex
+import signal
 import sys
+import tempfile
+import threading
 from collections.abc import Sequence
+from pathlib import Path
 from types import ModuleType
 
 from rtctl.argtypes import nonneg_int as _nonneg_int
 from rtctl.argtypes import positive_int as _positive_int
-from rtctl.errors import RtctlError
+from rtctl.errors import ConfigError, RtctlError
+from rtctl.progress import plural
+
+#: Exit status of a refused input (argparse's too) and of an interrupted run (128 + SIGINT).
+EXIT_REFUSED, EXIT_INTERRUPTED = 2, 130
 
 
 def _extra(module: str, extra: str, command: str) -> ModuleType:
@@ -28,7 +37,44 @@ def _extra(module: str, extra: str, command: str) -> ModuleType:
         ) from exc
 
 
+def check_output(path: str | Path, option: str, directory: bool = False) -> Path:
+    """Refuse, before any work, an output path the command could not write: an existing
+    directory where a file is expected (or a file where a directory is), a path under a
+    regular file, or a place that takes no new files (``/proc``, a read-only mount). Nothing
+    is created or changed.
+
+    Raises:
+        ConfigError: one line naming the path and the option.
+    """
+    p = Path(path)
+    expects = f"{option} expects a {'directory' if directory else 'file'}"
+    if p.exists():
+        if directory and not p.is_dir():
+            raise ConfigError(f"{p}: exists and is not a directory; {expects}")
+        if not directory and p.is_dir():
+            raise ConfigError(f"{p}: is a directory; {expects}")
+        if not directory:
+            try:
+                open(p, "ab").close()  # opening to append changes nothing
+            except OSError as exc:
+                raise ConfigError(f"{p}: cannot be written ({exc.strerror}); {expects}") from None
+            return p
+    anchor = p if p.is_dir() else p.parent
+    while not anchor.exists() and anchor != anchor.parent:
+        anchor = anchor.parent
+    if not anchor.is_dir():
+        raise ConfigError(f"{p}: {anchor} is a file, not a directory; {expects}")
+    try:
+        tempfile.TemporaryFile(dir=anchor).close()
+    except OSError as exc:
+        raise ConfigError(
+            f"{p}: {anchor} takes no new files ({exc.strerror}); {expects} where you can write"
+        ) from None
+    return p
+
+
 def _cmd_generate(args: argparse.Namespace) -> int:
+    check_output(args.out, "--out", directory=True)
     datagen = _extra("hil.datagen", "sim", "generate")
     WorldConfig = _extra("hil.world", "sim", "generate").WorldConfig
     config = datagen.GeneratorConfig(
@@ -38,10 +84,12 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         shard_size=args.shard_size,
         world=WorldConfig(steps_per_tick=args.steps_per_tick),
     )
+    datagen.check_out(args.out, config)
     m = datagen.generate(config, args.out, workers=args.workers, progress=not args.quiet)
     print(
-        f"{args.out}: {m['count']} trajectories in {len(m['shards'])} shards, "
-        f"{m['discarded']} of {m['attempts']} attempts discarded "
+        f"{args.out}: {plural(m['count'], 'trajectory', 'trajectories')} in "
+        f"{plural(len(m['shards']), 'shard')}, "
+        f"{m['discarded']} of {plural(m['attempts'], 'attempt')} discarded "
         f"({100 * m['discard_rate']:.1f} %), "
         f"this run {m['wall_s_last_run']:.1f} s"
     )
@@ -49,6 +97,7 @@ def _cmd_generate(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
+    check_output(args.out, "--out", directory=True)
     training = _extra("export.train", "train", "train")
     cfg = training.TrainConfig(
         model=args.model,
@@ -59,39 +108,91 @@ def _cmd_train(args: argparse.Namespace) -> int:
         batch_size=args.batch_size,
     )
     cfg = training.apply_overrides(cfg, args.set)
-    command = "rtctl " + " ".join(sys.argv[1:]) if sys.argv else ""
-    rec = training.train(args.data, args.out, cfg, resume=args.resume, command=command)
+    command = "rtctl " + shlex.join(args.argv)
+    resume = command if args.resume else command + " --resume"
+    ckpt = Path(args.out) / "checkpoint.pt"
+    try:
+        rec = training.train(
+            args.data,
+            args.out,
+            cfg,
+            resume=args.resume,
+            command=command,
+            progress=not args.quiet,
+        )
+    except KeyboardInterrupt:  # a second Ctrl-C, or one before the training loop
+        if ckpt.is_file():
+            raise _Interrupted(
+                f"{ckpt} keeps the last checkpoint; continue with: {resume}"
+            ) from None
+        raise _Interrupted("no checkpoint was written yet; rerun the same command") from None
+    if rec["status"] == "interrupted":
+        raise _Interrupted(f"{ckpt} keeps the run; continue with: {resume}")
     best = rec["best"]
     if best:
         m = best["val_t8_ml"]
         print(
-            f"{args.out}: {rec['status']} after {len(rec['epochs'])} epochs, "
+            f"{args.out}: {rec['status']} after {plural(len(rec['epochs']), 'epoch')}, "
             f"{rec['wall_s']:.0f} s; best val ADE/FDE {m['ade_mm']:.2f}/{m['fde_mm']:.2f} mm "
             f"(epoch {best['epoch']}) -> {args.out}/model.pt"
         )
     else:
-        print(f"{args.out}: {rec['status']} before the first epoch ended; --resume continues it")
+        print(f"{args.out}: {rec['status']} before the first epoch ended; continue with: {resume}")
     return 0
+
+
+class _Interrupted(Exception):
+    """A run stopped by Ctrl-C or SIGTERM; the message says what was kept and how to go on."""
+
+
+#: Image formats ``--figure`` can write (matplotlib's, by file suffix; none means PNG).
+FIGURE_SUFFIXES: tuple[str, ...] = ("", ".png", ".pdf", ".svg", ".svgz", ".jpg", ".jpeg")
+FIGURE_SUFFIXES += (".eps", ".ps", ".tif", ".tiff", ".webp")
+
+
+def _check_evaluate_outputs(args: argparse.Namespace) -> None:
+    """``rtctl evaluate``'s outputs and the --figure model, checked before the evaluation."""
+    if args.out:
+        if Path(args.out).suffix == ".md":
+            raise ConfigError(
+                f"{args.out}: --out names the JSON file (its Markdown goes beside it as .md); "
+                "give it a .json name"
+            )
+        check_output(args.out, "--out")
+        check_output(Path(args.out).with_suffix(".md"), "--out (its .md)")
+    if args.figure:
+        check_output(args.figure, "--figure")
+        if Path(args.figure).suffix.lower() not in FIGURE_SUFFIXES:
+            raise ConfigError(
+                f"{args.figure}: --figure cannot write {Path(args.figure).suffix!r} images; "
+                f"expected one of {', '.join(s for s in FIGURE_SUFFIXES if s)}"
+            )
+        if str(args.models[0]).endswith(".onnx"):
+            raise ConfigError(
+                f"--figure draws the first model, an RT checkpoint (.pt); {args.models[0]} is "
+                "an ONNX graph"
+            )
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     import numpy as np
 
+    _check_evaluate_outputs(args)
     ev = _extra("export.evaluate", "train", "evaluate")
-    result = ev.evaluate(args.models, args.data, n_samples=args.samples, seed=args.seed)
+    if args.figure:
+        fig = _extra("export.figures", "train", "evaluate")
+        model, blob = _extra("export.checkpoint", "train", "evaluate").load(args.models[0])
+        if blob["model"] != "rt":
+            raise RtctlError(f"--figure draws an RT model; {args.models[0]} is {blob['model']!r}")
+    result = ev.evaluate(
+        args.models, args.data, n_samples=args.samples, seed=args.seed, progress=not args.quiet
+    )
     print(json.dumps(result, indent=1) if args.json else ev.markdown(result))
     if args.out:
-        from pathlib import Path
-
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
         Path(args.out).with_suffix(".md").write_text(ev.markdown(result) + "\n")
     if args.figure:
-        fig = _extra("export.figures", "train", "evaluate")
-        ckpt = _extra("export.checkpoint", "train", "evaluate")
-        model, blob = ckpt.load(args.models[0])
-        if blob["model"] != "rt":
-            raise RtctlError(f"--figure draws an RT model; {args.models[0]} is {blob['model']!r}")
         ts, _ = ev.evaluation_set(args.data)
         w = ev.protocol_windows(ts, "t8")
         rows = [int(r) for r in np.linspace(0, len(w) - 1, 4)]
@@ -100,17 +201,16 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    onnx_export = _extra("export.onnx", "train", "export")
-    from pathlib import Path
-
     out = Path(args.output) if args.output else Path(args.model).with_suffix(".onnx")
+    check_output(out, "-o/--output")
+    onnx_export = _extra("export.onnx", "train", "export")
     meta = onnx_export.export(
         args.model, out, horizon=args.decode_steps, decode_chunk=args.decode_chunk
     )
     print(
         f"wrote {out} ({out.stat().st_size / 1e3:.0f} kB): K={meta['rtctl.K']}, "
         f"history {meta['rtctl.history']} x {meta['rtctl.dt_s']} s, "
-        f"{meta['rtctl.decode_steps']} decode steps, opset {onnx_export.OPSET}"
+        f"{plural(int(meta['rtctl.decode_steps']), 'decode step')}, opset {onnx_export.OPSET}"
     )
     return 0
 
@@ -157,12 +257,10 @@ def _format_info(path: str, stats: dict, manifest: dict | None) -> str:
 
 
 def _cmd_data_info(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from rtctl import data
 
     p = Path(args.path)
-    ts = data.load(p)
+    ts = data.require(data.load(p), p, 1, "`rtctl data info`")
     stats = data.statistics(ts)
     if len(ts) >= 3:
         split = data.split_indices(len(ts))
@@ -226,7 +324,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="10 ms physics steps per 20 Hz tick (default 5; 6-7 mimic the authors' GUI lag)",
     )
     g.add_argument("--quiet", action="store_true", help="no progress bar")
-    g.set_defaults(func=_cmd_generate)
+    g.set_defaults(func=_cmd_generate, on_interrupt="rerun the same command to resume")
 
     t = sub.add_parser(
         "train",
@@ -260,6 +358,7 @@ def build_parser() -> argparse.ArgumentParser:
         "(repeatable; the fields of TrainConfig, RTConfig and LossConfig)",
     )
     t.add_argument("--resume", action="store_true", help="continue the run in --out")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.set_defaults(func=_cmd_train)
 
     e = sub.add_parser(
@@ -277,6 +376,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--json", action="store_true", help="print JSON instead of Markdown")
     e.add_argument("--out", help="also write JSON here (and the Markdown next to it)")
     e.add_argument("--figure", help="PNG of 4 t=8 windows: past, truth, most likely, samples")
+    e.add_argument("--quiet", action="store_true", help="no progress bar")
     e.set_defaults(func=_cmd_evaluate)
 
     x = sub.add_parser(
@@ -335,17 +435,47 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _lead() -> str:
+    """A newline on a terminal, where a progress bar may hold the line; nothing elsewhere."""
+    return "\n" if getattr(sys.stderr, "isatty", lambda: False)() else ""
+
+
+def _raise_interrupt(signum: int, frame: object) -> None:
+    """SIGTERM stops a command like Ctrl-C (a message, status 130), not silently."""
+    raise KeyboardInterrupt
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``rtctl`` console script."""
+    """Entry point of the ``rtctl`` console script.
+
+    Exit status: 0 done; 2 a refused input or output (one line on stderr: ``rtctl: error:
+    ...``, from argparse too); 130 stopped by Ctrl-C or SIGTERM (one line: what was kept, how
+    to go on); 1 an operating-system error while writing (one line).
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
+    args.argv = argv
+    own_sigterm = args.command != "study" and threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt) if own_sigterm else None
     try:
         return int(args.func(args))
     except RtctlError as exc:
         print(f"rtctl: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_REFUSED
+    except _Interrupted as exc:
+        print(f"{_lead()}rtctl: interrupted; {exc}", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except KeyboardInterrupt:
-        print("\nrtctl: interrupted; rerun the same command to resume", file=sys.stderr)
-        return 130
+        hint = getattr(args, "on_interrupt", "nothing was written; rerun the same command")
+        print(f"{_lead()}rtctl: interrupted; {hint}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except OSError as exc:  # a disk that fills up, a file that vanishes mid-run
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"rtctl: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 1
+    finally:
+        if own_sigterm:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

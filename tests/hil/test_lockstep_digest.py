@@ -4,12 +4,21 @@ The digests were taken before the "one home per concept" refactor (issue 13) and
 across it: every trial's record and every frame on the bus (a python-can log, bus time
 stamps) for a short round per mode. A change in behaviour changes a digest; if it is
 intended, say so in the commit and re-pin with ``python -m tests.hil.test_lockstep_digest``.
+
+Each digest is taken in a child process with OpenBLAS's kernels fixed to ``Haswell`` (AVX2,
+which every x86-64 machine of this project has): numpy picks its BLAS/LAPACK kernels by CPU, and
+the teleop round differs in its last bits between an AVX-512 machine's kernels and an AVX2
+one's (measured: the trials of ``OPENBLAS_CORETYPE=Prescott`` differ from ``Haswell``, ``Zen``
+and ``Sandybridge``, which agree), so an unpinned digest tests the machine, not the code.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import os
+import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
@@ -22,13 +31,33 @@ pytest.importorskip("can")
 PINNED = {
     "rt": "f4129b09db23b0d3fdfb126f6df600e7013ba30bda9f7fb94da6780e95893903",
     "maxent": "9ee45ea267bb4f8ee4ff4c037fee820271ce309a555193b17a5b86073229b59f",
-    "teleop": "dd580330a2c63ce9c6a36eb19da20300ce548274dd7385ed0eaf686d8f3e0aca",
+    "teleop": "b6201c57fc6217df7988dc7ac9b0b9a95630e627ea4e767bc0602c6418b1567c",
 }
 
 MODEL = Path(__file__).resolve().parents[2] / "models" / "rt-traj100k.onnx"
 
 
+#: The BLAS kernels every digest is taken with (module docstring).
+BLAS_ENV = {"OPENBLAS_CORETYPE": "Haswell"}
+
+
 def lockstep_digest(mode: str) -> str:
+    """:func:`_digest` in a child process with the kernels of :data:`BLAS_ENV`."""
+    code = f"from tests.hil.test_lockstep_digest import _digest; print(_digest({mode!r}))"
+    root = Path(__file__).resolve().parents[2]
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=root,
+        env=os.environ | BLAS_ENV,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=True,
+    )
+    return out.stdout.strip().splitlines()[-1]
+
+
+def _digest(mode: str) -> str:
     """sha256 of a short lockstep round's trials and its whole bus log (seed 5, 2.5 s trials)."""
     from hil.run import RunConfig, run
 

@@ -66,6 +66,9 @@ class RunConfig:
             probabilities the mode's law sees (lockstep only): ``"oracle"`` (the cube the
             operator is reaching for, certain; :class:`rtctl.belief.OracleBelief`) or
             ``"uniform"`` (every cube equally likely; :class:`rtctl.belief.UniformBelief`).
+        auth_key: authenticated frames (:mod:`hil.secoc`) under the key of this source: a
+            file, or ``"env:NAME"`` (``"env"``: ``RTCTL_CAN_KEY``); the source, never the
+            key, so a config can be printed and recorded. ``None``: the plain protocol.
     """
 
     mode: str = "rt"
@@ -89,6 +92,7 @@ class RunConfig:
     controller: Mapping[str, Any] | None = field(default_factory=dict)
     cubes: tuple[tuple[float, float, float], ...] = PAPER_CUBES
     belief: str = "own"
+    auth_key: str | None = None
 
     def __post_init__(self) -> None:
         from hil.bus import INTERFACES
@@ -127,6 +131,8 @@ class RunConfig:
         for name in ("realtime", "freeze_gc", "switch", "record_paths"):
             if not isinstance(getattr(self, name), bool):
                 raise _fail(name, getattr(self, name), "True or False")
+        if self.auth_key is not None and not (isinstance(self.auth_key, str) and self.auth_key):
+            raise _fail("auth_key", self.auth_key, "a key file or env:NAME, or None")
         if self.belief not in BELIEFS:
             raise _fail("belief", self.belief, f"one of {', '.join(BELIEFS)}")
         if self.belief != "own" and self.mode == "teleop":

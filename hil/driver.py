@@ -99,6 +99,8 @@ class DriverNode:
         self.bus, self.ctl = bus, controller
         self.stale_cycles = stale_cycles
         self.counters = DriverCounters()
+        if getattr(bus, "authenticates", False):  # a hil.secoc.SecureBus: count its refusals
+            bus.on_reject = lambda fid, why: self._reject(why)
         self.log: deque[StepRecord] = deque(maxlen=keep)
         self.steps = 0  # cycles run, over every trial (the node's clock)
         self.latency = LatencyHistogram()  # compute_us of the steps that ran the controller
@@ -328,7 +330,7 @@ def _parser() -> argparse.ArgumentParser:
 def _main(argv: list[str] | None) -> int:
     from hil.bus import make_bus
     from hil.faults import FaultConfig, FaultyBus
-    from hil.nodecli import write_report
+    from hil.nodecli import auth_report, secure_bus, write_report
     from hil.pacing import prepare_realtime
     from rtctl import ControllerConfig
 
@@ -338,7 +340,7 @@ def _main(argv: list[str] | None) -> int:
     ctl = Controller(cfg)
     (raw,), _ = make_bus(args.interface, args.channel, 1)
     fbus = FaultyBus(raw, FaultConfig.parse(args.faults, seed=args.seed)) if args.faults else None
-    driver = DriverNode(fbus if fbus is not None else raw, ctl)
+    driver = DriverNode(secure_bus(fbus if fbus is not None else raw, args), ctl)
     setup = prepare_realtime(0)
     try:
         done = _serve(driver, fbus, args)
@@ -347,6 +349,7 @@ def _main(argv: list[str] | None) -> int:
     report = {"node": "driver", "mode": args.mode, "model": model, "done": done}
     report |= {"steps": driver.steps, **driver.report(), "setup": setup}
     report["faults"] = None if fbus is None else asdict(fbus.counters)
+    report["auth"] = auth_report(driver.bus)
     write_report(report, args.out)
     return 0
 

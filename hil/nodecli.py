@@ -35,6 +35,46 @@ def common_options(ap: argparse.ArgumentParser) -> None:
         "(default: the paper's four)",
     )
     ap.add_argument("--out", help="write this node's JSON report here")
+    ap.add_argument(
+        "--auth-key",
+        metavar="SOURCE",
+        help="authenticated frames (hil/secoc.py) under the key in this file, or env:NAME "
+        "(the environment variable NAME; 'env': RTCTL_CAN_KEY); never the key itself",
+    )
+
+
+def secure_bus(bus, args: argparse.Namespace):
+    """The node's bus: ``bus`` itself, or with ``--auth-key`` a :class:`hil.secoc.SecureBus`
+    over it, fresh by the wall clock."""
+    if not args.auth_key:
+        return bus
+    from hil.secoc import load_key, secure, wall_clock_us
+
+    try:
+        key = load_key(args.auth_key)
+    except BaseException:
+        bus.shutdown()
+        raise
+    return secure(bus, key, wall_clock_us)
+
+
+def auth_of(buses: dict) -> dict | None:
+    """A run's ``auth`` report from its nodes' buses ({node: bus}): the key's id and each
+    node's refusals by reason (``None``: plain mode)."""
+    reports = {node: auth_report(bus) for node, bus in buses.items()}
+    if all(r is None for r in reports.values()):
+        return None
+    key_ids = {r["key_id"] for r in reports.values() if r is not None}
+    out: dict = {"key_id": key_ids.pop() if len(key_ids) == 1 else sorted(key_ids)}
+    return out | {n: r and r["rejected_by_reason"] for n, r in reports.items()}
+
+
+def auth_report(bus) -> dict | None:
+    """What a node's authentication layer refused, by reason, and the key's id (``None``:
+    plain mode)."""
+    if not getattr(bus, "authenticates", False):
+        return None
+    return {"key_id": bus.auth.key_id, "rejected_by_reason": dict(bus.counts)}
 
 
 def parse_cubes(text: str) -> tuple[tuple[float, float, float], ...]:

@@ -429,7 +429,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _main(argv: list[str] | None) -> int:
     from hil.bus import make_bus
-    from hil.nodecli import common_options, write_report
+    from hil.nodecli import auth_report, common_options, secure_bus, write_report
 
     ap = argparse.ArgumentParser(
         prog="python -m hil.operator",
@@ -439,13 +439,14 @@ def _main(argv: list[str] | None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="the operator and its goal order")
     args = ap.parse_args(argv)
     op = Operator(OperatorConfig.draw(np.random.default_rng([args.seed, 1])))
-    (bus,), _ = make_bus(args.interface, args.channel, 1)
+    bus = secure_bus(make_bus(args.interface, args.channel, 1)[0][0], args)
     node = OperatorNode(bus, op, np.array(args.cubes), np.random.default_rng(args.seed), args.rate)
     try:
         done, states = _serve(node, args)
     finally:
         bus.shutdown()
     report = {"node": "operator", "seed": args.seed, "done": done, "states_seen": states}
+    report |= {"auth": auth_report(bus)}
     write_report(report | {"inputs": node.inputs, "frames_sent": node.frames_sent}, args.out)
     return 0
 

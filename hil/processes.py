@@ -66,6 +66,8 @@ def _node_args(cfg: RunConfig, channel: str, timeout_s: float) -> dict[str, list
 
     common = ["--interface", cfg.interface, "--channel", channel, "--rate", f"{cfg.rate_hz:g}"]
     common += ["--max-wall-s", f"{timeout_s:g}"]
+    if cfg.auth_key:  # the key's source, never the key (command lines are public)
+        common += ["--auth-key", cfg.auth_key]
     if cfg.cubes != PAPER_CUBES:
         common += ["--cubes", cubes_arg(cfg.cubes)]
     robot = ["--rounds", str(cfg.rounds), "--max-trial-s", f"{cfg.max_trial_s:g}"]
@@ -83,7 +85,15 @@ def _node_args(cfg: RunConfig, channel: str, timeout_s: float) -> dict[str, list
     }
 
 
-def run_processes(cfg: RunConfig, *, timeout_s: float | None = None) -> RunReport:
+def default_channel(cfg: RunConfig) -> str:
+    """The channel the nodes of ``cfg`` meet on: ``cfg.channel``, else a fresh local one
+    (``hil-PID``) or ``vcan0``."""
+    return cfg.channel or (f"hil-{os.getpid()}" if cfg.interface == "local" else "vcan0")
+
+
+def run_processes(
+    cfg: RunConfig, *, timeout_s: float | None = None, progress: bool = False
+) -> RunReport:
     """Run ``cfg`` with every node in its own process; the :class:`~hil.report.RunReport` of
     :func:`hil.run.run`, with ``processes`` true and ``nodes`` the three node reports. Real time
     only (``cfg.realtime`` is implied): the result is not bit-reproducible.
@@ -96,17 +106,17 @@ def run_processes(cfg: RunConfig, *, timeout_s: float | None = None) -> RunRepor
     of every frame on the bus (wall-clock time stamps), written by a listener in this process.
     ``timeout_s``: wall-clock limit for the whole run (default: generous, from ``rounds`` and
     ``max_trial_s``); past it the nodes are stopped and :class:`~rtctl.errors.RtctlError`
-    raised.
+    raised. ``progress``: a progress bar over the trials the robot reports, on stderr.
     """
     _refuse_unsupported(cfg)
-    channel = cfg.channel or (f"hil-{os.getpid()}" if cfg.interface == "local" else "vcan0")
+    channel = default_channel(cfg)
     if timeout_s is None:
         per_round = len(cfg.cubes) * (cfg.max_trial_s + 5.0)
         timeout_s = 60.0 + (cfg.max_wall_s or cfg.rounds * per_round)
     args = _node_args(cfg, channel, timeout_s)
     logging = _start_log(cfg.interface, channel, cfg.log) if cfg.log else None
     try:
-        rep = _launch(args, timeout_s)
+        rep = _launch(args, timeout_s, cfg.rounds * len(cfg.cubes) if progress else None)
     finally:
         if logging is not None:
             notifier, logger, bus, _ = logging
@@ -131,7 +141,25 @@ def run_processes(cfg: RunConfig, *, timeout_s: float | None = None) -> RunRepor
         realtime=realtime_report(stats, setup),
         processes=True,
         nodes=rep,
+        auth=_auth(rep),
     )
+
+
+def _auth(rep: dict) -> dict | None:
+    """The run's ``auth`` report from the node reports (``None``: plain mode)."""
+    nodes = {n: r.get("auth") for n, r in rep.items()}
+    if all(a is None for a in nodes.values()):
+        return None
+    key_ids = {a["key_id"] for a in nodes.values() if a is not None}
+    out: dict = {"key_id": key_ids.pop() if len(key_ids) == 1 else sorted(key_ids)}
+    return out | {n: a and a["rejected_by_reason"] for n, a in nodes.items()}
+
+
+def _trials_done(f) -> int:
+    """Trials the robot process has reported on its stderr so far (``hil.robot: trial N: ``)."""
+    f.flush()
+    with open(f.name, "rb") as g:
+        return sum(line.startswith(b"hil.robot: trial ") for line in g)
 
 
 def _tail(f) -> str:
@@ -139,8 +167,12 @@ def _tail(f) -> str:
     return " | ".join(f.read().decode(errors="replace").strip().splitlines()[-5:])
 
 
-def _launch(args: dict[str, list[str]], timeout_s: float) -> dict[str, dict]:
-    """Start the node processes, wait for them, return their JSON reports by node."""
+def _launch(args: dict[str, list[str]], timeout_s: float, trials: int | None) -> dict[str, dict]:
+    """Start the node processes, wait for them, return their JSON reports by node; with
+    ``trials``, a progress bar over that many trials (counted in the robot's stderr)."""
+    from rtctl.progress import Progress
+
+    bar = Progress(trials, desc="hil processes", unit="trial") if trials else None
     with tempfile.TemporaryDirectory(prefix="rtctl-hil-") as tmp:
         out = {n: Path(tmp) / f"{n}.json" for n in NODES}
         procs: dict[str, subprocess.Popen] = {}
@@ -156,12 +188,16 @@ def _launch(args: dict[str, list[str]], timeout_s: float) -> dict[str, dict]:
                     n = failed[0] if failed else "robot"
                     why = f"exited with {procs[n].returncode}" if failed else "timed out"
                     raise RtctlError(f"hil.{n} {why}: {_tail(errs[n])}")
+                if bar is not None:
+                    bar.update(_trials_done(errs["robot"]) - bar.done)
                 time.sleep(0.1)
             for n, p in procs.items():
                 if p.returncode != 0 or not out[n].exists():
                     raise RtctlError(f"hil.{n} exited with {p.returncode}: {_tail(errs[n])}")
             return {n: json.loads(out[n].read_text()) for n in out}
         finally:
+            if bar is not None:
+                bar.close()
             for p in procs.values():
                 if p.poll() is None:
                     p.terminate()

@@ -82,6 +82,9 @@ ERR_LIMIT, ERR_CHECKSUM, ERR_COUNTER, ERR_LENGTH, ERR_UNKNOWN_ID, ERR_WATCHDOG, 
 ERR_VELOCITY_DISCONTINUITY, ERR_ACCELERATION_DISCONTINUITY, ERR_POSITION_LIMITS = (
     1 << i for i in range(7, 10)
 )
+#: A frame refused by the authenticated mode's layer (``hil.secoc``: no MAC, a bad one, or not
+#: fresh; the robot counts the reason).
+ERR_AUTH = 1 << 10
 #: Reflex error bit -> libfranka's ``franka::Errors`` name of it.
 REFLEX_NAMES = {
     ERR_VELOCITY_DISCONTINUITY: "joint_motion_generator_velocity_discontinuity",
@@ -410,12 +413,18 @@ def frame_bits(length: int, fd: bool = True) -> tuple[int, int]:
 
 
 def bus_load(
-    frames: dict[int, float], nominal_bps: float = 1e6, data_bps: float = 5e6, fd: bool = True
+    frames: dict[int, float],
+    nominal_bps: float = 1e6,
+    data_bps: float = 5e6,
+    fd: bool = True,
+    lengths: dict[int, int] | None = None,
 ) -> float:
-    """Share of the bus ``frames`` ({frame ID: frames per second}) take, worst case."""
+    """Share of the bus ``frames`` ({frame ID: frames per second}) take, worst case; ``lengths``
+    overrides :data:`LENGTHS` by ID (the authenticated mode's, ``hil.secoc.SECURED_LENGTHS``)."""
     t = 0.0
+    lengths = LENGTHS if lengths is None else LENGTHS | lengths
     for fid, rate in frames.items():
-        nom, dat = frame_bits(LENGTHS[fid], fd)
+        nom, dat = frame_bits(lengths[fid], fd)
         t += rate * (nom / nominal_bps + (dat / data_bps if fd else 0.0))
     return t
 

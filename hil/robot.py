@@ -61,6 +61,7 @@ import can
 import numpy as np
 
 from hil import protocol as P
+from hil.secoc import REASONS as AUTH_REASONS
 from rtctl.limits import PANDA, JointCommandLimiter
 
 _FLAG = {
@@ -103,6 +104,9 @@ class RobotNode:
         self.rejected = 0
         self.accepted = 0
         self.counts = {e.value: 0 for e in P.FrameError} | {r: 0 for r in REASONS}
+        if getattr(bus, "authenticates", False):  # a hil.secoc.SecureBus: count its refusals
+            self.counts |= {r: 0 for r in AUTH_REASONS}
+            bus.on_reject = lambda fid, why: self._reject(P.ERR_AUTH, why)
         self.reflexes = {name: 0 for name in P.REFLEX_NAMES.values()}
         self._epoch = 0  # index of the first state published after the last enable
         self._last_idx = -1  # index of the state the last accepted command answered
@@ -365,16 +369,17 @@ def _parser() -> argparse.ArgumentParser:
 def _main(argv: list[str] | None) -> int:
     args = _parser().parse_args(argv)
     from hil.bus import make_bus
-    from hil.nodecli import write_report
+    from hil.nodecli import auth_report, secure_bus, write_report
     from hil.world import PandaWorld, WorldConfig
 
-    (bus,), ch = make_bus(args.interface, args.channel, 1)
+    (raw,), ch = make_bus(args.interface, args.channel, 1)
+    bus = secure_bus(raw, args)
     world = PandaWorld(WorldConfig(physics_dt=0.001, steps_per_tick=4), gui=args.gui)
     try:
         cfg = RobotConfig(rate_hz=args.rate, watchdog_cycles=args.watchdog_cycles)
         robot = RobotNode(bus, world, cfg)
         report = {"node": "robot", "interface": args.interface, "channel": ch}
-        report |= {"rate_hz": args.rate, **_serve(robot, args, ch)}
+        report |= {"rate_hz": args.rate, **_serve(robot, args, ch), "auth": auth_report(bus)}
     finally:
         world.close()
         bus.shutdown()

@@ -28,7 +28,6 @@ path summed over its trials.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
@@ -40,8 +39,9 @@ import numpy as np
 
 from hil.config import RunConfig
 from hil.report import RunReport, realtime_report
+from hil.runcli import DEFAULT_MODEL
 
-__all__ = ["RunConfig", "RunReport", "main", "run"]
+__all__ = ["DEFAULT_MODEL", "RunConfig", "RunReport", "main", "run"]
 
 
 @dataclass
@@ -90,11 +90,13 @@ def _build(cfg: RunConfig, gui: bool) -> _Rig:
     from hil.operator import Operator, OperatorNode
     from hil.pacing import Pacer
     from hil.robot import RobotConfig, RobotNode
+    from hil.secoc import load_key, secure
     from hil.session import TrialSession
     from hil.world import PandaWorld, WorldConfig
     from rtctl import Controller
     from rtctl.limits import Q_READY
 
+    key = None if cfg.auth_key is None else load_key(cfg.auth_key)  # before any bus opens
     buses, ch = make_bus(cfg.interface, cfg.channel, 4 if cfg.log is not None else 3)
     rbus, dbus, obus = buses[:3]
     logger = None
@@ -112,13 +114,19 @@ def _build(cfg: RunConfig, gui: bool) -> _Rig:
     rig = _Rig(cfg, buses, ch, world, None, None, None, None, logger=logger)
     try:
         ctl = Controller(cfg.controller_config(), belief=_bound_belief(cfg, rig))
-        rig.robot = RobotNode(rbus, world, RobotConfig(rate_hz=cfg.rate_hz))
-        if cfg.faults is not None:
+
+        def bus_time_us() -> int:  # the freshness clock of the authenticated mode: bus time
+            return int(rig.cycles * 1_000_000 / cfg.rate_hz)
+
+        rig.robot = RobotNode(secure(rbus, key, bus_time_us), world, RobotConfig(cfg.rate_hz))
+        if cfg.faults is not None:  # on the wire: under the authentication layer
             rig.fbus = FaultyBus(dbus, FaultConfig.parse(cfg.faults, seed=cfg.seed))
-        rig.driver = DriverNode(rig.fbus if rig.fbus is not None else dbus, ctl)
+        driver_bus = rig.fbus if rig.fbus is not None else dbus
+        rig.driver = DriverNode(secure(driver_bus, key, bus_time_us), ctl)
         op = Operator(cfg.operator_config())
         rng = np.random.default_rng(cfg.seed)
         cubes = np.array(cfg.cubes)
+        obus = secure(obus, key, bus_time_us)
         rig.operator = OperatorNode(
             obus, op, cubes, rng, cfg.rate_hz, switch=cfg.switch, record=cfg.record_paths
         )
@@ -151,9 +159,10 @@ def _bound_belief(cfg: RunConfig, rig: _Rig):
     return OracleBelief(inner, intent)
 
 
-def _trial(rig: _Rig, t0: float, trace: dict | None) -> bool:
+def _trial(rig: _Rig, t0: float, trace: dict | None, tick=None) -> bool:
     """One lockstep trial, operator -> driver -> robot each cycle; returns ``False`` when the
-    session's wall-clock time ran out (the trial is dropped)."""
+    session's wall-clock time ran out (the trial is dropped). ``tick(k)``: called every 250
+    cycles of the trial (a progress bar's redraw)."""
     from hil.pacing import gc_checkpoint
 
     cfg, s, d, o = rig.cfg, rig.session, rig.driver, rig.operator
@@ -174,6 +183,8 @@ def _trial(rig: _Rig, t0: float, trace: dict | None) -> bool:
         rec = d.cycle()
         going = s.cycle()
         rig.cycles += 1
+        if tick is not None and s.k % 250 == 0:
+            tick(s.k)
         rig.drain_log()
         if trace is not None:
             trace["x"].append(s.x.copy())
@@ -184,6 +195,8 @@ def _trial(rig: _Rig, t0: float, trace: dict | None) -> bool:
             if rec.goal_probs is not None:
                 probs[present] = rec.goal_probs[: len(present)]
             trace["probs"].append(probs)
+            trace["robot_mode"].append(rig.robot.mode)
+            trace["status"].append(rec.status)
         if cfg.max_wall_s is not None and s.k % 250 == 0:
             if time.monotonic() - t0 > cfg.max_wall_s:
                 s.finish()
@@ -196,6 +209,11 @@ def _trial(rig: _Rig, t0: float, trace: dict | None) -> bool:
     return True
 
 
+def _redraw(bar, trial: int, rate_hz: float):
+    """A trial's ``tick``: redraw ``bar`` with the trial's bus time."""
+    return lambda k: bar.update(0, extra=f"trial {trial + 1}: {k / rate_hz:.0f} s")
+
+
 def run(
     cfg: RunConfig, *, progress: bool = False, figure: str | None = None, gui: bool = False
 ) -> RunReport:
@@ -205,6 +223,7 @@ def run(
     (path, blend weights, goal belief; :func:`hil.figures.round_figure`). ``gui``: open
     PyBullet's window (use ``cfg.realtime``).
     """
+    from hil.nodecli import auth_of
     from hil.pacing import prepare_realtime, release_realtime
     from rtctl.progress import Progress
 
@@ -218,9 +237,10 @@ def run(
         t0 = time.monotonic()
         while not rig.session.done:
             record = figure is not None and rig.session.round == 0
-            keys = ("x", "probs", "weights", "buttons")
+            keys = ("x", "probs", "weights", "buttons", "robot_mode", "status")
             trace: dict[str, list] | None = {k: [] for k in keys} if record else None
-            if not _trial(rig, t0, trace):
+            tick = None if bar is None else _redraw(bar, len(rig.session.trials), cfg.rate_hz)
+            if not _trial(rig, t0, trace, tick):
                 break
             if bar:
                 bar.update()
@@ -233,7 +253,9 @@ def run(
     if figure is not None:
         from hil.figures import round_figure
 
-        round_figure(rig.traces, np.array(cfg.cubes), cfg.rate_hz, cfg.mode, figure)
+        trials = rig.session.trials[: len(rig.traces)]
+        cubes = np.array(cfg.cubes)
+        round_figure(rig.traces, cubes, cfg.rate_hz, cfg.mode, figure, trials, cfg.faults)
     r, p = rig.robot, rig.pacer
     return RunReport.build(
         cfg,
@@ -246,147 +268,8 @@ def run(
         faults=None if rig.fbus is None else asdict(rig.fbus.counters),
         logged_frames=rig.logged if cfg.log is not None else None,
         realtime=None if p is None else realtime_report(p.stats.as_dict(), setup),
+        auth=auth_of({"robot": r.bus, "driver": rig.driver.bus, "operator": rig.operator.bus}),
     )
-
-
-# -- the command line ---------------------------------------------------------------------------
-#: ``--model``'s default: the shipped model, found from this file (not the working directory).
-DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "models" / "rt-traj100k.onnx"
-#: The option that sets each RunConfig field (the one-line errors name the option).
-_OPTIONS = {
-    "mode": "--mode",
-    "rounds": "--rounds",
-    "seed": "--seed",
-    "rate_hz": "--rate",
-    "max_trial_s": "--max-trial-s",
-    "channel": "--channel",
-    "faults": "--faults",
-    "spin_us": "--spin-us",
-    "rt_priority": "--rt-priority",
-}
-
-
-def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
-        prog="python -m hil.run", description=__doc__, formatter_class=argparse.RawTextHelpFormatter
-    )
-    ap.add_argument("--mode", choices=("rt", "maxent", "teleop"), default="rt")
-    ap.add_argument(
-        "--model",
-        default=None,
-        help="exported RT model (--mode rt; default: the repository's models/rt-traj100k.onnx)",
-    )
-    ap.add_argument("--rounds", type=int, default=1)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--rate", type=float, default=250.0, help="control and state rate [Hz]")
-    ap.add_argument("--max-trial-s", type=float, default=40.0)
-    ap.add_argument(
-        "--interface",
-        default=None,
-        choices=("socketcan", "virtual", "local"),
-        help="default: socketcan on vcan0 when the kernel has CAN and vcan0 exists, else virtual "
-        "(local: machine-local sockets between processes, for --processes without CAN)",
-    )
-    ap.add_argument(
-        "--processes",
-        action="store_true",
-        help="run robot, driver and operator as separate processes (python -m hil.robot, ...; "
-        "real time; needs --interface socketcan or local; default local without CAN)",
-    )
-    ap.add_argument("--channel", default=None, help="socketcan device or virtual channel name")
-    ap.add_argument(
-        "--faults",
-        default=None,
-        help="inject faults into the driver's commands, e.g. "
-        "drop=0.05,delay=2ms,corrupt=0.01,duplicate=0.01,reorder=0.01,silence=300ms@5s,estop=8s",
-    )
-    ap.add_argument("--figure", help="PNG of the first round (path, weights, goal belief)")
-    ap.add_argument("--gui", action="store_true", help="open PyBullet's window (use --realtime)")
-    ap.add_argument(
-        "--log", help="python-can log of every frame (.asc, .blf, .log; bus time stamps)"
-    )
-    pace = ap.add_mutually_exclusive_group()
-    pace.add_argument("--lockstep", action="store_true", help="as fast as the CPU allows (default)")
-    pace.add_argument(
-        "--realtime", action="store_true", help="pace cycles by the monotonic clock, count misses"
-    )
-    ap.add_argument(
-        "--spin-us",
-        type=float,
-        default=500.0,
-        help="with --realtime: busy-wait the last SPIN_US before each deadline instead of "
-        "sleeping (a sleeping core wakes with cold caches; default 500)",
-    )
-    ap.add_argument(
-        "--rt-priority",
-        type=int,
-        default=0,
-        help="with --realtime: run under SCHED_FIFO at this priority 1..99 (needs root or "
-        "CAP_SYS_NICE; refused -> reported, normal priority; default 0: off); with "
-        "--processes: the robot process's priority (measured: the HIL then misses as few "
-        "deadlines as an empty loop, results/hil_soak.json)",
-    )
-    ap.add_argument(
-        "--no-gc-freeze",
-        action="store_true",
-        help="with --realtime: do not freeze the garbage collector after set-up and at each "
-        "trial (hil/pacing.py says why it is frozen)",
-    )
-    ap.add_argument("--json", action="store_true", help="print the metrics as JSON")
-    ap.add_argument("--out", help="also write the JSON here")
-    return ap
-
-
-def _bus(args: argparse.Namespace) -> tuple[str, str | None, str | None]:
-    """The interface and channel: as given, else SocketCAN where the kernel has it; and the
-    notice that says why not, shown after the run (None: none), so that an error stays the
-    only line."""
-    from hil.bus import choose_interface, socketcan_available, socketcan_help
-    from rtctl.errors import ConfigError
-
-    if args.interface == "socketcan":
-        ch = args.channel or "vcan0"
-        ok, why = socketcan_available(ch)
-        if not ok:
-            raise ConfigError(f"--interface {socketcan_help(ch, why)}")
-        return "socketcan", ch, None
-    if args.interface is not None:
-        return args.interface, args.channel, None
-    if args.processes:
-        ok, _ = socketcan_available(args.channel or "vcan0")
-        return ("socketcan" if ok else "local"), args.channel, None
-    iface, _, notice = choose_interface(args.channel or "vcan0")
-    return iface, args.channel if iface == "socketcan" else None, notice
-
-
-def _model(args: argparse.Namespace) -> str | None:
-    """The model file of mode rt, checked (onnx only, fast) before anything is built."""
-    if args.mode != "rt":
-        return args.model
-    from rtctl.errors import ConfigError
-    from rtctl.predictor import load_model
-
-    path = Path(args.model) if args.model is not None else DEFAULT_MODEL
-    if not path.is_file():
-        given = f"--model {args.model}" if args.model is not None else f"default model {path}"
-        raise ConfigError(
-            f"{given}: no such file; export one from a checkpoint with `rtctl export "
-            "models/rt-traj100k.pt -o models/rt-traj100k.onnx` (the repository ships both), "
-            "or run --mode teleop or maxent, which need none"
-        )
-    load_model(path)
-    return str(path)
-
-
-def _option_error(e: Exception) -> str:
-    """A RunConfig error as the command line's: ``RunConfig.rate_hz=333.0; ...`` reads
-    ``--rate 333.0; ...``."""
-    msg = str(e)
-    field_name, eq, rest = msg.removeprefix("RunConfig.").partition("=")
-    option = _OPTIONS.get(field_name) if msg.startswith("RunConfig.") and eq else None
-    if option is None:
-        return msg
-    return rest[rest.index(option) :] if option in rest else f"{option} {rest}"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -402,9 +285,10 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _main(argv: list[str] | None) -> int:
+    from hil.runcli import bus, config, join_hint, model_path, option_error, parser
     from rtctl.errors import ConfigError
 
-    ap = _parser()
+    ap = parser(__doc__)
     args = ap.parse_args(argv)
     if args.processes:
         bad = [f for f in ("figure", "gui") if getattr(args, f)]
@@ -413,18 +297,27 @@ def _main(argv: list[str] | None) -> int:
                 f"--processes runs in real time and does not support "
                 f"{', '.join('--' + b for b in bad) or '--lockstep'}"
             )
-    model = _model(args)
-    interface, channel, notice = _bus(args)
-    try:
-        cfg = _config(args, model, interface, channel)
-    except ConfigError as e:
-        raise ConfigError(_option_error(e)) from None
-    if args.processes:
-        from hil.processes import run_processes
+    model = model_path(args)
+    if args.auth_key:
+        from hil.secoc import load_key
 
-        report = run_processes(cfg)
+        load_key(args.auth_key)  # a missing or short key is one line before anything is built
+    interface, channel, notice = bus(args)
+    try:
+        cfg = config(args, model, interface, channel)
+    except ConfigError as e:
+        raise ConfigError(option_error(e)) from None
+    progress = not (args.json or args.quiet)
+    if args.processes:
+        from dataclasses import replace
+
+        from hil.processes import default_channel, run_processes
+
+        cfg = replace(cfg, channel=default_channel(cfg))
+        if not args.quiet:  # now, so that a second party can join the run's bus while it runs
+            print(f"hil.run: nodes on {join_hint(cfg)}", file=sys.stderr)
+        report = run_processes(cfg, progress=progress)
     else:
-        progress = not args.json and sys.stderr.isatty()
         report = run(cfg, progress=progress, figure=args.figure, gui=args.gui)
     res = report.to_dict()
     if args.out:
@@ -436,31 +329,9 @@ def _main(argv: list[str] | None) -> int:
         print("\n".join(report.lines()))
         if args.figure:
             print(f"  wrote {args.figure}")
-    if notice is not None:
+    if notice is not None and not args.quiet:
         print(notice, file=sys.stderr)
     return 0
-
-
-def _config(
-    args: argparse.Namespace, model: str | None, interface: str, channel: str | None
-) -> RunConfig:
-    """The run the command line asks for (RunConfig validates it)."""
-    return RunConfig(
-        mode=args.mode,
-        model=model,
-        rounds=args.rounds,
-        seed=args.seed,
-        rate_hz=args.rate,
-        max_trial_s=args.max_trial_s,
-        interface=interface,
-        channel=channel,
-        faults=args.faults,
-        log=args.log,
-        realtime=args.realtime,
-        spin_us=args.spin_us,
-        rt_priority=args.rt_priority,
-        freeze_gc=not args.no_gc_freeze,
-    )
 
 
 if __name__ == "__main__":

@@ -90,6 +90,7 @@ class Progress:
         )
 
     def _draw(self) -> None:
+        self._drawn = (self.done, self.extra)
         if self._tty:
             self.stream.write("\r" + self.line() + "\x1b[K")
         else:
@@ -97,8 +98,9 @@ class Progress:
         self.stream.flush()
 
     def close(self) -> None:
-        """Draw the final state and end the line."""
-        self._draw()
+        """Draw the final state (unless it is the line last drawn) and end the line."""
+        if getattr(self, "_drawn", None) != (self.done, self.extra) or self._tty:
+            self._draw()
         if self._tty:
             self.stream.write("\n")
             self.stream.flush()

@@ -1,0 +1,393 @@
+"""The authenticated mode (hil/secoc.py, issue 16): the attacks the plain protocol cannot tell
+from a genuine sender fail once frames carry freshness and a MAC, while a genuine run is
+bit-identical in its trials; the key is never shown.
+
+Attackers here are second parties on the same python-can ``virtual`` channel without the key:
+what they send is what a node on a real CAN bus could send.
+"""
+
+import itertools
+import os
+import stat
+from dataclasses import asdict
+
+import numpy as np
+import pytest
+
+can = pytest.importorskip("can")
+pytest.importorskip("pybullet")
+
+from hil import protocol as P  # noqa: E402
+from hil import secoc as S  # noqa: E402
+from hil.driver import DriverNode  # noqa: E402
+from hil.robot import RobotConfig, RobotNode  # noqa: E402
+from hil.world import PandaWorld  # noqa: E402
+from rtctl import Controller, ControllerConfig  # noqa: E402
+from rtctl.errors import ConfigError  # noqa: E402
+from rtctl.limits import Q_READY  # noqa: E402
+
+KEY = S.Key(bytes(range(100, 132)))
+OTHER_KEY = S.Key(bytes(range(32)))
+_chan = itertools.count()
+
+
+def msg(fid, data, ext=False):
+    return can.Message(arbitration_id=fid, data=data, is_fd=True, is_extended_id=ext)
+
+
+# -- the layer ------------------------------------------------------------------------------------
+def sealed(fid, plain, auth=None):
+    return (auth or S.Authenticator(KEY)).seal(fid, plain)
+
+
+PLAIN = {
+    P.COMMAND: P.encode_command(np.full(7, 0.01), 3),
+    P.STATE: P.encode_state(np.array(Q_READY), np.zeros(7), P.ENABLED, 3),
+    P.ENABLE: P.encode_byte(P.ENABLE, P.EnableRequest.ENABLE, 3),
+    P.ESTOP: P.encode_byte(P.ESTOP, 0, 3),
+    P.SCENE: P.encode_scene(P.SceneFrame(1, 0, 0b1111, P.NO_CUBE, P.RUNNING), 3),
+    P.BUTTONS: P.encode_byte(P.BUTTONS, 0b1, 3),
+    P.TWIST: P.encode_twist(np.array([0.01, 0.0, 0.0]), 3),
+}
+
+
+def test_every_protected_frame_is_a_valid_can_fd_length_and_round_trips():
+    assert set(PLAIN) == set(S.PROTECTED)
+    tx, rx = S.Authenticator(KEY), S.Authenticator(KEY)
+    for fid, plain in PLAIN.items():
+        data = tx.seal(fid, plain)
+        assert len(data) == S.SECURED_LENGTHS[fid] in (12, 16, 20, 24, 32, 48, 64)
+        assert data[: len(plain)] == plain  # the plain frame, unchanged, comes first
+        assert rx.open(fid, data) == (plain, None)
+
+
+@pytest.mark.parametrize("fid", S.PROTECTED)
+def test_any_flipped_bit_or_another_key_fails_the_mac(fid):
+    data = sealed(fid, PLAIN[fid])
+    rng = np.random.default_rng(fid)
+    for i in rng.choice(len(data) * 8, size=24, replace=False):
+        bad = bytearray(data)
+        bad[i // 8] ^= 1 << (i % 8)
+        assert S.Authenticator(KEY).open(fid, bytes(bad)) == (None, "auth_mac"), i
+    assert S.Authenticator(OTHER_KEY).open(fid, data) == (None, "auth_mac")
+
+
+def test_a_secured_frame_copied_to_another_id_fails_the_mac():
+    data = sealed(P.BUTTONS, PLAIN[P.BUTTONS])  # 24 bytes, as an EnableRequest's
+    assert S.Authenticator(KEY).open(P.ENABLE, data) == (None, "auth_mac")
+
+
+def test_freshness_is_monotonic_with_no_window_a_replay_of_any_age_fails():
+    tx, rx = S.Authenticator(KEY), S.Authenticator(KEY)
+    frames = [tx.seal(P.COMMAND, PLAIN[P.COMMAND]) for _ in range(300)]
+    assert rx.open(P.COMMAND, frames[-1])[1] is None
+    for age in range(1, 300):  # 1 to 299 frames old: never accepted (mod 256 is no escape)
+        assert rx.open(P.COMMAND, frames[-1 - age]) == (None, "auth_freshness")
+    assert rx.open(P.COMMAND, frames[-1]) == (None, "auth_freshness")  # a duplicate
+
+
+def test_a_receiver_refuses_what_was_sealed_before_it_started():
+    clock = {"us": 1_000}
+    old = S.Authenticator(KEY, lambda: clock["us"]).seal(P.ENABLE, PLAIN[P.ENABLE])
+    clock["us"] = 2_000  # a new run: a frame recorded in the last one is not fresh
+    rx = S.Authenticator(KEY, lambda: clock["us"])
+    assert rx.open(P.ENABLE, old) == (None, "auth_freshness")
+    new = S.Authenticator(KEY, lambda: clock["us"]).seal(P.ENABLE, PLAIN[P.ENABLE])
+    assert rx.open(P.ENABLE, new)[1] is None  # a sender restarted now is ahead of its old life
+
+
+def test_plain_frames_are_refused_except_an_estop_that_engages():
+    rx = S.Authenticator(KEY)
+    for fid, plain in PLAIN.items():
+        assert rx.open(fid, plain) == (None, "auth_missing"), hex(fid)
+        assert rx.open(fid, plain + bytes(3)) == (None, "auth_length"), hex(fid)
+    engage = P.encode_byte(P.ESTOP, 1, 0)
+    assert rx.open(P.ESTOP, engage) == (engage, None)  # anyone may stop the arm
+
+
+# -- the key --------------------------------------------------------------------------------------
+def test_the_key_loads_from_a_file_or_the_environment_and_is_never_shown(tmp_path, monkeypatch):
+    key = bytes(range(7, 39))
+    (tmp_path / "hex.key").write_text(key.hex() + "\n")
+    (tmp_path / "raw.key").write_bytes(key)
+    monkeypatch.setenv("MY_KEY", key.hex())
+    monkeypatch.setenv(S.KEY_ENV, key.hex())
+    sources = [str(tmp_path / "hex.key"), str(tmp_path / "raw.key"), "env:MY_KEY", "env"]
+    ids = {S.load_key(s).id for s in sources}
+    assert ids == {S.Key(key).id}
+    k = S.load_key("env")
+    for shown in (repr(k), str(k), f"{k}"):
+        assert key.hex() not in shown and "bytes" not in shown and k.id in shown
+
+
+@pytest.mark.parametrize(
+    "content, source, expected",
+    [
+        ("00" * 8, "short.key", "8 bytes, expected at least 16"),
+        (None, "missing.key", "cannot read it"),
+        (None, "env:RTCTL_TEST_UNSET", "RTCTL_TEST_UNSET is not set"),
+    ],
+)
+def test_a_bad_key_is_one_error_naming_the_source_not_the_content(
+    tmp_path, monkeypatch, content, source, expected
+):
+    monkeypatch.delenv("RTCTL_TEST_UNSET", raising=False)
+    if not source.startswith("env:"):
+        source = str(tmp_path / source)
+        if content is not None:
+            (tmp_path / "short.key").write_text(content)
+    with pytest.raises(ConfigError) as e:
+        S.load_key(source)
+    assert expected in str(e.value) and source in str(e.value)
+    assert "0000000000" not in str(e.value)
+
+
+def test_a_new_key_file_is_the_owners_only_and_never_overwritten(tmp_path):
+    path = tmp_path / "hil.key"
+    key = S.new_key_file(path)
+    assert stat.S_IMODE(os.stat(path).st_mode) == 0o600
+    assert S.load_key(str(path)).id == key.id
+    with pytest.raises(ConfigError, match="never written over"):
+        S.new_key_file(path)
+
+
+def test_the_secured_dbc_is_the_committed_one_and_decodes_the_layout():
+    cantools = pytest.importorskip("cantools")
+    assert S.DBC_PATH.read_text() == S.secured_dbc()  # python -m hil.secoc --write-dbc
+    db = cantools.database.load_file(str(S.DBC_PATH))
+    auth = S.Authenticator(KEY)
+    for fid, plain in PLAIN.items():
+        m = db.get_message_by_frame_id(fid)
+        assert m.length == S.SECURED_LENGTHS[fid]
+        data = auth.seal(fid, plain)
+        d = db.decode_message(fid, data, decode_choices=False)
+        assert d["freshness"] == int.from_bytes(data[-16:-8], "little")
+        assert d["mac"] == int.from_bytes(data[-8:], "little")
+    for fid in (P.STATUS, *P.HEARTBEAT.values()):  # informational frames stay plain
+        assert db.get_message_by_frame_id(fid).length == P.LENGTHS[fid]
+
+
+# -- the attacks of the issue, at the robot and the driver ----------------------------------------
+@pytest.fixture
+def channel():
+    ch = f"secoc-{next(_chan)}"
+    buses = []
+
+    def open_bus(key=None):
+        b = can.Bus(interface="virtual", channel=ch)
+        buses.append(b)
+        return S.secure(b, key)
+
+    yield open_bus
+    for b in buses:
+        b.shutdown()
+
+
+@pytest.fixture
+def secured_robot(channel):
+    world = PandaWorld()
+    world.reset_arm(np.array(Q_READY))
+    robot = RobotNode(channel(KEY), world, RobotConfig(rate_hz=250.0))
+    driver_bus, attacker = channel(KEY), channel()
+    yield robot, driver_bus, attacker
+    world.close()
+
+
+def genuine(robot, bus, dq):
+    bus.send(msg(P.COMMAND, P.encode_command(np.asarray(dq, dtype=float), robot.state_counter)))
+
+
+def enable(robot, bus):
+    bus.send(msg(P.ENABLE, P.encode_byte(P.ENABLE, P.EnableRequest.ENABLE, 0)))
+    robot.cycle()
+
+
+def slow(k):
+    return np.array([0.05 * np.sin(2 * np.pi * 0.5 * k / 250), 0, 0, 0, 0, 0, 0])
+
+
+def test_a_takeover_with_a_valid_crc_and_a_jump_ahead_fails(secured_robot):
+    robot, drv, spy = secured_robot
+    enable(robot, drv)
+    q0 = robot.world.joint_state()[0].copy()
+    for k in range(200):
+        genuine(robot, drv, slow(k))
+        bad = P.encode_command(np.full(7, 0.35), robot.state_counter + 64)  # plain, valid CRC
+        spy.send(msg(P.COMMAND, bad))
+        spy.send(msg(P.COMMAND, bad + bytes(16)))  # the secured length, a made-up MAC
+        robot.cycle()
+    assert robot.counts["auth_missing"] == robot.counts["auth_mac"] == 200
+    assert robot.accepted == 200 and robot.mode == P.ENABLED  # the driver kept control
+    assert robot.errors_seen & P.ERR_AUTH and robot.counts["future"] == 0
+    assert abs(robot.world.joint_state()[0][0] - q0[0]) < 0.05  # the +0.35 rad/s never applied
+
+
+def test_replays_of_recorded_genuine_frames_of_any_age_fail(secured_robot, channel):
+    robot, drv, spy = secured_robot
+    tap = channel()  # records the genuine frames off the wire, as an attacker would
+    enable(robot, drv)
+    wire = []
+    for k in range(300):
+        genuine(robot, drv, slow(k))
+        while (m := tap.recv(0.0)) is not None:
+            if m.arbitration_id == P.COMMAND and bytes(m.data) not in wire:  # not a replay
+                wire.append(bytes(m.data))
+        if k >= 280:  # replay every recorded frame 1..280 old (the plain robot took 129-255)
+            for old in wire[:-1]:
+                spy.send(msg(P.COMMAND, old))
+        robot.cycle()
+    replayed = sum(range(280, 300))
+    assert robot.counts["auth_freshness"] == replayed
+    assert robot.accepted == 300 and robot.mode == P.ENABLED  # never locked out
+
+
+def test_a_third_node_cannot_clear_an_estop_but_its_source_can(secured_robot):
+    robot, drv, spy = secured_robot
+    enable(robot, drv)
+    spy.send(msg(P.ESTOP, P.encode_byte(P.ESTOP, 1, 0)))  # plain: engaging is never refused
+    robot.cycle()
+    assert robot.mode == P.ESTOPPED and robot.estop_engaged
+    for req in (P.EnableRequest.RESET, P.EnableRequest.ENABLE):  # plain RESET + ENABLE
+        spy.send(msg(P.ENABLE, P.encode_byte(P.ENABLE, req, 1)))
+    spy.send(msg(P.ESTOP, P.encode_byte(P.ESTOP, 0, 1)))  # a plain release
+    robot.cycle()
+    assert robot.mode == P.ESTOPPED and robot.estop_engaged
+    assert robot.counts["auth_missing"] == 3
+    drv.send(msg(P.ESTOP, P.encode_byte(P.ESTOP, 0, 2)))  # the key holder releases it ...
+    robot.cycle()
+    assert not robot.estop_engaged and robot.mode == P.ESTOPPED  # ... a RESET still due
+    for req in (P.EnableRequest.RESET, P.EnableRequest.ENABLE):
+        drv.send(msg(P.ENABLE, P.encode_byte(P.ENABLE, req, 3)))
+    robot.cycle()
+    assert robot.mode == P.ENABLED and robot.errors_seen & P.ERR_ESTOP  # kept in the record
+
+
+def test_a_spoofed_scene_or_state_never_reaches_the_driver(channel):
+    dbus, spy, robot_bus = channel(KEY), channel(), channel(KEY)
+    driver = DriverNode(dbus, Controller(ControllerConfig(mode="teleop")), keep=16)
+    seen = []
+    driver.on_other = lambda m: seen.append(P.decode_scene(bytes(m.data)))
+    scene = P.SceneFrame(77, 0, 0b1111, P.NO_CUBE, P.RUNNING)
+    spy.send(msg(P.SCENE, P.encode_scene(scene, 0)))  # would make it reset and enable
+    spy.send(msg(P.STATE, P.encode_state(np.array(Q_READY) + 0.3, np.zeros(7), P.ENABLED, 0)))
+    driver.poll()
+    assert seen == [] and driver.q is None
+    assert driver.counters.by_reason == {"auth_missing": 2}
+    robot_bus.send(msg(P.SCENE, P.encode_scene(P.SceneFrame(0, 0, 0b1111, 255, P.RUNNING), 0)))
+    robot_bus.send(msg(P.STATE, P.encode_state(np.array(Q_READY), np.zeros(7), P.ENABLED, 0)))
+    driver.poll()
+    assert [s.trial for s in seen] == [0] and driver.q is not None  # the robot's own frames
+
+
+# -- whole runs -----------------------------------------------------------------------------------
+def lockstep(auth, attack=False, faults=None):
+    """A short teleop round, plain or authenticated; with ``attack``, a keyless second party
+    sends at every operator tick every attack of the issue: a +64 takeover, replays of genuine
+    frames 200 old, a plain RESET + ENABLE, a spoofed Scene and JointState, spoofed Buttons."""
+    from hil import run as hrun
+    from hil.config import RunConfig
+
+    cfg = RunConfig(
+        mode="teleop", model=None, seed=5, max_trial_s=2.5, faults=faults, auth_key=auth
+    )
+    rig = hrun._build(cfg, gui=False)
+    spy = can.Bus(interface="virtual", channel=rig.channel)
+    wire: list[bytes] = []
+    n = {"attacks": 0}
+    tick = rig.operator.tick
+
+    def tick_and_attack(x):
+        out = tick(x)
+        while (m := spy.recv(0.0)) is not None:
+            if m.arbitration_id == P.COMMAND:
+                wire.append(bytes(m.data))
+        if attack and len(wire) > 200:
+            r = rig.robot
+            spy.send(msg(P.COMMAND, P.encode_command(np.full(7, 0.35), r.state_counter + 64)))
+            spy.send(msg(P.COMMAND, wire[-200]))
+            for req in (P.EnableRequest.RESET, P.EnableRequest.ENABLE):
+                spy.send(msg(P.ENABLE, P.encode_byte(P.ENABLE, req, 0)))
+            scene = P.SceneFrame(77, 0, 0b1111, P.NO_CUBE, P.RUNNING)
+            spy.send(msg(P.SCENE, P.encode_scene(scene, 0)))
+            q = r.world.joint_state()[0] + 0.3
+            spy.send(msg(P.STATE, P.encode_state(q, np.zeros(7), P.ENABLED, r.state_counter + 1)))
+            spy.send(msg(P.BUTTONS, P.encode_byte(P.BUTTONS, 0b100000, 0)))
+            n["attacks"] += 1
+        return out
+
+    rig.operator.tick = tick_and_attack
+    try:
+        while not rig.session.done:
+            hrun._trial(rig, 0.0, None)
+    finally:
+        spy.shutdown()
+        rig.close()
+    trials = [asdict(t) for t in rig.session.trials]
+    return trials, rig.robot.report(), rig.driver.counters, n["attacks"], wire
+
+
+@pytest.fixture
+def key_env(monkeypatch):
+    monkeypatch.setenv(S.KEY_ENV, bytes(range(50, 82)).hex())
+    return "env"
+
+
+def test_a_genuine_authenticated_round_is_bit_identical_in_its_trials(key_env):
+    plain, rob0, drv0, _, wire0 = lockstep(None)
+    trials, rob, drv, _, wire = lockstep(key_env)
+    assert trials == plain  # times, paths, inputs, grasps and flags, bit for bit
+    assert rob["accepted"] == rob0["accepted"] and rob["rejected"] == drv.rejected == 0
+    assert {len(w) for w in wire} == {S.SECURED_LENGTHS[P.COMMAND]}
+    assert {len(w) for w in wire0} == {P.LENGTHS[P.COMMAND]}
+
+
+def test_every_attack_fails_in_a_whole_authenticated_round(key_env):
+    plain, *_ = lockstep(key_env)
+    trials, rob, drv, n, _ = lockstep(key_env, attack=True)
+    assert n > 50
+    for t in plain + trials:
+        t.pop("robot_errors")  # the refusals raise ERR_AUTH
+    assert trials == plain  # nothing got through: the round ran exactly as without the attacker
+    rej = rob["rejected_by_reason"]
+    # every node's layer checks every protected frame it hears: the six plain ones (takeover,
+    # RESET, ENABLE, Scene, JointState, Buttons) are refused at the robot and at the driver
+    # before either parses them; the 200-old replay is stale at the robot, which took newer
+    assert rej["auth_missing"] == 6 * n and rej["auth_freshness"] == n
+    assert rob["mode"] == "ENABLED" and set(rob["reflexes"].values()) == {0}
+    assert drv.by_reason == {"auth_missing": 6 * n}
+
+
+def test_the_key_never_reaches_a_report_or_a_log(tmp_path, monkeypatch):
+    from hil.run import main
+
+    key = bytes(range(60, 92))
+    (tmp_path / "k").write_text(key.hex())
+    out, log = tmp_path / "r.json", tmp_path / "bus.log"
+    argv = ["--mode", "teleop", "--max-trial-s", "1", "--auth-key", str(tmp_path / "k")]
+    assert main(argv + ["--out", str(out), "--log", str(log)]) == 0
+    text = out.read_text() + log.read_text()
+    assert key.hex() not in text and key.hex().upper() not in text
+    import json
+
+    r = json.loads(out.read_text())
+    assert r["auth"]["key_id"] == S.Key(key).id
+    assert r["auth"]["robot"] == dict.fromkeys(S.REASONS, 0)
+
+
+def test_a_bad_auth_key_is_one_line_before_anything_runs(tmp_path, capsys):
+    from hil.run import main
+
+    assert main(["--mode", "teleop", "--auth-key", str(tmp_path / "nope")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--auth-key" in err[0] and "cannot read it" in err[0]
+
+
+def test_the_secured_bus_load_is_the_protected_frames_grown_by_16_bytes():
+    traffic = P.default_traffic(250.0)
+    plain, secured = P.bus_load(traffic), P.bus_load(traffic, lengths=S.SECURED_LENGTHS)
+    extra = 0.0
+    for fid, rate in traffic.items():
+        if fid in S.PROTECTED:
+            (n0, d0), (n1, d1) = P.frame_bits(P.LENGTHS[fid]), P.frame_bits(S.SECURED_LENGTHS[fid])
+            extra += rate * ((n1 - n0) / 1e6 + (d1 - d0) / 5e6)
+    assert secured == pytest.approx(plain + extra) and plain < secured < 0.10

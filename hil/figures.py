@@ -182,8 +182,6 @@ def draw_round(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
 
     n = max(len(traces), 1)
     recs: list[dict | None] = [None] * len(traces)
@@ -224,55 +222,8 @@ def draw_round(
             failures.append(j + 1)
         if e_stopped:
             estops.append(j + 1)
-        # the path from above
-        a = ax[0, j]
-        for i, c in enumerate(cubes):
-            colour = COLOURS[i % len(COLOURS)]
-            a.add_patch(plt.Circle((c[1], c[0]), 0.07, fill=False, ls=":", color=colour))
-            a.plot(c[1], c[0], "s", color=colour, ms=8 if i == tr["goal"] else 4)
-        if len(x):
-            a.plot(x[:, 1], x[:, 0], "r--" if failed else "k-", lw=1.2)
-            a.plot(x[0, 1], x[0, 0], "k^", ms=5)
-            if rec is not None:
-                a.plot(x[-1, 1], x[-1, 0], "rX" if failed else "go", ms=8 if failed else 5)
-                used.add("failed" if failed else "ok")
-            for key, _, colour in SPANS:
-                for k0, _ in spans[key]:
-                    if k0 < len(x):
-                        a.plot(x[k0, 1], x[k0, 0], "x", color=colour, ms=9, mew=2)
-                        used.add(key)
-        a.set_aspect("equal", adjustable="datalim")
-        a.invert_xaxis()
-        title = f"trial {j + 1}: cube {tr['goal']}"
-        if text:
-            title += "\n" + text
-        a.set_title(title, fontsize=8, color="red" if failed else "black")
-        if failed:
-            for s in a.spines.values():
-                s.set_edgecolor("red")
-                s.set_linewidth(1.5)
-        a.set_xlabel("y [m]")
-        if j == 0:
-            a.set_ylabel("x [m] (top view)")
-        # the blend weights
-        w = np.asarray(tr["weights"], dtype=float).reshape(-1, 4)
-        a = ax[1, j]
-        for k, (label, colour, ls) in enumerate(WEIGHTS):
-            a.plot(t[: len(w)], w[:, k], ls, color=colour, label=label)
-        a.set_ylim(0, 1.3)
-        if mode != "rt":
-            a.text(
-                0.5,
-                0.5,
-                f"mode {mode}: no RT blend\n(weights are 0)",
-                ha="center",
-                va="center",
-                transform=a.transAxes,
-                fontsize=8,
-                color="grey",
-            )
-        if j == 0:
-            a.set_ylabel("blend weight")
+        _draw_path(ax[0, j], tr, x, cubes, rec, spans, used, j)
+        _draw_weights(ax[1, j], tr, t, mode, j)
         # the goal belief
         p = np.asarray(tr["probs"], dtype=float)
         a = ax[2, j]
@@ -305,7 +256,26 @@ def draw_round(
     for j in range(len(traces), n):  # no trace at all: say so
         for a in ax[:, j]:
             a.text(0.5, 0.5, "no trial recorded", ha="center", va="center", transform=a.transAxes)
-    # legends, right of each row
+    _legends(ax, legend_ax, used, kind, traces)
+    title = f"hil.run, mode {mode}: path (top), blend weights, goal belief"
+    if faults:
+        title += f"; faults {faults}"
+    if trials is not None:
+        title += f"\n{len(traces) - len(failures)} of {len(traces)} trials succeeded"
+        if failures:
+            title += "; failed: trial " + ", ".join(map(str, failures))
+    if estops:
+        title += "; e-stopped: trial " + ", ".join(map(str, estops))
+    fig.suptitle(title, color="red" if failures or estops else "black")
+    fig.tight_layout()
+    return fig
+
+
+def _legends(ax, legend_ax, used: set[str], kind: str, traces: list[dict]) -> None:
+    """The legends right of each row of :func:`draw_round` (``used``: the marks drawn)."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
     span_handles = [
         Patch(color=colour, alpha=0.25, label=label) for key, label, colour in SPANS if key in used
     ]
@@ -349,15 +319,59 @@ def draw_round(
         loc="center left",
         title=_BELIEF_TITLE[kind] + ("\n(bold: the trial's target)" if h2 else ""),
     )
-    title = f"hil.run, mode {mode}: path (top), blend weights, goal belief"
-    if faults:
-        title += f"; faults {faults}"
-    if trials is not None:
-        title += f"\n{len(traces) - len(failures)} of {len(traces)} trials succeeded"
-        if failures:
-            title += "; failed: trial " + ", ".join(map(str, failures))
-    if estops:
-        title += "; e-stopped: trial " + ", ".join(map(str, estops))
-    fig.suptitle(title, color="red" if failures or estops else "black")
-    fig.tight_layout()
-    return fig
+
+
+def _draw_path(a, tr: dict, x: np.ndarray, cubes: np.ndarray, rec, spans, used, j: int) -> None:
+    """The top view of trial ``j``'s grasp-point path ``x (n, 3) [m]`` among the cubes."""
+    import matplotlib.pyplot as plt
+
+    failed, text = outcome(rec) if rec is not None else (False, "")
+    for i, c in enumerate(cubes):
+        colour = COLOURS[i % len(COLOURS)]
+        a.add_patch(plt.Circle((c[1], c[0]), 0.07, fill=False, ls=":", color=colour))
+        a.plot(c[1], c[0], "s", color=colour, ms=8 if i == tr["goal"] else 4)
+    if len(x):
+        a.plot(x[:, 1], x[:, 0], "r--" if failed else "k-", lw=1.2)
+        a.plot(x[0, 1], x[0, 0], "k^", ms=5)
+        if rec is not None:
+            a.plot(x[-1, 1], x[-1, 0], "rX" if failed else "go", ms=8 if failed else 5)
+            used.add("failed" if failed else "ok")
+        for key, _, colour in SPANS:
+            for k0, _ in spans[key]:
+                if k0 < len(x):
+                    a.plot(x[k0, 1], x[k0, 0], "x", color=colour, ms=9, mew=2)
+                    used.add(key)
+    a.set_aspect("equal", adjustable="datalim")
+    a.invert_xaxis()
+    title = f"trial {j + 1}: cube {tr['goal']}"
+    if text:
+        title += "\n" + text
+    a.set_title(title, fontsize=8, color="red" if failed else "black")
+    if failed:
+        for s in a.spines.values():
+            s.set_edgecolor("red")
+            s.set_linewidth(1.5)
+    a.set_xlabel("y [m]")
+    if j == 0:
+        a.set_ylabel("x [m] (top view)")
+
+
+def _draw_weights(a, tr: dict, t: np.ndarray, mode: str, j: int) -> None:
+    """Trial ``j``'s four blend weights against time ``t (n,) [s]``."""
+    w = np.asarray(tr["weights"], dtype=float).reshape(-1, 4)
+    for k, (label, colour, ls) in enumerate(WEIGHTS):
+        a.plot(t[: len(w)], w[:, k], ls, color=colour, label=label)
+    a.set_ylim(0, 1.3)
+    if mode != "rt":
+        a.text(
+            0.5,
+            0.5,
+            f"mode {mode}: no RT blend\n(weights are 0)",
+            ha="center",
+            va="center",
+            transform=a.transAxes,
+            fontsize=8,
+            color="grey",
+        )
+    if j == 0:
+        a.set_ylabel("blend weight")

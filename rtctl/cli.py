@@ -196,7 +196,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         ts, _ = ev.evaluation_set(args.data)
         w = ev.protocol_windows(ts, "t8")
         rows = [int(r) for r in np.linspace(0, len(w) - 1, 4)]
-        print(f"wrote {fig.prediction_figure(model, w, rows, args.figure)}")
+        names = {"model_name": args.models[0], "data_name": args.data}
+        print(f"wrote {fig.prediction_figure(model, w, rows, args.figure, **names)}")
     return 0
 
 

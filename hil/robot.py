@@ -190,6 +190,7 @@ class RobotNode:
             self._last_idx = max(self._last_idx, self._k - 1)
             self.brake.reset(self.world.joint_state()[1])
             self._v_ref, self._a_ref = self.brake.v.copy(), np.zeros(7)
+            self._cmd = self.brake.v.copy()  # hold the measured motion, not the last trial's
             self._ref_idx, self._ref_gap = self._k - 1, 1
         elif req == P.EnableRequest.DISABLE:
             self.mode = P.DISABLED
@@ -310,6 +311,7 @@ class RobotNode:
         until it is released and reset."""
         self.world.reset_arm(np.asarray(q, dtype=float))
         self.brake.reset(None)  # at rest: nothing left to brake
+        self._cmd = np.zeros(7)
         if self.mode == P.ESTOPPED:
             self.errors &= P.ERR_ESTOP
         else:

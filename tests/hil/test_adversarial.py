@@ -487,3 +487,21 @@ def test_a_long_silence_and_an_estop_end_in_a_latched_safe_stop():
     assert {t["robot_mode_end"] for t in r["trials"]} == {"ESTOP"}  # never released
     assert all(t["robot_errors"] & P.ERR_ESTOP for t in r["trials"])
     assert r["driver"]["estop_holds"] == 3 and not any(t["success"] for t in r["trials"])
+
+
+def test_an_enable_never_applies_the_last_trials_command(robot):
+    """A new trial's ENABLE cycle holds the arm still: the previous trial's last command (here
+    0.2 rad/s on joint 1) is not applied in the cycle before the first new command arrives."""
+    node, bus = robot
+    enable(node, bus)
+    for k in range(1, 51):  # ramp joint 1 to 0.2 rad/s at 1 rad/s^2
+        send(bus, P.COMMAND, answer(node, [0.2 * k / 50, 0, 0, 0, 0, 0, 0]))
+        node.cycle()
+    assert node.world.joint_state()[1][0] > 0.15
+    node.home(np.array(Q_READY))  # the trial is over: home, disabled, at rest
+    for req in (P.EnableRequest.RESET, P.EnableRequest.ENABLE):
+        send(bus, P.ENABLE, P.encode_byte(P.ENABLE, req, 0))
+    node.cycle()  # the enable cycle: no command of the new trial yet
+    q, dq = node.world.joint_state()
+    assert node.mode == P.ENABLED
+    assert np.abs(dq).max() < 1e-3 and np.abs(q - np.array(Q_READY)).max() < 1e-4

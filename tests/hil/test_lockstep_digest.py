@@ -29,9 +29,9 @@ pytest.importorskip("can")
 
 #: mode -> sha256 of (trials JSON, bus log), for ``lockstep_digest(mode)``.
 PINNED = {
-    "rt": "f4129b09db23b0d3fdfb126f6df600e7013ba30bda9f7fb94da6780e95893903",
-    "maxent": "9ee45ea267bb4f8ee4ff4c037fee820271ce309a555193b17a5b86073229b59f",
-    "teleop": "b6201c57fc6217df7988dc7ac9b0b9a95630e627ea4e767bc0602c6418b1567c",
+    "rt": "23e4c381b66ab1bf96f4f0e290ca96c12270d757a8ba91187bf76917caf3ec24",
+    "maxent": "587a5f97208eb43f51f932ad0d6c8ec7659943cf695e7421706c78f01de88e84",
+    "teleop": "f16f4b7f0d1b494fb0b7cc774621629b322c6c397e4fa55f676c1345b760b14c",
 }
 
 MODEL = Path(__file__).resolve().parents[2] / "models" / "rt-traj100k.onnx"

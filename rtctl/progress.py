@@ -72,7 +72,7 @@ class Progress:
         if extra is not None:
             self.extra = extra
         now = time.monotonic()
-        if now - self._last >= self._period or self.done >= self.total:
+        if now - self._last >= self._period or (n and self.done >= self.total):
             self._last = now
             self._draw()
 

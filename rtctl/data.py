@@ -16,6 +16,15 @@ key            shape, dtype     meaning
 ``reach_point`` (N, 3) f32      optional: the point the controller servoed to [m]
 ============== ================ ===========================================================
 
+Operator data (``rtctl generate --source operators``, :mod:`hil.opdata`) adds, all optional:
+``user`` (SumT, 3) f32, the operator's input held at each tick (buttons in {-1, 0, 1}, or the
+continuous style's twist [m/s]); per trajectory (N,) int64 ``style``, ``assist_mode`` and
+``scene_family`` (codes: indices into :data:`OPERATOR_STYLES`, :data:`ASSIST_MODES`,
+:data:`SCENE_FAMILIES`), ``operator_seed`` (the participant and round), ``goal_index``,
+``switch_goal`` and ``grasped`` (rows of ``cubes``, -1: none), ``switch_tick`` (the first tick
+aimed at the new goal, -1: no switch); ``success`` (N,) bool; ``cubes`` (N, M, 3) f32, the
+cubes on the table (NaN rows pad to M). Split it with :func:`split` (:func:`operator_split`).
+
 Everything here is numpy only, so ``rtctl data info`` works without torch or pybullet.
 """
 
@@ -37,8 +46,41 @@ MANIFEST = "manifest.json"
 FORMAT_NAME = "rtctl.trajectories"
 FORMAT_VERSION = 1
 _REQUIRED = ("ee", "offsets", "target", "frequency_hz")
-_OPTIONAL_PER_TICK = ("joint_pos", "joint_vel")
-_OPTIONAL_PER_TRAJ = ("reach_point",)
+#: Optional fields: key -> (``"tick"``: (SumT, ...) or ``"traj"``: (N, ...), the trailing
+#: shape (``None``: any length), the dtype kind: f float, i integer, b bool).
+_OPTIONAL: dict[str, tuple[str, tuple[int | None, ...], str]] = {
+    "joint_pos": ("tick", (7,), "f"),
+    "joint_vel": ("tick", (7,), "f"),
+    "reach_point": ("traj", (3,), "f"),
+    "user": ("tick", (3,), "f"),
+    "style": ("traj", (), "i"),
+    "assist_mode": ("traj", (), "i"),
+    "scene_family": ("traj", (), "i"),
+    "operator_seed": ("traj", (), "i"),
+    "goal_index": ("traj", (), "i"),
+    "switch_goal": ("traj", (), "i"),
+    "switch_tick": ("traj", (), "i"),
+    "grasped": ("traj", (), "i"),
+    "success": ("traj", (), "b"),
+    "cubes": ("traj", (None, 3), "f"),
+}
+_KINDS = {"f": ("f", "float"), "i": ("iu", "integer"), "b": ("b", "bool")}
+#: The codes of operator data's ``style``, ``assist_mode`` and ``scene_family`` (fixed: a code
+#: keeps its meaning; :mod:`hil.styles`, ``rtctl.config.MODES``, :mod:`hil.opscenes`).
+OPERATOR_STYLES = (
+    "six_button",
+    "continuous",
+    "noisy",
+    "laggy",
+    "single_axis",
+    "hesitant",
+    "switch",
+)
+ASSIST_MODES = ("teleop", "maxent", "rt")
+SCENE_FAMILIES = ("paper", "wide", "cluttered", "same_line", "random")
+#: Operator data's held-out part: every trial of these styles or scene families is test only.
+HELDOUT_STYLES = ("hesitant", "single_axis")
+HELDOUT_FAMILIES = ("same_line",)
 
 
 @dataclass(frozen=True)
@@ -74,7 +116,7 @@ class TrajectorySet:
             else np.zeros(0, dtype=np.int64)
         )
         extras = {
-            k: (v[rows] if v.shape[0] == self.ee.shape[0] else v[indices])
+            k: (v[rows] if _per_tick(k, v, self.ee.shape[0]) else v[indices])
             for k, v in self.extras.items()
         }
         return TrajectorySet(
@@ -91,6 +133,11 @@ class TrajectorySet:
         }
         out.update(self.extras)
         return out
+
+
+def _per_tick(key: str, v: np.ndarray, n_ticks: int) -> bool:
+    spec = _OPTIONAL.get(key)
+    return spec[0] == "tick" if spec is not None else v.shape[0] == n_ticks
 
 
 def _field(path: Path, z: Any, key: str) -> np.ndarray:
@@ -129,11 +176,23 @@ def validate(ts: TrajectorySet, path: str | Path = "<memory>") -> None:
             path, f"field 'frequency_hz' is {ts.frequency_hz}, expected a positive rate"
         )
     for k, v in ts.extras.items():
-        want = (ee.shape[0], 7) if k in _OPTIONAL_PER_TICK else (n, 3)
-        if v.shape != want:
-            raise DataError(path, f"field '{k}' has shape {v.shape}, expected {want}")
+        _check_optional(path, k, v, ee.shape[0], n)
     if not np.all(np.isfinite(ee)):
         raise DataError(path, "field 'ee' holds NaN or inf")
+
+
+def _check_optional(path: str | Path, k: str, v: np.ndarray, n_ticks: int, n: int) -> None:
+    where, tail, kind = _OPTIONAL.get(k, ("traj", (3,), "f"))
+    lead = n_ticks if where == "tick" else n
+    ok = v.ndim == 1 + len(tail) and v.shape[0] == lead
+    ok = ok and all(t is None or t == d for t, d in zip(tail, v.shape[1:], strict=True))
+    if not ok:
+        want = ", ".join(str(d) for d in (lead, *("M" if t is None else t for t in tail)))
+        want += "" if tail else ","
+        raise DataError(path, f"field '{k}' has shape {v.shape}, expected ({want})")
+    kinds, name = _KINDS[kind]
+    if v.dtype.kind not in kinds:
+        raise DataError(path, f"field '{k}' has dtype {v.dtype}, expected {name}")
 
 
 def read_npz(path: str | Path) -> TrajectorySet:
@@ -147,9 +206,7 @@ def read_npz(path: str | Path) -> TrajectorySet:
         raise DataError(path, f"not a readable .npz file ({exc}); is it truncated?") from exc
     with z:
         arrays = {k: _field(path, z, k) for k in _REQUIRED}
-        extras = {
-            k: _field(path, z, k) for k in _OPTIONAL_PER_TICK + _OPTIONAL_PER_TRAJ if k in z.files
-        }
+        extras = {k: _field(path, z, k) for k in _OPTIONAL if k in z.files}
     freq = arrays["frequency_hz"]
     if freq.shape != ():
         raise DataError(path, f"field 'frequency_hz' has shape {freq.shape}, expected a scalar")
@@ -296,6 +353,100 @@ def split_indices(
     }
 
 
+def _unit_hash(seed: int, keys: np.ndarray) -> np.ndarray:
+    """A fixed uniform number in [0, 1) per key (splitmix64 of ``seed`` and the key)."""
+    x = np.asarray(keys, dtype=np.int64).astype(np.uint64)
+    x = x ^ np.uint64((seed * 0x9E3779B97F4A7C15) & 0xFFFFFFFFFFFFFFFF)
+    x = x + np.uint64(0x9E3779B97F4A7C15)
+    x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    x = x ^ (x >> np.uint64(31))
+    return (x >> np.uint64(11)).astype(np.float64) / float(1 << 53)
+
+
+def _codes(names: tuple[str, ...], chosen: tuple[str, ...]) -> list[int]:
+    return [names.index(c) for c in chosen]
+
+
+def operator_split(
+    ts: TrajectorySet,
+    seed: int = SPLIT_SEED,
+    test_fraction: float = 0.1,
+    val_fraction: float = 0.05,
+) -> dict[str, np.ndarray]:
+    """The fixed split of operator data (``rtctl generate --source operators``).
+
+    ``test_heldout``: every trajectory of a style in :data:`HELDOUT_STYLES` or a scene family in
+    :data:`HELDOUT_FAMILIES`: never trained or validated on. The rest is split at random by
+    round (``operator_seed``: one participant on one table), so no table or participant is in
+    two splits: ``test_fraction`` of the rounds are ``test_seen``, ``val_fraction`` of the
+    others ``val``, the remainder ``train``. A round's split depends on ``(seed, its
+    operator_seed)`` only, so adding shards never moves a trajectory. ``test`` is
+    ``test_heldout`` and ``test_seen`` together. Each index array is sorted.
+
+    Raises:
+        DataError: ``ts`` has no ``style``, ``scene_family`` or ``operator_seed`` field.
+    """
+    missing = [k for k in ("style", "scene_family", "operator_seed") if k not in ts.extras]
+    if missing:
+        raise DataError("<split>", f"not operator data: no field {', '.join(map(repr, missing))}")
+    e = ts.extras
+    held = np.isin(e["style"], _codes(OPERATOR_STYLES, HELDOUT_STYLES))
+    held |= np.isin(e["scene_family"], _codes(SCENE_FAMILIES, HELDOUT_FAMILIES))
+    u = _unit_hash(seed, e["operator_seed"])
+    seen_test = ~held & (u < test_fraction)
+    val = ~held & ~seen_test & (u < test_fraction + val_fraction * (1.0 - test_fraction))
+    train = ~held & ~seen_test & ~val
+    return {
+        "train": np.flatnonzero(train),
+        "val": np.flatnonzero(val),
+        "test": np.flatnonzero(held | seen_test),
+        "test_heldout": np.flatnonzero(held),
+        "test_seen": np.flatnonzero(seen_test),
+    }
+
+
+def split(ts: TrajectorySet, seed: int = SPLIT_SEED) -> dict[str, np.ndarray]:
+    """The fixed split of a loaded set: :func:`operator_split` for operator data (it has a
+    ``style`` field), else :func:`split_indices` of its length."""
+    return operator_split(ts, seed) if "style" in ts.extras else split_indices(len(ts), seed)
+
+
+def _named_counts(codes: np.ndarray, names: tuple[str, ...]) -> dict[str, int]:
+    values, counts = np.unique(codes, return_counts=True)
+    return {
+        (names[v] if 0 <= v < len(names) else f"code {v}"): int(c)
+        for v, c in zip(values, counts, strict=True)
+    }
+
+
+def operator_statistics(ts: TrajectorySet) -> dict[str, Any]:
+    """What operator data holds: trajectories per style, assistance mode and scene family,
+    success, time-outs, intent switches, cubes per table, ticks with a non-zero input."""
+    e = ts.extras
+    out: dict[str, Any] = {
+        k: _named_counts(e[k], names)
+        for k, names in (
+            ("style", OPERATOR_STYLES),
+            ("assist_mode", ASSIST_MODES),
+            ("scene_family", SCENE_FAMILIES),
+        )
+        if k in e
+    }
+    if "success" in e:
+        out["success_rate"] = round(float(np.mean(e["success"])), 4)
+    if "grasped" in e:
+        out["timeouts"] = int(np.sum(e["grasped"] < 0))
+    if "switch_tick" in e:
+        out["switches"] = int(np.sum(e["switch_tick"] >= 0))
+    if "cubes" in e:
+        n = np.sum(~np.isnan(e["cubes"][:, :, 0]), axis=1)
+        out["cubes"] = {"min": int(n.min()), "max": int(n.max())}
+    if "user" in e:
+        out["input_share"] = round(float(np.mean(np.any(e["user"] != 0, axis=1))), 4)
+    return out
+
+
 def statistics(ts: TrajectorySet) -> dict[str, Any]:
     """Summary figures of a trajectory set (what ``rtctl data info`` prints).
 
@@ -342,4 +493,4 @@ def statistics(ts: TrajectorySet) -> dict[str, Any]:
         | {"min": round(float(ends[:, 2].min()), 4), "max": round(float(ends[:, 2].max()), 4)},
         "speed_10hz": {f"p{p}": round(float(np.percentile(speeds, p)), 4) for p in (5, 50, 95, 99)}
         | {"max": round(float(speeds.max()), 4)},
-    }
+    } | ({"operator": operator_statistics(ts)} if "style" in ts.extras else {})

@@ -263,8 +263,18 @@ def _shard_record(ts: dataset.TrajectorySet, report: ShardReport, sha: str) -> d
     }
 
 
-def _make_and_write(config: GeneratorConfig, index: int, out: str) -> dict[str, Any]:
-    ts, report = generate_shard(config, index, on_trajectory=_notify)
+#: What :func:`run_shards` needs of a generator's settings (:class:`GeneratorConfig`,
+#: :class:`hil.opdata.OperatorDataConfig`): ``n``, ``n_shards``, ``shard_count(i)``, ``to_dict()``.
+ShardedConfig = Any
+#: ``make_shard(config, index, on_trajectory) -> (TrajectorySet, ShardReport)``: one shard,
+#: deterministic in ``(config, index)``; a module-level function (the workers import it).
+MakeShard = Callable[..., tuple[dataset.TrajectorySet, ShardReport]]
+
+
+def _make_and_write(
+    make_shard: MakeShard, config: ShardedConfig, index: int, out: str
+) -> dict[str, Any]:
+    ts, report = make_shard(config, index, on_trajectory=_notify)
     sha = dataset.write_npz(Path(out) / shard_name(index), ts)
     return _shard_record(ts, report, sha)
 
@@ -312,7 +322,7 @@ def settings_differences(made: Any, asked: dict[str, Any]) -> str:
     )
 
 
-def check_out(out: str | Path, config: GeneratorConfig) -> None:
+def check_out(out: str | Path, config: ShardedConfig) -> None:
     """Refuse, before any work, an ``out`` that generating ``config`` cannot use: a file, a
     directory holding other files but no manifest, or a dataset made with other settings.
 
@@ -342,7 +352,7 @@ def check_out(out: str | Path, config: GeneratorConfig) -> None:
         )
 
 
-def _resume_state(out: Path, config: GeneratorConfig) -> dict[str, Any]:
+def _resume_state(out: Path, config: ShardedConfig, generator: str) -> dict[str, Any]:
     """Load an existing manifest for ``config`` (or start one); keep only verified shards."""
     cfg = json.loads(json.dumps(config.to_dict()))
     path = out / dataset.MANIFEST
@@ -364,14 +374,16 @@ def _resume_state(out: Path, config: GeneratorConfig) -> dict[str, Any]:
     return {
         "format": dataset.FORMAT_NAME,
         "format_version": dataset.FORMAT_VERSION,
-        "generator": "hil.datagen",
+        "generator": generator,
         "config": cfg,
         "complete": False,
         "shards": [],
     }
 
 
-def _finish(out: Path, m: dict[str, Any]) -> None:
+def _finish(
+    out: Path, m: dict[str, Any], summarize: Callable[[dataset.TrajectorySet], dict] | None
+) -> None:
     m["shards"].sort(key=lambda s: s["index"])
     attempts = sum(s["attempts"] for s in m["shards"])
     discarded = sum(s["discarded"] for s in m["shards"])
@@ -381,6 +393,8 @@ def _finish(out: Path, m: dict[str, Any]) -> None:
     m["discarded"] = discarded
     m["discard_rate"] = round(discarded / attempts, 4) if attempts else None
     m["statistics"] = dataset.statistics(ts)
+    if summarize is not None:
+        m |= summarize(ts)
 
 
 def generate(
@@ -392,6 +406,25 @@ def generate(
     (re)made. Shard files are written atomically, so an interrupted run leaves only whole shards.
     Returns the manifest.
     """
+    return run_shards(config, out, generate_shard, workers=workers, progress=progress)
+
+
+def run_shards(
+    config: ShardedConfig,
+    out: str | Path,
+    make_shard: MakeShard,
+    *,
+    workers: int = 1,
+    progress: bool = True,
+    generator: str = "hil.datagen",
+    summarize: Callable[[dataset.TrajectorySet], dict] | None = None,
+    unit: str = "traj",
+) -> dict[str, Any]:
+    """Make the shards of ``config`` with ``make_shard`` into directory ``out`` (what
+    :func:`generate` does for the MMC generator; :mod:`hil.opdata` for operator data): a
+    process pool of ``workers``, a progress bar, resume from verified shards, atomic writes,
+    Ctrl-C and SIGTERM leave the directory as its manifest says. ``generator`` names the maker
+    in the manifest; ``summarize(all shards)`` adds entries to the finished manifest."""
     if workers < 1:
         raise ConfigError(f"workers={workers}; expected >= 1")
     out = Path(out)
@@ -399,13 +432,13 @@ def generate(
     out.mkdir(parents=True, exist_ok=True)
     for tmp in out.glob("*.tmp"):
         tmp.unlink()
-    m = _resume_state(out, config)
+    m = _resume_state(out, config, generator)
     have = {s["index"] for s in m["shards"]}
     todo = [i for i in range(config.n_shards) if i not in have]
     m["complete"] = False
     _write_json(out / dataset.MANIFEST, m)
     done0 = sum(s["count"] for s in m["shards"])
-    bar = Progress(config.n, desc="generate", unit="traj", initial=done0) if progress else None
+    bar = Progress(config.n, desc="generate", unit=unit, initial=done0) if progress else None
     t0 = time.monotonic()
 
     def record(rec: dict[str, Any]) -> None:
@@ -418,13 +451,14 @@ def generate(
     try:
         if workers == 1 or len(todo) <= 1:
             for i in todo:
-                ts, rep = generate_shard(config, i, on_trajectory=(bar.update if bar else None))
+                ts, rep = make_shard(config, i, on_trajectory=(bar.update if bar else None))
                 record(_shard_record(ts, rep, dataset.write_npz(out / shard_name(i), ts)))
         else:
             ctx = mp.get_context("spawn")
             queue = ctx.Queue()
             with ctx.Pool(min(workers, len(todo)), _worker_init, (queue,)) as pool:
-                pending = [pool.apply_async(_make_and_write, (config, i, str(out))) for i in todo]
+                args = [(make_shard, config, i, str(out)) for i in todo]
+                pending = [pool.apply_async(_make_and_write, a) for a in args]
                 while pending:
                     try:
                         while True:
@@ -457,6 +491,6 @@ def generate(
     m.setdefault("runs", []).append(
         {"workers": workers, "trajectories": made, "wall_s": m["wall_s_last_run"]}
     )
-    _finish(out, m)
+    _finish(out, m, summarize)
     _write_json(out / dataset.MANIFEST, m)
     return m

@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from types import ModuleType
 
+from rtctl import generate_options
 from rtctl.argtypes import nonneg_int as _nonneg_int
 from rtctl.argtypes import positive_int as _positive_int
 from rtctl.errors import ConfigError, RtctlError
@@ -74,14 +75,18 @@ def check_output(path: str | Path, option: str, directory: bool = False) -> Path
 
 
 def _cmd_generate(args: argparse.Namespace) -> int:
+    generate_options.check(args, getattr(args, "argv", []))
     check_output(args.out, "--out", directory=True)
+    if args.source == "operators":
+        print(_extra("hil.opdata", "sim", "generate").command(args))
+        return 0
     datagen = _extra("hil.datagen", "sim", "generate")
     WorldConfig = _extra("hil.world", "sim", "generate").WorldConfig
     config = datagen.GeneratorConfig(
         n=args.n,
         seed=args.seed,
         noise=args.noise,
-        shard_size=args.shard_size,
+        shard_size=args.shard_size or 500,
         world=WorldConfig(steps_per_tick=args.steps_per_tick),
     )
     datagen.check_out(args.out, config)
@@ -243,10 +248,11 @@ def _format_info(path: str, stats: dict, manifest: dict | None) -> str:
             f"({100 * manifest['discard_rate']:.1f} %)"
         )
         c = manifest["config"]
-        lines.append(
-            f"  generator         v{c['generator_version']}  seed {c['seed']}  noise {c['noise']}"
-            f"  steps/tick {c['world']['steps_per_tick']}"
-        )
+        if "noise" in c:  # the MMC generator's (operator data: generate_options.info_lines)
+            lines.append(
+                f"  generator         v{c['generator_version']}  seed {c['seed']}  noise "
+                f"{c['noise']}  steps/tick {c['world']['steps_per_tick']}"
+            )
     else:
         lines.append("  discarded         unknown (a single file carries no generator record)")
     if "split" in stats:
@@ -254,7 +260,7 @@ def _format_info(path: str, stats: dict, manifest: dict | None) -> str:
         lines.append(
             f"  split (seed {sp['seed']})   train {sp['train']}  val {sp['val']}  test {sp['test']}"
         )
-    return "\n".join(lines)
+    return "\n".join(lines + generate_options.info_lines(stats, manifest))
 
 
 def _cmd_data_info(args: argparse.Namespace) -> int:
@@ -264,7 +270,7 @@ def _cmd_data_info(args: argparse.Namespace) -> int:
     ts = data.require(data.load(p), p, 1, "`rtctl data info`")
     stats = data.statistics(ts)
     if len(ts) >= 3:
-        split = data.split_indices(len(ts))
+        split = data.split(ts)
         stats["split"] = {"seed": data.SPLIT_SEED} | {k: len(v) for k, v in split.items()}
     manifest = data.read_manifest(p) if p.is_dir() else None
     if args.json:
@@ -304,7 +310,7 @@ def build_parser() -> argparse.ArgumentParser:
             "finished shards are verified by sha256 and kept."
         ),
     )
-    g.add_argument("--n", type=_positive_int, required=True, help="trajectories to keep")
+    g.add_argument("--n", type=_positive_int, help="mmc: trajectories to keep")
     g.add_argument("--out", required=True, help="output directory")
     g.add_argument("--workers", type=_positive_int, default=1, help="worker processes (default 1)")
     g.add_argument("--seed", type=_nonneg_int, default=0, help="master seed (default 0)")
@@ -316,7 +322,7 @@ def build_parser() -> argparse.ArgumentParser:
         "'paper' = v + z|v| (as the paper writes); 'none'",
     )
     g.add_argument(
-        "--shard-size", type=_positive_int, default=500, help="trajectories per shard (default 500)"
+        "--shard-size", type=_positive_int, help="trajectories per shard (500; operators 100)"
     )
     g.add_argument(
         "--steps-per-tick",
@@ -324,6 +330,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=5,
         help="10 ms physics steps per 20 Hz tick (default 5; 6-7 mimic the authors' GUI lag)",
     )
+    generate_options.add_options(g)
     g.add_argument("--quiet", action="store_true", help="no progress bar")
     g.set_defaults(func=_cmd_generate, on_interrupt="rerun the same command to resume")
 

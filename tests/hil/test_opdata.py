@@ -1,0 +1,213 @@
+"""Operator-driven training data (hil.opdata): determinism, resume, fields, the split, the CLI."""
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+pytest.importorskip("can")
+
+from hil import opdata  # noqa: E402
+from hil.opdata import OperatorDataConfig, generate, make_shard  # noqa: E402
+from hil.opscenes import FAMILIES, family_cubes  # noqa: E402
+from hil.protocol import quantize_twist  # noqa: E402
+from hil.styles import STYLES  # noqa: E402
+from rtctl import data  # noqa: E402
+from rtctl.cli import main  # noqa: E402
+from rtctl.errors import ConfigError, DataError  # noqa: E402
+
+#: Short trials keep the file fast: a time-out at 4 s is still a valid trajectory end.
+FAST = dict(rate_hz=40.0, max_trial_s=4.0)
+
+
+def _hashes(out):
+    return {s["file"]: s["sha256"] for s in data.read_manifest(out)["shards"]}
+
+
+@pytest.fixture(scope="module")
+def shard():
+    """Every style, mode and family at once (held-out share 0.5 so they all come up)."""
+    cfg = OperatorDataConfig(n=24, shard_size=24, seed=4, heldout_share=0.5, rate_hz=40.0)
+    return make_shard(cfg, 0)
+
+
+def test_fields_are_there_and_consistent(shard, kin):
+    ts, report = shard
+    data.validate(ts)
+    e = ts.extras
+    n = len(ts)
+    assert n == 24 and report.attempts == 24 and ts.frequency_hz == 20
+    assert e["user"].shape == (ts.ee.shape[0], 3) and e["cubes"].shape == (n, 8, 3)
+    styles = [data.OPERATOR_STYLES[c] for c in e["style"]]
+    for i in range(n):
+        rows = slice(ts.offsets[i], ts.offsets[i + 1])
+        u = e["user"][rows].astype(float)
+        if styles[i] == "continuous":  # twists as the Twist frame carries them
+            np.testing.assert_allclose(u, [quantize_twist(v) for v in u], atol=1e-7)
+        else:
+            assert set(np.unique(u)) <= {-1.0, 0.0, 1.0}
+        n_cubes = int(np.sum(~np.isnan(e["cubes"][i, :, 0])))
+        assert 0 <= e["goal_index"][i] < n_cubes and e["grasped"][i] < n_cubes
+        if e["switch_tick"][i] >= 0:
+            assert styles[i] == "switch" and 0 < e["switch_tick"][i] < ts.lengths[i]
+            assert 0 <= e["switch_goal"][i] < n_cubes
+            assert e["switch_goal"][i] != e["goal_index"][i]
+        else:
+            assert e["switch_goal"][i] == -1
+        aim = e["switch_goal"][i] if e["switch_tick"][i] >= 0 else e["goal_index"][i]
+        np.testing.assert_allclose(ts.target[i], e["cubes"][i, aim])
+        assert e["success"][i] == (e["grasped"][i] == aim)
+        end = ts.positions(i)[-1]
+        if e["grasped"][i] >= 0:  # the last 20 Hz row is at most 0.05 s before the trigger
+            g = e["cubes"][i, e["grasped"][i]]
+            assert np.linalg.norm(end[:2] - g[:2]) < 0.07 + 0.01 and end[2] < 0.1 + 0.01
+        else:  # the time limit (40 s)
+            assert ts.lengths[i] >= 40 * 20
+    assert "switch" in styles and np.any(e["switch_tick"] >= 0)
+    assert set(e["assist_mode"]) == {0, 1, 2}
+    # the record is the grasp point of the recorded joints; joints move as commanded
+    q = e["joint_pos"]
+    for row in range(0, len(q), 211):
+        np.testing.assert_allclose(kin.ee_pose(q[row]).position, ts.ee[row, :3], atol=2e-5)
+    np.testing.assert_allclose(np.linalg.norm(ts.ee[:, 3:], axis=1), 1.0, atol=1e-5)
+
+
+def test_shards_identical_for_1_and_2_workers_and_resume(tmp_path, monkeypatch):
+    cfg = OperatorDataConfig(n=6, shard_size=2, seed=1, modes=("teleop",), **FAST)
+    a = generate(cfg, tmp_path / "a", workers=1, progress=False)
+    b = generate(cfg, tmp_path / "b", workers=2, progress=False)
+    assert a["complete"] and b["complete"] and a["count"] == 6
+    assert _hashes(tmp_path / "a") == _hashes(tmp_path / "b")
+    assert a["generator"] == "hil.opdata" and a["codes"]["style"] == list(STYLES)
+    # an interrupted run keeps its whole shards; the rerun makes only the missing one
+    (tmp_path / "a" / "shard-00002.npz").unlink()
+    made = []
+    real = opdata.make_shard
+
+    def counting(config, index, on_trajectory=None):
+        made.append(index)
+        return real(config, index, on_trajectory)
+
+    monkeypatch.setattr(opdata, "make_shard", counting)
+    c = generate(cfg, tmp_path / "a", workers=1, progress=False)
+    assert made == [2] and c["count"] == 6
+    assert _hashes(tmp_path / "a") == _hashes(tmp_path / "b")
+    with pytest.raises(DataError, match="different settings: seed=1, this run asks seed=2"):
+        generate(replace(cfg, seed=2), tmp_path / "a")
+
+
+def test_interrupt_leaves_only_whole_shards(tmp_path, monkeypatch):
+    cfg = OperatorDataConfig(n=4, shard_size=2, seed=2, modes=("teleop",), **FAST)
+    real = opdata.make_shard
+
+    def dies_on_second(config, index, on_trajectory=None):
+        if index == 1:
+            raise KeyboardInterrupt
+        return real(config, index, on_trajectory)
+
+    monkeypatch.setattr(opdata, "make_shard", dies_on_second)
+    with pytest.raises(KeyboardInterrupt):
+        generate(cfg, tmp_path, progress=False)
+    m = json.loads((tmp_path / "manifest.json").read_text())
+    assert not m["complete"] and [s["file"] for s in m["shards"]] == ["shard-00000.npz"]
+    monkeypatch.setattr(opdata, "make_shard", real)
+    assert generate(cfg, tmp_path, progress=False)["count"] == 4
+
+
+def _fake(style, family, seed):
+    """A set with one 2-tick trajectory per (style, family, operator seed) code triple."""
+    n = len(style)
+    ee = np.zeros((2 * n, 7), np.float32)
+    ee[:, 6] = 1
+    extras = {
+        "style": np.asarray(style, np.int64),
+        "scene_family": np.asarray(family, np.int64),
+        "operator_seed": np.asarray(seed, np.int64),
+    }
+    off = np.arange(0, 2 * n + 1, 2, dtype=np.int64)
+    return data.TrajectorySet(ee, off, np.zeros((n, 3), np.float32), 20, extras)
+
+
+def test_split_is_disjoint_by_style_scene_and_round():
+    rng = np.random.default_rng(0)
+    n = 5000
+    seeds = rng.integers(0, 800, n)  # several trajectories per round
+    ts = _fake(rng.integers(0, 7, n), rng.integers(0, 5, n), seeds)
+    sp = data.split(ts)
+    assert sp.keys() == {"train", "val", "test", "test_heldout", "test_seen"}
+    parts = [set(sp[k]) for k in ("train", "val", "test")]
+    assert sum(map(len, parts)) == n and set.union(*parts) == set(range(n))
+    assert set(sp["test"]) == set(sp["test_heldout"]) | set(sp["test_seen"])
+    style = np.array(data.OPERATOR_STYLES)[ts.extras["style"]]
+    family = np.array(data.SCENE_FAMILIES)[ts.extras["scene_family"]]
+    held = np.isin(style, data.HELDOUT_STYLES) | np.isin(family, data.HELDOUT_FAMILIES)
+    assert set(np.flatnonzero(held)) == set(sp["test_heldout"])
+    for k in ("train", "val"):
+        assert not held[sp[k]].any()
+    # a round (operator seed) is in one split only, and the split of a round never moves
+    owner = {}
+    for k in ("train", "val", "test_seen"):
+        for s in set(seeds[sp[k]]):
+            assert owner.setdefault(s, k) == k
+    assert 0.05 < len(sp["test_seen"]) / (~held).sum() < 0.15
+    sub = data.split(ts.subset(np.arange(0, n, 2)))
+    assert set(seeds[::2][sub["train"]]) <= set(seeds[sp["train"]])
+    mmc = data.TrajectorySet(np.zeros((6, 7)), np.array([0, 2, 4, 6]), np.zeros((3, 3)), 20)
+    with pytest.raises(DataError, match="not operator data"):
+        data.operator_split(mmc)
+    assert data.split(mmc).keys() == {"train", "val", "test"}  # by count: split_indices
+
+
+def test_scene_families_keep_the_benchmark_rules():
+    scenes = pytest.importorskip("studies.shared_autonomy.scenes")
+    assert tuple(FAMILIES) == data.SCENE_FAMILIES and set(STYLES) == set(data.OPERATOR_STYLES)
+    for family in FAMILIES:
+        for s in range(200):
+            scenes.check_scene(family, family_cubes(family, np.random.default_rng(s)).tolist())
+
+
+def test_cli_generates_and_data_info_reads_it(tmp_path, capsys):
+    out = tmp_path / "d"
+    argv = ["generate", "--source", "operators", "--trials", "3", "--shard-size", "2"]
+    argv += ["--styles", "six_button,hesitant", "--modes", "teleop", "--families", "paper"]
+    argv += ["--rate", "40", "--out", str(out), "--quiet"]
+    assert main(argv) == 0
+    assert "3 trials in 2 shards" in capsys.readouterr().out
+    assert main(["data", "info", str(out)]) == 0
+    info = capsys.readouterr().out
+    assert "trajectories      3" in info and "assist modes      teleop 3" in info
+    assert "held out (test)" in info and "styles            " in info
+    assert main(["data", "info", str(out), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["statistics"]["operator"]["assist_mode"] == {"teleop": 3}
+    assert d["statistics"]["split"]["test_heldout"] + d["statistics"]["split"]["train"] >= 1
+
+
+@pytest.mark.parametrize(
+    "argv, says",
+    [
+        (["--source", "operators"], "--source operators needs --trials"),
+        (["--source", "operators", "--trials", "2", "--n", "3"], "--n is for --source mmc"),
+        (["--trials", "2", "--n", "3"], "--trials is for --source operators"),
+        (["--source", "operators", "--trials", "2", "--styles", "calm"], "unknown calm"),
+        (["--source", "operators", "--trials", "2", "--rate", "250"], "multiple of 20 Hz"),
+    ],
+)
+def test_cli_refuses_bad_options_in_one_line(argv, says, tmp_path, capsys):
+    try:
+        code = main(["generate", *argv, "--out", str(tmp_path / "d")])
+    except SystemExit as exc:  # argparse's own refusals
+        code = exc.code
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert says in err[-1] and not (tmp_path / "d").exists()
+
+
+def test_config_validation():
+    with pytest.raises(ConfigError, match="styles"):
+        OperatorDataConfig(n=3, styles=("calm",))
+    with pytest.raises(ConfigError, match="rate_hz"):
+        OperatorDataConfig(n=3, rate_hz=250.0)
+    with pytest.raises(ConfigError, match="n="):
+        OperatorDataConfig(n=0)

@@ -3,9 +3,9 @@ physics and without the bus (the operator-data generator's engine, :mod:`hil.opd
 
 **Kinematic, not the HIL.** There is no PyBullet and no CAN bus here. The arm is a kinematic
 integrator: each control cycle the joint velocity ``Controller.step()`` commands (already within
-the Panda's limits, :class:`rtctl.limits.JointCommandLimiter`) is held for one cycle, ``q += dq
-* dt``, and the measured velocity is that command. So there are no dynamics (no tracking lag, no
-gravity sag, no contact), no frame loss or latency, no robot reflexes. The grasp point is
+the Panda's limits, :class:`rtctl.limits.JointCommandLimiter`) is held for one cycle (``q +=
+dq*dt``) and the measured velocity is that command. So there are no dynamics (no tracking lag,
+no gravity sag, no contact), no frame loss or latency, no robot reflexes. The grasp point is
 Pinocchio's forward kinematics (``panda_grasptarget``; it agrees with PyBullet's to 1e-6 m,
 ``tests/hil/test_kinematics_vs_pybullet.py``).
 
@@ -26,7 +26,7 @@ Everything else is the lockstep HIL's (:func:`hil.run.run`), reused, not rewritt
 
 So :func:`run` of a :class:`hil.run.RunConfig` is the lockstep run of the same seed, operator and
 scene with the physics and the bus taken out (``benchmarks/opdata_throughput.py`` measures how
-far apart they are). It costs ~0.02-0.06 CPU-s per simulated second at 100 Hz, against ~0.5 for
+far apart they are). It costs ~0.02-0.04 CPU-s per simulated second at 100 Hz, against ~0.2 for
 the HIL.
 """
 

@@ -188,9 +188,13 @@ class RobotNode:
             self._since_cmd = 0
             self._epoch = self._k  # only answers to states published from now on
             self._last_idx = max(self._last_idx, self._k - 1)
-            self.brake.reset(self.world.joint_state()[1])
+            # the reflexes' reference is the last *commanded* velocity (the brake's output, 0 at
+            # rest after homing), as libfranka's is the last desired signal: the measured one
+            # carries a sag of ~1e-3 rad/s that made a controller starting from rest at its
+            # acceleration budget trip velocity_discontinuity on its first command
             self._v_ref, self._a_ref = self.brake.v.copy(), np.zeros(7)
-            self._cmd = self.brake.v.copy()  # hold the measured motion, not the last trial's
+            self.brake.a = np.zeros(7)
+            self._cmd = self.brake.v.copy()  # hold the commanded motion, not the last trial's
             self._ref_idx, self._ref_gap = self._k - 1, 1
         elif req == P.EnableRequest.DISABLE:
             self.mode = P.DISABLED

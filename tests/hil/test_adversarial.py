@@ -505,3 +505,17 @@ def test_an_enable_never_applies_the_last_trials_command(robot):
     q, dq = node.world.joint_state()
     assert node.mode == P.ENABLED
     assert np.abs(dq).max() < 1e-3 and np.abs(q - np.array(Q_READY)).max() < 1e-4
+
+
+def test_a_controller_starting_from_rest_at_its_budget_trips_no_reflex(robot):
+    """The reflexes check a command against the last *commanded* velocity, as libfranka's
+    against the last desired signal, not against the measured one: a controller that starts
+    from rest at its full acceleration budget is fine, whatever the arm's sag measures."""
+    node, bus = robot
+    for _ in range(50):  # disabled: the brake holds the arm; physics leaves a small sag
+        node.cycle()
+    enable(node, bus)
+    budget = PANDA.with_margin().joint.ddq_max * node.dt  # one cycle at the limit [rad/s]
+    send(bus, P.COMMAND, answer(node, budget * np.sign(np.arange(7) % 2 - 0.5)))
+    node.cycle()
+    assert node.mode == P.ENABLED and set(node.reflexes.values()) == {0}

@@ -17,6 +17,13 @@ probable goal only), ``tff_point=1`` (first point below), ``w_tr_rule="max"`` (`
 zeta)``). ``w_g_max`` (default 1.0) clips w_g so that ``1 - w_g'`` never turns negative; set it
 to ``None`` for the code's unclipped behaviour.
 
+``w_g_rule="confidence"`` (ours, for a calibrated belief such as :mod:`rtctl.belief_filter`)
+maps the normalised belief's confidence ``c = (p_max - 1/G) / (1 - 1/G)`` in [0, 1] to
+``w_g = floor + (w_g_top - floor) c^w_g_power``: an unsure belief (``c = 0``) stays at the
+floor, a certain one pulls with ``w_g_top`` (1.0: ``w_g' = sqrt(a_g)``, at least MaxEnt's
+bisector share 0.5 whenever the command is within 75.5 deg of the goal direction, a_g >= 1/4).
+A lone goal is certain.
+
 MaxEnt (RT_ws ``staticExecute``): ``v = v_max * unit(v_max * unit(sum_g p_g unit(g - x)) + v_u)``.
 
 Every function returns finite vectors for any finite input: zero-length directions give zero
@@ -48,10 +55,12 @@ class AssistConfig:
     w_tr_min: float = 0.1
     w_tr_max: float = 0.7
     w_tr_rule: str = "clip"
+    w_g_top: float = 1.0
+    w_g_power: float = 1.0
 
     def __post_init__(self) -> None:
         for name, value, allowed in (
-            ("w_g_rule", self.w_g_rule, ("max", "min")),
+            ("w_g_rule", self.w_g_rule, ("max", "min", "confidence")),
             ("goal_direction", self.goal_direction, ("weighted", "argmax")),
             ("w_tr_rule", self.w_tr_rule, ("clip", "max")),
         ):
@@ -61,6 +70,18 @@ class AssistConfig:
             raise ConfigError(f"AssistConfig.tff_point={self.tff_point}; expected >= 1")
         if self.gamma < 0 or self.w_g_floor < 0:
             raise ConfigError("AssistConfig: gamma and w_g_floor must be >= 0")
+        if self.w_g_rule == "confidence" and not (
+            self.w_g_top >= self.w_g_floor and self.w_g_power > 0
+        ):
+            raise ConfigError("AssistConfig: w_g_top >= w_g_floor and w_g_power > 0 required")
+
+
+def confidence_weight(p: list[float], cfg: AssistConfig) -> float:
+    """``w_g`` of the ``"confidence"`` rule (module doc) for probabilities ``p`` (normalised
+    here: any non-negative scale), before the ``w_g_max`` clip."""
+    n, s = len(p), sum(p)
+    c = 1.0 if n == 1 else min(max((max(p) / s - 1.0 / n) / (1.0 - 1.0 / n), 0.0), 1.0)
+    return cfg.w_g_floor + (cfg.w_g_top - cfg.w_g_floor) * c**cfg.w_g_power
 
 
 @dataclass(frozen=True)
@@ -181,7 +202,12 @@ def rt_blend(
             gx, gy, gz = v_max * ex, v_max * ey, v_max * ez
             if gx or gy or gz:
                 g = cfg.gamma * max(p)
-                w_g = max(g, cfg.w_g_floor) if cfg.w_g_rule == "max" else min(g, cfg.w_g_floor)
+                if cfg.w_g_rule == "max":
+                    w_g = max(g, cfg.w_g_floor)
+                elif cfg.w_g_rule == "min":
+                    w_g = min(g, cfg.w_g_floor)
+                else:
+                    w_g = confidence_weight(p, cfg)
                 if cfg.w_g_max is not None:
                     w_g = min(w_g, cfg.w_g_max)
     tx_ = ty_ = tz_ = 0.0

@@ -32,6 +32,7 @@ from rtctl.intent import MaxEntPredictor
 
 if TYPE_CHECKING:
     from rtctl.config import ControllerConfig
+    from rtctl.goals import GoalEstimate
     from rtctl.predictor import DecodeJob, Encoding, Prediction, Predictor
 
 
@@ -114,6 +115,9 @@ class RTBelief:
         self.predictor = predictor
         self.cfg = cfg
         self.goals = goals
+        # the hook of rtctl.belief_filter: the latest goal map and how many have taken effect
+        self.effects = 0
+        self.estimate: GoalEstimate | None = None
         self.reset(np.zeros(3), goals)
 
     def reset(self, x0: np.ndarray, goals: np.ndarray) -> None:
@@ -165,6 +169,7 @@ class RTBelief:
         cfg, pred = self.cfg, self._pred
         assert pred is not None
         est = goals_from_prediction(pred, self.goals, cfg.goal)
+        self.estimate, self.effects = est, self.effects + 1
         if len(self.goals) == 1:
             self.probs = np.ones(1)
         elif cfg.goal_fusion is None:
@@ -180,7 +185,10 @@ class RTBelief:
 
 
 def make_belief(cfg: ControllerConfig, goals: np.ndarray) -> GoalBelief:
-    """The belief of ``cfg.mode``: RT (loads ``cfg.model``), MaxEnt, or none (teleop).
+    """The belief of ``cfg.mode``: RT (loads ``cfg.model``), MaxEnt, or none (teleop); with
+    ``cfg.belief == "filter"`` the recursive Bayes filter of :mod:`rtctl.belief_filter` (in mode
+    ``"rt"`` over RT's staged goal maps and the user's motion, in mode ``"maxent"`` over the
+    motion only).
 
     Raises:
         ConfigError: the model file is unreadable or contradicts the model facts.
@@ -188,7 +196,16 @@ def make_belief(cfg: ControllerConfig, goals: np.ndarray) -> GoalBelief:
     if cfg.mode == "rt":
         from rtctl.predictor import Predictor
 
-        return RTBelief(Predictor(cfg.model), goals, cfg)  # type: ignore[arg-type]
+        rt = RTBelief(Predictor(cfg.model), goals, cfg)  # type: ignore[arg-type]
+        if cfg.belief == "filter":
+            from rtctl.belief_filter import FilterBelief
+
+            return FilterBelief(cfg.belief_filter, goals, rt)
+        return rt
+    if cfg.mode == "maxent" and cfg.belief == "filter":
+        from rtctl.belief_filter import FilterBelief
+
+        return FilterBelief(cfg.belief_filter, goals, None)
     if cfg.mode == "maxent":
         return MaxEntBelief(goals, cfg)
     return NoBelief()

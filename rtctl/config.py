@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from rtctl.assist import AssistConfig
+from rtctl.belief_filter import BeliefFilterConfig
 from rtctl.errors import ConfigError
 from rtctl.features import MODEL_DT, steps_per_tick
 from rtctl.goals import GoalConfig
@@ -14,6 +15,8 @@ from rtctl.intent import MaxEntConfig
 from rtctl.kinematics import TwistSolverConfig
 
 MODES = ("rt", "maxent", "teleop")
+#: ``ControllerConfig.belief``: the mode's own belief, or the recursive Bayes filter.
+BELIEFS = ("own", "filter")
 
 #: The paper's four cubes (real setup, specs/shared-control.md §3.1), x-y [m], at z = 0.03 m.
 #: The authors' lab table, for experiments that reproduce theirs; never a default goal set.
@@ -77,6 +80,11 @@ class ControllerConfig:
         position_tolerance: [rad] how far outside its limits a measured joint may read before
             it is a fault.
         record_buffer: step records kept for a post-mortem.
+        belief: ``"own"`` (the mode's belief: RT's goal map, MaxEnt) or ``"filter"``: the
+            recursive Bayes filter of :mod:`rtctl.belief_filter` (mode ``"rt"``: RT's goal maps
+            and the user's motion as evidence, RT's prediction still feeding the law; mode
+            ``"maxent"``: the motion only, under the MaxEnt law).
+        belief_filter: the filter's calibrated parameters (``belief="filter"``).
     """
 
     rate_hz: float = 250.0
@@ -98,6 +106,8 @@ class ControllerConfig:
     jump_factor: float = 2.0
     position_tolerance: float = 0.02
     record_buffer: int = 512
+    belief: str = "own"
+    belief_filter: BeliefFilterConfig = field(default_factory=BeliefFilterConfig)
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -142,6 +152,8 @@ class ControllerConfig:
                 "(x, y, z) [m], base frame; there is no default table"
             )
         check_goals(self.goals, self.workspace, "ControllerConfig.goals", self.needs_goals)
+        if self.belief not in BELIEFS:
+            raise ConfigError(f"ControllerConfig.belief={self.belief!r}; expected one of {BELIEFS}")
         if self.record_buffer < 1:
             raise ConfigError("ControllerConfig.record_buffer must be >= 1")
 

@@ -1,0 +1,191 @@
+"""A calibrated goal belief that accumulates evidence: a recursive Bayes filter (an HMM) over
+the goals (issue 15, item 3).
+
+The state is ``b (G,)``, normalised. While the user presses, once per model tick (0.1 s):
+
+* **predict** with a switching hazard ``h`` (the user changes their mind to any other goal
+  with probability ``h`` per tick): ``b'(g) = (1 - h) b(g) + h (1 - b(g)) / (G - 1)``;
+* **update** with the user's commanded motion: ``log L_m(g) = beta cos(v_u, g - x) +
+  beta_xy cos_xy(v_u, g - x)`` (the 3-D angle and the angle in the table plane between the
+  command and the direction to the goal; a von Mises-Fisher-like, MaxEnt-like term that is
+  available from the first tick and does not need the buttons to point at the goal);
+
+and when a new RT prediction takes effect (mode ``"rt"``, the user pressing on the latest
+tick), its goal map ``scores (G,)`` normalised to ``q`` with an outlier floor ``eps``:
+``log L_rt(g) = alpha log((q_g + eps) / (1 + G eps))``. Each term is raised to its
+exponent, so the update is a log-linear pooling whose weights are fitted, not assumed
+(``python -m studies.belief`` fits them by the log score of the true goal on tuning trials).
+
+The arithmetic is a few dozen flops on ``(G,)`` arrays (:func:`predict`, :func:`pool`,
+:func:`motion_loglik`, :func:`map_loglik`), the same functions the study's replay uses. The
+model work stays RT's: :class:`FilterBelief` wraps the mode's own staged
+:class:`rtctl.belief.RTBelief` (its encoder, decoder parts and goal inference, one bounded
+share per step) and reads each goal map the step it takes effect; it makes no model call of its
+own. A lone goal is certain. Deterministic: no clock, no random numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from rtctl.errors import ConfigError
+
+if TYPE_CHECKING:
+    from rtctl.history import HistoryBuffer
+
+_TINY = 1e-12
+
+
+@dataclass(frozen=True)
+class BeliefFilterConfig:
+    """Parameters of :class:`FilterBelief` (module doc).
+
+    The defaults were fitted by ``python -m studies.belief`` (maximum mean log score of the
+    true goal over the ticks of its tuning trials: seeds 5000-5007, the paper, cluttered and
+    random tables, six-button, continuous, noisy and switch operators; disjoint from every
+    evaluation seed); ``results/study_belief.json`` ``calibration`` has the fit.
+
+    Attributes:
+        alpha: exponent of the RT goal map's likelihood (0: motion only).
+        beta: exponent of the 3-D cosine between the command and the direction to a goal.
+        beta_xy: exponent of that cosine in the table plane (x-y).
+        hazard: probability per pressed tick that the user switches to another goal.
+        outlier: outlier mass per goal mixed into the normalised goal map.
+    """
+
+    alpha: float = 0.3
+    beta: float = 1.0
+    beta_xy: float = 1.0
+    hazard: float = 0.01
+    outlier: float = 0.05
+
+    def __post_init__(self) -> None:
+        for name in ("alpha", "beta", "beta_xy"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ConfigError(f"BeliefFilterConfig.{name}={v}; expected a finite >= 0")
+        if not 0 <= self.hazard < 1:
+            raise ConfigError(f"BeliefFilterConfig.hazard={self.hazard}; expected 0 <= h < 1")
+        if not (math.isfinite(self.outlier) and self.outlier > 0):
+            raise ConfigError(f"BeliefFilterConfig.outlier={self.outlier}; expected a finite > 0")
+
+
+def predict(b: np.ndarray, h: float) -> np.ndarray:
+    """The hazard's prediction step: ``(1 - h) b + h (1 - b) / (G - 1)`` (a lone goal: ``b``)."""
+    G = b.shape[-1]
+    if G < 2 or h == 0:
+        return b
+    return (1.0 - h) * b + h * (1.0 - b) / (G - 1)
+
+
+def pool(b: np.ndarray, loglik: np.ndarray) -> np.ndarray:
+    """Bayes' rule: ``b * exp(loglik)``, normalised (shifted by the max, so never overflows; a
+    non-finite or all-zero product keeps ``b``)."""
+    w = b * np.exp(loglik - loglik.max())
+    s = float(w.sum())
+    return w / s if math.isfinite(s) and s > 0 else b
+
+
+def cosines(x: np.ndarray, v_u: np.ndarray, goals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(cos3, cos_xy)``, each ``(G,)``: the cosine between the command ``v_u (3,)`` and the
+    direction from ``x (3,)`` [m] to each goal ``(G, 3)`` [m], in 3-D and in the x-y plane
+    (0 where a direction has no length)."""
+    d = goals - x
+    n3 = np.sqrt(np.einsum("ij,ij->i", d, d))
+    nxy = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)
+    u3 = math.sqrt(float(v_u @ v_u))
+    uxy = math.sqrt(float(v_u[0] ** 2 + v_u[1] ** 2))
+    c3 = (d @ v_u) / np.maximum(n3 * u3, _TINY) if u3 > _TINY else np.zeros(len(d))
+    if uxy > _TINY:
+        cxy = (d[:, 0] * v_u[0] + d[:, 1] * v_u[1]) / np.maximum(nxy * uxy, _TINY)
+    else:
+        cxy = np.zeros(len(d))
+    return c3, cxy
+
+
+def motion_loglik(
+    x: np.ndarray, v_u: np.ndarray, goals: np.ndarray, cfg: BeliefFilterConfig
+) -> np.ndarray:
+    """The commanded motion's log-likelihood per goal ``(G,)`` (up to a constant)."""
+    c3, cxy = cosines(x, v_u, goals)
+    return cfg.beta * c3 + cfg.beta_xy * cxy
+
+
+def map_loglik(scores: np.ndarray, alpha: float, outlier: float) -> np.ndarray:
+    """A goal map's tempered log-likelihood ``(G,)``: ``alpha log((q + eps) / (1 + G eps))``,
+    ``q`` the scores normalised (uniform when they sum to 0 or are not finite)."""
+    s = np.asarray(scores, dtype=np.float64)
+    G = s.shape[-1]
+    tot = float(s.sum())
+    q = s / tot if math.isfinite(tot) and tot > 0 else np.full(G, 1.0 / G)
+    return alpha * np.log((q + outlier) / (1.0 + G * outlier))
+
+
+class FilterBelief:
+    """The recursive Bayes filter as a :class:`rtctl.belief.GoalBelief` (module doc).
+
+    ``inner``: the mode's own RT belief (:class:`rtctl.belief.RTBelief`), whose staged
+    prediction keeps running (its most-likely trajectory and point count feed the RT law) and
+    whose goal maps are this filter's RT evidence; ``None``: a motion-only filter (no model).
+    ``probs`` is normalised; it starts uniform (a lone goal: ``[1]``).
+    """
+
+    def __init__(self, cfg: BeliefFilterConfig, goals: np.ndarray, inner: Any = None) -> None:
+        self.cfg = cfg
+        self.inner = inner
+        self.prediction: np.ndarray | None = None
+        self.n_pred = 0
+        self.updates = 0  # filter updates since the last reset (motion and map)
+        self.reset(np.zeros(3), goals)
+
+    def reset(self, x0: np.ndarray, goals: np.ndarray) -> None:
+        if self.inner is not None:
+            self.inner.reset(x0, goals)
+        self._restart(goals)
+
+    def set_goals(self, goals: np.ndarray) -> None:
+        if self.inner is not None:
+            self.inner.set_goals(goals)
+        self._restart(goals)
+
+    def _restart(self, goals: np.ndarray) -> None:
+        self.goals = np.asarray(goals, dtype=np.float64).reshape(-1, 3)
+        n = len(self.goals)
+        self.probs: np.ndarray | None = np.full(n, 1.0 / n) if n else None
+        self._effects = self._inner_effects()
+        self._pressed = False
+        self.updates = 0
+        self._sync()
+
+    def _inner_effects(self) -> int:
+        return int(getattr(self.inner, "effects", 0)) if self.inner is not None else 0
+
+    def _sync(self) -> None:
+        if self.inner is not None:
+            self.prediction, self.n_pred = self.inner.prediction, self.inner.n_pred
+
+    def step(
+        self, x: np.ndarray, v_u: np.ndarray, active: bool, tick: bool, sampled: bool,
+        history: HistoryBuffer,
+    ) -> None:  # fmt: skip
+        cfg, b = self.cfg, self.probs
+        if tick:
+            self._pressed = active
+            if active and b is not None and len(b) > 1:
+                b = pool(predict(b, cfg.hazard), motion_loglik(x, v_u, self.goals, cfg))
+                self.updates += 1
+        if self.inner is not None:
+            self.inner.step(x, v_u, active, tick, sampled, history)
+            effects = self._inner_effects()
+            if effects != self._effects:  # a new goal map took effect on this step
+                self._effects = effects
+                est = self.inner.estimate
+                if self._pressed and cfg.alpha > 0 and b is not None and len(b) > 1:
+                    b = pool(b, map_loglik(est.probs, cfg.alpha, cfg.outlier))
+                    self.updates += 1
+            self._sync()
+        self.probs = b

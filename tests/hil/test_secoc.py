@@ -391,3 +391,77 @@ def test_the_secured_bus_load_is_the_protected_frames_grown_by_16_bytes():
             (n0, d0), (n1, d1) = P.frame_bits(P.LENGTHS[fid]), P.frame_bits(S.SECURED_LENGTHS[fid])
             extra += rate * ((n1 - n0) / 1e6 + (d1 - d0) / 5e6)
     assert secured == pytest.approx(plain + extra) and plain < secured < 0.10
+
+
+# -- separate processes: the issue's reproduction, with the key -----------------------------------
+def test_node_processes_get_the_keys_source_never_the_key(tmp_path):
+    from hil.config import RunConfig
+    from hil.processes import _node_args
+
+    key = bytes(range(1, 33))
+    (tmp_path / "k").write_text(key.hex())
+    cfg = RunConfig(mode="teleop", model=None, interface="local", auth_key=str(tmp_path / "k"))
+    for argv in _node_args(cfg, "ch", 10.0).values():
+        assert ["--auth-key", str(tmp_path / "k")] == argv[argv.index("--auth-key") :][:2]
+        assert not any(key.hex() in a for a in argv)
+
+
+@pytest.mark.slow  # a real-time round of three processes, ~15 s
+def test_an_attacker_on_the_local_bus_gets_nothing_through_to_authenticated_processes(tmp_path):
+    """As the issue reproduced the takeover: a second python-can party on the ``rtctl_local``
+    bus during ``hil.run --processes``, here every 20 ms a +64 takeover with a valid CRC, a
+    replay of a genuine command 50 frames old, a RESET + ENABLE and a release of any e-stop."""
+    import os
+    import threading
+
+    from hil.config import RunConfig
+    from hil.processes import run_processes
+    from rtctl.config import PAPER_CUBES
+
+    (tmp_path / "k").write_text(bytes(range(2, 34)).hex())
+    channel = f"secoc-proc-{os.getpid()}"
+    cfg = RunConfig(
+        mode="teleop", model=None, interface="local", channel=channel,
+        cubes=tuple(PAPER_CUBES[:2]), auth_key=str(tmp_path / "k"),
+    )  # fmt: skip
+    stop, sent = threading.Event(), {"n": 0}
+
+    def attack() -> None:
+        spy = can.Bus(interface="rtctl_local", channel=channel)
+        wire: list[bytes] = []
+        try:
+            while not stop.is_set():
+                while (m := spy.recv(0.0)) is not None:
+                    if m.arbitration_id == P.COMMAND:
+                        wire.append(bytes(m.data))
+                    if m.arbitration_id == P.STATE and len(wire) > 50:
+                        counter = m.data[42]  # the state's counter byte
+                        bad = P.encode_command(np.full(7, 0.35), counter + 64)
+                        spy.send(msg(P.COMMAND, bad))
+                        spy.send(msg(P.COMMAND, wire[-50]))
+                        for req in (P.EnableRequest.RESET, P.EnableRequest.ENABLE):
+                            spy.send(msg(P.ENABLE, P.encode_byte(P.ENABLE, req, 0)))
+                        spy.send(msg(P.ESTOP, P.encode_byte(P.ESTOP, 0, 0)))
+                        sent["n"] += 1
+                        stop.wait(0.02)
+                        break
+                stop.wait(0.002)
+        finally:
+            spy.shutdown()
+
+    t = threading.Thread(target=attack, daemon=True)
+    t.start()
+    try:
+        res = run_processes(cfg).to_dict()
+    finally:
+        stop.set()
+        t.join(5)
+    assert sent["n"] > 100
+    assert [tr["success"] for tr in res["trials"]] == [True, True]
+    assert {tr["robot_mode_end"] for tr in res["trials"]} == {"ENABLED"}
+    rej = res["robot"]["rejected_by_reason"]
+    assert rej["auth_missing"] >= 3 * sent["n"] * 0.9  # takeover, RESET, ENABLE (+ release)
+    assert rej["auth_freshness"] >= sent["n"] * 0.9  # the replays
+    assert rej["future"] == 0  # the +64 takeover never reached the robot's own checks
+    assert set(res["robot"]["reflexes"].values()) == {0}
+    assert res["auth"]["key_id"] == S.load_key(str(tmp_path / "k")).id

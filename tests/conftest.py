@@ -1,11 +1,21 @@
-"""Shared fixtures."""
+"""Shared fixtures, and the BLAS kernels every test runs with.
+
+numpy picks OpenBLAS's kernels by CPU, and pinned bit-for-bit digests (a seeded controller run,
+the lockstep HIL rounds) differ in their last bits between an AVX-512 machine's kernels and an
+AVX2 one's. ``OPENBLAS_CORETYPE=Haswell`` (AVX2, on every x86-64 machine of this project) is set
+here, before numpy is first imported, so a pinned value tests the code, not the machine.
+"""
 
 from __future__ import annotations
 
-from pathlib import Path
+import os
 
-import numpy as np
-import pytest
+os.environ.setdefault("OPENBLAS_CORETYPE", "Haswell")  # before numpy: see the docstring
+
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
 
 #: The authors' reference trajectories, beside the checkout in ../shared (tests skip without it).
 REFERENCE = (

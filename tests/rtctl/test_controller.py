@@ -342,7 +342,7 @@ def test_valid_inputs_give_the_same_commands_whatever_their_dtype(teleop):
     """Every accepted form of a valid input steps exactly as the plain float/int64 arrays do,
     and a seeded run is bit for bit what it was before the input checks (pinned)."""
     assert run(teleop, 1000, seed=5) == (
-        "542885c54a182e830e60016493dcacd01a41752c79b42ef57243366b5c3c4b7b"
+        "8ce2be6dbc469a62a8d1a676dc8ad7bdd30fb6312f9d020402414b418d5fc585"
     )
 
     def commands(to_q, to_user, user):

@@ -8,7 +8,9 @@ The state is ``b (G,)``, normalised. While the user presses, once per model tick
 * **update** with the user's commanded motion: ``log L_m(g) = beta cos(v_u, g - x) +
   beta_xy cos_xy(v_u, g - x)`` (the 3-D angle and the angle in the table plane between the
   command and the direction to the goal; a von Mises-Fisher-like, MaxEnt-like term that is
-  available from the first tick and does not need the buttons to point at the goal);
+  available from the first tick and does not need the buttons to point at the goal), times
+  ``repeat`` in [0, 1] when the command is the one of the previous tick: a held button is one
+  decision, not a new independent observation every 0.1 s;
 
 and when a new RT prediction takes effect (mode ``"rt"``, the user pressing on the latest
 tick), its goal map ``scores (G,)`` normalised to ``q`` with an outlier floor ``eps``:
@@ -55,6 +57,8 @@ class BeliefFilterConfig:
         beta_xy: exponent of that cosine in the table plane (x-y).
         hazard: probability per pressed tick that the user switches to another goal.
         outlier: outlier mass per goal mixed into the normalised goal map.
+        repeat: weight of the motion evidence on a tick whose command equals the previous
+            tick's (1: every tick counts as new).
     """
 
     alpha: float = 0.3
@@ -62,6 +66,7 @@ class BeliefFilterConfig:
     beta_xy: float = 1.0
     hazard: float = 0.01
     outlier: float = 0.05
+    repeat: float = 1.0
 
     def __post_init__(self) -> None:
         for name in ("alpha", "beta", "beta_xy"):
@@ -72,6 +77,8 @@ class BeliefFilterConfig:
             raise ConfigError(f"BeliefFilterConfig.hazard={self.hazard}; expected 0 <= h < 1")
         if not (math.isfinite(self.outlier) and self.outlier > 0):
             raise ConfigError(f"BeliefFilterConfig.outlier={self.outlier}; expected a finite > 0")
+        if not 0 <= self.repeat <= 1:
+            raise ConfigError(f"BeliefFilterConfig.repeat={self.repeat}; expected 0 <= r <= 1")
 
 
 def predict(b: np.ndarray, h: float) -> np.ndarray:
@@ -85,7 +92,10 @@ def predict(b: np.ndarray, h: float) -> np.ndarray:
 def pool(b: np.ndarray, loglik: np.ndarray) -> np.ndarray:
     """Bayes' rule: ``b * exp(loglik)``, normalised (shifted by the max, so never overflows; a
     non-finite or all-zero product keeps ``b``)."""
-    w = b * np.exp(loglik - loglik.max())
+    top = float(loglik.max())
+    if not math.isfinite(top):
+        return b
+    w = b * np.exp(loglik - top)
     s = float(w.sum())
     return w / s if math.isfinite(s) and s > 0 else b
 
@@ -158,6 +168,7 @@ class FilterBelief:
         self.probs: np.ndarray | None = np.full(n, 1.0 / n) if n else None
         self._effects = self._inner_effects()
         self._pressed = False
+        self._last_v: np.ndarray | None = None
         self.updates = 0
         self._sync()
 
@@ -175,8 +186,11 @@ class FilterBelief:
         cfg, b = self.cfg, self.probs
         if tick:
             self._pressed = active
+            held = self._last_v is not None and bool(np.array_equal(v_u, self._last_v))
+            self._last_v = v_u.copy()
             if active and b is not None and len(b) > 1:
-                b = pool(predict(b, cfg.hazard), motion_loglik(x, v_u, self.goals, cfg))
+                ll = motion_loglik(x, v_u, self.goals, cfg)
+                b = pool(predict(b, cfg.hazard), cfg.repeat * ll if held else ll)
                 self.updates += 1
         if self.inner is not None:
             self.inner.step(x, v_u, active, tick, sampled, history)

@@ -1,0 +1,50 @@
+"""``python -m studies.belief``: the options and the study's main (see the package doc)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from rtctl.argtypes import positive_int
+from studies.belief.report import markdown
+from studies.belief.study import run_study
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The study's options."""
+    p = argparse.ArgumentParser(
+        prog="python -m studies.belief",
+        description=(
+            "Goal beliefs on replayed trials (issue 15): record simulated teleop trials through "
+            "the lockstep HIL (cached under --cache), replay the identical inputs through RT's "
+            "grid map, RT + goal fusion, MaxEnt IOC and the recursive Bayes filter "
+            "(rtctl.belief_filter), fit the filter on tuning seeds only, and score the "
+            "evaluation seeds. Writes study_belief.json, .md and study_belief_reliability.png "
+            "under --out."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("--model", default="models/rt-traj100k.onnx", help="exported RT model")
+    p.add_argument("--out", default="results", help="output directory")
+    p.add_argument("--cache", default="runs/belief_cache", help="recorded runs' cache")
+    p.add_argument("--no-cache", action="store_true", help="record without a cache")
+    p.add_argument("--workers", type=positive_int, default=1, help="recording processes")
+    p.add_argument("--quick", action="store_true", help="a smoke run (3 runs, < 1 min)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the study and write the report under ``--out``."""
+    from studies._report import write
+
+    t0 = time.monotonic()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)
+    result = run_study(args, argv, t0)
+    j, m = write(args.out, "belief", result, markdown(result))
+    sys.stdout.write(Path(m).read_text())
+    sys.stdout.write(f"\nwrote {j}, {m}, {Path(args.out) / 'study_belief_reliability.png'}\n")
+    return 0

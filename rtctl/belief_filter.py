@@ -46,10 +46,12 @@ _TINY = 1e-12
 class BeliefFilterConfig:
     """Parameters of :class:`FilterBelief` (module doc).
 
-    The defaults were fitted by ``python -m studies.belief`` (maximum mean log score of the
-    true goal over the ticks of its tuning trials: seeds 5000-5007, the paper, cluttered and
-    random tables, six-button, continuous, noisy and switch operators; disjoint from every
-    evaluation seed); ``results/study_belief.json`` ``calibration`` has the fit.
+    The defaults were fitted by ``python -m studies.belief`` (``results/study_belief.json``,
+    ``calibration.variants.filter``): the maximum mean log score of the true goal over every
+    tick of its tuning trials (seeds 5000-5007 on the paper, cluttered and random tables with
+    six-button, continuous, noisy and switching operators; disjoint from every evaluation
+    seed). The fit all but drops RT's grid map (``alpha`` ~ 0.008: with today's model the
+    maps add little to the motion, see the study) and discounts a held command to about half.
 
     Attributes:
         alpha: exponent of the RT goal map's likelihood (0: motion only).
@@ -61,12 +63,13 @@ class BeliefFilterConfig:
             tick's (1: every tick counts as new).
     """
 
-    alpha: float = 0.3
-    beta: float = 1.0
-    beta_xy: float = 1.0
-    hazard: float = 0.01
-    outlier: float = 0.05
-    repeat: float = 1.0
+    # fitted by `python -m studies.belief` (tuning seeds 5000-5007; see the docstring)
+    alpha: float = 0.008416
+    beta: float = 0.9925
+    beta_xy: float = 0.3432
+    hazard: float = 0.008712
+    outlier: float = 1.195e-06
+    repeat: float = 0.518
 
     def __post_init__(self) -> None:
         for name in ("alpha", "beta", "beta_xy"):

@@ -179,7 +179,7 @@ def fit(
     )
     p = _to_params(res.x, free, fixed)
     return {
-        "params": {k: round(float(p[k]), 4) for k in PARAMS},
+        "params": {k: float(f"{p[k]:.4g}") for k in PARAMS},
         "log_score": round(-float(res.fun), 5),
         "free": free,
         "evaluations": evals[0],

@@ -10,16 +10,13 @@ EVAL_SEEDS = tuple(range(10))
 TUNE_SEEDS = tuple(range(5000, 5008))
 #: ``(scene, style, seeds, rounds)`` of the evaluation recordings: the six-button operator of
 #: the paper's study on the paper's table and the cluttered one, 3 rounds each; three other
-#: styles on half the seeds, one round each.
+#: styles on the paper's table, half the seeds, one round each (the 15-minute budget).
 EVAL_JOBS = (
     ("paper", "six_button", EVAL_SEEDS, 3),
     ("cluttered", "six_button", EVAL_SEEDS, 3),
     ("paper", "continuous", EVAL_SEEDS[:5], 1),
-    ("cluttered", "continuous", EVAL_SEEDS[:5], 1),
     ("paper", "noisy", EVAL_SEEDS[:5], 1),
-    ("cluttered", "noisy", EVAL_SEEDS[:5], 1),
     ("paper", "switch", EVAL_SEEDS[:5], 1),
-    ("cluttered", "switch", EVAL_SEEDS[:5], 1),
 )
 #: Tuning recordings: every tuning seed on three tables (the random one is a table no
 #: evaluation trial sees), the styles taken in turn by seed, one round each.

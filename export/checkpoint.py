@@ -7,12 +7,16 @@ hash, training record). ``rtctl export model.pt`` needs nothing else.
 
 from __future__ import annotations
 
+import json
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from export.dataset import data_hash, describe, identity
 from export.model import DirectMLP, ExponentialVelocity, ResidualLSTM, RobotTrajectron, RTConfig
+from rtctl.data import sha256_file
 from rtctl.errors import ConfigError
 
 KIND = "rtctl.predictor-checkpoint"
@@ -84,3 +88,80 @@ def load(path: str | Path) -> tuple[torch.nn.Module, dict[str, Any]]:
     model.load_state_dict(blob["state_dict"])
     model.eval()
     return model, blob
+
+
+def read_init(path: str | Path, kind: str, config: dict[str, Any]) -> dict[str, Any]:
+    """The weights ``--init`` starts from: a trained checkpoint (``model.pt``) of model
+    ``kind`` and RT ``config`` (``RTConfig.to_dict()``), with its file hash and provenance.
+
+    Raises:
+        ConfigError: unreadable, the exp model, or another kind or config (naming the fields).
+    """
+    if kind == "exp":
+        raise ConfigError(f"--init {path}: the exp model is fitted, not trained from weights")
+    _, blob = load(path)
+    if blob["model"] != kind:
+        raise ConfigError(f"{path}: a {blob['model']!r} model; --init needs a {kind!r} one")
+    have = json.loads(json.dumps(blob["config"]))
+    want = json.loads(json.dumps(config))
+    differ = sorted(k for k in set(have) | set(want) if have.get(k) != want.get(k))
+    if differ:
+        raise ConfigError(
+            f"{path}: made with another model config ("
+            + ", ".join(f"rt.{k}={have.get(k)!r} (this run: {want.get(k)!r})" for k in differ)
+            + "); --init needs the same (--set rt.FIELD=VALUE)"
+        )
+    rec = blob.get("record") or {}
+    return {
+        "path": str(path),
+        "sha256": sha256_file(path),
+        "epoch": rec.get("epoch"),
+        "val_t8_ml": rec.get("val_t8_ml"),
+        "data_sha256": (rec.get("data") or {}).get("sha256"),
+        "state_dict": blob["state_dict"],
+    }
+
+
+#: What a training checkpoint holds (``train``'s ``save_state``).
+CHECKPOINT_KEYS = ("model", "optimizer", "torch_rng", "epoch", "batch", "iteration", "record")
+
+
+def read_checkpoint(
+    ckpt_path: Path, cfg: Any, data_path, expected: tuple[list[str], Any] | None = None
+) -> dict[str, Any]:
+    """A run's ``checkpoint.pt``, checked before any work: readable and whole, made with
+    ``cfg`` (a ``TrainConfig``) and on the same datasets and mix (``expected``,
+    :func:`export.dataset.identity`; by default the
+    one dataset at ``data_path``, proportional).
+
+    Raises:
+        ConfigError: one line naming the file and what is wrong with it.
+    """
+    try:
+        state = torch.load(ckpt_path, map_location="cpu", weights_only=False)
+    except Exception as exc:  # torch raises many kinds for a truncated or foreign file
+        raise ConfigError(
+            f"{ckpt_path}: cannot be read as a training checkpoint ({type(exc).__name__}: "
+            "truncated or corrupt); delete it to start the run over"
+        ) from None
+    try:
+        made, trained_on = state["record"]["config"], identity(state["record"]["data"])
+        whole = all(k in state for k in CHECKPOINT_KEYS)
+    except (KeyError, TypeError, IndexError):
+        whole = False
+    if not whole:
+        raise ConfigError(
+            f"{ckpt_path}: lacks the fields of a training checkpoint ({', '.join(CHECKPOINT_KEYS)}"
+            "); delete it to start the run over"
+        )
+    if made != json.loads(json.dumps(asdict(cfg))):
+        raise ConfigError(f"{ckpt_path}: was made with other settings; cannot resume with these")
+    now = expected if expected is not None else ([data_hash(data_path)], "proportional")
+    if trained_on != now:
+        if len(now[0]) == len(trained_on[0]) == 1 and now[1] == trained_on[1]:
+            raise ConfigError(f"{ckpt_path}: was trained on other data than {data_path}")
+        raise ConfigError(
+            f"{ckpt_path}: was trained on {describe(trained_on)}; cannot resume on "
+            f"{describe(now)} (the same --data in the same order and --mix resume it)"
+        )
+    return state

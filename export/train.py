@@ -1,14 +1,16 @@
 """Training loop for the RT model and the residual-LSTM baseline.
 
-``train()`` reads an interchange dataset, takes the fixed split (:func:`rtctl.data.split_indices`),
-trains on the train part, selects the model on the validation part (never on test), and writes
-into ``out/``:
+``train()`` reads one interchange dataset or several (a mix of MMC and operator data), takes
+each one's fixed split (:func:`rtctl.data.split`: operator data's held-out styles and family are
+test only), trains on the train parts (sampled by :class:`export.dataset.Mix`), selects the
+model on the union of the validation parts (never on test), and writes into ``out/``:
 
 * ``checkpoint.pt`` — everything needed to resume (weights, optimiser, RNG states, position in
   the epoch), rewritten every ``checkpoint_every_s`` and at each epoch end;
 * ``model.pt`` — the best model so far by validation most-likely ADE (t = 8 protocol);
-* ``record.json`` — command, seed, data hash, git commit, wall time, per-epoch losses and
-  validation metrics.
+* ``record.json`` — command, seed, every dataset (path, hash, weight, split sizes), the
+  ``--init`` checkpoint if any, git commit, wall time, per-epoch losses and validation metrics
+  (pooled and per dataset).
 
 Each epoch's windows and order come from ``SeedSequence([seed, epoch])`` and torch's RNG state
 is checkpointed, so a resumed run ends bit-identical to an uninterrupted one.
@@ -16,7 +18,6 @@ is checkpointed, so a resumed run ends bit-identical to an uninterrupted one.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import signal
 import subprocess
@@ -30,10 +31,20 @@ import numpy as np
 import torch
 
 from export import checkpoint
-from export.dataset import sample_windows, sequence_bank
+from export.checkpoint import CHECKPOINT_KEYS, read_checkpoint  # noqa: F401 (public here too)
+from export.dataset import (
+    Mix,
+    Source,
+    Validation,
+    check_mix,
+    data_hash,
+    data_record,
+    mix_spec,
+    sequence_bank,
+)
 from export.losses import LossConfig, future_velocity_units, rt_loss
 from export.model import ExponentialVelocity, RTConfig
-from export.windows import ade_fde, chunk_windows
+from export.windows import ade_fde, chunk_windows, concat_windows
 from rtctl import data
 from rtctl.errors import ConfigError, DataError
 from rtctl.progress import Progress
@@ -120,20 +131,6 @@ def _git_commit() -> str:
         return "unknown"
 
 
-def data_hash(path: str | Path) -> str:
-    """Content hash of a dataset: sha256 of a ``.npz`` file, or of a directory's generator
-    settings plus its shard hashes (stable when the same command regenerates it; the
-    manifest's timing fields are left out)."""
-    p = Path(path)
-    if not p.is_dir():
-        return data.sha256_file(p)
-    m = data.read_manifest(p)
-    key = json.dumps(
-        {"config": m.get("config"), "shards": [s["sha256"] for s in m["shards"]]}, sort_keys=True
-    )
-    return hashlib.sha256(key.encode()).hexdigest()
-
-
 def batch_loss(
     model: torch.nn.Module, kind: str, h: torch.Tensor, f: torch.Tensor, it: int, cfg: TrainConfig
 ):
@@ -149,14 +146,32 @@ def batch_loss(
 
 
 @torch.no_grad()
-def validate(model: torch.nn.Module, kind: str, windows) -> dict[str, float]:
-    """Most-likely ADE/FDE [mm] on evaluation windows."""
+def _most_likely(model: torch.nn.Module, kind: str, windows) -> np.ndarray:
     model.eval()
     h = torch.from_numpy(windows.history.astype(np.float32))
     pos = model.predict(h, mode="ml")["pos"][:, 0] if kind == "rt" else model(h)[1]
     model.train()
-    a, f = ade_fde(pos.numpy().astype(np.float64), windows.future)
+    return pos.numpy().astype(np.float64)
+
+
+def _ml_metrics(pos: np.ndarray, future: np.ndarray) -> dict[str, float]:
+    a, f = ade_fde(pos, future)
     return {"ade_mm": round(1000 * a, 3), "fde_mm": round(1000 * f, 3)}
+
+
+def validate(model: torch.nn.Module, kind: str, windows) -> dict[str, float]:
+    """Most-likely ADE/FDE [mm] on evaluation windows."""
+    return _ml_metrics(_most_likely(model, kind, windows), windows.future)
+
+
+def validate_by_data(model, kind: str, val: Validation) -> tuple[dict, dict[str, dict]]:
+    """:func:`validate` on the pooled validation windows, and on each dataset's (one pass)."""
+    pos = _most_likely(model, kind, val.windows)
+    by = {
+        name: _ml_metrics(pos[val.source == i], val.windows.future[val.source == i])
+        for i, name in enumerate(val.names)
+    }
+    return _ml_metrics(pos, val.windows.future), by
 
 
 @torch.no_grad()
@@ -175,14 +190,14 @@ def _record_head(cfg: TrainConfig, command: str) -> dict[str, Any]:
     return {"command": command, "seed": cfg.seed, "config": json.loads(json.dumps(asdict(cfg)))}
 
 
-def _fit_exponential(bank, val, out: Path, cfg: TrainConfig, data_path, command: str) -> dict:
+def _fit_exponential(mix: Mix, val, out: Path, cfg: TrainConfig, data_rec, command: str) -> dict:
     """Fit the decay rate k [1/s] of :class:`~export.model.ExponentialVelocity` on the train
     windows of epoch 0 (ADE, a grid over 0.05..10 1/s then a local refinement)."""
     from export.baselines import exponential_velocity
 
     t0 = time.monotonic()
     rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, 0]))
-    w = sample_windows(bank, rng)
+    w = mix.epoch(rng)[0]
 
     def ade(k: float) -> float:
         return ade_fde(exponential_velocity(w, k), w.future)[0]
@@ -194,16 +209,13 @@ def _fit_exponential(bank, val, out: Path, cfg: TrainConfig, data_path, command:
         a, b = lo + 0.382 * (hi - lo), lo + 0.618 * (hi - lo)
         k = a if ade(a) < ade(b) else b
     model = ExponentialVelocity(cfg.rt, k)
-    metrics = validate(model, "exp", val)
+    metrics, by_data = validate_by_data(model, "exp", val)
     entry = {"epoch": 1, "iterations": 0, "k_per_s": round(k, 4), "val_t8_ml": metrics}
+    entry["val_by_data"] = by_data
     record = {
         **_record_head(cfg, command),
-        "data": {
-            "path": str(data_path),
-            "sha256": data_hash(data_path),
-            "train_windows": len(w),
-            "val_windows": len(val),
-        },
+        "data": {k: v for k, v in data_rec.items() if k != "train_sequences"}
+        | {"train_windows": len(w)},
         "git_commit": _git_commit(),
         "epochs": [entry],
         "best": entry,
@@ -224,60 +236,18 @@ def _build(cfg: TrainConfig) -> torch.nn.Module:
     return checkpoint.MODELS[cfg.model](cfg.rt)
 
 
-def _new_record(
-    cfg: TrainConfig, command: str, data_path, trajectories: int, sequences: int, windows: int
-) -> dict[str, Any]:
+def _new_record(cfg: TrainConfig, command: str, data_rec: dict, init: dict | None) -> dict:
     """The training record of a new run (``record.json``, and inside every checkpoint)."""
     return {
         **_record_head(cfg, command),
-        "data": {
-            "path": str(data_path),
-            "sha256": data_hash(data_path),
-            "trajectories": trajectories,
-            "train_sequences": sequences,
-            "val_windows": windows,
-        },
+        "data": data_rec,
+        **({"init": {k: v for k, v in init.items() if k != "state_dict"}} if init else {}),
         "git_commit": _git_commit(),
         "epochs": [],
         "wall_s": 0.0,
         "best": None,
         "status": "running",
     }
-
-
-#: What a training checkpoint holds (``train``'s ``save_state``).
-CHECKPOINT_KEYS = ("model", "optimizer", "torch_rng", "epoch", "batch", "iteration", "record")
-
-
-def read_checkpoint(ckpt_path: Path, cfg: TrainConfig, data_path) -> dict[str, Any]:
-    """A run's ``checkpoint.pt``, checked before any work: readable and whole, made with
-    ``cfg`` and on the data at ``data_path``.
-
-    Raises:
-        ConfigError: one line naming the file and what is wrong with it.
-    """
-    try:
-        state = torch.load(ckpt_path, map_location="cpu", weights_only=False)
-    except Exception as exc:  # torch raises many kinds for a truncated or foreign file
-        raise ConfigError(
-            f"{ckpt_path}: cannot be read as a training checkpoint ({type(exc).__name__}: "
-            "truncated or corrupt); delete it to start the run over"
-        ) from None
-    try:
-        made, trained_on = state["record"]["config"], state["record"]["data"]["sha256"]
-        whole = all(k in state for k in CHECKPOINT_KEYS)
-    except (KeyError, TypeError, IndexError):
-        whole = False
-    if not whole:
-        raise ConfigError(
-            f"{ckpt_path}: lacks the fields of a training checkpoint ({', '.join(CHECKPOINT_KEYS)}"
-            "); delete it to start the run over"
-        )
-    if made != json.loads(json.dumps(asdict(cfg))):
-        raise ConfigError(f"{ckpt_path}: was made with other settings; cannot resume with these")
-    if trained_on != data_hash(data_path):
-        raise ConfigError(f"{ckpt_path}: was trained on other data than {data_path}")
-    return state
 
 
 def _resume(state: dict[str, Any], model, opt):
@@ -295,7 +265,11 @@ def _save_best(out: Path, model, cfg: TrainConfig, record: dict, epoch: int, met
     """Write ``model.pt``: the best epoch so far, with its provenance (and, for the baselines,
     the residual covariance their NLL is scored with, from training windows ``w``)."""
     extra: dict[str, Any] = {
-        "record": {k: record[k] for k in ("command", "seed", "config", "data", "git_commit")}
+        "record": {
+            k: record[k]
+            for k in ("command", "seed", "config", "data", "init", "git_commit")
+            if k in record
+        }
         | {"epoch": epoch + 1, "val_t8_ml": metrics}
     }
     if cfg.model != "rt":
@@ -315,6 +289,12 @@ def _epoch_entry(epoch: int, it: int, wall_s: float, cfg, sums: dict, metrics: d
         "train": {k: round(v / n, 5) for k, v in sums.items()},
         "val_t8_ml": metrics,
     }
+
+
+def _counts(source: np.ndarray, val: Validation) -> dict[str, int]:
+    """Training windows per dataset in an epoch (``source``: each window's dataset)."""
+    counts = np.bincount(source, minlength=len(val.names)).tolist()
+    return dict(zip(val.names, counts, strict=True))
 
 
 class StopSignals:
@@ -342,58 +322,93 @@ class StopSignals:
             signal.signal(sig, handler)
 
 
-def _prepare(data_path, out: Path, cfg: TrainConfig, resume: bool):
-    """Check ``out``, the data and (with ``resume``) the checkpoint before any work; returns
-    ``(ts, bank, val, state)`` (``state`` the checkpoint to resume from, or ``None``)."""
+def _source(path, ts: data.TrajectorySet, sha: str) -> Source:
+    """Split one dataset (:func:`rtctl.data.split`) and make its train bank and val windows."""
+    split = data.split(ts)
+    bank = sequence_bank(ts.subset(split["train"]))
+    val = chunk_windows(ts.subset(split["val"]), present=8)
+    if not len(bank) or not len(val):
+        raise DataError(
+            path,
+            f"its {'train' if not len(bank) else 'validation'} split has no trajectory long "
+            "enough for a window (1.5 s for training, 2 s for validation, at 10 Hz)",
+        )
+    return Source(str(path), sha, "style" in ts.extras, len(ts), split, bank, val)
+
+
+def _prepare(data_paths: list, out: Path, cfg: TrainConfig, resume: bool, weights, init):
+    """Check ``out``, the data, the mix, ``init`` and (with ``resume``) the checkpoint before
+    any work; returns ``(sources, mix, val, data_rec, init, state)`` (``init`` the weights to
+    start from, ``state`` the checkpoint to resume from, or ``None``)."""
     if out.exists() and not out.is_dir():
         raise ConfigError(f"{out}: exists and is not a directory; --out expects a run directory")
     if out.is_dir() and any(out.iterdir()) and not resume:
         raise ConfigError(
             f"{out}: already holds a run; pass --resume to continue it or pick another --out"
         )
-    ts = data.require(data.load(data_path), data_path, 3, "training (train/val/test splits)")
+    check_mix(data_paths, weights)
+    sets = [
+        data.require(data.load(p), p, 3, "training (train/val/test splits)") for p in data_paths
+    ]
+    shas = [data_hash(p) for p in data_paths]
+    spec = mix_spec(weights, len(data_paths))
     ckpt_path = out / "checkpoint.pt"
-    state = read_checkpoint(ckpt_path, cfg, data_path) if resume and ckpt_path.is_file() else None
-    split = data.split_indices(len(ts))
-    bank = sequence_bank(ts.subset(split["train"]))
-    val = chunk_windows(ts.subset(split["val"]), present=8)
-    if not len(bank) or not len(val):
-        raise DataError(
-            data_path,
-            f"its {'train' if not len(bank) else 'validation'} split has no trajectory long "
-            "enough for a window (1.5 s for training, 2 s for validation, at 10 Hz)",
-        )
-    return ts, bank, val, state
+    state = None
+    if resume and ckpt_path.is_file():
+        state = read_checkpoint(ckpt_path, cfg, data_paths[0], (shas, spec))
+    start = checkpoint.read_init(init, cfg.model, cfg.rt.to_dict()) if init is not None else None
+    if state is not None:
+        was = state["record"].get("init") or {}
+        if was.get("sha256") != (start or {}).get("sha256"):
+            raise ConfigError(
+                f"{ckpt_path}: was started from "
+                + (f"{was['path']} (sha256 {was['sha256'][:12]})" if was else "random weights")
+                + "; resume it with the same --init (or none)"
+            )
+    sources = [_source(p, ts, h) for p, ts, h in zip(data_paths, sets, shas, strict=True)]
+    mix = Mix([s.bank for s in sources], weights)
+    val = Validation(
+        concat_windows([s.val for s in sources]),
+        np.repeat(np.arange(len(sources)), [len(s.val) for s in sources]),
+        tuple(s.path for s in sources),
+    )
+    return sources, mix, val, data_record(sources, mix, spec), start, state
 
 
 def train(
-    data_path: str | Path,
+    data_path: str | Path | list[str | Path],
     out: str | Path,
     cfg: TrainConfig,
     resume: bool = False,
     command: str = "",
     progress: bool = True,
     stop_after_iterations: int | None = None,
+    mix: list[float] | None = None,
+    init: str | Path | None = None,
 ) -> dict[str, Any]:
     """Train (or resume) into ``out``; returns the training record.
 
-    ``stop_after_iterations`` ends the run early as if it were killed right after a checkpoint
-    (for tests of ``resume``). Ctrl-C or SIGTERM stop it the same way (status
-    ``"interrupted"``, :class:`StopSignals`). Everything is checked before ``out`` is made.
+    ``data_path``: one dataset or a list, ``mix`` their weights (:class:`~export.dataset.Mix`);
+    ``init``: a trained checkpoint to start from. ``stop_after_iterations`` ends the run as if
+    killed right after a checkpoint (tests of ``resume``); Ctrl-C or SIGTERM stop it the same
+    way (``"interrupted"``, :class:`StopSignals`). All is checked before ``out`` is made.
     """
     out = Path(out)
     ckpt_path = out / "checkpoint.pt"
-    ts, bank, val, state = _prepare(data_path, out, cfg, resume)
+    paths = list(data_path) if isinstance(data_path, list | tuple) else [data_path]
+    sources, sampler, val, data_rec, start, state = _prepare(paths, out, cfg, resume, mix, init)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(cfg.threads)
-    n_batches = -(-len(bank) // cfg.batch_size)
+    n_batches = -(-len(sampler) // cfg.batch_size)
 
     if cfg.model == "exp":
-        return _fit_exponential(bank, val, out, cfg, data_path, command)
+        return _fit_exponential(sampler, val, out, cfg, data_rec, command)
     torch.manual_seed(cfg.seed)
     model = _build(cfg)
+    if start is not None:
+        model.load_state_dict(start["state_dict"])
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
-    record = _new_record(cfg, command, data_path, len(ts), len(bank), len(val))
+    record = _new_record(cfg, command, data_rec, start)
     epoch, start_batch, it = 0, 0, 0
     if state is not None:
         epoch, start_batch, it, record = _resume(state, model, opt)
@@ -426,8 +441,7 @@ def train(
     with StopSignals() as signals:
         while epoch < cfg.epochs and stopped is None:
             rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, epoch]))
-            w = sample_windows(bank, rng)
-            perm = rng.permutation(len(w))
+            w, perm, source = sampler.epoch(rng)
             H = torch.from_numpy(w.history.astype(np.float32))
             F_ = torch.from_numpy(w.future.astype(np.float32))
             sums: dict[str, float] = record.pop("_partial", {}) if start_batch else {}
@@ -461,8 +475,9 @@ def train(
                         break
             if stopped:
                 break
-            metrics = validate(model, cfg.model, val)
+            metrics, by_data = validate_by_data(model, cfg.model, val)
             entry = _epoch_entry(epoch, it, wall0 + time.monotonic() - t_run, cfg, sums, metrics)
+            entry |= {"val_by_data": by_data, "train_windows_by_data": _counts(source, val)}
             record["epochs"].append(entry)
             if record["best"] is None or metrics["ade_mm"] < record["best"]["val_t8_ml"]["ade_mm"]:
                 record["best"] = entry

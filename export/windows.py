@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rtctl.data import TrajectorySet
-from rtctl.features import HISTORY, HORIZON, decimate, state_sequence
+from rtctl.features import HISTORY, HORIZON, MODEL_DT, decimate, state_sequence
 
 CHUNK = 20
 
@@ -28,12 +28,15 @@ class Windows:
         n_history: ``(B,)`` valid history frames (3..8).
         future: ``(B, 12, 3)`` true future positions [m].
         traj: ``(B,)`` index of the source trajectory.
+        frame: ``(B,)`` 10 Hz frame of the present ("now", the last history frame) in the
+            trajectory's phase-0 sequence (:func:`chunk_windows`), or ``None`` when unknown.
     """
 
     history: np.ndarray
     n_history: np.ndarray
     future: np.ndarray
     traj: np.ndarray
+    frame: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.history.shape[0])
@@ -45,14 +48,30 @@ class Windows:
 
     def take(self, idx: np.ndarray) -> Windows:
         """The windows at ``idx``."""
-        return Windows(self.history[idx], self.n_history[idx], self.future[idx], self.traj[idx])
+        frame = None if self.frame is None else self.frame[idx]
+        return Windows(
+            self.history[idx], self.n_history[idx], self.future[idx], self.traj[idx], frame
+        )
+
+
+def concat_windows(parts: list[Windows]) -> Windows:
+    """The windows of ``parts`` one after another (``frame`` kept only if every part has it)."""
+    frames = [w.frame for w in parts]
+    frame = None if any(f is None for f in frames) else np.concatenate(frames)  # type: ignore[arg-type]
+    return Windows(
+        history=np.concatenate([w.history for w in parts]),
+        n_history=np.concatenate([w.n_history for w in parts]),
+        future=np.concatenate([w.future for w in parts]),
+        traj=np.concatenate([w.traj for w in parts]),
+        frame=frame,
+    )
 
 
 def chunk_windows(ts: TrajectorySet, present: int = 8) -> Windows:
     """All 20-frame chunks of every trajectory with present index ``present`` (3..8)."""
     if not 3 <= present <= HISTORY:
         raise ValueError(f"present index {present} outside 3..{HISTORY}")
-    hist, fut, idx = [], [], []
+    hist, fut, idx, frame = [], [], [], []
     for i in range(len(ts)):
         s = state_sequence(decimate(ts.positions(i), ts.frequency_hz))
         for c in range(s.shape[0] // CHUNK):
@@ -62,13 +81,33 @@ def chunk_windows(ts: TrajectorySet, present: int = 8) -> Windows:
             hist.append(h)
             fut.append(chunk[present : present + HORIZON, :3])
             idx.append(i)
+            frame.append(c * CHUNK + present - 1)
     n = len(hist)
     return Windows(
         history=np.asarray(hist).reshape(n, HISTORY, 9),
         n_history=np.full(n, present, dtype=np.int64),
         future=np.asarray(fut).reshape(n, HORIZON, 3),
         traj=np.asarray(idx, dtype=np.int64),
+        frame=np.asarray(frame, dtype=np.int64),
     )
+
+
+def constant_input(ts: TrajectorySet, w: Windows) -> np.ndarray:
+    """``(B,)`` bool: the windows of :func:`chunk_windows` over ``ts`` whose recorded ``user``
+    input is the same at every tick of the prediction horizon.
+
+    The horizon's motion, from the present frame to the last future frame (1.2 s), is driven
+    by the inputs held at the source-rate ticks ``[now, last)``: 24 ticks at 20 Hz, from the
+    present frame's tick up to the tick before the last future frame's. A window is constant
+    when all of them are equal (exactly, per component). Needs ``ts.extras["user"]`` and
+    ``w.frame``."""
+    if "user" not in ts.extras or w.frame is None:
+        raise ValueError("constant_input needs operator data (a 'user' field) and chunk windows")
+    stride = round(MODEL_DT * ts.frequency_hz)
+    first = ts.offsets[w.traj] + w.frame * stride  # the present frame's tick, phase 0
+    rows = first[:, None] + np.arange(HORIZON * stride)[None, :]
+    u = ts.extras["user"][rows]  # (B, 24, 3)
+    return np.all(u == u[:, :1], axis=(1, 2))
 
 
 def ade_fde(pred: np.ndarray, future: np.ndarray) -> tuple[float, float]:

@@ -18,7 +18,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from types import ModuleType
 
-from rtctl import generate_options
+from rtctl import generate_options, train_options
 from rtctl.argtypes import nonneg_int as _nonneg_int
 from rtctl.argtypes import positive_int as _positive_int
 from rtctl.errors import ConfigError, RtctlError
@@ -124,6 +124,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
             resume=args.resume,
             command=command,
             progress=not args.quiet,
+            mix=args.mix,
+            init=args.init,
         )
     except KeyboardInterrupt:  # a second Ctrl-C, or one before the training loop
         if ckpt.is_file():
@@ -190,7 +192,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         if blob["model"] != "rt":
             raise RtctlError(f"--figure draws an RT model; {args.models[0]} is {blob['model']!r}")
     result = ev.evaluate(
-        args.models, args.data, n_samples=args.samples, seed=args.seed, progress=not args.quiet
+        args.models, args.data, args.samples, args.seed, not args.quiet, split=args.split
     )
     print(json.dumps(result, indent=1) if args.json else ev.markdown(result))
     if args.out:
@@ -198,7 +200,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
         Path(args.out).with_suffix(".md").write_text(ev.markdown(result) + "\n")
     if args.figure:
-        ts, _ = ev.evaluation_set(args.data)
+        ts, _ = ev.evaluation_set(args.data, args.split)
         w = ev.protocol_windows(ts, "t8")
         rows = [int(r) for r in np.linspace(0, len(w) - 1, 4)]
         names = {"model_name": args.models[0], "data_name": args.data}
@@ -338,12 +340,13 @@ def build_parser() -> argparse.ArgumentParser:
         "train",
         help="train the Robot Trajectron (or the residual-LSTM baseline)",
         description=(
-            "Train on the fixed train split of a dataset, select on the validation split, and "
+            "Train on the fixed train split of one dataset or a mix (--data repeated, --mix), "
+            "select on the validation split, and "
             "write OUT/model.pt (best), OUT/checkpoint.pt (resume point) and OUT/record.json. "
             "A killed run continues with --resume and ends identical to an uninterrupted one."
         ),
     )
-    t.add_argument("--data", required=True, help="dataset directory or .npz file")
+    train_options.add_train_data(t)
     t.add_argument("--out", required=True, help="run directory, e.g. runs/rt-100k")
     t.add_argument(
         "--model",
@@ -373,12 +376,15 @@ def build_parser() -> argparse.ArgumentParser:
         "evaluate",
         help="ADE/FDE, best-of-N and NLL of trained models against the baselines",
         description=(
-            "Evaluate checkpoints on a dataset's test split (a directory) or on every trajectory "
-            "of an .npz file, under the t = 8 and t = 3..7 protocols; prints a Markdown table."
+            "Evaluate checkpoints on a dataset's test split (a directory), every trajectory of an "
+            "MMC .npz file, or operator data's held-out styles and family (--split picks "
+            "another part), under the t = 8 and t = 3..7 protocols; operator data also on its "
+            "constant-input windows and per style. Prints a Markdown table."
         ),
     )
     e.add_argument("models", nargs="+", help="checkpoint files (.pt) or exported RT graphs (.onnx)")
     e.add_argument("--data", required=True, help="dataset directory or .npz file")
+    train_options.add_evaluate_split(e)
     e.add_argument("--samples", type=_positive_int, default=20, help="N of best-of-N samples")
     e.add_argument("--seed", type=_nonneg_int, default=0, help="seed of the samples")
     e.add_argument("--json", action="store_true", help="print JSON instead of Markdown")

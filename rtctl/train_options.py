@@ -1,0 +1,56 @@
+"""``rtctl train``'s and ``rtctl evaluate``'s data options (several ``--data``, ``--mix``,
+``--init``, ``--split``), apart from :mod:`rtctl.cli` so it stays small. argparse only: the
+training and evaluation code is imported by the commands when they run."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+#: ``rtctl evaluate --split``: which part of a dataset's fixed split (:func:`rtctl.data.split`).
+SPLITS = ("test", "test_seen", "heldout", "val")
+
+
+def weights(text: str) -> list[float]:
+    """An argparse type: comma-separated weights >= 0, not all 0 (``0.5,0.5``)."""
+    try:
+        got = [float(v) for v in text.split(",")]
+    except ValueError:
+        got = []
+    if not got or not all(math.isfinite(w) and w >= 0 for w in got) or sum(got) <= 0:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated weights >= 0, not all 0, one per --data; got {text!r}"
+        )
+    return got
+
+
+def add_train_data(t: argparse.ArgumentParser) -> None:
+    """``--data`` (repeatable), ``--mix`` and ``--init`` of ``rtctl train``."""
+    t.add_argument(
+        "--data",
+        required=True,
+        action="append",
+        help="dataset directory or .npz file; repeat it to train on a mix (each split by its "
+        "own fixed split: operator data's held-out styles and family are never trained on)",
+    )
+    t.add_argument(
+        "--mix",
+        type=weights,
+        help="weights of the --data sets per batch, in their order, e.g. 0.5,0.5 (default: "
+        "proportional to their train sequences, which with one --data is plain training)",
+    )
+    t.add_argument(
+        "--init",
+        metavar="MODEL.pt",
+        help="start from a trained checkpoint's weights (same model config; a new optimiser)",
+    )
+
+
+def add_evaluate_split(e: argparse.ArgumentParser) -> None:
+    """``--split`` of ``rtctl evaluate``."""
+    e.add_argument(
+        "--split",
+        choices=SPLITS,
+        help="the part of the set's fixed split to evaluate on (default: operator data's "
+        "held-out styles and family, 'heldout'; an MMC directory's 'test'; a whole MMC .npz)",
+    )

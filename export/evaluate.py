@@ -10,6 +10,12 @@ Protocols, both deterministic: ``t8`` (every 20-frame chunk, present index 8) an
 * NLL: true negative log-likelihood [nats per step] of the future positions under the
   predicted position mixture;
 * constant-velocity and zero-velocity baselines on the same windows.
+
+On operator data (``rtctl generate --source operators``) the same metrics are also given on
+the windows whose recorded input is constant over the whole horizon
+(:func:`export.windows.constant_input`), with each predictor's ratio to constant velocity,
+and per operator style (``constant_input``, ``ratio_to_constant_velocity``, ``by_style``).
+Every metric is a mean of per-window errors, so a subset's numbers come from the same pass.
 """
 
 from __future__ import annotations
@@ -23,7 +29,7 @@ import torch
 
 from export import baselines, checkpoint
 from export.losses import nll_positions
-from export.windows import Windows, ade_fde, chunk_windows
+from export.windows import Windows, chunk_windows, concat_windows, constant_input
 from rtctl import data
 from rtctl.errors import DataError
 from rtctl.progress import Progress, plural
@@ -54,18 +60,35 @@ def protocol_windows(ts: data.TrajectorySet, protocol: str) -> Windows:
     if protocol == "t8":
         return chunk_windows(ts, present=8)
     if protocol == "t3-7":
-        ws = [chunk_windows(ts, present=t) for t in range(3, 8)]
-        return Windows(
-            *(
-                np.concatenate([getattr(w, f) for w in ws])
-                for f in ("history", "n_history", "future", "traj")
-            )
-        )
+        return concat_windows([chunk_windows(ts, present=t) for t in range(3, 8)])
     raise ValueError(f"protocol {protocol!r}; expected one of {PROTOCOLS}")
 
 
 def _mm(pair: tuple[float, float]) -> dict[str, float]:
     return {"ade_mm": round(1000 * pair[0], 2), "fde_mm": round(1000 * pair[1], 2)}
+
+
+def window_errors(pred: np.ndarray, future: np.ndarray) -> np.ndarray:
+    """``(B, 2)`` ADE and FDE [m] per window of :func:`~export.windows.ade_fde`'s predictions
+    (best of S minimised separately for each); their column means are ``ade_fde``."""
+    err = np.linalg.norm(pred - (future[:, None] if pred.ndim == 4 else future), axis=-1)
+    if pred.ndim == 4:
+        return np.stack((err.mean(-1).min(-1), err[..., -1].min(-1)), -1)
+    return np.stack((err.mean(-1), err[:, -1]), -1)
+
+
+def summarise(errors: dict[str, np.ndarray], idx: np.ndarray | None = None) -> dict[str, Any]:
+    """Metrics from per-window errors (:func:`window_errors`, ``"nll_nats_per_step"``: per
+    window NLL) over the windows ``idx`` (all by default), as the evaluation reports them."""
+    out: dict[str, Any] = {}
+    for key, e in errors.items():
+        e = e if idx is None else e[idx]
+        if key == "nll_nats_per_step":
+            out[key] = round(float(e.mean()), 3)
+        else:
+            ade, fde = np.ascontiguousarray(e[:, 0]), np.ascontiguousarray(e[:, 1])
+            out[key] = _mm((float(ade.mean()), float(fde.mean())))
+    return out
 
 
 @torch.no_grad()
@@ -83,6 +106,23 @@ def predictor_metrics(
 
     Deterministic predictors get an NLL too when their checkpoint holds the per-step Gaussian
     of their training residuals (``residual_cov``). ``on_progress`` hears of the windows done."""
+    return summarise(
+        predictor_errors(model, kind, w, n_samples, seed, batch, residual_cov, on_progress)
+    )
+
+
+@torch.no_grad()
+def predictor_errors(
+    model: torch.nn.Module,
+    kind: str,
+    w: Windows,
+    n_samples: int = 20,
+    seed: int = 0,
+    batch: int = 2048,
+    residual_cov: Any = None,
+    on_progress: OnProgress | None = None,
+) -> dict[str, np.ndarray]:
+    """:func:`predictor_metrics`' per-window errors (:func:`summarise` turns them into it)."""
     model.eval()
     gen = torch.Generator().manual_seed(seed)
     ml, modes, samples, nll = [], [], [], []
@@ -106,15 +146,15 @@ def predictor_metrics(
         else:
             ml.append(model(h)[1].double().numpy())
             _passes(len(h), 1, on_progress)()
-    out: dict[str, Any] = {"most_likely": _mm(ade_fde(np.concatenate(ml), w.future))}
+    out = {"most_likely": window_errors(np.concatenate(ml), w.future)}
     if kind != "rt" and residual_cov is not None:
         cov = np.broadcast_to(np.asarray(residual_cov)[None, None], (len(w), 1, 12, 3, 3))
         nll_g = mixture_nll(np.ones((len(w), 1)), np.concatenate(ml)[:, None], cov, w.future)
-        out["nll_nats_per_step"] = round(float(nll_g.mean()), 3)
+        out["nll_nats_per_step"] = nll_g
     if kind == "rt":
-        out[f"best_of_{model.cfg.K}_modes"] = _mm(ade_fde(np.concatenate(modes), w.future))
-        out[f"best_of_{n_samples}_samples"] = _mm(ade_fde(np.concatenate(samples), w.future))
-        out["nll_nats_per_step"] = round(float(np.concatenate(nll).mean()), 3)
+        out[f"best_of_{model.cfg.K}_modes"] = window_errors(np.concatenate(modes), w.future)
+        out[f"best_of_{n_samples}_samples"] = window_errors(np.concatenate(samples), w.future)
+        out["nll_nats_per_step"] = np.concatenate(nll)
     return out
 
 
@@ -130,6 +170,18 @@ def onnx_metrics(
     already made of one), run by :class:`rtctl.Predictor` (the deploy path, no torch). Most
     likely, modes and NLL match the checkpoint's to rounding; the samples are drawn by numpy,
     so best-of-N agrees only statistically."""
+    return summarise(onnx_errors(path, w, n_samples, seed, batch, on_progress))
+
+
+def onnx_errors(
+    path: Any,
+    w: Windows,
+    n_samples: int = 20,
+    seed: int = 0,
+    batch: int = 2048,
+    on_progress: OnProgress | None = None,
+) -> dict[str, np.ndarray]:
+    """:func:`onnx_metrics`' per-window errors."""
     from rtctl.predictor import Predictor
 
     p = path if isinstance(path, Predictor) else Predictor(path)
@@ -147,10 +199,10 @@ def onnx_metrics(
         nll.append(mixture_nll(bp.mode_probs, bp.modes, bp.position_covs, w.future[s : s + batch]))
         step()
     return {
-        "most_likely": _mm(ade_fde(np.concatenate(ml), w.future)),
-        f"best_of_{p.K}_modes": _mm(ade_fde(np.concatenate(modes), w.future)),
-        f"best_of_{n_samples}_samples": _mm(ade_fde(np.concatenate(samples), w.future)),
-        "nll_nats_per_step": round(float(np.concatenate(nll).mean()), 3),
+        "most_likely": window_errors(np.concatenate(ml), w.future),
+        f"best_of_{p.K}_modes": window_errors(np.concatenate(modes), w.future),
+        f"best_of_{n_samples}_samples": window_errors(np.concatenate(samples), w.future),
+        "nll_nats_per_step": np.concatenate(nll),
     }
 
 
@@ -171,23 +223,86 @@ def mixture_nll(probs, means, covs, future) -> np.ndarray:
 
 def baseline_metrics(w: Windows) -> dict[str, Any]:
     """The non-learned floors on the same windows."""
+    return summarise(baseline_errors(w))
+
+
+def baseline_errors(w: Windows) -> dict[str, np.ndarray]:
+    """:func:`baseline_metrics`' per-window errors."""
     return {
-        "constant_velocity": _mm(ade_fde(baselines.constant_velocity(w), w.future)),
-        "zero_velocity": _mm(ade_fde(baselines.zero_velocity(w), w.future)),
+        "constant_velocity": window_errors(baselines.constant_velocity(w), w.future),
+        "zero_velocity": window_errors(baselines.zero_velocity(w), w.future),
     }
 
 
-def evaluation_set(path: str | Path) -> tuple[data.TrajectorySet, str]:
-    """The test split of a dataset directory, or every trajectory of a single ``.npz``.
+#: ``--split`` name -> the key of :func:`rtctl.data.split` it takes.
+SPLIT_KEYS = {"test": "test", "test_seen": "test_seen", "heldout": "test_heldout", "val": "val"}
+
+
+def evaluation_set(path: str | Path, split: str | None = None) -> tuple[data.TrajectorySet, str]:
+    """The trajectories to evaluate on and how they were chosen: ``split`` of the set's fixed
+    split (:func:`rtctl.data.split`; ``"heldout"`` is operator data's held-out styles and
+    family). By default operator data's held-out part, a directory's test split, or every
+    trajectory of a single MMC ``.npz``.
 
     Raises:
-        DataError: too few trajectories to evaluate on (3 for a directory's split, else 1).
+        DataError: too few trajectories to split (3) or evaluate on (1), or a split the set
+            does not have (``test_seen``, ``heldout``: operator data only).
     """
     ts = data.load(path)
-    if Path(path).is_dir():
-        data.require(ts, path, 3, "evaluation (on its test split)")
-        return ts.subset(data.split_indices(len(ts))["test"]), "test split"
-    return data.require(ts, path, 1, "evaluation"), "all trajectories"
+    operators = "style" in ts.extras
+    if split is None and not operators and not Path(path).is_dir():
+        return data.require(ts, path, 1, "evaluation"), "all trajectories"
+    split = split or ("heldout" if operators else "test")
+    data.require(ts, path, 3, f"evaluation (on its {split} split)")
+    parts = data.split(ts)
+    if SPLIT_KEYS[split] not in parts:
+        raise DataError(path, f"has no {split!r} split (MMC data: test or val); try --split test")
+    which = f"{split} split" + (" (held-out styles and family)" if split == "heldout" else "")
+    return ts.subset(parts[SPLIT_KEYS[split]]), which
+
+
+def _section(errors: dict[str, dict], base: dict, kinds: dict, idx: np.ndarray | None) -> dict:
+    """Windows, baselines and models over the windows ``idx``, and each model's most-likely
+    ADE/FDE as a ratio to constant velocity's (``ratio_to_constant_velocity``)."""
+    n = len(base["constant_velocity"]) if idx is None else len(idx)
+    if n == 0:
+        return {"windows": 0}
+    b = summarise(base, idx)
+    models = {name: {"kind": kinds[name], **summarise(e, idx)} for name, e in errors.items()}
+    cv = b["constant_velocity"]
+    ratio = {
+        name: {
+            k: round(m["most_likely"][f"{k}_mm"] / cv[f"{k}_mm"], 3) if cv[f"{k}_mm"] else None
+            for k in ("ade", "fde")
+        }
+        for name, m in models.items()
+    }
+    return {"windows": n, "baselines": b, "models": models, "ratio_to_constant_velocity": ratio}
+
+
+def operator_sections(
+    ts: data.TrajectorySet, w: Windows, errors: dict[str, dict], base: dict, kinds: dict
+) -> dict[str, Any]:
+    """Operator data's extra keys of a protocol: ``constant_input`` (the windows whose input
+    is constant over the horizon), ``ratio_to_constant_velocity`` (all windows) and
+    ``by_style`` (each style's windows, with its constant-input ones)."""
+    const = constant_input(ts, w)
+    out: dict[str, Any] = {
+        "ratio_to_constant_velocity": _section(errors, base, kinds, None)[
+            "ratio_to_constant_velocity"
+        ],
+        "constant_input": _section(errors, base, kinds, np.flatnonzero(const)),
+        "by_style": {},
+    }
+    style = ts.extras["style"][w.traj]
+    for code in np.unique(style):
+        name = data.OPERATOR_STYLES[code] if 0 <= code < len(data.OPERATOR_STYLES) else str(code)
+        entry = _section(errors, base, kinds, np.flatnonzero(style == code))
+        entry["constant_input"] = _section(
+            errors, base, kinds, np.flatnonzero(const & (style == code))
+        )
+        out["by_style"][name] = entry
+    return out
 
 
 def load_models(model_paths: list[str | Path]) -> list[tuple[str, Any, dict[str, Any]]]:
@@ -203,17 +318,37 @@ def load_models(model_paths: list[str | Path]) -> list[tuple[str, Any, dict[str,
     ]
 
 
+def _errors(models, w: Windows, n_samples: int, seed: int, tick) -> dict[str, dict]:
+    """Per-window errors of every model on ``w``."""
+    return {
+        name: onnx_errors(model, w, n_samples, seed, on_progress=tick)
+        if blob["model"] == "rt-onnx"
+        else predictor_errors(
+            model,
+            blob["model"],
+            w,
+            n_samples,
+            seed,
+            residual_cov=blob.get("residual_cov"),
+            on_progress=tick,
+        )
+        for name, model, blob in models
+    }
+
+
 def evaluate(
     model_paths: list[str | Path],
     data_path: str | Path,
     n_samples: int = 20,
     seed: int = 0,
     progress: bool = False,
+    split: str | None = None,
 ) -> dict[str, Any]:
     """Evaluate checkpoints and the baselines on both protocols (with a progress bar on
-    stderr if ``progress``). The model files are checked before the data is read."""
+    stderr if ``progress``) on ``split`` of the set (:func:`evaluation_set`). The model files
+    are checked before the data is read."""
     models = load_models(model_paths)
-    ts, which = evaluation_set(data_path)
+    ts, which = evaluation_set(data_path, split)
     windows = {proto: protocol_windows(ts, proto) for proto in PROTOCOLS}
     if not len(windows["t8"]):
         raise DataError(
@@ -221,32 +356,29 @@ def evaluate(
             f"no trajectory of its {which} is long enough for one 20-frame window "
             "(2 s at 10 Hz); evaluation needs at least one",
         )
+    operators = "style" in ts.extras and "user" in ts.extras
     result: dict[str, Any] = {
         "data": str(data_path),
         "subset": which,
         "trajectories": len(ts),
         "protocols": {},
     }
+    if operators:
+        result["operator_styles"] = data.operator_statistics(ts).get("style", {})
     total = len(models) * sum(len(w) for w in windows.values())
     bar = Progress(total, desc="evaluate", unit="window") if progress else None
     tick = bar.update if bar else None
+    kinds = {name: blob["model"] for name, _, blob in models}
     for proto, w in windows.items():
-        entry: dict[str, Any] = {"windows": len(w), "baselines": baseline_metrics(w), "models": {}}
-        for name, model, blob in models:
-            metrics = (
-                onnx_metrics(model, w, n_samples, seed, on_progress=tick)
-                if blob["model"] == "rt-onnx"
-                else predictor_metrics(
-                    model,
-                    blob["model"],
-                    w,
-                    n_samples,
-                    seed,
-                    residual_cov=blob.get("residual_cov"),
-                    on_progress=tick,
-                )
-            )
-            entry["models"][name] = {"kind": blob["model"], **metrics}
+        errors = _errors(models, w, n_samples, seed, tick)
+        base = baseline_errors(w)
+        entry: dict[str, Any] = {
+            "windows": len(w),
+            "baselines": summarise(base),
+            "models": {n: {"kind": kinds[n], **summarise(e)} for n, e in errors.items()},
+        }
+        if operators:
+            entry |= operator_sections(ts, w, errors, base, kinds)
         result["protocols"][proto] = entry
     if bar:
         bar.close()
@@ -279,4 +411,35 @@ def markdown(result: dict[str, Any]) -> str:
         for key, v in e["baselines"].items():
             lines.append(f"| {key.replace('_', ' ')} | {v['ade_mm']:.2f} | {v['fde_mm']:.2f} | |")
         lines.append("")
+        if "constant_input" in e:
+            lines += _operator_markdown(e)
     return "\n".join(lines)
+
+
+def _ml_cell(section: dict, name: str) -> str:
+    """``ADE / FDE (x CV)`` of a model's most likely prediction in a section, or ``-``."""
+    if not section.get("windows"):
+        return "-"
+    m, r = section["models"][name]["most_likely"], section["ratio_to_constant_velocity"][name]
+    return f"{m['ade_mm']:.2f} / {m['fde_mm']:.2f} ({r['ade']}x CV)"
+
+
+def _operator_markdown(e: dict[str, Any]) -> list[str]:
+    """Operator data's rows: most likely on all and constant-input windows, per style."""
+    c = e["constant_input"]
+    lines = [
+        f"Most likely ADE / FDE [mm] and ADE ratio to constant velocity; constant input: "
+        f"{plural(c['windows'], 'window')} of {e['windows']} with the input constant over the "
+        "horizon",
+        "",
+        "| predictor | style | all windows | constant input |",
+        "|---|---|---|---|",
+    ]
+    for name, m in e["models"].items():
+        label = f"{m['kind']} `{Path(name).name}`"
+        lines.append(f"| {label} | all | {_ml_cell(e, name)} | {_ml_cell(c, name)} |")
+        for style, s in e["by_style"].items():
+            cells = f"{_ml_cell(s, name)} | {_ml_cell(s['constant_input'], name)}"
+            lines.append(f"| {label} | {style} ({s['windows']}) | {cells} |")
+    lines.append("")
+    return lines

@@ -1,0 +1,116 @@
+"""rtctl evaluate on operator data: the split chosen (held-out styles and family by default),
+the constant-input windows exactly those whose recorded input is constant over the horizon,
+per-style metrics and the ratio to constant velocity beside the existing keys."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from export import checkpoint  # noqa: E402
+from export.evaluate import PROTOCOLS, evaluate, evaluation_set, protocol_windows  # noqa: E402
+from export.model import RobotTrajectron  # noqa: E402
+from export.windows import chunk_windows, constant_input  # noqa: E402
+from rtctl import data  # noqa: E402
+from rtctl.cli import main  # noqa: E402
+from rtctl.errors import DataError  # noqa: E402
+from tests.export.opdata_sets import axis_moves, operator_trials, reaches  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("opeval")
+    out = {"ops": d / "ops.npz", "mmc": d / "mmc.npz", "rt": d / "rt.pt"}
+    data.write_npz(out["ops"], axis_moves(operator_trials(), ticks=100))
+    data.write_npz(out["mmc"], reaches(12))
+    torch.manual_seed(0)
+    checkpoint.save(out["rt"], RobotTrajectron().eval(), "rt", {"record": {"seed": 0}})
+    return out
+
+
+def _held(pattern: dict[int, list[tuple[int, int]]], ticks: int = 60) -> data.TrajectorySet:
+    """Trajectories whose input is 1 on x except the given ``(first, last)`` tick ranges
+    (inclusive), where it is 0."""
+    ts = reaches(len(pattern), ticks)
+    user = np.zeros((len(ts) * ticks, 3), np.float32)
+    user[:, 0] = 1.0
+    for i, ranges in pattern.items():
+        for a, b in ranges:
+            user[i * ticks + a : i * ticks + b + 1, 0] = 0.0
+    return data.TrajectorySet(ts.ee, ts.offsets, ts.target, 20, {"user": user})
+
+
+def test_constant_input_is_the_horizon_ticks_exactly():
+    """60 ticks at 20 Hz: one t = 8 window, present frame 7 = tick 14, future frames 8..19 =
+    ticks 16..38; its motion is driven by the inputs of ticks 14..37."""
+    ts = _held({0: [], 1: [(37, 37)], 2: [(38, 59)], 3: [(0, 13)], 4: [(14, 14)], 5: [(20, 21)]})
+    w = chunk_windows(ts, present=8)
+    assert w.frame.tolist() == [7] * 6
+    assert constant_input(ts, w).tolist() == [True, False, True, True, False, False]
+    # t = 3: present frame 2 (tick 4), inputs of ticks 4..27
+    ts = _held({0: [(0, 3)], 1: [(4, 4)], 2: [(27, 27)], 3: [(28, 59)]})
+    assert constant_input(ts, chunk_windows(ts, present=3)).tolist() == [True, False, False, True]
+
+
+def test_constant_input_matches_a_brute_force_on_operator_windows(files):
+    ts = data.load(files["ops"])
+    for proto in PROTOCOLS:
+        w = protocol_windows(ts, proto)
+        want = []
+        for i, f in zip(w.traj, w.frame, strict=True):
+            u = ts.extras["user"][ts.offsets[i] : ts.offsets[i + 1]][2 * f : 2 * f + 24]
+            want.append(len(np.unique(u, axis=0)) == 1)
+        got = constant_input(ts, w)
+        assert got.tolist() == want and 0 < got.sum() < len(w)
+
+
+def test_evaluate_operator_data_reports_constant_input_and_styles(files):
+    ts = data.load(files["ops"])
+    held = data.split(ts)["test_heldout"]
+    res = evaluate([files["rt"]], files["ops"])
+    assert res["subset"].startswith("heldout split") and res["trajectories"] == len(held)
+    sub = ts.subset(held)
+    for proto, e in res["protocols"].items():
+        w = protocol_windows(sub, proto)
+        const = constant_input(sub, w)
+        assert {"windows", "baselines", "models"} <= e.keys() and e["windows"] == len(w)
+        c = e["constant_input"]
+        assert c["windows"] == int(const.sum())
+        m, cv = c["models"][str(files["rt"])]["most_likely"], c["baselines"]["constant_velocity"]
+        assert c["ratio_to_constant_velocity"][str(files["rt"])]["ade"] == round(
+            m["ade_mm"] / cv["ade_mm"], 3
+        )
+        styles = {data.OPERATOR_STYLES[s] for s in sub.extras["style"]}
+        assert set(e["by_style"]) == styles
+        assert sum(s["windows"] for s in e["by_style"].values()) == len(w)
+        assert sum(s["constant_input"]["windows"] for s in e["by_style"].values()) == c["windows"]
+    assert evaluation_set(files["ops"], "val")[0].extras["style"].tolist() == [1, 0, 1, 0]
+    assert len(evaluation_set(files["ops"], "test")[0]) == 12
+
+
+def test_evaluate_cli_split_and_mmc_unchanged(files, capsys):
+    assert (
+        main(
+            [
+                "evaluate",
+                str(files["rt"]),
+                "--data",
+                str(files["ops"]),
+                "--split",
+                "test_seen",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
+    out = capsys.readouterr().out
+    assert "test_seen split" in out and "constant input" in out
+    assert main(["evaluate", str(files["rt"]), "--data", str(files["mmc"]), "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "(all trajectories, 12 trajectories)" in out and "constant input" not in out
+    res = evaluate([files["rt"]], files["mmc"], split="test")
+    assert res["trajectories"] == 1 and "constant_input" not in res["protocols"]["t8"]
+    with pytest.raises(DataError, match="has no 'heldout' split"):
+        evaluation_set(files["mmc"], "heldout")

@@ -59,7 +59,7 @@ def main() -> None:
     manifest = data.read_manifest(args.data)
     ref = data.load(args.reference)
     so, sr = data.statistics(ours), data.statistics(ref)
-    split = data.split_indices(len(ours))
+    split = data.split(ours)
     cv_ours = cv_metrics(ours.subset(split["test"][: args.n_cv]))
     cv_ref = cv_metrics(ref)
 

@@ -47,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
 
     torch.set_num_threads(args.threads)
     ts = data.load(args.data)
-    bank = sequence_bank(ts.subset(data.split_indices(len(ts))["train"]))
+    bank = sequence_bank(ts.subset(data.split(ts)["train"]))
     w = sample_windows(bank, np.random.default_rng(0))
     H = torch.from_numpy(w.history.astype(np.float32))
     F = torch.from_numpy(w.future.astype(np.float32))

@@ -285,7 +285,7 @@ def _cmd_data_info(args: argparse.Namespace) -> int:
     return 0
 
 
-STUDIES = ("accuracy", "shared-autonomy", "intent")
+STUDIES = ("accuracy", "shared-autonomy", "intent", "belief")
 
 
 def _cmd_study(args: argparse.Namespace) -> int:

@@ -39,7 +39,8 @@ def round_seeds(part: str, n: int) -> list[int]:
 
 def axis_moves(trials: list[tuple[str, str, int]], ticks: int = 80, seed: int = 0):
     """Operator-format trials ``(style, family, operator_seed)``: button-like motion along one
-    axis at a time (with 0.5 mm noise), the axis switching at random ticks; ``user`` is the pressed direction."""
+    axis at a time (with 0.5 mm noise), the axis switching at random ticks; ``user`` is the
+    pressed direction."""
     rng = np.random.default_rng(seed)
     ee, user, target = [], [], []
     for _ in trials:

@@ -15,7 +15,9 @@ A **method** is a law and a belief (:data:`METHODS`):
   ``maxent-uniform`` (every cube equally likely: :class:`rtctl.belief.UniformBelief`); the RT
   bounds keep RT's predicted trajectory for the trajectory-following field;
 * further shipped options as ``rt-<option>``: ``rt-fusion`` (the goal maps fused recursively,
-  ``goal_fusion=0.9``), ``rt-analytic`` (normalised analytic goal probabilities).
+  ``goal_fusion=0.9``), ``rt-analytic`` (normalised analytic goal probabilities), ``rt-filter``
+  (issue 15's calibrated Bayes filter over the goals, ``ControllerConfig(belief="filter")``,
+  with the confidence goal weight, ``AssistConfig(w_g_rule="confidence")``).
 
 A **cell** is ``"<scene>/<style>"``: a table (:mod:`studies.shared_autonomy.scenes`) and an
 operator style (:mod:`hil.styles`). In every cell operator ``i`` has the seed ``seed + i``
@@ -51,6 +53,7 @@ METHODS = (
     "rt-paper",
     "rt-fusion",
     "rt-analytic",
+    "rt-filter",
     "rt-uniform",
     "rt-oracle",
 )
@@ -60,7 +63,7 @@ METHODS = (
 #: per minute, 60 min); ``--styles`` adds them.
 DEFAULT_STYLES = ("six_button", "continuous", "noisy", "laggy", "switch")
 #: Methods run only on request (``--methods``): the budget leaves them out of a default run.
-ON_REQUEST = ("rt-fusion", "rt-analytic")
+ON_REQUEST = ("rt-fusion", "rt-analytic", "rt-filter")
 #: The methods of a default run: every method but :data:`ON_REQUEST`, in report order.
 DEFAULT_METHODS = tuple(m for m in METHODS if m not in ON_REQUEST)
 #: The law each method runs, whose oracle its captured share is measured against.
@@ -89,6 +92,7 @@ def method_run_kwargs(method: str, model: str) -> dict[str, Any]:
         "rt-paper": {"goal": AUTHORS_GRID, "assist": AssistConfig(w_g_max=None)},
         "rt-fusion": {"goal_fusion": 0.9},
         "rt-analytic": {"goal": GoalConfig(method="analytic")},
+        "rt-filter": {"belief": "filter", "assist": AssistConfig(w_g_rule="confidence")},
     }
     return {"mode": "rt", "model": model, "belief": belief, "controller": overrides.get(method, {})}
 

@@ -83,6 +83,20 @@ def test_unknown_styles_methods_and_empty_cells_are_refused():
     assert cells == [f"{s}/noisy" for s in scenes.builtin()]
 
 
+def test_every_method_is_a_valid_run_config_and_rt_filter_is_the_calibrated_belief():
+    from hil.config import RunConfig
+    from rtctl.config import ControllerConfig
+
+    for m in bench.METHODS:
+        cfg = RunConfig(**bench.method_run_kwargs(m, "models/rt-traj100k.onnx"))
+        assert bench.LAW[m] == ("teleop" if m == "teleop" else cfg.mode)
+    kw = bench.method_run_kwargs("rt-filter", "m.onnx")
+    goals = ((0.5, 0.1, 0.03), (0.5, -0.1, 0.03))  # mode maxent: mode rt would load the model
+    ctl = ControllerConfig(mode="maxent", goals=goals, **kw["controller"])
+    assert ctl.belief == "filter" and ctl.assist.w_g_rule == "confidence"
+    assert "rt-filter" in bench.ON_REQUEST and "rt-filter" not in bench.DEFAULT_METHODS
+
+
 def _run(times, ok=None, path=None):
     ok = ok or [True] * len(times)
     trials = [{"time_s": t, "success": s, "inputs": 10 * t} for t, s in zip(times, ok, strict=True)]

@@ -75,17 +75,47 @@ def resolve(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
-def reanalyse(path: str, out: str) -> int:
-    """Rebuild the tables, the Markdown and the heat map of a benchmark JSON from its runs
-    (after a change to the analysis), keeping its settings and provenance."""
+def _read_result(path: str, option: str) -> dict:
     import json
 
     try:
         result = json.loads(Path(path).read_text())
-        s = result["settings"]
-        runs = result["runs"]
+        result["settings"], result["runs"]  # noqa: B018 (a KeyError names what is missing)
     except (OSError, ValueError, KeyError) as e:
-        raise ConfigError(f"--reanalyse {path}: not a benchmark result ({e})") from None
+        raise ConfigError(f"{option} {path}: not a benchmark result ({e})") from None
+    return result
+
+
+def merge_runs(result: dict, other: dict, path: str) -> None:
+    """Add ``other``'s runs to ``result`` (same cells, seeds and scenes, else a one-line
+    error naming the setting; a job both ran is refused), its methods in :data:`METHODS`
+    order; ``provenance.merged`` records the file and its command."""
+    s, o = result["settings"], other["settings"]
+    for key in ("cells", "seeds", "scenes", "rounds"):
+        if s.get(key) != o.get(key):
+            raise ConfigError(f"--merge {path}: its settings.{key} differ from --reanalyse's")
+    have = {(r["job"]["cell"], r["job"]["seed"], r["job"]["method"]) for r in result["runs"]}
+    new = list(other["runs"])
+    both = [
+        r["job"] for r in new if (r["job"]["cell"], r["job"]["seed"], r["job"]["method"]) in have
+    ]
+    if both:
+        raise ConfigError(f"--merge {path}: {len(both)} jobs ran in both, e.g. {both[0]}")
+    result["runs"] = result["runs"] + new
+    methods = set(s["methods"]) | set(o["methods"])
+    s["methods"] = [m for m in bench.METHODS if m in methods]
+    merged = result.setdefault("provenance", {}).setdefault("merged", [])
+    merged.append({"file": path, "command": other.get("provenance", {}).get("command")})
+
+
+def reanalyse(path: str, out: str, merge: list[str] | None = None) -> int:
+    """Rebuild the tables, the Markdown and the heat map of a benchmark JSON from its runs
+    (after a change to the analysis), keeping its settings and provenance; ``merge``: other
+    results whose runs join it (:func:`merge_runs`)."""
+    result = _read_result(path, "--reanalyse")
+    for m in merge or []:
+        merge_runs(result, _read_result(m, "--merge"), m)
+    s, runs = result["settings"], result["runs"]
     tables, overall, gaps = analyse(runs, s["cells"], tuple(s["methods"]), s["seeds"])
     result |= {"cells": tables, "overall": overall, "belief_gap": gaps}
     result["settings"]["precision_cell_s"] = precision(tables)
@@ -100,7 +130,7 @@ def main(args: argparse.Namespace, argv: list[str] | None) -> int:
     from studies import _report
 
     if args.reanalyse:
-        return reanalyse(args.reanalyse, args.out)
+        return reanalyse(args.reanalyse, args.out, args.merge)
 
     sel = resolve(args)
     has_rt = any(m.startswith("rt") for m in sel["methods"])

@@ -100,6 +100,14 @@ def build_parser() -> argparse.ArgumentParser:
         "(no runs)",
     )
     b.add_argument(
+        "--merge",
+        metavar="FILE.json",
+        action="append",
+        default=[],
+        help="with --reanalyse: add the runs of another benchmark JSON of the same cells, seeds "
+        "and scenes (e.g. an on-request method run alone), so its methods join the tables",
+    )
+    b.add_argument(
         "--cells", metavar="GLOBS", help="cells to run, e.g. 'paper/*,*/noisy' (default all)"
     )
     b.add_argument(

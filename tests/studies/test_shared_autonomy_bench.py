@@ -229,3 +229,28 @@ def test_sigterm_stops_the_workers_and_keeps_the_finished_runs(tmp_path):
             break
         time.sleep(0.1)
     assert left == "", f"workers still running: {left}"
+
+
+def test_merge_adds_another_results_runs_and_refuses_other_settings_or_repeated_jobs():
+    from studies.shared_autonomy.bench_cli import merge_runs
+
+    def result(methods, cells=("paper/six_button",), seeds=(0,)):
+        runs = [
+            {"job": {"cell": c, "seed": s, "method": m}}
+            for c in cells
+            for s in seeds
+            for m in methods
+        ]
+        settings = {"cells": list(cells), "seeds": list(seeds), "scenes": {}, "rounds": 1}
+        return {"settings": settings | {"methods": list(methods)}, "runs": runs}
+
+    base = result(["teleop", "rt"])
+    merge_runs(base, result(["rt-filter"]) | {"provenance": {"command": "c"}}, "f.json")
+    assert base["settings"]["methods"] == ["teleop", "rt", "rt-filter"]  # METHODS order
+    assert len(base["runs"]) == 3 and base["provenance"]["merged"] == [
+        {"file": "f.json", "command": "c"}
+    ]
+    with pytest.raises(ConfigError, match="settings.seeds differ"):
+        merge_runs(base, result(["maxent"], seeds=(1,)), "g.json")
+    with pytest.raises(ConfigError, match="1 jobs ran in both"):
+        merge_runs(base, result(["rt"]), "h.json")

@@ -55,17 +55,12 @@ import numpy as np
 
 from hil.operator import OperatorConfig
 from hil.twist_operator import TwistConfig
+from rtctl.data import OPERATOR_STYLES
 from rtctl.errors import ConfigError
 
-STYLES: tuple[str, ...] = (
-    "six_button",
-    "continuous",
-    "noisy",
-    "laggy",
-    "single_axis",
-    "hesitant",
-    "switch",
-)
+#: The styles, in the benchmark's order: the operator data's style codes
+#: (:data:`rtctl.data.OPERATOR_STYLES`, the one list of them).
+STYLES: tuple[str, ...] = OPERATOR_STYLES
 #: First tuning seed of ``python -m hil.styles`` (module doc).
 TUNING_SEED = 3000
 

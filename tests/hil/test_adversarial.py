@@ -18,6 +18,7 @@ import pytest
 can = pytest.importorskip("can")
 pytest.importorskip("pybullet")
 
+from benchmarks.fault_matrix import SURVIVABLE  # noqa: E402 (one list: test and benchmark)
 from hil import protocol as P  # noqa: E402
 from hil.driver import DriverNode  # noqa: E402
 from hil.robot import RobotConfig, RobotNode  # noqa: E402
@@ -439,19 +440,6 @@ def only_injected(r):
     assert rej["future"] == rej["limit"] == rej["extended_id"] == 0
     assert rej["counter"] <= 2 * (f["duplicated"] + f["reordered"])
     assert rej["stale"] <= 3 * len(r["trials"])
-
-
-SURVIVABLE = [
-    "drop=0.2",
-    "delay=2ms",
-    "delay=8ms",
-    "duplicate=0.1",
-    "reorder=0.1",
-    "corrupt=0.1",
-    "bad_id=0.1",
-    "bad_length=0.1",
-    "drop=0.05,delay=2ms,corrupt=0.01,duplicate=0.01,reorder=0.01",  # the README's example
-]
 
 
 @pytest.mark.slow

@@ -59,9 +59,14 @@ def secure_bus(bus, args: argparse.Namespace):
 
 
 def auth_of(buses: dict) -> dict | None:
-    """A run's ``auth`` report from its nodes' buses ({node: bus}): the key's id and each
-    node's refusals by reason (``None``: plain mode)."""
-    reports = {node: auth_report(bus) for node, bus in buses.items()}
+    """A run's ``auth`` report from its nodes' buses ({node: bus}): :func:`merge_auth` of
+    their :func:`auth_report`."""
+    return merge_auth({node: auth_report(bus) for node, bus in buses.items()})
+
+
+def merge_auth(reports: dict) -> dict | None:
+    """A run's ``auth`` report from its nodes' :func:`auth_report` ({node: report or None}):
+    the key's id and each node's refusals by reason (``None``: plain mode)."""
     if all(r is None for r in reports.values()):
         return None
     key_ids = {r["key_id"] for r in reports.values() if r is not None}

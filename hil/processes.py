@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 from hil.config import RunConfig
+from hil.nodecli import merge_auth
 from hil.report import RunReport, realtime_report
 from hil.trial import Trial
 from rtctl.config import PAPER_CUBES
@@ -141,18 +142,8 @@ def run_processes(
         realtime=realtime_report(stats, setup),
         processes=True,
         nodes=rep,
-        auth=_auth(rep),
+        auth=merge_auth({n: r.get("auth") for n, r in rep.items()}),
     )
-
-
-def _auth(rep: dict) -> dict | None:
-    """The run's ``auth`` report from the node reports (``None``: plain mode)."""
-    nodes = {n: r.get("auth") for n, r in rep.items()}
-    if all(a is None for a in nodes.values()):
-        return None
-    key_ids = {a["key_id"] for a in nodes.values() if a is not None}
-    out: dict = {"key_id": key_ids.pop() if len(key_ids) == 1 else sorted(key_ids)}
-    return out | {n: a and a["rejected_by_reason"] for n, a in nodes.items()}
 
 
 def _trials_done(f) -> int:

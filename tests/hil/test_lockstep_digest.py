@@ -5,11 +5,12 @@ across it: every trial's record and every frame on the bus (a python-can log, bu
 stamps) for a short round per mode. A change in behaviour changes a digest; if it is
 intended, say so in the commit and re-pin with ``python -m tests.hil.test_lockstep_digest``.
 
-Each digest is taken in a child process with OpenBLAS's kernels fixed to ``Haswell`` (AVX2,
-which every x86-64 machine of this project has): numpy picks its BLAS/LAPACK kernels by CPU, and
-the teleop round differs in its last bits between an AVX-512 machine's kernels and an AVX2
-one's (measured: the trials of ``OPENBLAS_CORETYPE=Prescott`` differ from ``Haswell``, ``Zen``
-and ``Sandybridge``, which agree), so an unpinned digest tests the machine, not the code.
+Every digest is taken with OpenBLAS's kernels fixed to ``Haswell`` (AVX2, which every x86-64
+machine of this project has; tests/conftest.py sets it for the tests, ``__main__`` below for a
+re-pin): numpy picks its BLAS/LAPACK kernels by CPU, and the teleop round differs in its last
+bits between an AVX-512 machine's kernels and an AVX2 one's (measured: the trials of
+``OPENBLAS_CORETYPE=Prescott`` differ from ``Haswell``, ``Zen`` and ``Sandybridge``, which
+agree), so an unpinned digest tests the machine, not the code.
 """
 
 from __future__ import annotations
@@ -17,12 +18,13 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
-import pytest
+if __name__ == "__main__":  # a re-pin: the kernels of tests/conftest.py, before numpy loads
+    os.environ.setdefault("OPENBLAS_CORETYPE", "Haswell")
+
+import pytest  # noqa: E402
 
 pytest.importorskip("pybullet")
 pytest.importorskip("can")
@@ -37,27 +39,7 @@ PINNED = {
 MODEL = Path(__file__).resolve().parents[2] / "models" / "rt-traj100k.onnx"
 
 
-#: The BLAS kernels every digest is taken with (module docstring).
-BLAS_ENV = {"OPENBLAS_CORETYPE": "Haswell"}
-
-
 def lockstep_digest(mode: str) -> str:
-    """:func:`_digest` in a child process with the kernels of :data:`BLAS_ENV`."""
-    code = f"from tests.hil.test_lockstep_digest import _digest; print(_digest({mode!r}))"
-    root = Path(__file__).resolve().parents[2]
-    out = subprocess.run(
-        [sys.executable, "-c", code],
-        cwd=root,
-        env=os.environ | BLAS_ENV,
-        capture_output=True,
-        text=True,
-        timeout=600,
-        check=True,
-    )
-    return out.stdout.strip().splitlines()[-1]
-
-
-def _digest(mode: str) -> str:
     """sha256 of a short lockstep round's trials and its whole bus log (seed 5, 2.5 s trials)."""
     from hil.run import RunConfig, run
 

@@ -18,6 +18,7 @@ from export.dataset import data_hash, describe, identity
 from export.model import DirectMLP, ExponentialVelocity, ResidualLSTM, RobotTrajectron, RTConfig
 from rtctl.data import sha256_file
 from rtctl.errors import ConfigError
+from rtctl.features import INPUT_DIM
 
 KIND = "rtctl.predictor-checkpoint"
 VERSION = 1
@@ -40,6 +41,14 @@ def feature_facts(cfg: RTConfig) -> dict[str, Any]:
         "units": "SI (m, m/s, m/s^2), base frame",
         "derivatives": "backward differences, v0 = v1, a0 = a1 = 0 (rtctl.features)",
         "internal_scale": cfg.scale,
+        **(
+            {
+                "input_layout": ["ux", "uy", "uz", "input_known"],
+                "input": "rtctl.features.input_frame",
+            }
+            if cfg.user_input
+            else {}
+        ),
     }
 
 
@@ -104,8 +113,12 @@ def read_init(path: str | Path, kind: str, config: dict[str, Any]) -> dict[str, 
         raise ConfigError(f"{path}: a {blob['model']!r} model; --init needs a {kind!r} one")
     have = json.loads(json.dumps(blob["config"]))
     want = json.loads(json.dumps(config))
-    differ = sorted(k for k in set(have) | set(want) if have.get(k) != want.get(k))
-    if differ:
+    differ = sorted(k for k in set(have) | set(want) if have.get(k, False) != want.get(k, False))
+    state_dict = blob["state_dict"]
+    widened = kind == "rt" and differ == ["user_input"] and want.get("user_input")
+    if widened:  # a model without inputs starts one with them: the new channels' weights at 0
+        state_dict = widen_for_inputs(state_dict)
+    elif differ:
         raise ConfigError(
             f"{path}: made with another model config ("
             + ", ".join(f"rt.{k}={have.get(k)!r} (this run: {want.get(k)!r})" for k in differ)
@@ -118,8 +131,24 @@ def read_init(path: str | Path, kind: str, config: dict[str, Any]) -> dict[str, 
         "epoch": rec.get("epoch"),
         "val_t8_ml": rec.get("val_t8_ml"),
         "data_sha256": (rec.get("data") or {}).get("sha256"),
-        "state_dict": blob["state_dict"],
+        **({"widened": "rt.user_input: the input channels' weights start at 0"} if widened else {}),
+        "state_dict": state_dict,
     }
+
+
+#: The RT weights that read a standardised history frame (their last axis is its channels).
+FRAME_WEIGHTS = ("hist_cell.weight_ih", "fut_h0.weight", "fut_c0.weight", "a0.weight")
+
+
+def widen_for_inputs(state_dict: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """An RT ``state_dict`` without ``user_input`` widened to read the 4 input channels
+    (appended last, :func:`export.model.standardise`), their weights zero: the widened model
+    predicts exactly what the original did, whatever the input, until training moves them."""
+    out = dict(state_dict)
+    for k in FRAME_WEIGHTS:
+        w = out[k]
+        out[k] = torch.cat((w, w.new_zeros(w.shape[0], INPUT_DIM)), 1)
+    return out
 
 
 #: What a training checkpoint holds (``train``'s ``save_state``).

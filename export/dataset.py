@@ -21,11 +21,11 @@ from typing import Any
 
 import numpy as np
 
-from export.windows import Windows, concat_windows
+from export.windows import FRAME_DIM, Windows, concat_windows, trajectory_frames
 from rtctl import data
 from rtctl.data import TrajectorySet
 from rtctl.errors import ConfigError
-from rtctl.features import HISTORY, HORIZON, MIN_HISTORY, decimate, state_sequence
+from rtctl.features import HISTORY, HORIZON, MIN_HISTORY
 from rtctl.progress import plural
 
 
@@ -34,7 +34,8 @@ class SequenceBank:
     """All 10 Hz state sequences of a split, concatenated.
 
     Attributes:
-        states: ``(sum L, 9)`` states ``[p, v, a]`` (SI).
+        states: ``(sum L, 13)`` frames: states ``[p, v, a]`` (SI) and the operator's input
+            frame (:func:`export.windows.trajectory_frames`).
         starts: ``(S,)`` first row of each sequence.
         lengths: ``(S,)`` frames per sequence.
         traj: ``(S,)`` source trajectory index.
@@ -55,14 +56,16 @@ def sequence_bank(ts: TrajectorySet, phases: tuple[int, ...] = (0, 1)) -> Sequen
     seqs, traj = [], []
     for i in range(len(ts)):
         for ph in phases:
-            s = state_sequence(decimate(ts.positions(i), ts.frequency_hz, phase=ph))
+            s = trajectory_frames(ts, i, phase=ph)
             if s.shape[0] >= need:
                 seqs.append(s)
                 traj.append(i)
     lengths = np.array([s.shape[0] for s in seqs], dtype=np.int64)
     starts = np.concatenate(([0], np.cumsum(lengths)[:-1])).astype(np.int64)
     return SequenceBank(
-        states=np.concatenate(seqs).astype(np.float32) if seqs else np.zeros((0, 9), np.float32),
+        states=np.concatenate(seqs).astype(np.float32)
+        if seqs
+        else np.zeros((0, FRAME_DIM), np.float32),
         starts=starts,
         lengths=lengths,
         traj=np.asarray(traj, dtype=np.int64),

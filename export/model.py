@@ -19,7 +19,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from rtctl.errors import ConfigError
-from rtctl.features import HISTORY, HORIZON, MODEL_DT
+from rtctl.features import HISTORY, HORIZON, INPUT_DIM, MODEL_DT, STATE_DIM
 
 LOG_2PI = math.log(2 * math.pi)
 
@@ -46,6 +46,8 @@ class RTConfig:
     #: Centre [m] and spread [m] that standardise the absolute position.
     workspace_center: tuple[float, float, float] = (0.45, 0.0, 0.3)
     workspace_std: float = 0.2
+    #: Also feed each frame's operator input frame (not in the paper; see ``standardise``).
+    user_input: bool = False
 
     def __post_init__(self) -> None:
         # history, horizon and dt are the model facts (rtctl.features): the training windows and
@@ -61,8 +63,15 @@ class RTConfig:
 
     @property
     def input_dim(self) -> int:
-        """Channels per history frame: 9, or 12 with :attr:`absolute_position`."""
-        return 12 if self.absolute_position else 9
+        """Channels per standardised history frame: 9, +3 with :attr:`absolute_position`,
+        +4 with :attr:`user_input`."""
+        return STATE_DIM + 3 * self.absolute_position + INPUT_DIM * self.user_input
+
+    @property
+    def history_dim(self) -> int:
+        """Channels per SI history frame the model reads: 9 states, or 13 (states and the
+        input frame) with :attr:`user_input`."""
+        return STATE_DIM + INPUT_DIM * self.user_input
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -71,7 +80,7 @@ class RTConfig:
 def standardise(
     history: torch.Tensor, cfg: RTConfig
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """SI history ``(B, H, 9)`` (NaN-padded on the left) -> model inputs.
+    """SI history ``(B, H, 9)`` or ``(B, H, 13)`` (NaN-padded on the left) -> model inputs.
 
     Returns ``x_st (B, H, D)`` (padding -> 0), ``mask (B, H)`` (1 = valid), the present
     standardised state ``(B, D)`` = ``[0, 0, 0, v/2, a]`` in units, and the integration origin
@@ -82,7 +91,17 @@ def standardise(
     ``cfg.absolute_position`` three channels ``(p - workspace_center) / workspace_std`` are
     appended to every frame (base frame, so the model is tied to the workspace it was trained
     in; the README's design section discusses this).
+
+    With ``cfg.user_input`` the operator's input frame of every history frame
+    (:func:`rtctl.features.input_frame`: the commanded velocity over ``v_max`` and a 1 for
+    "known") is appended as it is; a 9-channel history reads as "input unknown" (zeros). The
+    predictor then knows what the operator holds now, which the motion shows only a few frames
+    later.
     """
+    user = history[..., STATE_DIM : STATE_DIM + INPUT_DIM] if cfg.user_input else None
+    if user is not None and user.shape[-1] < INPUT_DIM:
+        user = torch.zeros_like(history[..., :INPUT_DIM])
+    history = history[..., :STATE_DIM]
     x = history * cfg.scale
     p0 = x[:, -1, :3]
     std = x.new_tensor(cfg.std)
@@ -91,6 +110,8 @@ def standardise(
     if cfg.absolute_position:
         c = x.new_tensor(cfg.workspace_center)
         x_st = torch.cat((x_st, (history[..., :3] - c) / cfg.workspace_std), -1)
+    if user is not None:
+        x_st = torch.cat((x_st, user), -1)
     mask = ~torch.isnan(x_st[..., 0])
     x_st = torch.nan_to_num(x_st, nan=0.0)
     return x_st, mask.to(x_st.dtype), x_st[:, -1], p0

@@ -4,8 +4,10 @@ One file, one stateless graph with two independent halves, so any ONNX runtime (
 read it and :class:`rtctl.Predictor` can run the halves on different control ticks:
 
 encoder  ``history (B, 8, 9)`` SI states ``[p m, v m/s, a m/s^2]``, oldest first, present last,
-         left-padded; ``mask (B, 8)`` 1 = valid frame, the valid frames a suffix of the row
-         (padded frames may hold anything)
+         left-padded (``(B, 8, 13)`` for a model trained with ``rt.user_input``: each frame's
+         state and then the operator's input frame, :func:`rtctl.features.input_frame`;
+         metadata ``rtctl.user_input`` = 1); ``mask (B, 8)`` 1 = valid frame, the valid
+         frames a suffix of the row (padded frames may hold anything)
          -> ``prior_probs (B, K)`` p(z|x); ``h_x (B, E)`` history encoding; ``present (B, D)``
          standardised present state; ``origin (B, 3)`` present position [m].
 decoder  ``h_x``, ``present``, ``origin`` (fed back from the encoder), ``z (B, S, K)`` one-hot
@@ -38,6 +40,7 @@ from export import checkpoint
 from export.model import RobotTrajectron, cholesky_factor
 from rtctl.data import sha256_file
 from rtctl.errors import ConfigError
+from rtctl.features import STATE_DIM
 from rtctl.predictor import (
     CHUNK_INPUTS,
     CHUNK_OUTPUTS,
@@ -91,6 +94,8 @@ class _Encoder(nn.Module):
         m, cfg = self.model, self.model.cfg
         valid = mask[..., None] > 0.5
         history = torch.where(valid, history, torch.zeros_like(history))
+        user = history[..., STATE_DIM:] if cfg.user_input else None
+        history = history[..., :STATE_DIM]
         x = history * cfg.scale
         origin_u = x[:, -1, :3]
         offset = torch.cat((origin_u, torch.zeros_like(x[:, -1, 3:])), -1)
@@ -98,6 +103,8 @@ class _Encoder(nn.Module):
         if cfg.absolute_position:
             c = x.new_tensor(cfg.workspace_center)
             x_st = torch.cat((x_st, (history[..., :3] - c) / cfg.workspace_std), -1)
+        if user is not None:
+            x_st = torch.cat((x_st, user), -1)
         x_st = torch.where(valid, x_st, torch.zeros_like(x_st))
         h_x = self.encode(x_st, mask)
         probs = torch.softmax(m.prior_logits(h_x), -1)
@@ -288,8 +295,15 @@ def metadata(model: RobotTrajectron, blob: dict[str, Any], sha256: str, horizon:
         "rtctl.K": str(cfg.K),
         "rtctl.encoding_dim": str(cfg.enc_hidden),
         "rtctl.state_dim": str(cfg.input_dim),
+        "rtctl.user_input": str(int(cfg.user_input)),
         "rtctl.feature_layout": "history[..., 0:3] position m, 3:6 velocity m/s, "
-        "6:9 acceleration m/s^2 (backward differences, rtctl.features.state_sequence)",
+        "6:9 acceleration m/s^2 (backward differences, rtctl.features.state_sequence)"
+        + (
+            "; 9:12 operator input: commanded velocity / v_max, 12 input known "
+            "(rtctl.features.input_frame)"
+            if cfg.user_input
+            else ""
+        ),
         "rtctl.frame": "robot base frame, grasp point (rtctl_ee)",
         "rtctl.units": "inputs and outputs SI: m, m/s, m/s^2, m^2",
         "rtctl.model_config": json.dumps(cfg.to_dict(), sort_keys=True),
@@ -308,7 +322,7 @@ def _trace(model: RobotTrajectron, horizon: int, decode_chunk: int, opset: int) 
     dyn |= {n: {0: "batch", 1: "samples"} for n in (*SAMPLER_INPUTS[3:], *SAMPLER_OUTPUTS)}
     enc = _to_onnx(
         _Encoder(model).eval(),
-        (torch.zeros(B, cfg.history, 9), torch.ones(B, cfg.history)),
+        (torch.zeros(B, cfg.history, cfg.history_dim), torch.ones(B, cfg.history)),
         ENCODER_INPUTS,
         ENCODER_OUTPUTS,
         dyn,

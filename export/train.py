@@ -47,6 +47,7 @@ from export.model import ExponentialVelocity, RTConfig
 from export.windows import ade_fde, chunk_windows, concat_windows
 from rtctl import data
 from rtctl.errors import ConfigError, DataError
+from rtctl.features import STATE_DIM
 from rtctl.progress import Progress
 
 
@@ -65,6 +66,9 @@ class TrainConfig:
     max_minutes: float | None = None
     checkpoint_every_s: float = 180.0
     threads: int = 2
+    #: Share of training windows whose operator input is hidden ("input unknown"), so a model
+    #: with ``rt.user_input`` also predicts where no input is given (e.g. replayed paths).
+    input_dropout: float = 0.2
     loss: LossConfig = field(default_factory=LossConfig)
     rt: RTConfig = field(default_factory=RTConfig)
 
@@ -75,9 +79,25 @@ class TrainConfig:
             )
         if self.epochs < 1 or self.batch_size < 1:
             raise ConfigError("TrainConfig: epochs and batch_size must be >= 1")
+        if not 0.0 <= self.input_dropout <= 1.0:
+            raise ConfigError(
+                f"TrainConfig.input_dropout={self.input_dropout}; expected a share in [0, 1]"
+            )
 
     def lr_at(self, it: int) -> float:
         return max(self.lr * self.lr_decay**it, self.lr_min)
+
+
+def hide_inputs(history: np.ndarray, cfg: TrainConfig, rng: np.random.Generator) -> np.ndarray:
+    """``history (B, 8, 13)`` with the input frames of a ``cfg.input_dropout`` share of windows
+    (drawn from ``rng``) set to zero, "input unknown"; unchanged (no draw) for a model that
+    reads no input."""
+    if not (cfg.model == "rt" and cfg.rt.user_input and cfg.input_dropout > 0):
+        return history
+    out = history.copy()
+    hide = rng.random(history.shape[0]) < cfg.input_dropout
+    out[hide, :, STATE_DIM:] = np.where(np.isnan(out[hide, :, STATE_DIM:]), np.nan, 0.0)
+    return out
 
 
 def apply_overrides(cfg: TrainConfig, items: list[str]) -> TrainConfig:
@@ -442,7 +462,7 @@ def train(
         while epoch < cfg.epochs and stopped is None:
             rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, epoch]))
             w, perm, source = sampler.epoch(rng)
-            H = torch.from_numpy(w.history.astype(np.float32))
+            H = torch.from_numpy(hide_inputs(w.history, cfg, rng).astype(np.float32))
             F_ = torch.from_numpy(w.future.astype(np.float32))
             sums: dict[str, float] = record.pop("_partial", {}) if start_batch else {}
             for b in range(start_batch, n_batches):

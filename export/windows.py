@@ -9,14 +9,52 @@ last one is "now") from the future ``frames [t, t+12)``. ``t = 8`` is the main p
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
-from rtctl.data import TrajectorySet
-from rtctl.features import HISTORY, HORIZON, MODEL_DT, decimate, state_sequence
+from rtctl.config import ControllerConfig
+from rtctl.data import OPERATOR_STYLES as _STYLES
+from rtctl.data import TWIST_STYLES, TrajectorySet
+from rtctl.features import (
+    HISTORY,
+    HORIZON,
+    INPUT_DIM,
+    MODEL_DT,
+    STATE_DIM,
+    decimate,
+    input_sequence,
+    state_sequence,
+)
 
 CHUNK = 20
+#: Channels of a window frame: the state ``[p, v, a]`` and the operator's input frame.
+FRAME_DIM = STATE_DIM + INPUT_DIM
+_DEFAULT_V_MAX = next(f.default for f in fields(ControllerConfig) if f.name == "v_max")
+_TWIST_CODES = tuple(_STYLES.index(s) for s in TWIST_STYLES)
+
+
+def input_frames(ts: TrajectorySet, i: int, v_max: float | None = None) -> np.ndarray:
+    """Input frames ``(T_i, 4)`` of trajectory ``i`` at the source rate
+    (:func:`rtctl.features.input_sequence` of its ``user`` field; a twist for the styles in
+    :data:`rtctl.data.TWIST_STYLES`, buttons otherwise), or zeros ("input unknown") when the
+    set has no ``user`` field (the MMC data). ``v_max`` [m/s]: the generating controller's
+    (default :class:`rtctl.ControllerConfig`'s, which the operator generator uses)."""
+    lo, hi = int(ts.offsets[i]), int(ts.offsets[i + 1])
+    if "user" not in ts.extras:
+        return np.zeros((hi - lo, INPUT_DIM))
+    vm = _DEFAULT_V_MAX if v_max is None else v_max
+    twist = "style" in ts.extras and int(ts.extras["style"][i]) in _TWIST_CODES
+    return input_sequence(ts.extras["user"][lo:hi], vm, buttons=not twist)
+
+
+def trajectory_frames(ts: TrajectorySet, i: int, phase: int = 0) -> np.ndarray:
+    """Model-rate frames ``(L, 13)`` of trajectory ``i`` at ``phase``: the states of
+    :func:`rtctl.features.state_sequence` on the decimated positions, then the input frames
+    (:func:`input_frames`) of the same ticks."""
+    s = state_sequence(decimate(ts.positions(i), ts.frequency_hz, phase=phase))
+    u = decimate(input_frames(ts, i), ts.frequency_hz, phase=phase)
+    return np.concatenate((s, u), axis=1)
 
 
 @dataclass(frozen=True)
@@ -24,7 +62,10 @@ class Windows:
     """A batch of evaluation windows.
 
     Attributes:
-        history: ``(B, 8, 9)`` states ``[p, v, a]`` (SI), left-padded with NaN.
+        history: ``(B, 8, 13)`` frames: states ``[p, v, a]`` (SI) then the operator's input
+            frame (:func:`rtctl.features.input_frame`; zeros where no input is known),
+            left-padded with NaN. Models and baselines read ``[..., :9]``; a model trained
+            with ``RTConfig.user_input`` also the input.
         n_history: ``(B,)`` valid history frames (3..8).
         future: ``(B, 12, 3)`` true future positions [m].
         traj: ``(B,)`` index of the source trajectory.
@@ -44,7 +85,7 @@ class Windows:
     @property
     def present(self) -> np.ndarray:
         """``(B, 9)`` state of the last history frame."""
-        return self.history[:, -1]
+        return self.history[:, -1, :STATE_DIM]
 
     def take(self, idx: np.ndarray) -> Windows:
         """The windows at ``idx``."""
@@ -73,10 +114,10 @@ def chunk_windows(ts: TrajectorySet, present: int = 8) -> Windows:
         raise ValueError(f"present index {present} outside 3..{HISTORY}")
     hist, fut, idx, frame = [], [], [], []
     for i in range(len(ts)):
-        s = state_sequence(decimate(ts.positions(i), ts.frequency_hz))
+        s = trajectory_frames(ts, i)
         for c in range(s.shape[0] // CHUNK):
             chunk = s[c * CHUNK : (c + 1) * CHUNK]
-            h = np.full((HISTORY, 9), np.nan)
+            h = np.full((HISTORY, FRAME_DIM), np.nan)
             h[HISTORY - present :] = chunk[:present]
             hist.append(h)
             fut.append(chunk[present : present + HORIZON, :3])
@@ -84,7 +125,7 @@ def chunk_windows(ts: TrajectorySet, present: int = 8) -> Windows:
             frame.append(c * CHUNK + present - 1)
     n = len(hist)
     return Windows(
-        history=np.asarray(hist).reshape(n, HISTORY, 9),
+        history=np.asarray(hist).reshape(n, HISTORY, FRAME_DIM),
         n_history=np.full(n, present, dtype=np.int64),
         future=np.asarray(fut).reshape(n, HORIZON, 3),
         traj=np.asarray(idx, dtype=np.int64),

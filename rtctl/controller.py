@@ -316,7 +316,7 @@ class Controller:
             speed = min(float(np.sqrt(u @ u)), self.cfg.v_max)
             v_u = self.cfg.v_max * unit(u)
         active = bool(v_u @ v_u > 0)
-        self._model_work(x, v_u, active)
+        self._model_work(x, v_u, active, speed)
         if active:
             v, weights = self._law(x, v_u, self.goals, self.belief, self.history, self.cfg)
         else:
@@ -333,15 +333,20 @@ class Controller:
         out = (x <= self._lo) & (v < 0) | (x >= self._hi) & (v > 0)
         return np.where(out, 0.0, v) if out.any() else v
 
-    def _model_work(self, x: np.ndarray, v_u: np.ndarray, active: bool) -> None:
-        """The history sample and the belief's share of work, by step count."""
+    def _model_work(self, x: np.ndarray, v_u: np.ndarray, active: bool, speed: float) -> None:
+        """The history sample (the position and the input frame of the commanded velocity
+        ``v_u * speed / v_max``, :func:`rtctl.features.input_frame`) and the belief's share
+        of work, by step count."""
         cfg = self.cfg
         tick = self._k % cfg.steps_per_tick == 0
         # a history sample every model tick, or (history="pressing", as the authors' loop, which
         # only iterates while a button is held) every model tick with the user pressing
         sampled = tick and (active or cfg.history == "always")
         if sampled:
-            self.history.push(x, active)
+            frame = np.empty(4)
+            frame[:3] = v_u * (speed / (cfg.v_max * cfg.v_max))
+            frame[3] = 1.0
+            self.history.push(x, active, frame)
         self.belief.step(x, v_u, active, tick, sampled, self.history)
 
     def _finish(self, q, dq, u, cmd, v, status, weights, t0, fault=None) -> StepOutput:

@@ -76,6 +76,9 @@ OPERATOR_STYLES = (
     "hesitant",
     "switch",
 )
+#: The styles whose ``user`` is a twist [m/s] (:mod:`hil.styles`' ``input="twist"``); every
+#: other style's is six-button state in {-1, 0, 1}.
+TWIST_STYLES = ("continuous",)
 ASSIST_MODES = ("teleop", "maxent", "rt")
 SCENE_FAMILIES = ("paper", "wide", "cluttered", "same_line", "random")
 #: Operator data's held-out part: every trial of these styles or scene families is test only.

@@ -94,3 +94,43 @@ def history_states(tail: np.ndarray, history: int = HISTORY, dt: float = MODEL_D
     out = np.full((history, 9), np.nan)
     out[history - s.shape[0] :] = s
     return out
+
+
+#: Channels of a state frame ``[p, v, a]``.
+STATE_DIM = 9
+#: Channels of an input frame: the commanded velocity over ``v_max`` (3) and 1 = input known.
+INPUT_DIM = 4
+
+
+def input_frame(command: np.ndarray, v_max: float, buttons: bool) -> np.ndarray:
+    """The input frame ``(4,)`` of one operator input, as the controller commands it.
+
+    ``command (3,)``: six-button state in ``{-1, 0, 1}`` (``buttons``) or a twist [m/s], base
+    frame. The first three channels are the commanded velocity over ``v_max`` (the controller's
+    user velocity, :func:`rtctl.assist.user_velocity`, scaled by the twist's speed as
+    :meth:`rtctl.Controller.step` scales it): a unit vector for any pressed buttons, length
+    ``min(|twist|, v_max) / v_max`` for a twist, zero at rest. The fourth is 1: the input is
+    known (a frame of zeros is "input unknown", e.g. the MMC data, which has no operator).
+    """
+    u = np.asarray(command, dtype=np.float64)
+    n = float(np.sqrt(u @ u))
+    out = np.zeros(INPUT_DIM)
+    out[3] = 1.0
+    if n > 0:
+        scale = 1.0 if buttons else min(n, v_max) / v_max
+        out[:3] = u * (scale / n)
+    return out
+
+
+def input_sequence(user: np.ndarray, v_max: float, buttons: bool) -> np.ndarray:
+    """Input frames ``(T, 4)`` of recorded inputs ``user (T, 3)`` (:func:`input_frame` per row)."""
+    u = np.asarray(user, dtype=np.float64)
+    if u.ndim != 2 or u.shape[1] != 3:
+        raise ConfigError(f"user inputs have shape {u.shape}, expected (T, 3)")
+    n = np.sqrt(np.einsum("ij,ij->i", u, u))
+    scale = np.ones_like(n) if buttons else np.minimum(n, v_max) / v_max
+    out = np.zeros((u.shape[0], INPUT_DIM))
+    moving = n > 0
+    out[moving, :3] = u[moving] * (scale[moving] / n[moving])[:, None]
+    out[:, 3] = 1.0
+    return out

@@ -17,11 +17,17 @@ import math
 import numpy as np
 
 from rtctl.errors import ConfigError
-from rtctl.features import HISTORY_KEPT, MIN_HISTORY
+from rtctl.features import HISTORY_KEPT, INPUT_DIM, MIN_HISTORY
+
+_UNKNOWN = np.zeros(INPUT_DIM)
 
 
 class HistoryBuffer:
     """Positions ``(n, 3)`` [m], base frame, one per model step, oldest first, ``n <= keep``.
+
+    Beside each position it keeps the operator's input frame ``(4,)`` of that sample
+    (:func:`rtctl.features.input_frame`; zeros, "input unknown", when none is given), which a
+    predictor trained with inputs reads (:meth:`inputs`).
 
     Counters (since :meth:`clear`, not reset by a jump): :attr:`samples`, every :meth:`push`;
     :attr:`active_samples`, the pushes made while the user pressed (the RT law's ``N_past``).
@@ -39,16 +45,20 @@ class HistoryBuffer:
     def clear(self) -> None:
         """Empty the buffer and zero the counters (a new reach)."""
         self._pos: collections.deque[np.ndarray] = collections.deque(maxlen=self.keep)
+        self._inp: collections.deque[np.ndarray] = collections.deque(maxlen=self.keep)
         self.samples = 0
         self.active_samples = 0
 
-    def push(self, x: np.ndarray, active: bool = True) -> bool:
-        """Add the position ``x (3,)`` [m] (copied); returns True when the sample started the
-        history over (a jump of more than :attr:`reset_jump` from the previous sample)."""
+    def push(self, x: np.ndarray, active: bool = True, user: np.ndarray | None = None) -> bool:
+        """Add the position ``x (3,)`` [m] and the input frame ``user (4,)`` (copied; ``None``:
+        unknown); returns True when the sample started the history over (a jump of more than
+        :attr:`reset_jump` from the previous sample)."""
         jumped = bool(self._pos) and float(np.linalg.norm(x - self._pos[-1])) > self.reset_jump
         if jumped:
             self._pos.clear()
+            self._inp.clear()
         self._pos.append(np.array(x, dtype=np.float64))
+        self._inp.append(_UNKNOWN if user is None else np.array(user, dtype=np.float64))
         self.samples += 1
         if active:
             self.active_samples += 1
@@ -65,3 +75,7 @@ class HistoryBuffer:
     def positions(self) -> np.ndarray:
         """The kept positions ``(n, 3)`` [m], oldest first (a new array)."""
         return np.asarray(self._pos).reshape(-1, 3)
+
+    def inputs(self) -> np.ndarray:
+        """The input frames ``(n, 4)`` of the kept positions, oldest first (a new array)."""
+        return np.asarray(self._inp).reshape(-1, INPUT_DIM)

@@ -35,7 +35,15 @@ from typing import Any
 import numpy as np
 
 from rtctl.errors import ConfigError, PredictorInputError
-from rtctl.features import HISTORY, HORIZON, MIN_HISTORY, MODEL_DT, history_states
+from rtctl.features import (
+    HISTORY,
+    HORIZON,
+    INPUT_DIM,
+    MIN_HISTORY,
+    MODEL_DT,
+    STATE_DIM,
+    history_states,
+)
 
 #: ``rtctl.model_kind`` of the exported graph (export/onnx.py writes it).
 MODEL_KIND = "rtctl.rt-predictor"
@@ -131,7 +139,14 @@ def load_model(path: str | Path) -> tuple[Any, dict[str, Any]]:
         "decode_chunk": field("rtctl.decode_chunk", int, "an integer >= 1 (steps per chunk)"),
         "model_config": field("rtctl.model_config", json.loads, "a JSON object"),
         "training_record": field("rtctl.training_record", json.loads, "a JSON object"),
+        # files exported before operator inputs existed have no such field: no input
+        "user_input": meta.get("rtctl.user_input", "0"),
     }
+    if facts["user_input"] not in ("0", "1"):
+        raise ConfigError(
+            f"{path}: metadata rtctl.user_input={facts['user_input']!r}; expected '0' or '1'"
+        )
+    facts["user_input"] = facts["user_input"] == "1"
     for key, want in (("dt_s", MODEL_DT), ("history", HISTORY), ("train_horizon", HORIZON)):
         if not abs(facts[key] - want) <= 1e-9:  # NaN fails too
             raise ConfigError(
@@ -156,6 +171,14 @@ def _check_graph(path: Path, graph: Any, facts: dict[str, Any]) -> None:
             f"version {GRAPH_VERSION} (re-export the model with this rtctl)"
         )
     shapes = {v.name: v.type.tensor_type.shape.dim for v in (*graph.input, *graph.output)}
+    dims = shapes.get("history")
+    width = dims[2].dim_value if dims is not None and len(dims) > 2 else 0
+    want_width = STATE_DIM + INPUT_DIM * facts["user_input"]
+    if width and width != want_width:
+        raise ConfigError(
+            f"{path}: metadata rtctl.user_input={int(facts['user_input'])}, but the graph's "
+            f"'history' has {width} channels; expected {want_width}"
+        )
     for tensor, axis, key in GRAPH_SHAPES:
         dims = shapes.get(tensor)
         got = dims[axis].dim_value if dims is not None and len(dims) > axis else 0
@@ -319,6 +342,10 @@ class Predictor:
         self.decode_chunk: int = facts["decode_chunk"]
         self.model_config: dict[str, Any] = facts["model_config"]
         self.training_record: dict[str, Any] = facts["training_record"]
+        #: The graph reads the operator's input frames beside the states
+        #: (:func:`rtctl.features.input_frame`; pass ``inputs`` to :meth:`encode`).
+        self.user_input: bool = facts["user_input"]
+        self._width = STATE_DIM + INPUT_DIM * self.user_input
         try:
             self._open(proto, threads)
         except ConfigError:
@@ -388,8 +415,11 @@ class Predictor:
             pass
 
     # -- inputs -------------------------------------------------------------------------------
-    def states(self, history: np.ndarray) -> np.ndarray:
-        """Model history ``(history, 9)`` (NaN-padded) of positions ``(N, 3)`` [m]."""
+    def states(self, history: np.ndarray, inputs: np.ndarray | None = None) -> np.ndarray:
+        """Model history ``(history, 9)`` (NaN-padded) of positions ``(N, 3)`` [m]; for a
+        graph with :attr:`user_input` ``(history, 13)``, each frame's state and then the input
+        frame of ``inputs (N, 4)`` (rows aligned with ``history``'s; ``None``: input unknown,
+        zeros)."""
         h = np.asarray(history, dtype=np.float64)
         if h.ndim != 2 or h.shape[1] != 3:
             raise PredictorInputError(f"history has shape {h.shape}; expected (N, 3) positions [m]")
@@ -401,19 +431,39 @@ class Predictor:
         if not np.all(np.isfinite(tail)):
             bad = int(np.argwhere(~np.isfinite(tail))[0, 0]) + h.shape[0] - tail.shape[0]
             raise PredictorInputError(f"history row {bad} is not finite")
-        return history_states(tail, self.history, self.dt)
+        s = history_states(tail, self.history, self.dt)
+        if not self.user_input:
+            return s
+        out = np.zeros((self.history, self._width))
+        out[:, :STATE_DIM] = s
+        if inputs is not None:
+            u = np.asarray(inputs, dtype=np.float64)
+            if u.shape != (h.shape[0], INPUT_DIM) or not np.all(np.isfinite(u)):
+                raise PredictorInputError(
+                    f"inputs have shape {u.shape}; expected ({h.shape[0]}, {INPUT_DIM}) finite "
+                    "input frames, one per history position (rtctl.features.input_frame)"
+                )
+            n = min(self.history, u.shape[0])
+            out[self.history - n :, STATE_DIM:] = u[-n:]
+        out[np.isnan(s[:, 0])] = np.nan
+        return out
 
     # -- the two halves -------------------------------------------------------------------------
     def encode_states(self, states: np.ndarray) -> Encoding:
-        """Encode model histories ``(B, history, 9)`` (NaN rows = padding, on the left)."""
+        """Encode model histories ``(B, history, 9)`` (NaN rows = padding, on the left), or
+        ``(B, history, 13)`` with the input frames (dropped for a graph that reads none; a
+        9-channel history reads as "input unknown" in a graph that does)."""
         mask = np.isfinite(states[..., 0]).astype(np.float32)
-        x = np.nan_to_num(states).astype(np.float32)
+        x = np.nan_to_num(states[..., : self._width]).astype(np.float32)
+        if x.shape[-1] < self._width:
+            x = np.concatenate((x, np.zeros((*x.shape[:-1], INPUT_DIM), np.float32)), -1)
         probs, h_x, present, origin = self._enc.run(None, {"history": x, "mask": mask})
         return Encoding(probs, h_x, present, origin)
 
-    def encode(self, history: np.ndarray) -> Encoding:
-        """Encode one position history ``(N, 3)`` [m] (batch of one)."""
-        return self.encode_states(self.states(history)[None])
+    def encode(self, history: np.ndarray, inputs: np.ndarray | None = None) -> Encoding:
+        """Encode one position history ``(N, 3)`` [m] (batch of one), with its input frames
+        ``inputs (N, 4)`` where the graph reads them (:meth:`states`)."""
+        return self.encode_states(self.states(history, inputs)[None])
 
     def decode(self, enc: Encoding, modes: str | np.ndarray = "all") -> BatchPrediction:
         """Decode latent modes of ``enc`` with mean feedback: ``"all"`` K classes, ``"ml"``
@@ -477,13 +527,14 @@ class Predictor:
         return pos[:, :, : self.horizon].astype(np.float64)
 
     # -- one call -----------------------------------------------------------------------------
-    def predict(self, history: np.ndarray) -> Prediction:
-        """Predict from one position history ``(N, 3)`` [m], spaced :attr:`dt`, oldest first.
+    def predict(self, history: np.ndarray, inputs: np.ndarray | None = None) -> Prediction:
+        """Predict from one position history ``(N, 3)`` [m], spaced :attr:`dt`, oldest first
+        (and its input frames ``inputs (N, 4)``, see :meth:`states`).
 
         Only the last ``history + 2`` positions are used (8 frames and the two their
         derivatives need); with fewer, ``history`` must start at the start of the motion.
         """
-        return self.decode(self.encode(history))[0]
+        return self.decode(self.encode(history, inputs))[0]
 
     def predict_batch(self, histories: np.ndarray, lengths: np.ndarray) -> BatchPrediction:
         """Predict for ``histories (B, N, 3)`` [m] whose row ``b`` holds ``lengths[b]`` valid

@@ -4,7 +4,8 @@ filter's calibration re-uses.
 :func:`drive` steps any :class:`rtctl.belief.GoalBelief` as :class:`rtctl.Controller` does: at
 every 0.1 s tick a history sample (``history="always"``) and ``steps_per_tick`` control steps
 (the tick's step, then the ones a staged RT prediction spreads its work over), the user's
-velocity formed from the recorded input as the controller forms it. So RT's grid map is the
+velocity (and the history's input frame) formed from the recorded input as the controller
+forms them. So RT's grid map is the
 controller's own :class:`~rtctl.belief.RTBelief` (a prediction every 2nd sample, taking effect
 ``decode_parts + 2`` steps later, the belief held in between), MaxEnt the controller's
 :class:`~rtctl.belief.MaxEntBelief`.
@@ -37,14 +38,16 @@ def drive(belief, trial: Trial, cfg, on_step=None) -> np.ndarray:
 
     ``cfg``: the :class:`rtctl.ControllerConfig` (its rate, ``v_max``, history jump);
     ``on_step(t)``: called after every control step of tick ``t``."""
+    from rtctl.features import input_sequence
     from rtctl.history import HistoryBuffer
 
     v, active = user_velocities(trial, cfg.v_max)
+    frames = input_sequence(np.asarray(trial.inputs).reshape(-1, 3), cfg.v_max, not trial.twist)
     hist = HistoryBuffer(cfg.history_reset_jump)
     belief.reset(trial.path[0], trial.cubes)
     out = np.full((len(trial.path), len(trial.cubes)), np.nan)
     for t, x in enumerate(trial.path):
-        hist.push(x, bool(active[t]))
+        hist.push(x, bool(active[t]), frames[t])
         for k in range(cfg.steps_per_tick):
             belief.step(x, v[t], bool(active[t]), k == 0, k == 0, hist)
             if on_step is not None:

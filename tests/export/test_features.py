@@ -41,7 +41,7 @@ def test_runtime_history_equals_training_window():
                 rt = history_states(p10[max(0, present - 10) : present])
                 train = np.full((8, 9), np.nan)
                 lo = max(0, present - 8)
-                train[8 - (present - lo) :] = s[lo:present]
+                train[8 - (present - lo) :] = s[lo:present, :9]
                 np.testing.assert_allclose(rt, train, atol=1e-5, equal_nan=True)
             k += 1
     # and the sampled windows themselves are such histories

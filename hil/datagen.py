@@ -398,15 +398,20 @@ def _finish(
 
 
 def generate(
-    config: GeneratorConfig, out: str | Path, workers: int = 1, progress: bool = True
+    config: GeneratorConfig,
+    out: str | Path,
+    workers: int = 1,
+    progress: bool = True,
+    ray: str | None = None,
 ) -> dict[str, Any]:
     """Generate (or finish) the dataset ``config`` describes into directory ``out``.
 
     Finished shards already in ``out`` whose sha256 matches the manifest are kept; the rest are
     (re)made. Shard files are written atomically, so an interrupted run leaves only whole shards.
+    ``ray``: make the shards on the Ray cluster at this address instead (:func:`run_shards`).
     Returns the manifest.
     """
-    return run_shards(config, out, generate_shard, workers=workers, progress=progress)
+    return run_shards(config, out, generate_shard, workers=workers, progress=progress, ray=ray)
 
 
 def run_shards(
@@ -419,14 +424,24 @@ def run_shards(
     generator: str = "hil.datagen",
     summarize: Callable[[dataset.TrajectorySet], dict] | None = None,
     unit: str = "traj",
+    ray: str | None = None,
 ) -> dict[str, Any]:
     """Make the shards of ``config`` with ``make_shard`` into directory ``out`` (what
     :func:`generate` does for the MMC generator; :mod:`hil.opdata` for operator data): a
     process pool of ``workers``, a progress bar, resume from verified shards, atomic writes,
     Ctrl-C and SIGTERM leave the directory as its manifest says. ``generator`` names the maker
-    in the manifest; ``summarize(all shards)`` adds entries to the finished manifest."""
+    in the manifest; ``summarize(all shards)`` adds entries to the finished manifest.
+
+    ``ray``: one Ray task per shard on the cluster at this address (``"auto"``,
+    ``"host:port"``, or ``"local"`` for a Ray of ``workers`` CPUs on this machine), the files
+    coming back to this process (:mod:`hil.raypool`); the same files as the pool's. The
+    manifest's run entry records the cluster's nodes and CPUs."""
     if workers < 1:
         raise ConfigError(f"workers={workers}; expected >= 1")
+    if ray is not None:
+        from hil import raypool  # the scale extra: only on this path
+
+        raypool.import_ray(local=ray == "local")  # a missing extra stops before any work
     out = Path(out)
     check_out(out, config)
     out.mkdir(parents=True, exist_ok=True)
@@ -448,8 +463,25 @@ def run_shards(
 
     main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _raise_interrupt) if main_thread else None
+    cluster: dict[str, Any] | None = None
     try:
-        if workers == 1 or len(todo) <= 1:
+        if ray is not None and todo:
+
+            def shown(n: int) -> None:
+                if bar:
+                    bar.update(done0 + n - bar.done)
+
+            cluster = raypool.run(
+                make_shard,
+                config,
+                todo,
+                out,
+                address=ray,
+                record=record,
+                on_progress=shown,
+                cpus=workers if ray == "local" else None,
+            )
+        elif workers == 1 or len(todo) <= 1:
             for i in todo:
                 ts, rep = make_shard(config, i, on_trajectory=(bar.update if bar else None))
                 record(_shard_record(ts, rep, dataset.write_npz(out / shard_name(i), ts)))
@@ -488,9 +520,12 @@ def run_shards(
     m["wall_s_last_run"] = round(time.monotonic() - t0, 2)
     m["workers_last_run"] = workers
     made = sum(config.shard_count(i) for i in todo)
-    m.setdefault("runs", []).append(
-        {"workers": workers, "trajectories": made, "wall_s": m["wall_s_last_run"]}
-    )
+    if ray is not None:  # the cluster's CPUs are the workers
+        m["workers_last_run"] = cluster["cpus"] if cluster else 0
+    run = {"workers": m["workers_last_run"], "trajectories": made, "wall_s": m["wall_s_last_run"]}
+    if ray is not None:
+        run["ray"] = cluster or {"address": ray}
+    m.setdefault("runs", []).append(run)
     _finish(out, m, summarize)
     _write_json(out / dataset.MANIFEST, m)
     return m

@@ -308,16 +308,22 @@ def summarize(ts: dataset.TrajectorySet) -> dict[str, Any]:
 
 
 def generate(
-    config: OperatorDataConfig, out: str | Path, workers: int = 1, progress: bool = True
+    config: OperatorDataConfig,
+    out: str | Path,
+    workers: int = 1,
+    progress: bool = True,
+    ray: str | None = None,
 ) -> dict[str, Any]:
     """Generate (or finish) the operator data ``config`` describes into directory ``out``: in
-    parallel, resumable, interruptible, as :func:`hil.datagen.generate`. Returns the manifest."""
+    parallel (or on the Ray cluster at ``ray``), resumable, interruptible, as
+    :func:`hil.datagen.generate`. Returns the manifest."""
     return run_shards(
         config,
         out,
         make_shard,
         workers=workers,
         progress=progress,
+        ray=ray,
         generator="hil.opdata",
         summarize=summarize,
         unit="trial",
@@ -338,7 +344,7 @@ def command(args: argparse.Namespace) -> str:
         model=args.model or DEFAULT_MODEL,
     )
     check_out(args.out, config)
-    m = generate(config, args.out, workers=args.workers, progress=not args.quiet)
+    m = generate(config, args.out, workers=args.workers, progress=not args.quiet, ray=args.ray)
     sp, st = m["split"], m["statistics"]["operator"]
     return (
         f"{args.out}: {plural(m['count'], 'trial')} in {plural(len(m['shards']), 'shard')}, "

@@ -90,7 +90,9 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         world=WorldConfig(steps_per_tick=args.steps_per_tick),
     )
     datagen.check_out(args.out, config)
-    m = datagen.generate(config, args.out, workers=args.workers, progress=not args.quiet)
+    m = datagen.generate(
+        config, args.out, workers=args.workers, progress=not args.quiet, ray=args.ray
+    )
     print(
         f"{args.out}: {plural(m['count'], 'trajectory', 'trajectories')} in "
         f"{plural(len(m['shards']), 'shard')}, "

@@ -64,6 +64,15 @@ def add_options(g: argparse.ArgumentParser) -> None:
     )
     g.add_argument("--rate", type=rate_hz, default=100.0, help="operators: control rate [Hz]")
     g.add_argument("--model", help="operators: RT model (default models/rt-traj100k.onnx)")
+    g.add_argument(
+        "--ray",
+        nargs="?",
+        const="auto",
+        metavar="auto|local|ADDRESS",
+        help="one Ray task per shard (the scale extra): auto = the cluster `ray start` made "
+        "(default), ADDRESS = its head's host:port, local = a Ray on this machine of --workers "
+        "CPUs; shards come back here, byte-identical to --workers N",
+    )
 
 
 def check(args: argparse.Namespace, given: list[str]) -> None:
@@ -73,6 +82,12 @@ def check(args: argparse.Namespace, given: list[str]) -> None:
         typed = any(a == f"--{name}" or a.startswith(f"--{name}=") for a in given)
         if typed and args.source != source:
             raise ConfigError(f"--{name} is for --source {source}, not --source {args.source}")
+    workers = any(a == "--workers" or a.startswith("--workers=") for a in given)
+    if getattr(args, "ray", None) not in (None, "local") and workers:
+        raise ConfigError(
+            f"--workers is for the local pool or --ray local; with --ray {args.ray} the "
+            "cluster's CPUs set the parallelism"
+        )
     count = "n" if args.source == "mmc" else "trials"
     if getattr(args, count) is None:
         raise ConfigError(f"--source {args.source} needs --{count} (how many to make)")

@@ -212,9 +212,14 @@ def rt_blend(
                     w_g = min(w_g, cfg.w_g_max)
     tx_ = ty_ = tz_ = 0.0
     w_tr = 0.0
-    target = trajectory_target(x, predicted, cfg.tff_point)
+    # trajectory_target in floats: the k-th predicted point below the current height
+    target = None
+    if predicted is not None and len(predicted):
+        below = [i for i, z in enumerate(predicted[:, 2].tolist()) if z < pz]
+        if below:
+            target = predicted[below[min(cfg.tff_point, len(below)) - 1]].tolist()
     if target is not None:
-        a, b, c = target.tolist()
+        a, b, c = target
         ex, ey, ez = _unit3(a - px, b - py, c - pz)
         tx_, ty_, tz_ = v_max * ex, v_max * ey, v_max * ez
         if tx_ or ty_ or tz_:

@@ -40,13 +40,14 @@ from __future__ import annotations
 
 import collections
 import enum
+import math
 import time
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from rtctl.assist import AssistWeights, unit, user_velocity
+from rtctl.assist import AssistWeights, unit
 from rtctl.belief import GoalBelief, make_belief
 from rtctl.config import ControllerConfig, check_goals
 from rtctl.errors import KinematicsError
@@ -192,6 +193,17 @@ class Controller:
         self._dq_bad = PANDA.joint.dq_max * 1.5
         self._lo = np.asarray(cfg.workspace.lo)
         self._hi = np.asarray(cfg.workspace.hi)
+        # hot-path constants as Python floats: the input checks, the workspace test and the
+        # button rescaling run on a few scalars, where one numpy call costs more than the math
+        # (the same IEEE operations in the same order, so the results are bit-identical)
+        self._q_mid_l = self._q_mid.tolist()
+        self._q_half_l = self._q_half.tolist()
+        self._dq_bad_l = self._dq_bad.tolist()
+        self._max_jump_l = self._max_jump.tolist()
+        self._lo_l = [float(v) for v in cfg.workspace.lo]
+        self._hi_l = [float(v) for v in cfg.workspace.hi]
+        self._spt = cfg.steps_per_tick
+        self._period_us = 1e6 * self.dt
         self.reset(np.asarray(Q_READY, dtype=np.float64))
         self._warm_up()
 
@@ -261,16 +273,19 @@ class Controller:
     def _check_inputs(self, q, dq, user, buttons: bool) -> str | None:
         if q.shape != (7,) or dq.shape != (7,) or user.shape != (3,):
             return f"shapes q {q.shape}, dq {dq.shape}, user {user.shape}; expected (7,) (7,) (3,)"
-        if not np.isfinite(np.concatenate((q, dq, user))).all():
+        ql, dql, ul = q.tolist(), dq.tolist(), user.tolist()
+        fin = math.isfinite
+        if not (all(map(fin, ql)) and all(map(fin, dql)) and all(map(fin, ul))):
             return "non-finite input"
         # integer buttons: one outside {-1, 0, 1} has a square >= 4, so the sum exceeds 3
-        if buttons and user @ user > 3.0:
+        if buttons and ul[0] * ul[0] + ul[1] * ul[1] + ul[2] * ul[2] > 3.0:
             return f"user buttons {[int(b) for b in user]}; expected each -1, 0 or 1"
-        if (np.abs(q - self._q_mid) > self._q_half).any():
+        if any(abs(a - m) > h for a, m, h in zip(ql, self._q_mid_l, self._q_half_l, strict=True)):
             return "joint position outside the limits"
-        if (np.abs(dq) > self._dq_bad).any():
+        if any(abs(a) > b for a, b in zip(dql, self._dq_bad_l, strict=True)):
             return "joint velocity beyond what the arm can do"
-        if (np.abs(q - self._q_prev) > self._max_jump).any():
+        prev = self._q_prev.tolist()
+        if any(abs(a - b) > j for a, b, j in zip(ql, prev, self._max_jump_l, strict=True)):
             return "joint position jumped since the last step"
         return None
 
@@ -307,15 +322,22 @@ class Controller:
             self._fault = self._check_inputs(q, dq, u, buttons)
         if self._fault is not None:
             return self._finish_fault(q, dq, u, t0)
-        pose, J, _ = self.kin.jacobians(q)
+        pose, J = self.kin.pose_jacobian(q)
         x = pose.position
-        if buttons:  # each -1, 0 or 1 (checked)
-            v_u = user_velocity(u, self.cfg.v_max)
-            speed = self.cfg.v_max
+        v_max = self.cfg.v_max
+        if buttons:  # each -1, 0 or 1 (checked): user_velocity in floats, |u|^2 is exact
+            ux, uy, uz = u.tolist()
+            n = math.sqrt(ux * ux + uy * uy + uz * uz)
+            active = n > 0.0
+            if active:
+                v_u = np.array((v_max * (ux / n), v_max * (uy / n), v_max * (uz / n)))
+            else:
+                v_u = np.zeros(3)
+            speed = v_max
         else:
-            speed = min(float(np.sqrt(u @ u)), self.cfg.v_max)
-            v_u = self.cfg.v_max * unit(u)
-        active = bool(v_u @ v_u > 0)
+            speed = min(float(np.sqrt(u @ u)), v_max)
+            v_u = v_max * unit(u)
+            active = bool(v_u @ v_u > 0)
         self._model_work(x, v_u, active, speed)
         if active:
             v, weights = self._law(x, v_u, self.goals, self.belief, self.history, self.cfg)
@@ -330,15 +352,22 @@ class Controller:
         return self._finish(q, dq, u, cmd, v, Status.OK if active else Status.IDLE, weights, t0)
 
     def _keep_in_workspace(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``v`` with the components that would leave the workspace box zeroed."""
+        xl, vl = x.tolist(), v.tolist()
+        if not any(
+            (a <= lo and b < 0) or (a >= hi and b > 0)
+            for a, b, lo, hi in zip(xl, vl, self._lo_l, self._hi_l, strict=True)
+        ):
+            return v
         out = (x <= self._lo) & (v < 0) | (x >= self._hi) & (v > 0)
-        return np.where(out, 0.0, v) if out.any() else v
+        return np.where(out, 0.0, v)
 
     def _model_work(self, x: np.ndarray, v_u: np.ndarray, active: bool, speed: float) -> None:
         """The history sample (the position and the input frame of the commanded velocity
         ``v_u * speed / v_max``, :func:`rtctl.features.input_frame`) and the belief's share
         of work, by step count."""
         cfg = self.cfg
-        tick = self._k % cfg.steps_per_tick == 0
+        tick = self._k % self._spt == 0
         # a history sample every model tick, or (history="pressing", as the authors' loop, which
         # only iterates while a button is held) every model tick with the user pressing
         sampled = tick and (active or cfg.history == "always")
@@ -351,8 +380,14 @@ class Controller:
 
     def _finish(self, q, dq, u, cmd, v, status, weights, t0, fault=None) -> StepOutput:
         b = self.belief
-        probs = None if b.probs is None else b.probs.copy()
-        gi = int(np.argmax(probs)) if probs is not None and probs.max() > 0 else -1
+        gi = -1
+        probs = b.probs
+        if probs is not None:
+            probs = probs.copy()
+            pl = probs.tolist()  # argmax in floats: the first maximum, none if any is NaN
+            top = max(pl)
+            if top > 0 and not any(p != p for p in pl):
+                gi = pl.index(top)
         us = (time.perf_counter() - t0) * 1e6
         out = StepOutput(
             joint_velocity=cmd,
@@ -365,14 +400,14 @@ class Controller:
             fault=fault,
             step=self._k,
             compute_us=us,
-            overrun=us > 1e6 * self.dt,
+            overrun=us > self._period_us,
         )
         self._records.append(
             StepRecord(
                 self._k,
                 q.copy(),
                 dq.copy(),
-                u.copy(),
+                u,  # a fresh array of the step's own (never the caller's)
                 cmd,
                 v,
                 int(status),

@@ -158,6 +158,25 @@ class PandaKinematics:
         J_ee = (R.T @ J_base.reshape(2, 3, -1)).reshape(6, -1)  # both halves rotated at once
         return Pose(position=M.translation.copy(), rotation=R.copy()), J_base, J_ee
 
+    def pose_jacobian(self, q: np.ndarray) -> tuple[Pose, np.ndarray]:
+        """Pose and base-frame Jacobian ``J_base (6, 7)`` of the grasp point, as the first two
+        results of :meth:`jacobians` (bit-identical) without the end-effector-frame Jacobian:
+        the control step's one kinematics call. ``q`` must be a float64 ``(7,)`` array (the
+        step has checked it)."""
+        model, data, fid = self.model, self.data, self.ee_frame_id
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        J_base = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+        M = data.oMf[fid]
+        return Pose(position=M.translation.copy(), rotation=M.rotation.copy()), J_base
+
+
+def _gufunc_solve():
+    """numpy's ``solve`` kernel for ``(M, M) x (M, K)`` (the gufunc ``np.linalg.solve`` runs)."""
+    from numpy.linalg import _umath_linalg  # type: ignore[attr-defined]
+
+    return _umath_linalg.solve
+
 
 def jacobian_derivative(J_base: np.ndarray) -> np.ndarray:
     """Derivative of the base-frame Jacobian of a revolute serial chain.
@@ -261,6 +280,16 @@ class TwistSolver:
         self.posture = np.asarray(cfg.posture if cfg.posture is not None else Q_READY, float)
         self.R_ref = np.eye(3)
         self._lam2 = cfg.damping**2 * np.eye(6)
+        # hot-path constants: the joint limits as floats (the damper's "is any joint near a
+        # limit" test), the right-hand side buffer, and numpy's own solver kernel (what
+        # np.linalg.solve calls, without its per-call checks; J J^T + lambda^2 I is positive
+        # definite for any finite J when lambda > 0, so the singular case it checks for
+        # cannot occur: without damping the public function is used)
+        L = kin.limits.joint
+        self._q_max_l = [float(v) for v in L.q_max]
+        self._q_min_l = [float(v) for v in L.q_min]
+        self._rhs = np.empty((6, 2))
+        self._solve2 = _gufunc_solve() if cfg.damping > 0 else None
 
     def set_reference_orientation(self, R: np.ndarray) -> None:
         """Orientation ``(3, 3)`` the hand is held at (e.g. the one at ``reset``)."""
@@ -272,32 +301,39 @@ class TwistSolver:
         """Joint velocities ``(7,)`` [rad/s] for grasp-point velocity ``v_lin (3,)`` [m/s]."""
         c = self.cfg
         if pose_J is None:
-            pose, J, _ = self.kin.jacobians(q)
+            pose, J = self.kin.pose_jacobian(np.asarray(q, dtype=np.float64))
         else:
             pose, J = pose_J
         w = c.orientation_gain * pin.log3(self.R_ref @ pose.rotation.T)
-        task = np.concatenate((v_lin, w))
         JJt = J @ J.T + self._lam2
         if c.posture_gain:
             # posture pull projected by I - J^+ J of the damped inverse (one solve, two columns)
             null = c.posture_gain * (self.posture - q)
-            rhs = np.empty((6, 2))
-            rhs[:, 0] = task
+            rhs = self._rhs  # fully rewritten here; the solve returns a new array
+            rhs[:3, 0] = v_lin
+            rhs[3:, 0] = w
             rhs[:, 1] = J @ null
-            sol = np.linalg.solve(JJt, rhs)
+            solve2 = self._solve2
+            sol = (
+                np.linalg.solve(JJt, rhs) if solve2 is None else solve2(JJt, rhs, signature="dd->d")
+            )
             dq = J.T @ (sol[:, 0] - sol[:, 1]) + null
         else:
-            dq = J.T @ np.linalg.solve(JJt, task)
+            dq = J.T @ np.linalg.solve(JJt, np.concatenate((v_lin, w)))
         return self.damp(q, dq)
 
     def damp(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Clip ``dq`` by the joint-limit velocity dampers."""
         c, L = self.cfg, self.kin.limits.joint
-        d_up = L.q_max - q
-        d_dn = q - L.q_min
-        near = min(d_up.min(), d_dn.min())
+        ql = q.tolist()
+        near = min(
+            min([a - b for a, b in zip(self._q_max_l, ql, strict=True)]),
+            min([a - b for a, b in zip(ql, self._q_min_l, strict=True)]),
+        )
         if near >= c.damper_influence:  # the common case: no joint near a limit
             return dq
+        d_up = L.q_max - q
+        d_dn = q - L.q_min
         k = c.damper_gain / (c.damper_influence - c.damper_stop)
         hi = np.where(d_up < c.damper_influence, k * (d_up - c.damper_stop), np.inf)
         lo = np.where(d_dn < c.damper_influence, -k * (d_dn - c.damper_stop), -np.inf)

@@ -12,6 +12,7 @@ applies that rule to every velocity limit and ``eps`` to accelerations and jerks
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -190,6 +191,21 @@ class JointCommandLimiter:
         self._amax = np.asarray(limits.ddq_max, dtype=np.float64)
         self._jd = limits.dddq_max * self.dt
         self._2j = 2 * np.asarray(limits.dddq_max, dtype=np.float64)
+        # the same constants as Python floats, per joint, for the hot path (see __call__)
+        self._consts = list(
+            zip(
+                self._q_hi.tolist(),
+                self._q_lo.tolist(),
+                self._2b.tolist(),
+                self._vmax.tolist(),
+                (-self._vmax).tolist(),
+                self._amax.tolist(),
+                (-self._amax).tolist(),
+                np.asarray(self._jd, dtype=np.float64).tolist(),
+                self._2j.tolist(),
+                strict=True,
+            )
+        )
         self.v = np.zeros(7)
         self.a = np.zeros(7)
 
@@ -204,10 +220,11 @@ class JointCommandLimiter:
         dn = np.maximum(q - self._q_lo, 0.0)
         return -np.sqrt(self._2b * dn), np.sqrt(self._2b * up)
 
-    def __call__(self, q: np.ndarray, dq_des: np.ndarray) -> np.ndarray:
+    def reference(self, q: np.ndarray, dq_des: np.ndarray) -> np.ndarray:
+        """The limiter's arithmetic as numpy expressions (what :meth:`__call__` computes in
+        floats, bit for bit; kept for the tests and as the readable statement of the rule)."""
         dt, vmax, v0, a0 = self.dt, self._vmax, self.v, self.a
         lo, hi = self.position_bounds(q)
-        # np.minimum/np.maximum, not np.clip: same result, a fifth of the call overhead
         v_t = np.minimum(np.maximum(np.minimum(np.maximum(dq_des, lo), hi), -vmax), vmax)
         room_up = np.sqrt(self._2j * np.maximum(vmax - v0, 0.0))
         room_dn = np.sqrt(self._2j * np.maximum(vmax + v0, 0.0))
@@ -218,3 +235,50 @@ class JointCommandLimiter:
         self.a = (v - v0) / dt
         self.v = v
         return v.copy()
+
+    def __call__(self, q: np.ndarray, dq_des: np.ndarray) -> np.ndarray:
+        # :meth:`reference` per joint in Python floats: 7 joints cost less as scalars than the
+        # ~40 numpy calls on 7-vectors. The same IEEE operations in the same order; min and
+        # max written as numpy's ufuncs resolve them (a tie, e.g. -0.0 against 0.0, gives the
+        # second argument, as np.minimum/np.maximum do), so the result is bit-identical
+        # (tests/rtctl/test_limits.py checks this on random and tied inputs).
+        dt = self.dt
+        vs, accs = [], []
+        for qi, di, v0, a0, c in zip(
+            q.tolist(), dq_des.tolist(), self.v.tolist(), self.a.tolist(), self._consts,
+            strict=True,
+        ):  # fmt: skip
+            q_hi, q_lo, b2, vm, nvm, am, nam, jd, j2 = c
+            up = q_hi - qi
+            up = up if up > 0.0 else 0.0
+            hi = math.sqrt(b2 * up)
+            dn = qi - q_lo
+            dn = dn if dn > 0.0 else 0.0
+            lo = -math.sqrt(b2 * dn)
+            x = di if di > lo else lo
+            x = x if x < hi else hi
+            x = x if x > nvm else nvm
+            v_t = x if x < vm else vm
+            r = vm - v0
+            r_up = math.sqrt(j2 * (r if r > 0.0 else 0.0))
+            r = vm + v0
+            r_dn = math.sqrt(j2 * (r if r > 0.0 else 0.0))
+            a_hi = a0 + jd
+            a_hi = a_hi if a_hi < am else am
+            a_hi = a_hi if a_hi < r_up else r_up
+            a_lo = a0 - jd
+            a_lo = a_lo if a_lo > nam else nam
+            r = -r_dn
+            a_lo = a_lo if a_lo > r else r
+            a = (v_t - v0) / dt
+            a = a if a > a_lo else a_lo
+            top = a_hi if a_hi > a_lo else a_lo
+            a = a if a < top else top
+            v = v0 + a * dt
+            v = v if v > nvm else nvm
+            v = v if v < vm else vm
+            vs.append(v)
+            accs.append((v - v0) / dt)
+        self.a = np.array(accs)
+        self.v = np.array(vs)
+        return np.array(vs)

@@ -18,7 +18,7 @@ from export.dataset import data_hash, describe, identity
 from export.model import DirectMLP, ExponentialVelocity, ResidualLSTM, RobotTrajectron, RTConfig
 from rtctl.data import sha256_file
 from rtctl.errors import ConfigError
-from rtctl.features import INPUT_DIM
+from rtctl.features import INPUT_DIM, STATE_DIM
 
 KIND = "rtctl.predictor-checkpoint"
 VERSION = 1
@@ -115,14 +115,20 @@ def read_init(path: str | Path, kind: str, config: dict[str, Any]) -> dict[str, 
     want = json.loads(json.dumps(config))
     differ = sorted(k for k in set(have) | set(want) if have.get(k, False) != want.get(k, False))
     state_dict = blob["state_dict"]
-    widened = kind == "rt" and differ == ["user_input"] and want.get("user_input")
-    if widened:  # a model without inputs starts one with them: the new channels' weights at 0
-        state_dict = widen_for_inputs(state_dict)
-    elif differ:
+    # a model without inputs or goals may start one with them (their new weights at 0)
+    grown = [k for k in ("user_input", "goal_input") if want.get(k) and not have.get(k)]
+    rest = [
+        k for k in differ if k not in grown and not (k == "goal_hidden" and "goal_input" in grown)
+    ]
+    if kind != "rt" or rest:
         raise ConfigError(
             f"{path}: made with another model config ("
             + ", ".join(f"rt.{k}={have.get(k)!r} (this run: {want.get(k)!r})" for k in differ)
             + "); --init needs the same (--set rt.FIELD=VALUE)"
+        )
+    if "user_input" in grown:
+        state_dict = widen_for_inputs(
+            state_dict, STATE_DIM + 3 * bool(want.get("absolute_position"))
         )
     rec = blob.get("record") or {}
     return {
@@ -131,7 +137,7 @@ def read_init(path: str | Path, kind: str, config: dict[str, Any]) -> dict[str, 
         "epoch": rec.get("epoch"),
         "val_t8_ml": rec.get("val_t8_ml"),
         "data_sha256": (rec.get("data") or {}).get("sha256"),
-        **({"widened": "rt.user_input: the input channels' weights start at 0"} if widened else {}),
+        **({"widened": [f"rt.{k}: its new weights start at 0" for k in grown]} if grown else {}),
         "state_dict": state_dict,
     }
 
@@ -140,15 +146,35 @@ def read_init(path: str | Path, kind: str, config: dict[str, Any]) -> dict[str, 
 FRAME_WEIGHTS = ("hist_cell.weight_ih", "fut_h0.weight", "fut_c0.weight", "a0.weight")
 
 
-def widen_for_inputs(state_dict: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+def widen_for_inputs(
+    state_dict: dict[str, torch.Tensor], at: int | None = None
+) -> dict[str, torch.Tensor]:
     """An RT ``state_dict`` without ``user_input`` widened to read the 4 input channels
-    (appended last, :func:`export.model.standardise`), their weights zero: the widened model
-    predicts exactly what the original did, whatever the input, until training moves them."""
+    (after the state and absolute-position channels, at column ``at``, default: last;
+    :func:`export.model.standardise`), their weights zero: the widened model predicts exactly
+    what the original did, whatever the input, until training moves them."""
     out = dict(state_dict)
     for k in FRAME_WEIGHTS:
         w = out[k]
-        out[k] = torch.cat((w, w.new_zeros(w.shape[0], INPUT_DIM)), 1)
+        c = w.shape[1] if at is None else at
+        out[k] = torch.cat((w[:, :c], w.new_zeros(w.shape[0], INPUT_DIM), w[:, c:]), 1)
     return out
+
+
+def load_grown(model: torch.nn.Module, state_dict: dict[str, torch.Tensor]) -> None:
+    """Load ``state_dict`` (from :func:`read_init`) into ``model``; a goal encoder the weights
+    lack keeps its fresh init with its output layer at 0, so the goal context starts at 0 and
+    the model predicts what the weights did."""
+    missing, unexpected = model.load_state_dict(state_dict, strict=False)
+    fresh = [k for k in missing if not k.startswith(("goal_key.", "goal_score.", "goal_out."))]
+    if fresh or unexpected:
+        raise ConfigError(
+            f"--init: the weights do not fit the model (missing {fresh}, unexpected {unexpected})"
+        )
+    if missing:
+        with torch.no_grad():
+            model.goal_out.weight.zero_()
+            model.goal_out.bias.zero_()
 
 
 #: What a training checkpoint holds (``train``'s ``save_state``).

@@ -34,8 +34,8 @@ class SequenceBank:
     """All 10 Hz state sequences of a split, concatenated.
 
     Attributes:
-        states: ``(sum L, 13)`` frames: states ``[p, v, a]`` (SI) and the operator's input
-            frame (:func:`export.windows.trajectory_frames`).
+        states: ``(sum L, 37)`` frames: states ``[p, v, a]`` (SI), the operator's input frame
+            and the goal candidates (:func:`export.windows.trajectory_frames`).
         starts: ``(S,)`` first row of each sequence.
         lengths: ``(S,)`` frames per sequence.
         traj: ``(S,)`` source trajectory index.

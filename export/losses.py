@@ -22,7 +22,7 @@ from dataclasses import asdict, dataclass
 
 import torch
 
-from export.model import RobotTrajectron, gaussian_log_prob, standardise
+from export.model import RobotTrajectron, gaussian_log_prob, goal_features, standardise
 
 
 @dataclass(frozen=True)
@@ -76,7 +76,7 @@ def rt_loss(
     x_st, mask, present, _ = standardise(history, mc)
     y = future_velocity_units(future, history, mc.scale, mc.dt)  # labels (B, T, 3)
     y_st = y / y.new_tensor(mc.std[3:6])
-    h_x = model.encode(x_st, mask)
+    h_x = model.encode(x_st, mask, goal_features(history, mc))
     clip = cfg.logit_clip(it)
     p_lg = torch.clamp(model.prior_logits(h_x), -clip, clip)
     q_lg = torch.clamp(model.posterior_logits(h_x, y_st, present), -clip, clip)

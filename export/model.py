@@ -48,6 +48,11 @@ class RTConfig:
     workspace_std: float = 0.2
     #: Also feed each frame's operator input frame (not in the paper; see ``standardise``).
     user_input: bool = False
+    #: Also read the goal candidates (the cubes on the table; not in the paper; see
+    #: :meth:`RobotTrajectron.fuse_goals`).
+    goal_input: bool = False
+    #: Width of the goal encoder.
+    goal_hidden: int = 32
 
     def __post_init__(self) -> None:
         # history, horizon and dt are the model facts (rtctl.features): the training windows and
@@ -115,6 +120,23 @@ def standardise(
     mask = ~torch.isnan(x_st[..., 0])
     x_st = torch.nan_to_num(x_st, nan=0.0)
     return x_st, mask.to(x_st.dtype), x_st[:, -1], p0
+
+
+def goal_features(history: torch.Tensor, cfg: RTConfig) -> tuple[torch.Tensor, torch.Tensor]:
+    """The goal candidates a window carries, relative to the present position.
+
+    ``history (B, H, 13 + 3 M)``: channels ``13 + 3 m : 16 + 3 m`` of the present (last)
+    frame hold candidate ``m``'s position [m], base frame, NaN for an empty slot
+    (:data:`export.windows.FRAME_DIM`). Returns ``g_st (B, M, 3)`` = ``(g - p) / 0.2 m`` (the
+    scale of the standardised positions; 0 for empty slots) and ``g_mask (B, M)`` (1 = a
+    candidate). A history without goal channels has ``M = 0``.
+    """
+    lo = STATE_DIM + INPUT_DIM
+    B = history.shape[0]
+    g = history[:, -1, lo:].reshape(B, -1, 3)
+    rel = (g - history[:, -1, None, :3]) * (cfg.scale / cfg.std[0])
+    mask = ~torch.isnan(rel[..., 0])
+    return torch.nan_to_num(rel, nan=0.0), mask.to(rel.dtype)
 
 
 def cholesky_factor(
@@ -203,16 +225,48 @@ class RobotTrajectron(nn.Module):
         self.mu = nn.Linear(cfg.dec_hidden, 3)
         self.log_sigma = nn.Linear(cfg.dec_hidden, 3)
         self.corr = nn.Linear(cfg.dec_hidden, 3)
+        if cfg.goal_input:
+            E, G = cfg.enc_hidden, cfg.goal_hidden
+            self.goal_key = nn.Sequential(
+                nn.Linear(3 + E, G), nn.ReLU(), nn.Linear(G, G), nn.ReLU()
+            )
+            self.goal_score = nn.Linear(G, 1)
+            self.goal_out = nn.Linear(G, E)
 
     # -- encoders ----------------------------------------------------------------------------
-    def encode(self, x_st: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """History encoding ``(B, enc_hidden)``: the LSTM state after the last valid frame.
+    def encode(
+        self,
+        x_st: torch.Tensor,
+        mask: torch.Tensor,
+        goals: tuple[torch.Tensor, torch.Tensor] | None = None,
+    ) -> torch.Tensor:
+        """History encoding ``(B, enc_hidden)``: the LSTM state after the last valid frame,
+        with ``cfg.goal_input`` and ``goals`` (:func:`goal_features`) the goal context added.
 
         Padded (left) frames keep the zero state, which equals running on the valid frames only
         (packed-sequence semantics) and exports as a fixed 8-step graph.
         """
         h, _ = masked_lstm(self.hist_cell, x_st, mask)
+        if self.cfg.goal_input and goals is not None:
+            h = self.fuse_goals(h, *goals)
         return F.dropout(h, self.cfg.enc_dropout, self.training)
+
+    def fuse_goals(self, h: torch.Tensor, g_st: torch.Tensor, g_mask: torch.Tensor) -> torch.Tensor:
+        """``h (B, E)`` plus the goal context: each candidate ``g_st (B, M, 3)`` is encoded
+        with the history (``e_m = f(g_m, h)``), scored (``s_m = w . e_m``), and the
+        softmax-weighted sum over the candidates of ``g_mask (B, M)`` is mapped back to
+        ``E`` and added. Permutation-invariant over the candidates; no candidate: ``h``
+        unchanged. A learned inverse planner: which cube the motion so far heads for, read
+        by the decoder and the prior."""
+        B, M, _ = g_st.shape
+        e = self.goal_key(torch.cat((g_st, h[:, None].expand(B, M, h.shape[-1])), -1))
+        s = self.goal_score(e)[..., 0]
+        s = torch.where(g_mask > 0.5, s, torch.full_like(s, -1e4))
+        a = torch.softmax(s, -1) * g_mask
+        total = a.sum(-1, keepdim=True)
+        a = a / torch.clamp(total, min=1e-6)
+        ctx = self.goal_out((a[..., None] * e).sum(1))
+        return h + ctx * (total > 0.5).to(h.dtype)
 
     def prior_logits(self, h_x: torch.Tensor) -> torch.Tensor:
         """Zero-mean logits of p(z|x), ``(B, K)``."""
@@ -303,7 +357,7 @@ class RobotTrajectron(nn.Module):
         ``prob (B, K)``.
         """
         x_st, mask, present, p0 = standardise(history, self.cfg)
-        h_x = self.encode(x_st, mask)
+        h_x = self.encode(x_st, mask, goal_features(history, self.cfg))
         logits = self.prior_logits(h_x)
         prob = torch.softmax(logits, -1)
         B, K = prob.shape

@@ -48,6 +48,7 @@ from rtctl.predictor import (
     DECODER_OUTPUTS,
     ENCODER_INPUTS,
     ENCODER_OUTPUTS,
+    GOAL_INPUTS,
     GRAPH_VERSION,
     HEADS_INPUTS,
     HEADS_OUTPUTS,
@@ -90,7 +91,13 @@ class _Encoder(nn.Module):
         last = (n - 1)[:, None, None].expand(-1, 1, y.shape[-1])
         return torch.gather(y, 1, last)[:, 0]
 
-    def forward(self, history: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    def forward(
+        self,
+        history: torch.Tensor,
+        mask: torch.Tensor,
+        goals: torch.Tensor | None = None,
+        goal_mask: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, ...]:
         m, cfg = self.model, self.model.cfg
         valid = mask[..., None] > 0.5
         history = torch.where(valid, history, torch.zeros_like(history))
@@ -107,6 +114,11 @@ class _Encoder(nn.Module):
             x_st = torch.cat((x_st, user), -1)
         x_st = torch.where(valid, x_st, torch.zeros_like(x_st))
         h_x = self.encode(x_st, mask)
+        if cfg.goal_input and goals is not None and goal_mask is not None:
+            # candidates relative to the present position, as export.model.goal_features
+            g_st = (goals - origin_u[:, None] / cfg.scale) * (cfg.scale / cfg.std[0])
+            g_st = g_st * (goal_mask[..., None] > 0.5).to(g_st.dtype)
+            h_x = m.fuse_goals(h_x, g_st, goal_mask)
         probs = torch.softmax(m.prior_logits(h_x), -1)
         return probs, h_x, x_st[:, -1], origin_u / cfg.scale
 
@@ -296,6 +308,7 @@ def metadata(model: RobotTrajectron, blob: dict[str, Any], sha256: str, horizon:
         "rtctl.encoding_dim": str(cfg.enc_hidden),
         "rtctl.state_dim": str(cfg.input_dim),
         "rtctl.user_input": str(int(cfg.user_input)),
+        "rtctl.goal_input": str(int(cfg.goal_input)),
         "rtctl.feature_layout": "history[..., 0:3] position m, 3:6 velocity m/s, "
         "6:9 acceleration m/s^2 (backward differences, rtctl.features.state_sequence)"
         + (
@@ -320,14 +333,13 @@ def _trace(model: RobotTrajectron, horizon: int, decode_chunk: int, opset: int) 
     dyn: dict[str, dict[int, str]] = {n: {0: "batch"} for n in (*ENCODER_INPUTS, *ENCODER_OUTPUTS)}
     dyn |= {n: {0: "batch", 1: "modes"} for n in ("z", "start_z", *DECODER_OUTPUTS)}
     dyn |= {n: {0: "batch", 1: "samples"} for n in (*SAMPLER_INPUTS[3:], *SAMPLER_OUTPUTS)}
-    enc = _to_onnx(
-        _Encoder(model).eval(),
-        (torch.zeros(B, cfg.history, cfg.history_dim), torch.ones(B, cfg.history)),
-        ENCODER_INPUTS,
-        ENCODER_OUTPUTS,
-        dyn,
-        opset,
-    )
+    enc_args: tuple = (torch.zeros(B, cfg.history, cfg.history_dim), torch.ones(B, cfg.history))
+    enc_inputs = ENCODER_INPUTS
+    if cfg.goal_input:
+        enc_args += (torch.zeros(B, 4, 3), torch.ones(B, 4))
+        enc_inputs += GOAL_INPUTS
+        dyn |= {n: {0: "batch", 1: "goals"} for n in GOAL_INPUTS}
+    enc = _to_onnx(_Encoder(model).eval(), enc_args, enc_inputs, ENCODER_OUTPUTS, dyn, opset)
     S_args = (
         torch.zeros(B, cfg.enc_hidden),
         torch.zeros(B, cfg.input_dim),

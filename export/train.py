@@ -47,7 +47,7 @@ from export.model import ExponentialVelocity, RTConfig
 from export.windows import ade_fde, chunk_windows, concat_windows
 from rtctl import data
 from rtctl.errors import ConfigError, DataError
-from rtctl.features import STATE_DIM
+from rtctl.features import INPUT_DIM, STATE_DIM
 from rtctl.progress import Progress
 
 
@@ -69,6 +69,8 @@ class TrainConfig:
     #: Share of training windows whose operator input is hidden ("input unknown"), so a model
     #: with ``rt.user_input`` also predicts where no input is given (e.g. replayed paths).
     input_dropout: float = 0.2
+    #: Share of training windows whose goal candidates are hidden (``rt.goal_input``).
+    goal_dropout: float = 0.2
     loss: LossConfig = field(default_factory=LossConfig)
     rt: RTConfig = field(default_factory=RTConfig)
 
@@ -79,24 +81,34 @@ class TrainConfig:
             )
         if self.epochs < 1 or self.batch_size < 1:
             raise ConfigError("TrainConfig: epochs and batch_size must be >= 1")
-        if not 0.0 <= self.input_dropout <= 1.0:
-            raise ConfigError(
-                f"TrainConfig.input_dropout={self.input_dropout}; expected a share in [0, 1]"
-            )
+        for name in ("input_dropout", "goal_dropout"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ConfigError(
+                    f"TrainConfig.{name}={getattr(self, name)}; expected a share in [0, 1]"
+                )
 
     def lr_at(self, it: int) -> float:
         return max(self.lr * self.lr_decay**it, self.lr_min)
 
 
 def hide_inputs(history: np.ndarray, cfg: TrainConfig, rng: np.random.Generator) -> np.ndarray:
-    """``history (B, 8, 13)`` with the input frames of a ``cfg.input_dropout`` share of windows
-    (drawn from ``rng``) set to zero, "input unknown"; unchanged (no draw) for a model that
-    reads no input."""
-    if not (cfg.model == "rt" and cfg.rt.user_input and cfg.input_dropout > 0):
+    """``history (B, 8, 37)`` with the input frames of a ``cfg.input_dropout`` share of windows
+    set to zero ("input unknown") and the goal candidates of a ``cfg.goal_dropout`` share to
+    NaN ("none known"), each drawn from ``rng`` only for a model that reads them (else
+    unchanged, no draw)."""
+    rt = cfg.rt if cfg.model == "rt" else None
+    use_u = rt is not None and rt.user_input and cfg.input_dropout > 0
+    use_g = rt is not None and rt.goal_input and cfg.goal_dropout > 0
+    if not (use_u or use_g):
         return history
     out = history.copy()
-    hide = rng.random(history.shape[0]) < cfg.input_dropout
-    out[hide, :, STATE_DIM:] = np.where(np.isnan(out[hide, :, STATE_DIM:]), np.nan, 0.0)
+    lo, hi = STATE_DIM, STATE_DIM + INPUT_DIM
+    if use_u:
+        hide = rng.random(history.shape[0]) < cfg.input_dropout
+        out[hide, :, lo:hi] = np.where(np.isnan(out[hide, :, lo:hi]), np.nan, 0.0)
+    if use_g:
+        hide = rng.random(history.shape[0]) < cfg.goal_dropout
+        out[hide, :, hi:] = np.nan
     return out
 
 
@@ -426,7 +438,7 @@ def train(
     torch.manual_seed(cfg.seed)
     model = _build(cfg)
     if start is not None:
-        model.load_state_dict(start["state_dict"])
+        checkpoint.load_grown(model, start["state_dict"])
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     record = _new_record(cfg, command, data_rec, start)
     epoch, start_batch, it = 0, 0, 0

@@ -17,6 +17,7 @@ from rtctl.config import ControllerConfig
 from rtctl.data import OPERATOR_STYLES as _STYLES
 from rtctl.data import TWIST_STYLES, TrajectorySet
 from rtctl.features import (
+    GOAL_SLOTS,
     HISTORY,
     HORIZON,
     INPUT_DIM,
@@ -28,8 +29,10 @@ from rtctl.features import (
 )
 
 CHUNK = 20
-#: Channels of a window frame: the state ``[p, v, a]`` and the operator's input frame.
-FRAME_DIM = STATE_DIM + INPUT_DIM
+#: Channels of a window frame: the state ``[p, v, a]`` (0:9), the operator's input frame
+#: (9:13), and the goal candidates (13:37, :data:`~rtctl.features.GOAL_SLOTS` positions [m],
+#: base frame, NaN = empty slot; the same in every frame of a window).
+FRAME_DIM = STATE_DIM + INPUT_DIM + 3 * GOAL_SLOTS
 _DEFAULT_V_MAX = next(f.default for f in fields(ControllerConfig) if f.name == "v_max")
 _TWIST_CODES = tuple(_STYLES.index(s) for s in TWIST_STYLES)
 
@@ -48,13 +51,28 @@ def input_frames(ts: TrajectorySet, i: int, v_max: float | None = None) -> np.nd
     return input_sequence(ts.extras["user"][lo:hi], vm, buttons=not twist)
 
 
+def goal_slots(ts: TrajectorySet, i: int) -> np.ndarray:
+    """The goal candidates ``(3 * GOAL_SLOTS,)`` [m] of trajectory ``i``: its ``cubes`` (the
+    cubes on the table, the controller's goals), NaN-padded; all NaN without a ``cubes``
+    field (the MMC data)."""
+    out = np.full((GOAL_SLOTS, 3), np.nan)
+    if "cubes" in ts.extras:
+        c = np.asarray(ts.extras["cubes"][i], dtype=np.float64).reshape(-1, 3)
+        c = c[np.isfinite(c[:, 0])]
+        if len(c) > GOAL_SLOTS:
+            raise ValueError(f"trajectory {i} has {len(c)} cubes; windows carry {GOAL_SLOTS}")
+        out[: len(c)] = c
+    return out.reshape(-1)
+
+
 def trajectory_frames(ts: TrajectorySet, i: int, phase: int = 0) -> np.ndarray:
-    """Model-rate frames ``(L, 13)`` of trajectory ``i`` at ``phase``: the states of
-    :func:`rtctl.features.state_sequence` on the decimated positions, then the input frames
-    (:func:`input_frames`) of the same ticks."""
+    """Model-rate frames ``(L, 37)`` of trajectory ``i`` at ``phase``: the states of
+    :func:`rtctl.features.state_sequence` on the decimated positions, the input frames
+    (:func:`input_frames`) of the same ticks and the goal candidates (:func:`goal_slots`)."""
     s = state_sequence(decimate(ts.positions(i), ts.frequency_hz, phase=phase))
     u = decimate(input_frames(ts, i), ts.frequency_hz, phase=phase)
-    return np.concatenate((s, u), axis=1)
+    g = np.broadcast_to(goal_slots(ts, i), (s.shape[0], 3 * GOAL_SLOTS))
+    return np.concatenate((s, u, g), axis=1)
 
 
 @dataclass(frozen=True)
@@ -62,10 +80,11 @@ class Windows:
     """A batch of evaluation windows.
 
     Attributes:
-        history: ``(B, 8, 13)`` frames: states ``[p, v, a]`` (SI) then the operator's input
-            frame (:func:`rtctl.features.input_frame`; zeros where no input is known),
-            left-padded with NaN. Models and baselines read ``[..., :9]``; a model trained
-            with ``RTConfig.user_input`` also the input.
+        history: ``(B, 8, 37)`` frames (:data:`FRAME_DIM`): states ``[p, v, a]`` (SI), the
+            operator's input frame (:func:`rtctl.features.input_frame`; zeros where no input
+            is known) and the goal candidates, left-padded with NaN. Models and baselines read
+            ``[..., :9]``; a model trained with ``RTConfig.user_input`` also the input, one
+            with ``goal_input`` the candidates.
         n_history: ``(B,)`` valid history frames (3..8).
         future: ``(B, 12, 3)`` true future positions [m].
         traj: ``(B,)`` index of the source trajectory.

@@ -160,7 +160,11 @@ class RTBelief:
             and history.ready
             and self._stage == 0
         ):
-            self._enc = p.encode(history.positions(), history.inputs() if p.user_input else None)
+            self._enc = p.encode(
+                history.positions(),
+                history.inputs() if p.user_input else None,
+                self.goals if p.goal_input else None,
+            )
             if cfg.decode_parts > 1:
                 self._job = p.decode_job(self._enc, cfg.goal_modes, cfg.decode_parts)
             self._stage = 1

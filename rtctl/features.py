@@ -134,3 +134,8 @@ def input_sequence(user: np.ndarray, v_max: float, buttons: bool) -> np.ndarray:
     out[moving, :3] = u[moving] * (scale[moving] / n[moving])[:, None]
     out[:, 3] = 1.0
     return out
+
+
+#: Goal candidates a training window carries (the HIL's Scene frame carries 8 cubes); the
+#: exported graph reads any number.
+GOAL_SLOTS = 8

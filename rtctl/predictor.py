@@ -50,6 +50,9 @@ MODEL_KIND = "rtctl.rt-predictor"
 #: Graph interface version this predictor reads.
 GRAPH_VERSION = 2
 ENCODER_INPUTS = ("history", "mask")
+#: The encoder's further inputs in a graph with ``rtctl.goal_input`` = 1: ``goals (B, M, 3)``
+#: [m] base frame, ``goal_mask (B, M)`` 1 = a candidate (``M`` any number).
+GOAL_INPUTS = ("goals", "goal_mask")
 ENCODER_OUTPUTS = ("prior_probs", "h_x", "present", "origin")
 DECODER_INPUTS = ("h_x", "present", "origin", "z")
 DECODER_OUTPUTS = ("positions", "velocity_mean", "velocity_chol", "position_cov")
@@ -141,12 +144,12 @@ def load_model(path: str | Path) -> tuple[Any, dict[str, Any]]:
         "training_record": field("rtctl.training_record", json.loads, "a JSON object"),
         # files exported before operator inputs existed have no such field: no input
         "user_input": meta.get("rtctl.user_input", "0"),
+        "goal_input": meta.get("rtctl.goal_input", "0"),
     }
-    if facts["user_input"] not in ("0", "1"):
-        raise ConfigError(
-            f"{path}: metadata rtctl.user_input={facts['user_input']!r}; expected '0' or '1'"
-        )
-    facts["user_input"] = facts["user_input"] == "1"
+    for key in ("user_input", "goal_input"):
+        if facts[key] not in ("0", "1"):
+            raise ConfigError(f"{path}: metadata rtctl.{key}={facts[key]!r}; expected '0' or '1'")
+        facts[key] = facts[key] == "1"
     for key, want in (("dt_s", MODEL_DT), ("history", HISTORY), ("train_horizon", HORIZON)):
         if not abs(facts[key] - want) <= 1e-9:  # NaN fails too
             raise ConfigError(
@@ -345,6 +348,8 @@ class Predictor:
         #: The graph reads the operator's input frames beside the states
         #: (:func:`rtctl.features.input_frame`; pass ``inputs`` to :meth:`encode`).
         self.user_input: bool = facts["user_input"]
+        #: The graph reads the goal candidates (pass ``goals`` to :meth:`encode`).
+        self.goal_input: bool = facts["goal_input"]
         self._width = STATE_DIM + INPUT_DIM * self.user_input
         try:
             self._open(proto, threads)
@@ -372,7 +377,9 @@ class Predictor:
         opts.add_session_config_entry("session.inter_op.allow_spinning", "0")
         prov = ["CPUExecutionProvider"]
         self._enc = ort.InferenceSession(
-            ex.extract_model(list(ENCODER_INPUTS), list(ENCODER_OUTPUTS)).SerializeToString(),
+            ex.extract_model(
+                list(ENCODER_INPUTS + GOAL_INPUTS * self.goal_input), list(ENCODER_OUTPUTS)
+            ).SerializeToString(),
             opts,
             providers=prov,
         )
@@ -449,21 +456,49 @@ class Predictor:
         return out
 
     # -- the two halves -------------------------------------------------------------------------
-    def encode_states(self, states: np.ndarray) -> Encoding:
+    def encode_states(self, states: np.ndarray, goals: np.ndarray | None = None) -> Encoding:
         """Encode model histories ``(B, history, 9)`` (NaN rows = padding, on the left), or
         ``(B, history, 13)`` with the input frames (dropped for a graph that reads none; a
-        9-channel history reads as "input unknown" in a graph that does)."""
+        9-channel history reads as "input unknown" in a graph that does).
+
+        ``goals (B, M, 3)`` [m]: the goal candidates of each row (NaN rows: none), read by a
+        graph with :attr:`goal_input`; ``None`` takes them from a training window's goal
+        channels (``states (B, history, 13 + 3 M)``, :data:`export.windows.FRAME_DIM`) if it
+        has them, else none."""
         mask = np.isfinite(states[..., 0]).astype(np.float32)
         x = np.nan_to_num(states[..., : self._width]).astype(np.float32)
         if x.shape[-1] < self._width:
             x = np.concatenate((x, np.zeros((*x.shape[:-1], INPUT_DIM), np.float32)), -1)
-        probs, h_x, present, origin = self._enc.run(None, {"history": x, "mask": mask})
+        feed = {"history": x, "mask": mask}
+        if self.goal_input:
+            B, lo = states.shape[0], STATE_DIM + INPUT_DIM
+            if goals is None:
+                goals = states[:, -1, lo:].reshape(B, -1, 3)
+            g = np.asarray(goals, dtype=np.float64).reshape(B, -1, 3)
+            if g.shape[1] == 0:  # none known: one empty slot (the graph's softmax needs one)
+                g = np.full((B, 1, 3), np.nan)
+            ok = np.asarray(np.isfinite(g).all(-1))
+            feed["goals"] = np.where(ok[..., None], g, 0.0).astype(np.float32)
+            feed["goal_mask"] = ok.astype(np.float32)
+        probs, h_x, present, origin = self._enc.run(None, feed)
         return Encoding(probs, h_x, present, origin)
 
-    def encode(self, history: np.ndarray, inputs: np.ndarray | None = None) -> Encoding:
+    def encode(
+        self,
+        history: np.ndarray,
+        inputs: np.ndarray | None = None,
+        goals: np.ndarray | None = None,
+    ) -> Encoding:
         """Encode one position history ``(N, 3)`` [m] (batch of one), with its input frames
-        ``inputs (N, 4)`` where the graph reads them (:meth:`states`)."""
-        return self.encode_states(self.states(history, inputs)[None])
+        ``inputs (N, 4)`` (:meth:`states`) and the goal candidates ``goals (G, 3)`` [m], base
+        frame, where the graph reads them (``None``: unknown)."""
+        g = None
+        if self.goal_input:
+            g = np.zeros((0, 3)) if goals is None else np.asarray(goals, dtype=np.float64)
+            if g.ndim != 2 or g.shape[1] != 3:
+                raise PredictorInputError(f"goals have shape {g.shape}; expected (G, 3) [m]")
+            g = g[None]
+        return self.encode_states(self.states(history, inputs)[None], g)
 
     def decode(self, enc: Encoding, modes: str | np.ndarray = "all") -> BatchPrediction:
         """Decode latent modes of ``enc`` with mean feedback: ``"all"`` K classes, ``"ml"``
@@ -527,14 +562,19 @@ class Predictor:
         return pos[:, :, : self.horizon].astype(np.float64)
 
     # -- one call -----------------------------------------------------------------------------
-    def predict(self, history: np.ndarray, inputs: np.ndarray | None = None) -> Prediction:
+    def predict(
+        self,
+        history: np.ndarray,
+        inputs: np.ndarray | None = None,
+        goals: np.ndarray | None = None,
+    ) -> Prediction:
         """Predict from one position history ``(N, 3)`` [m], spaced :attr:`dt`, oldest first
-        (and its input frames ``inputs (N, 4)``, see :meth:`states`).
+        (and its input frames and goal candidates, see :meth:`encode`).
 
         Only the last ``history + 2`` positions are used (8 frames and the two their
         derivatives need); with fewer, ``history`` must start at the start of the motion.
         """
-        return self.decode(self.encode(history, inputs))[0]
+        return self.decode(self.encode(history, inputs, goals))[0]
 
     def predict_batch(self, histories: np.ndarray, lengths: np.ndarray) -> BatchPrediction:
         """Predict for ``histories (B, N, 3)`` [m] whose row ``b`` holds ``lengths[b]`` valid

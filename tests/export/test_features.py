@@ -48,5 +48,5 @@ def test_runtime_history_equals_training_window():
     for j in range(len(w)):
         n = int(w.n_history[j])
         assert np.all(np.isnan(w.history[j, : 8 - n])) and not np.any(
-            np.isnan(w.history[j, 8 - n :])
+            np.isnan(w.history[j, 8 - n :, :13])  # no goal candidates in this set: NaN
         )

@@ -70,6 +70,12 @@ def _input_model(seed: int = 0) -> RobotTrajectron:
 def ops(tmp_path_factory):
     d = tmp_path_factory.mktemp("ops")
     ts = axis_moves(operator_trials())
+    # the table: the end point and two other cubes, NaN-padded to 8 as the generator writes it
+    cubes = np.full((len(ts), 8, 3), np.nan, np.float32)
+    cubes[:, 0] = ts.target
+    cubes[:, 1] = ts.target + np.float32([0.1, 0.05, 0.0])
+    cubes[:, 2] = ts.target + np.float32([-0.05, 0.12, 0.0])
+    ts.extras["cubes"] = cubes
     data.write_npz(d / "ops.npz", ts)
     return d, ts
 
@@ -82,13 +88,13 @@ def test_the_exported_graph_reads_the_inputs_as_pytorch_does(ops, tmp_path):
     p = Predictor(tmp_path / "m.onnx")
     assert p.user_input and p.metadata["rtctl.user_input"] == "1"
     w = chunk_windows(ts, present=5)
-    assert w.history.shape[-1] == 13 and np.all(w.history[:, -1, 12] == 1)
+    assert w.history.shape[-1] == 37 and np.all(w.history[:, -1, 12] == 1)
     ref = model.predict(torch.from_numpy(w.history.astype(np.float32)), mode="modes")
     bp = p.decode(p.encode_states(w.history))
     assert np.abs(bp.modes[:, :, :12] - ref["pos"].numpy()).max() <= 1e-5
     # the inputs matter: hidden ones ("unknown") give another prediction
     hidden = w.history.copy()
-    hidden[..., 9:] = np.where(np.isnan(hidden[..., 9:]), np.nan, 0.0)
+    hidden[..., 9:13] = np.where(np.isnan(hidden[..., 9:13]), np.nan, 0.0)
     other = p.decode(p.encode_states(hidden)).modes
     assert np.abs(other - bp.modes).max() > 1e-4
     # a 9-channel history is "input unknown"
@@ -113,7 +119,7 @@ def test_a_model_without_inputs_widens_into_one_that_predicts_the_same(ops, tmp_
     rec = train(
         d / "ops.npz", tmp_path / "b", frozen, progress=False, init=tmp_path / "a" / "model.pt"
     )
-    assert "user_input" in rec["init"]["widened"]
+    assert any("user_input" in x for x in rec["init"]["widened"])
     a, _ = checkpoint.load(tmp_path / "a" / "model.pt")
     b, _ = checkpoint.load(tmp_path / "b" / "model.pt")
     w = chunk_windows(ts)
@@ -135,3 +141,77 @@ def test_training_hides_the_configured_share_of_inputs():
     np.testing.assert_array_equal(out[..., :9], h[..., :9])  # states untouched
     assert np.all(np.isnan(out[:, :2]))  # padding stays padding
     assert hide_inputs(h, TrainConfig(), np.random.default_rng(1)) is h  # no inputs: no draw
+
+
+def _goal_model(seed: int = 0) -> RobotTrajectron:
+    torch.manual_seed(seed)
+    cfg = RTConfig(K=2, absolute_position=True, user_input=True, goal_input=True)
+    model = RobotTrajectron(cfg).eval()
+    with torch.no_grad():
+        for p in model.parameters():
+            p.mul_(1.5)
+    return model
+
+
+def test_the_exported_graph_reads_the_goal_candidates_as_pytorch_does(ops, tmp_path):
+    _, ts = ops
+    model = _goal_model()
+    checkpoint.save(tmp_path / "g.pt", model, "rt", {"record": {"seed": 0, "epoch": 1}})
+    export(tmp_path / "g.pt", tmp_path / "g.onnx", horizon=16)
+    p = Predictor(tmp_path / "g.onnx")
+    assert p.goal_input and p.metadata["rtctl.goal_input"] == "1"
+    w = chunk_windows(ts, present=6)
+    assert np.isfinite(w.history[:, -1, 13:16]).all()  # every operator trial has a cube
+    ref = model.predict(torch.from_numpy(w.history.astype(np.float32)), mode="modes")["pos"]
+    got = p.decode(p.encode_states(w.history)).modes[:, :, :12]
+    assert np.abs(got - ref.numpy()).max() <= 1e-5
+    # the goals matter, and their order does not
+    i = int(w.traj[0])
+    pos = decimate(ts.positions(i), ts.frequency_hz)[:6]
+    u = decimate(input_frames(ts, i), ts.frequency_hz)[:6]
+    cubes = ts.extras["cubes"][i][np.isfinite(ts.extras["cubes"][i][:, 0])]
+    a = p.decode(p.encode(pos, u, cubes)).modes[0]
+    np.testing.assert_allclose(a, got[0], atol=1e-5)
+    b = p.decode(p.encode(pos, u, cubes[::-1])).modes[0]
+    np.testing.assert_allclose(a, b, atol=1e-5)
+    none = p.decode(p.encode(pos, u, None)).modes[0]
+    moved = p.decode(p.encode(pos, u, cubes + [0.2, -0.1, 0.0])).modes[0]
+    assert np.abs(none - a).max() > 1e-4 and np.abs(moved - a).max() > 1e-4
+    # no candidates in torch (an MMC window) equals no candidates in the graph
+    h = w.history[:1].copy()
+    h[..., 13:] = np.nan
+    ref0 = model.predict(torch.from_numpy(h.astype(np.float32)), mode="modes")["pos"].numpy()
+    np.testing.assert_allclose(none, ref0[0], atol=1e-5)
+
+
+def test_a_model_grows_a_goal_encoder_that_starts_at_zero(ops, tmp_path):
+    d, ts = ops
+    base = RTConfig(K=2, absolute_position=True)
+    train(
+        d / "ops.npz",
+        tmp_path / "a",
+        TrainConfig(epochs=1, batch_size=16, threads=1, rt=base),
+        progress=False,
+    )
+    grown = RTConfig(K=2, absolute_position=True, user_input=True, goal_input=True)
+    frozen = TrainConfig(epochs=1, batch_size=16, threads=1, lr=0.0, lr_min=0.0, rt=grown)
+    rec = train(
+        d / "ops.npz", tmp_path / "b", frozen, progress=False, init=tmp_path / "a" / "model.pt"
+    )
+    assert len(rec["init"]["widened"]) == 2
+    a, _ = checkpoint.load(tmp_path / "a" / "model.pt")
+    b, _ = checkpoint.load(tmp_path / "b" / "model.pt")
+    h = torch.from_numpy(chunk_windows(ts).history.astype(np.float32))
+    assert (
+        torch.abs(a.predict(h, mode="modes")["pos"] - b.predict(h, mode="modes")["pos"]).max()
+        <= 1e-6
+    )
+
+
+def test_training_hides_the_configured_share_of_goals():
+    h = np.random.default_rng(0).normal(size=(4000, 8, 37))
+    cfg = TrainConfig(rt=RTConfig(goal_input=True), goal_dropout=0.3)
+    out = hide_inputs(h, cfg, np.random.default_rng(1))
+    hidden = np.isnan(out[:, -1, 13:]).all(-1)
+    assert 0.27 < hidden.mean() < 0.33
+    np.testing.assert_array_equal(out[..., :13], h[..., :13])

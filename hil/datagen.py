@@ -438,12 +438,31 @@ def run_shards(
     manifest's run entry records the cluster's nodes and CPUs."""
     if workers < 1:
         raise ConfigError(f"workers={workers}; expected >= 1")
-    if ray is not None:
-        from hil import raypool  # the scale extra: only on this path
-
-        raypool.import_ray(local=ray == "local")  # a missing extra stops before any work
     out = Path(out)
     check_out(out, config)
+    args = (config, out, make_shard, workers, progress, generator, summarize, unit)
+    if ray is None:
+        return _make_shards(*args, None)
+    from hil import raypool  # the scale extra: only on this path
+
+    # connected before any work: a missing ray or an unreachable cluster leaves out untouched
+    with raypool.Connection(ray, cpus=workers if ray == "local" else None) as conn:
+        return _make_shards(*args, conn)
+
+
+def _make_shards(
+    config: ShardedConfig,
+    out: Path,
+    make_shard: MakeShard,
+    workers: int,
+    progress: bool,
+    generator: str,
+    summarize: Callable[[dataset.TrajectorySet], dict] | None,
+    unit: str,
+    ray: Any,
+) -> dict[str, Any]:
+    """:func:`run_shards` once ``out`` is checked; ``ray``: a :class:`hil.raypool.Connection`
+    or ``None`` (the local pool)."""
     out.mkdir(parents=True, exist_ok=True)
     for tmp in out.glob("*.tmp"):
         tmp.unlink()
@@ -471,16 +490,7 @@ def run_shards(
                 if bar:
                     bar.update(done0 + n - bar.done)
 
-            cluster = raypool.run(
-                make_shard,
-                config,
-                todo,
-                out,
-                address=ray,
-                record=record,
-                on_progress=shown,
-                cpus=workers if ray == "local" else None,
-            )
+            cluster = ray.run(make_shard, config, todo, out, record=record, on_progress=shown)
         elif workers == 1 or len(todo) <= 1:
             for i in todo:
                 ts, rep = make_shard(config, i, on_trajectory=(bar.update if bar else None))
@@ -524,7 +534,7 @@ def run_shards(
         m["workers_last_run"] = cluster["cpus"] if cluster else 0
     run = {"workers": m["workers_last_run"], "trajectories": made, "wall_s": m["wall_s_last_run"]}
     if ray is not None:
-        run["ray"] = cluster or {"address": ray}
+        run["ray"] = cluster or {"address": ray.address}
     m.setdefault("runs", []).append(run)
     _finish(out, m, summarize)
     _write_json(out / dataset.MANIFEST, m)

@@ -15,13 +15,14 @@ the other extras never load it.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import signal
 import tempfile
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -75,40 +76,6 @@ def _one_line(exc: BaseException) -> str:
     err = cause if isinstance(cause, BaseException) else exc
     text = str(err).strip().splitlines()
     return f"{type(err).__name__}: {text[0] if text else ''}".rstrip(": ")
-
-
-def connect(ray: ModuleType, address: str, cpus: int | None = None) -> bool:
-    """Connect the driver to ``address`` (``"auto"``, ``"host:port"``) or, for ``"local"``,
-    start a Ray of ``cpus`` CPUs on this machine bound to 127.0.0.1. No dashboard, no usage
-    statistics, no worker output on the driver's terminal. Returns whether ray was already
-    connected (then it is left connected afterwards).
-
-    Raises:
-        RtctlError: no cluster at ``address`` (one line).
-    """
-    if ray.is_initialized():
-        return True
-    kw: dict[str, Any] = {
-        "include_dashboard": False,
-        "log_to_driver": False,
-        "logging_level": logging.WARNING,
-    }
-    if address == "local":
-        kw |= {"num_cpus": cpus or os.cpu_count() or 1, "num_gpus": 0}
-        kw |= {"_node_ip_address": "127.0.0.1"}
-    sigterm = signal.getsignal(signal.SIGTERM)
-    try:
-        ray.init(address=address, **kw)
-    except (ConnectionError, TimeoutError, ValueError, RuntimeError) as exc:
-        raise RtctlError(
-            f"--ray {address}: no Ray cluster there ({_one_line(exc)}); start one with "
-            "`ray start --head`, or use --ray local"
-        ) from None
-    finally:
-        # ray.init makes SIGTERM exit the driver; the generator's handler ends it like Ctrl-C
-        if threading.current_thread() is threading.main_thread() and sigterm is not None:
-            signal.signal(signal.SIGTERM, sigterm)
-    return False
 
 
 def cluster_nodes(ray: ModuleType) -> list[dict[str, Any]]:
@@ -177,93 +144,189 @@ def write_verified(out: Path, index: int, data: bytes, sha: str) -> None:
     tmp.replace(path)
 
 
-def run(
-    make_shard: MakeShard,
-    config: ShardedConfig,
-    todo: list[int],
-    out: Path,
-    *,
-    address: str,
-    record: Callable[[dict[str, Any]], None],
-    on_progress: Callable[[int], None] | None = None,
-    cpus: int | None = None,
-) -> dict[str, Any]:
-    """Make shards ``todo`` of ``config`` on the Ray cluster at ``address`` into ``out``.
+class Connection:
+    """The driver's connection to a Ray cluster for one run (a context manager): on entry
+    :func:`connect`, on exit disconnect (stopping a ``"local"`` Ray).
 
-    ``record(rec)`` is called in the driver for each shard once its file is in place;
-    ``on_progress(n)`` with the trajectories finished in this run (finished shards plus the
-    running attempts), at most every :data:`POLL_S`. ``cpus``: a ``"local"`` Ray's CPUs.
-    Returns what the manifest keeps of the run: the address, the nodes and their CPUs, the
-    retried attempts, and the driver's time connecting, writing and verifying shard files and
-    rewriting the manifest [s].
+    Args:
+        address: ``"auto"``, ``"host:port"`` or ``"local"``.
+        cpus: a ``"local"`` Ray's CPUs (default: this machine's).
 
     Raises:
-        ShardFailed: a shard failed :data:`ATTEMPTS` times.
-        RtctlError: ray is not installed, or no cluster at ``address``.
+        RtctlError: on entry: ray is not installed, or no cluster at ``address``.
     """
-    ray = import_ray(local=address == "local")
-    t0 = time.perf_counter()
-    was_connected = connect(ray, address, cpus)
-    connect_s = time.perf_counter() - t0
-    from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
-    running: dict[Any, int] = {}
-    counter = None
-    try:
-        nodes = cluster_nodes(ray)
-        total_cpus = sum(n["cpus"] for n in nodes)
-        here = NodeAffinitySchedulingStrategy(ray.get_runtime_context().get_node_id(), soft=True)
-        counter = ray.remote(num_cpus=0)(_Counter).options(scheduling_strategy=here).remote()
-        task = ray.remote(shard_task).options(num_cpus=1, max_retries=0)
-        attempts = dict.fromkeys(todo, 0)
-        queue, retried, finished, write_s, record_s = list(todo), [], 0, 0.0, 0.0
-        limit = max(2, 2 * total_cpus)  # in flight: every CPU busy, one more each queued
-        shown = -1
-        while queue or running:
-            while queue and len(running) < limit:
-                i = queue.pop(0)
-                attempts[i] += 1
-                running[task.remote(make_shard, config, i, attempts[i], counter)] = i
-            ready, _ = ray.wait(list(running), num_returns=len(running), timeout=POLL_S)
-            for ref in ready:
-                i = running.pop(ref)
-                try:
-                    data, rec = ray.get(ref)
-                    t = time.perf_counter()
-                    write_verified(out, i, data, rec["sha256"])
-                    write_s += time.perf_counter() - t
-                except (ray.exceptions.RayError, _Mismatch) as exc:
-                    cause = _one_line(exc)
-                    if attempts[i] >= ATTEMPTS:
-                        raise ShardFailed(i, attempts[i], cause) from None
-                    retried.append({"shard": i, "attempt": attempts[i], "cause": cause})
-                    queue.insert(0, i)
-                    continue
-                t = time.perf_counter()
-                record(rec)
-                record_s += time.perf_counter() - t
-                finished += rec["count"]
-            if on_progress is not None:
-                snap = ray.get(counter.snapshot.remote())
-                live = sum(
-                    n for i, (a, n) in snap.items() if a == attempts[i] and i in running.values()
-                )
-                if finished + live != shown:
-                    shown = finished + live
-                    on_progress(shown)
-        return {
-            "address": address,
-            "nodes": nodes,
-            "cpus": total_cpus,
-            "retried": retried,
-            "connect_s": round(connect_s, 3),
-            "driver_write_verify_s": round(write_s, 4),
-            "driver_manifest_s": round(record_s, 4),
-        }
-    finally:
-        for ref in running:
-            ray.cancel(ref, force=True)
-        if counter is not None:
-            ray.kill(counter)
-        if not was_connected:
+    def __init__(self, address: str, cpus: int | None = None) -> None:
+        self.address, self.cpus = address, cpus
+        self.connect_s = 0.0
+        self._ray: ModuleType | None = None
+        self._was_connected = True
+
+    def __enter__(self) -> Connection:
+        ray = import_ray(local=self.address == "local")
+        t0 = time.perf_counter()
+        self._was_connected = connect(ray, self.address, self.cpus)
+        self.connect_s = time.perf_counter() - t0
+        self._ray = ray
+        return self
+
+    def __exit__(self, exc_type: object, *exc: object) -> None:
+        ray, self._ray = self._ray, None
+        if ray is None or self._was_connected:
+            return
+        with _deferred_signals(self.address == "local") as got:  # as in connect
             ray.shutdown()
+        if got and exc_type is None:
+            raise KeyboardInterrupt
+
+    def run(
+        self,
+        make_shard: MakeShard,
+        config: ShardedConfig,
+        todo: list[int],
+        out: Path,
+        *,
+        record: Callable[[dict[str, Any]], None],
+        on_progress: Callable[[int], None] | None = None,
+    ) -> dict[str, Any]:
+        """Make shards ``todo`` of ``config`` on the cluster into ``out``.
+
+        ``record(rec)`` is called in the driver for each shard once its file is in place;
+        ``on_progress(n)`` with the trajectories finished in this run (finished shards plus
+        the running attempts), at most every :data:`POLL_S`. Returns what the manifest keeps
+        of the run: the address, the nodes and their CPUs, the retried attempts, and the
+        driver's time connecting, writing and verifying shard files and rewriting the
+        manifest [s].
+
+        Raises:
+            ShardFailed: a shard failed :data:`ATTEMPTS` times.
+        """
+        ray = self._ray
+        assert ray is not None, "Connection.run outside its with block"
+        from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
+
+        running: dict[Any, int] = {}
+        counter = None
+        try:
+            nodes = cluster_nodes(ray)
+            total_cpus = sum(n["cpus"] for n in nodes)
+            here = NodeAffinitySchedulingStrategy(
+                ray.get_runtime_context().get_node_id(), soft=True
+            )
+            counter = ray.remote(num_cpus=0)(_Counter).options(scheduling_strategy=here).remote()
+            task = ray.remote(shard_task).options(num_cpus=1, max_retries=0)
+            attempts = dict.fromkeys(todo, 0)
+            queue, retried, finished, write_s, record_s = list(todo), [], 0, 0.0, 0.0
+            limit = max(2, 2 * total_cpus)  # in flight: every CPU busy, one more each queued
+            shown = -1
+            while queue or running:
+                while queue and len(running) < limit:
+                    i = queue.pop(0)
+                    attempts[i] += 1
+                    running[task.remote(make_shard, config, i, attempts[i], counter)] = i
+                ready, _ = ray.wait(list(running), num_returns=len(running), timeout=POLL_S)
+                for ref in ready:
+                    i = running.pop(ref)
+                    try:
+                        data, rec = ray.get(ref)
+                        t = time.perf_counter()
+                        write_verified(out, i, data, rec["sha256"])
+                        write_s += time.perf_counter() - t
+                    except (ray.exceptions.RayError, _Mismatch) as exc:
+                        cause = _one_line(exc)
+                        if attempts[i] >= ATTEMPTS:
+                            raise ShardFailed(i, attempts[i], cause) from None
+                        retried.append({"shard": i, "attempt": attempts[i], "cause": cause})
+                        queue.insert(0, i)
+                        continue
+                    t = time.perf_counter()
+                    record(rec)
+                    record_s += time.perf_counter() - t
+                    finished += rec["count"]
+                if on_progress is not None:
+                    snap = ray.get(counter.snapshot.remote())
+                    live = sum(
+                        n
+                        for i, (a, n) in snap.items()
+                        if a == attempts[i] and i in running.values()
+                    )
+                    if finished + live != shown:
+                        shown = finished + live
+                        on_progress(shown)
+            return {
+                "address": self.address,
+                "nodes": nodes,
+                "cpus": total_cpus,
+                "retried": retried,
+                "connect_s": round(self.connect_s, 3),
+                "driver_write_verify_s": round(write_s, 4),
+                "driver_manifest_s": round(record_s, 4),
+            }
+        finally:
+            for ref in running:
+                ray.cancel(ref, force=True)
+            if counter is not None:
+                ray.kill(counter)
+
+
+def connect(ray: ModuleType, address: str, cpus: int | None = None) -> bool:
+    """Connect the driver to ``address`` (``"auto"``, ``"host:port"``) or, for ``"local"``,
+    start a Ray of ``cpus`` CPUs on this machine bound to 127.0.0.1. No dashboard, no usage
+    statistics, no worker output on the driver's terminal. Returns whether ray was already
+    connected (then it is left connected afterwards).
+
+    Raises:
+        RtctlError: no cluster at ``address`` (one line).
+    """
+    if ray.is_initialized():
+        return True
+    kw: dict[str, Any] = {
+        "include_dashboard": False,
+        "log_to_driver": False,
+        "logging_level": logging.WARNING,
+    }
+    if address == "local":
+        kw |= {"num_cpus": cpus or os.cpu_count() or 1, "num_gpus": 0}
+        kw |= {"_node_ip_address": "127.0.0.1"}
+    # a local Ray stopped half-started leaves its agents behind: Ctrl-C waits for the start
+    # (a second one does not); ray.init makes SIGTERM exit the driver, and the handler it
+    # replaces (the generator's: end like Ctrl-C) comes back afterwards
+    with _deferred_signals(address == "local") as got:
+        try:
+            ray.init(address=address, **kw)
+        except (ConnectionError, TimeoutError, ValueError, RuntimeError) as exc:
+            raise RtctlError(
+                f"--ray {address}: no Ray cluster there ({_one_line(exc)}); start one with "
+                "`ray start --head`, or use --ray local"
+            ) from None
+    if got:
+        ray.shutdown()
+        raise KeyboardInterrupt
+    return False
+
+
+@contextlib.contextmanager
+def _deferred_signals(defer: bool) -> Iterator[list[int]]:
+    """With ``defer`` (and in the main thread), SIGINT and SIGTERM inside the block are noted
+    in the yielded list, a second one raises KeyboardInterrupt at once; without, they act as
+    before. Either way SIGINT's and SIGTERM's handlers are put back afterwards."""
+    got: list[int] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield got
+        return
+    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+
+    def note(signum: int, frame: object) -> None:
+        got.append(signum)
+        if len(got) > 1:
+            raise KeyboardInterrupt
+
+    if defer:
+        for s in before:
+            signal.signal(s, note)
+    try:
+        yield got
+    finally:
+        for s, h in before.items():
+            if h is not None:
+                signal.signal(s, h)

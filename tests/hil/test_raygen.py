@@ -161,6 +161,15 @@ def test_mmc_on_two_nodes_equals_local_workers(cluster, local_mmc, tmp_path, cap
 
 @needs_ray
 @pytest.mark.slow
+def test_the_cli_takes_a_cluster_address(cluster, local_mmc, tmp_path, capsys, deadline):
+    argv = ["generate", "--n", "4", "--shard-size", "2", "--seed", "3", "--out", str(tmp_path)]
+    assert main([*argv, "--ray", cluster.address, "--quiet"]) == 0
+    assert "4 trajectories in 2 shards" in capsys.readouterr().out
+    _same_shards(local_mmc, tmp_path)
+
+
+@needs_ray
+@pytest.mark.slow
 def test_operator_data_on_two_nodes_equals_local_workers(cluster, tmp_path, deadline):
     from hil.opdata import OperatorDataConfig, generate
 

@@ -244,7 +244,10 @@ class Connection:
                     record_s += time.perf_counter() - t
                     finished += rec["count"]
                 if on_progress is not None:
-                    snap = ray.get(counter.snapshot.remote())
+                    try:
+                        snap = ray.get(counter.snapshot.remote(), timeout=10)
+                    except ray.exceptions.RayError:  # the counter is gone: whole shards only
+                        snap = {}
                     live = sum(
                         n
                         for i, (a, n) in snap.items()

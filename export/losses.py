@@ -23,6 +23,7 @@ from dataclasses import asdict, dataclass
 import torch
 
 from export.model import RobotTrajectron, gaussian_log_prob, goal_features, standardise
+from export.windows import GOAL_LABEL
 
 
 @dataclass(frozen=True)
@@ -44,6 +45,9 @@ class LossConfig:
     prior_nll: float = 0.0
     ml_mse: float = 0.0
     ml_feedback: str = "sample"
+    #: Weight of the goal classifier's cross-entropy (``rt.goal_input``; the goal encoder's
+    #: scores against the goal the operator aims at, on operator windows; 0 = off).
+    goal_ce: float = 0.0
 
     def beta(self, it: int) -> float:
         """KL weight at iteration ``it``."""
@@ -76,7 +80,9 @@ def rt_loss(
     x_st, mask, present, _ = standardise(history, mc)
     y = future_velocity_units(future, history, mc.scale, mc.dt)  # labels (B, T, 3)
     y_st = y / y.new_tensor(mc.std[3:6])
-    h_x = model.encode(x_st, mask, goal_features(history, mc))
+    goals = goal_features(history, mc)
+    goal_logits: list[torch.Tensor] = []
+    h_x = model.encode(x_st, mask, goals, goal_logits)
     clip = cfg.logit_clip(it)
     p_lg = torch.clamp(model.prior_logits(h_x), -clip, clip)
     q_lg = torch.clamp(model.posterior_logits(h_x, y_st, present), -clip, clip)
@@ -116,6 +122,15 @@ def rt_loss(
         ml = ((a_ml - y) ** 2).mean()
         loss = loss + cfg.ml_mse * ml
         terms["ml_mse"] = ml.item()
+    if cfg.goal_ce and goal_logits and history.shape[-1] > GOAL_LABEL:
+        # the goal encoder's scores as a classifier of the goal the operator aims at now
+        label = history[:, -1, GOAL_LABEL]
+        known = (label >= 0) & (goals[1].sum(-1) > 0.5)
+        if bool(known.any()):
+            lg = torch.log_softmax(goal_logits[0][known], -1)
+            ce = -lg.gather(1, label[known].long()[:, None]).mean()
+            loss = loss + cfg.goal_ce * ce
+            terms["goal_ce"] = ce.item()
     terms["loss"] = loss.item()
     return loss, terms
 

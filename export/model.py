@@ -19,7 +19,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from rtctl.errors import ConfigError
-from rtctl.features import HISTORY, HORIZON, INPUT_DIM, MODEL_DT, STATE_DIM
+from rtctl.features import GOAL_SLOTS, HISTORY, HORIZON, INPUT_DIM, MODEL_DT, STATE_DIM
 
 LOG_2PI = math.log(2 * math.pi)
 
@@ -125,15 +125,17 @@ def standardise(
 def goal_features(history: torch.Tensor, cfg: RTConfig) -> tuple[torch.Tensor, torch.Tensor]:
     """The goal candidates a window carries, relative to the present position.
 
-    ``history (B, H, 13 + 3 M)``: channels ``13 + 3 m : 16 + 3 m`` of the present (last)
-    frame hold candidate ``m``'s position [m], base frame, NaN for an empty slot
-    (:data:`export.windows.FRAME_DIM`). Returns ``g_st (B, M, 3)`` = ``(g - p) / 0.2 m`` (the
+    ``history (B, H, 13 + 3 M [+ 1])``: channels ``13 + 3 m : 16 + 3 m`` of the present (last)
+    frame hold candidate ``m``'s position [m], base frame, NaN for an empty slot, ``M`` =
+    :data:`rtctl.features.GOAL_SLOTS` (or 0) (:data:`export.windows.FRAME_DIM`; a last, goal
+    label channel is not read). Returns ``g_st (B, M, 3)`` = ``(g - p) / 0.2 m`` (the
     scale of the standardised positions; 0 for empty slots) and ``g_mask (B, M)`` (1 = a
     candidate). A history without goal channels has ``M = 0``.
     """
     lo = STATE_DIM + INPUT_DIM
     B = history.shape[0]
-    g = history[:, -1, lo:].reshape(B, -1, 3)
+    g = history[:, -1, lo : lo + 3 * GOAL_SLOTS]
+    g = g[:, : 3 * (g.shape[-1] // 3)].reshape(B, -1, 3)
     rel = (g - history[:, -1, None, :3]) * (cfg.scale / cfg.std[0])
     mask = ~torch.isnan(rel[..., 0])
     return torch.nan_to_num(rel, nan=0.0), mask.to(rel.dtype)
@@ -239,6 +241,7 @@ class RobotTrajectron(nn.Module):
         x_st: torch.Tensor,
         mask: torch.Tensor,
         goals: tuple[torch.Tensor, torch.Tensor] | None = None,
+        logits_out: list | None = None,
     ) -> torch.Tensor:
         """History encoding ``(B, enc_hidden)``: the LSTM state after the last valid frame,
         with ``cfg.goal_input`` and ``goals`` (:func:`goal_features`) the goal context added.
@@ -248,20 +251,30 @@ class RobotTrajectron(nn.Module):
         """
         h, _ = masked_lstm(self.hist_cell, x_st, mask)
         if self.cfg.goal_input and goals is not None:
-            h = self.fuse_goals(h, *goals)
+            h = self.fuse_goals(h, *goals, logits_out=logits_out)
         return F.dropout(h, self.cfg.enc_dropout, self.training)
 
-    def fuse_goals(self, h: torch.Tensor, g_st: torch.Tensor, g_mask: torch.Tensor) -> torch.Tensor:
+    def fuse_goals(
+        self,
+        h: torch.Tensor,
+        g_st: torch.Tensor,
+        g_mask: torch.Tensor,
+        logits_out: list | None = None,
+    ) -> torch.Tensor:
         """``h (B, E)`` plus the goal context: each candidate ``g_st (B, M, 3)`` is encoded
         with the history (``e_m = f(g_m, h)``), scored (``s_m = w . e_m``), and the
         softmax-weighted sum over the candidates of ``g_mask (B, M)`` is mapped back to
         ``E`` and added. Permutation-invariant over the candidates; no candidate: ``h``
         unchanged. A learned inverse planner: which cube the motion so far heads for, read
-        by the decoder and the prior."""
+        by the decoder and the prior. The scores are also the model's goal belief: with
+        ``loss.goal_ce`` trained on the goal the operator aims at, ``softmax(s)`` is a learned
+        posterior over the candidates (appended to ``logits_out`` when given)."""
         B, M, _ = g_st.shape
         e = self.goal_key(torch.cat((g_st, h[:, None].expand(B, M, h.shape[-1])), -1))
         s = self.goal_score(e)[..., 0]
         s = torch.where(g_mask > 0.5, s, torch.full_like(s, -1e4))
+        if logits_out is not None:
+            logits_out.append(s)
         a = torch.softmax(s, -1) * g_mask
         total = a.sum(-1, keepdim=True)
         a = a / torch.clamp(total, min=1e-6)

@@ -30,9 +30,13 @@ from rtctl.features import (
 
 CHUNK = 20
 #: Channels of a window frame: the state ``[p, v, a]`` (0:9), the operator's input frame
-#: (9:13), and the goal candidates (13:37, :data:`~rtctl.features.GOAL_SLOTS` positions [m],
-#: base frame, NaN = empty slot; the same in every frame of a window).
-FRAME_DIM = STATE_DIM + INPUT_DIM + 3 * GOAL_SLOTS
+#: (9:13), the goal candidates (13:37, :data:`~rtctl.features.GOAL_SLOTS` positions [m],
+#: base frame, NaN = empty slot; the same in every frame of a window) and, last
+#: (:data:`GOAL_LABEL`), the candidate the operator aims at in that frame (-1: unknown) -- a
+#: training target (``loss.goal_ce``), which no model reads as an input.
+FRAME_DIM = STATE_DIM + INPUT_DIM + 3 * GOAL_SLOTS + 1
+#: The goal-label channel of a frame.
+GOAL_LABEL = FRAME_DIM - 1
 _DEFAULT_V_MAX = next(f.default for f in fields(ControllerConfig) if f.name == "v_max")
 _TWIST_CODES = tuple(_STYLES.index(s) for s in TWIST_STYLES)
 
@@ -65,14 +69,29 @@ def goal_slots(ts: TrajectorySet, i: int) -> np.ndarray:
     return out.reshape(-1)
 
 
+def goal_labels(ts: TrajectorySet, i: int) -> np.ndarray:
+    """``(T_i,)`` the row of ``cubes`` trajectory ``i`` aims at, per source tick: its
+    ``goal_index``, then ``switch_goal`` from ``switch_tick`` on; -1 without those fields."""
+    lo, hi = int(ts.offsets[i]), int(ts.offsets[i + 1])
+    out = np.full(hi - lo, -1.0)
+    e = ts.extras
+    if "goal_index" in e and "cubes" in e:
+        out[:] = float(e["goal_index"][i])
+        if "switch_tick" in e and int(e["switch_tick"][i]) >= 0:
+            out[int(e["switch_tick"][i]) :] = float(e["switch_goal"][i])
+    return out
+
+
 def trajectory_frames(ts: TrajectorySet, i: int, phase: int = 0) -> np.ndarray:
-    """Model-rate frames ``(L, 37)`` of trajectory ``i`` at ``phase``: the states of
-    :func:`rtctl.features.state_sequence` on the decimated positions, the input frames
-    (:func:`input_frames`) of the same ticks and the goal candidates (:func:`goal_slots`)."""
+    """Model-rate frames ``(L, 38)`` of trajectory ``i`` at ``phase`` (:data:`FRAME_DIM`):
+    the states of :func:`rtctl.features.state_sequence` on the decimated positions, the input
+    frames (:func:`input_frames`) of the same ticks, the goal candidates (:func:`goal_slots`)
+    and the goal labels (:func:`goal_labels`)."""
     s = state_sequence(decimate(ts.positions(i), ts.frequency_hz, phase=phase))
     u = decimate(input_frames(ts, i), ts.frequency_hz, phase=phase)
     g = np.broadcast_to(goal_slots(ts, i), (s.shape[0], 3 * GOAL_SLOTS))
-    return np.concatenate((s, u, g), axis=1)
+    lab = decimate(goal_labels(ts, i)[:, None], ts.frequency_hz, phase=phase)
+    return np.concatenate((s, u, g, lab), axis=1)
 
 
 @dataclass(frozen=True)
@@ -80,7 +99,7 @@ class Windows:
     """A batch of evaluation windows.
 
     Attributes:
-        history: ``(B, 8, 37)`` frames (:data:`FRAME_DIM`): states ``[p, v, a]`` (SI), the
+        history: ``(B, 8, 38)`` frames (:data:`FRAME_DIM`): states ``[p, v, a]`` (SI), the
             operator's input frame (:func:`rtctl.features.input_frame`; zeros where no input
             is known) and the goal candidates, left-padded with NaN. Models and baselines read
             ``[..., :9]``; a model trained with ``RTConfig.user_input`` also the input, one

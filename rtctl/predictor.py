@@ -36,6 +36,7 @@ import numpy as np
 
 from rtctl.errors import ConfigError, PredictorInputError
 from rtctl.features import (
+    GOAL_SLOTS,
     HISTORY,
     HORIZON,
     INPUT_DIM,
@@ -472,8 +473,9 @@ class Predictor:
         feed = {"history": x, "mask": mask}
         if self.goal_input:
             B, lo = states.shape[0], STATE_DIM + INPUT_DIM
-            if goals is None:
-                goals = states[:, -1, lo:].reshape(B, -1, 3)
+            if goals is None:  # a training window's goal channels (a label may follow them)
+                width = 3 * ((states.shape[-1] - lo) // 3)
+                goals = states[:, -1, lo : lo + min(width, 3 * GOAL_SLOTS)].reshape(B, -1, 3)
             g = np.asarray(goals, dtype=np.float64).reshape(B, -1, 3)
             if g.shape[1] == 0:  # none known: one empty slot (the graph's softmax needs one)
                 g = np.full((B, 1, 3), np.nan)

@@ -11,10 +11,11 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("onnx")
 
 from export import checkpoint  # noqa: E402
+from export import train as training  # noqa: E402
 from export.model import RobotTrajectron, RTConfig  # noqa: E402
 from export.onnx import export  # noqa: E402
 from export.train import TrainConfig, hide_inputs, train  # noqa: E402
-from export.windows import chunk_windows, input_frames  # noqa: E402
+from export.windows import FRAME_DIM, chunk_windows, input_frames  # noqa: E402
 from rtctl import Controller, ControllerConfig, data  # noqa: E402
 from rtctl.errors import PredictorInputError  # noqa: E402
 from rtctl.features import decimate, input_frame, input_sequence  # noqa: E402
@@ -88,7 +89,7 @@ def test_the_exported_graph_reads_the_inputs_as_pytorch_does(ops, tmp_path):
     p = Predictor(tmp_path / "m.onnx")
     assert p.user_input and p.metadata["rtctl.user_input"] == "1"
     w = chunk_windows(ts, present=5)
-    assert w.history.shape[-1] == 37 and np.all(w.history[:, -1, 12] == 1)
+    assert w.history.shape[-1] == FRAME_DIM and np.all(w.history[:, -1, 12] == 1)
     ref = model.predict(torch.from_numpy(w.history.astype(np.float32)), mode="modes")
     bp = p.decode(p.encode_states(w.history))
     assert np.abs(bp.modes[:, :, :12] - ref["pos"].numpy()).max() <= 1e-5
@@ -215,3 +216,28 @@ def test_training_hides_the_configured_share_of_goals():
     hidden = np.isnan(out[:, -1, 13:]).all(-1)
     assert 0.27 < hidden.mean() < 0.33
     np.testing.assert_array_equal(out[..., :13], h[..., :13])
+
+
+def test_the_goal_label_follows_a_switch_and_trains_the_goal_scores(ops, tmp_path):
+    d, ts = ops
+    from export.windows import GOAL_LABEL, goal_labels
+
+    ts2 = data.TrajectorySet(ts.ee, ts.offsets, ts.target, ts.frequency_hz, dict(ts.extras))
+    n = len(ts2)
+    ts2.extras["goal_index"] = np.zeros(n, np.int64)
+    ts2.extras["switch_goal"] = np.full(n, 2, np.int64)
+    ts2.extras["switch_tick"] = np.where(np.arange(n) % 2 == 0, 30, -1).astype(np.int64)
+    lab = goal_labels(ts2, 0)
+    assert (lab[:30] == 0).all() and (lab[30:] == 2).all()
+    assert (goal_labels(ts2, 1) == 0).all()
+    assert (goal_labels(ts, 0) == -1).all()  # no goal fields: unknown
+    w = chunk_windows(ts2)
+    assert set(np.unique(w.history[:, -1, GOAL_LABEL])) <= {0.0, 2.0}
+    data.write_npz(tmp_path / "g.npz", ts2)
+    grown = RTConfig(K=1, absolute_position=True, user_input=True, goal_input=True)
+    cfg = training.apply_overrides(
+        TrainConfig(epochs=3, batch_size=16, threads=1, rt=grown), ["loss.goal_ce=1.0"]
+    )
+    rec = train(tmp_path / "g.npz", tmp_path / "run", cfg, progress=False)
+    ce = [e["train"]["goal_ce"] for e in rec["epochs"]]
+    assert ce[-1] < ce[0]  # the scores learn which cube the motion heads for

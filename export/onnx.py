@@ -49,6 +49,7 @@ from rtctl.predictor import (
     ENCODER_INPUTS,
     ENCODER_OUTPUTS,
     GOAL_INPUTS,
+    GOAL_OUTPUTS,
     GRAPH_VERSION,
     HEADS_INPUTS,
     HEADS_OUTPUTS,
@@ -114,13 +115,17 @@ class _Encoder(nn.Module):
             x_st = torch.cat((x_st, user), -1)
         x_st = torch.where(valid, x_st, torch.zeros_like(x_st))
         h_x = self.encode(x_st, mask)
+        probs_g = None
         if cfg.goal_input and goals is not None and goal_mask is not None:
             # candidates relative to the present position, as export.model.goal_features
             g_st = (goals - origin_u[:, None] / cfg.scale) * (cfg.scale / cfg.std[0])
             g_st = g_st * (goal_mask[..., None] > 0.5).to(g_st.dtype)
-            h_x = m.fuse_goals(h_x, g_st, goal_mask)
+            logits: list[torch.Tensor] = []
+            h_x = m.fuse_goals(h_x, g_st, goal_mask, logits)
+            probs_g = torch.softmax(logits[0], -1) * goal_mask
         probs = torch.softmax(m.prior_logits(h_x), -1)
-        return probs, h_x, x_st[:, -1], origin_u / cfg.scale
+        out = (probs, h_x, x_st[:, -1], origin_u / cfg.scale)
+        return out if probs_g is None else (*out, probs_g)
 
 
 class _Sampler(nn.Module):
@@ -339,7 +344,9 @@ def _trace(model: RobotTrajectron, horizon: int, decode_chunk: int, opset: int) 
         enc_args += (torch.zeros(B, 4, 3), torch.ones(B, 4))
         enc_inputs += GOAL_INPUTS
         dyn |= {n: {0: "batch", 1: "goals"} for n in GOAL_INPUTS}
-    enc = _to_onnx(_Encoder(model).eval(), enc_args, enc_inputs, ENCODER_OUTPUTS, dyn, opset)
+    enc_outputs = ENCODER_OUTPUTS + GOAL_OUTPUTS * cfg.goal_input
+    dyn |= {n: {0: "batch", 1: "goals"} for n in GOAL_OUTPUTS}
+    enc = _to_onnx(_Encoder(model).eval(), enc_args, enc_inputs, enc_outputs, dyn, opset)
     S_args = (
         torch.zeros(B, cfg.enc_hidden),
         torch.zeros(B, cfg.input_dim),
@@ -408,14 +415,15 @@ def _merge(graphs: list):
         )
     ]
     link = [(n, n) for n in ("h_x", "present", "origin")]
+    enc_out = [o.name for o in enc.graph.output]  # the encoder's, goal_probs included if any
     proto = onnx.compose.merge_models(
         parts[0],
         parts[1],
         io_map=link,
-        outputs=list(ENCODER_OUTPUTS + DECODER_OUTPUTS),
+        outputs=enc_out + list(DECODER_OUTPUTS),
         producer_name="rtctl",
     )
-    outputs = list(ENCODER_OUTPUTS + DECODER_OUTPUTS)
+    outputs = enc_out + list(DECODER_OUTPUTS)
     for part, names, links in (
         (parts[2], SAMPLER_OUTPUTS, link),
         (parts[3], START_OUTPUTS, link[:2]),

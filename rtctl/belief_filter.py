@@ -70,8 +70,17 @@ class BeliefFilterConfig:
     hazard: float = 0.008712
     outlier: float = 1.195e-06
     repeat: float = 0.518
+    #: Which goal map is the RT evidence: ``"grid"`` (the table-plane map of the predicted
+    #: trajectory, :mod:`rtctl.goals`) or ``"learned"`` (a goal-aware model's own posterior
+    #: over the goals, :attr:`rtctl.belief.RTBelief.learned`; the grid map where the model
+    #: has none).
+    evidence: str = "grid"
 
     def __post_init__(self) -> None:
+        if self.evidence not in ("grid", "learned"):
+            raise ConfigError(
+                f"BeliefFilterConfig.evidence={self.evidence!r}; expected 'grid' or 'learned'"
+            )
         for name in ("alpha", "beta", "beta_xy"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
@@ -200,9 +209,12 @@ class FilterBelief:
             effects = self._inner_effects()
             if effects != self._effects:  # a new goal map took effect on this step
                 self._effects = effects
-                est = self.inner.estimate
+                scores = self.inner.estimate.probs
+                learned = getattr(self.inner, "learned", None)
+                if cfg.evidence == "learned" and learned is not None:
+                    scores = learned
                 if self._pressed and cfg.alpha > 0 and b is not None and len(b) > 1:
-                    b = pool(b, map_loglik(est.probs, cfg.alpha, cfg.outlier))
+                    b = pool(b, map_loglik(scores, cfg.alpha, cfg.outlier))
                     self.updates += 1
             self._sync()
         self.probs = b

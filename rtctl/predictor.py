@@ -54,6 +54,9 @@ ENCODER_INPUTS = ("history", "mask")
 #: The encoder's further inputs in a graph with ``rtctl.goal_input`` = 1: ``goals (B, M, 3)``
 #: [m] base frame, ``goal_mask (B, M)`` 1 = a candidate (``M`` any number).
 GOAL_INPUTS = ("goals", "goal_mask")
+#: ... and its further output: ``goal_probs (B, M)``, the model's own posterior over the
+#: candidates (the goal encoder's softmax; 0 on empty slots).
+GOAL_OUTPUTS = ("goal_probs",)
 ENCODER_OUTPUTS = ("prior_probs", "h_x", "present", "origin")
 DECODER_INPUTS = ("h_x", "present", "origin", "z")
 DECODER_OUTPUTS = ("positions", "velocity_mean", "velocity_chol", "position_cov")
@@ -196,12 +199,15 @@ def _check_graph(path: Path, graph: Any, facts: dict[str, Any]) -> None:
 
 @dataclass(frozen=True)
 class Encoding:
-    """Encoder output for ``B`` histories: ``probs (B, K)`` p(z|x) and the decoder's inputs."""
+    """Encoder output for ``B`` histories: ``probs (B, K)`` p(z|x), the decoder's inputs and,
+    from a graph with :attr:`Predictor.goal_input`, ``goal_probs (B, M)``: the model's
+    posterior over the goal candidates given (``None`` otherwise)."""
 
     probs: np.ndarray
     h_x: np.ndarray
     present: np.ndarray
     origin: np.ndarray
+    goal_probs: np.ndarray | None = None
 
     def __len__(self) -> int:
         return self.probs.shape[0]
@@ -379,7 +385,8 @@ class Predictor:
         prov = ["CPUExecutionProvider"]
         self._enc = ort.InferenceSession(
             ex.extract_model(
-                list(ENCODER_INPUTS + GOAL_INPUTS * self.goal_input), list(ENCODER_OUTPUTS)
+                list(ENCODER_INPUTS + GOAL_INPUTS * self.goal_input),
+                list(ENCODER_OUTPUTS + GOAL_OUTPUTS * self.goal_input),
             ).SerializeToString(),
             opts,
             providers=prov,
@@ -482,8 +489,8 @@ class Predictor:
             ok = np.asarray(np.isfinite(g).all(-1))
             feed["goals"] = np.where(ok[..., None], g, 0.0).astype(np.float32)
             feed["goal_mask"] = ok.astype(np.float32)
-        probs, h_x, present, origin = self._enc.run(None, feed)
-        return Encoding(probs, h_x, present, origin)
+        out = self._enc.run(None, feed)
+        return Encoding(out[0], out[1], out[2], out[3], out[4] if self.goal_input else None)
 
     def encode(
         self,

@@ -49,7 +49,7 @@ def batch(evs: list[Evidence]) -> Batch:
     active = np.zeros((N, T), bool)
     held = np.zeros((N, T), bool)
     effect = np.zeros((N, T), bool)
-    arr = {k: np.zeros((N, T, G)) for k in ("cos3", "cosxy", "grid", "analytic")}
+    arr = {k: np.zeros((N, T, G)) for k in ("cos3", "cosxy", "grid", "analytic", "learned")}
     for i, e in enumerate(evs):
         n, g = len(e.truth), e.G
         live[i, :n], gm[i, :g] = True, True
@@ -59,7 +59,7 @@ def batch(evs: list[Evidence]) -> Batch:
             arr[k][i, :n, :g] = getattr(e, k)
     return Batch(
         live, gm, gm.sum(1), truth, active, held, effect, arr["cos3"], arr["cosxy"],
-        {"grid": arr["grid"], "analytic": arr["analytic"]},
+        {"grid": arr["grid"], "analytic": arr["analytic"], "learned": arr["learned"]},
     )  # fmt: skip
 
 

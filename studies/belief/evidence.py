@@ -68,6 +68,8 @@ class Evidence:
         effect: ``(T,)`` a new RT prediction took effect during the tick.
         grid, analytic: ``(T, G)`` that prediction's goal scores (the controller's grid map;
             the analytic map of the same prediction); zero where no prediction took effect.
+        learned: ``(T, G)`` a goal-aware model's own posterior over the goals of that
+            prediction (:attr:`rtctl.belief.RTBelief.learned`); zero for a model without.
         rt: ``(T, G)`` the controller's RT belief after each tick (unnormalised grid scores).
         maxent: ``(T, G)`` the controller's MaxEnt belief (state-updating).
     """
@@ -81,6 +83,7 @@ class Evidence:
     effect: np.ndarray
     grid: np.ndarray
     analytic: np.ndarray
+    learned: np.ndarray
     rt: np.ndarray
     maxent: np.ndarray
 
@@ -98,7 +101,7 @@ def evidence(trial: Trial, predictor, cfg) -> Evidence:
 
     T, G = len(trial.path), len(trial.cubes)
     rt = RTBelief(predictor, trial.cubes, cfg)
-    grid, analytic = np.zeros((T, G)), np.zeros((T, G))
+    grid, analytic, learned = np.zeros((T, G)), np.zeros((T, G)), np.zeros((T, G))
     effect = np.zeros(T, dtype=bool)
     seen = [0]
     ana = GoalConfig(method="analytic")
@@ -109,6 +112,8 @@ def evidence(trial: Trial, predictor, cfg) -> Evidence:
             assert rt.estimate is not None
             effect[t] = True
             grid[t] = rt.estimate.probs
+            if rt.learned is not None:
+                learned[t] = rt.learned
             # the same prediction's analytic map (study only: the controller computes one map)
             analytic[t] = goals_from_prediction(rt._pred, trial.cubes, ana).probs
 
@@ -121,5 +126,6 @@ def evidence(trial: Trial, predictor, cfg) -> Evidence:
     held = np.zeros(T, dtype=bool)
     held[1:] = np.all(v[1:] == v[:-1], axis=1)
     return Evidence(
-        trial, trial.truth(), active, held, cos3, cosxy, effect, grid, analytic, rt_probs, maxent
-    )
+        trial, trial.truth(), active, held, cos3, cosxy, effect, grid, analytic, learned,
+        rt_probs, maxent,
+    )  # fmt: skip

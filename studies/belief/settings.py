@@ -59,6 +59,10 @@ VARIANTS: dict[str, dict[str, object]] = {
     "filter_motion": {"map": None, "fixed": {"alpha": 0.0}},
     "filter_rt_only": {"map": "grid", "fixed": {"beta": 0.0, "beta_xy": 0.0}},
     "filter_analytic": {"map": "analytic", "fixed": {}},
+    # a goal-aware model's own posterior as the RT evidence (BeliefFilterConfig(evidence=
+    # "learned")); with a model that reads no goals its map is all zero (uniform)
+    "filter_learned": {"map": "learned", "fixed": {}},
+    "filter_learned_only": {"map": "learned", "fixed": {"beta": 0.0, "beta_xy": 0.0}},
     "filter_no_xy": {"map": "grid", "fixed": {"beta_xy": 0.0}},
     "filter_no_hazard": {"map": "grid", "fixed": {"hazard": 0.0}},
     "filter_no_repeat": {"map": "grid", "fixed": {"repeat": 1.0}},

@@ -175,6 +175,19 @@ def test_the_exported_graph_reads_the_goal_candidates_as_pytorch_does(ops, tmp_p
     np.testing.assert_allclose(a, got[0], atol=1e-5)
     b = p.decode(p.encode(pos, u, cubes[::-1])).modes[0]
     np.testing.assert_allclose(a, b, atol=1e-5)
+    # the model's own goal posterior: over the given cubes, as torch's goal scores say
+    enc = p.encode(pos, u, cubes)
+    assert enc.goal_probs is not None and enc.goal_probs.shape == (1, len(cubes))
+    np.testing.assert_allclose(enc.goal_probs.sum(), 1.0, atol=1e-6)
+    from export.model import goal_features, standardise
+
+    x = torch.from_numpy(w.history[:1].astype(np.float32))
+    logits: list = []
+    with torch.no_grad():
+        x_st, mask, _, _ = standardise(x, model.cfg)
+        model.encode(x_st, mask, goal_features(x, model.cfg), logits)
+    want = torch.softmax(logits[0], -1)[0, : len(cubes)].numpy()
+    np.testing.assert_allclose(enc.goal_probs[0], want, atol=1e-5)
     none = p.decode(p.encode(pos, u, None)).modes[0]
     moved = p.decode(p.encode(pos, u, cubes + [0.2, -0.1, 0.0])).modes[0]
     assert np.abs(none - a).max() > 1e-4 and np.abs(moved - a).max() > 1e-4

@@ -1,6 +1,7 @@
 """The recursive Bayes goal filter (rtctl.belief_filter) and the confidence goal-weight rule."""
 
 import math
+import types
 
 import numpy as np
 import pytest
@@ -196,3 +197,36 @@ def test_motion_only_filter_under_the_maxent_law_is_deterministic():
         assert np.array_equal(x.joint_velocity, y.joint_velocity)
         assert np.array_equal(x.goal_probs, y.goal_probs)
     assert oa[-1].goal_probs.max() > 0.25  # it learned something
+
+
+class _Inner:
+    """A stand-in RT belief: a new map takes effect on every step, grid and learned disagree."""
+
+    def __init__(self, grid, learned):
+        self.estimate = types.SimpleNamespace(probs=np.asarray(grid, float))
+        self.learned = np.asarray(learned, float)
+        self.effects, self.prediction, self.n_pred = 0, None, 0
+
+    def reset(self, x0, goals):
+        self.effects = 0
+
+    def set_goals(self, goals):
+        pass
+
+    def step(self, x, v_u, active, tick, sampled, history):
+        self.effects += 1
+
+
+def test_the_learned_evidence_pools_the_models_own_goal_posterior():
+    from rtctl.belief_filter import BeliefFilterConfig, FilterBelief
+
+    goals = np.array([[0.5, 0.2, 0.05], [0.5, -0.2, 0.05]])
+    for evidence, want in (("grid", 0), ("learned", 1)):
+        cfg = BeliefFilterConfig(alpha=1.0, beta=0.0, beta_xy=0.0, hazard=0.0, evidence=evidence)
+        f = FilterBelief(cfg, goals, _Inner([0.9, 0.1], [0.1, 0.9]))
+        f.reset(np.zeros(3), goals)
+        for _ in range(3):
+            f.step(np.zeros(3), np.array([0.1, 0.0, 0.0]), True, True, True, None)
+        assert int(np.argmax(f.probs)) == want and f.probs.max() > 0.95
+    with pytest.raises(ConfigError, match="evidence='map'; expected 'grid' or 'learned'"):
+        BeliefFilterConfig(evidence="map")

@@ -1,15 +1,21 @@
-"""``Controller.step()`` latency at 250 Hz, split by what the step did.
+"""``Controller.step()`` latency at a control rate, split by what the step did.
 
-    python -m benchmarks.bench_step --model models/rt-traj100k.onnx \
-        --checkpoint models/rt-traj100k.pt --steps 100000 --out results/bench_step.json
+    python -m benchmarks.bench_step --rate 250 --steps 100000 --out results/bench_step.json
+    python -m benchmarks.bench_step --rate 1000 --steps 200000 --torch-steps 0 \
+        --out results/bench_step_1000.json [--paced]
 
 The controller drives pure kinematics (q += dq * dt) with seeded six-button presses that change
-every 0.5 s, reset to home every 8 s. Step kinds, known from the step index (the schedule is by
-construction): ``plain``; ``encode`` (history sample + encoder); ``decode`` (one of the
-``decode_parts`` steps the decoder's work is spread over); ``goals`` (goal inference, the new
-belief takes effect); ``sample`` (a history sample on a non-prediction tick). Reported per kind:
-count, p50 / p99 / max [us] of ``StepOutput.compute_us``, and ``prediction_tick`` = all steps that
-carry model work. The same loop then runs with the PyTorch model (eager, 1 thread, the whole
+every 0.5 s, reset to home every 8 s. Step kinds, from what the belief reports it did
+(``RTBelief.work``) and the step index: ``plain``; ``sample`` (a history sample, no model
+work); ``encode`` (the encoder; with the coarse split also that tick's history sample);
+``decode`` (one decoder part); ``goals`` (goal inference or, with the fine split, one of its
+parts; the last takes effect). Reported per kind: count, p50 / p99 / p99.9 / max [us] of
+``StepOutput.compute_us``; ``prediction_tick`` = all steps that carry model work, ``work`` =
+those and the history samples; ``ratio_to_plain``: their p99 and p99.9 over the plain step's.
+Beside them, from the same run, the fixed-work floor of :mod:`benchmarks.latency_floor` (the
+same small-numpy workload, back to back and paced at the rate). ``--paced`` runs the steps on
+the rate's clock (sleep, then spin to each deadline, as ``hil.run --realtime``) instead of back
+to back. At 250 Hz the same loop then runs with the PyTorch model (eager, 1 thread, the whole
 decode on one step) in place of onnxruntime; the ratio is of the model work per prediction
 (encode + decode + goals steps, each less the plain-step median), p50.
 """
@@ -77,8 +83,13 @@ class TorchPredictor:
         return BatchPrediction(self, enc, arrays)  # type: ignore[arg-type]
 
 
+KINDS = ("plain", "sample", "encode", "decode", "goals")
+WORK = ("encode", "decode", "goals")
+
+
 def kinds(cfg, steps_since_reset: np.ndarray) -> np.ndarray:
-    """The kind of every step from its index since the last reset."""
+    """The kind of every step of the coarse split from its index since the last reset (for
+    beliefs that do not report their work)."""
     spt, pe, parts = cfg.steps_per_tick, cfg.predict_every, cfg.decode_parts
     k = steps_since_reset
     tick = k % spt == 0
@@ -92,44 +103,80 @@ def kinds(cfg, steps_since_reset: np.ndarray) -> np.ndarray:
     return out
 
 
-def run(ctl, steps: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+def run(ctl, steps: int, seed: int, paced: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """``compute_us`` of every step and its kind (module docstring)."""
+    import time
+
     from rtctl.limits import Q_READY
     from rtctl.progress import Progress
 
     rng = np.random.default_rng(seed)
     q0 = np.array(Q_READY, float)
-    us, since = np.empty(steps), np.empty(steps, dtype=np.int64)
+    us, kind = np.empty(steps), np.empty(steps, dtype=object)
     period = round(8 * ctl.cfg.rate_hz)
-    bar = Progress(steps, desc=f"step {ctl.cfg.mode}", unit="step")
+    every = max(1, round(0.5 * ctl.cfg.rate_hz))
+    spt = ctl.cfg.steps_per_tick
+    reports = hasattr(ctl.belief, "work")
+    fallback = None if reports else kinds(ctl.cfg, np.arange(period))
+    bar = Progress(steps, desc=f"step {ctl.cfg.mode} @ {ctl.cfg.rate_hz:g} Hz", unit="step")
+    t_next, dt = time.monotonic(), ctl.dt
     for i in range(steps):
         if i % period == 0:
             q, dq = q0.copy(), np.zeros(7)
             ctl.reset(q)
             buttons = np.array([1, 0, -1])
-        if i % 125 == 0:
+        if i % every == 0:
             buttons = np.where(rng.random(3) < 0.7, np.array([1, 0, -1]), rng.integers(-1, 2, 3))
+        if paced:  # sleep until 500 us before the deadline, then spin (hil.run --realtime)
+            t_next += dt
+            gap = t_next - time.monotonic()
+            if gap > 5e-4:
+                time.sleep(gap - 5e-4)
+            while time.monotonic() < t_next:
+                pass
         out = ctl.step(q, dq, buttons)
         dq = out.joint_velocity
         q = q + dq * ctl.dt
-        us[i], since[i] = out.compute_us, out.step
+        us[i] = out.compute_us
+        if fallback is not None:
+            kind[i] = fallback[out.step % period]
+        else:
+            w = ctl.belief.work
+            kind[i] = w if w else ("sample" if out.step % spt == 0 else "plain")
         bar.update()
     bar.close()
-    return us, since
+    return us, kind
+
+
+def _pct(a: np.ndarray) -> dict:
+    return {
+        "count": int(a.size),
+        "p50_us": round(float(np.percentile(a, 50)), 1),
+        "p99_us": round(float(np.percentile(a, 99)), 1),
+        "p99.9_us": round(float(np.percentile(a, 99.9)), 1),
+        "max_us": round(float(a.max()), 1),
+    }
 
 
 def summarise(us: np.ndarray, kind: np.ndarray) -> dict:
     res = {}
-    masks = {k: kind == k for k in ("plain", "sample", "encode", "decode", "goals")}
-    masks["prediction_tick"] = np.isin(kind, ("encode", "decode", "goals"))
+    masks = {k: kind == k for k in KINDS}
+    masks["prediction_tick"] = np.isin(kind, WORK)
+    masks["work"] = np.isin(kind, (*WORK, "sample"))
     for k, mask in masks.items():
         a = us[mask]
         if a.size:
-            res[k] = {
-                "count": int(a.size),
-                "p50_us": round(float(np.percentile(a, 50)), 1),
-                "p99_us": round(float(np.percentile(a, 99)), 1),
-                "max_us": round(float(a.max()), 1),
+            res[k] = _pct(a)
+    if "plain" in res:
+        p = res["plain"]
+        res["ratio_to_plain"] = {
+            k: {
+                "p99": round(res[k]["p99_us"] / p["p99_us"], 3),
+                "p99.9": round(res[k]["p99.9_us"] / p["p99.9_us"], 3),
             }
+            for k in (*KINDS[1:], "prediction_tick", "work")
+            if k in res
+        }
     return res
 
 
@@ -148,8 +195,11 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--model", default="models/rt-traj100k.onnx")
     ap.add_argument("--checkpoint", default="models/rt-traj100k.pt")
+    ap.add_argument("--rate", type=float, default=250.0, help="control rate [Hz]")
     ap.add_argument("--steps", type=int, default=100_000)
-    ap.add_argument("--torch-steps", type=int, default=20_000)
+    ap.add_argument("--torch-steps", type=int, default=20_000, help="0: no PyTorch run")
+    ap.add_argument("--floor-reps", type=int, default=20_000, help="0: no fixed-work floor")
+    ap.add_argument("--paced", action="store_true", help="steps on the rate's clock")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="results/bench_step.json")
     args = ap.parse_args(argv)
@@ -157,49 +207,73 @@ def main(argv: list[str] | None = None) -> int:
     from rtctl import Controller, ControllerConfig
     from rtctl.config import PAPER_CUBES
 
-    cfg = ControllerConfig(rate_hz=250, mode="rt", model=args.model, goals=PAPER_CUBES)
+    cfg = ControllerConfig(rate_hz=args.rate, mode="rt", model=args.model, goals=PAPER_CUBES)
     ctl = Controller(cfg)
-    us, since = run(ctl, args.steps, args.seed)
-    ort = summarise(us, kinds(cfg, since))
+    us, kind = run(ctl, args.steps, args.seed, args.paced)
+    ort = summarise(us, kind)
     modes = {}
     for mode in ("teleop", "maxent"):
-        c = Controller(ControllerConfig(rate_hz=250, mode=mode, goals=PAPER_CUBES))
-        u2, s2 = run(c, args.steps // 5, args.seed)
-        modes[mode] = summarise(u2, kinds(cfg, s2))
-    tcfg = replace(cfg, decode_parts=1)
-    tctl = Controller(tcfg)
-    tctl.belief.predictor = TorchPredictor(args.model, args.checkpoint)  # type: ignore[attr-defined]
-    ut, st = run(tctl, args.torch_steps, args.seed)
-    tor = summarise(ut, kinds(tcfg, st))
-    ratio = {
-        "model_work_per_prediction": round(
-            model_work(tor, 1) / model_work(ort, cfg.decode_parts), 2
-        ),
-        "encode_step": round(tor["encode"]["p50_us"] / ort["encode"]["p50_us"], 2),
-    }
+        c = Controller(ControllerConfig(rate_hz=args.rate, mode=mode, goals=PAPER_CUBES))
+        u2, k2 = run(c, args.steps // 5, args.seed, args.paced)
+        modes[mode] = summarise(u2, k2)
+    floor = {}
+    if args.floor_reps:
+        from benchmarks.latency_floor import fixed_work
+
+        floor = {
+            "back_to_back": fixed_work(80, args.floor_reps, None),
+            f"paced_{args.rate:g}hz": fixed_work(80, args.floor_reps, args.rate),
+        }
+    b = ctl.belief
     result = {
         "benchmark": "bench_step",
         "command": "python -m benchmarks.bench_step " + " ".join(argv or []),
         "rate_hz": cfg.rate_hz,
+        "paced": args.paced,
         "steps": args.steps,
         "goal_modes": cfg.goal_modes,
-        "decode_parts": cfg.decode_parts,
+        "split": "fine" if cfg.fine_split else "coarse",
+        "decode_parts": getattr(b, "decode_parts", 0) or cfg.decode_parts,
+        "pipeline_steps": getattr(b, "pipeline_steps", None),
+        "goal_rows": cfg.goal_rows if cfg.fine_split else None,
         "onnxruntime": ort,
         "other_modes": modes,
-        "torch_eager": {"steps": args.torch_steps, **tor},
-        "torch_over_onnxruntime_p50": ratio,
-        "targets": {"plain_p99_us": 100, "prediction_tick_max_us": 1000},
+        "fixed_work_floor": floor,
+        "targets": {
+            "plain_p99_us": 100,
+            "prediction_tick_max_us": 1000,
+            "work_p99_over_plain_p99": 1.3,
+            "work_p99.9_over_plain_p99.9": 1.5,
+        },
         "machine": machine(),
     }
+    tables = [("onnxruntime", ort)]
+    if args.torch_steps:
+        tcfg = replace(cfg, decode_parts=1, split="coarse")
+        tctl = Controller(tcfg)
+        tctl.belief.predictor = TorchPredictor(args.model, args.checkpoint)  # type: ignore[attr-defined]
+        ut, kt = run(tctl, args.torch_steps, args.seed)
+        tor = summarise(ut, kt)
+        result["torch_eager"] = {"steps": args.torch_steps, **tor}
+        result["torch_over_onnxruntime_p50"] = {
+            "model_work_per_prediction": round(
+                model_work(tor, 1) / model_work(ort, result["decode_parts"]), 2
+            ),
+            "encode_step": round(tor["encode"]["p50_us"] / ort["encode"]["p50_us"], 2),
+        }
+        tables.append(("torch eager", tor))
     save_json(result, args.out)
-    for name, table in (("onnxruntime", ort), ("torch eager", tor)):
+    for name, table in tables:
         for k, v in table.items():
-            if isinstance(v, dict):
+            if isinstance(v, dict) and "count" in v:
                 print(
-                    f"{name:12s} {k:7s} n={v['count']:6d}  p50 {v['p50_us']:7.1f}  "
-                    f"p99 {v['p99_us']:7.1f}  max {v['max_us']:7.1f} us"
+                    f"{name:12s} {k:15s} n={v['count']:7d}  p50 {v['p50_us']:7.1f}  "
+                    f"p99 {v['p99_us']:7.1f}  p99.9 {v['p99.9_us']:7.1f}  max {v['max_us']:7.1f} us"
                 )
-    print(f"torch / onnxruntime (p50): {ratio} -> {args.out}")
+    print(f"ratio to plain: {ort.get('ratio_to_plain')}")
+    for k, v in floor.items():
+        print(f"fixed-work floor {k}: p50 {v['p50_us']}  p99 {v['p99_us']}  max {v['max_us']} us")
+    print(f"-> {args.out}")
     return 0
 
 

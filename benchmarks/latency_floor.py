@@ -35,6 +35,7 @@ def _pct(a: np.ndarray) -> dict:
     return {
         "p50_us": round(float(np.percentile(a, 50)), 2),
         "p99_us": round(float(np.percentile(a, 99)), 2),
+        "p99.9_us": round(float(np.percentile(a, 99.9)), 2),
         "max_us": round(float(a.max()), 2),
         "p99_over_p50": round(float(np.percentile(a, 99) / np.percentile(a, 50)), 3),
     }

@@ -26,7 +26,8 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-from rtctl.goals import fuse_step, goals_from_prediction, prepare
+from rtctl.errors import ConfigError
+from rtctl.goals import GoalJob, fuse_step, goal_parts, goals_from_prediction, prepare
 from rtctl.history import HistoryBuffer
 from rtctl.intent import MaxEntPredictor
 
@@ -103,28 +104,62 @@ class RTBelief:
     """The Robot Trajectron's belief, as a pipeline spread over consecutive control steps.
 
     Every ``predict_every`` history samples (with at least ``MIN_HISTORY`` positions and no
-    prediction in flight) a prediction starts: the encoder on that step, the decoder's parts
+    prediction in flight) a prediction starts. With the coarse split (``cfg.split``, the
+    default below 500 Hz): the encoder on that step, the decoder's parts
     (:meth:`rtctl.Predictor.decode_job`, ``decode_parts`` chunks of GRU steps) on the next
     ones, goal inference on the step after, when the new belief and most-likely trajectory take
-    effect. So no step carries more than one bounded share of the model work. Before the first
-    prediction the belief is the authors' initial ``0.01 / G`` per goal; a lone goal is
-    certain (``probs == [1]``) throughout.
+    effect. With the fine split (1 kHz): the encoder on the step after the sample, then one
+    GRU chunk per step (:attr:`decode_parts` = as many as the model's ``decode_chunk``
+    allows), then :class:`rtctl.goals.GoalJob`'s parts, the last one taking effect
+    (:attr:`pipeline_steps` steps after the sample in all). So no step carries more than one
+    bounded share of the model work. Before the first prediction the belief is the authors'
+    initial ``0.01 / G`` per goal; a lone goal is certain (``probs == [1]``) throughout.
+
+    Raises:
+        ConfigError: the fine split's steps do not fit between two predictions.
     """
+
+    _WORK = ("", "decode", "goals")
+    _WORK_FINE = ("", "encode", "decode", "goals")
 
     def __init__(self, predictor: Predictor, goals: np.ndarray, cfg: ControllerConfig) -> None:
         self.predictor = predictor
+        self.work = ""
         self.cfg = cfg
         self.goals = goals
         # the hook of rtctl.belief_filter: the latest goal map and how many have taken effect
         self.effects = 0
         self.estimate: GoalEstimate | None = None
+        #: a goal-aware model's posterior over the goals (``(G,)``, from the encoding of the
+        #: latest prediction to take effect; ``None``: the model reads no goals)
+        self.learned: np.ndarray | None = None
+        self.fine = cfg.fine_split
+        chunks = -(-(predictor.decode_steps - 1) // predictor.decode_chunk)
+        #: decoder parts of one prediction (fine split: one GRU chunk each, the first with the
+        #: decoder's start, the last with its output heads)
+        self.decode_parts = min(predictor.decode_steps, chunks + 1) if self.fine else 0
+        #: steps from the history sample to the step the prediction takes effect on
+        self.pipeline_steps = (
+            1 + max(self.decode_parts, 1) + goal_parts(cfg.goal.method, cfg.goal_rows)
+            if self.fine
+            else cfg.decode_parts + 1
+        )
+        spacing = cfg.predict_every * cfg.steps_per_tick
+        if self.fine and self.pipeline_steps >= spacing:
+            raise ConfigError(
+                f"ControllerConfig.split='fine': a prediction's {self.pipeline_steps + 1} steps "
+                f"do not fit in the {spacing} between predictions at {cfg.rate_hz} Hz "
+                "(raise goal_rows, or use split='coarse')"
+            )
         self.reset(np.zeros(3), goals)
 
     def reset(self, x0: np.ndarray, goals: np.ndarray) -> None:
         self.goals = goals
         self._stage = 0
         self._enc: Encoding | None = None
+        self.learned = None
         self._job: DecodeJob | None = None
+        self._goal_job: GoalJob | None = None
         self._pred: Prediction | None = None
         self.prediction: np.ndarray | None = None
         self.n_pred = 0
@@ -143,6 +178,12 @@ class RTBelief:
         self.probs: np.ndarray | None = np.ones(1) if n == 1 else np.full(n, 0.01 / n)
 
     def step(self, x, v_u, active, tick, sampled, history: HistoryBuffer) -> None:
+        #: what this step did of a prediction's work (for benchmarks and logs): "" (none),
+        #: "encode", "decode" (a decoder part) or "goals" (goal inference or a part of it)
+        if self.fine:
+            self._step_fine(sampled, history)
+            return
+        self.work = self._WORK[self._stage]
         cfg, p = self.cfg, self.predictor
         if self._stage == 1:  # the decoder's parts on the steps after the encoder
             if self._job is None:
@@ -160,20 +201,66 @@ class RTBelief:
             and history.ready
             and self._stage == 0
         ):
-            self._enc = p.encode(
-                history.positions(),
-                history.inputs() if p.user_input else None,
-                self.goals if p.goal_input else None,
-            )
+            self._encode(history)
+            self.work = "encode"
+            assert self._enc is not None
             if cfg.decode_parts > 1:
                 self._job = p.decode_job(self._enc, cfg.goal_modes, cfg.decode_parts)
             self._stage = 1
 
+    def _encode(self, history: HistoryBuffer) -> None:
+        p = self.predictor
+        self._enc = p.encode(
+            history.positions(),
+            history.inputs() if p.user_input else None,
+            self.goals if p.goal_input else None,
+        )
+
+    def _step_fine(self, sampled: bool, history: HistoryBuffer) -> None:
+        """The fine split: one bounded unit of the prediction's work per step (class doc)."""
+        cfg, p, stage = self.cfg, self.predictor, self._stage
+        self.work = self._WORK_FINE[stage]
+        if stage == 1:  # the encoder, on the step after the sample
+            self._encode(history)
+            assert self._enc is not None
+            if self.decode_parts > 1:
+                self._job = p.decode_job(self._enc, cfg.goal_modes, self.decode_parts)
+            self._stage = 2
+        elif stage == 2:  # one GRU chunk per step
+            if self._job is None:
+                assert self._enc is not None
+                self._pred = p.decode(self._enc, cfg.goal_modes)[0]
+            elif (done := self._job.advance()) is not None:
+                self._pred, self._job = done[0], None
+            if self._job is None:
+                assert self._pred is not None
+                self._goal_job = GoalJob(self._pred, self.goals, cfg.goal, cfg.goal_rows)
+                self._stage = 3
+        elif stage == 3:  # goal inference in parts; the last one takes effect
+            assert self._goal_job is not None
+            if (est := self._goal_job.advance()) is not None:
+                self._goal_job = None
+                self._apply(est)
+        if (
+            sampled
+            and (history.samples - 1) % cfg.predict_every == 0
+            and history.ready
+            and stage == 0
+        ):
+            self._stage = 1
+
     def _take_effect(self) -> None:
+        assert self._pred is not None
+        self._apply(goals_from_prediction(self._pred, self.goals, self.cfg.goal))
+
+    def _apply(self, est: GoalEstimate) -> None:
+        """The new goal map and most-likely trajectory take effect."""
         cfg, pred = self.cfg, self._pred
         assert pred is not None
-        est = goals_from_prediction(pred, self.goals, cfg.goal)
         self.estimate, self.effects = est, self.effects + 1
+        # a goal-aware model's own posterior over the goals, of the same prediction's encoding
+        gp = None if self._enc is None else self._enc.goal_probs
+        self.learned = None if gp is None else np.asarray(gp[0, : len(self.goals)], np.float64)
         if len(self.goals) == 1:
             self.probs = np.ones(1)
         elif cfg.goal_fusion is None:

@@ -15,6 +15,11 @@ from rtctl.intent import MaxEntConfig
 from rtctl.kinematics import TwistSolverConfig
 
 MODES = ("rt", "maxent", "teleop")
+#: ``ControllerConfig.split``: how a prediction's model work is spread over control steps.
+SPLITS = ("auto", "coarse", "fine")
+#: The lowest rate [Hz] at which ``split="auto"`` picks the fine split (measured:
+#: results/bench_step_1000.json; below it the coarse split's 6 steps are the ones that fit).
+FINE_SPLIT_MIN_HZ = 500.0
 #: ``ControllerConfig.belief``: the mode's own belief, or the recursive Bayes filter.
 BELIEFS = ("own", "filter")
 
@@ -85,6 +90,17 @@ class ControllerConfig:
             and the user's motion as evidence, RT's prediction still feeding the law; mode
             ``"maxent"``: the motion only, under the MaxEnt law).
         belief_filter: the filter's calibrated parameters (``belief="filter"``).
+        split: how a prediction's model work is spread over control steps (RT belief):
+            ``"coarse"``: ``decode_parts + 2`` steps (encoder with the history sample; the
+            decoder's ``decode_parts`` parts; goal inference, taking effect);
+            ``"fine"``: one bounded unit per step: the history sample alone; the encoder on
+            the next step; one GRU chunk per step (as many parts as the model's
+            ``decode_chunk`` allows, ``decode_parts`` is not used); goal inference in
+            :class:`rtctl.goals.GoalJob` parts (crossings; slice; ``goal_rows`` rows of the
+            table-plane grid per step; scores), taking effect on the last;
+            ``"auto"`` (default): ``"fine"`` at ``rate_hz >= 500`` (200 steps between two
+            predictions at 1 kHz), else ``"coarse"`` (the 250 Hz pipeline, unchanged).
+        goal_rows: rows of the goal map's 100 x 100 grid computed per step in the fine split.
     """
 
     rate_hz: float = 250.0
@@ -108,6 +124,8 @@ class ControllerConfig:
     record_buffer: int = 512
     belief: str = "own"
     belief_filter: BeliefFilterConfig = field(default_factory=BeliefFilterConfig)
+    split: str = "auto"
+    goal_rows: int = 10
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -156,11 +174,22 @@ class ControllerConfig:
             raise ConfigError(f"ControllerConfig.belief={self.belief!r}; expected one of {BELIEFS}")
         if self.record_buffer < 1:
             raise ConfigError("ControllerConfig.record_buffer must be >= 1")
+        if self.split not in SPLITS:
+            raise ConfigError(f"ControllerConfig.split={self.split!r}; expected one of {SPLITS}")
+        if not 1 <= self.goal_rows <= 100:
+            raise ConfigError(f"ControllerConfig.goal_rows={self.goal_rows}; expected 1..100")
 
     @property
     def steps_per_tick(self) -> int:
         """Control steps per model step (0.1 s)."""
         return steps_per_tick(self.rate_hz)
+
+    @property
+    def fine_split(self) -> bool:
+        """The prediction's work is spread one bounded unit per step (``split``)."""
+        if self.split == "auto":
+            return self.rate_hz >= FINE_SPLIT_MIN_HZ
+        return self.split == "fine"
 
     @property
     def needs_goals(self) -> bool:

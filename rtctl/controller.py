@@ -54,7 +54,7 @@ from rtctl.errors import KinematicsError
 from rtctl.history import HistoryBuffer
 from rtctl.kinematics import PandaKinematics, TwistSolver
 from rtctl.laws import LAWS, NO_WEIGHTS
-from rtctl.limits import PANDA, Q_READY, JointCommandLimiter
+from rtctl.limits import PANDA, Q_READY, JointCommandLimiter, jerk_safe_band
 
 #: dtype kinds ``step`` and ``reset`` take as numbers: bool, signed and unsigned int, float.
 _REAL = "biuf"
@@ -180,7 +180,11 @@ class Controller:
         self.kin = PandaKinematics()
         self.solver = solver if solver is not None else TwistSolver(self.kin, cfg.solver)
         self.dt = 1.0 / cfg.rate_hz
-        self.limiter = JointCommandLimiter(self.limits.joint, self.dt)
+        # at 500 Hz and up the command is what a 1 kHz robot receives: keep the targets the
+        # jerk-safe band below the velocity limit (rtctl.limits.jerk_safe_band; below 500 Hz
+        # the band is 0, the limiter as it was, and an Interpolator does it at the robot's rate)
+        band = jerk_safe_band(self.limits.joint, self.dt) if cfg.rate_hz >= 500 else 0.0
+        self.limiter = JointCommandLimiter(self.limits.joint, self.dt, velocity_band=band)
         self.goals = np.asarray(cfg.goals, dtype=np.float64).reshape(-1, 3)
         self.belief: GoalBelief = belief if belief is not None else make_belief(cfg, self.goals)
         self._law = LAWS[cfg.mode]

@@ -62,6 +62,7 @@ height (``plane_height``, theirs 0.04 m). The switches are rejected with ``metho
 from __future__ import annotations
 
 import functools
+from collections.abc import Generator
 from dataclasses import dataclass
 
 import numpy as np
@@ -276,14 +277,35 @@ def infer_goals(
         covs: ``(S, T, 3, 3)`` [m^2] position covariances.
         goals: ``(G, 3)`` or ``(G, 2)`` [m] object positions (x, y used).
     """
+    return _run(_infer_parts(origin, weights, means, covs, goals, cfg, _NX))
+
+
+def _run(parts: Generator[None, None, GoalEstimate]) -> GoalEstimate:
+    """Run every part of a staged inference; its estimate."""
+    while True:
+        try:
+            next(parts)
+        except StopIteration as done:
+            return done.value
+
+
+def _infer_parts(
+    origin, weights, means, covs, goals, cfg: GoalConfig, rows: int
+) -> Generator[None, None, GoalEstimate]:
+    """:func:`infer_goals` as a generator that pauses (``yield``) between bounded parts: the
+    crossings; the slice (and the grid's per-mode weights); for the grid, the plane density
+    ``rows`` fine-grid rows at a time; the scores. Running it to the end is :func:`infer_goals`
+    (the same arithmetic in the same order, whatever ``rows``), so a staged and a one-call
+    inference are bit-identical."""
     g = _check(goals)
     w = np.asarray(weights, dtype=np.float64)
     w = w / w.sum() if w.sum() > 0 else np.full(w.shape, 1.0 / w.size)
     crossed, mu, cov, t = _crossings(np.asarray(origin, np.float64), means, covs, cfg)
+    yield
     m, C = _slice(mu, cov, cfg.plane_height)
     S, G = len(w), len(g)
     if cfg.method == "grid":
-        return _grid(g, w, crossed, mu, cov, m, C, t, cfg)
+        return (yield from _grid(g, w, crossed, mu, cov, m, C, t, cfg, rows))
     # 4x4 Gauss-Legendre nodes over each footprint: (G, 16, 2)
     off, qw = _footprint_nodes(cfg.footprint_half)
     pts = g[:, None, :2] + off[None]
@@ -412,10 +434,17 @@ def _plane_density(
     The quadratic form is built from the 100 x and 100 y offsets (outer products), not from
     10,000 stacked points."""
     dens = np.full((xs.size, ys.size), 1e-6)
+    _density_rows(dens, xs, ys, wc, m, C, 0, xs.size)
+    return dens
+
+
+def _density_rows(dens, xs, ys, wc, m, C, r0: int, r1: int) -> None:
+    """Add the modes' densities to rows ``r0:r1`` of ``dens`` (every element is computed by
+    itself, so any split into row blocks gives the same bytes as one call)."""
     for s in np.flatnonzero(wc > 0):
         a, b, d = C[s, 0, 0], C[s, 0, 1], C[s, 1, 1]
         det = max(a * d - b * b, 1e-30)
-        dx = xs - m[s, 0]
+        dx = xs[r0:r1] - m[s, 0]
         dy = ys - m[s, 1]
         # -q/2 = -(d dx^2 - 2 b dx dy + a dy^2) / (2 det), as (100, 100) sums of outer terms
         e = np.multiply.outer(dx * (b / det), dy)
@@ -423,11 +452,12 @@ def _plane_density(
         e += dy * dy * (-0.5 * a / det)
         np.exp(e, out=e)
         e *= wc[s] / (2 * np.pi * np.sqrt(det))
-        dens += e
-    return dens
+        dens[r0:r1] += e
 
 
-def _grid(g, w, crossed, mu, cov, m, C, t, cfg: GoalConfig) -> GoalEstimate:
+def _grid(
+    g, w, crossed, mu, cov, m, C, t, cfg: GoalConfig, rows: int = _NX
+) -> Generator[None, None, GoalEstimate]:
     # the 3-D density on the plane, alpha * N3(x, y, h), is computed as
     # alpha * N(h; mu_z, S_zz) * N2(xy | z = h), summed over the crossing modes
     authors = cfg.lattice == "authors"
@@ -447,7 +477,11 @@ def _grid(g, w, crossed, mu, cov, m, C, t, cfg: GoalConfig) -> GoalEstimate:
         det = np.maximum(np.linalg.det(cov_u), 0.0)
         wc = wc * (np.sqrt(det) * np.exp(-0.5 * det))
     xs, ys, A = _grid_axes(cfg.lattice)
-    dens = _plane_density(xs, ys, wc, m_u, C_u)
+    dens = np.full((xs.size, ys.size), 1e-6)
+    for r0 in range(0, xs.size, rows):
+        yield
+        _density_rows(dens, xs, ys, wc, m_u, C_u, r0, min(r0 + rows, xs.size))
+    yield
     pooled = A @ dens @ A.T  # adaptive average pooling 100 -> 13 per axis
     key = tuple(tuple(float(v) for v in row) for row in g)
     W = _idw_weights(key, cfg.plane_height, cfg.lattice)
@@ -494,3 +528,49 @@ def goals_from_prediction(prediction, goals: np.ndarray, cfg: GoalConfig = GoalC
     return infer_goals(
         prediction.origin, w, prediction.extended_means, prediction.extended_covs, goals, cfg
     )
+
+
+def goal_parts(method: str, rows: int) -> int:
+    """How many :meth:`GoalJob.advance` calls a job of ``method`` with ``rows`` grid rows per
+    part takes."""
+    return 2 if method == "analytic" else 3 + -(-_NX // rows)
+
+
+class GoalJob:
+    """:func:`goals_from_prediction` in bounded parts, for a control loop: call
+    :meth:`advance` once per step until it returns the :class:`GoalEstimate` (bit-identical to
+    the one-call result); :attr:`parts` calls in all (:func:`goal_parts`).
+
+    The parts: the crossings; the slice (and the grid's per-mode weights); for the grid, the
+    table-plane density ``rows`` of its 100 fine-grid rows at a time; the pooled map's scores.
+    """
+
+    def __init__(
+        self, prediction, goals: np.ndarray, cfg: GoalConfig = GoalConfig(), rows: int = 10
+    ) -> None:
+        if not 1 <= rows <= _NX:
+            raise ConfigError(f"GoalJob: rows={rows}; expected 1..{_NX}")
+        w = prediction.mode_probs[prediction.mode_index]
+        self.parts = goal_parts(cfg.method, rows)
+        self._gen = _infer_parts(
+            prediction.origin,
+            w,
+            prediction.extended_means,
+            prediction.extended_covs,
+            goals,
+            cfg,
+            rows,
+        )
+        self._done = 0
+
+    def advance(self) -> GoalEstimate | None:
+        """Run the next part; the estimate when it was the last, else ``None``."""
+        if self._done >= self.parts:
+            raise PredictorInputError("GoalJob: already finished")
+        self._done += 1
+        try:
+            next(self._gen)
+        except StopIteration as done:
+            self._done = self.parts
+            return done.value
+        return None

@@ -148,6 +148,16 @@ PANDA = PandaLimits(
     ),
 )
 
+
+def jerk_safe_band(limits: JointLimits, dt: float) -> np.ndarray:
+    """A ``velocity_band (7,)`` [rad/s] for :class:`JointCommandLimiter` at period ``dt`` [s]:
+    twice what a jerk-limited stop from full acceleration overshoots a velocity target by
+    (``ddq_max^2 / (2 dddq_max) + ddq_max dt``), so the command never reaches the final
+    velocity clip. About 0.08 rad/s (3 %) on the Panda's wrist joints at 1 kHz."""
+    a, j = np.asarray(limits.ddq_max), np.asarray(limits.dddq_max)
+    return 2.0 * (a * a / (2.0 * j) + a * dt)
+
+
 #: The ready pose used by the data generator and the demos [rad].
 Q_READY = _ro((0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4))
 
@@ -170,6 +180,12 @@ class JointCommandLimiter:
 
     ``v_prev`` and ``a_prev`` are the limiter's own previous outputs, so the command sequence is
     limited whatever the robot does. :meth:`reset` sets them (e.g. to the measured velocity).
+
+    ``velocity_band`` [rad/s] (default 0) lowers the velocity the *target* is clipped to in
+    step 2 by that much, while steps 3-4 keep ``dq_max``. At a fine period the discrete
+    approach to ``dq_max`` is where step 4 can cut an acceleration faster than the jerk limit
+    allows (the property tests found it at 1 kHz: a target beyond the limit on joint 6);
+    :func:`jerk_safe_band` is a band that keeps the command clear of that clip.
     """
 
     def __init__(
@@ -178,6 +194,7 @@ class JointCommandLimiter:
         dt: float,
         position_margin: float = 0.05,
         brake_fraction: float = 0.5,
+        velocity_band: float | np.ndarray = 0.0,
     ) -> None:
         self.limits = limits
         self.dt = float(dt)
@@ -191,6 +208,7 @@ class JointCommandLimiter:
         self._amax = np.asarray(limits.ddq_max, dtype=np.float64)
         self._jd = limits.dddq_max * self.dt
         self._2j = 2 * np.asarray(limits.dddq_max, dtype=np.float64)
+        self._vt = self._vmax - np.asarray(velocity_band, dtype=np.float64)  # step 2's clip
         # the same constants as Python floats, per joint, for the hot path (see __call__)
         self._consts = list(
             zip(
@@ -199,6 +217,8 @@ class JointCommandLimiter:
                 self._2b.tolist(),
                 self._vmax.tolist(),
                 (-self._vmax).tolist(),
+                np.broadcast_to(self._vt, (7,)).tolist(),
+                (-np.broadcast_to(self._vt, (7,))).tolist(),
                 self._amax.tolist(),
                 (-self._amax).tolist(),
                 np.asarray(self._jd, dtype=np.float64).tolist(),
@@ -225,7 +245,8 @@ class JointCommandLimiter:
         floats, bit for bit; kept for the tests and as the readable statement of the rule)."""
         dt, vmax, v0, a0 = self.dt, self._vmax, self.v, self.a
         lo, hi = self.position_bounds(q)
-        v_t = np.minimum(np.maximum(np.minimum(np.maximum(dq_des, lo), hi), -vmax), vmax)
+        vt = self._vt
+        v_t = np.minimum(np.maximum(np.minimum(np.maximum(dq_des, lo), hi), -vt), vt)
         room_up = np.sqrt(self._2j * np.maximum(vmax - v0, 0.0))
         room_dn = np.sqrt(self._2j * np.maximum(vmax + v0, 0.0))
         a_hi = np.minimum(np.minimum(a0 + self._jd, self._amax), room_up)
@@ -248,7 +269,7 @@ class JointCommandLimiter:
             q.tolist(), dq_des.tolist(), self.v.tolist(), self.a.tolist(), self._consts,
             strict=True,
         ):  # fmt: skip
-            q_hi, q_lo, b2, vm, nvm, am, nam, jd, j2 = c
+            q_hi, q_lo, b2, vm, nvm, vt, nvt, am, nam, jd, j2 = c
             up = q_hi - qi
             up = up if up > 0.0 else 0.0
             hi = math.sqrt(b2 * up)
@@ -257,8 +278,8 @@ class JointCommandLimiter:
             lo = -math.sqrt(b2 * dn)
             x = di if di > lo else lo
             x = x if x < hi else hi
-            x = x if x > nvm else nvm
-            v_t = x if x < vm else vm
+            x = x if x > nvt else nvt
+            v_t = x if x < vt else vt
             r = vm - v0
             r_up = math.sqrt(j2 * (r if r > 0.0 else 0.0))
             r = vm + v0

@@ -1,5 +1,6 @@
 """The embedding examples run (pure kinematics, a second of motion each)."""
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -26,3 +27,25 @@ def test_example_runs(name, rt_onnx):
     )
     assert r.returncode == 0, r.stderr
     assert "grasp point" in r.stdout
+
+
+@pytest.mark.parametrize("extra", [[], ["--rate", "250"], ["--rate", "250", "--hold"]])
+def test_libfranka_example_counts_packets_outside_the_limits_at_1khz(extra, rt_onnx, tmp_path):
+    """At 1 kHz (the controller at 1 kHz, or 250 Hz through the Interpolator) no packet is
+    outside the velocity, acceleration or jerk limit; holding 250 Hz commands breaks them."""
+    out = tmp_path / "run.json"
+    args = ["--seconds", "3", "--pattern", "tour", "--model", str(rt_onnx), "--json", str(out)]
+    r = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "libfranka_callback.py"), *args, *extra],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    assert r.returncode == 0, r.stderr
+    res = json.loads(out.read_text())
+    bad = res["outside_limits_at_1khz"]
+    assert res["packets"] >= 3000
+    if "--hold" in extra:
+        assert bad["acceleration"] > 0 and bad["jerk"] > 0
+    else:
+        assert bad == {"velocity": 0, "acceleration": 0, "jerk": 0}

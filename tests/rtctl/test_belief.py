@@ -143,3 +143,64 @@ def test_the_uniform_bound_ignores_the_input_but_keeps_rts_prediction(rt_onnx):
     assert not np.allclose(ref[-1].goal_probs, 0.25)  # the model's own belief moved
     assert outs[-1].prediction is not None and len(outs[-1].prediction) > 0  # TFF still fed
     assert outs[-1].weights.w_g == pytest.approx(max(cfg.assist.gamma * 0.25, 0.1))
+
+
+def _feed(belief, spacing, steps):
+    """Feed ``belief`` a fixed descending history, one sample every ``spacing // 2`` steps;
+    the estimates, the trajectories and the step each took effect on."""
+    from rtctl.history import HistoryBuffer as HB
+
+    h = HB(0.2)
+    spt = spacing // 2
+    out = []
+    for k in range(steps):
+        tick = k % spt == 0
+        if tick:
+            i = k // spt
+            h.push(np.array([0.35 + 0.01 * i, 0.02 * np.sin(i), 0.40 - 0.012 * i]), True)
+        before = belief.effects
+        belief.step(np.zeros(3), np.array([0.1, 0.0, 0.0]), True, tick, tick, h)
+        if belief.effects != before:
+            out.append((k, belief.estimate, belief.prediction.copy(), belief.probs.copy()))
+    return out
+
+
+def test_the_fine_split_is_the_coarse_pipeline_bit_for_bit_only_later(rt_onnx):
+    """At 1 kHz the fine split computes the same prediction and goal map from the same history
+    as the coarse one (every array byte for byte), spread over pipeline_steps steps, one
+    bounded unit each, and takes effect that many steps after the sample."""
+    from rtctl.belief import RTBelief
+    from rtctl.predictor import Predictor
+
+    p = Predictor(rt_onnx)
+    goals = np.array(PAPER_CUBES)
+    runs = {}
+    for split in ("coarse", "fine"):
+        cfg = ControllerConfig(
+            rate_hz=1000, mode="rt", model=rt_onnx, goals=PAPER_CUBES, split=split
+        )
+        b = RTBelief(p, goals, cfg)
+        runs[split] = (b, _feed(b, 200, 1400))
+    (bc, coarse), (bf, fine) = runs["coarse"], runs["fine"]
+    assert bf.fine and not bc.fine and bf.decode_parts >= 2
+    assert len(coarse) == len(fine) >= 3
+    for (kc, ec, pc, prc), (kf, ef, pf, prf) in zip(coarse, fine, strict=True):
+        assert kf - kc == bf.pipeline_steps - bc.pipeline_steps
+        assert pc.tobytes() == pf.tobytes() and prc.tobytes() == prf.tobytes()
+        assert ec.probs.tobytes() == ef.probs.tobytes()
+    sample = coarse[0][0] - bc.pipeline_steps
+    assert fine[0][0] == sample + bf.pipeline_steps
+
+
+def test_the_split_follows_the_rate_and_must_fit(rt_onnx):
+    kw = {"mode": "rt", "model": rt_onnx, "goals": PAPER_CUBES}
+    assert not ControllerConfig(rate_hz=250, **kw).fine_split
+    assert ControllerConfig(rate_hz=1000, **kw).fine_split
+    assert ControllerConfig(rate_hz=250, split="fine", **kw).fine_split
+    with pytest.raises(ConfigError, match="split"):
+        ControllerConfig(rate_hz=250, split="fast", **kw)
+    with pytest.raises(ConfigError, match="goal_rows"):
+        ControllerConfig(rate_hz=1000, goal_rows=0, **kw)
+    # at 100 Hz a prediction every 20 steps: 1 grid row per step cannot fit
+    with pytest.raises(ConfigError, match="do not fit"):
+        Controller(ControllerConfig(rate_hz=100, split="fine", goal_rows=1, **kw))

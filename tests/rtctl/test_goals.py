@@ -158,3 +158,49 @@ def test_a_hand_already_below_the_plane_scores_the_object_under_it(method):
     assert est.best == 2
     assert est.probs[2] > 2 * np.delete(est.probs, 2).max()
     assert est.crossing_time[0] == 0.0
+
+
+class _FakePrediction:
+    """The fields goals_from_prediction reads, from random descending modes."""
+
+    def __init__(self, rng, S):
+        self.mode_probs = rng.dirichlet(np.ones(25))
+        self.mode_index = rng.choice(25, S, replace=False)
+        self.origin = np.array([0.3 + 0.3 * rng.random(), 0.4 * rng.random() - 0.2, 0.35])
+        v = rng.normal([0.01, 0.0, -0.02], [0.01, 0.01, 0.015], (S, 1, 3))
+        self.extended_means = self.origin + np.cumsum(np.repeat(v, 30, 1), 1)
+        L = rng.normal(0.0, 0.01, (S, 30, 3, 3))
+        self.extended_covs = np.cumsum(L @ np.swapaxes(L, -1, -2) + 1e-6 * np.eye(3), 1)
+
+
+@pytest.mark.parametrize(
+    "cfg",
+    [
+        GoalConfig(method="grid"),
+        GoalConfig(method="grid", lattice="authors", compat_det_bug=True, compat_corr_bug=True),
+        GoalConfig(method="analytic"),
+    ],
+    ids=["grid", "authors", "analytic"],
+)
+def test_goal_job_in_parts_is_the_one_call_inference_bit_for_bit(cfg):
+    from rtctl.goals import GoalJob, goal_parts, goals_from_prediction
+
+    rng = np.random.default_rng(3)
+    goals = np.array([(0.6, 0.04, 0.03), (0.59, -0.13, 0.03), (0.41, -0.13, 0.03)])
+    for trial in range(12):
+        pred = _FakePrediction(rng, S=1 + trial % 3)
+        want = goals_from_prediction(pred, goals, cfg)
+        for rows in (1, 7, 10, 100):
+            job = GoalJob(pred, goals, cfg, rows)
+            assert job.parts == goal_parts(cfg.method, rows)
+            got, calls = None, 0
+            while got is None:
+                got = job.advance()
+                calls += 1
+            assert calls == job.parts
+            for f in ("probs", "raw", "crossing_cov", "crossing_mean", "crossing_time", "weights"):
+                assert (
+                    np.asarray(getattr(got, f)).tobytes() == np.asarray(getattr(want, f)).tobytes()
+                ), (trial, rows, f)
+            with pytest.raises(Exception, match="already finished"):
+                job.advance()

@@ -15,3 +15,11 @@ def save_json(result: dict, out) -> None:
 
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     Path(out).write_text(json.dumps(result, indent=1) + "\n")
+
+
+def loadavg() -> list[float]:
+    """The 1, 5 and 15 minute load averages (a loaded machine's tails are its own, not the
+    code's: every latency figure stores them at its start and end)."""
+    import os
+
+    return [round(x, 2) for x in os.getloadavg()]

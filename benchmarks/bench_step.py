@@ -27,7 +27,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from benchmarks._machine import machine, save_json
+from benchmarks._machine import loadavg, machine, save_json
 
 
 class TorchPredictor:
@@ -44,11 +44,13 @@ class TorchPredictor:
         self._torch = torch
         self._meta = Predictor(onnx_path)
         self.model, _ = checkpoint.load(checkpoint_path)
-        for k in ("dt", "history", "horizon", "decode_steps", "K"):
+        for k in ("dt", "history", "horizon", "decode_steps", "decode_chunk", "K"):
             setattr(self, k, getattr(self._meta, k))
+        # this comparison feeds neither operator inputs nor goals (the shipped model reads none)
+        self.user_input = self.goal_input = False
         self._eye = torch.eye(self.K)
 
-    def encode(self, history):
+    def encode(self, history, inputs=None, goals=None):
         from export.model import standardise
         from rtctl.predictor import Encoding
 
@@ -198,7 +200,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rate", type=float, default=250.0, help="control rate [Hz]")
     ap.add_argument("--steps", type=int, default=100_000)
     ap.add_argument("--torch-steps", type=int, default=20_000, help="0: no PyTorch run")
-    ap.add_argument("--floor-reps", type=int, default=20_000, help="0: no fixed-work floor")
+    ap.add_argument("--floor-reps", type=int, default=5_000, help="0: no fixed-work floor")
     ap.add_argument("--paced", action="store_true", help="steps on the rate's clock")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="results/bench_step.json")
@@ -207,6 +209,7 @@ def main(argv: list[str] | None = None) -> int:
     from rtctl import Controller, ControllerConfig
     from rtctl.config import PAPER_CUBES
 
+    load_start = loadavg()
     cfg = ControllerConfig(rate_hz=args.rate, mode="rt", model=args.model, goals=PAPER_CUBES)
     ctl = Controller(cfg)
     us, kind = run(ctl, args.steps, args.seed, args.paced)
@@ -232,10 +235,11 @@ def main(argv: list[str] | None = None) -> int:
         "paced": args.paced,
         "steps": args.steps,
         "goal_modes": cfg.goal_modes,
-        "split": "fine" if cfg.fine_split else "coarse",
+        # (getattr: step_ab runs this file against revisions from before the split existed)
+        "split": "fine" if getattr(cfg, "fine_split", False) else "coarse",
         "decode_parts": getattr(b, "decode_parts", 0) or cfg.decode_parts,
         "pipeline_steps": getattr(b, "pipeline_steps", None),
-        "goal_rows": cfg.goal_rows if cfg.fine_split else None,
+        "goal_rows": getattr(cfg, "goal_rows", None) if getattr(cfg, "fine_split", False) else None,
         "onnxruntime": ort,
         "other_modes": modes,
         "fixed_work_floor": floor,
@@ -249,7 +253,9 @@ def main(argv: list[str] | None = None) -> int:
     }
     tables = [("onnxruntime", ort)]
     if args.torch_steps:
-        tcfg = replace(cfg, decode_parts=1, split="coarse")
+        tcfg = replace(
+            cfg, decode_parts=1, **({"split": "coarse"} if hasattr(cfg, "split") else {})
+        )
         tctl = Controller(tcfg)
         tctl.belief.predictor = TorchPredictor(args.model, args.checkpoint)  # type: ignore[attr-defined]
         ut, kt = run(tctl, args.torch_steps, args.seed)
@@ -262,6 +268,7 @@ def main(argv: list[str] | None = None) -> int:
             "encode_step": round(tor["encode"]["p50_us"] / ort["encode"]["p50_us"], 2),
         }
         tables.append(("torch eager", tor))
+    result["load_average"] = {"start": load_start, "end": loadavg()}
     save_json(result, args.out)
     for name, table in tables:
         for k, v in table.items():

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks._machine import machine, save_json
+from benchmarks._machine import loadavg, machine, save_json
 
 KINDS = ("plain", "sample", "encode", "decode", "goals")
 HERE = Path(__file__).resolve().parent
@@ -62,8 +62,19 @@ def compare(base: dict, head: dict) -> dict:
     return res
 
 
+def farm(root: Path, tmp: Path) -> Path:
+    """A directory whose packages are ``root``'s (``rtctl`` and what it ships with) but whose
+    ``benchmarks`` is this checkout's, so both revisions run the same benchmark code."""
+    d = tmp / "farm"
+    d.mkdir()
+    for name in ("rtctl", "studies", "export", "hil", "models"):
+        (d / name).symlink_to(root / name)
+    (d / "benchmarks").symlink_to(HERE)
+    return d
+
+
 def bench(cwd: Path, steps: int, torch_steps: int, out: Path) -> dict:
-    """One ``benchmarks.bench_step`` run with ``cwd`` first on the import path."""
+    """One ``benchmarks.bench_step`` run (250 Hz) with ``cwd`` first on the import path."""
     subprocess.run(
         [
             sys.executable,
@@ -73,6 +84,8 @@ def bench(cwd: Path, steps: int, torch_steps: int, out: Path) -> dict:
             str(steps),
             "--torch-steps",
             str(torch_steps),
+            "--floor-reps",
+            "0",
             "--out",
             str(out),
         ],
@@ -109,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--exact", action="store_true", help="also compare outputs byte for byte")
     ap.add_argument("--exact-steps", type=int, default=20_000)
     ap.add_argument("--exact-rates", type=float, nargs="+", default=[250.0, 1000.0])
-    ap.add_argument("--floor-reps", type=int, default=20_000)
+    ap.add_argument("--floor-reps", type=int, default=5_000)
     args = ap.parse_args(argv)
     from benchmarks.latency_floor import fixed_work
 
@@ -117,15 +130,17 @@ def main(argv: list[str] | None = None) -> int:
     base_rev = subprocess.run(
         ["git", "rev-parse", "--short", args.base], capture_output=True, text=True, check=True
     ).stdout.strip()
+    load_start = loadavg()
     runs: dict[str, list[dict]] = {"base": [], "head": []}
     floors: list[dict] = []
     exact = None
     with tempfile.TemporaryDirectory() as tmp:
         wt = Path(tmp) / "base"
         subprocess.run(["git", "worktree", "add", "-q", "--detach", str(wt), base_rev], check=True)
+        base_cwd = farm(wt, Path(tmp))
         try:
             for i in range(args.repeats):
-                for name, cwd in (("base", wt), ("head", here)):
+                for name, cwd in (("base", base_cwd), ("head", here)):
                     print(f"repeat {i + 1}/{args.repeats}: {name}", flush=True)
                     out = Path(tmp) / f"{name}_{i}.json"
                     runs[name].append(bench(cwd, args.steps, args.torch_steps, out))
@@ -164,6 +179,7 @@ def main(argv: list[str] | None = None) -> int:
         "exact": exact,
         "machine": machine(),
     }
+    result["load_average"] = {"start": load_start, "end": loadavg()}
     result["plain_p50_head_over_base"] = round(
         result["head_us"]["plain"]["p50_us"] / result["base_us"]["plain"]["p50_us"], 3
     )

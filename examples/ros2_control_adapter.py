@@ -4,9 +4,12 @@ A ros2_control controller has a lifecycle (``on_configure`` -> ``on_activate`` -
 every period -> ``on_deactivate``) and talks to hardware through state and command interfaces
 named ``<joint>/position``, ``<joint>/velocity``. This adapter has the same shape; in C++ the
 same calls would sit in ``controller_interface::ControllerInterface``. All model loading happens
-in ``on_configure``; ``update`` does one ``step()`` and writes the commands.
+in ``on_configure``; ``update`` does one ``step()`` and writes the commands. The controller runs
+at the controller manager's ``update_rate`` (franka_ros2: 1000 Hz), so ``rate_hz`` is that rate
+and its commands are within the limits per update; at 1 kHz its model work is spread one
+bounded unit per ``update()`` (``ControllerConfig.split``).
 
-    python examples/ros2_control_adapter.py [--mode teleop] [--seconds 2]
+    python examples/ros2_control_adapter.py [--mode teleop] [--seconds 2] [--rate 1000]
 """
 
 from __future__ import annotations
@@ -73,8 +76,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--mode", default="rt", choices=("rt", "maxent", "teleop"))
     ap.add_argument("--model", default="models/rt-traj100k.onnx")
     ap.add_argument("--seconds", type=float, default=2.0)
+    ap.add_argument("--rate", type=float, default=1000.0, help="controller manager update_rate")
     args = ap.parse_args(argv)
-    rate = 250.0
+    rate = args.rate
     state = {f"{j}/position": q for j, q in zip(JOINTS, Q_READY, strict=True)}
     state |= {f"{j}/velocity": 0.0 for j in JOINTS}
     command = {f"{j}/velocity": 0.0 for j in JOINTS}

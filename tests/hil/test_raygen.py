@@ -197,7 +197,7 @@ def test_a_worker_killed_mid_shard_is_retried_and_the_files_are_the_same(
 @needs_ray
 @pytest.mark.slow
 def test_a_shard_failing_three_times_stops_the_run_and_a_rerun_resumes(
-    cluster, local_mmc, tmp_path, capsys, deadline
+    cluster, local_mmc, tmp_path, deadline
 ):
     from hil.raypool import ShardFailed
 

@@ -202,6 +202,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--torch-steps", type=int, default=20_000, help="0: no PyTorch run")
     ap.add_argument("--floor-reps", type=int, default=5_000, help="0: no fixed-work floor")
     ap.add_argument("--paced", action="store_true", help="steps on the rate's clock")
+    ap.add_argument("--goal-rows", type=int, default=None, help="ControllerConfig.goal_rows")
+    ap.add_argument("--split", default=None, help="ControllerConfig.split (default: auto)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="results/bench_step.json")
     args = ap.parse_args(argv)
@@ -210,7 +212,12 @@ def main(argv: list[str] | None = None) -> int:
     from rtctl.config import PAPER_CUBES
 
     load_start = loadavg()
-    cfg = ControllerConfig(rate_hz=args.rate, mode="rt", model=args.model, goals=PAPER_CUBES)
+    extra: dict = {} if args.goal_rows is None else {"goal_rows": args.goal_rows}
+    if args.split is not None:
+        extra["split"] = args.split
+    cfg = ControllerConfig(
+        rate_hz=args.rate, mode="rt", model=args.model, goals=PAPER_CUBES, **extra
+    )
     ctl = Controller(cfg)
     us, kind = run(ctl, args.steps, args.seed, args.paced)
     ort = summarise(us, kind)

@@ -43,7 +43,9 @@ def rt_scores(predictor, path: np.ndarray, goals: np.ndarray, cfg) -> np.ndarray
     ticks = [t for t in range(T) if len(hist[t]) >= MIN_HISTORY]
     if ticks:
         states = np.stack([predictor.states(hist[t]) for t in ticks])
-        batch = predictor.decode(predictor.encode_states(states), cfg.goal_modes)
+        # a goal-aware model reads the table's cubes, as the controller's belief gives them
+        g = np.broadcast_to(goals, (len(ticks), G, 3)) if predictor.goal_input else None
+        batch = predictor.decode(predictor.encode_states(states, g), cfg.goal_modes)
         have = np.zeros(T, dtype=bool)
         for i, t in enumerate(ticks):
             out[t] = goals_from_prediction(batch[i], goals, cfg.goal).probs

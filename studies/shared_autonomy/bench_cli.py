@@ -86,10 +86,23 @@ def _read_result(path: str, option: str) -> dict:
     return result
 
 
-def merge_runs(result: dict, other: dict, path: str) -> None:
+def merge_runs(
+    result: dict, other: dict, path: str, methods: tuple[str, ...] | None = None
+) -> None:
     """Add ``other``'s runs to ``result`` (same cells, seeds and scenes, else a one-line
     error naming the setting; a job both ran is refused), its methods in :data:`METHODS`
-    order; ``provenance.merged`` records the file and its command."""
+    order; ``methods``: only the runs of these (e.g. the model-free methods of a run made
+    with another model); ``provenance.merged`` records the file, its command and the
+    methods taken."""
+    if methods is not None:
+        missing = [m for m in methods if m not in other["settings"]["methods"]]
+        if missing:
+            raise ConfigError(f"--merge {path}: has no runs of {', '.join(missing)}")
+        other = {
+            **other,
+            "runs": [r for r in other["runs"] if r["job"]["method"] in methods],
+            "settings": {**other["settings"], "methods": list(methods)},
+        }
     s, o = result["settings"], other["settings"]
     for key in ("cells", "seeds", "scenes", "rounds"):
         if s.get(key) != o.get(key):
@@ -102,19 +115,24 @@ def merge_runs(result: dict, other: dict, path: str) -> None:
     if both:
         raise ConfigError(f"--merge {path}: {len(both)} jobs ran in both, e.g. {both[0]}")
     result["runs"] = result["runs"] + new
-    methods = set(s["methods"]) | set(o["methods"])
-    s["methods"] = [m for m in bench.METHODS if m in methods]
+    joined = set(s["methods"]) | set(o["methods"])
+    s["methods"] = [m for m in bench.METHODS if m in joined]
     merged = result.setdefault("provenance", {}).setdefault("merged", [])
-    merged.append({"file": path, "command": other.get("provenance", {}).get("command")})
+    merged.append(
+        {"file": path, "command": other.get("provenance", {}).get("command")}
+        | ({"methods": list(methods)} if methods is not None else {})
+    )
 
 
-def reanalyse(path: str, out: str, merge: list[str] | None = None) -> int:
+def reanalyse(
+    path: str, out: str, merge: list[str] | None = None, methods: tuple[str, ...] | None = None
+) -> int:
     """Rebuild the tables, the Markdown and the heat map of a benchmark JSON from its runs
     (after a change to the analysis), keeping its settings and provenance; ``merge``: other
-    results whose runs join it (:func:`merge_runs`)."""
+    results whose runs join it (:func:`merge_runs`; ``methods``: only theirs)."""
     result = _read_result(path, "--reanalyse")
     for m in merge or []:
-        merge_runs(result, _read_result(m, "--merge"), m)
+        merge_runs(result, _read_result(m, "--merge"), m, methods)
     s, runs = result["settings"], result["runs"]
     tables, overall, gaps = analyse(runs, s["cells"], tuple(s["methods"]), s["seeds"])
     result |= {"cells": tables, "overall": overall, "belief_gap": gaps}
@@ -130,7 +148,10 @@ def main(args: argparse.Namespace, argv: list[str] | None) -> int:
     from studies import _report
 
     if args.reanalyse:
-        return reanalyse(args.reanalyse, args.out, args.merge)
+        methods = None
+        if args.merge_methods:
+            methods = bench.parse_list(args.merge_methods, bench.METHODS, "--merge-methods")
+        return reanalyse(args.reanalyse, args.out, args.merge, methods)
 
     sel = resolve(args)
     has_rt = any(m.startswith("rt") for m in sel["methods"])

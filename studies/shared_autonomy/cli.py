@@ -108,6 +108,12 @@ def build_parser() -> argparse.ArgumentParser:
         "and scenes (e.g. an on-request method run alone), so its methods join the tables",
     )
     b.add_argument(
+        "--merge-methods",
+        metavar="A,B",
+        help="with --merge: take only these methods' runs from the merged files (e.g. the "
+        "model-free teleop and MaxEnt runs beside RT runs made with another model)",
+    )
+    b.add_argument(
         "--cells", metavar="GLOBS", help="cells to run, e.g. 'paper/*,*/noisy' (default all)"
     )
     b.add_argument(

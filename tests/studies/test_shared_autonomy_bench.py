@@ -254,3 +254,10 @@ def test_merge_adds_another_results_runs_and_refuses_other_settings_or_repeated_
         merge_runs(base, result(["maxent"], seeds=(1,)), "g.json")
     with pytest.raises(ConfigError, match="1 jobs ran in both"):
         merge_runs(base, result(["rt"]), "h.json")
+    # only some methods of a run made with another model: its model-free runs join
+    other = result(["teleop", "maxent", "rt"])
+    merge_runs(base, other, "i.json", methods=("maxent",))
+    assert base["settings"]["methods"] == ["teleop", "maxent", "rt", "rt-filter"]
+    assert len(base["runs"]) == 4 and base["provenance"]["merged"][-1]["methods"] == ["maxent"]
+    with pytest.raises(ConfigError, match="has no runs of rt-oracle"):
+        merge_runs(base, other, "i.json", methods=("rt-oracle",))

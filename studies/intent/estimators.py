@@ -72,6 +72,33 @@ def position_velocities(path: np.ndarray, v_max: float) -> tuple[np.ndarray, np.
     return v, np.any(v != 0.0, axis=1)
 
 
+def filter_probs(
+    scores: np.ndarray, path: np.ndarray, goals: np.ndarray, v_max: float, cfg, every: int = 2
+) -> np.ndarray:
+    """The shipped recursive Bayes filter (:mod:`rtctl.belief_filter`, parameters ``cfg``, a
+    :class:`~rtctl.belief_filter.BeliefFilterConfig`) replayed ``(T, G)``: per tick the hazard
+    and the motion likelihood of the same position-derived command MaxEnt gets
+    (:func:`position_velocities`), and RT's goal map ``scores[t]`` pooled every ``every``-th
+    tick (the controller's ``predict_every``). Uniform before the first update."""
+    from rtctl.belief_filter import map_loglik, motion_loglik, pool, predict
+
+    v, active = position_velocities(path, v_max)
+    T, G = scores.shape
+    b = np.full(G, 1.0 / G)
+    out = np.empty((T, G))
+    last = None
+    for t in range(T):
+        held = last is not None and bool(np.array_equal(v[t], last))
+        last = v[t]
+        if active[t] and G > 1:
+            ll = motion_loglik(path[t], v[t], goals, cfg)
+            b = pool(predict(b, cfg.hazard), cfg.repeat * ll if held else ll)
+            if cfg.alpha > 0 and t % every == 0:
+                b = pool(b, map_loglik(scores[t], cfg.alpha, cfg.outlier))
+        out[t] = b
+    return out
+
+
 def button_velocities(buttons: np.ndarray, v_max: float) -> tuple[np.ndarray, np.ndarray]:
     """MaxEnt's user velocity from the recorded buttons, as the controller's maxent mode forms
     it: ``v_u (T, 3)`` = ``user_velocity(buttons, v_max)`` [m/s], ``active (T,)`` = a button

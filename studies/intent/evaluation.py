@@ -9,7 +9,14 @@ from typing import Any
 
 import numpy as np
 
-from studies.intent.estimators import correct, fuse, maxent_probs, rt_scores, ties
+from studies.intent.estimators import (
+    correct,
+    filter_probs,
+    fuse,
+    maxent_probs,
+    rt_scores,
+    ties,
+)
 from studies.intent.recording import Recording
 from studies.intent.settings import (
     ALL_MAXENT,
@@ -95,6 +102,7 @@ def _replay(
             out[name + suffix] = p[:n]
     for lam in lambdas:
         out[f"rt_fused@{lam:g}"] = fuse(s, lam)
+    out["rt_filter"] = filter_probs(s, path, goals, cfg.v_max, cfg.belief_filter)[:n]
     return out
 
 

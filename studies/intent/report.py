@@ -21,6 +21,7 @@ def figure(result: dict, out: Path) -> Path:
 
     eps = result["epsilons_m"]
     colours = {"rt": "tab:red", "rt_fused": "tab:purple", "maxent": "tab:blue"}
+    colours["rt_filter"] = "tab:orange"
     colours |= {"maxent_frozen": "tab:cyan", "maxent_buttons": "tab:green"}
     colours["maxent_frozen_buttons"] = "tab:olive"
     n_est = len(ESTIMATORS)
@@ -58,7 +59,15 @@ def figure(result: dict, out: Path) -> Path:
     a.set_ylim(0, 1)
     a.grid(alpha=0.3)
     a.legend(fontsize=6, loc="lower left")
-    ticks = ["RT", "RT+\nfus.", "ME\npos.", "ME fr.\npos.", "ME\nbtn.", "ME fr.\nbtn."]
+    ticks = [
+        "RT",
+        "RT+\nfus.",
+        "RT+\nfilter",
+        "ME\npos.",
+        "ME fr.\npos.",
+        "ME\nbtn.",
+        "ME fr.\nbtn.",
+    ]
     b.set_xticks(range(n_est), ticks, fontsize=7)
     b.set_title("Ada: after the switch")
     b.grid(alpha=0.3, axis="y")

@@ -29,6 +29,7 @@ POSITION_DECIMALS = 6
 ESTIMATORS = (
     "rt",
     "rt_fused",
+    "rt_filter",
     "maxent",
     "maxent_frozen",
     "maxent_buttons",
@@ -46,6 +47,7 @@ DEFAULT_MAXENT_INPUT = "positions"
 LABELS = {
     "rt": "RT (controller's grid goal map)",
     "rt_fused": "RT + recursive fusion (ours)",
+    "rt_filter": "RT + the calibrated Bayes filter (rtctl.belief_filter, u from positions)",
     "maxent": "MaxEnt IOC, state-updating, u from positions (spec)",
     "maxent_frozen": "MaxEnt IOC, as released (frozen state), u from positions (spec)",
     "maxent_buttons": "MaxEnt IOC, state-updating, u from buttons",

@@ -132,6 +132,7 @@ def run_study(args: argparse.Namespace, argv: list[str], t0: float) -> dict[str,
         "beyond_paper_goal": beyond_paper_goal(c, eps, args.maxent_input),
         "claims": claims(c, eps, "rt", judged),
         "claims_rt_fused": claims(c, eps, "rt_fused", judged),
+        "claims_rt_filter": claims(c, eps, "rt_filter", judged),
         "model": {"path": str(args.model), "sha256": sha256_file(args.model)},
         "files": {
             "recordings": "study_intent_trajectories.json",
@@ -175,9 +176,11 @@ def beyond_paper_goal(c: Counts, eps, judged_input: str) -> dict[str, Any]:
         ),
         "rt": compare(c, eps, "rt", judged),
         "rt_fused": compare(c, eps, "rt_fused", judged),
+        "rt_filter": compare(c, eps, "rt_filter", judged),
         f"vs_{other_input}_fed": {
             "rt": compare(c, eps, "rt", other),
             "rt_fused": compare(c, eps, "rt_fused", other),
+            "rt_filter": compare(c, eps, "rt_filter", other),
         },
     }
 

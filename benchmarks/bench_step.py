@@ -7,7 +7,8 @@
 The controller drives pure kinematics (q += dq * dt) with seeded six-button presses that change
 every 0.5 s, reset to home every 8 s. Step kinds, from what the belief reports it did
 (``RTBelief.work``) and the step index: ``plain``; ``sample`` (a history sample, no model
-work); ``encode`` (the encoder; with the coarse split also that tick's history sample);
+work); ``states`` (the fine split's encoder states, numpy); ``encode`` (the encoder's graph;
+with the coarse split also the states and that tick's history sample);
 ``decode`` (one decoder part); ``goals`` (goal inference or, with the fine split, one of its
 parts; the last takes effect). Reported per kind: count, p50 / p99 / p99.9 / max [us] of
 ``StepOutput.compute_us``; ``prediction_tick`` = all steps that carry model work, ``work`` =
@@ -85,8 +86,8 @@ class TorchPredictor:
         return BatchPrediction(self, enc, arrays)  # type: ignore[arg-type]
 
 
-KINDS = ("plain", "sample", "encode", "decode", "goals")
-WORK = ("encode", "decode", "goals")
+KINDS = ("plain", "sample", "states", "encode", "decode", "goals")
+WORK = ("states", "encode", "decode", "goals")
 
 
 def kinds(cfg, steps_since_reset: np.ndarray) -> np.ndarray:

@@ -108,7 +108,8 @@ class RTBelief:
     default below 500 Hz): the encoder on that step, the decoder's parts
     (:meth:`rtctl.Predictor.decode_job`, ``decode_parts`` chunks of GRU steps) on the next
     ones, goal inference on the step after, when the new belief and most-likely trajectory take
-    effect. With the fine split (1 kHz): the encoder on the step after the sample, then one
+    effect. With the fine split (1 kHz): the encoder on the steps after the sample (its model
+    states, then its graph call: one step for a graph with goal inputs), then one
     GRU chunk per step (:attr:`decode_parts` = as many as the model's ``decode_chunk``
     allows), then :class:`rtctl.goals.GoalJob`'s parts, the last one taking effect
     (:attr:`pipeline_steps` steps after the sample in all). So no step carries more than one
@@ -120,7 +121,7 @@ class RTBelief:
     """
 
     _WORK = ("", "decode", "goals")
-    _WORK_FINE = ("", "encode", "decode", "goals")
+    _WORK_FINE = ("", "encode", "decode", "goals", "encode")
 
     def __init__(self, predictor: Predictor, goals: np.ndarray, cfg: ControllerConfig) -> None:
         self.predictor = predictor
@@ -138,9 +139,15 @@ class RTBelief:
         #: decoder parts of one prediction (fine split: one GRU chunk each, the first with the
         #: decoder's start, the last with its output heads)
         self.decode_parts = min(predictor.decode_steps, chunks + 1) if self.fine else 0
+        # the fine split's encoder in two steps, the model states (numpy) and the graph call,
+        # where Predictor.encode is exactly those two (a graph without goal inputs)
+        self._split_encoder = self.fine and not getattr(predictor, "goal_input", False)
         #: steps from the history sample to the step the prediction takes effect on
         self.pipeline_steps = (
-            1 + max(self.decode_parts, 1) + goal_parts(cfg.goal.method, cfg.goal_rows)
+            1
+            + self._split_encoder
+            + max(self.decode_parts, 1)
+            + goal_parts(cfg.goal.method, cfg.goal_rows)
             if self.fine
             else cfg.decode_parts + 1
         )
@@ -160,6 +167,7 @@ class RTBelief:
         self.learned = None
         self._job: DecodeJob | None = None
         self._goal_job: GoalJob | None = None
+        self._states: np.ndarray | None = None
         self._pred: Prediction | None = None
         self.prediction: np.ndarray | None = None
         self.n_pred = 0
@@ -179,7 +187,8 @@ class RTBelief:
 
     def step(self, x, v_u, active, tick, sampled, history: HistoryBuffer) -> None:
         #: what this step did of a prediction's work (for benchmarks and logs): "" (none),
-        #: "encode", "decode" (a decoder part) or "goals" (goal inference or a part of it)
+        #: "states" (the fine split's encoder states), "encode", "decode" (a decoder part) or
+        #: "goals" (goal inference or a part of it)
         if self.fine:
             self._step_fine(sampled, history)
             return
@@ -220,8 +229,16 @@ class RTBelief:
         """The fine split: one bounded unit of the prediction's work per step (class doc)."""
         cfg, p, stage = self.cfg, self.predictor, self._stage
         self.work = self._WORK_FINE[stage]
-        if stage == 1:  # the encoder, on the step after the sample
-            self._encode(history)
+        if stage == 1 and self._split_encoder:  # the encoder's states, on the step after
+            self._states = p.states(history.positions(), history.inputs() if p.user_input else None)
+            self.work = "states"
+            self._stage = 4
+        elif stage in (1, 4):  # the encoder (its graph call, after the states)
+            if stage == 4:  # Predictor.encode's second half (a graph without goal inputs)
+                assert self._states is not None
+                self._enc, self._states = p.encode_states(self._states[None]), None
+            else:
+                self._encode(history)
             assert self._enc is not None
             if self.decode_parts > 1:
                 self._job = p.decode_job(self._enc, cfg.goal_modes, self.decode_parts)

@@ -93,9 +93,10 @@ class ControllerConfig:
         split: how a prediction's model work is spread over control steps (RT belief):
             ``"coarse"``: ``decode_parts + 2`` steps (encoder with the history sample; the
             decoder's ``decode_parts`` parts; goal inference, taking effect);
-            ``"fine"``: one bounded unit per step: the history sample alone; the encoder on
-            the next step; one GRU chunk per step (as many parts as the model's
-            ``decode_chunk`` allows, ``decode_parts`` is not used); goal inference in
+            ``"fine"``: one bounded unit per step: the history sample alone; the encoder
+            on the next two (its model states, then its graph call); one GRU chunk per
+            step (as many parts as the model's ``decode_chunk`` allows, ``decode_parts``
+            is not used); goal inference in
             :class:`rtctl.goals.GoalJob` parts (crossings; slice; ``goal_rows`` rows of the
             table-plane grid per step; scores), taking effect on the last;
             ``"auto"`` (default): ``"fine"`` at ``rate_hz >= 500`` (200 steps between two

@@ -41,7 +41,7 @@ from export.model import RobotTrajectron, cholesky_factor
 from rtctl.data import sha256_file
 from rtctl.errors import ConfigError
 from rtctl.features import STATE_DIM
-from rtctl.predictor import (
+from rtctl.graph import (
     CHUNK_INPUTS,
     CHUNK_OUTPUTS,
     DECODER_INPUTS,
@@ -58,7 +58,7 @@ from rtctl.predictor import (
     START_INPUTS,
     START_OUTPUTS,
 )
-from rtctl.predictor import MODEL_KIND as KIND
+from rtctl.graph import MODEL_KIND as KIND
 
 #: ONNX opset of the exported graph.
 OPSET = 17

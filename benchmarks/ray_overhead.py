@@ -129,7 +129,7 @@ def _layout(cfg, nodes: int, rounds: int, work: Path, reference: dict[str, bytes
 def manifest_rewrite_s(manifest: Path, shards: int, reps: int = 5) -> float:
     """The driver's manifest rewrite after each shard, for a manifest of ``shards`` records
     (copies of a measured run's; a million trajectories in shards of 500 is 2,000) [s]."""
-    from hil.datagen import _write_json
+    from hil.shards import _write_json
 
     m = json.loads(manifest.read_text())
     m["shards"] = [dict(m["shards"][0], index=i) for i in range(shards)]

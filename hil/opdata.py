@@ -40,9 +40,10 @@ from typing import Any
 
 import numpy as np
 
-from hil.datagen import ShardReport, check_out, run_shards
+from hil.datagen import run_shards
 from hil.kinematic import KinematicArm, Rows, Wire, run_trial
 from hil.opscenes import family_cubes
+from hil.shards import ShardReport, check_out
 from hil.styles import STYLES, style_config
 from rtctl import data as dataset
 from rtctl.config import PAPER_CUBES, ControllerConfig

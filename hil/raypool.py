@@ -27,7 +27,7 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-from hil.datagen import MakeShard, ShardedConfig, _shard_record, shard_name
+from hil.shards import MakeShard, ShardedConfig, _shard_record, shard_name
 from rtctl import data as dataset
 from rtctl.errors import RtctlError
 

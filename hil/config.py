@@ -72,7 +72,7 @@ class RunConfig:
     """
 
     mode: str = "rt"
-    model: str | None = "models/rt-traj100k.onnx"
+    model: str | None = "models/rt-operators.onnx"
     rounds: int = 1
     seed: int = 0
     rate_hz: float = 250.0

@@ -9,7 +9,7 @@ from pathlib import Path
 from hil.config import RunConfig
 
 #: ``--model``'s default: the shipped model, found from this file (not the working directory).
-DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "models" / "rt-traj100k.onnx"
+DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "models" / "rt-operators.onnx"
 #: The option that sets each RunConfig field (the one-line errors name the option).
 _OPTIONS = {
     "mode": "--mode",
@@ -36,7 +36,7 @@ def parser(description: str | None = None) -> argparse.ArgumentParser:
     ap.add_argument(
         "--model",
         default=None,
-        help="exported RT model (--mode rt; default: the repository's models/rt-traj100k.onnx)",
+        help="exported RT model (--mode rt; default: the repository's models/rt-operators.onnx)",
     )
     ap.add_argument("--rounds", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0)
@@ -143,7 +143,7 @@ def model_path(args: argparse.Namespace) -> str | None:
         given = f"--model {args.model}" if args.model is not None else f"default model {path}"
         raise ConfigError(
             f"{given}: no such file; export one from a checkpoint with `rtctl export "
-            "models/rt-traj100k.pt -o models/rt-traj100k.onnx` (the repository ships both), "
+            "models/rt-operators.pt -o models/rt-operators.onnx` (the repository ships both), "
             "or run --mode teleop or maxent, which need none"
         )
     load_model(path)

@@ -305,12 +305,12 @@ def make_belief(cfg: ControllerConfig, goals: np.ndarray) -> GoalBelief:
         from rtctl.predictor import Predictor
 
         rt = RTBelief(Predictor(cfg.model), goals, cfg)  # type: ignore[arg-type]
-        if cfg.belief == "filter":
+        if cfg.goal_belief == "filter":
             from rtctl.belief_filter import FilterBelief
 
             return FilterBelief(cfg.belief_filter, goals, rt)
         return rt
-    if cfg.mode == "maxent" and cfg.belief == "filter":
+    if cfg.mode == "maxent" and cfg.goal_belief == "filter":
         from rtctl.belief_filter import FilterBelief
 
         return FilterBelief(cfg.belief_filter, goals, None)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from rtctl.assist import AssistConfig
 from rtctl.belief_filter import BeliefFilterConfig
@@ -20,8 +21,9 @@ SPLITS = ("auto", "coarse", "fine")
 #: The lowest rate [Hz] at which ``split="auto"`` picks the fine split (measured:
 #: results/bench_step_1000.json; below it the coarse split's 6 steps are the ones that fit).
 FINE_SPLIT_MIN_HZ = 500.0
-#: ``ControllerConfig.belief``: the mode's own belief, or the recursive Bayes filter.
-BELIEFS = ("own", "filter")
+#: ``ControllerConfig.belief``: the shipped choice per mode, the mode's own belief, or the
+#: recursive Bayes filter.
+BELIEFS = ("auto", "own", "filter")
 
 #: The paper's four cubes (real setup, specs/shared-control.md §3.1), x-y [m], at z = 0.03 m.
 #: The authors' lab table, for experiments that reproduce theirs; never a default goal set.
@@ -85,10 +87,13 @@ class ControllerConfig:
         position_tolerance: [rad] how far outside its limits a measured joint may read before
             it is a fault.
         record_buffer: step records kept for a post-mortem.
-        belief: ``"own"`` (the mode's belief: RT's goal map, MaxEnt) or ``"filter"``: the
-            recursive Bayes filter of :mod:`rtctl.belief_filter` (mode ``"rt"``: RT's goal maps
-            and the user's motion as evidence, RT's prediction still feeding the law; mode
-            ``"maxent"``: the motion only, under the MaxEnt law).
+        belief: ``"auto"`` (default: the filter in mode ``"rt"``, the mode's own otherwise;
+            :attr:`goal_belief`), ``"own"`` (the mode's belief: RT's goal map, MaxEnt) or
+            ``"filter"``: the recursive Bayes filter of :mod:`rtctl.belief_filter` (mode
+            ``"rt"``: RT's goal maps and the user's motion as evidence, RT's prediction still
+            feeding the law; mode ``"maxent"``: the motion only, under the MaxEnt law). The
+            shipped RT mode is the filter with the confidence goal weight (the benchmark's
+            winner, README "Shared-autonomy benchmark"); :meth:`paper` is the authors'.
         belief_filter: the filter's calibrated parameters (``belief="filter"``).
         split: how a prediction's model work is spread over control steps (RT belief):
             ``"coarse"``: ``decode_parts + 2`` steps (encoder with the history sample; the
@@ -114,7 +119,9 @@ class ControllerConfig:
     goal_fusion: float | None = None
     decode_parts: int = 4
     goal_modes: str = "ml"
-    assist: AssistConfig = field(default_factory=AssistConfig)
+    # the shipped law: the goal weight follows the calibrated filter's confidence
+    # (AssistConfig() alone is the authors' max rule; ControllerConfig.paper() uses it)
+    assist: AssistConfig = field(default_factory=lambda: AssistConfig(w_g_rule="confidence"))
     goal: GoalConfig = field(default_factory=lambda: GoalConfig(method="grid"))
     maxent: MaxEntConfig = field(default_factory=MaxEntConfig)
     solver: TwistSolverConfig = field(default_factory=TwistSolverConfig)
@@ -123,7 +130,7 @@ class ControllerConfig:
     jump_factor: float = 2.0
     position_tolerance: float = 0.02
     record_buffer: int = 512
-    belief: str = "own"
+    belief: str = "auto"
     belief_filter: BeliefFilterConfig = field(default_factory=BeliefFilterConfig)
     split: str = "auto"
     goal_rows: int = 10
@@ -196,6 +203,29 @@ class ControllerConfig:
     def needs_goals(self) -> bool:
         """The mode keeps a goal belief, so it needs at least one goal."""
         return self.mode != "teleop"
+
+    @property
+    def goal_belief(self) -> str:
+        """The belief ``belief`` selects in this mode: ``"filter"`` or ``"own"``."""
+        if self.belief == "auto":
+            return "filter" if self.mode == "rt" else "own"
+        return self.belief
+
+    @classmethod
+    def paper(cls, **fields: Any) -> ControllerConfig:
+        """The paper's RT configuration, as the authors' code runs it: RT's own goal map as the
+        belief (no filter), their grid arithmetic (:data:`rtctl.goals.AUTHORS_GRID`) and goal
+        weight (the max rule, unclipped), for models/rt-traj100k.onnx; ``fields`` as for the
+        constructor (``model``, ``goals``, ``rate_hz``, ...). The benchmark's ``rt-paper``."""
+        from rtctl.goals import AUTHORS_GRID
+
+        base: dict[str, Any] = {
+            "mode": "rt",
+            "belief": "own",
+            "goal": AUTHORS_GRID,
+            "assist": AssistConfig(w_g_rule="max", w_g_max=None),
+        }
+        return cls(**(base | fields))
 
 
 def check_goals(goals, workspace: Workspace, name: str, required: bool = True) -> None:

@@ -3,7 +3,7 @@
 ::
 
     from rtctl import Predictor
-    p = Predictor("models/rt-traj100k.onnx")
+    p = Predictor("models/rt-operators.onnx")
     out = p.predict(history)     # history (N, 3) [m], base frame, spaced p.dt, oldest first
     out.most_likely              # (H, 3) [m]
     out.modes, out.mode_probs    # (K, H, 3) [m], (K,)

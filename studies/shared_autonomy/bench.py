@@ -14,10 +14,13 @@ A **method** is a law and a belief (:data:`METHODS`):
   operator is reaching for, certain: :class:`rtctl.belief.OracleBelief`) and ``rt-uniform`` /
   ``maxent-uniform`` (every cube equally likely: :class:`rtctl.belief.UniformBelief`); the RT
   bounds keep RT's predicted trajectory for the trajectory-following field;
-* further shipped options as ``rt-<option>``: ``rt-fusion`` (the goal maps fused recursively,
-  ``goal_fusion=0.9``), ``rt-analytic`` (normalised analytic goal probabilities), ``rt-filter``
-  (issue 15's calibrated Bayes filter over the goals, ``ControllerConfig(belief="filter")``,
-  with the confidence goal weight, ``AssistConfig(w_g_rule="confidence")``).
+* ``rt`` is the shipped default (:class:`rtctl.ControllerConfig` with ``mode="rt"``: issue 15's
+  calibrated Bayes filter over the goals with the confidence goal weight) on ``--model``;
+* further options as ``rt-<option>``: ``rt-grid`` (RT's own grid goal map as the belief with
+  the max goal-weight rule: the default before issue 15), ``rt-fusion`` (those maps fused
+  recursively, ``goal_fusion=0.9``), ``rt-analytic`` (normalised analytic goal
+  probabilities), ``rt-filter`` (the filter and confidence weight named explicitly: the
+  shipped default's runs under the name earlier results used).
 
 A **cell** is ``"<scene>/<style>"``: a table (:mod:`studies.shared_autonomy.scenes`) and an
 operator style (:mod:`hil.styles`). In every cell operator ``i`` has the seed ``seed + i``
@@ -51,6 +54,7 @@ METHODS = (
     "maxent-oracle",
     "rt",
     "rt-paper",
+    "rt-grid",
     "rt-fusion",
     "rt-analytic",
     "rt-filter",
@@ -63,7 +67,7 @@ METHODS = (
 #: per minute, 60 min); ``--styles`` adds them.
 DEFAULT_STYLES = ("six_button", "continuous", "noisy", "laggy", "switch")
 #: Methods run only on request (``--methods``): the budget leaves them out of a default run.
-ON_REQUEST = ("rt-fusion", "rt-analytic", "rt-filter")
+ON_REQUEST = ("rt-grid", "rt-fusion", "rt-analytic", "rt-filter")
 #: The methods of a default run: every method but :data:`ON_REQUEST`, in report order.
 DEFAULT_METHODS = tuple(m for m in METHODS if m not in ON_REQUEST)
 #: The law each method runs, whose oracle its captured share is measured against.
@@ -88,10 +92,16 @@ def method_run_kwargs(method: str, model: str) -> dict[str, Any]:
         ctl = {"maxent": MaxEntConfig(frozen_state=frozen)}
         return {"mode": "maxent", "model": None, "belief": belief, "controller": ctl}
     belief = method.split("-")[1] if method in BOUNDS["rt"] else "own"
+    grid = {"belief": "own", "assist": AssistConfig(w_g_rule="max")}  # the pre-issue-15 default
     overrides: dict[str, dict[str, Any]] = {
-        "rt-paper": {"goal": AUTHORS_GRID, "assist": AssistConfig(w_g_max=None)},
-        "rt-fusion": {"goal_fusion": 0.9},
-        "rt-analytic": {"goal": GoalConfig(method="analytic")},
+        "rt-paper": {
+            "belief": "own",
+            "goal": AUTHORS_GRID,
+            "assist": AssistConfig(w_g_rule="max", w_g_max=None),
+        },
+        "rt-grid": grid,
+        "rt-fusion": grid | {"goal_fusion": 0.9},
+        "rt-analytic": grid | {"goal": GoalConfig(method="analytic")},
         "rt-filter": {"belief": "filter", "assist": AssistConfig(w_g_rule="confidence")},
     }
     return {"mode": "rt", "model": model, "belief": belief, "controller": overrides.get(method, {})}

@@ -11,7 +11,8 @@ operators of the time with a failure costing the 40 s time-out.
 oracle of the method's own law (``rt-oracle`` for every ``rt*`` row, ``maxent-oracle`` for
 ``maxent*``): 0 is teleop, 1 is the oracle; ``None`` where a needed row was not run or the
 oracle gains nothing (|teleop - oracle| < 1e-9). ``p_vs_<maxent>``: the exact sign-flip test
-over operators of the per-operator time difference; ``time_vs_<maxent>``: the mean
+over operators of the per-operator time difference (``p_path_vs_<maxent>``, ``path_vs_<maxent>``:
+the same for the path per round [m]); ``time_vs_<maxent>``: the mean
 difference [s] over trials and its 95 % interval (normal approximation of the difference of
 two means over successful trials; the operators' runs are seeded alike, so it is slightly
 conservative). ``belief_gap``: per law, ``uniform - oracle`` time and path, what a perfect
@@ -172,6 +173,17 @@ def overall_table(
                 }
             else:
                 rows[m][f"time_vs_{base}"] = {"diff": None, "ci95": None, "n_units": int(d.size)}
+            # the same paired test on the path per round (the issue asks for time and path)
+            dp = np.array(
+                [
+                    a["means"]["path_m"] - b["means"]["path_m"]
+                    for c in runs
+                    for a, b in zip(runs[c][m], runs[c][base], strict=True)
+                ]
+            )
+            dp = dp[np.isfinite(dp)]
+            rows[m][f"p_path_vs_{base}"] = sign_flip_test(dp) if dp.size else None
+            rows[m][f"path_vs_{base}"] = float(dp.mean()) if dp.size else None
     return rows
 
 

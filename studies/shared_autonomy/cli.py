@@ -48,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--seed", type=int, default=0, help="base seed: operator i has seed SEED + i (0)"
     )
-    p.add_argument("--model", default="models/rt-traj100k.onnx", help="exported RT model (.onnx)")
+    p.add_argument("--model", default="models/rt-operators.onnx", help="exported RT model (.onnx)")
     p.add_argument("--out", default="results", help="output directory (results)")
     p.add_argument(
         "--calibration-operators",

@@ -31,7 +31,7 @@ pytest.importorskip("can")
 
 #: mode -> sha256 of (trials JSON, bus log), for ``lockstep_digest(mode)``.
 PINNED = {
-    "rt": "23e4c381b66ab1bf96f4f0e290ca96c12270d757a8ba91187bf76917caf3ec24",
+    "rt": "2b093d64493fe0b821dc61fd49136dfa39cbc09ffb67e0542f5fba5b040a5a5c",
     "maxent": "587a5f97208eb43f51f932ad0d6c8ec7659943cf695e7421706c78f01de88e84",
     "teleop": "f16f4b7f0d1b494fb0b7cc774621629b322c6c397e4fa55f676c1345b760b14c",
 }

@@ -133,7 +133,12 @@ def test_the_uniform_bound_ignores_the_input_but_keeps_rts_prediction(rt_onnx):
     from rtctl.belief import RTBelief, UniformBelief
     from rtctl.predictor import Predictor
 
-    cfg = ControllerConfig(mode="rt", model=str(rt_onnx), goals=PAPER_CUBES)
+    from rtctl.assist import AssistConfig
+
+    # RT's own belief under the authors' max rule, whose uniform goal weight is gamma / G
+    cfg = ControllerConfig(
+        mode="rt", model=str(rt_onnx), goals=PAPER_CUBES, belief="own", assist=AssistConfig()
+    )
     inner = RTBelief(Predictor(cfg.model), np.asarray(PAPER_CUBES), cfg)
     ctl = Controller(cfg, belief=UniformBelief(inner))
     plain = Controller(cfg)
@@ -143,6 +148,11 @@ def test_the_uniform_bound_ignores_the_input_but_keeps_rts_prediction(rt_onnx):
     assert not np.allclose(ref[-1].goal_probs, 0.25)  # the model's own belief moved
     assert outs[-1].prediction is not None and len(outs[-1].prediction) > 0  # TFF still fed
     assert outs[-1].weights.w_g == pytest.approx(max(cfg.assist.gamma * 0.25, 0.1))
+    # under the shipped confidence rule a uniform belief stays at the floor
+    shipped = ControllerConfig(mode="rt", model=str(rt_onnx), goals=PAPER_CUBES)
+    inner2 = RTBelief(Predictor(shipped.model), np.asarray(PAPER_CUBES), shipped)
+    outs2 = _drive(Controller(shipped, belief=UniformBelief(inner2)), [1, -1, -1], 200)
+    assert outs2[-1].weights.w_g == pytest.approx(shipped.assist.w_g_floor)
 
 
 def _feed(belief, spacing, steps):

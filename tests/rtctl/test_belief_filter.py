@@ -123,7 +123,8 @@ def test_the_confidence_rule_is_monotone_floored_and_certain_pulls_past_the_bise
     assert w.w_g == pytest.approx(1.0) and w.w_g_prime >= 0.5
     _, w0 = rt_blend(x, v_u, g, np.array([0.5, 0.5]), None, 0, 0, 0.1, cfg)
     assert w0.w_g == pytest.approx(cfg.w_g_floor)
-    assert AssistConfig().w_g_rule == "max" and ControllerConfig(mode="teleop").belief == "own"
+    # the authors' rule stays AssistConfig's; the shipped controller picks the confidence one
+    assert AssistConfig().w_g_rule == "max" and ControllerConfig(mode="teleop").goal_belief == "own"
 
 
 def _steps(ctl, n=600, seed=0, after=None):
@@ -172,7 +173,7 @@ def _record(ctl, filt: bool):
 
 
 def test_inside_the_controller_the_filter_adds_no_model_call_and_updates_on_ticks_or_maps(rt_onnx):
-    base = Controller(ControllerConfig(model=str(rt_onnx), goals=PAPER_CUBES))
+    base = Controller(ControllerConfig(model=str(rt_onnx), goals=PAPER_CUBES, belief="own"))
     filt = Controller(ControllerConfig(model=str(rt_onnx), goals=PAPER_CUBES, belief="filter"))
     assert isinstance(filt.belief, FilterBelief)
     calls_base, _, _ = _record(base, False)
@@ -230,3 +231,21 @@ def test_the_learned_evidence_pools_the_models_own_goal_posterior():
         assert int(np.argmax(f.probs)) == want and f.probs.max() > 0.95
     with pytest.raises(ConfigError, match="evidence='map'; expected 'grid' or 'learned'"):
         BeliefFilterConfig(evidence="map")
+
+
+def test_the_shipped_rt_mode_is_the_filter_with_the_confidence_weight_and_the_paper_is_selectable():
+    from rtctl.belief import RTBelief
+    from rtctl.belief_filter import FilterBelief
+    from rtctl.goals import AUTHORS_GRID
+
+    model = "models/rt-operators.onnx"
+    shipped = ControllerConfig(mode="rt", model=model, goals=PAPER_CUBES)
+    assert shipped.goal_belief == "filter" and shipped.assist.w_g_rule == "confidence"
+    assert isinstance(Controller(shipped).belief, FilterBelief)
+    assert ControllerConfig(mode="maxent", goals=PAPER_CUBES).goal_belief == "own"
+    paper = ControllerConfig.paper(model="models/rt-traj100k.onnx", goals=PAPER_CUBES)
+    assert paper.goal_belief == "own" and paper.goal == AUTHORS_GRID
+    assert paper.assist.w_g_rule == "max" and paper.assist.w_g_max is None
+    assert type(Controller(paper).belief) is RTBelief
+    with pytest.raises(ConfigError, match="belief='mine'"):
+        ControllerConfig(mode="rt", model=model, goals=PAPER_CUBES, belief="mine")

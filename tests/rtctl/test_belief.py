@@ -130,10 +130,9 @@ def test_the_oracle_bound_is_certain_of_the_intended_goal_and_follows_a_change_o
 
 
 def test_the_uniform_bound_ignores_the_input_but_keeps_rts_prediction(rt_onnx):
+    from rtctl.assist import AssistConfig
     from rtctl.belief import RTBelief, UniformBelief
     from rtctl.predictor import Predictor
-
-    from rtctl.assist import AssistConfig
 
     # RT's own belief under the authors' max rule, whose uniform goal weight is gamma / G
     cfg = ControllerConfig(

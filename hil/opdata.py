@@ -46,6 +46,7 @@ from hil.opscenes import family_cubes
 from hil.shards import ShardReport, check_out
 from hil.styles import STYLES, style_config
 from rtctl import data as dataset
+from rtctl.assist import AssistConfig
 from rtctl.config import PAPER_CUBES, ControllerConfig
 from rtctl.controller import Controller
 from rtctl.errors import ConfigError
@@ -169,12 +170,17 @@ def draw_weights(chosen: tuple[str, ...], heldout: tuple[str, ...], share: float
 
 
 def _controller(config: OperatorDataConfig, mode: str) -> Controller:
+    # the assisted RT mode of generator version 1: RT's own grid map with the max goal-weight
+    # rule (the controller's default when the generator was written), fixed here so the same
+    # command keeps making the same shards after the shipped defaults moved on (issue 15)
+    pinned = {"belief": "own", "assist": AssistConfig()} if mode == "rt" else {}
     return Controller(
         ControllerConfig(
             rate_hz=config.rate_hz,
             mode=mode,
             model=str(config.model_path) if mode == "rt" else None,
             goals=PAPER_CUBES,
+            **pinned,
         )
     )
 

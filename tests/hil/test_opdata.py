@@ -211,3 +211,12 @@ def test_config_validation():
         OperatorDataConfig(n=3, rate_hz=250.0)
     with pytest.raises(ConfigError, match="n="):
         OperatorDataConfig(n=0)
+
+
+def test_the_assisted_rt_mode_is_pinned_to_generator_version_1s_controller():
+    """The shipped defaults moved on (issue 15: the filter belief, the confidence weight); the
+    generator's RT mode keeps RT's own grid map and the max rule, so a command makes the shards
+    it made before."""
+    ctl = opdata._controller(OperatorDataConfig(n=1), "rt")
+    assert ctl.cfg.goal_belief == "own" and ctl.cfg.assist.w_g_rule == "max"
+    assert opdata._controller(OperatorDataConfig(n=1), "maxent").cfg.goal_belief == "own"

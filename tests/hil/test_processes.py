@@ -27,7 +27,9 @@ def test_three_processes_run_a_round_on_the_local_bus(tmp_path):
     f = res["frames"]
     assert f["driver_received"] >= f["robot_received"] * 0.9  # one state in, one command out
     assert res["step_latency_us"]["p50"] > 0 and res["realtime"]["cycles"] > 1000
-    assert 1.0 < s["path_over_straight"] < 2.0
+    # the straight line ends 0.095 m above the cube, the grasp triggers within 7 cm of its centre,
+    # so a well-assisted path can be a little shorter than it (the shipped RT: ~0.98-1.0)
+    assert 0.8 < s["path_over_straight"] < 2.0
     # a listener in the launcher logged the bus; cantools decodes it with the DBC
     assert res["logged_frames"] > res["realtime"]["cycles"]
     text = log.read_text().splitlines()

@@ -112,14 +112,7 @@ def input_frame(command: np.ndarray, v_max: float, buttons: bool) -> np.ndarray:
     ``min(|twist|, v_max) / v_max`` for a twist, zero at rest. The fourth is 1: the input is
     known (a frame of zeros is "input unknown", e.g. the MMC data, which has no operator).
     """
-    u = np.asarray(command, dtype=np.float64)
-    n = float(np.sqrt(u @ u))
-    out = np.zeros(INPUT_DIM)
-    out[3] = 1.0
-    if n > 0:
-        scale = 1.0 if buttons else min(n, v_max) / v_max
-        out[:3] = u * (scale / n)
-    return out
+    return input_sequence(np.asarray(command, dtype=np.float64)[None], v_max, buttons)[0]
 
 
 def input_sequence(user: np.ndarray, v_max: float, buttons: bool) -> np.ndarray:

@@ -130,6 +130,18 @@ def belief_gap(rows: dict[str, dict]) -> dict[str, dict[str, float | None]]:
     return out
 
 
+def _paired(runs: dict[str, dict[str, list[dict]]], m: str, base: str, key: str) -> np.ndarray:
+    """Per-operator differences ``m - base`` of the mean ``key`` over every cell (finite only)."""
+    d = np.array(
+        [
+            a["means"][key] - b["means"][key]
+            for c in runs
+            for a, b in zip(runs[c][m], runs[c][base], strict=True)
+        ]
+    )
+    return d[np.isfinite(d)]
+
+
 def overall_table(
     cells: dict[str, dict[str, dict]], runs: dict[str, dict[str, list[dict]]]
 ) -> dict[str, dict[str, Any]]:
@@ -154,14 +166,7 @@ def overall_table(
         for base in (*BASELINES, uniform):
             if base is None or base not in rows or m == base:
                 continue
-            d = np.array(
-                [
-                    a["means"]["time_s"] - b["means"]["time_s"]
-                    for c in runs
-                    for a, b in zip(runs[c][m], runs[c][base], strict=True)
-                ]
-            )
-            d = d[np.isfinite(d)]
+            d = _paired(runs, m, base, "time_s")
             rows[m][f"p_vs_{base}"] = sign_flip_test(d) if d.size else None
             if d.size > 1:
                 h = 1.96 * float(d.std(ddof=1)) / math.sqrt(d.size)
@@ -174,14 +179,7 @@ def overall_table(
             else:
                 rows[m][f"time_vs_{base}"] = {"diff": None, "ci95": None, "n_units": int(d.size)}
             # the same paired test on the path per round (the issue asks for time and path)
-            dp = np.array(
-                [
-                    a["means"]["path_m"] - b["means"]["path_m"]
-                    for c in runs
-                    for a, b in zip(runs[c][m], runs[c][base], strict=True)
-                ]
-            )
-            dp = dp[np.isfinite(dp)]
+            dp = _paired(runs, m, base, "path_m")
             rows[m][f"p_path_vs_{base}"] = sign_flip_test(dp) if dp.size else None
             rows[m][f"path_vs_{base}"] = float(dp.mean()) if dp.size else None
     return rows

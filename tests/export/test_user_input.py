@@ -58,13 +58,18 @@ def test_the_controller_samples_the_frame_training_sees(twist):
     np.testing.assert_allclose(got, want[-len(got) :], atol=1e-12)
 
 
-def _input_model(seed: int = 0) -> RobotTrajectron:
+def _model(cfg: RTConfig, seed: int = 0) -> RobotTrajectron:
+    """A model of ``cfg`` with its weights pushed away from the tiny init (real dynamics)."""
     torch.manual_seed(seed)
-    model = RobotTrajectron(RTConfig(K=3, absolute_position=True, user_input=True)).eval()
+    model = RobotTrajectron(cfg).eval()
     with torch.no_grad():
         for p in model.parameters():
             p.mul_(1.5)
     return model
+
+
+def _input_model(seed: int = 0) -> RobotTrajectron:
+    return _model(RTConfig(K=3, absolute_position=True, user_input=True), seed)
 
 
 @pytest.fixture(scope="module")
@@ -145,13 +150,7 @@ def test_training_hides_the_configured_share_of_inputs():
 
 
 def _goal_model(seed: int = 0) -> RobotTrajectron:
-    torch.manual_seed(seed)
-    cfg = RTConfig(K=2, absolute_position=True, user_input=True, goal_input=True)
-    model = RobotTrajectron(cfg).eval()
-    with torch.no_grad():
-        for p in model.parameters():
-            p.mul_(1.5)
-    return model
+    return _model(RTConfig(K=2, absolute_position=True, user_input=True, goal_input=True), seed)
 
 
 def test_the_exported_graph_reads_the_goal_candidates_as_pytorch_does(ops, tmp_path):

@@ -29,7 +29,14 @@ import torch
 
 from export import baselines, checkpoint
 from export.losses import nll_positions
-from export.windows import Windows, chunk_windows, concat_windows, constant_input
+from export.windows import (
+    FRAME_DIM,
+    Windows,
+    chunk_windows,
+    concat_windows,
+    constant_input,
+    window_goals,
+)
 from rtctl import data
 from rtctl.errors import DataError
 from rtctl.progress import Progress, plural
@@ -189,7 +196,8 @@ def onnx_errors(
     ml, modes, samples, nll = [], [], [], []
     for s in range(0, len(w), batch):
         step = _passes(len(w.history[s : s + batch]), RT_PASSES - 1, on_progress)
-        enc = p.encode_states(w.history[s : s + batch])
+        h = w.history[s : s + batch]
+        enc = p.encode_states(h, window_goals(h) if h.shape[-1] == FRAME_DIM else None)
         bp = p.decode(enc)
         ml.append(bp.most_likely.astype(np.float64))
         modes.append(bp.modes.astype(np.float64))

@@ -82,6 +82,14 @@ def goal_labels(ts: TrajectorySet, i: int) -> np.ndarray:
     return out
 
 
+def window_goals(history: np.ndarray) -> np.ndarray:
+    """The goal candidates ``(B, GOAL_SLOTS, 3)`` [m] (NaN = empty slot) of windows
+    ``history (B, 8, 38)``, read from their present frame: what a goal-aware
+    :meth:`rtctl.Predictor.encode_states` takes as ``goals``."""
+    lo = STATE_DIM + INPUT_DIM
+    return history[:, -1, lo : lo + 3 * GOAL_SLOTS].reshape(len(history), GOAL_SLOTS, 3)
+
+
 def trajectory_frames(ts: TrajectorySet, i: int, phase: int = 0) -> np.ndarray:
     """Model-rate frames ``(L, 38)`` of trajectory ``i`` at ``phase`` (:data:`FRAME_DIM`):
     the states of :func:`rtctl.features.state_sequence` on the decimated positions, the input

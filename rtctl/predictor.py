@@ -35,7 +35,6 @@ import numpy as np
 
 from rtctl.errors import ConfigError, PredictorInputError
 from rtctl.features import (
-    GOAL_SLOTS,
     INPUT_DIM,
     MIN_HISTORY,
     STATE_DIM,
@@ -333,20 +332,16 @@ class Predictor:
         9-channel history reads as "input unknown" in a graph that does).
 
         ``goals (B, M, 3)`` [m]: the goal candidates of each row (NaN rows: none), read by a
-        graph with :attr:`goal_input`; ``None`` takes them from a training window's goal
-        channels (``states (B, history, 13 + 3 M)``, :data:`export.windows.FRAME_DIM`) if it
-        has them, else none."""
+        graph with :attr:`goal_input`; ``None``: none known."""
         mask = np.isfinite(states[..., 0]).astype(np.float32)
         x = np.nan_to_num(states[..., : self._width]).astype(np.float32)
         if x.shape[-1] < self._width:
             x = np.concatenate((x, np.zeros((*x.shape[:-1], INPUT_DIM), np.float32)), -1)
         feed = {"history": x, "mask": mask}
         if self.goal_input:
-            B, lo = states.shape[0], STATE_DIM + INPUT_DIM
-            if goals is None:  # a training window's goal channels (a label may follow them)
-                width = 3 * ((states.shape[-1] - lo) // 3)
-                goals = states[:, -1, lo : lo + min(width, 3 * GOAL_SLOTS)].reshape(B, -1, 3)
-            g = np.asarray(goals, dtype=np.float64).reshape(B, -1, 3)
+            B = states.shape[0]
+            g = np.full((B, 0, 3), np.nan) if goals is None else np.asarray(goals, np.float64)
+            g = g.reshape(B, -1, 3)
             if g.shape[1] == 0:  # none known: one empty slot (the graph's softmax needs one)
                 g = np.full((B, 1, 3), np.nan)
             ok = np.asarray(np.isfinite(g).all(-1))

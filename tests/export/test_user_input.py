@@ -15,7 +15,7 @@ from export import train as training  # noqa: E402
 from export.model import RobotTrajectron, RTConfig  # noqa: E402
 from export.onnx import export  # noqa: E402
 from export.train import TrainConfig, hide_inputs, train  # noqa: E402
-from export.windows import FRAME_DIM, chunk_windows, input_frames  # noqa: E402
+from export.windows import FRAME_DIM, chunk_windows, input_frames, window_goals  # noqa: E402
 from rtctl import Controller, ControllerConfig, data  # noqa: E402
 from rtctl.errors import PredictorInputError  # noqa: E402
 from rtctl.features import decimate, input_frame, input_sequence  # noqa: E402
@@ -163,7 +163,7 @@ def test_the_exported_graph_reads_the_goal_candidates_as_pytorch_does(ops, tmp_p
     w = chunk_windows(ts, present=6)
     assert np.isfinite(w.history[:, -1, 13:16]).all()  # every operator trial has a cube
     ref = model.predict(torch.from_numpy(w.history.astype(np.float32)), mode="modes")["pos"]
-    got = p.decode(p.encode_states(w.history)).modes[:, :, :12]
+    got = p.decode(p.encode_states(w.history, window_goals(w.history))).modes[:, :, :12]
     assert np.abs(got - ref.numpy()).max() <= 1e-5
     # the goals matter, and their order does not
     i = int(w.traj[0])

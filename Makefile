@@ -17,6 +17,10 @@ $(STAMP): pyproject.toml constraints.txt
 	$(BIN)/python -m pip install -q torch==2.13.0
 	# the rest at the versions the tests were pinned under (constraints.txt)
 	$(BIN)/python -m pip install -q -c constraints.txt -e '.[all]'
+	# the live view's browser test drives Debian's Chromium; installed where we may (root, apt)
+	test -x /usr/bin/chromium -a -x /usr/bin/chromedriver || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
+		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver >/dev/null; } || \
+		echo "note: no Chromium (needs root and apt-get); the browser tests will skip"
 	rm -f $(VENV)/.installed-*
 	touch $@
 

@@ -1,0 +1,155 @@
+"""The keyboard's six buttons: the paper's layout and a thread-safe key-down/up state.
+
+The layout is the paper's simulation keyboard (specs/shared-control.md §1.2), one key per
+button of the six-button pad the real robot used (two buttons per axis), robot base frame
+(x away from the base, y to its left, z up):
+
+=============  ======  ==============================
+key            button  direction (base frame)
+=============  ======  ==============================
+Up arrow       +x      away from the robot
+Down arrow     -x      towards the robot
+Left arrow     +y      to the robot's left
+Right arrow    -y      to the robot's right
+``a``          +z      up
+``z``          -z      down
+Space          stop    release every key
+=============  ======  ==============================
+
+Several keys may be held at once (diagonals: 26 directions); two opposite keys cancel on their
+axis. Keys are named as the browser's ``KeyboardEvent.key`` names them (``"ArrowUp"``,
+``"a"``, ``" "``); a letter counts in either case (Shift or Caps Lock held), anything else is
+ignored.
+
+:class:`KeyState` is what every keyboard front end feeds: :meth:`KeyState.set` on each key-down
+and key-up (the browser page through ``hil.view``, the terminal reader :mod:`hil.human.terminal`
+from another thread), while the control loop reads :meth:`KeyState.direction` once per 0.1 s
+tick. A terminal reports no key-up, only the press and the key repeats after it, so a state
+may also release a key by itself: with ``hold_s`` a key-down holds the key for ``hold_s``
+seconds, and each further key-down of the same key (a key repeat) for ``repeat_hold_s`` from
+then (the module :mod:`hil.human.terminal` says how long these are and why). A key that is
+never released is therefore released anyway: the expiry is checked whenever the state is read,
+so it holds even when the thread feeding the state has stopped.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable, Mapping
+
+import numpy as np
+
+from rtctl.errors import ConfigError
+
+#: The paper's keyboard: ``KeyboardEvent.key`` name -> (axis, sign), base frame (module doc).
+LAYOUT: Mapping[str, tuple[int, int]] = {
+    "ArrowUp": (0, +1),
+    "ArrowDown": (0, -1),
+    "ArrowLeft": (1, +1),
+    "ArrowRight": (1, -1),
+    "a": (2, +1),
+    "z": (2, -1),
+}
+#: The stop key: releases every key (the paper's Space = STOP).
+STOP_KEY = " "
+
+
+def normalise(key: object) -> str | None:
+    """The layout's name of ``key`` (a letter in lower case), or ``None`` for anything that is
+    not a string."""
+    if not isinstance(key, str):
+        return None
+    return key.lower() if len(key) == 1 else key
+
+
+class KeyState:
+    """Which of the layout's keys are down (module docstring).
+
+    Args:
+        layout: key name -> ``(axis, sign)``, axis 0..2 (x, y, z, base frame), sign +-1.
+        hold_s: ``None``: a key is down from its key-down to its key-up. A time [s]: a key-down
+            also releases the key ``hold_s`` later unless renewed (terminals).
+        repeat_hold_s: with ``hold_s``, how long [s] a key-down of a key already down (a key
+            repeat) renews it for (default ``hold_s``).
+        clock: the monotonic clock [s] the holds are measured on (tests inject their own).
+    """
+
+    def __init__(
+        self,
+        layout: Mapping[str, tuple[int, int]] = LAYOUT,
+        hold_s: float | None = None,
+        repeat_hold_s: float | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        for name, (axis, sign) in layout.items():
+            if axis not in (0, 1, 2) or sign not in (-1, 1):
+                raise ConfigError(
+                    f"KeyState layout {name!r}: ({axis}, {sign}); expected axis "
+                    "0..2 and sign -1 or +1"
+                )
+        for name, v in (("hold_s", hold_s), ("repeat_hold_s", repeat_hold_s)):
+            if v is not None and not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise ConfigError(f"KeyState.{name}={v!r}; expected a time > 0 [s] or None")
+        self.layout = dict(layout)
+        self.hold_s = hold_s
+        self.repeat_hold_s = repeat_hold_s if repeat_hold_s is not None else hold_s
+        self.clock = clock
+        self._lock = threading.Lock()
+        self._down: dict[str, float] = {}  # key -> when it releases itself [s] (inf: never)
+        self.stops = 0  # stop-key presses seen
+        self.events = 0  # key events taken (of the layout's keys and the stop key)
+
+    def set(self, key: str, down: bool) -> None:
+        """A key went down (``down`` true) or up. ``key``: a ``KeyboardEvent.key`` name; keys
+        outside the layout are ignored; the stop key's key-down releases every key."""
+        name = normalise(key)
+        if name == STOP_KEY:
+            if down:
+                with self._lock:
+                    self._down.clear()
+                    self.stops += 1
+                    self.events += 1
+            return
+        if name not in self.layout:
+            return
+        with self._lock:
+            self.events += 1
+            if not down:
+                self._down.pop(name, None)
+                return
+            if self.hold_s is None:
+                self._down[name] = math.inf
+                return
+            now = self.clock()
+            repeat = self._down.get(name, -math.inf) > now
+            hold = self.repeat_hold_s if repeat else self.hold_s
+            self._down[name] = max(self._down.get(name, -math.inf), now + float(hold))
+
+    def release_all(self) -> None:
+        """Release every key (focus lost, a device gone, the end of a trial)."""
+        with self._lock:
+            self._down.clear()
+
+    def held(self) -> tuple[str, ...]:
+        """The keys down now, in layout order."""
+        with self._lock:
+            self._expire()
+            return tuple(k for k in self.layout if k in self._down)
+
+    def direction(self) -> np.ndarray:
+        """The six buttons' direction now: int64 ``(3,)`` in {-1, 0, 1}, base frame (opposite
+        keys cancel)."""
+        out = np.zeros(3, dtype=np.int64)
+        for k in self.held():
+            axis, sign = self.layout[k]
+            out[axis] += sign
+        return np.clip(out, -1, 1)
+
+    def _expire(self) -> None:
+        if self.hold_s is None or not self._down:
+            return
+        now = self.clock()
+        for k in [k for k, t in self._down.items() if t <= now]:
+            del self._down[k]

@@ -11,6 +11,10 @@ protocol, so a new belief plugs in without touching ``Controller.step()``:
   most-likely trajectory ``(N, 3)`` [m] or None) and :attr:`~GoalBelief.n_pred` (its point
   count, the RT law's ``N_pred``) are read every step.
 
+The shipped beliefs also keep ``prediction_cov``: the ``(N, 3, 3)`` [m^2] position covariances
+of :attr:`~GoalBelief.prediction`'s points (None without one; read-only, for views and logs:
+the controller never reads it, and keeping it costs no work on the step).
+
 Shipped beliefs: :class:`RTBelief` (the Robot Trajectron's staged pipeline: encoder, decoder
 parts, table-plane goal inference), :class:`MaxEntBelief` (MaxEnt IOC from the user's commands)
 and :class:`NoBelief` (teleop). :func:`make_belief` builds the one a
@@ -64,6 +68,7 @@ class NoBelief:
 
     probs: np.ndarray | None = None
     prediction: np.ndarray | None = None
+    prediction_cov: np.ndarray | None = None
     n_pred = 0
 
     def reset(self, x0: np.ndarray, goals: np.ndarray) -> None:
@@ -81,6 +86,7 @@ class MaxEntBelief:
     the user presses. ``probs`` is normalised over the goals."""
 
     prediction: np.ndarray | None = None
+    prediction_cov: np.ndarray | None = None
     n_pred = 0
 
     def __init__(self, goals: np.ndarray, cfg: ControllerConfig) -> None:
@@ -170,6 +176,7 @@ class RTBelief:
         self._states: np.ndarray | None = None
         self._pred: Prediction | None = None
         self.prediction: np.ndarray | None = None
+        self.prediction_cov: np.ndarray | None = None
         self.n_pred = 0
         self._restart()
 
@@ -284,10 +291,13 @@ class RTBelief:
             self.probs = est.probs
         else:
             self._log_b, self.probs = fuse_step(self._log_b, est.probs, cfg.goal_fusion)
-        ml = pred.extended_means[int(np.flatnonzero(pred.mode_index == pred.best_mode)[0])]
+        best = int(np.flatnonzero(pred.mode_index == pred.best_mode)[0])
+        ml = pred.extended_means[best]
         below = np.flatnonzero(ml[:, 2] <= cfg.goal.plane_height)
         n = int(below[0]) + 1 if below.size else len(ml)
         self.prediction = ml[:n].copy()
+        # a view of the decoder's fresh output (never written again): no copy on the step
+        self.prediction_cov = pred.extended_covs[best, :n]
         self.n_pred = n
         self._stage = 0
 
@@ -328,6 +338,7 @@ class _Bound:
         self.goals = np.zeros((0, 3))
         self.probs: np.ndarray | None = None
         self.prediction: np.ndarray | None = None
+        self.prediction_cov: np.ndarray | None = None
         self.n_pred = 0
 
     def reset(self, x0: np.ndarray, goals: np.ndarray) -> None:
@@ -346,6 +357,7 @@ class _Bound:
 
     def _sync(self) -> None:
         self.prediction, self.n_pred = self.inner.prediction, self.inner.n_pred
+        self.prediction_cov = getattr(self.inner, "prediction_cov", None)
         self.probs = self._probs()
 
     def _probs(self) -> np.ndarray | None:

@@ -160,6 +160,7 @@ class FilterBelief:
         self.cfg = cfg
         self.inner = inner
         self.prediction: np.ndarray | None = None
+        self.prediction_cov: np.ndarray | None = None  # the inner belief's (rtctl.belief)
         self.n_pred = 0
         self.updates = 0  # filter updates since the last reset (motion and map)
         self.reset(np.zeros(3), goals)
@@ -190,6 +191,7 @@ class FilterBelief:
     def _sync(self) -> None:
         if self.inner is not None:
             self.prediction, self.n_pred = self.inner.prediction, self.inner.n_pred
+            self.prediction_cov = getattr(self.inner, "prediction_cov", None)
 
     def step(
         self, x: np.ndarray, v_u: np.ndarray, active: bool, tick: bool, sampled: bool,

@@ -125,7 +125,8 @@ class KeyState:
             now = self.clock()
             repeat = self._down.get(name, -math.inf) > now
             hold = self.repeat_hold_s if repeat else self.hold_s
-            self._down[name] = max(self._down.get(name, -math.inf), now + float(hold))
+            assert hold is not None  # repeat_hold_s defaults to hold_s
+            self._down[name] = max(self._down.get(name, -math.inf), now + hold)
 
     def release_all(self) -> None:
         """Release every key (focus lost, a device gone, the end of a trial)."""

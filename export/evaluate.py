@@ -249,8 +249,8 @@ SPLIT_KEYS = {"test": "test", "test_seen": "test_seen", "heldout": "test_heldout
 def evaluation_set(path: str | Path, split: str | None = None) -> tuple[data.TrajectorySet, str]:
     """The trajectories to evaluate on and how they were chosen: ``split`` of the set's fixed
     split (:func:`rtctl.data.split`; ``"heldout"`` is operator data's held-out styles and
-    family). By default operator data's held-out part, a directory's test split, or every
-    trajectory of a single MMC ``.npz``.
+    family; ``"all"``: every trajectory). By default operator data's held-out part, a
+    directory's test split, or every trajectory of a single MMC ``.npz``.
 
     Raises:
         DataError: too few trajectories to split (3) or evaluate on (1), or a split the set
@@ -258,7 +258,7 @@ def evaluation_set(path: str | Path, split: str | None = None) -> tuple[data.Tra
     """
     ts = data.load(path)
     operators = "style" in ts.extras
-    if split is None and not operators and not Path(path).is_dir():
+    if split == "all" or (split is None and not operators and not Path(path).is_dir()):
         return data.require(ts, path, 1, "evaluation"), "all trajectories"
     split = split or ("heldout" if operators else "test")
     data.require(ts, path, 3, f"evaluation (on its {split} split)")

@@ -15,6 +15,7 @@ from rtctl.config import MODES, PAPER_CUBES, ControllerConfig
 from rtctl.errors import ConfigError
 
 if TYPE_CHECKING:
+    from hil.human.config import HumanConfig
     from hil.operator import OperatorConfig
 
 #: ``RunConfig.belief`` values: the mode's own belief, or a benchmark bound.
@@ -93,6 +94,7 @@ class RunConfig:
     cubes: tuple[tuple[float, float, float], ...] = PAPER_CUBES
     belief: str = "own"
     auth_key: str | None = None
+    human: HumanConfig | None = None
 
     def __post_init__(self) -> None:
         from hil.bus import INTERFACES
@@ -138,6 +140,7 @@ class RunConfig:
         if self.belief != "own" and self.mode == "teleop":
             raise _fail("belief", self.belief, "'own' in mode 'teleop' (it has no belief)")
         self._check_operator()
+        self._check_human()
         self._check_faults()
         self._check_controller()
         self._check_cubes()
@@ -152,6 +155,18 @@ class RunConfig:
 
         if self.operator is not None and not isinstance(self.operator, OperatorConfig):
             raise _fail("operator", self.operator, "an hil.operator.OperatorConfig or None")
+
+    def _check_human(self) -> None:
+        if self.human is None:
+            return
+        from hil.human.config import HumanConfig
+
+        if not isinstance(self.human, HumanConfig):
+            raise _fail("human", self.human, "an hil.human.config.HumanConfig or None")
+        if self.operator is not None:
+            raise _fail("operator", self.operator, "None with a person at the controls (human)")
+        if not self.realtime:
+            raise _fail("realtime", self.realtime, "True with a person at the controls (human)")
 
     def _check_faults(self) -> None:
         if self.faults is None:

@@ -55,6 +55,10 @@ class RunReport:
     #: the authenticated mode (``hil.secoc``): the key's id and what each node's layer refused,
     #: by reason; ``None``: the plain protocol
     auth: dict[str, Any] | None = None
+    #: a person at the controls (``hil.human``): the input device, why the session ended early
+    #: (``halt``: ``"quit"`` or a lost device; ``None``: every trial ran), the recording;
+    #: ``None``: the simulated operator
+    human: dict[str, Any] | None = None
 
     @staticmethod
     def build(
@@ -133,6 +137,13 @@ class RunReport:
                 f"  real time: {rt['deadline_misses']} of {rt['cycles']} cycles late "
                 f"({100 * rt['miss_share']:.3f} %, {rt['episodes']} episodes), worst "
                 f"{rt['worst_lateness_ms']:.2f} ms"
+            )
+        if self.human is not None:
+            h = self.human
+            out.append(
+                f"  operator: a person, {h['device']}"
+                + (f"; ended early: {h['halt']}" if h["halt"] else "")
+                + (f"; recorded {h['recorded']} trials in {h['record']}" if h["record"] else "")
             )
         lat = self.step_latency_us
         step = "n/a" if lat["p50"] is None else f"p50 {lat['p50']:.0f} us, p99 {lat['p99']:.0f} us"

@@ -21,6 +21,13 @@ saves on a VM: a core that slept wakes with cold caches (measured here: the enco
 90 us back to back and 1.2 ms after a 180 ms sleep). A late cycle is counted as a miss and run at
 once (no cycle is skipped, so a stall shows as a burst of misses).
 
+A person at the controls (``--operator human --input keyboard|browser|gamepad|spacemouse``,
+``hil/human/``): the simulated operator's node is replaced by one that reads the person's device
+and tells them which cube to grasp; the loop is paced in real time (as ``--realtime``) in the
+same lockstep node arrangement; ``q`` ends the session, a lost device stops the arm (a zero input)
+and ends it; ``--record DIR`` writes the session in the operator-data format; ``--view`` serves a
+live view in the browser (``hil.view``).
+
 Per-trial metrics: time from the first press to the trigger [s], inputs (0.1 s operator ticks
 with a button held), path length of the grasp point [m], success, grasped cube; per round: the
 path summed over its trials.
@@ -54,11 +61,14 @@ class _Rig:
     world: Any
     robot: Any  # hil.robot.RobotNode
     driver: Any  # hil.driver.DriverNode
-    operator: Any  # hil.operator.OperatorNode
+    operator: Any  # hil.operator.OperatorNode, or hil.human.node.HumanOperatorNode
     session: Any  # hil.session.TrialSession
     fbus: Any = None  # hil.faults.FaultyBus on the driver's bus, or None
     logger: Any = None
     pacer: Any = None
+    view: Any = None  # hil.view.LiveView, offered every cycle
+    recorder: Any = None  # hil.human.recorder.Recorder, with a person recorded
+    arm_speed_end: float | None = None  # a person's run: the fastest joint at the end [rad/s]
     cycles: int = 0
     logged: int = 0
     traces: list[dict] = field(default_factory=list)
@@ -83,7 +93,7 @@ class _Rig:
             b.shutdown()
 
 
-def _build(cfg: RunConfig, gui: bool) -> _Rig:
+def _build(cfg: RunConfig, gui: bool, device=None) -> _Rig:
     from hil.bus import make_bus
     from hil.driver import DriverNode
     from hil.faults import FaultConfig, FaultyBus
@@ -123,13 +133,16 @@ def _build(cfg: RunConfig, gui: bool) -> _Rig:
             rig.fbus = FaultyBus(dbus, FaultConfig.parse(cfg.faults, seed=cfg.seed))
         driver_bus = rig.fbus if rig.fbus is not None else dbus
         rig.driver = DriverNode(secure(driver_bus, key, bus_time_us), ctl)
-        op = Operator(cfg.operator_config())
         rng = np.random.default_rng(cfg.seed)
         cubes = np.array(cfg.cubes)
         obus = secure(obus, key, bus_time_us)
-        rig.operator = OperatorNode(
-            obus, op, cubes, rng, cfg.rate_hz, switch=cfg.switch, record=cfg.record_paths
-        )
+        if cfg.human is not None:
+            rig.operator, rig.recorder = _person(cfg, obus, device, cubes, rng)
+        else:
+            op = Operator(cfg.operator_config())
+            rig.operator = OperatorNode(
+                obus, op, cubes, rng, cfg.rate_hz, switch=cfg.switch, record=cfg.record_paths
+            )
         home = np.array(Q_READY, dtype=float)
         rig.session = TrialSession(rig.robot, cubes, home, cfg.rounds, cfg.max_trial_s)
         rig.pacer = Pacer(cfg.rate_hz, cfg.spin_us) if cfg.realtime else None
@@ -137,6 +150,57 @@ def _build(cfg: RunConfig, gui: bool) -> _Rig:
         rig.close()
         raise
     return rig
+
+
+def _person(cfg: RunConfig, obus, device, cubes: np.ndarray, rng: np.random.Generator):
+    """A person's operator node on ``obus`` reading ``device``, and the recorder of
+    ``cfg.human.record`` (``None``: none)."""
+    from hil.human.node import HumanOperatorNode
+    from hil.human.recorder import Recorder
+
+    h = cfg.human
+    assert h is not None and device is not None, "a person's run needs its input device"
+    node = HumanOperatorNode(  # the person reads stderr: stdout keeps the report (--json)
+        obus, device, cubes, rng, cfg.rate_hz, cfg.record_paths, sys.stderr, h.status_s
+    )
+    rec = None
+    if h.record is not None:
+        session = json.loads(json.dumps(asdict(cfg), default=str))
+        rec = Recorder(h.record, session, cfg.rate_hz, node.twist, cubes, cfg.mode)
+    return node, rec
+
+
+def _sample(rig: _Rig) -> None:
+    """The recorder's sample of this cycle: the state before its step, the input held."""
+    pos, quat = rig.world.grasp_pose()
+    rig.recorder.sample(pos, quat, *rig.world.joint_state(), rig.operator.held)
+
+
+def _person_report(rig: _Rig) -> dict | None:
+    """The report's ``human`` part (hil.report.RunReport.human)."""
+    h = rig.cfg.human
+    if h is None:
+        return None
+    o, rec = rig.operator, rig.recorder
+    return {
+        "input": h.input,
+        "device": o.device.name,
+        "sends": "twist" if o.twist else "buttons",
+        "halt": o.halt,
+        "failed": o.failed,
+        "record": h.record,
+        "recorded": 0 if rec is None else len(rec.trajectories),
+        "arm_speed_end_rad_s": rig.arm_speed_end,
+        "dropped": 0 if rec is None else rec.dropped,
+    }
+
+
+#: A person's halted session ends once every joint is slower than this [rad/s] (or after 1 s).
+REST_RAD_S = 0.01
+
+
+def _at_rest(rig: _Rig) -> bool:
+    return float(np.abs(rig.world.joint_state()[1]).max()) < REST_RAD_S
 
 
 def _bound_belief(cfg: RunConfig, rig: _Rig):
@@ -174,10 +238,20 @@ def _trial(rig: _Rig, t0: float, trace: dict | None, tick=None) -> bool:
         gc_checkpoint()
     s.start()
     o.begin_trial(s.round, present, s.x)
+    person = cfg.human is not None
+    if rig.recorder is not None:
+        rig.recorder.begin_trial(s.round, present, o.goal)
     going = True
+    halted_at = None  # the cycle a person's session was halted at (q, a lost device)
     while going:
         if s.k % o.every == 0:
             o.tick(s.x)
+            if person and halted_at is None and o.halt is not None:
+                halted_at = s.k  # the input is zero from now on: bring the arm to rest
+                if rig.recorder is not None:
+                    rig.recorder.drop_trial()
+        if rig.recorder is not None and halted_at is None:
+            _sample(rig)
         if rig.fbus is not None:
             rig.fbus.advance(rig.cycles / cfg.rate_hz)
         rec = d.cycle()
@@ -201,12 +275,34 @@ def _trial(rig: _Rig, t0: float, trace: dict | None, tick=None) -> bool:
             if time.monotonic() - t0 > cfg.max_wall_s:
                 s.finish()
                 return False
+        if rig.view is not None:
+            rig.view.offer(rig)
+        if halted_at is not None and (_at_rest(rig) or s.k - halted_at >= cfg.rate_hz):
+            break
         if rig.pacer is not None:
             rig.pacer.wait()
-    s.end(o.instruction())
+    if halted_at is not None:  # the trial in progress is dropped, the session ends
+        s.finish()
+        return False
+    if rig.recorder is not None:
+        _sample(rig)
+        rig.recorder.end_trial(s.grasped)
+    trial = s.end(o.instruction())
+    if person:
+        o.say(_outcome(trial))
     if trace is not None:
         rig.traces.append({"goal": o.goal, **{k: np.array(v) for k, v in trace.items()}})
     return True
+
+
+def _outcome(t) -> str:
+    """A finished trial in a line, for the person."""
+    if t.grasped is None:
+        return f"  time is up ({t.steps} cycles): no cube grasped"
+    ok = "success" if t.success else f"the wrong cube (asked for cube {t.goal})"
+    return (
+        f"  grasped cube {t.grasped}: {ok}, {t.time_s:.1f} s, {t.inputs} inputs, {t.path_m:.2f} m"
+    )
 
 
 def _redraw(bar, trial: int, rate_hz: float):
@@ -215,19 +311,33 @@ def _redraw(bar, trial: int, rate_hz: float):
 
 
 def run(
-    cfg: RunConfig, *, progress: bool = False, figure: str | None = None, gui: bool = False
+    cfg: RunConfig,
+    *,
+    progress: bool = False,
+    figure: str | None = None,
+    gui: bool = False,
+    device=None,
+    view=None,
 ) -> RunReport:
     """Run ``cfg`` in lockstep (module docstring) and report it.
 
     ``progress``: a progress bar over trials on stderr. ``figure``: a PNG of the first round
     (path, blend weights, goal belief; :func:`hil.figures.round_figure`). ``gui``: open
-    PyBullet's window (use ``cfg.realtime``).
+    PyBullet's window (use ``cfg.realtime``). ``device``: with ``cfg.human``, the person's
+    input device (:func:`hil.human.devices.open_device`; closed at the end). ``view``: offered
+    the rig every cycle (``hil.view.LiveView``; the caller starts and closes it).
     """
     from hil.nodecli import auth_of
     from hil.pacing import prepare_realtime, release_realtime
     from rtctl.progress import Progress
 
-    rig = _build(cfg, gui)
+    try:
+        rig = _build(cfg, gui, device)
+    except BaseException:
+        if device is not None:
+            device.close()
+        raise
+    rig.view = view
     total = cfg.rounds * len(cfg.cubes)
     bar = Progress(total, desc=f"hil {cfg.mode}", unit="trial") if progress else None
     setup = None
@@ -249,6 +359,11 @@ def run(
             bar.close()
         if cfg.realtime:
             release_realtime(setup)
+        if cfg.human is not None:
+            rig.arm_speed_end = float(np.abs(rig.world.joint_state()[1]).max())
+            rig.operator.close()
+        if rig.recorder is not None:
+            rig.recorder.close()
         rig.close()
     if figure is not None:
         from hil.figures import round_figure
@@ -269,6 +384,7 @@ def run(
         logged_frames=rig.logged if cfg.log is not None else None,
         realtime=None if p is None else realtime_report(p.stats.as_dict(), setup),
         auth=auth_of({"robot": r.bus, "driver": rig.driver.bus, "operator": rig.operator.bus}),
+        human=_person_report(rig),
     )
 
 
@@ -307,7 +423,7 @@ def _main(argv: list[str] | None) -> int:
         cfg = config(args, model, interface, channel)
     except ConfigError as e:
         raise ConfigError(option_error(e)) from None
-    progress = not (args.json or args.quiet)
+    progress = not (args.json or args.quiet) and cfg.human is None
     if args.processes:
         from dataclasses import replace
 
@@ -318,7 +434,7 @@ def _main(argv: list[str] | None) -> int:
             print(f"hil.run: nodes on {join_hint(cfg)}", file=sys.stderr)
         report = run_processes(cfg, progress=progress)
     else:
-        report = run(cfg, progress=progress, figure=args.figure, gui=args.gui)
+        report = _run_here(cfg, args, progress)
     res = report.to_dict()
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
@@ -331,7 +447,52 @@ def _main(argv: list[str] | None) -> int:
             print(f"  wrote {args.figure}")
     if notice is not None and not args.quiet:
         print(notice, file=sys.stderr)
+    if report.human is not None and report.human["failed"]:
+        print(f"hil.run: error: {report.human['halt']}; the arm was stopped", file=sys.stderr)
+        return 2
     return 0
+
+
+def _run_here(cfg: RunConfig, args, progress: bool) -> RunReport:
+    """The lockstep run, with the live view (``--view``) and a person's device around it."""
+    from hil.human.keys import KeyState
+
+    page_keys = None
+    view = None
+    if args.view:
+        try:
+            from hil.view import LiveView
+        except ImportError as e:
+            from rtctl.errors import ConfigError
+
+            raise ConfigError(
+                f"--view needs the live view (hil.view), which is missing: {e}"
+            ) from None
+        person = cfg.human is not None and cfg.human.input in ("keyboard", "browser")
+        page_keys = KeyState() if person else None
+        view = LiveView(port=args.view_port, on_key=None if page_keys is None else page_keys.set)
+        view.start()
+        print(f"hil.run: live view at {view.url}", file=sys.stderr)
+    try:
+        device = None
+        if cfg.human is not None:
+            from hil.human.devices import open_device
+            from hil.human.recorder import check_record_dir
+
+            if cfg.human.record is not None:
+                check_record_dir(cfg.human.record)  # one line before anything is built
+            device = open_device(cfg.human, page_keys)
+            keys = "; keys: arrows +-x/+-y, a/z up/down, Space stop, q quit"
+            keyboard = cfg.human.input in ("keyboard", "browser")
+            print(
+                f"hil.run: you drive with {device.name}{keys if keyboard else ''}", file=sys.stderr
+            )
+        return run(
+            cfg, progress=progress, figure=args.figure, gui=args.gui, device=device, view=view
+        )
+    finally:
+        if view is not None:
+            view.close()
 
 
 if __name__ == "__main__":

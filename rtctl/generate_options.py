@@ -110,7 +110,9 @@ def info_lines(stats: dict, manifest: dict | None) -> list[str]:
         f"{op['timeouts']}  intent switches {op['switches']}  cubes {op['cubes']['min']}-"
         f"{op['cubes']['max']}  input held {100 * op['input_share']:.0f} % of ticks",
     ]
-    if manifest is not None:
+    if manifest is not None and manifest.get("generator") == "hil.human":
+        lines.append("  recorded          a person at the controls (hil.run --record, the HIL)")
+    elif manifest is not None:
         c = manifest["config"]
         lines.append(
             f"  generator         operators v{c['generator_version']}  seed {c['seed']}  "

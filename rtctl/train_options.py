@@ -8,7 +8,7 @@ import argparse
 import math
 
 #: ``rtctl evaluate --split``: which part of a dataset's fixed split (:func:`rtctl.data.split`).
-SPLITS = ("test", "test_seen", "heldout", "val")
+SPLITS = ("test", "test_seen", "heldout", "val", "all")
 
 
 def weights(text: str) -> list[float]:
@@ -52,5 +52,6 @@ def add_evaluate_split(e: argparse.ArgumentParser) -> None:
         "--split",
         choices=SPLITS,
         help="the part of the set's fixed split to evaluate on (default: operator data's "
-        "held-out styles and family, 'heldout'; an MMC directory's 'test'; a whole MMC .npz)",
+        "held-out styles and family, 'heldout'; an MMC directory's 'test'; a whole MMC .npz); "
+        "'all': every trajectory (e.g. a recording of your own driving, hil.run --record)",
     )

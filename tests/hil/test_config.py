@@ -86,7 +86,7 @@ def test_the_report_keeps_the_json_shape_the_readers_use():
     assert list(d) == [
         "mode", "model", "seed", "rate_hz", "interface", "channel", "trials", "summary",
         "robot", "driver", "driver_log_steps", "cycles", "faults", "logged_frames", "frames",
-        "realtime", "step_latency_us", "processes", "nodes", "auth",
+        "realtime", "step_latency_us", "processes", "nodes", "auth", "human",
     ]  # fmt: skip
     assert d["model"] is None and d["trials"] == [dataclasses.asdict(trial)]
     assert d["summary"]["success"] == 1 and d["frames"]["robot_received"] == 10

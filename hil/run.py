@@ -487,9 +487,20 @@ def _run_here(cfg: RunConfig, args, progress: bool) -> RunReport:
             print(
                 f"hil.run: you drive with {device.name}{keys if keyboard else ''}", file=sys.stderr
             )
-        return run(
-            cfg, progress=progress, figure=args.figure, gui=args.gui, device=device, view=view
-        )
+        if device is not None:  # Ctrl-C is a person's quit: the arm comes to rest first
+            import signal
+
+            def quit_(signum, frame) -> None:
+                device.quit_requested = True
+
+            previous = signal.signal(signal.SIGINT, quit_)
+        try:
+            return run(
+                cfg, progress=progress, figure=args.figure, gui=args.gui, device=device, view=view
+            )
+        finally:
+            if device is not None:
+                signal.signal(signal.SIGINT, previous)
     finally:
         if view is not None:
             view.close()

@@ -49,10 +49,8 @@ class InputDevice(Protocol):
     #: what to call it in messages, e.g. ``"keyboard (terminal)"``, ``"gamepad 0 'Xbox 360 pad'"``.
     name: str
 
-    @property
-    def quit_requested(self) -> bool:
-        """The person asked to end the session."""
-        ...
+    #: the person asked to end the session (settable: Ctrl-C asks it too)
+    quit_requested: bool
 
     def read(self) -> np.ndarray:
         """The command now, base frame (module docstring); :class:`DeviceLost` when lost."""
@@ -77,10 +75,17 @@ class KeyboardInput:
 
     def __init__(self, states: list[KeyState], name: str = "keyboard", reader=None) -> None:
         self.states, self.name, self.reader = list(states), name, reader
+        self._quit = False
 
     @property
     def quit_requested(self) -> bool:
-        return bool(self.reader is not None and self.reader.quit_requested)
+        """``q`` in the terminal or on the page, Ctrl-C, or :attr:`quit_requested` set."""
+        reader = self.reader is not None and self.reader.quit_requested
+        return bool(self._quit or reader or any(s.quits for s in self.states))
+
+    @quit_requested.setter
+    def quit_requested(self, value: bool) -> None:
+        self._quit = bool(value)
 
     def read(self) -> np.ndarray:
         """The direction of the keys held now, int64 ``(3,)`` in {-1, 0, 1}."""

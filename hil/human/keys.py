@@ -14,6 +14,7 @@ Right arrow    -y      to the robot's right
 ``a``          +z      up
 ``z``          -z      down
 Space          stop    release every key
+``q``          quit    end the session (after the arm is at rest)
 =============  ======  ==============================
 
 Several keys may be held at once (diagonals: 26 directions); two opposite keys cancel on their
@@ -54,6 +55,8 @@ LAYOUT: Mapping[str, tuple[int, int]] = {
 }
 #: The stop key: releases every key (the paper's Space = STOP).
 STOP_KEY = " "
+#: The quit key: asks to end the session (:attr:`KeyState.quits`).
+QUIT_KEY = "q"
 
 
 def normalise(key: object) -> str | None:
@@ -99,12 +102,21 @@ class KeyState:
         self._lock = threading.Lock()
         self._down: dict[str, float] = {}  # key -> when it releases itself [s] (inf: never)
         self.stops = 0  # stop-key presses seen
+        self.quits = 0  # quit-key presses seen (the session should end)
         self.events = 0  # key events taken (of the layout's keys and the stop key)
 
     def set(self, key: str, down: bool) -> None:
         """A key went down (``down`` true) or up. ``key``: a ``KeyboardEvent.key`` name; keys
-        outside the layout are ignored; the stop key's key-down releases every key."""
+        outside the layout are ignored; the stop key's key-down releases every key, the quit
+        key's also counts in :attr:`quits`."""
         name = normalise(key)
+        if name == QUIT_KEY and name not in self.layout:
+            if down:
+                with self._lock:
+                    self._down.clear()
+                    self.quits += 1
+                    self.events += 1
+            return
         if name == STOP_KEY:
             if down:
                 with self._lock:

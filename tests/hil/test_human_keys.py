@@ -136,3 +136,11 @@ def test_thread_safe_under_concurrent_writers_and_a_reader():
     r.join(timeout=10)
     assert not bad and ks.direction().tolist() == [0, 0, 0]
     assert ks.events == len(LAYOUT) * 20_001
+
+
+def test_quit_key_releases_everything_and_is_counted():
+    ks = KeyState()
+    ks.set("ArrowUp", True)
+    ks.set("Q", True)
+    ks.set("q", False)
+    assert ks.direction().tolist() == [0, 0, 0] and ks.quits == 1

@@ -11,8 +11,12 @@ work); ``states`` (the fine split's encoder states, numpy); ``encode`` (the enco
 with the coarse split also the states and that tick's history sample);
 ``decode`` (one decoder part); ``goals`` (goal inference or, with the fine split, one of its
 parts; the last takes effect). Reported per kind: count, p50 / p99 / p99.9 / max [us] of
-``StepOutput.compute_us``; ``prediction_tick`` = all steps that carry model work, ``work`` =
-those and the history samples; ``ratio_to_plain``: their p99 and p99.9 over the plain step's.
+``StepOutput.compute_us``; with ``--split worker`` (the work in a child process): ``submit``
+(the sample step that hands it over), ``reply`` (the step before it is due, which reads the
+reply), ``effect`` (the step it takes effect on),
+``fallback`` (a due step whose reply was late, computed on the step); ``prediction_tick`` =
+all steps that carry model work, ``work`` = those and the history samples;
+``ratio_to_plain``: their p99 and p99.9 over the plain step's.
 Beside them, from the same run, the fixed-work floor of :mod:`benchmarks.latency_floor` (the
 same small-numpy workload, back to back and paced at the rate). ``--paced`` runs the steps on
 the rate's clock (sleep, then spin to each deadline, as ``hil.run --realtime``) instead of back
@@ -86,8 +90,13 @@ class TorchPredictor:
         return BatchPrediction(self, enc, arrays)  # type: ignore[arg-type]
 
 
-KINDS = ("plain", "sample", "states", "encode", "decode", "goals")
-WORK = ("states", "encode", "decode", "goals")
+KINDS = (
+    "plain", "sample", "states", "encode", "decode", "goals", "submit", "reply", "effect",
+    "fallback",
+)  # fmt: skip
+#: kinds that carry model work (``submit``/``reply``/``effect``/``fallback``: split="worker"'s
+#: hand-over, its reply read, taking effect, and a due step that computed a late one itself)
+WORK = ("states", "encode", "decode", "goals", "submit", "reply", "effect", "fallback")
 
 
 def kinds(cfg, steps_since_reset: np.ndarray) -> np.ndarray:
@@ -244,10 +253,17 @@ def main(argv: list[str] | None = None) -> int:
         "steps": args.steps,
         "goal_modes": cfg.goal_modes,
         # (getattr: step_ab runs this file against revisions from before the split existed)
-        "split": "fine" if getattr(cfg, "fine_split", False) else "coarse",
+        "split": (
+            cfg.split
+            if getattr(cfg, "split", "") == "worker"
+            else "fine"
+            if getattr(cfg, "fine_split", False)
+            else "coarse"
+        ),
         "decode_parts": getattr(b, "decode_parts", 0) or cfg.decode_parts,
         "pipeline_steps": getattr(b, "pipeline_steps", None),
         "goal_rows": getattr(cfg, "goal_rows", None) if getattr(cfg, "fine_split", False) else None,
+        "worker": None if getattr(b, "worker", None) is None else b.worker.stats(),
         "onnxruntime": ort,
         "other_modes": modes,
         "fixed_work_floor": floor,
@@ -276,6 +292,7 @@ def main(argv: list[str] | None = None) -> int:
             "encode_step": round(tor["encode"]["p50_us"] / ort["encode"]["p50_us"], 2),
         }
         tables.append(("torch eager", tor))
+    ctl.close()
     result["load_average"] = {"start": load_start, "end": loadavg()}
     save_json(result, args.out)
     for name, table in tables:

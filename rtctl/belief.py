@@ -26,7 +26,7 @@ replace only its goal probabilities: the bounds any belief under the same law li
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -141,34 +141,57 @@ class RTBelief:
         #: latest prediction to take effect; ``None``: the model reads no goals)
         self.learned: np.ndarray | None = None
         self.fine = cfg.fine_split
+        #: ``split="worker"``: the fine split's work in a child process (:mod:`rtctl.offload`),
+        #: taking effect on the fine split's step; the steps between carry none of it
+        self.offload = cfg.split == "worker"
+        fine = self.fine or self.offload
         chunks = -(-(predictor.decode_steps - 1) // predictor.decode_chunk)
         #: decoder parts of one prediction (fine split: one GRU chunk each, the first with the
         #: decoder's start, the last with its output heads)
-        self.decode_parts = min(predictor.decode_steps, chunks + 1) if self.fine else 0
+        self.decode_parts = min(predictor.decode_steps, chunks + 1) if fine else 0
         # the fine split's encoder in two steps, the model states (numpy) and the graph call,
         # where Predictor.encode is exactly those two (a graph without goal inputs)
-        self._split_encoder = self.fine and not getattr(predictor, "goal_input", False)
+        self._split_encoder = fine and not getattr(predictor, "goal_input", False)
         #: steps from the history sample to the step the prediction takes effect on
         self.pipeline_steps = (
             1
             + self._split_encoder
             + max(self.decode_parts, 1)
             + goal_parts(cfg.goal.method, cfg.goal_rows)
-            if self.fine
+            if fine
             else cfg.decode_parts + 1
         )
         spacing = cfg.predict_every * cfg.steps_per_tick
-        if self.fine and self.pipeline_steps >= spacing:
+        if fine and self.pipeline_steps >= spacing:
             raise ConfigError(
-                f"ControllerConfig.split='fine': a prediction's {self.pipeline_steps + 1} steps "
-                f"do not fit in the {spacing} between predictions at {cfg.rate_hz} Hz "
-                "(raise goal_rows, or use split='coarse')"
+                f"ControllerConfig.split={cfg.split!r}: a prediction's "
+                f"{self.pipeline_steps + 1} steps do not fit in the {spacing} between "
+                f"predictions at {cfg.rate_hz} Hz (raise goal_rows, or use split='coarse')"
             )
+        self.worker = None
+        if self.offload:
+            from rtctl.offload import PredictionWorker
+
+            self.worker = PredictionWorker(
+                predictor.path, cfg, self.decode_parts, self._split_encoder
+            )
+        self._ticket = 0
+        #: the in-flight prediction's inputs (``split="worker"``): the due step's own
+        #: computation when the child's reply is not back
+        self._request: tuple | None = None
+        self._due = 0  # steps until the in-flight prediction is due (split="worker")
+        self._reply: Any = None  # its reply (rtctl.offload.PredictionResult), read the step before
         self.reset(np.zeros(3), goals)
+
+    def close(self) -> None:
+        """Stop the prediction process of ``split="worker"`` (idempotent; nothing otherwise)."""
+        if self.worker is not None:
+            self.worker.close()
 
     def reset(self, x0: np.ndarray, goals: np.ndarray) -> None:
         self.goals = goals
         self._stage = 0
+        self._request = self._reply = None  # an in-flight reply is dropped by its ticket
         self._enc: Encoding | None = None
         self.learned = None
         self._job: DecodeJob | None = None
@@ -196,6 +219,9 @@ class RTBelief:
         #: what this step did of a prediction's work (for benchmarks and logs): "" (none),
         #: "states" (the fine split's encoder states), "encode", "decode" (a decoder part) or
         #: "goals" (goal inference or a part of it)
+        if self.offload:
+            self._step_worker(sampled, history)
+            return
         if self.fine:
             self._step_fine(sampled, history)
             return
@@ -273,17 +299,72 @@ class RTBelief:
         ):
             self._stage = 1
 
+    def _step_worker(self, sampled: bool, history: HistoryBuffer) -> None:
+        """``split="worker"``: hand the prediction over on its sample step, apply the reply on
+        the fine split's step (class and :mod:`rtctl.offload` docs)."""
+        self.work = ""
+        if self._stage == 1:
+            self._due -= 1
+            assert self.worker is not None
+            if self._due == 1:  # read the reply a step early, if it is back: two lighter steps
+                self._reply = self.worker.take(self._ticket, 0.0, count_late=False)
+                self.work = "reply" if self._reply is not None else ""
+            elif self._due == 0:
+                req, self._request = self._request, None
+                assert req is not None
+                res, self._reply = self._reply, None
+                if res is None:
+                    res = self.worker.take(self._ticket, self.cfg.worker_wait_s)
+                self.work = "effect"
+                if res is None:  # late or lost: the same computation here
+                    from rtctl.offload import fine_prediction
+
+                    pos, inp, goals = req
+                    res = fine_prediction(
+                        self.predictor, pos, inp, goals, self.cfg, self.decode_parts,
+                        self._split_encoder,
+                    )  # fmt: skip
+                    self.work = "fallback"
+                self._pred, self._enc = None, None
+                self._take(res.estimate, res.goal_probs, res.most_likely, res.most_likely_cov)
+        if (
+            sampled
+            and (history.samples - 1) % self.cfg.predict_every == 0
+            and history.ready
+            and self._stage == 0
+        ):
+            p = self.predictor
+            self._request = (
+                history.positions(),
+                history.inputs() if p.user_input else None,
+                self.goals,
+            )
+            self._ticket += 1
+            assert self.worker is not None
+            self.worker.submit(self._ticket, *self._request)
+            self.work = "submit"
+            self._due = self.pipeline_steps
+            self._stage = 1
+
     def _take_effect(self) -> None:
         assert self._pred is not None
         self._apply(goals_from_prediction(self._pred, self.goals, self.cfg.goal))
 
     def _apply(self, est: GoalEstimate) -> None:
-        """The new goal map and most-likely trajectory take effect."""
-        cfg, pred = self.cfg, self._pred
+        """The new goal map and the staged prediction's most-likely trajectory take effect."""
+        pred = self._pred
         assert pred is not None
+        best = int(np.flatnonzero(pred.mode_index == pred.best_mode)[0])
+        gp = None if self._enc is None else self._enc.goal_probs
+        self._take(est, gp, pred.extended_means[best], pred.extended_covs[best])
+
+    def _take(self, est: GoalEstimate, gp, ml: np.ndarray, covs: np.ndarray) -> None:
+        """A prediction takes effect: its goal map ``est``, a goal-aware model's posterior
+        ``gp`` (``(1, G')`` or None), the most-likely mode's means ``ml (decode_steps, 3)`` [m]
+        and covariances ``covs (decode_steps, 3, 3)`` [m^2]."""
+        cfg = self.cfg
         self.estimate, self.effects = est, self.effects + 1
         # a goal-aware model's own posterior over the goals, of the same prediction's encoding
-        gp = None if self._enc is None else self._enc.goal_probs
         self.learned = None if gp is None else np.asarray(gp[0, : len(self.goals)], np.float64)
         if len(self.goals) == 1:
             self.probs = np.ones(1)
@@ -291,13 +372,11 @@ class RTBelief:
             self.probs = est.probs
         else:
             self._log_b, self.probs = fuse_step(self._log_b, est.probs, cfg.goal_fusion)
-        best = int(np.flatnonzero(pred.mode_index == pred.best_mode)[0])
-        ml = pred.extended_means[best]
         below = np.flatnonzero(ml[:, 2] <= cfg.goal.plane_height)
         n = int(below[0]) + 1 if below.size else len(ml)
         self.prediction = ml[:n].copy()
         # a view of the decoder's fresh output (never written again): no copy on the step
-        self.prediction_cov = pred.extended_covs[best, :n]
+        self.prediction_cov = covs[:n]
         self.n_pred = n
         self._stage = 0
 

@@ -170,6 +170,29 @@ class FilterBelief:
             self.inner.reset(x0, goals)
         self._restart(goals)
 
+    @property
+    def work(self) -> str:
+        """What this step did of the inner belief's prediction work (``RTBelief.work``)."""
+        return getattr(self.inner, "work", "")
+
+    @property
+    def pipeline_steps(self) -> int | None:
+        return getattr(self.inner, "pipeline_steps", None)
+
+    @property
+    def decode_parts(self) -> int:
+        return getattr(self.inner, "decode_parts", 0)
+
+    @property
+    def worker(self) -> Any:
+        """The inner belief's prediction process (``split="worker"``) or None."""
+        return getattr(self.inner, "worker", None)
+
+    def close(self) -> None:
+        close = getattr(self.inner, "close", None)
+        if close is not None:
+            close()
+
     def set_goals(self, goals: np.ndarray) -> None:
         if self.inner is not None:
             self.inner.set_goals(goals)

@@ -17,7 +17,7 @@ from rtctl.kinematics import TwistSolverConfig
 
 MODES = ("rt", "maxent", "teleop")
 #: ``ControllerConfig.split``: how a prediction's model work is spread over control steps.
-SPLITS = ("auto", "coarse", "fine")
+SPLITS = ("auto", "coarse", "fine", "worker")
 #: The lowest rate [Hz] at which ``split="auto"`` picks the fine split (measured:
 #: results/bench_step_1000.json; below it the coarse split's 6 steps are the ones that fit).
 FINE_SPLIT_MIN_HZ = 500.0
@@ -105,8 +105,15 @@ class ControllerConfig:
             :class:`rtctl.goals.GoalJob` parts (crossings; slice; ``goal_rows`` rows of the
             table-plane grid per step; scores), taking effect on the last;
             ``"auto"`` (default): ``"fine"`` at ``rate_hz >= 500`` (200 steps between two
-            predictions at 1 kHz), else ``"coarse"`` (the 250 Hz pipeline, unchanged).
+            predictions at 1 kHz), else ``"coarse"`` (the 250 Hz pipeline, unchanged);
+            ``"worker"``: the fine split's work in a child process (:mod:`rtctl.offload`), its
+            result taking effect on the fine split's step (bit-identical outputs); the
+            control thread only hands the history over and reads the reply.
         goal_rows: rows of the goal map's 100 x 100 grid computed per step in the fine split.
+        worker_wait_s: ``split="worker"``: how long [s] the due step waits for a late reply
+            before it computes the prediction itself (same values, one slow step).
+        worker_nice: ``split="worker"``: the child's niceness increment (0..19): it yields to
+            the control loop where they share a core.
     """
 
     rate_hz: float = 250.0
@@ -134,6 +141,8 @@ class ControllerConfig:
     belief_filter: BeliefFilterConfig = field(default_factory=BeliefFilterConfig)
     split: str = "auto"
     goal_rows: int = 10
+    worker_wait_s: float = 0.002
+    worker_nice: int = 10
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -184,6 +193,12 @@ class ControllerConfig:
             raise ConfigError("ControllerConfig.record_buffer must be >= 1")
         if self.split not in SPLITS:
             raise ConfigError(f"ControllerConfig.split={self.split!r}; expected one of {SPLITS}")
+        if not (math.isfinite(self.worker_wait_s) and 0 <= self.worker_wait_s <= 10):
+            raise ConfigError(
+                f"ControllerConfig.worker_wait_s={self.worker_wait_s}; expected 0..10 s"
+            )
+        if not 0 <= self.worker_nice <= 19:
+            raise ConfigError(f"ControllerConfig.worker_nice={self.worker_nice}; expected 0..19")
         if not 1 <= self.goal_rows <= 100:
             raise ConfigError(f"ControllerConfig.goal_rows={self.goal_rows}; expected 1..100")
 

@@ -248,6 +248,19 @@ class Controller:
         self.goals = np.asarray(goals, dtype=np.float64).reshape(-1, 3)
         self.belief.set_goals(self.goals)
 
+    def close(self) -> None:
+        """Release what the controller holds beyond memory: the prediction process of
+        ``split="worker"`` (idempotent; a no-op otherwise). Also ``with Controller(cfg) as c``."""
+        close = getattr(self.belief, "close", None)
+        if close is not None:
+            close()
+
+    def __enter__(self) -> Controller:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
     @property
     def last_record(self) -> StepRecord:
         """The latest step's record (after at least one :meth:`step`)."""

@@ -1,0 +1,404 @@
+"""The RT belief's prediction in a child process, so that no control step carries model work.
+
+``ControllerConfig(split="worker")``: on the step that adds a history sample due for a
+prediction, the control thread hands the history, the operator's inputs and the goals to a
+child process (:class:`PredictionWorker`, one per controller) and goes on; the child runs the
+fine split's computation (:func:`fine_prediction`: the encoder, the decoder's GRU chunks,
+:class:`rtctl.goals.GoalJob`'s parts, in the same order with the same arguments) and sends the
+result back. The result takes effect on the step the fine split's would,
+``RTBelief.pipeline_steps`` after the sample, whatever the child's timing, so the controller's
+output is bit-identical to ``split="fine"`` (tested) and a seed still gives the same run.
+
+The due step reads the reply if it is there. When it is not back yet, the step waits for it up
+to ``ControllerConfig.worker_wait_s``; then (a child that is late, or one that died: its pipe
+closes) the step runs :func:`fine_prediction` itself, which gives the same values at the cost
+of one slow step (counted in :attr:`PredictionWorker.late` and ``lost``; a lost child is not
+restarted, every later prediction runs on the control thread as in ``split="coarse"`` but in
+one step). The reply of a late prediction is dropped when the next one is read (by ticket).
+
+Costs on the control thread: one pickled request of ~1 kB on the sample step, one pickled
+reply read on the due step (``benchmarks.bench_step --split worker``). Starting the child
+takes about a second: a fresh interpreter (``python -m rtctl.offload``, never a ``fork`` of a
+process that may hold onnxruntime's threads, and not :mod:`multiprocessing`'s ``spawn``, which
+re-imports the embedding program's main module) importing numpy and onnxruntime. It runs in
+its own session (a Ctrl-C meant for the control program does not reach it) and exits when the
+controller's end of its pipe closes, also when the control program is killed.
+:meth:`PredictionWorker.close` (or :meth:`rtctl.Controller.close`) stops it; so does garbage
+collection and interpreter exit.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import pickle
+import subprocess
+import sys
+import time
+import weakref
+import zlib
+from dataclasses import dataclass
+from multiprocessing.connection import Connection
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rtctl.errors import ConfigError
+from rtctl.goals import GoalEstimate, GoalJob, prepare
+
+#: How long the child may take to start and load the model [s].
+START_TIMEOUT_S = 60.0
+#: How often the child looks for a request [s] (a prediction's result is due
+#: ``RTBelief.pipeline_steps`` steps after its request: 18 ms at 1 kHz).
+POLL_S = 0.0005
+
+
+@dataclass(frozen=True)
+class PredictionResult:
+    """One prediction's outputs, as :meth:`rtctl.belief.RTBelief` applies them.
+
+    Attributes:
+        estimate: the goal map (:class:`rtctl.goals.GoalEstimate`).
+        goal_probs: ``(1, G')`` a goal-aware model's posterior (``Encoding.goal_probs``) or None.
+        most_likely: ``(decode_steps, 3)`` [m] the most-likely mode's decoded means, all steps;
+        most_likely_cov: ``(decode_steps, 3, 3)`` [m^2] their covariances.
+    """
+
+    estimate: GoalEstimate
+    goal_probs: np.ndarray | None
+    most_likely: np.ndarray
+    most_likely_cov: np.ndarray
+
+
+def fine_prediction(
+    predictor,
+    positions: np.ndarray,
+    inputs: np.ndarray | None,
+    goals: np.ndarray,
+    cfg,
+    decode_parts: int,
+    split_encoder: bool,
+) -> PredictionResult:
+    """The fine split's work for one prediction, in one call (``RTBelief._step_fine`` step by
+    step: the same calls with the same arguments in the same order, so the same bits).
+
+    Args:
+        predictor: a :class:`rtctl.Predictor`.
+        positions: ``(H, 3)`` [m] the history; ``inputs``: ``(H, C)`` its input frames (None
+            for a model without the input); ``goals``: ``(G, 3)`` [m].
+        cfg: the :class:`rtctl.ControllerConfig` (``goal_modes``, ``goal``, ``goal_rows``).
+        decode_parts: the fine split's decoder parts; ``split_encoder``: its encoder in two
+            calls (a model without goal inputs).
+    """
+    p = predictor
+    if split_encoder:
+        enc = p.encode_states(p.states(positions, inputs if p.user_input else None)[None])
+    else:
+        enc = p.encode(positions, inputs if p.user_input else None, goals if p.goal_input else None)
+    if decode_parts > 1:
+        job = p.decode_job(enc, cfg.goal_modes, decode_parts)
+        while (done := job.advance()) is None:
+            pass
+        pred = done[0]
+    else:
+        pred = p.decode(enc, cfg.goal_modes)[0]
+    goal_job = GoalJob(pred, goals, cfg.goal, cfg.goal_rows)
+    while (est := goal_job.advance()) is None:
+        pass
+    best = int(np.flatnonzero(pred.mode_index == pred.best_mode)[0])
+    return PredictionResult(
+        est, enc.goal_probs, pred.extended_means[best], pred.extended_covs[best]
+    )
+
+
+#: :class:`rtctl.goals.GoalEstimate`'s array fields in :func:`_pack`'s order (``none`` is a
+#: float, ``fallback`` a bool)
+_EST = ("probs", "raw", "crossed", "crossing_mean", "crossing_cov", "crossing_time", "weights")
+#: the dtypes a packed array may have (float64 holds every value of each exactly)
+_DTYPES = (np.dtype(np.float64), np.dtype(np.float32), np.dtype(np.bool_), np.dtype(np.int64))
+
+
+def _pack(res: PredictionResult) -> np.ndarray:
+    """A :class:`PredictionResult` as one ``float64`` vector: ``[G, S, D, G', none, fallback]``,
+    each array's dtype code (:data:`_DTYPES`), then the arrays' values."""
+    e, gp = res.estimate, res.goal_probs
+    arrays = [np.asarray(getattr(e, k)) for k in _EST] + [res.most_likely, res.most_likely_cov]
+    arrays += [] if gp is None else [np.asarray(gp)]
+    g, s_, d = len(e.probs), len(e.crossed), len(res.most_likely)
+    head = [g, s_, d, -1 if gp is None else gp.shape[1], e.none, float(e.fallback)]
+    head += [_DTYPES.index(a.dtype) for a in arrays] + [0] * (10 - len(arrays))
+    return np.concatenate([np.asarray(head, np.float64)] + [a.ravel() for a in arrays])
+
+
+def _unpack(v: np.ndarray) -> PredictionResult:
+    """:func:`_pack`'s inverse, bit for bit and dtype for dtype."""
+    g, s_, d, gq = (int(x) for x in v[:4])
+    shapes = [(g,), (g,), (s_,), (s_, 2), (s_, 2, 2), (s_,), (s_,), (d, 3), (d, 3, 3)]
+    shapes += [] if gq < 0 else [(1, gq)]
+    i, out = 16, []
+    for j, shape in enumerate(shapes):
+        n = math.prod(shape)
+        out.append(v[i : i + n].astype(_DTYPES[int(v[6 + j])]).reshape(shape))
+        i += n
+    est = GoalEstimate(
+        none=float(v[4]), fallback=bool(v[5]), **dict(zip(_EST, out[:7], strict=True))
+    )
+    return PredictionResult(est, out[9] if gq >= 0 else None, out[7], out[8])
+
+
+class _Mailbox:
+    """One request and one reply slot in a shared file mapping (``/dev/shm`` where it exists),
+    so that neither side makes a system call to hand over a prediction (a pipe's write and read
+    cost 20 to 150 us each on this VM, more than the plain step).
+
+    Each slot is written data first, its CRC-32 next, its sequence number last; a reader
+    takes a slot only when the sequence number is the one it waits for *and* the CRC matches
+    the data (a slot caught mid-write is read again on the next poll, on any memory model).
+    Layout: request header ``int64 [seq, H, C, G, crc]``, then ``float64`` data
+    (positions ``(H, 3)``, inputs ``(H, C)``, goals ``(G, 3)``); reply header
+    ``int64 [seq, length, crc]``, then the :class:`PredictionResult` flattened by
+    :func:`_pack` (unpickling its ten small arrays took 45 us warm).
+    """
+
+    REQ_FLOATS = 4096
+    REP_BYTES = 1 << 18
+    _REQ_DATA = 64
+    _REP_HDR = _REQ_DATA + 8 * REQ_FLOATS
+    _REP_DATA = _REP_HDR + 64
+    SIZE = _REP_DATA + REP_BYTES
+
+    def __init__(self, path: str, create: bool) -> None:
+        import mmap
+
+        fd = os.open(path, os.O_RDWR | (os.O_CREAT | os.O_EXCL if create else 0), 0o600)
+        try:
+            if create:
+                os.ftruncate(fd, self.SIZE)
+            self._mm = mmap.mmap(fd, self.SIZE)
+        finally:
+            os.close(fd)
+        buf = self._mm
+        self.req_hdr = np.ndarray((5,), np.int64, buf, 0)
+        self.req = np.ndarray((self.REQ_FLOATS,), np.float64, buf, self._REQ_DATA)
+        self.rep_hdr = np.ndarray((3,), np.int64, buf, self._REP_HDR)
+        self.rep = memoryview(buf)[self._REP_DATA : self._REP_DATA + self.REP_BYTES]
+
+    # -- the controller's side --------------------------------------------------------------
+    def put_request(self, ticket: int, positions, inputs, goals) -> None:
+        h, c, g = len(positions), 0 if inputs is None else inputs.shape[1], len(goals)
+        n = h * 3 + h * c + g * 3
+        if n > self.REQ_FLOATS:
+            raise ConfigError(f"split='worker': a request of {n} floats (H={h}, G={g}) is too big")
+        d = self.req
+        d[: h * 3] = positions.reshape(-1)
+        if c:
+            d[h * 3 : h * 3 + h * c] = inputs.reshape(-1)
+        d[h * 3 + h * c : n] = goals.reshape(-1)
+        hdr = self.req_hdr
+        hdr[1], hdr[2], hdr[3] = h, c, g
+        hdr[4] = zlib.crc32(d[:n].data) ^ (h << 40 | c << 20 | g)
+        hdr[0] = ticket
+
+    def get_reply(self, ticket: int) -> PredictionResult | None:
+        hdr = self.rep_hdr
+        if hdr[0] != ticket:
+            return None
+        n = int(hdr[1])
+        if not 0 < n <= self.REP_BYTES // 8:
+            return None
+        data = np.frombuffer(self.rep, np.float64, n).copy()
+        if zlib.crc32(data.data) != hdr[2] or hdr[0] != ticket:
+            return None
+        return _unpack(data)
+
+    # -- the child's side -------------------------------------------------------------------
+    def get_request(self, last: int) -> tuple | None:
+        hdr = self.req_hdr.copy()
+        ticket, h, c, g, crc = (int(v) for v in hdr)
+        if ticket == last or not (0 < h and 0 <= c and 0 < g):
+            return None
+        n = h * 3 + h * c + g * 3
+        if n > self.REQ_FLOATS:
+            return None
+        d = self.req[:n].copy()
+        if zlib.crc32(d.data) ^ (h << 40 | c << 20 | g) != crc or int(self.req_hdr[0]) != ticket:
+            return None
+        pos = d[: h * 3].reshape(h, 3)
+        inp = d[h * 3 : h * 3 + h * c].reshape(h, c) if c else None
+        return ticket, pos, inp, d[h * 3 + h * c :].reshape(g, 3)
+
+    def put_reply(self, ticket: int, res: PredictionResult) -> None:
+        data = _pack(res)
+        if data.nbytes > self.REP_BYTES:
+            raise ConfigError(f"split='worker': a reply of {data.nbytes} bytes is too big")
+        hdr = self.rep_hdr
+        hdr[0] = -1  # invalid while it is written
+        np.frombuffer(self.rep, np.float64, data.size)[:] = data
+        hdr[1], hdr[2] = data.size, zlib.crc32(data.data)
+        hdr[0] = ticket
+
+    def close(self) -> None:
+        del self.req_hdr, self.req, self.rep_hdr
+        self.rep.release()
+        self._mm.close()
+
+
+def _serve(requests: Connection, replies: Connection) -> None:
+    """The child's loop: first ``(model, cfg, decode_parts, split_encoder, mailbox path)`` over
+    the pipe, then requests from the mailbox, polled every :data:`POLL_S`; the pipe's EOF (the
+    controller closed or died) ends it."""
+    try:
+        model, cfg, decode_parts, split_encoder, path = pickle.loads(requests.recv_bytes())
+        # background work: where it shares a core with the control loop, the scheduler lets it
+        # preempt the loop less (without it a prediction ran inside a step: 4.9 ms)
+        os.nice(cfg.worker_nice)
+        from rtctl.predictor import Predictor
+
+        predictor = Predictor(model)
+        box = _Mailbox(path, create=False)
+    except Exception as e:  # reported to the parent as a ConfigError
+        replies.send_bytes(pickle.dumps(("error", f"{type(e).__name__}: {e}")))
+        return
+    replies.send_bytes(pickle.dumps(("ready", None)))
+    last = 0
+    while True:
+        try:
+            if requests.poll(0):  # EOF (or a stop message): the controller is gone
+                return
+        except (EOFError, OSError):
+            return
+        req = box.get_request(last)
+        if req is None:
+            time.sleep(POLL_S)
+            continue
+        last, positions, inputs, goals = req
+        prepare(goals, cfg.goal)  # the goal grid's cached weights: speed only
+        res = fine_prediction(predictor, positions, inputs, goals, cfg, decode_parts, split_encoder)
+        box.put_reply(last, res)
+
+
+def _stop(proc: subprocess.Popen, requests: Connection, replies: Connection, box) -> None:
+    try:
+        requests.send_bytes(b"stop")
+    except (OSError, ValueError):
+        pass
+    requests.close()
+    try:
+        proc.wait(timeout=2.0)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait(timeout=2.0)
+    replies.close()
+    box.close()
+
+
+class PredictionWorker:
+    """The child process of ``split="worker"`` (module doc). Not thread-safe: one controller.
+
+    Raises:
+        ConfigError: the child did not start or could not load ``model`` (the message says
+            which and why).
+    """
+
+    def __init__(self, model: str | Path, cfg, decode_parts: int, split_encoder: bool) -> None:
+        import tempfile
+
+        shm = "/dev/shm" if os.path.isdir("/dev/shm") else None
+        fd, path = tempfile.mkstemp(prefix="rtctl-worker-", dir=shm)
+        os.close(fd)
+        os.unlink(path)
+        self._box = _Mailbox(path, create=True)
+        req_r, req_w = os.pipe()
+        rep_r, rep_w = os.pipe()
+        try:
+            self._proc = subprocess.Popen(
+                [sys.executable, "-m", "rtctl.offload", str(req_r), str(rep_w)],
+                pass_fds=(req_r, rep_w),
+                stdin=subprocess.DEVNULL,
+                start_new_session=True,
+            )
+        finally:
+            os.close(req_r)
+            os.close(rep_w)
+        self._requests, self._conn = Connection(req_w, readable=False), Connection(rep_r)
+        self._finalizer = weakref.finalize(
+            self, _stop, self._proc, self._requests, self._conn, self._box
+        )
+        try:
+            self._requests.send_bytes(
+                pickle.dumps((str(model), cfg, decode_parts, split_encoder, path))
+            )
+            if not self._conn.poll(START_TIMEOUT_S):
+                raise ConfigError(
+                    f"ControllerConfig.split='worker': the prediction process did not start "
+                    f"within {START_TIMEOUT_S:g} s"
+                )
+            kind, detail = pickle.loads(self._conn.recv_bytes())
+        except (EOFError, OSError) as e:
+            self._finalizer()
+            raise ConfigError(
+                f"ControllerConfig.split='worker': the prediction process exited at start ({e})"
+            ) from None
+        except ConfigError:
+            self._finalizer()
+            raise
+        finally:
+            if os.path.exists(path):
+                os.unlink(path)  # both sides have it mapped; nothing is left behind
+        if kind != "ready":
+            self._finalizer()
+            raise ConfigError(f"ControllerConfig.split='worker': {model}: {detail}")
+        #: due steps whose reply was not back in time (the step computed it itself)
+        self.late = 0
+        #: set when the child died; every later prediction runs in-thread
+        self.lost = False
+
+    @property
+    def alive(self) -> bool:
+        return not self.lost and self._finalizer.alive
+
+    def submit(self, ticket: int, positions, inputs, goals) -> None:
+        """Hand one prediction's inputs to the child (copied: the caller may reuse them)."""
+        if self.alive:
+            self._box.put_request(ticket, positions, inputs, goals)
+
+    def take(self, ticket: int, wait_s: float, count_late: bool = True) -> PredictionResult | None:
+        """The reply to ``ticket``, waiting up to ``wait_s`` [s] for it; ``None`` when it is
+        not back by then (counted in :attr:`late` with ``count_late``) or the child is gone."""
+        if not self.alive:
+            return None
+        res = self._box.get_reply(ticket)
+        if res is not None:
+            return res
+        if self._proc.poll() is not None:
+            self.lost = True
+            return None
+        deadline = time.monotonic() + wait_s
+        while time.monotonic() < deadline:
+            time.sleep(POLL_S / 10)
+            if (res := self._box.get_reply(ticket)) is not None:
+                return res
+        self.late += count_late
+        return None
+
+    def kill(self) -> None:
+        """Kill the child now (tests: a worker that dies mid-run)."""
+        self._proc.kill()
+        self._proc.wait(timeout=2.0)
+
+    def close(self) -> None:
+        """Stop the child (idempotent)."""
+        self._finalizer()
+
+    def stats(self) -> dict[str, Any]:
+        return {"late": self.late, "lost": self.lost, "alive": self.alive}
+
+
+if __name__ == "__main__":  # the child: python -m rtctl.offload REQUEST_FD REPLY_FD
+    # through the imported module, so that the replies pickle as rtctl.offload's classes
+    from rtctl import offload
+
+    offload._serve(
+        Connection(int(sys.argv[1]), writable=False), Connection(int(sys.argv[2]), readable=False)
+    )

@@ -1,0 +1,188 @@
+"""``split="worker"``: the prediction in a child process, bit-identical to the fine split.
+
+Attacked: a child killed mid-run (the controller computes on the step, same outputs), a reply
+that never comes (``take`` gives up after its wait), torn or forged mailbox slots (refused by
+their CRC), a model the child cannot load, a controller closed twice.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields, replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rtctl import Controller, ControllerConfig
+from rtctl.config import PAPER_CUBES
+from rtctl.errors import ConfigError
+from rtctl.limits import Q_READY
+
+OPERATORS_ONNX = Path(__file__).resolve().parents[2] / "models" / "rt-operators.onnx"
+
+
+def _drive(ctl: Controller, steps: int, kill_at: int | None = None) -> list[tuple]:
+    """Seeded six-button presses on pure kinematics; every step's command and belief."""
+    rng = np.random.default_rng(3)
+    q, dq = np.array(Q_READY, float), np.zeros(7)
+    b = np.array([1, 0, -1])
+    out = []
+    for i in range(steps):
+        if i % 400 == 0:
+            b = np.where(rng.random(3) < 0.7, np.array([1, 0, -1]), rng.integers(-1, 2, 3))
+        if i == kill_at:
+            ctl.belief.worker.kill()
+        o = ctl.step(q, dq, b)
+        dq = o.joint_velocity
+        q = q + dq * ctl.dt
+        gp = None if o.goal_probs is None else o.goal_probs.tobytes()
+        pred = None if o.prediction is None else o.prediction.tobytes()
+        out.append((o.joint_velocity.tobytes(), gp, pred, o.goal_index))
+    return out
+
+
+def _cfg(model, split: str, **kw) -> ControllerConfig:
+    return ControllerConfig(
+        rate_hz=1000, mode="rt", model=model, goals=PAPER_CUBES, split=split, **kw
+    )
+
+
+@pytest.fixture(scope="module", params=["traj100k", "operators"])
+def model(request, rt_onnx):
+    """Both kinds of graph: without goal inputs (the encoder in two calls) and the shipped
+    goal- and input-aware one."""
+    if request.param == "operators":
+        if not OPERATORS_ONNX.is_file():
+            pytest.skip("models/rt-operators.onnx is not in this checkout")
+        return OPERATORS_ONNX
+    return rt_onnx
+
+
+def test_the_worker_gives_the_fine_split_bit_for_bit(model):
+    """With a wait long enough that every reply comes from the child, every step's command,
+    belief and prediction equal the fine split's, byte for byte."""
+    fine = _drive(Controller(_cfg(model, "fine")), 1500)
+    with Controller(_cfg(model, "worker", worker_wait_s=10.0)) as ctl:
+        late0 = ctl.belief.worker.late
+        worker = _drive(ctl, 1500)
+        w = ctl.belief.worker
+        assert w.alive and w.late == late0  # every reply came from the child, none computed here
+        assert ctl.belief.inner.effects >= 5
+    assert worker == fine
+
+
+def test_a_killed_worker_changes_nothing_but_where_it_runs(model):
+    """The child dies mid-run: the due steps compute the prediction themselves; the outputs
+    stay the fine split's, and the loss is reported, never raised."""
+    fine = _drive(Controller(_cfg(model, "fine")), 1500)
+    with Controller(_cfg(model, "worker", worker_wait_s=10.0)) as ctl:
+        out = _drive(ctl, 1500, kill_at=700)
+        assert ctl.belief.worker.lost and not ctl.belief.worker.alive
+    assert out == fine
+
+
+def test_a_late_reply_is_computed_on_the_step_and_counted(model):
+    """``worker_wait_s=0`` on back-to-back steps (far faster than 1 kHz): replies are late
+    whenever the child is slower than the loop; outputs are still the fine split's."""
+    fine = _drive(Controller(_cfg(model, "fine")), 800)
+    with Controller(_cfg(model, "worker", worker_wait_s=0.0)) as ctl:
+        out = _drive(ctl, 800)
+    assert out == fine
+
+
+def test_take_gives_up_after_its_wait(rt_onnx):
+    with Controller(_cfg(rt_onnx, "worker")) as ctl:
+        w = ctl.belief.worker
+        late = w.late
+        assert w.take(10_000, 0.01) is None  # a ticket never submitted
+        assert w.late == late + 1 and w.alive
+
+
+def test_close_stops_the_child_and_is_idempotent(rt_onnx):
+    ctl = Controller(_cfg(rt_onnx, "worker"))
+    proc = ctl.belief.worker._proc
+    assert proc.poll() is None
+    ctl.close()
+    ctl.close()
+    assert proc.poll() is not None
+    assert not ctl.belief.worker.alive
+
+
+def test_a_child_that_cannot_load_the_model_is_a_config_error(rt_onnx, tmp_path):
+    from rtctl.offload import PredictionWorker
+
+    bad = tmp_path / "m.onnx"
+    bad.write_bytes(b"not a model")
+    with pytest.raises(ConfigError, match="worker"):
+        PredictionWorker(bad, _cfg(rt_onnx, "worker"), 4, True)
+
+
+def test_torn_or_forged_mailbox_slots_are_refused(rt_onnx, tmp_path):
+    """A slot whose CRC does not match its data is never taken: a reply with the awaited
+    ticket but changed bytes, a request with changed bytes or a changed header."""
+    from rtctl.offload import _Mailbox
+
+    box = _Mailbox(str(tmp_path / "box"), create=True)
+    pos, inp, goals = np.ones((10, 3)), np.zeros((10, 4)), np.array(PAPER_CUBES)
+    box.put_request(7, pos, inp, goals)
+    got = box.get_request(0)
+    assert got is not None and got[0] == 7 and np.array_equal(got[1], pos)
+    assert box.get_request(7) is None  # already taken
+    box.req[3] += 1e-9  # torn data
+    assert box.get_request(0) is None
+    box.put_request(8, pos, None, goals)
+    box.req_hdr[3] = 3  # a forged goal count
+    assert box.get_request(0) is None
+
+    res = _result(rt_onnx)
+    box.put_reply(5, res)
+    assert box.get_reply(4) is None  # not the awaited ticket
+    ok = box.get_reply(5)
+    assert ok is not None and ok.most_likely.tobytes() == res.most_likely.tobytes()
+    np.frombuffer(box.rep, np.float64, 20)[10] += 1.0  # forged data under the right ticket
+    assert box.get_reply(5) is None
+    box.rep_hdr[1] = 10**9  # a length past the slot
+    assert box.get_reply(5) is None
+    box.close()
+
+
+def _result(model, method: str = "grid"):
+    from rtctl.goals import GoalConfig
+    from rtctl.offload import fine_prediction
+    from rtctl.predictor import Predictor
+
+    cfg = _cfg(model, "fine")
+    cfg = replace(cfg, goal=replace(cfg.goal, method=method)) if method != "grid" else cfg
+    assert isinstance(cfg.goal, GoalConfig)
+    p = Predictor(model)
+    pos = np.array([0.4, 0.0, 0.4]) + np.cumsum(np.full((10, 3), [0.01, 0.004, -0.01]), 0)
+    inp = np.tile([0.5, 0.2, -0.5, 1.0], (10, 1))
+    return fine_prediction(p, pos, inp, np.array(PAPER_CUBES), cfg, 4, not p.goal_input)
+
+
+@pytest.mark.parametrize("method", ["grid", "analytic"])
+def test_the_flat_reply_is_the_result_bit_for_bit(model, method):
+    from rtctl.offload import _pack, _unpack
+
+    res = _result(model, method)
+    back = _unpack(_pack(res).copy())
+    for f in fields(res.estimate):
+        a, b = getattr(res.estimate, f.name), getattr(back.estimate, f.name)
+        if isinstance(a, np.ndarray):
+            assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+        else:
+            assert type(a) is type(b) and (a == b or (a != a and b != b))
+    assert back.most_likely.tobytes() == res.most_likely.tobytes()
+    assert back.most_likely_cov.tobytes() == res.most_likely_cov.tobytes()
+    if res.goal_probs is None:
+        assert back.goal_probs is None
+    else:
+        assert back.goal_probs.dtype == res.goal_probs.dtype
+        assert back.goal_probs.tobytes() == res.goal_probs.tobytes()
+
+
+def test_worker_config_is_checked(rt_onnx):
+    with pytest.raises(ConfigError, match="worker_wait_s"):
+        _cfg(rt_onnx, "worker", worker_wait_s=-1.0)
+    with pytest.raises(ConfigError, match="worker_wait_s"):
+        _cfg(rt_onnx, "worker", worker_wait_s=float("nan"))

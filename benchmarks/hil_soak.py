@@ -14,10 +14,16 @@ the virtual bus, a seeded operator) for ``--minutes`` at ``--rate``, then one mi
 * ``processes_fifo``: the same with the robot process under ``SCHED_FIFO`` priority 10, so the
   driver and operator processes cannot preempt it;
 * ``empty``: no HIL at all, only the pacer waiting for the same deadlines (the default set-up):
-  the misses this machine gives a loop that does nothing.
+  the misses this machine gives a loop that does nothing; ``empty_fifo``: the same under
+  ``SCHED_FIFO`` priority 10, the floor of ``processes_fifo``.
 
 Reported per run: cycles, deadline misses (count, share, episodes, lateness in periods, worst),
-driver step latency p50/p99/max, frames sent/received/rejected. Run it on an idle machine.
+driver step latency p50/p99/max, frames sent/received/rejected; with node processes also where
+each node's cycles spend their time (``robot_phases``: bus receive, physics, bus send;
+``driver_phases``: bus receive, the controller's step, bus send; p50/p99/max each and the ten
+worst cycles with their split and how late the robot's loop woke for them,
+:class:`hil.latency.PhaseTimer`). ``--split worker``: the driver's model work in a child
+process (rtctl/offload.py). Run it on an idle machine.
 """
 
 from __future__ import annotations
@@ -31,20 +37,22 @@ VARIANTS = {
     "freeze": {"freeze_gc": True, "rt_priority": 0},
     "fifo": {"freeze_gc": True, "rt_priority": 10},
     "nofreeze": {"freeze_gc": False, "rt_priority": 0},
-    "empty": {},
+    "empty": {"rt_priority": 0},
+    "empty_fifo": {"rt_priority": 10},
     "processes": {"rt_priority": 0},
     "processes_fifo": {"rt_priority": 10},
 }
 
 
-def soak_empty(rate: float, seconds: float, spin_us: float) -> dict:
-    """The pacer alone: ``seconds`` of empty cycles at ``rate``."""
+def soak_empty(rate: float, seconds: float, spin_us: float, rt_priority: int = 0) -> dict:
+    """The pacer alone: ``seconds`` of empty cycles at ``rate`` (``rt_priority`` > 0: under
+    ``SCHED_FIFO``)."""
     import time
 
     from hil.pacing import Pacer
     from rtctl.realtime import prepare_realtime, release_realtime
 
-    setup = prepare_realtime()
+    setup = prepare_realtime(rt_priority)
     pacer = Pacer(rate, spin_us)
     t0 = time.monotonic()
     try:
@@ -54,7 +62,7 @@ def soak_empty(rate: float, seconds: float, spin_us: float) -> dict:
         release_realtime(setup)
     s = pacer.stats
     return {
-        "variant": "empty",
+        "variant": "empty" if rt_priority == 0 else "empty_fifo",
         "setup": setup,
         "rate_hz": rate,
         "seconds": seconds,
@@ -68,9 +76,12 @@ def soak_empty(rate: float, seconds: float, spin_us: float) -> dict:
     }
 
 
-def soak(rate: float, seconds: float, model: str, seed: int, spin_us: float, variant: str) -> dict:
-    if variant == "empty":
-        return soak_empty(rate, seconds, spin_us)
+def soak(
+    rate: float, seconds: float, model: str, seed: int, spin_us: float, variant: str,
+    split: str = "auto",
+) -> dict:  # fmt: skip
+    if variant.startswith("empty"):
+        return soak_empty(rate, seconds, spin_us, VARIANTS[variant]["rt_priority"])
     from hil.config import RunConfig
 
     opts = VARIANTS[variant]
@@ -86,6 +97,7 @@ def soak(rate: float, seconds: float, model: str, seed: int, spin_us: float, var
         freeze_gc=opts.get("freeze_gc", True),
         realtime=True,
         interface="local" if variant.startswith("processes") else "virtual",
+        controller={} if split == "auto" else {"split": split},
     )
     if variant.startswith("processes"):
         from hil.processes import run_processes
@@ -115,7 +127,19 @@ def soak(rate: float, seconds: float, model: str, seed: int, spin_us: float, var
         "robot_rejected": res["robot"]["rejected"],
         "late_commands": res["robot"].get("late_commands"),
         "driver_rejected": res["driver"]["rejected"],
+        "split": split,
+        **_phases(res),
     }
+
+
+def _phases(res: dict) -> dict:
+    """The node processes' cycle phases (hil.latency.PhaseTimer) and the driver's prediction
+    worker, where the run had node processes."""
+    nodes = res.get("nodes") or {}
+    out = {f"{n}_phases": nodes[n]["cycle_phases"] for n in ("robot", "driver") if n in nodes}
+    if "driver" in nodes:
+        out["worker"] = nodes["driver"].get("worker")
+    return out
 
 
 def table(runs: list[dict]) -> str:
@@ -146,6 +170,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--spin-us", type=float, default=500.0, help="busy-wait before deadlines")
     ap.add_argument("--variants", nargs="+", choices=sorted(VARIANTS), default=["freeze", "fifo"])
+    ap.add_argument(
+        "--split",
+        default="auto",
+        choices=("auto", "coarse", "fine", "worker"),
+        help="ControllerConfig.split of the driver (worker: the model in a child process)",
+    )
     ap.add_argument("--out", default="results/hil_soak.json")
     ap.add_argument(
         "--merge",
@@ -164,12 +194,13 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     runs = []
     for v in args.variants:
-        runs.append(soak(args.rate, 60 * args.minutes, args.model, args.seed, args.spin_us, v))
+        a = (args.model, args.seed, args.spin_us, v, args.split)
+        runs.append(soak(args.rate, 60 * args.minutes, *a))
         for r in args.rates:
-            runs.append(soak(r, args.rate_seconds, args.model, args.seed, args.spin_us, v))
+            runs.append(soak(r, args.rate_seconds, *a))
         print(f"{v}: done", flush=True)
     for r in runs:
-        if r["variant"] == "empty":
+        if r["variant"].startswith("empty"):
             print(
                 f"empty    {r['rate_hz']:6.0f} Hz {r['seconds']:5.0f} s: {r['cycles']} cycles, "
                 f"{r['deadline_misses']} misses ({100 * r['miss_share']:.3f} %, "

@@ -52,7 +52,7 @@ import can
 import numpy as np
 
 from hil import protocol as P
-from hil.latency import LatencyHistogram
+from hil.latency import LatencyHistogram, PhaseTimer
 from rtctl.controller import Controller, Status, StepRecord
 from rtctl.laws import NO_WEIGHTS
 
@@ -104,6 +104,8 @@ class DriverNode:
         self.log: deque[StepRecord] = deque(maxlen=keep)
         self.steps = 0  # cycles run, over every trial (the node's clock)
         self.latency = LatencyHistogram()  # compute_us of the steps that ran the controller
+        #: each cycle's time by phase: bus receive, the controller's step, bus send
+        self.phases = PhaseTimer(("bus_rx", "step", "bus_tx"))
         # called with every other valid-ID frame (inside the CRC check: a ProtocolError it
         # raises counts as a rejected frame); the driver process watches the Scene frames
         self.on_other: Callable[[can.Message], None] | None = None
@@ -259,8 +261,11 @@ class DriverNode:
     def cycle(self) -> StepRecord:
         """Poll, step the controller on a new state and send its command under that state's
         counter (or hold: send nothing), record."""
+        ph = self.phases
+        ph.start()
         self._age += 1
         self.poll()
+        ph.mark("bus_rx")
         q, counter = self.q, self._state_counter
         if q is None or counter is None or counter == self._answered or not self._enabled:
             self.counters.holds += 1
@@ -284,6 +289,7 @@ class DriverNode:
             # the controller's own record (its arrays are already copies), renumbered by the
             # driver's cycle so that held cycles and steps share one index
             rec = replace(self.ctl.last_record, step=self._k)
+            ph.mark("step")
             self.send(P.COMMAND, P.encode_command(rec.joint_velocity, counter))
             self._answered = counter
             self.counters.tx_command += 1
@@ -293,6 +299,8 @@ class DriverNode:
             self.latency.add(rec.compute_us)
         self.steps += 1
         self._k += 1
+        ph.mark("bus_tx")
+        ph.end()
         return rec
 
     def report(self) -> dict:
@@ -324,6 +332,13 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--model", default="models/rt-operators.onnx")
     ap.add_argument("--faults", default=None, help="as hil.run --faults, on the driver's bus")
     ap.add_argument("--seed", type=int, default=0, help="seed of the fault injection")
+    ap.add_argument(
+        "--split",
+        choices=("auto", "coarse", "fine", "worker"),
+        default="auto",
+        help="ControllerConfig.split: how a prediction's work is spread (worker: in a child "
+        "process; rtctl/offload.py)",
+    )
     return ap
 
 
@@ -336,7 +351,9 @@ def _main(argv: list[str] | None) -> int:
 
     args = _parser().parse_args(argv)
     model = args.model if args.mode == "rt" else None
-    cfg = ControllerConfig(rate_hz=args.rate, mode=args.mode, model=model, goals=args.cubes)
+    cfg = ControllerConfig(
+        rate_hz=args.rate, mode=args.mode, model=model, goals=args.cubes, split=args.split
+    )
     ctl = Controller(cfg)
     (raw,), _ = make_bus(args.interface, args.channel, 1)
     fbus = FaultyBus(raw, FaultConfig.parse(args.faults, seed=args.seed)) if args.faults else None
@@ -346,7 +363,11 @@ def _main(argv: list[str] | None) -> int:
         done = _serve(driver, fbus, args)
     finally:
         raw.shutdown()
+        ctl.close()
+    worker = getattr(ctl.belief, "worker", None)
     report = {"node": "driver", "mode": args.mode, "model": model, "done": done}
+    report |= {"split": args.split, "worker": None if worker is None else worker.stats()}
+    report["cycle_phases"] = driver.phases.report()
     report |= {"steps": driver.steps, **driver.report(), "setup": setup}
     report["faults"] = None if fbus is None else asdict(fbus.counters)
     report["auth"] = auth_report(driver.bus)

@@ -53,7 +53,13 @@ def _refuse_unsupported(cfg: RunConfig) -> None:
             "processes (socketcan, or local)"
         )
     default = RunConfig(mode=cfg.mode, model=cfg.model)
-    for name in ("operator", "switch", "record_paths", "controller", "belief"):
+    other = sorted(set(cfg.controller or {}) - {"split"})
+    if other:  # the driver process takes only the split (hil.driver --split)
+        raise ConfigError(
+            f"RunConfig.controller={dict(cfg.controller or {})!r}: {', '.join(other)} not "
+            "supported by the node processes (only 'split'; use the lockstep hil.run.run)"
+        )
+    for name in ("operator", "switch", "record_paths", "belief"):
         if getattr(cfg, name) != getattr(default, name):
             raise ConfigError(
                 f"RunConfig.{name}={getattr(cfg, name)!r}: not supported by the node processes "
@@ -76,6 +82,7 @@ def _node_args(cfg: RunConfig, channel: str, timeout_s: float) -> dict[str, list
     if cfg.max_wall_s is not None:
         robot += ["--session-s", f"{cfg.max_wall_s:g}"]
     driver = ["--mode", cfg.mode, "--seed", str(cfg.seed)]
+    driver += ["--split", str((cfg.controller or {}).get("split", "auto"))]
     driver += (["--model", str(cfg.model)] if cfg.model else []) + (
         ["--faults", cfg.faults] if cfg.faults else []
     )
@@ -100,8 +107,8 @@ def run_processes(
     only (``cfg.realtime`` is implied): the result is not bit-reproducible.
 
     ``cfg.interface`` must cross processes (``"local"`` or ``"socketcan"``); ``operator``,
-    ``switch``, ``record_paths``, ``belief`` and ``controller`` overrides are lockstep-only
-    and refused.
+    ``switch``, ``record_paths``, ``belief`` and ``controller`` overrides other than ``split``
+    are lockstep-only and refused.
     ``cfg.max_wall_s`` ends the session after that long (the robot drops the unfinished trial
     and announces the end; for soaks), whatever ``rounds`` says. ``cfg.log``: a python-can log
     of every frame on the bus (wall-clock time stamps), written by a listener in this process.

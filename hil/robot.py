@@ -61,6 +61,7 @@ import can
 import numpy as np
 
 from hil import protocol as P
+from hil.latency import PhaseTimer
 from hil.secoc import REASONS as AUTH_REASONS
 from rtctl.limits import PANDA, JointCommandLimiter
 
@@ -121,6 +122,10 @@ class RobotNode:
         # enabled cycles that found no new command since the last one (the controller was late;
         # the previous command is held, as a real arm holds it until its watchdog trips)
         self.late_commands = 0
+        #: each cycle's time by phase (bus receive, physics, bus send) and the worst cycles;
+        #: ``late_start_us``: how late the paced loop woke for the current cycle
+        self.phases = PhaseTimer(("bus_rx", "physics", "bus_tx"))
+        self.late_start_us = 0.0
         # called with every valid-ID frame not for the robot (hil.session watches the buttons)
         self.on_other: Callable[[can.Message], None] | None = None
 
@@ -271,8 +276,11 @@ class RobotNode:
     # -- one cycle ------------------------------------------------------------------------------
     def cycle(self) -> None:
         """Poll, apply the command (or brake), step physics ``1 / rate_hz``, publish."""
+        ph = self.phases
+        ph.start(self.late_start_us)
         self._since_cmd += 1  # a command received in this poll sets it back to 0
         self.poll()
+        ph.mark("bus_rx")
         q, dq = self.world.joint_state()
         if self.mode == P.ENABLED:
             if self._since_cmd > 0:
@@ -295,6 +303,7 @@ class RobotNode:
         for _ in range(self.substeps):
             w.p.stepSimulation()
         q, dq = w.joint_state()
+        ph.mark("physics")
         self.send(P.STATE, P.encode_state(q, dq, self.mode, self._tx))
         if self._k % self._status_every == 0:
             self.send(P.STATUS, P.encode_status(self.mode, self.errors, self.rejected, self._tx))
@@ -302,6 +311,8 @@ class RobotNode:
             self.send(P.HEARTBEAT["robot"], P.encode_heartbeat("robot", self.mode, self._tx))
         self._tx = (self._tx + 1) & 0xFF
         self._k += 1
+        ph.mark("bus_tx")
+        ph.end()
 
     def send(self, fid: int, data: bytes) -> None:
         """Put one frame on the bus (counted in :attr:`frames_sent`)."""
@@ -459,7 +470,7 @@ def _serve(robot: RobotNode, args: argparse.Namespace, ch: str) -> dict:
         elif args.max_wall_s is not None and elapsed > args.max_wall_s:
             break
         else:
-            pacer.wait()
+            robot.late_start_us = 1e6 * max(0.0, pacer.wait())
     if session.done:
         for _ in range(3):  # frames can be lost: say it more than once
             announce(P.DONE)
@@ -470,6 +481,7 @@ def _serve(robot: RobotNode, args: argparse.Namespace, ch: str) -> dict:
         **robot.report(),
         "frames_sent": robot.frames_sent,
         "realtime": {**pacer.stats.as_dict(), "setup": setup},
+        "cycle_phases": robot.phases.report(),
     }
 
 

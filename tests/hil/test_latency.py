@@ -29,3 +29,30 @@ def test_empty_and_out_of_range_samples():
     h.add(0.0)
     h.add(5e7)  # beyond the top edge: reported as the exact maximum
     assert h.percentile(10) == 0.1 and h.percentile(100) == 5e7
+
+
+def test_the_phase_timer_splits_cycles_and_keeps_the_worst(monkeypatch):
+    """With a fake clock: each phase's time lands in its histogram, the total in ``total``, and
+    the worst cycles (by total) are kept, worst first, with their split and late start."""
+    from hil import latency
+    from hil.latency import PhaseTimer
+
+    now = [0]
+    monkeypatch.setattr(latency.time, "perf_counter_ns", lambda: now[0])
+    t = PhaseTimer(("rx", "work"), worst=2)
+    for k, (rx, work) in enumerate([(10, 100), (10, 5000), (20, 300), (10, 100), (900, 100)]):
+        t.start(wake_us=float(k))
+        now[0] += rx * 1000
+        t.mark("rx")
+        now[0] += work * 1000
+        t.mark("work")
+        t.end()
+    r = t.report()
+    assert r["cycles"] == 5
+    assert r["phases"]["work"]["max"] == 5000 and r["phases"]["rx"]["max"] == 900
+    assert r["phases"]["total"]["max"] == 5010
+    worst = r["worst_cycles"]
+    assert [w["cycle"] for w in worst] == [2, 5]  # 5010 us, then 1000 us
+    assert worst[0] == {
+        "cycle": 2, "total_us": 5010.0, "rx_us": 10.0, "work_us": 5000.0, "late_start_us": 1.0
+    }  # fmt: skip

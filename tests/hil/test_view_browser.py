@@ -1,23 +1,26 @@
 """The live view in a real browser: headless Chromium (Debian's, driven by selenium) opens the
-page of a running lockstep rig, holds keys, and sees the arm move and the belief bars change;
-the screenshot goes to ``results/view_screenshot.png`` (the README shows it).
+page of ``python -m hil.run --operator human --input browser --view`` (the shipped RT model,
+the virtual bus, the PyBullet Panda, in real time), holds the paper's keys, and sees the arm
+move and the belief bars change; the screenshot goes to ``results/view_screenshot.png`` (the
+README shows it).
 
-The rig is ``hil.run``'s own (the shipped RT model, the virtual bus, the PyBullet Panda,
-paced in real time at 100 Hz) with the simulated operator's node sending what the page's keys
-say instead of what the simulated person would press: key-down/up events from the page go
-through :class:`hil.view.LiveView`'s ``on_key`` into a key state (``hil.human.keys.KeyState``
-where it exists), read once per 0.1 s operator tick into a ``Buttons`` frame on the bus.
+The page's key-down/up events go to the run's :class:`hil.view.LiveView`, whose ``on_key`` is
+the person's :class:`hil.human.keys.KeyState`, read once per 0.1 s operator tick into a
+``Buttons`` frame on the bus: the whole path a person's keys take.
 """
 
 from __future__ import annotations
 
+import re
 import shutil
+import signal
+import subprocess
+import sys
 import tempfile
 import threading
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 pytest.importorskip("pybullet")
@@ -50,100 +53,52 @@ pytestmark = [
 ]
 
 
-def key_state():
-    """HUMAN's key state where it exists, else a stand-in with its two methods."""
-    try:
-        from hil.human.keys import KeyState
+class Run:
+    """``python -m hil.run --operator human --input browser --view --view-port 0`` as a child
+    process: the URL it prints, its stderr kept (drained on a thread), ended with Ctrl-C."""
 
-        return KeyState()
-    except ImportError:
-        return _Keys()
-
-
-class _Keys:
-    """The paper's six keys (specs/shared-control.md §1.2) as a thread-safe key state."""
-
-    LAYOUT = {
-        "ArrowUp": (0, 1),
-        "ArrowDown": (0, -1),
-        "ArrowLeft": (1, 1),
-        "ArrowRight": (1, -1),
-        "a": (2, 1),
-        "z": (2, -1),
-    }
+    CMD = ("-m", "hil.run", "--operator", "human", "--input", "browser", "--view")
 
     def __init__(self) -> None:
-        self._lock = threading.Lock()
-        self._down: set[str] = set()
-
-    def set(self, key: str, down: bool) -> None:
-        key = key.lower() if len(key) == 1 else key
-        with self._lock:
-            if key == " ":
-                self._down.clear()
-            elif key in self.LAYOUT:
-                (self._down.add if down else self._down.discard)(key)
-
-    def direction(self) -> np.ndarray:
-        out = np.zeros(3, dtype=np.int64)
-        with self._lock:
-            for k in self._down:
-                axis, sign = self.LAYOUT[k]
-                out[axis] += sign
-        return np.clip(out, -1, 1)
-
-
-class KeyRig:
-    """A lockstep rig whose operator node sends the key state's buttons, run on its own thread
-    in real time, offering every cycle to ``view``."""
-
-    def __init__(self, view, keys) -> None:
-        from hil.config import RunConfig
-        from hil.run import _build
-
-        self.cfg = RunConfig(
-            mode="rt", model=str(MODEL), rate_hz=100.0, realtime=True, max_trial_s=300.0
+        args = [*self.CMD, "--view-port", "0", "--model", str(MODEL), "--max-trial-s", "120"]
+        self.proc = subprocess.Popen(
+            [sys.executable, *args],
+            cwd=ROOT,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
         )
-        self.rig = _build(self.cfg, gui=False)
-        self.view, self.keys = view, keys
-        self.stop = threading.Event()
-        self.error: BaseException | None = None
-        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.lines: list[str] = []
+        self.url: str | None = None
+        self._seen = threading.Event()
+        threading.Thread(target=self._drain, daemon=True).start()
 
-    def _send(self, b: np.ndarray) -> None:
-        from hil import protocol as P
+    def _drain(self) -> None:
+        assert self.proc.stderr is not None
+        for line in self.proc.stderr:
+            self.lines.append(line.rstrip())
+            if self.url is None and (m := re.search(r"live view at (http://\S+)", line)):
+                self.url = m.group(1)
+                self._seen.set()
+        self._seen.set()
 
-        self.rig.operator.send(P.BUTTONS, lambda c: P.encode_input(P.BUTTONS, b, c))
+    def wait_url(self, timeout: float) -> str:
+        self._seen.wait(timeout)
+        if self.url is None:
+            self.stop()
+            pytest.fail("hil.run printed no live view URL:\n" + "\n".join(self.lines[-20:]))
+        return self.url
 
-    def _run(self) -> None:
-        rig, cfg = self.rig, self.cfg
-        s, d, o = rig.session, rig.driver, rig.operator
-        try:
-            s.begin()
-            present = list(s.present)
-            d.begin_trial(s.home, [cfg.cubes[i] for i in present])
-            rig.robot.cycle()
-            s.start()
-            going = True
-            while going and not self.stop.is_set():
-                if s.k % o.every == 0:
-                    self._send(self.keys.direction())
-                d.cycle()
-                going = s.cycle()
-                rig.cycles += 1
-                self.view.offer(rig)
-                rig.pacer.wait()
-        except BaseException as e:  # reported by the test
-            self.error = e
-
-    def __enter__(self) -> KeyRig:
-        self.thread.start()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop.set()
-        self.thread.join(timeout=10)
-        self.rig.close()
+    def stop(self) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)  # Ctrl-C: the run closes its view and rig
+            try:
+                self.proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        return self.proc.returncode
 
 
 @pytest.fixture
@@ -180,51 +135,67 @@ def test_the_page_drives_the_arm_and_shows_the_belief(browser):
     from selenium.webdriver.common.by import By
     from selenium.webdriver.common.keys import Keys
 
-    from hil.view import LiveView
-
-    keys = key_state()
-    with LiveView(port=0, on_key=keys.set) as view, KeyRig(view, keys) as kr:
-        browser.get(view.url)
+    run = Run()
+    try:
+        browser.get(run.wait_url(60))
 
         def page():
-            """the page's state (frames received, grasp point, belief bars)"""
+            """the page's state (frames received, grasp point, belief bars, the goal told)"""
             return browser.execute_script(
                 "const v = window.rtView; if (!v || !v.last) return null;"
                 "const bars = [...document.querySelectorAll('#bars .bar')]"
                 "  .map((b) => parseFloat(b.dataset.p));"
                 "const ee = document.getElementById('ee').dataset;"
                 "return {frames: v.frames, x: [+ee.x, +ee.y, +ee.z], bars: bars,"
+                "        goal: v.last.goal, cubes: v.last.cubes, robot: v.last.robot_mode,"
                 "        posted: v.posted, errors: v.postErrors, draw: v.drawError || null};"
             )
 
-        first = _wait(lambda: (p := page()) and p["frames"] >= 3 and len(p["bars"]) == 4 and p, 20)
-        assert first["draw"] is None
+        first = _wait(
+            lambda: (p := page()) and p["frames"] >= 3 and p["robot"] == "ENABLED" and p, 30
+        )
+        assert len(first["bars"]) == 4 and first["draw"] is None
         browser.find_element(By.TAG_NAME, "body").click()  # the page has the keyboard
-
-        # forward (+x) and down (-z), then to the left (+y), as someone reaching for cube 0
-        chain = ActionChains(browser)
-        chain.key_down(Keys.ARROW_UP).key_down("z").perform()
-        moved = _wait(lambda: (p := page())["x"][0] > first["x"][0] + 0.05 and p, 15)
-        ActionChains(browser).key_up("z").key_down(Keys.ARROW_LEFT).perform()
-        _wait(lambda: (p := page())["x"][1] > moved["x"][1] + 0.02 and p, 15)
+        # reach for the cube the run told us to grasp: forward and down to its row, then
+        # sideways to it (as a person would, one axis at a time)
+        goal = first["cubes"][first["goal"]] if first["goal"] is not None else [0.6, 0.04]
+        side = Keys.ARROW_LEFT if goal[1] > first["x"][1] else Keys.ARROW_RIGHT
+        ActionChains(browser).key_down(Keys.ARROW_UP).key_down("z").perform()
+        moved = _wait(
+            lambda: (p := page())["x"][0] > max(goal[0] - 0.03, first["x"][0] + 0.05) and p, 20
+        )
+        assert moved["x"][2] < first["x"][2] - 0.02  # and down
+        ActionChains(browser).key_up(Keys.ARROW_UP).key_up("z").key_down(side).perform()
+        _wait(lambda: abs(page()["x"][1] - goal[1]) < 0.02, 20, step=0.05)
+        ActionChains(browser).key_up(side).perform()
+        # then down onto it, with the screenshot taken on the way (the key held)
+        above = page()
+        ActionChains(browser).key_down("z").perform()
+        _wait(lambda: page()["x"][2] < above["x"][2] - 0.08, 20, step=0.05)
         changed = _wait(
             lambda: (
                 (p := page())
                 and max(abs(a - b) for a, b in zip(p["bars"], first["bars"], strict=True)) > 0.1
                 and p
             ),
-            15,
+            20,
         )
-        time.sleep(0.6)  # a few more frames: the held keys, the latest prediction
         SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
         browser.save_screenshot(str(SCREENSHOT))
-        ActionChains(browser).key_up(Keys.ARROW_UP).key_up(Keys.ARROW_LEFT).perform()
-        _wait(lambda: not view.held(), 5)
-        assert kr.error is None, kr.error
-        end = page()
-    assert end["errors"] == 0 and end["posted"] >= 6  # 3 downs, 3 ups, all taken
-    assert end["draw"] is None
-    assert changed["frames"] > first["frames"]
-    # the page's keys reached the bus: the driver stepped on them
-    assert view.key_events >= 6
+        ActionChains(browser).key_up("z").perform()
+
+        def still():
+            """the arm at rest: two frames 0.4 s apart at the same grasp point"""
+            a = page()
+            time.sleep(0.4)
+            b = page()
+            rest = max(abs(u - v) for u, v in zip(a["x"], b["x"], strict=True)) < 1e-3
+            return b["frames"] > a["frames"] and rest and b
+
+        end = _wait(still, 15)
+    finally:
+        rc = run.stop()
+    assert end["errors"] == 0 and end["posted"] == 8, end  # 4 key-downs, 4 key-ups, all taken
+    assert end["draw"] is None and changed["frames"] > first["frames"]
     assert SCREENSHOT.stat().st_size > 20_000
+    assert rc in (0, 1, 130, -signal.SIGINT), "\n".join(run.lines[-20:])

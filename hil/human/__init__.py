@@ -11,6 +11,8 @@ gamepad or a SpaceMouse, every 0.1 s operator tick. One concept a module:
 * ``gamepad``: a joystick through pygame's event queue (optional ``human`` extra);
 * ``spacemouse``: a 3Dconnexion SpaceMouse through pyspacemouse (optional ``human`` extra);
 * ``devices``: the input devices behind one interface, and their errors;
+* ``config``: :class:`~hil.human.config.HumanConfig`, what a person's session asks for
+  (``RunConfig.human``);
 * ``node``: :class:`~hil.human.node.HumanOperatorNode`, the operator node a person drives;
 * ``recorder``: the session in the operator-data format (:mod:`hil.opdata`'s shards).
 

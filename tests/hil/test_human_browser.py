@@ -37,6 +37,7 @@ def _state(url: str) -> dict | None:
         return json.loads(r.read()) if r.status == 200 else None
 
 
+@pytest.mark.slow  # a real-time HIL session (~12 s)
 def test_a_browser_session_with_diagonals_completes_a_trial(tmp_path):
     rec, out = tmp_path / "rec", tmp_path / "run.json"
     cmd = [sys.executable, "-m", "hil.run", "--operator", "human", "--input", "browser",

@@ -20,13 +20,17 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 TMUX = shutil.which("tmux") or "/usr/bin/tmux"
-pytestmark = pytest.mark.skipif(not Path(TMUX).exists(), reason="needs tmux")
+pytestmark = [
+    pytest.mark.skipif(not Path(TMUX).exists(), reason="needs tmux"),
+    pytest.mark.slow,  # a real-time HIL session (~15 s) and rtctl evaluate
+]
 STATUS = re.compile(
     r"grasp point x ([-+]\d\.\d+) y ([-+]\d\.\d+) z ([-+]\d\.\d+) m \| cube (\d+): "
     r"dx ([-+]\d\.\d+) dy ([-+]\d\.\d+)"
 )
-#: Stop an axis within this of the cube [m] (the trigger takes 7 cm in x-y).
-TOL = 0.025
+#: Stop an axis within this of the cube [m] (the trigger takes 7 cm in x-y); go back to an
+#: axis that is off by more than REOPEN [m].
+TOL, REOPEN = 0.025, 0.045
 
 
 def _tmux(*args: str) -> str:
@@ -62,6 +66,9 @@ def _drive(name: str, budget_s: float) -> list[str]:
             time.sleep(0.05)
             continue
         x, y, z, _, dx, dy = (float(v) for v in found[-1])
+        for a, d in (("x", dx), ("y", dy)):  # drifted out again (a stale screen): fix it first
+            if abs(d) > REOPEN:
+                axis_done.discard(a)
         key = None
         if "x" not in axis_done:
             key = ("Up" if dx > 0 else "Down") if abs(dx) > TOL else None

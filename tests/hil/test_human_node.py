@@ -399,3 +399,30 @@ def test_a_pad_unplugged_mid_run_brings_the_arm_to_rest_and_ends_in_one_line(
     pushed = [t for t in twists if t[0] > 0]
     assert len(pushed) >= 5 and pushed[0] == pytest.approx([0.1, 0.0, 0.0])
     assert twists[-1].tolist() == [0.0, 0.0, 0.0]  # the last word on the bus: stop
+
+
+def test_view_without_the_live_view_is_one_line(capsys, monkeypatch):
+    import sys
+
+    from hil.run import main
+
+    monkeypatch.setitem(sys.modules, "hil.view", None)  # a checkout without hil/view/
+    argv = ["--mode", "teleop", "--interface", "virtual", "--operator", "human", "--view"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--view needs the live view (hil.view)" in err[0]
+
+
+def test_terminal_and_page_keys_add_up_and_either_can_quit():
+    term, page = KeyState(hold_s=0.7), KeyState()
+    kb = KeyboardInput([term, page])
+    term.set("ArrowUp", True)
+    page.set("ArrowLeft", True)
+    assert kb.read().tolist() == [1, 1, 0]
+    page.set("ArrowDown", True)  # opposite keys cancel across the two
+    assert kb.read().tolist() == [0, 1, 0]
+    assert not kb.quit_requested
+    page.set("q", True)
+    assert kb.quit_requested and kb.read().tolist() == [1, 0, 0]  # q released the page's keys
+    kb.close()
+    assert kb.read().tolist() == [0, 0, 0]

@@ -1,0 +1,215 @@
+"""What the live view costs the control loop: per-step latency with the view off and on.
+
+    python -m benchmarks.view_overhead [--cycles 40000] [--block 400] [--rate 250] [--seed 0]
+
+One lockstep HIL run (``hil.run``'s rig: RT mode on the shipped model, the virtual bus, the
+seeded simulated operator, as fast as the CPU allows) with a :class:`hil.view.LiveView` started
+and a Server-Sent Events client connected and reading every frame (a separate process, as a
+browser is). The cycles alternate in blocks of ``--block``: view off (``offer`` not called;
+the view's threads idle) and view on (``offer(rig)`` every cycle, frames built at 20 Hz and
+streamed to the client), so both see the same trials, the same machine load and the same
+warm caches. Reported for each: the controller's step latency (``StepRecord.compute_us`` of
+the steps that ran the controller) and the whole cycle's wall time (operator, driver, robot
+and, when on, ``offer``), p50 / p99 / p99.9 / max [us], and the on / off ratio; the cost of
+``offer`` itself; the step's p50 / p99 ratios of each on block to the off block before it
+(median and quartiles over the pairs: robust to a load that drifts during the run) beside the
+same ratios of each off block to the off block before that (the comparison's own noise, with
+no view involved); the frames the view built, sent and dropped, and the frames the client
+read.
+Saved to ``--out`` (default ``results/view_overhead.json``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from benchmarks._machine import loadavg, machine, save_json
+
+#: The SSE client (its own process): reads ``/events`` until stdin closes, then prints
+#: ``frames bytes``.
+CLIENT = r"""
+import sys, threading, urllib.request
+n = [0, 0]
+def read():
+    with urllib.request.urlopen(sys.argv[1] + "events") as r:
+        for line in r:
+            if line.startswith(b"data: "):
+                n[0] += 1
+                n[1] += len(line)
+threading.Thread(target=read, daemon=True).start()
+sys.stdin.read()
+print(n[0], n[1], flush=True)
+"""
+
+
+def _pcts(a: list[float]) -> dict:
+    x = np.asarray(a, dtype=np.float64)
+    if x.size == 0:
+        return {"n": 0}
+    p = np.percentile(x, [50, 99, 99.9])
+    return {
+        "n": int(x.size),
+        "p50": round(float(p[0]), 1),
+        "p99": round(float(p[1]), 1),
+        "p99_9": round(float(p[2]), 1),
+        "max": round(float(x.max()), 1),
+    }
+
+
+def _ratio(on: dict, off: dict) -> dict:
+    return {k: round(on[k] / off[k], 3) for k in ("p50", "p99", "p99_9") if off.get(k)}
+
+
+def _pairs(blocks: list[tuple[bool, list[float]]], gap: int, on_second: bool) -> dict:
+    """Ratios of a block's p50 and p99 to those of the view-off block ``gap`` blocks before
+    it, for the second blocks that are on (``on_second``) or off: median and quartiles over
+    the pairs (a load that drifts during the run moves both blocks of a pair alike)."""
+    r50, r99 = [], []
+    for (on_a, a), (on_b, b) in zip(blocks, blocks[gap:], strict=False):
+        if on_a or on_b != on_second or len(a) < 20 or len(b) < 20:
+            continue
+        pa, pb = np.percentile(a, [50, 99]), np.percentile(b, [50, 99])
+        r50.append(pb[0] / pa[0])
+        r99.append(pb[1] / pa[1])
+    q = [25, 50, 75]
+    return {
+        "pairs": len(r50),
+        "p50_ratio_q25_median_q75": np.round(np.percentile(r50, q), 3).tolist() if r50 else None,
+        "p99_ratio_q25_median_q75": np.round(np.percentile(r99, q), 3).tolist() if r99 else None,
+    }
+
+
+def measure(cycles: int, block: int, rate: float, seed: int, model: str) -> dict:
+    """The run of the module docstring; returns the result dict."""
+    from hil.config import RunConfig
+    from hil.run import _build
+    from hil.view import LiveView
+
+    cfg = RunConfig(mode="rt", model=model, rounds=10_000, seed=seed, rate_hz=rate)
+    rig = _build(cfg, gui=False)
+    view = LiveView(port=0).start()
+    client = subprocess.Popen(
+        [sys.executable, "-c", CLIENT, view.url],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    samples: dict[str, dict[str, list[float]]] = {
+        m: {"step": [], "cycle": []} for m in ("off", "on")
+    }
+    offer_us: list[float] = []
+    blocks: list[tuple[bool, list[float]]] = []  # (on, step latencies) per block
+    clock = time.perf_counter
+    s, d, o = rig.session, rig.driver, rig.operator
+    n = 0
+    t_start = time.monotonic()
+    try:
+        time.sleep(1.0)  # the client connects
+        while n < cycles and not s.done:
+            s.begin()
+            present = list(s.present)
+            d.begin_trial(s.home, [cfg.cubes[i] for i in present])
+            rig.robot.cycle()
+            s.start()
+            o.begin_trial(s.round, present, s.x)
+            going = True
+            while going and n < cycles:
+                on = (n // block) % 2 == 1
+                if n % block == 0:
+                    blocks.append((on, []))
+                t0 = clock()
+                if s.k % o.every == 0:
+                    o.tick(s.x)
+                rec = d.cycle()
+                going = s.cycle()
+                rig.cycles += 1
+                if on:
+                    t1 = clock()
+                    view.offer(rig)
+                    offer_us.append((clock() - t1) * 1e6)
+                dt = (clock() - t0) * 1e6
+                m = samples["on" if on else "off"]
+                m["cycle"].append(dt)
+                if rec.status <= 1:  # the controller ran (OK or IDLE)
+                    m["step"].append(rec.compute_us)
+                    blocks[-1][1].append(rec.compute_us)
+                n += 1
+            s.end(o.instruction())
+        wall = time.monotonic() - t_start
+        stats = view.stats()
+    finally:
+        out, _ = client.communicate("", timeout=30)
+        view.close()
+        rig.close()
+    frames, nbytes = (int(v) for v in out.split())
+    res: dict = {"off": {}, "on": {}}
+    for mode in ("off", "on"):
+        for k in ("step", "cycle"):
+            res[mode][f"{k}_us"] = _pcts(samples[mode][k])
+    return {
+        "cycles": n,
+        "block": block,
+        "rate_hz": rate,
+        "seed": seed,
+        "model": model,
+        "wall_s": round(wall, 1),
+        "trials": len(s.trials),
+        **res,
+        "ratio_on_over_off": {
+            "step_us": _ratio(res["on"]["step_us"], res["off"]["step_us"]),
+            "cycle_us": _ratio(res["on"]["cycle_us"], res["off"]["cycle_us"]),
+        },
+        # each on block against the off block before it, and (the noise of the comparison
+        # itself) each off block against the off block two before it
+        "step_us_paired_blocks": {
+            "on_over_off": _pairs(blocks, 1, True),
+            "off_over_off": _pairs(blocks, 2, False),
+        },
+        "offer_us": _pcts(offer_us),
+        "view": stats,
+        "client": {"frames": frames, "bytes": nbytes},
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--cycles", type=int, default=40_000)
+    ap.add_argument("--block", type=int, default=400, help="cycles per off / on block")
+    ap.add_argument("--rate", type=float, default=250.0)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--model", default="models/rt-operators.onnx")
+    ap.add_argument("--out", default="results/view_overhead.json")
+    args = ap.parse_args(argv)
+    load0 = loadavg()
+    r = measure(args.cycles, args.block, args.rate, args.seed, args.model)
+    r = {
+        "command": "python -m benchmarks.view_overhead " + " ".join(argv or sys.argv[1:]),
+        "machine": machine(),
+        "loadavg": {"start": load0, "end": loadavg()},
+        **r,
+    }
+    for mode in ("off", "on"):
+        st, cy = r[mode]["step_us"], r[mode]["cycle_us"]
+        print(
+            f"view {mode:3s}: step p50 {st['p50']:7.1f} p99 {st['p99']:7.1f} "
+            f"p99.9 {st['p99_9']:7.1f} us ({st['n']} steps); "
+            f"cycle p50 {cy['p50']:7.1f} p99 {cy['p99']:7.1f} us"
+        )
+    ratio = r["ratio_on_over_off"]
+    print(f"on / off: step {ratio['step_us']}, cycle {ratio['cycle_us']}")
+    for k, v in r["step_us_paired_blocks"].items():
+        print(f"paired blocks, step {k} (q25, median, q75): {v}")
+    print(f"offer: {r['offer_us']}")
+    print(f"view: {r['view']}; client: {r['client']}")
+    save_json(r, args.out)
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

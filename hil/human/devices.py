@@ -98,9 +98,13 @@ class KeyboardInput:
             d += s.direction()
         return np.clip(d, -1, 1)
 
-    def close(self) -> None:
+    def release(self) -> None:
+        """Release every key (a trial starts with none held: press again)."""
         for s in self.states:
             s.release_all()
+
+    def close(self) -> None:
+        self.release()
         if self.reader is not None:
             self.reader.close()
 

@@ -141,6 +141,9 @@ class HumanOperatorNode:
         self._path, self._pressed = [], []
         self.active = g is not None
         self.held = self._zero()
+        release = getattr(self.device, "release", None)
+        if release is not None:  # keys held over from the last trial do not move the new one
+            release()
         if g is None:
             return None
         self.trials_told += 1

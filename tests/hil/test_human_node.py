@@ -426,3 +426,16 @@ def test_terminal_and_page_keys_add_up_and_either_can_quit():
     assert kb.quit_requested and kb.read().tolist() == [1, 0, 0]  # q released the page's keys
     kb.close()
     assert kb.read().tolist() == [0, 0, 0]
+
+
+def test_keys_held_over_a_trial_end_do_not_drive_the_next_trial(buses):
+    keys = KeyState()
+    node = _node(buses[0], KeyboardInput([keys]))
+    node.begin_trial(0, [0, 1, 2, 3], np.zeros(3))
+    keys.set("ArrowUp", True)
+    assert node.tick(np.zeros(3)).tolist() == [1, 0, 0]
+    node.end_trial()
+    node.begin_trial(0, [0, 1, 3], np.zeros(3))  # Up is still down on the page
+    assert node.tick(np.zeros(3)).tolist() == [0, 0, 0]
+    keys.set("ArrowUp", True)  # pressed again
+    assert node.tick(np.zeros(3)).tolist() == [1, 0, 0]

@@ -44,6 +44,7 @@ CHROME_FLAGS = (
 )
 
 pytestmark = [
+    pytest.mark.slow,  # 15-25 s: the run's start, Chromium's, a reach in real time
     pytest.mark.skipif(
         not (CHROMIUM.exists() and CHROMEDRIVER.exists()),
         reason="no /usr/bin/chromium and /usr/bin/chromedriver (Debian: apt-get install "

@@ -203,6 +203,73 @@ def model_work(table: dict, parts: int) -> float:
     )
 
 
+def compare(args, argv) -> int:
+    """``--compare``: several splits of the same controller, interleaved block by block."""
+    from rtctl import Controller, ControllerConfig
+    from rtctl.config import PAPER_CUBES
+
+    load_start = loadavg()
+    extra: dict = {} if args.goal_rows is None else {"goal_rows": args.goal_rows}
+    ctls = {
+        sp: Controller(
+            ControllerConfig(
+                rate_hz=args.rate, mode="rt", model=args.model, goals=PAPER_CUBES, split=sp,
+                **extra,
+            )
+        )
+        for sp in args.compare
+    }  # fmt: skip
+    blocks = max(1, args.steps // args.block_steps)
+    us = {sp: [] for sp in ctls}
+    kinds = {sp: [] for sp in ctls}
+    for b in range(blocks):
+        for sp, ctl in ctls.items():
+            u, k = run(ctl, args.block_steps, args.seed + b, args.paced)
+            us[sp].append(u)
+            kinds[sp].append(k)
+    out = {}
+    for sp, ctl in ctls.items():
+        t = summarise(np.concatenate(us[sp]), np.concatenate(kinds[sp]))
+        b = ctl.belief
+        t["pipeline_steps"] = getattr(b, "pipeline_steps", None)
+        t["worker"] = None if getattr(b, "worker", None) is None else b.worker.stats()
+        ctl.close()
+        out[sp] = t
+    floor = {}
+    if args.floor_reps:
+        from benchmarks.latency_floor import fixed_work
+
+        floor = {
+            "back_to_back": fixed_work(80, args.floor_reps, None),
+            f"paced_{args.rate:g}hz": fixed_work(80, args.floor_reps, args.rate),
+        }
+    result = {
+        "benchmark": "bench_step --compare",
+        "command": "python -m benchmarks.bench_step " + " ".join(argv or []),
+        "rate_hz": args.rate,
+        "paced": args.paced,
+        "model": args.model,
+        "blocks": blocks,
+        "block_steps": args.block_steps,
+        "splits": out,
+        "fixed_work_floor": floor,
+        "targets": {"work_p99_over_plain_p99": 1.3, "work_p99.9_over_plain_p99.9": 1.5},
+        "load_average": {"start": load_start, "end": loadavg()},
+        "machine": machine(),
+    }
+    save_json(result, args.out)
+    for sp, t in out.items():
+        for k, v in t.items():
+            if isinstance(v, dict) and "count" in v:
+                print(
+                    f"{sp:8s} {k:15s} n={v['count']:7d}  p50 {v['p50_us']:7.1f}  "
+                    f"p99 {v['p99_us']:7.1f}  p99.9 {v['p99.9_us']:7.1f}  max {v['max_us']:7.1f} us"
+                )
+        print(f"{sp}: ratio to plain {t.get('ratio_to_plain')}; worker {t['worker']}")
+    print(f"-> {args.out}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--model", default="models/rt-traj100k.onnx")
@@ -215,8 +282,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--goal-rows", type=int, default=None, help="ControllerConfig.goal_rows")
     ap.add_argument("--split", default=None, help="ControllerConfig.split (default: auto)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--compare",
+        nargs="+",
+        default=None,
+        metavar="SPLIT",
+        help="run these splits instead, interleaved in blocks of --block-steps (each block the "
+        "same seeded inputs for every split), so each sees the same stretch of the machine",
+    )
+    ap.add_argument("--block-steps", type=int, default=8000)
     ap.add_argument("--out", default="results/bench_step.json")
     args = ap.parse_args(argv)
+    if args.compare:
+        return compare(args, argv)
 
     from rtctl import Controller, ControllerConfig
     from rtctl.config import PAPER_CUBES

@@ -17,6 +17,10 @@ the virtual bus, a seeded operator) for ``--minutes`` at ``--rate``, then one mi
   the misses this machine gives a loop that does nothing; ``empty_fifo``: the same under
   ``SCHED_FIFO`` priority 10, the floor of ``processes_fifo``.
 
+``--blocks N`` interleaves the variants (A B A B ...) in N blocks per rate, summed per
+variant, so that a floor and the run it bounds see the same stretch of the machine's load
+(``miss_share_over_floor``: each variant over ``empty``, or ``empty_fifo`` for the FIFO ones).
+
 Reported per run: cycles, deadline misses (count, share, episodes, lateness in periods, worst),
 driver step latency p50/p99/max, frames sent/received/rejected; with node processes also where
 each node's cycles spend their time (``robot_phases``: bus receive, physics, bus send;
@@ -142,6 +146,61 @@ def _phases(res: dict) -> dict:
     return out
 
 
+#: the floor each variant's misses are compared with (the same process set-up, doing nothing)
+FLOOR = {"processes_fifo": "empty_fifo", "fifo": "empty_fifo"}
+
+
+def merge_blocks(blocks: list[dict]) -> dict:
+    """One variant's interleaved blocks as one run: counts summed, the worst of the worst, the
+    ten worst cycles over all blocks; each block's own record kept under ``blocks``."""
+    first = blocks[0]
+    out = {k: first[k] for k in ("variant", "setup", "rate_hz", "spin_us") if k in first}
+    for k in ("seconds", "cycles", "deadline_misses", "episodes"):
+        out[k] = sum(b[k] for b in blocks)
+    out["miss_share"] = out["deadline_misses"] / max(out["cycles"], 1)
+    out["late_periods"] = [sum(c) for c in zip(*(b["late_periods"] for b in blocks), strict=True)]
+    out["worst_lateness_ms"] = max(b["worst_lateness_ms"] for b in blocks)
+    for k in ("trials", "late_commands", "robot_rejected", "driver_rejected"):
+        if k in first and all(b.get(k) is not None for b in blocks):
+            out[k] = sum(b[k] for b in blocks)
+    if "success" in first and out.get("trials"):
+        out["success"] = sum(b["success"] * b["trials"] for b in blocks) / out["trials"]
+    if "step_latency_us" in first:  # per block (percentiles do not add up)
+        out["step_latency_us"] = max((b["step_latency_us"] for b in blocks), key=_p99)
+        out["step_latency_us_per_block"] = [b["step_latency_us"] for b in blocks]
+    for node in ("robot_phases", "driver_phases"):
+        if node in first:
+            worst = [w for b in blocks for w in b[node]["worst_cycles"]]
+            out[node] = {
+                "worst_cycles": sorted(worst, key=lambda w: -w["total_us"])[:10],
+                "phases_per_block": [b[node]["phases"] for b in blocks],
+            }
+    for k in ("split", "worker"):
+        if k in first:
+            out[k] = first[k] if k == "split" else [b.get(k) for b in blocks]
+    out["blocks"] = blocks
+    return out
+
+
+def _p99(lat: dict) -> float:
+    return lat.get("p99") or 0.0
+
+
+def floor_ratios(runs: list[dict]) -> dict:
+    """Each run's miss share over its floor's (:data:`FLOOR`; ``empty`` otherwise) at the same
+    rate and length, where the floor ran: ``{"variant@rate": ratio}``."""
+    by = {(r["variant"], r["rate_hz"], r["seconds"]): r for r in runs}
+    out = {}
+    for r in runs:
+        if r["variant"].startswith("empty"):
+            continue
+        f = by.get((FLOOR.get(r["variant"], "empty"), r["rate_hz"], r["seconds"]))
+        if f is not None:
+            key = f"{r['variant']}@{r['rate_hz']:g}Hz"
+            out[key] = round(r["miss_share"] / f["miss_share"], 2) if f["miss_share"] else None
+    return out
+
+
 def table(runs: list[dict]) -> str:
     """The README's markdown rows for ``runs``."""
     rows = []
@@ -176,6 +235,13 @@ def main(argv: list[str] | None = None) -> int:
         choices=("auto", "coarse", "fine", "worker"),
         help="ControllerConfig.split of the driver (worker: the model in a child process)",
     )
+    ap.add_argument(
+        "--blocks",
+        type=int,
+        default=1,
+        help="interleave the variants in this many blocks per rate (A B A B ...), so that each "
+        "sees the same stretch of the machine's load; their blocks are summed",
+    )
     ap.add_argument("--out", default="results/hil_soak.json")
     ap.add_argument(
         "--merge",
@@ -186,6 +252,8 @@ def main(argv: list[str] | None = None) -> int:
         "--table", action="store_true", help="print --out's runs as markdown rows, run nothing"
     )
     args = ap.parse_args(argv)
+    if args.blocks < 1:
+        ap.error(f"--blocks {args.blocks}: expected >= 1")
     if args.table:
         import json
         from pathlib import Path
@@ -193,18 +261,31 @@ def main(argv: list[str] | None = None) -> int:
         print(table(json.loads(Path(args.out).read_text())["runs"]))
         return 0
     runs = []
-    for v in args.variants:
-        a = (args.model, args.seed, args.spin_us, v, args.split)
-        runs.append(soak(args.rate, 60 * args.minutes, *a))
-        for r in args.rates:
-            runs.append(soak(r, args.rate_seconds, *a))
-        print(f"{v}: done", flush=True)
+    if args.blocks == 1:
+        for v in args.variants:
+            a = (args.model, args.seed, args.spin_us, v, args.split)
+            runs.append(soak(args.rate, 60 * args.minutes, *a))
+            for r in args.rates:
+                runs.append(soak(r, args.rate_seconds, *a))
+            print(f"{v}: done", flush=True)
+    else:
+        for rate, seconds in [(args.rate, 60 * args.minutes)] + [
+            (r, args.rate_seconds) for r in args.rates
+        ]:
+            blocks: dict[str, list[dict]] = {v: [] for v in args.variants}
+            for b in range(args.blocks):
+                for v in args.variants:
+                    a = (args.model, args.seed, args.spin_us, v, args.split)
+                    blocks[v].append(soak(rate, seconds / args.blocks, *a))
+                print(f"{rate:g} Hz: block {b + 1}/{args.blocks} done", flush=True)
+            runs += [merge_blocks(blocks[v]) for v in args.variants]
     for r in runs:
         if r["variant"].startswith("empty"):
             print(
-                f"empty    {r['rate_hz']:6.0f} Hz {r['seconds']:5.0f} s: {r['cycles']} cycles, "
-                f"{r['deadline_misses']} misses ({100 * r['miss_share']:.3f} %, "
-                f"{r['episodes']} episodes), worst {r['worst_lateness_ms']:.2f} ms late"
+                f"{r['variant']:10s} {r['rate_hz']:6.0f} Hz {r['seconds']:5.0f} s: "
+                f"{r['cycles']} cycles, {r['deadline_misses']} misses "
+                f"({100 * r['miss_share']:.3f} %, {r['episodes']} episodes), "
+                f"worst {r['worst_lateness_ms']:.2f} ms late"
             )
             continue
         print(
@@ -227,9 +308,14 @@ def main(argv: list[str] | None = None) -> int:
             new = {(r["variant"], r["rate_hz"], r["seconds"]) for r in runs}
             keep = [r for r in old["runs"] if (r["variant"], r["rate_hz"], r["seconds"]) not in new]
             runs = keep + runs
+    ratios = floor_ratios(runs)
+    for k, v in ratios.items():
+        print(f"misses over the same-run floor, {k}: {v}")
     result = {
         "benchmark": "hil_soak",
         "command": cmd,
+        "miss_share_over_floor": ratios,
+        "target_over_floor": 2.0,
         "runs": runs,
         "machine": machine(),
     }

@@ -206,6 +206,8 @@ class RTBelief:
     def set_goals(self, goals: np.ndarray) -> None:
         self.goals = goals
         prepare(goals, self.cfg.goal)
+        if self.offload:  # a prediction in flight was over the old goals: dropped (by ticket)
+            self._stage, self._request, self._reply = 0, None, None
         self._restart()
 
     def _restart(self) -> None:
@@ -300,10 +302,25 @@ class RTBelief:
             self._stage = 1
 
     def _step_worker(self, sampled: bool, history: HistoryBuffer) -> None:
-        """``split="worker"``: hand the prediction over on its sample step, apply the reply on
-        the fine split's step (class and :mod:`rtctl.offload` docs)."""
+        """``split="worker"``: hand the prediction over on the step after its history sample
+        (the sample step already carries the sample and the filter's motion update), read the
+        reply on the step before it is due and apply it on the fine split's step
+        (``pipeline_steps`` after the sample; class and :mod:`rtctl.offload` docs)."""
         self.work = ""
-        if self._stage == 1:
+        if self._stage == 2:  # the hand-over, one step after the sample
+            p = self.predictor
+            self._request = (
+                history.positions(),
+                history.inputs() if p.user_input else None,
+                self.goals,
+            )
+            self._ticket += 1
+            assert self.worker is not None
+            self.worker.submit(self._ticket, *self._request)
+            self.work = "submit"
+            self._due = self.pipeline_steps - 1
+            self._stage = 1
+        elif self._stage == 1:
             self._due -= 1
             assert self.worker is not None
             if self._due == 1:  # read the reply a step early, if it is back: two lighter steps
@@ -333,18 +350,7 @@ class RTBelief:
             and history.ready
             and self._stage == 0
         ):
-            p = self.predictor
-            self._request = (
-                history.positions(),
-                history.inputs() if p.user_input else None,
-                self.goals,
-            )
-            self._ticket += 1
-            assert self.worker is not None
-            self.worker.submit(self._ticket, *self._request)
-            self.work = "submit"
-            self._due = self.pipeline_steps
-            self._stage = 1
+            self._stage = 2
 
     def _take_effect(self) -> None:
         assert self._pred is not None

@@ -112,8 +112,12 @@ class ControllerConfig:
         goal_rows: rows of the goal map's 100 x 100 grid computed per step in the fine split.
         worker_wait_s: ``split="worker"``: how long [s] the due step waits for a late reply
             before it computes the prediction itself (same values, one slow step).
-        worker_nice: ``split="worker"``: the child's niceness increment (0..19): it yields to
-            the control loop where they share a core.
+        worker_nice: ``split="worker"``: how the child yields to the control loop where they
+            share a core: ``"idle"`` (default; Linux's ``SCHED_IDLE``: it runs only on a core
+            nothing else wants, so a busy machine makes its replies late, computed on the step)
+            or a niceness increment 0..19.
+        worker_cpus: ``split="worker"``: the CPUs the child may run on (None: any), e.g. the
+            cores your control thread is not pinned to.
     """
 
     rate_hz: float = 250.0
@@ -142,7 +146,8 @@ class ControllerConfig:
     split: str = "auto"
     goal_rows: int = 10
     worker_wait_s: float = 0.002
-    worker_nice: int = 10
+    worker_nice: int | str = "idle"
+    worker_cpus: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -197,8 +202,18 @@ class ControllerConfig:
             raise ConfigError(
                 f"ControllerConfig.worker_wait_s={self.worker_wait_s}; expected 0..10 s"
             )
-        if not 0 <= self.worker_nice <= 19:
-            raise ConfigError(f"ControllerConfig.worker_nice={self.worker_nice}; expected 0..19")
+        if self.worker_nice != "idle" and not (
+            isinstance(self.worker_nice, int) and 0 <= self.worker_nice <= 19
+        ):
+            raise ConfigError(
+                f"ControllerConfig.worker_nice={self.worker_nice!r}; expected 'idle' or 0..19"
+            )
+        if self.worker_cpus is not None and not (
+            self.worker_cpus and all(isinstance(c, int) and c >= 0 for c in self.worker_cpus)
+        ):
+            raise ConfigError(
+                f"ControllerConfig.worker_cpus={self.worker_cpus!r}; expected None or CPU numbers"
+            )
         if not 1 <= self.goal_rows <= 100:
             raise ConfigError(f"ControllerConfig.goal_rows={self.goal_rows}; expected 1..100")
 

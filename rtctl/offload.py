@@ -117,6 +117,7 @@ def fine_prediction(
 _EST = ("probs", "raw", "crossed", "crossing_mean", "crossing_cov", "crossing_time", "weights")
 #: the dtypes a packed array may have (float64 holds every value of each exactly)
 _DTYPES = (np.dtype(np.float64), np.dtype(np.float32), np.dtype(np.bool_), np.dtype(np.int64))
+_F64 = _DTYPES[0]
 
 
 def _pack(res: PredictionResult) -> np.ndarray:
@@ -139,7 +140,9 @@ def _unpack(v: np.ndarray) -> PredictionResult:
     i, out = 16, []
     for j, shape in enumerate(shapes):
         n = math.prod(shape)
-        out.append(v[i : i + n].astype(_DTYPES[int(v[6 + j])]).reshape(shape))
+        dt = _DTYPES[int(v[6 + j])]
+        a = v[i : i + n]  # a view of the reply's own copy (float64 needs no other)
+        out.append((a if dt == _F64 else a.astype(dt)).reshape(shape))
         i += n
     est = GoalEstimate(
         none=float(v[4]), fallback=bool(v[5]), **dict(zip(_EST, out[:7], strict=True))
@@ -244,15 +247,25 @@ class _Mailbox:
         self._mm.close()
 
 
+def _background(cfg) -> None:
+    """The child as background work (``ControllerConfig.worker_nice``, ``worker_cpus``): where
+    it shares a core with the control loop the loop keeps the core (without this a woken child
+    ran a whole prediction inside the loop's step: 4.9 ms)."""
+    if cfg.worker_cpus:
+        os.sched_setaffinity(0, cfg.worker_cpus)
+    if cfg.worker_nice == "idle":  # runs only on a core nothing else wants
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    else:
+        os.nice(int(cfg.worker_nice))
+
+
 def _serve(requests: Connection, replies: Connection) -> None:
     """The child's loop: first ``(model, cfg, decode_parts, split_encoder, mailbox path)`` over
     the pipe, then requests from the mailbox, polled every :data:`POLL_S`; the pipe's EOF (the
     controller closed or died) ends it."""
     try:
         model, cfg, decode_parts, split_encoder, path = pickle.loads(requests.recv_bytes())
-        # background work: where it shares a core with the control loop, the scheduler lets it
-        # preempt the loop less (without it a prediction ran inside a step: 4.9 ms)
-        os.nice(cfg.worker_nice)
+        _background(cfg)
         from rtctl.predictor import Predictor
 
         predictor = Predictor(model)

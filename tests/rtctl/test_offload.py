@@ -186,3 +186,46 @@ def test_worker_config_is_checked(rt_onnx):
         _cfg(rt_onnx, "worker", worker_wait_s=-1.0)
     with pytest.raises(ConfigError, match="worker_wait_s"):
         _cfg(rt_onnx, "worker", worker_wait_s=float("nan"))
+    for bad in (-1, 20, "low", 2.5):
+        with pytest.raises(ConfigError, match="worker_nice"):
+            _cfg(rt_onnx, "worker", worker_nice=bad)
+    for bad in ((), (-1,), ("0",)):
+        with pytest.raises(ConfigError, match="worker_cpus"):
+            _cfg(rt_onnx, "worker", worker_cpus=bad)
+
+
+def test_new_goals_drop_the_prediction_in_flight(rt_onnx):
+    """``set_goals`` while a prediction is in flight: its reply (over the old goals) is never
+    applied; the belief goes on over the new goals."""
+    with Controller(_cfg(rt_onnx, "worker", worker_wait_s=10.0)) as ctl:
+        rt = ctl.belief.inner
+        q, dq = np.array(Q_READY, float), np.zeros(7)
+        changed = False
+        for _ in range(1200):
+            if not changed and rt._stage == 1:
+                ctl.set_goals(PAPER_CUBES[:3])
+                changed = True
+                effects = rt.effects
+            o = ctl.step(q, dq, np.array([1, 0, -1]))
+            dq = o.joint_velocity
+            q = q + dq * ctl.dt
+            assert o.goal_probs is not None and len(o.goal_probs) == (3 if changed else 4)
+        assert changed
+        assert rt.effects > effects  # later predictions took effect, over the 3 goals
+        assert len(rt.estimate.probs) == 3
+
+
+def test_the_child_runs_as_background_work(rt_onnx):
+    """``worker_nice="idle"`` makes the child SCHED_IDLE; a number, that niceness; and
+    ``worker_cpus`` its CPU affinity."""
+    import os
+
+    with Controller(_cfg(rt_onnx, "worker")) as ctl:
+        pid = ctl.belief.worker._proc.pid
+        assert os.sched_getscheduler(pid) == os.SCHED_IDLE
+    cpu = min(os.sched_getaffinity(0))
+    with Controller(_cfg(rt_onnx, "worker", worker_nice=7, worker_cpus=(cpu,))) as ctl:
+        pid = ctl.belief.worker._proc.pid
+        assert os.sched_getscheduler(pid) == os.SCHED_OTHER
+        assert os.getpriority(os.PRIO_PROCESS, pid) == os.getpriority(os.PRIO_PROCESS, 0) + 7
+        assert os.sched_getaffinity(pid) == {cpu}

@@ -8,12 +8,13 @@ over the trial (goal belief, blend weights w_g, w_g', w_tr, w_tr'), with the mod
 the operator's instruction and the keys held. The page's keys (the paper's six: arrows, ``a``,
 ``z``; Space stops) come back as key-down/up events to ``on_key``.
 
-One concept a module: ``snapshot`` (what the control thread copies), ``frames`` (a snapshot
-into a frame: kinematics, path, spread, JSON; the view's thread), ``server`` (HTTP, Server-Sent
-Events, key events), ``live`` (:class:`LiveView`, which ties them and keeps the control loop
-free of all of it).
+One concept a module: ``snapshot`` (what the control thread takes, packed for the view's
+process), ``frames`` (a snapshot into a frame: kinematics, path, spread, JSON), ``server``
+(HTTP, Server-Sent Events, key events), ``worker`` (the view's own process: the server and the
+frames, fed over a socket), ``live`` (:class:`LiveView`: starts the process, offers it
+snapshots without ever waiting, hands the page's keys to ``on_key``).
 
-    python -m hil.run ... --view         # HUMAN's runner; see the README, "Live view"
+    python -m hil.run --operator human --input browser --view    # README, "Live view"
 """
 
 from hil.view.live import LiveView, ViewError

@@ -1,9 +1,10 @@
 """The view's frames: a :class:`~hil.view.snapshot.Snapshot` made into what the page draws.
 
-Runs on the view's thread, never on the control thread: the arm's link positions from the joint
-angles (:class:`rtctl.kinematics.PandaKinematics`, its own Pinocchio workspace), the gripper's
-fingers, the grasp point's past path in the current trial, the prediction's 1-sigma ellipses in
-the two projections the page draws (top-down x-y and side x-z), and the JSON of it all.
+Runs in the view's process (:mod:`hil.view.worker`), never in the control loop's: the arm's link
+positions from the joint angles (:class:`rtctl.kinematics.PandaKinematics`, its own Pinocchio
+workspace), the gripper's fingers, the grasp point's past path in the current trial, the
+prediction's 1-sigma ellipses in the two projections the page draws (top-down x-y and side x-z),
+and the JSON of it all.
 
 A frame (one JSON object, lengths in [m], times in [s], robot base frame)::
 
@@ -88,8 +89,8 @@ def ellipses(cov: np.ndarray, axes: tuple[int, int]) -> np.ndarray:
 
 
 class FrameBuilder:
-    """Snapshots into frames (module docstring); one per view thread (it owns a Pinocchio
-    workspace and the past path). The kinematics are built on the first frame."""
+    """Snapshots into frames (module docstring); one per view (it owns a Pinocchio workspace
+    and the past path). The kinematics are built on the first frame."""
 
     def __init__(self, cfg: FrameConfig = FrameConfig()) -> None:
         self.cfg = cfg

@@ -1,7 +1,7 @@
 """The view's HTTP side: the page, a Server-Sent Events stream of frames, key events.
 
-A :class:`~http.server.ThreadingHTTPServer` on a loopback address, one thread per connection,
-none of them the control thread:
+A :class:`~http.server.ThreadingHTTPServer` on a loopback address, one thread per connection, in
+the view's own process (:mod:`hil.view.worker`):
 
 =================  ======  ===============================================================
 path               method  what

@@ -137,7 +137,9 @@ def _build(cfg: RunConfig, gui: bool, device=None) -> _Rig:
         cubes = np.array(cfg.cubes)
         obus = secure(obus, key, bus_time_us)
         if cfg.human is not None:
-            rig.operator, rig.recorder = _person(cfg, obus, device, cubes, rng)
+            from hil.human.runner import person
+
+            rig.operator, rig.recorder = person(cfg, obus, device, cubes, rng)
         else:
             op = Operator(cfg.operator_config())
             rig.operator = OperatorNode(
@@ -150,57 +152,6 @@ def _build(cfg: RunConfig, gui: bool, device=None) -> _Rig:
         rig.close()
         raise
     return rig
-
-
-def _person(cfg: RunConfig, obus, device, cubes: np.ndarray, rng: np.random.Generator):
-    """A person's operator node on ``obus`` reading ``device``, and the recorder of
-    ``cfg.human.record`` (``None``: none)."""
-    from hil.human.node import HumanOperatorNode
-    from hil.human.recorder import Recorder
-
-    h = cfg.human
-    assert h is not None and device is not None, "a person's run needs its input device"
-    node = HumanOperatorNode(  # the person reads stderr: stdout keeps the report (--json)
-        obus, device, cubes, rng, cfg.rate_hz, cfg.record_paths, sys.stderr, h.status_s
-    )
-    rec = None
-    if h.record is not None:
-        session = json.loads(json.dumps(asdict(cfg), default=str))
-        rec = Recorder(h.record, session, cfg.rate_hz, node.twist, cubes, cfg.mode)
-    return node, rec
-
-
-def _sample(rig: _Rig) -> None:
-    """The recorder's sample of this cycle: the state before its step, the input held."""
-    pos, quat = rig.world.grasp_pose()
-    rig.recorder.sample(pos, quat, *rig.world.joint_state(), rig.operator.held)
-
-
-def _person_report(rig: _Rig) -> dict | None:
-    """The report's ``human`` part (hil.report.RunReport.human)."""
-    h = rig.cfg.human
-    if h is None:
-        return None
-    o, rec = rig.operator, rig.recorder
-    return {
-        "input": h.input,
-        "device": o.device.name,
-        "sends": "twist" if o.twist else "buttons",
-        "halt": o.halt,
-        "failed": o.failed,
-        "record": h.record,
-        "recorded": 0 if rec is None else len(rec.trajectories),
-        "arm_speed_end_rad_s": rig.arm_speed_end,
-        "dropped": 0 if rec is None else rec.dropped,
-    }
-
-
-#: A person's halted session ends once every joint is slower than this [rad/s] (or after 1 s).
-REST_RAD_S = 0.01
-
-
-def _at_rest(rig: _Rig) -> bool:
-    return float(np.abs(rig.world.joint_state()[1]).max()) < REST_RAD_S
 
 
 def _bound_belief(cfg: RunConfig, rig: _Rig):
@@ -239,6 +190,8 @@ def _trial(rig: _Rig, t0: float, trace: dict | None, tick=None) -> bool:
     s.start()
     o.begin_trial(s.round, present, s.x)
     person = cfg.human is not None
+    if person:
+        from hil.human.runner import at_rest, outcome, sample
     if rig.recorder is not None:
         rig.recorder.begin_trial(s.round, present, o.goal)
     going = True
@@ -251,7 +204,7 @@ def _trial(rig: _Rig, t0: float, trace: dict | None, tick=None) -> bool:
                 if rig.recorder is not None:
                     rig.recorder.drop_trial()
         if rig.recorder is not None and halted_at is None:
-            _sample(rig)
+            sample(rig)
         if rig.fbus is not None:
             rig.fbus.advance(rig.cycles / cfg.rate_hz)
         rec = d.cycle()
@@ -277,7 +230,7 @@ def _trial(rig: _Rig, t0: float, trace: dict | None, tick=None) -> bool:
                 return False
         if rig.view is not None:
             rig.view.offer(rig)
-        if halted_at is not None and (_at_rest(rig) or s.k - halted_at >= cfg.rate_hz):
+        if halted_at is not None and (at_rest(rig) or s.k - halted_at >= cfg.rate_hz):
             break
         if rig.pacer is not None:
             rig.pacer.wait()
@@ -285,24 +238,14 @@ def _trial(rig: _Rig, t0: float, trace: dict | None, tick=None) -> bool:
         s.finish()
         return False
     if rig.recorder is not None:
-        _sample(rig)
+        sample(rig)
         rig.recorder.end_trial(s.grasped)
     trial = s.end(o.instruction())
     if person:
-        o.say(_outcome(trial))
+        o.say(outcome(trial))
     if trace is not None:
         rig.traces.append({"goal": o.goal, **{k: np.array(v) for k, v in trace.items()}})
     return True
-
-
-def _outcome(t) -> str:
-    """A finished trial in a line, for the person."""
-    if t.grasped is None:
-        return f"  time is up ({t.steps} cycles): no cube grasped"
-    ok = "success" if t.success else f"the wrong cube (asked for cube {t.goal})"
-    return (
-        f"  grasped cube {t.grasped}: {ok}, {t.time_s:.1f} s, {t.inputs} inputs, {t.path_m:.2f} m"
-    )
 
 
 def _redraw(bar, trial: int, rate_hz: float):
@@ -327,6 +270,7 @@ def run(
     input device (:func:`hil.human.devices.open_device`; closed at the end). ``view``: offered
     the rig every cycle (``hil.view.LiveView``; the caller starts and closes it).
     """
+    from hil.human.runner import person_report
     from hil.nodecli import auth_of
     from hil.pacing import prepare_realtime, release_realtime
     from rtctl.progress import Progress
@@ -384,7 +328,7 @@ def run(
         logged_frames=rig.logged if cfg.log is not None else None,
         realtime=None if p is None else realtime_report(p.stats.as_dict(), setup),
         auth=auth_of({"robot": r.bus, "driver": rig.driver.bus, "operator": rig.operator.bus}),
-        human=_person_report(rig),
+        human=None if cfg.human is None else person_report(rig),
     )
 
 
@@ -434,7 +378,9 @@ def _main(argv: list[str] | None) -> int:
             print(f"hil.run: nodes on {join_hint(cfg)}", file=sys.stderr)
         report = run_processes(cfg, progress=progress)
     else:
-        report = _run_here(cfg, args, progress)
+        from hil.human.runner import run_command
+
+        report = run_command(run, cfg, args, progress)
     res = report.to_dict()
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
@@ -451,59 +397,6 @@ def _main(argv: list[str] | None) -> int:
         print(f"hil.run: error: {report.human['halt']}; the arm was stopped", file=sys.stderr)
         return 2
     return 0
-
-
-def _run_here(cfg: RunConfig, args, progress: bool) -> RunReport:
-    """The lockstep run, with the live view (``--view``) and a person's device around it."""
-    from hil.human.keys import KeyState
-
-    page_keys = None
-    view = None
-    if args.view:
-        try:
-            from hil.view import LiveView
-        except ImportError as e:
-            from rtctl.errors import ConfigError
-
-            raise ConfigError(
-                f"--view needs the live view (hil.view), which is missing: {e}"
-            ) from None
-        person = cfg.human is not None and cfg.human.input in ("keyboard", "browser")
-        page_keys = KeyState() if person else None
-        view = LiveView(port=args.view_port, on_key=None if page_keys is None else page_keys.set)
-        view.start()
-        print(f"hil.run: live view at {view.url}", file=sys.stderr)
-    try:
-        device = None
-        if cfg.human is not None:
-            from hil.human.devices import open_device
-            from hil.human.recorder import check_record_dir
-
-            if cfg.human.record is not None:
-                check_record_dir(cfg.human.record)  # one line before anything is built
-            device = open_device(cfg.human, page_keys)
-            keys = "; keys: arrows +-x/+-y, a/z up/down, Space stop, q quit"
-            keyboard = cfg.human.input in ("keyboard", "browser")
-            print(
-                f"hil.run: you drive with {device.name}{keys if keyboard else ''}", file=sys.stderr
-            )
-        if device is not None:  # Ctrl-C is a person's quit: the arm comes to rest first
-            import signal
-
-            def quit_(signum, frame) -> None:
-                device.quit_requested = True
-
-            previous = signal.signal(signal.SIGINT, quit_)
-        try:
-            return run(
-                cfg, progress=progress, figure=args.figure, gui=args.gui, device=device, view=view
-            )
-        finally:
-            if device is not None:
-                signal.signal(signal.SIGINT, previous)
-    finally:
-        if view is not None:
-            view.close()
 
 
 if __name__ == "__main__":

@@ -14,7 +14,9 @@ gamepad or a SpaceMouse, every 0.1 s operator tick. One concept a module:
 * ``config``: :class:`~hil.human.config.HumanConfig`, what a person's session asks for
   (``RunConfig.human``);
 * ``node``: :class:`~hil.human.node.HumanOperatorNode`, the operator node a person drives;
-* ``recorder``: the session in the operator-data format (:mod:`hil.opdata`'s shards).
+* ``recorder``: the session in the operator-data format (:mod:`hil.opdata`'s shards);
+* ``runner``: what :mod:`hil.run` does for a person (the node and recorder in the rig, the
+  halt, the report's part) and the command's set-up around the run (device, live view, Ctrl-C).
 
 Nothing is imported here: ``import hil.human`` does no work and needs no optional library.
 """

@@ -107,39 +107,3 @@ class KeyboardInput:
         self.release()
         if self.reader is not None:
             self.reader.close()
-
-
-def open_device(cfg, page_keys: KeyState | None = None) -> InputDevice:
-    """The input device a :class:`hil.human.config.HumanConfig` asks for, opened (a terminal's
-    reader started); ``page_keys``: the live view page's key state (``--input browser``, and
-    added to the terminal's keys with ``--input keyboard``).
-
-    Raises:
-        InputDeviceError: the device is absent or cannot be opened (one line, naming it).
-    """
-    from hil.human.axes import AxisMap, parse_sources
-
-    if cfg.input == "browser":
-        if page_keys is None:
-            raise InputDeviceError("--input browser takes its keys from the live view: add --view")
-        return KeyboardInput([page_keys], "keyboard (browser page)")
-    if cfg.input == "keyboard":
-        from hil.human.terminal import terminal_keyboard
-
-        extra = () if page_keys is None else (page_keys,)
-        return terminal_keyboard(cfg.key_hold_s, cfg.key_repeat_hold_s, extra)
-
-    def axis_map(default: AxisMap, names: tuple[str, ...] | None) -> AxisMap:
-        sources = default.sources if cfg.axes is None else parse_sources(cfg.axes, names)
-        band = default.deadband if cfg.deadband is None else cfg.deadband
-        return AxisMap(sources, band, cfg.speed, cfg.sends)
-
-    if cfg.input == "gamepad":
-        from hil.human.gamepad import Gamepad, GamepadConfig
-
-        g = GamepadConfig()
-        return Gamepad(GamepadConfig(cfg.device_index, axis_map(g.axes, None), g.quit_button))
-    from hil.human.spacemouse import AXES, SpaceMouse, SpaceMouseConfig
-
-    m = SpaceMouseConfig()
-    return SpaceMouse(SpaceMouseConfig(cfg.device_index, axis_map(m.axes, AXES), m.quit_button))

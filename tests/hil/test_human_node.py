@@ -339,7 +339,7 @@ def test_a_pad_unplugged_mid_run_brings_the_arm_to_rest_and_ends_in_one_line(
     """The whole path, real time: a pad pushed forward drives the arm, then is unplugged."""
     pygame = pytest.importorskip("pygame", reason="the human extra (pygame) is not installed")
     monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
-    from hil.human import devices
+    from hil.human import runner
     from hil.human.gamepad import Gamepad, GamepadConfig
 
     class Pad:
@@ -354,7 +354,7 @@ def test_a_pad_unplugged_mid_run_brings_the_arm_to_rest_and_ends_in_one_line(
 
     pad = Gamepad(GamepadConfig(), joystick=Pad())
     pygame.event.clear()
-    monkeypatch.setattr(devices, "open_device", lambda cfg, keys=None: pad)
+    monkeypatch.setattr(runner, "open_device", lambda cfg, keys=None: pad)
     first = threading.Event()
     real_read = pad.read
 

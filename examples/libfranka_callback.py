@@ -6,7 +6,10 @@ libfranka calls your callback at 1 kHz with the robot state and the time since t
 millisecond, both within the Panda's velocity, acceleration and jerk limits *at 1 kHz*:
 
 * ``--rate 1000`` (default): the controller runs at 1 kHz itself, one ``step()`` per
-  callback; its model work is spread one bounded unit per step (``split="fine"``);
+  callback; its model work is spread one bounded unit per step (``split="fine"``), or with
+  ``--split worker`` runs in a background process whose result takes effect on the same
+  step (the same commands, bit for bit; the callback then only hands over and reads back:
+  what a real 1 kHz loop should use, README "1 kHz");
 * ``--rate 250`` (or any divisor of 1000): the controller steps every 4th millisecond and an
   :class:`rtctl.Interpolator` ramps between its commands through a 1 kHz limiter. (Holding
   each 250 Hz command for 4 ms instead breaks the acceleration and jerk limits at 1 kHz:
@@ -24,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -109,9 +113,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--hold", action="store_true", help="hold commands instead of interpolating")
     ap.add_argument("--pattern", default="reach", choices=("reach", "tour"))
     ap.add_argument("--json", default=None, help="write the run's counts here")
+    ap.add_argument(
+        "--split",
+        default="auto",
+        choices=("auto", "coarse", "fine", "worker"),
+        help="ControllerConfig.split (worker: the model in a background process)",
+    )
     args = ap.parse_args(argv)
     ctl = Controller(
-        ControllerConfig(rate_hz=args.rate, mode=args.mode, model=args.model, goals=GOALS)
+        ControllerConfig(
+            rate_hz=args.rate, mode=args.mode, model=args.model, goals=GOALS, split=args.split
+        )
     )
     state = RobotState(np.array(Q_READY, float), np.zeros(7))
     ctl.reset(state.q)
@@ -131,6 +143,9 @@ def main(argv: list[str] | None = None) -> int:
         state = RobotState(state.q + cmd.dq * 1e-3, cmd.dq)
         period = 1e-3
         t_ms[0] += 1
+    worker = getattr(ctl.belief, "worker", None)
+    worker = None if worker is None else worker.stats()  # late: computed in the callback
+    ctl.close()
     bad = limit_violations(np.array(sent))
     print(
         f"libfranka-style run ({args.rate:g} Hz controller{', held' if args.hold else ''}): "
@@ -143,9 +158,12 @@ def main(argv: list[str] | None = None) -> int:
 
         res = {
             "example": "libfranka_callback",
-            "command": "python examples/libfranka_callback.py " + " ".join(argv or []),
+            "command": "python examples/libfranka_callback.py "
+            + " ".join(sys.argv[1:] if argv is None else argv),
             "controller_hz": args.rate,
             "adapter": "hold" if args.hold else ("interpolator" if args.rate < 1000 else "none"),
+            "split": args.split,
+            "worker": worker,
             "mode": args.mode,
             "packets": len(sent),
             "simulated_s": t_ms[0] / 1000,

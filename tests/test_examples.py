@@ -29,7 +29,9 @@ def test_example_runs(name, rt_onnx):
     assert "grasp point" in r.stdout
 
 
-@pytest.mark.parametrize("extra", [[], ["--rate", "250"], ["--rate", "250", "--hold"]])
+@pytest.mark.parametrize(
+    "extra", [[], ["--split", "worker"], ["--rate", "250"], ["--rate", "250", "--hold"]]
+)
 def test_libfranka_example_counts_packets_outside_the_limits_at_1khz(extra, rt_onnx, tmp_path):
     """At 1 kHz (the controller at 1 kHz, or 250 Hz through the Interpolator) no packet is
     outside the velocity, acceleration or jerk limit; holding 250 Hz commands breaks them."""

@@ -37,6 +37,9 @@ from hil.view.snapshot import unpack
 
 #: [bytes] the largest snapshot message taken (a snapshot is a few kB)
 MAX_MESSAGE = 1 << 20
+#: [s] the shortest and the longest time between two looks at the socket (however high or
+#: low ``max_hz``: the parent rate-limits what it sends; the end of its input is seen soon)
+MIN_LOOK_S, MAX_LOOK_S = 0.002, 0.05
 
 
 class KeyRelay:
@@ -92,15 +95,16 @@ def drain(conn: socket.socket) -> tuple[bytes | None, bool]:
 def serve(conn: socket.socket, server: ViewHTTPServer, relay: KeyRelay, max_hz: float) -> None:
     """Snapshots from ``conn`` into frames on ``server``'s hub until ``conn`` ends.
 
-    It looks at ``conn`` on its own clock (every half frame period) rather than waiting on it,
+    It looks at ``conn`` on its own clock (every half frame period, within
+    :data:`MIN_LOOK_S` and :data:`MAX_LOOK_S`) rather than waiting on it,
     so a snapshot the control loop sends never wakes this process up (a wake-up may take the
     control loop's CPU on a small machine); it is niced and ``SCHED_BATCH`` for the same
     reason (:func:`yield_cpu`)."""
     builder = FrameBuilder()
     hub = server.hub
-    period = 1.0 / max_hz
+    look = min(max(0.5 / max_hz, MIN_LOOK_S), MAX_LOOK_S)
     while True:
-        time.sleep(period / 2)
+        time.sleep(look)
         msg, ended = drain(conn)
         if ended:
             return

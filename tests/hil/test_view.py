@@ -325,6 +325,29 @@ def test_a_stalled_view_drops_snapshots_and_never_blocks_the_offer():
     assert not v.running
 
 
+def test_a_page_that_reads_nothing_holds_up_neither_the_offers_nor_other_pages():
+    v = LiveView(port=0, max_hz=1e6).start()
+    try:
+        stalled = socket.socket()
+        stalled.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        stalled.connect((v.host, v.port))
+        stalled.sendall(f"GET /events HTTP/1.1\r\nHost: 127.0.0.1:{v.port}\r\n\r\n".encode())
+        wait_for(lambda: v.stats()["process"]["readers"] == 1)
+        rig = fake_rig()
+        for i in range(200):  # a growing past path: ever longer frames, never read
+            rig.session.x = np.array([0.3 + 0.003 * i, 0.0, 0.5])
+            rig.cycles = i
+            assert v.offer(rig)
+            time.sleep(0.005)
+        # another page gets the latest frame; the view drew as often as it could
+        wait_for(lambda: json.loads(get(v, "/state.json")[1])["t"] == 199 / 250)
+        p = v.stats()["process"]
+        assert v.dropped == 0 and v.taken == 200 and p["readers"] == 1 and p["built"] >= 20
+        stalled.close()
+    finally:
+        v.close()
+
+
 def test_a_port_in_use_is_one_line_from_the_exception_tree():
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

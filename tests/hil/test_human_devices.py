@@ -241,3 +241,29 @@ def test_no_spacemouse_is_one_line():
 
     with pytest.raises(InputDeviceError, match="--input spacemouse"):
         SpaceMouse()
+
+
+def test_open_device_maps_the_options_onto_the_pad(monkeypatch):
+    """``--send buttons --deadband 0.3 --axes 0+,1+,2- --device-index 1`` reach the pad that
+    pygame opens (pygame's joystick module stands in for a machine with two pads)."""
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    from hil.human.config import HumanConfig
+    from hil.human.gamepad import load_pygame
+    from hil.human.runner import open_device
+
+    pg = load_pygame()
+    opened = []
+    monkeypatch.setattr(pg.joystick, "get_count", lambda: 2)
+    monkeypatch.setattr(pg.joystick, "Joystick", lambda i: opened.append(i) or Pad(instance_id=3))
+    cfg = HumanConfig(input="gamepad", output="buttons", deadband=0.3, axes="0+,1+,2-")
+    dev = open_device(HumanConfig(**{**cfg.__dict__, "device_index": 1}))
+    try:
+        assert opened == [1] and dev.kind == "buttons"
+        pygame.event.clear()
+        post(pygame.JOYAXISMOTION, instance_id=3, axis=0, value=0.5)  # beyond the 0.3 band
+        post(pygame.JOYAXISMOTION, instance_id=3, axis=1, value=-0.25)  # within it
+        post(pygame.JOYAXISMOTION, instance_id=3, axis=2, value=0.9)  # sign -: -z
+        out = dev.read()
+        assert out.tolist() == [1, 0, -1] and out.dtype == np.int64
+    finally:
+        dev.close()

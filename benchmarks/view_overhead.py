@@ -1,21 +1,24 @@
 """What the live view costs the control loop: per-step latency with the view off and on.
 
     python -m benchmarks.view_overhead [--cycles 40000] [--block 400] [--rate 250] [--seed 0]
+                                       [--client sse|browser] [--out results/view_overhead.json]
 
 One lockstep HIL run (``hil.run``'s rig: RT mode on the shipped model, the virtual bus, the
 seeded simulated operator, as fast as the CPU allows) with a :class:`hil.view.LiveView` started
-and a Server-Sent Events client connected and reading every frame (a separate process, as a
-browser is). The cycles alternate in blocks of ``--block``: view off (``offer`` not called;
-the view's threads idle) and view on (``offer(rig)`` every cycle, frames built at 20 Hz and
-streamed to the client), so both see the same trials, the same machine load and the same
-warm caches. Reported for each: the controller's step latency (``StepRecord.compute_us`` of
-the steps that ran the controller) and the whole cycle's wall time (operator, driver, robot
-and, when on, ``offer``), p50 / p99 / p99.9 / max [us], and the on / off ratio; the cost of
-``offer`` itself; the step's p50 / p99 ratios of each on block to the off block before it
-(median and quartiles over the pairs: robust to a load that drifts during the run) beside the
-same ratios of each off block to the off block before that (the comparison's own noise, with
-no view involved); the frames the view built, sent and dropped, and the frames the client
-read.
+and a reader on it: a Server-Sent Events client reading every frame (``--client sse``, its own
+process, as a browser is) or the page itself in headless Chromium (``--client browser``: the
+reader with its rendering, which shares the machine's cores with the loop). The cycles
+alternate in blocks of ``--block``: view off (``offer`` not called; the view's process idle)
+and view on (``offer(rig)`` every cycle, frames built at 20 Hz and streamed to the reader), so
+both see the same trials, the same machine load and the same warm caches.
+
+Reported for each: the controller's step latency (``StepRecord.compute_us`` of the steps that
+ran the controller) and the whole cycle's wall time (operator, driver, robot and, when on,
+``offer``), p50 / p99 / p99.9 / max [us], and the on / off ratio; the cost of ``offer``
+itself; the step's p50 / p99 ratios of each on block to the off block before it (median and
+quartiles over the pairs: robust to a load that drifts during the run) beside the same ratios
+of each off block to the off block before that (the comparison's own noise, with no view
+involved); the frames the view built, sent and dropped, and the frames the reader took.
 Saved to ``--out`` (default ``results/view_overhead.json``).
 """
 
@@ -84,7 +87,90 @@ def _pairs(blocks: list[tuple[bool, list[float]]], gap: int, on_second: bool) ->
     }
 
 
-def measure(cycles: int, block: int, rate: float, seed: int, model: str) -> dict:
+class SSEClient:
+    """:data:`CLIENT` in its own process, reading every frame."""
+
+    def __init__(self, url: str) -> None:
+        self.proc = subprocess.Popen(
+            [sys.executable, "-c", CLIENT, url],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+
+    def finish(self) -> dict:
+        out, _ = self.proc.communicate("", timeout=30)
+        frames, nbytes = (int(v) for v in out.split())
+        return {"kind": "sse", "frames": frames, "bytes": nbytes}
+
+
+class BrowserClient:
+    """The page itself in headless Chromium (Debian's, through selenium, the browser test's
+    flags), drawing every frame it gets."""
+
+    FLAGS = (
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        "--window-size=1320,1100",
+    )
+
+    def __init__(self, url: str) -> None:
+        import tempfile
+
+        from selenium import webdriver
+        from selenium.webdriver.chrome.service import Service
+
+        opts = webdriver.ChromeOptions()
+        opts.binary_location = "/usr/bin/chromium"
+        self.profile = tempfile.mkdtemp(prefix="rtctl-view-bench-")
+        for flag in (*self.FLAGS, f"--user-data-dir={self.profile}"):
+            opts.add_argument(flag)
+        self.drv = webdriver.Chrome(service=Service("/usr/bin/chromedriver"), options=opts)
+        self.drv.get(url)
+        self.cpu0, self.t0 = self.cpu_s(), time.monotonic()
+
+    def cpu_s(self) -> float:
+        """CPU time [s] of this browser's processes so far (those started with its profile)."""
+        import glob
+        import os
+
+        tick, total = os.sysconf("SC_CLK_TCK"), 0.0
+        for d in glob.glob("/proc/[0-9]*"):
+            try:
+                if self.profile.encode() not in open(f"{d}/cmdline", "rb").read():
+                    continue
+                stat = open(f"{d}/stat").read()
+            except OSError:
+                continue
+            fields = stat[stat.rindex(")") + 2 :].split()
+            total += (int(fields[11]) + int(fields[12])) / tick  # utime + stime
+        return total
+
+    def finish(self) -> dict:
+        import shutil
+
+        try:
+            cpu = (self.cpu_s() - self.cpu0) / (time.monotonic() - self.t0)
+            frames = self.drv.execute_script("return window.rtView ? window.rtView.frames : 0")
+            error = self.drv.execute_script("return window.rtView && window.rtView.drawError")
+        finally:
+            self.drv.quit()
+            shutil.rmtree(self.profile, ignore_errors=True)
+        return {
+            "kind": "browser",
+            "frames_drawn": int(frames),
+            "cpu_share_of_one_core": round(cpu, 3),
+            "draw_error": error,
+        }
+
+
+def measure(cycles: int, block: int, rate: float, seed: int, model: str, client: str) -> dict:
     """The run of the module docstring; returns the result dict."""
     from hil.config import RunConfig
     from hil.run import _build
@@ -93,12 +179,7 @@ def measure(cycles: int, block: int, rate: float, seed: int, model: str) -> dict
     cfg = RunConfig(mode="rt", model=model, rounds=10_000, seed=seed, rate_hz=rate)
     rig = _build(cfg, gui=False)
     view = LiveView(port=0).start()
-    client = subprocess.Popen(
-        [sys.executable, "-c", CLIENT, view.url],
-        stdin=subprocess.PIPE,
-        stdout=subprocess.PIPE,
-        text=True,
-    )
+    reader = BrowserClient(view.url) if client == "browser" else SSEClient(view.url)
     samples: dict[str, dict[str, list[float]]] = {
         m: {"step": [], "cycle": []} for m in ("off", "on")
     }
@@ -143,10 +224,9 @@ def measure(cycles: int, block: int, rate: float, seed: int, model: str) -> dict
         wall = time.monotonic() - t_start
         stats = view.stats()
     finally:
-        out, _ = client.communicate("", timeout=30)
+        got = reader.finish()
         view.close()
         rig.close()
-    frames, nbytes = (int(v) for v in out.split())
     res: dict = {"off": {}, "on": {}}
     for mode in ("off", "on"):
         for k in ("step", "cycle"):
@@ -172,7 +252,7 @@ def measure(cycles: int, block: int, rate: float, seed: int, model: str) -> dict
         },
         "offer_us": _pcts(offer_us),
         "view": stats,
-        "client": {"frames": frames, "bytes": nbytes},
+        "client": got,
     }
 
 
@@ -183,10 +263,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rate", type=float, default=250.0)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--model", default="models/rt-operators.onnx")
+    ap.add_argument(
+        "--client",
+        choices=("sse", "browser"),
+        default="sse",
+        help="what reads the view: an SSE client process, or the page in headless Chromium",
+    )
     ap.add_argument("--out", default="results/view_overhead.json")
     args = ap.parse_args(argv)
     load0 = loadavg()
-    r = measure(args.cycles, args.block, args.rate, args.seed, args.model)
+    r = measure(args.cycles, args.block, args.rate, args.seed, args.model, args.client)
     r = {
         "command": "python -m benchmarks.view_overhead " + " ".join(argv or sys.argv[1:]),
         "machine": machine(),

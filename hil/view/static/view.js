@@ -13,8 +13,10 @@
   const KEYS = new Set(["ArrowUp", "ArrowDown", "ArrowLeft", "ArrowRight", "a", "z", " "]);
   const CUBE = 0.06; // [m]
   const WINDOW_S = 30; // the rolling plots' span [s]
+  const PLOT_EVERY_MS = 200; // the rolling plots are redrawn at 5 Hz (the scene at every frame)
 
-  const state = { frames: 0, last: null, posted: 0, postErrors: 0, series: [], trialKey: null };
+  const state = { frames: 0, last: null, posted: 0, postErrors: 0, series: [], trialKey: null,
+                  plotted: -1e9 };
   window.rtView = state;
   const held = new Set();
   const $ = (id) => document.getElementById(id);
@@ -26,7 +28,16 @@
     c.width = w * r; c.height = h * r; c.style.width = w + "px"; c.style.height = h + "px";
     const ctx = c.getContext("2d");
     ctx.scale(r, r);
-    return { ctx, w, h };
+    return { ctx, w, h, r };
+  }
+  // what never changes (grid, table, base) drawn once, copied in each frame
+  function background(c, draw) {
+    const bg = document.createElement("canvas");
+    bg.width = c.w * c.r; bg.height = c.h * c.r;
+    const ctx = bg.getContext("2d");
+    ctx.scale(c.r, c.r);
+    draw(ctx);
+    return bg;
   }
   const top = setup("top"), side = setup("side");
   const beliefPlot = setup("beliefPlot"), weightPlot = setup("weightPlot");
@@ -107,9 +118,8 @@
     ctx.fillText(text, q[0], q[1]);
   }
 
-  function drawTop(f) {
-    const c = top, ctx = c.ctx, m = topMap(c);
-    ctx.clearRect(0, 0, c.w, c.h);
+  const topBg = background(top, (ctx) => {
+    const c = top, m = topMap(c);
     grid(ctx, c, m, TOP.x0, TOP.x1, TOP.y0, TOP.y1, false);
     // the table region cubes are placed in
     const t0 = m.p(0.9, 0.4), t1 = m.p(0.1, -0.4);
@@ -120,6 +130,18 @@
     const xa = m.p(0.12, 0), ya = m.p(0, 0.12), o = m.p(0, 0);
     arrow(ctx, o, xa, "#9aa1ad"); arrow(ctx, o, ya, "#9aa1ad");
     label(ctx, "x", [xa[0] + 4, xa[1]]); label(ctx, "y", [ya[0] - 10, ya[1] - 4]);
+  });
+  const sideBg = background(side, (ctx) => {
+    const c = side, m = sideMap(c);
+    grid(ctx, c, m, SIDE.x0, SIDE.x1, 0, SIDE.z1, false);
+    const a = m.p(SIDE.x0, 0.005), b = m.p(SIDE.x1, SIDE.z0);
+    ctx.fillStyle = "#e3e6eb"; ctx.fillRect(a[0], a[1], b[0] - a[0], b[1] - a[1]);
+  });
+
+  function drawTop(f) {
+    const c = top, ctx = c.ctx, m = topMap(c);
+    ctx.clearRect(0, 0, c.w, c.h);
+    ctx.drawImage(topBg, 0, 0, c.w, c.h);
     cubes(ctx, m, f, 0, 1, true);
     line(ctx, (f.path || []).map((p) => m.p(p[0], p[1])), "#2e7d32", 2.5);
     spread(ctx, m, f.prediction, f.ell_xy, 0, 1);
@@ -135,9 +157,7 @@
   function drawSide(f) {
     const c = side, ctx = c.ctx, m = sideMap(c);
     ctx.clearRect(0, 0, c.w, c.h);
-    grid(ctx, c, m, SIDE.x0, SIDE.x1, 0, SIDE.z1, false);
-    const a = m.p(SIDE.x0, 0.005), b = m.p(SIDE.x1, SIDE.z0);
-    ctx.fillStyle = "#e3e6eb"; ctx.fillRect(a[0], a[1], b[0] - a[0], b[1] - a[1]);
+    ctx.drawImage(sideBg, 0, 0, c.w, c.h);
     cubes(ctx, m, f, 0, 2, false);
     line(ctx, (f.path || []).map((p) => m.p(p[0], p[2])), "#2e7d32", 2.5);
     spread(ctx, m, f.prediction, f.ell_xz, 0, 2);
@@ -249,14 +269,18 @@
     }
     for (let k = 0; k < n; k++) {
       const row = box.children[k], p = f.probs ? f.probs[k] || 0 : 0;
-      row.dataset.p = p.toFixed(4);
-      row.querySelector(".fill").style.width = (100 * p).toFixed(1) + "%";
-      row.querySelector(".val").textContent = p.toFixed(2);
+      if (row.dataset.p !== p.toFixed(4)) {
+        row.dataset.p = p.toFixed(4);
+        row.querySelector(".fill").style.width = (100 * p).toFixed(1) + "%";
+        setText(row.querySelector(".val"), p.toFixed(2));
+      }
       row.classList.toggle("gone", !f.present.includes(k));
       row.classList.toggle("goal", k === f.goal);
     }
   }
 
+  // DOM writes only when something changed (each write costs the browser a layout and a paint)
+  function setText(el, text) { if (el.textContent !== text) el.textContent = text; }
   const fmt = (v, d) => (v === null || v === undefined ? "-" : v.toFixed(d));
   function buttonsText(u) {
     if (!u) return "-";
@@ -265,22 +289,22 @@
     return out.length ? out.join(" ") : "none";
   }
   function facts(f) {
-    $("mode").textContent = f.mode.toUpperCase();
-    $("robot").textContent = f.robot_mode;
-    $("status").textContent = f.status + (f.fault ? " (" + f.fault + ")" : "");
-    $("round").textContent = String(f.round + 1);
-    $("trial").textContent = String(f.trial + 1);
-    $("time").textContent = fmt(f.trial_t, 1) + " s";
+    setText($("mode"), f.mode.toUpperCase());
+    setText($("robot"), f.robot_mode);
+    setText($("status"), f.done ? "session over" : f.status + (f.fault ? " (" + f.fault + ")" : ""));
+    setText($("round"), String(f.round + 1));
+    setText($("trial"), String(f.trial + 1));
+    setText($("time"), fmt(f.trial_t, 1) + " s");
     let goal = f.goal === null ? "-" : "cube " + f.goal;
     if (f.target !== null && f.target !== f.goal) goal += " \u2192 cube " + f.target;
-    $("goal").textContent = goal;
+    setText($("goal"), goal);
     const ee = $("ee");
     if (f.x) {
-      ee.textContent = f.x.map((v) => v.toFixed(3)).join(", ") + " m";
+      setText(ee, f.x.map((v) => v.toFixed(3)).join(", ") + " m");
       ee.dataset.x = String(f.x[0]); ee.dataset.y = String(f.x[1]); ee.dataset.z = String(f.x[2]);
     }
-    $("user").textContent = buttonsText(f.user);
-    $("twist").textContent = f.twist ? "(" + f.twist.map((v) => fmt(v, 3)).join(", ") + ") m/s" : "-";
+    setText($("user"), buttonsText(f.user));
+    setText($("twist"), f.twist ? "(" + f.twist.map((v) => fmt(v, 3)).join(", ") + ") m/s" : "-");
     const down = new Set([...held, ...(f.keys || []).map((k) => (k.length === 1 ? k.toLowerCase() : k))]);
     document.querySelectorAll(".key").forEach((el) => el.classList.toggle("down", down.has(el.dataset.key)));
   }
@@ -295,6 +319,17 @@
     });
   }
 
+  // the page draws at most HZ frames a second (?hz=N in the address; default 20): a frame that
+  // comes sooner waits for its turn, and a newer one replaces it meanwhile
+  const HZ = Math.min(Math.max(parseFloat(new URLSearchParams(location.search).get("hz")) || 20, 1), 60);
+  let pending = null, timer = null, drawnAt = -1e9;
+  function arrive(f) {
+    pending = f;
+    if (timer !== null) return;
+    const wait = Math.max(0, drawnAt + 1000 / HZ - performance.now());
+    timer = setTimeout(() => { timer = null; drawnAt = performance.now(); take(pending); }, wait);
+  }
+
   function take(f) {
     const key = f.round + "/" + f.trial;
     const prev = state.series.length ? state.series[state.series.length - 1] : null;
@@ -305,7 +340,9 @@
     if (state.series.length > 4000) state.series.splice(0, state.series.length - 4000);
     state.last = f; state.frames += 1;
     try {
-      drawTop(f); drawSide(f); drawPlots(f); bars(f); facts(f);
+      drawTop(f); drawSide(f); bars(f); facts(f);
+      const now = performance.now();
+      if (now - state.plotted >= PLOT_EVERY_MS) { drawPlots(f); state.plotted = now; }
     } catch (e) {
       state.drawError = String(e);
     }
@@ -316,7 +353,7 @@
     const es = new EventSource("events");
     es.onopen = () => { $("conn").className = "on"; $("connText").textContent = "live"; };
     es.onerror = () => { $("conn").className = "off"; $("connText").textContent = "reconnecting"; };
-    es.onmessage = (ev) => take(JSON.parse(ev.data));
+    es.onmessage = (ev) => arrive(JSON.parse(ev.data));
   }
 
   // -- keys -----------------------------------------------------------------------------------

@@ -1,7 +1,7 @@
 """What the live view costs the control loop: per-step latency with the view off and on.
 
     python -m benchmarks.view_overhead [--cycles 40000] [--block 400] [--rate 250] [--seed 0]
-                                       [--client sse|browser] [--out results/view_overhead.json]
+                                       [--client sse|browser] [--rt-priority P] [--out F.json]
 
 One lockstep HIL run (``hil.run``'s rig: RT mode on the shipped model, the virtual bus, the
 seeded simulated operator, as fast as the CPU allows) with a :class:`hil.view.LiveView` started
@@ -170,11 +170,16 @@ class BrowserClient:
         }
 
 
-def measure(cycles: int, block: int, rate: float, seed: int, model: str, client: str) -> dict:
-    """The run of the module docstring; returns the result dict."""
+def measure(
+    cycles: int, block: int, rate: float, seed: int, model: str, client: str, rt_priority: int
+) -> dict:
+    """The run of the module docstring; returns the result dict. ``rt_priority``: the loop
+    (not the view's process, nor the reader, started before) under ``SCHED_FIFO`` at this
+    priority (0: the normal scheduler)."""
     from hil.config import RunConfig
     from hil.run import _build
     from hil.view import LiveView
+    from rtctl.realtime import prepare_realtime, release_realtime
 
     cfg = RunConfig(mode="rt", model=model, rounds=10_000, seed=seed, rate_hz=rate)
     rig = _build(cfg, gui=False)
@@ -189,8 +194,10 @@ def measure(cycles: int, block: int, rate: float, seed: int, model: str, client:
     s, d, o = rig.session, rig.driver, rig.operator
     n = 0
     t_start = time.monotonic()
+    setup = None
     try:
         time.sleep(1.0)  # the client connects
+        setup = prepare_realtime(rt_priority, freeze_gc=False)
         while n < cycles and not s.done:
             s.begin()
             present = list(s.present)
@@ -224,6 +231,8 @@ def measure(cycles: int, block: int, rate: float, seed: int, model: str, client:
         wall = time.monotonic() - t_start
         stats = view.stats()
     finally:
+        if setup is not None:
+            release_realtime(setup)
         got = reader.finish()
         view.close()
         rig.close()
@@ -237,6 +246,7 @@ def measure(cycles: int, block: int, rate: float, seed: int, model: str, client:
         "rate_hz": rate,
         "seed": seed,
         "model": model,
+        "setup": setup,
         "wall_s": round(wall, 1),
         "trials": len(s.trials),
         **res,
@@ -269,10 +279,18 @@ def main(argv: list[str] | None = None) -> int:
         default="sse",
         help="what reads the view: an SSE client process, or the page in headless Chromium",
     )
+    ap.add_argument(
+        "--rt-priority",
+        type=int,
+        default=0,
+        help="run the loop under SCHED_FIFO at this priority (0: no), as hil.run --rt-priority",
+    )
     ap.add_argument("--out", default="results/view_overhead.json")
     args = ap.parse_args(argv)
     load0 = loadavg()
-    r = measure(args.cycles, args.block, args.rate, args.seed, args.model, args.client)
+    r = measure(
+        args.cycles, args.block, args.rate, args.seed, args.model, args.client, args.rt_priority
+    )
     r = {
         "command": "python -m benchmarks.view_overhead " + " ".join(argv or sys.argv[1:]),
         "machine": machine(),

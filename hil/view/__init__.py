@@ -6,7 +6,7 @@ links, the cubes, the grasp point's past path, the predicted trajectory with its
 spread, a bar per cube for the goal belief, and the paper's Fig. 7 quantities as rolling plots
 over the trial (goal belief, blend weights w_g, w_g', w_tr, w_tr'), with the mode, the status,
 the operator's instruction and the keys held. The page's keys (the paper's six: arrows, ``a``,
-``z``; Space stops) come back as key-down/up events to ``on_key``.
+``z``; Space stops, ``q`` quits) come back as key-down/up events to ``on_key``.
 
 One concept a module: ``snapshot`` (what the control thread takes, packed for the view's
 process), ``frames`` (a snapshot into a frame: kinematics, path, spread, JSON), ``server``

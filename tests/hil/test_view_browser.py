@@ -56,7 +56,8 @@ pytestmark = [
 
 class Run:
     """``python -m hil.run --operator human --input browser --view --view-port 0`` as a child
-    process: the URL it prints, its stderr kept (drained on a thread), ended with Ctrl-C."""
+    process: the URL it prints, its stderr kept (drained on a thread); :meth:`stop` ends it
+    with Ctrl-C if it still runs."""
 
     CMD = ("-m", "hil.run", "--operator", "human", "--input", "browser", "--view")
 
@@ -194,9 +195,11 @@ def test_the_page_drives_the_arm_and_shows_the_belief(browser):
             return b["frames"] > a["frames"] and rest and b
 
         end = _wait(still, 15)
+        ActionChains(browser).key_down("q").key_up("q").perform()  # the session ends
+        rc = run.proc.wait(timeout=30)
     finally:
-        rc = run.stop()
+        run.stop()
     assert end["errors"] == 0 and end["posted"] == 8, end  # 4 key-downs, 4 key-ups, all taken
     assert end["draw"] is None and changed["frames"] > first["frames"]
     assert SCREENSHOT.stat().st_size > 20_000
-    assert rc in (0, 1, 130, -signal.SIGINT), "\n".join(run.lines[-20:])
+    assert rc == 0, "\n".join(run.lines[-20:])  # q on the page ended the run

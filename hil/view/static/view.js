@@ -9,8 +9,8 @@
     ["w_tr", "#ef6c00", []], ["w_tr_prime", "#ef6c00", [6, 4]],
   ];
   const WEIGHT_NAMES = { w_g: "w_g", w_g_prime: "w_g'", w_tr: "w_tr", w_tr_prime: "w_tr'" };
-  // the paper's six buttons (KeyboardEvent.key) and Space = stop
-  const KEYS = new Set(["ArrowUp", "ArrowDown", "ArrowLeft", "ArrowRight", "a", "z", " "]);
+  // the paper's six buttons (KeyboardEvent.key), Space = stop, q = quit (hil.human.keys)
+  const KEYS = new Set(["ArrowUp", "ArrowDown", "ArrowLeft", "ArrowRight", "a", "z", " ", "q"]);
   const CUBE = 0.06; // [m]
   const WINDOW_S = 30; // the rolling plots' span [s]
   const PLOT_EVERY_MS = 200; // the rolling plots are redrawn at 5 Hz (the scene at every frame)

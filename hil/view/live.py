@@ -20,7 +20,8 @@ only the latest snapshot it has, and a browser that reads slowly gets the latest
 is ready again: frames are dropped, a step is never delayed.
 
 Key events come back on the child's stdout; one daemon thread here (asleep in a blocking read)
-hands each to ``on_key``.
+hands each to ``on_key``. (POSIX: ``pass_fds``; Linux: the ``SOCK_SEQPACKET`` pair, which keeps
+each snapshot one message.)
 """
 
 from __future__ import annotations

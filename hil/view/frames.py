@@ -55,8 +55,8 @@ class FrameConfig:
     ``path_points`` of them, oldest dropped) and restarts with each trial or after a jump of
     ``path_jump`` [m] (the arm homed)."""
 
-    path_step: float = 0.002
-    path_points: int = 2000
+    path_step: float = 0.003
+    path_points: int = 1000  # 3 m at 3 mm: a whole 40 s trial at 0.1 m/s, frames under ~30 kB
     path_jump: float = 0.15
 
 

@@ -22,10 +22,11 @@ variant, so that a floor and the run it bounds see the same stretch of the machi
 (``miss_share_over_floor``: each variant over ``empty``, or ``empty_fifo`` for the FIFO ones).
 
 Reported per run: cycles, deadline misses (count, share, episodes, lateness in periods, worst),
-driver step latency p50/p99/max, frames sent/received/rejected; with node processes also where
-each node's cycles spend their time (``robot_phases``: bus receive, physics, bus send;
-``driver_phases``: bus receive, the controller's step, bus send; p50/p99/max each and the ten
-worst cycles with their split and how late the robot's loop woke for them,
+driver step latency p50/p99/max, frames sent/received/rejected, the hypervisor's steal time over
+the run (``steal_ms``, /proc/stat: stalls of a whole vCPU that no priority escapes); with node
+processes also where each node's cycles spend their time (``robot_phases``: bus receive,
+physics, bus send; ``driver_phases``: bus receive, the controller's step, bus send; p50/p99/max
+each and the ten worst cycles with their split and how late the robot's loop woke for them,
 :class:`hil.latency.PhaseTimer`). ``--split worker``: the driver's model work in a child
 process (rtctl/offload.py). Run it on an idle machine.
 """
@@ -80,7 +81,32 @@ def soak_empty(rate: float, seconds: float, spin_us: float, rt_priority: int = 0
     }
 
 
+def steal_ms() -> float | None:
+    """CPU time the hypervisor took from this VM so far, over all CPUs [ms] (``/proc/stat``'s
+    ``steal``; None where there is none)."""
+    import os
+
+    try:
+        with open("/proc/stat") as f:
+            fields = f.readline().split()
+        return 1000.0 * int(fields[8]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return None
+
+
 def soak(
+    rate: float, seconds: float, model: str, seed: int, spin_us: float, variant: str,
+    split: str = "auto",
+) -> dict:  # fmt: skip
+    """One run, with the hypervisor's steal time over it (``steal_ms``)."""
+    s0 = steal_ms()
+    r = _soak(rate, seconds, model, seed, spin_us, variant, split)
+    s1 = steal_ms()
+    r["steal_ms"] = None if s0 is None or s1 is None else round(s1 - s0, 1)
+    return r
+
+
+def _soak(
     rate: float, seconds: float, model: str, seed: int, spin_us: float, variant: str,
     split: str = "auto",
 ) -> dict:  # fmt: skip
@@ -160,11 +186,11 @@ def merge_blocks(blocks: list[dict]) -> dict:
     out["miss_share"] = out["deadline_misses"] / max(out["cycles"], 1)
     out["late_periods"] = [sum(c) for c in zip(*(b["late_periods"] for b in blocks), strict=True)]
     out["worst_lateness_ms"] = max(b["worst_lateness_ms"] for b in blocks)
-    for k in ("trials", "late_commands", "robot_rejected", "driver_rejected"):
+    for k in ("trials", "success", "late_commands", "robot_rejected", "driver_rejected"):
         if k in first and all(b.get(k) is not None for b in blocks):
-            out[k] = sum(b[k] for b in blocks)
-    if "success" in first and out.get("trials"):
-        out["success"] = sum(b["success"] * b["trials"] for b in blocks) / out["trials"]
+            out[k] = sum(b[k] for b in blocks)  # success: a count of trials
+    if all(b.get("steal_ms") is not None for b in blocks):
+        out["steal_ms"] = round(sum(b["steal_ms"] for b in blocks), 1)
     if "step_latency_us" in first:  # per block (percentiles do not add up)
         out["step_latency_us"] = max((b["step_latency_us"] for b in blocks), key=_p99)
         out["step_latency_us_per_block"] = [b["step_latency_us"] for b in blocks]

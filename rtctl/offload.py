@@ -252,9 +252,12 @@ def _background(cfg) -> None:
     it shares a core with the control loop the loop keeps the core (without this a woken child
     ran a whole prediction inside the loop's step: 4.9 ms)."""
     if cfg.worker_cpus:
-        os.sched_setaffinity(0, cfg.worker_cpus)
+        os.sched_setaffinity(0, cfg.worker_cpus)  # where it is missing: the start's error
     if cfg.worker_nice == "idle":  # runs only on a core nothing else wants
-        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+        try:
+            os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+        except (AttributeError, OSError):  # not Linux: the lowest niceness instead
+            os.nice(19)
     else:
         os.nice(int(cfg.worker_nice))
 

@@ -1,0 +1,42 @@
+"""The benchmarks' own arithmetic (their runs are commands, not tests)."""
+
+from __future__ import annotations
+
+from benchmarks.hil_soak import floor_ratios, merge_blocks
+
+
+def _block(variant: str, misses: int, cycles: int = 1000, **kw) -> dict:
+    return {
+        "variant": variant, "setup": {}, "rate_hz": 250.0, "spin_us": 500.0, "seconds": 60.0,
+        "cycles": cycles, "deadline_misses": misses, "episodes": misses,
+        "late_periods": [misses, 0, 0, 0, 0], "worst_lateness_ms": float(misses), **kw,
+    }  # fmt: skip
+
+
+def test_interleaved_blocks_add_up_and_keep_the_worst_cycles():
+    wa = {"phases": {"total": 1}, "worst_cycles": [{"total_us": t} for t in (5.0, 50.0)]}
+    wb = {"phases": {"total": 2}, "worst_cycles": [{"total_us": 20.0}]}
+    a = _block("processes_fifo", 3, trials=4, success=3, steal_ms=1.5, robot_phases=wa)
+    b = _block("processes_fifo", 7, trials=6, success=6, steal_ms=2.0, robot_phases=wb)
+    m = merge_blocks([a, b])
+    assert (m["cycles"], m["deadline_misses"], m["seconds"]) == (2000, 10, 120.0)
+    assert m["miss_share"] == 10 / 2000 and m["late_periods"] == [10, 0, 0, 0, 0]
+    assert m["worst_lateness_ms"] == 7.0 and m["trials"] == 10 and m["success"] == 9
+    assert m["steal_ms"] == 3.5
+    assert [c["total_us"] for c in m["robot_phases"]["worst_cycles"]] == [50.0, 20.0, 5.0]
+    assert m["blocks"] == [a, b]
+
+
+def test_a_run_is_compared_with_the_floor_of_its_own_set_up():
+    runs = [
+        merge_blocks([_block("empty_fifo", 1)]),
+        merge_blocks([_block("empty", 4)]),
+        merge_blocks([_block("processes_fifo", 5)]),
+        merge_blocks([_block("processes", 8)]),
+    ]
+    r = floor_ratios(runs)
+    assert r == {"processes_fifo@250Hz": 5.0, "processes@250Hz": 2.0}
+    # a floor without misses gives no ratio rather than a division by zero
+    assert floor_ratios([runs[2], merge_blocks([_block("empty_fifo", 0)])]) == {
+        "processes_fifo@250Hz": None
+    }

@@ -134,10 +134,11 @@ class LiveView:
             mine.close()
             proc.kill()
             proc.wait()
-            why = first[6:] if first.startswith("error ") else f"it said {first!r}"
-            raise ViewError(
-                f"live view: {why}; another program holds the port? pick another (0: any free one)"
-            )
+            if first.startswith("error "):  # it could not listen: the address is taken
+                why = f"{first[6:]}; another program holds the port? pick another (0: any free one)"
+            else:
+                why = f"its process did not start ({first})"
+            raise ViewError(f"live view: {why}")
         self.port = int(first.split()[1])
         mine.setblocking(False)
         self._sock, self._proc = mine, proc

@@ -359,6 +359,14 @@ def test_a_port_in_use_is_one_line_from_the_exception_tree():
     assert f"127.0.0.1:{port}" in str(e.value) and "in use" in str(e.value)
 
 
+def test_a_view_process_that_does_not_start_is_one_line(monkeypatch):
+    import hil.view.live
+
+    monkeypatch.setattr(hil.view.live.sys, "executable", "/bin/false")
+    with pytest.raises(ViewError, match=r"its process did not start \(it exited with status 1\)"):
+        LiveView(port=0).start()
+
+
 @pytest.mark.parametrize(
     "kw", [{"host": "0.0.0.0"}, {"host": "example.com"}, {"port": -1}, {"port": 70000},
            {"port": True}, {"max_hz": 0}, {"max_hz": float("nan")}],

@@ -333,6 +333,13 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--faults", default=None, help="as hil.run --faults, on the driver's bus")
     ap.add_argument("--seed", type=int, default=0, help="seed of the fault injection")
     ap.add_argument(
+        "--rt-priority",
+        type=int,
+        default=0,
+        help="SCHED_FIFO priority of the driver (0: off); it blocks on the bus between states, "
+        "so it only takes the CPU when a state arrives",
+    )
+    ap.add_argument(
         "--split",
         choices=("auto", "coarse", "fine", "worker"),
         default="auto",
@@ -348,8 +355,11 @@ def _main(argv: list[str] | None) -> int:
     from hil.nodecli import auth_report, secure_bus, write_report
     from hil.pacing import prepare_realtime
     from rtctl import ControllerConfig
+    from rtctl.errors import ConfigError
 
     args = _parser().parse_args(argv)
+    if not 0 <= args.rt_priority <= 99:
+        raise ConfigError(f"--rt-priority {args.rt_priority}: expected 0 (off) or 1..99")
     model = args.model if args.mode == "rt" else None
     cfg = ControllerConfig(
         rate_hz=args.rate, mode=args.mode, model=model, goals=args.cubes, split=args.split
@@ -358,7 +368,7 @@ def _main(argv: list[str] | None) -> int:
     (raw,), _ = make_bus(args.interface, args.channel, 1)
     fbus = FaultyBus(raw, FaultConfig.parse(args.faults, seed=args.seed)) if args.faults else None
     driver = DriverNode(secure_bus(fbus if fbus is not None else raw, args), ctl)
-    setup = prepare_realtime(0)
+    setup = prepare_realtime(args.rt_priority)  # after the controller: its worker is not FIFO
     try:
         done = _serve(driver, fbus, args)
     finally:

@@ -83,6 +83,9 @@ def _node_args(cfg: RunConfig, channel: str, timeout_s: float) -> dict[str, list
         robot += ["--session-s", f"{cfg.max_wall_s:g}"]
     driver = ["--mode", cfg.mode, "--seed", str(cfg.seed)]
     driver += ["--split", str((cfg.controller or {}).get("split", "auto"))]
+    # the driver one below the robot: it blocks between states, so it never starves the robot,
+    # and the operator's and other processes cannot hold up a step (measured: 164 ms stalls)
+    driver += ["--rt-priority", str(max(cfg.rt_priority - 1, 1) if cfg.rt_priority else 0)]
     driver += (["--model", str(cfg.model)] if cfg.model else []) + (
         ["--faults", cfg.faults] if cfg.faults else []
     )
@@ -108,7 +111,8 @@ def run_processes(
 
     ``cfg.interface`` must cross processes (``"local"`` or ``"socketcan"``); ``operator``,
     ``switch``, ``record_paths``, ``belief`` and ``controller`` overrides other than ``split``
-    are lockstep-only and refused.
+    are lockstep-only and refused. With ``cfg.rt_priority`` the robot runs under
+    ``SCHED_FIFO`` at that priority and the driver one below it.
     ``cfg.max_wall_s`` ends the session after that long (the robot drops the unfinished trial
     and announces the end; for soaks), whatever ``rounds`` says. ``cfg.log``: a python-can log
     of every frame on the bus (wall-clock time stamps), written by a listener in this process.

@@ -94,3 +94,29 @@ def test_a_node_without_its_bus_says_how_to_make_it(capsys):
     assert main(["--interface", "socketcan", "--channel", "vcan9"]) == 2
     err = capsys.readouterr().err
     assert "hil.operator: socketcan vcan9" in err and "ip link add dev vcan0" in err
+
+
+def test_the_driver_runs_one_priority_below_the_robot_and_takes_the_split():
+    from hil.processes import _node_args
+
+    args = _node_args(
+        RunConfig(interface="local", rt_priority=10, controller={"split": "worker"}), "c", 60.0
+    )
+    drv, rob = args["driver"], args["robot"]
+    assert drv[drv.index("--rt-priority") + 1] == "9"
+    assert rob[rob.index("--rt-priority") + 1] == "10"
+    assert drv[drv.index("--split") + 1] == "worker"
+    plain = _node_args(RunConfig(interface="local"), "c", 60.0)["driver"]
+    assert plain[plain.index("--rt-priority") + 1] == "0"
+    assert plain[plain.index("--split") + 1] == "auto"
+    # only the split crosses into the node processes
+    with pytest.raises(ConfigError, match="only 'split'"):
+        run_processes(RunConfig(interface="local", controller={"split": "fine", "v_max": 0.05}))
+
+
+def test_the_driver_refuses_a_priority_out_of_range(capsys):
+    from hil.driver import main
+
+    assert main(["--interface", "local", "--channel", "x", "--rt-priority", "200"]) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--rt-priority 200" in err[0]

@@ -205,11 +205,19 @@ def model_work(table: dict, parts: int) -> float:
 
 def compare(args, argv) -> int:
     """``--compare``: several splits of the same controller, interleaved block by block."""
+    import os
+
     from rtctl import Controller, ControllerConfig
     from rtctl.config import PAPER_CUBES
 
     load_start = loadavg()
     extra: dict = {} if args.goal_rows is None else {"goal_rows": args.goal_rows}
+    nice = args.worker_nice if args.worker_nice == "idle" else int(args.worker_nice)
+    extra["worker_nice"] = nice
+    if args.pin is not None:
+        others = tuple(sorted(os.sched_getaffinity(0) - {args.pin}))
+        os.sched_setaffinity(0, {args.pin})
+        extra["worker_cpus"] = others or None
     ctls = {
         sp: Controller(
             ControllerConfig(
@@ -251,6 +259,8 @@ def compare(args, argv) -> int:
         "model": args.model,
         "blocks": blocks,
         "block_steps": args.block_steps,
+        "pin": args.pin,
+        "worker_nice": nice,
         "splits": out,
         "fixed_work_floor": floor,
         "targets": {"work_p99_over_plain_p99": 1.3, "work_p99.9_over_plain_p99.9": 1.5},
@@ -291,6 +301,19 @@ def main(argv: list[str] | None = None) -> int:
         "same seeded inputs for every split), so each sees the same stretch of the machine",
     )
     ap.add_argument("--block-steps", type=int, default=8000)
+    ap.add_argument(
+        "--pin",
+        type=int,
+        default=None,
+        metavar="CPU",
+        help="with --compare: the loop pinned to this CPU and split='worker's child to the others "
+        "(as a real-time deployment pins its control thread)",
+    )
+    ap.add_argument(
+        "--worker-nice",
+        default="idle",
+        help="ControllerConfig.worker_nice for split='worker' ('idle' or 0..19)",
+    )
     ap.add_argument("--out", default="results/bench_step.json")
     args = ap.parse_args(argv)
     if args.compare:

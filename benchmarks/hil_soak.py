@@ -277,9 +277,26 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--table", action="store_true", help="print --out's runs as markdown rows, run nothing"
     )
+    ap.add_argument(
+        "--remerge",
+        action="store_true",
+        help="re-merge --out's interleaved runs from their blocks with this version's "
+        "merge_blocks (run nothing; the blocks are the measurement)",
+    )
     args = ap.parse_args(argv)
     if args.blocks < 1:
         ap.error(f"--blocks {args.blocks}: expected >= 1")
+    if args.remerge:
+        import json
+        from pathlib import Path
+
+        res = json.loads(Path(args.out).read_text())
+        res["runs"] = [merge_blocks(r["blocks"]) if "blocks" in r else r for r in res["runs"]]
+        res["miss_share_over_floor"] = floor_ratios(res["runs"])
+        res["remerged_by"] = "python -m benchmarks.hil_soak --remerge --out " + args.out
+        save_json(res, args.out)
+        print(f"-> {args.out}")
+        return 0
     if args.table:
         import json
         from pathlib import Path

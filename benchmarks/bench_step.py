@@ -214,6 +214,7 @@ def compare(args, argv) -> int:
     extra: dict = {} if args.goal_rows is None else {"goal_rows": args.goal_rows}
     nice = args.worker_nice if args.worker_nice == "idle" else int(args.worker_nice)
     extra["worker_nice"] = nice
+    extra["worker_delay_steps"] = args.worker_delay
     if args.pin is not None:
         others = tuple(sorted(os.sched_getaffinity(0) - {args.pin}))
         os.sched_setaffinity(0, {args.pin})
@@ -261,6 +262,7 @@ def compare(args, argv) -> int:
         "block_steps": args.block_steps,
         "pin": args.pin,
         "worker_nice": nice,
+        "worker_delay_steps": args.worker_delay,
         "splits": out,
         "fixed_work_floor": floor,
         "targets": {"work_p99_over_plain_p99": 1.3, "work_p99.9_over_plain_p99.9": 1.5},
@@ -308,6 +310,12 @@ def main(argv: list[str] | None = None) -> int:
         metavar="CPU",
         help="with --compare: the loop pinned to this CPU and split='worker's child to the others "
         "(as a real-time deployment pins its control thread)",
+    )
+    ap.add_argument(
+        "--worker-delay",
+        type=int,
+        default=None,
+        help="ControllerConfig.worker_delay_steps for split='worker' (default: the fine split's)",
     )
     ap.add_argument(
         "--worker-nice",

@@ -161,6 +161,8 @@ class RTBelief:
             if fine
             else cfg.decode_parts + 1
         )
+        if self.offload and cfg.worker_delay_steps is not None:  # the child's slack, chosen
+            self.pipeline_steps = cfg.worker_delay_steps
         spacing = cfg.predict_every * cfg.steps_per_tick
         if fine and self.pipeline_steps >= spacing:
             raise ConfigError(

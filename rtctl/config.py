@@ -118,6 +118,10 @@ class ControllerConfig:
             or a niceness increment 0..19.
         worker_cpus: ``split="worker"``: the CPUs the child may run on (None: any), e.g. the
             cores your control thread is not pinned to.
+        worker_delay_steps: ``split="worker"``: steps from the history sample to the step its
+            prediction takes effect on (None: the fine split's, so the outputs are the fine
+            split's bit for bit); more gives the child more slack before a late reply must be
+            computed in the step, at the cost of a staler prediction (still deterministic).
     """
 
     rate_hz: float = 250.0
@@ -148,6 +152,7 @@ class ControllerConfig:
     worker_wait_s: float = 0.002
     worker_nice: int | str = "idle"
     worker_cpus: tuple[int, ...] | None = None
+    worker_delay_steps: int | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -207,6 +212,13 @@ class ControllerConfig:
         ):
             raise ConfigError(
                 f"ControllerConfig.worker_nice={self.worker_nice!r}; expected 'idle' or 0..19"
+            )
+        if self.worker_delay_steps is not None and not (
+            isinstance(self.worker_delay_steps, int) and 3 <= self.worker_delay_steps < spacing
+        ):
+            raise ConfigError(
+                f"ControllerConfig.worker_delay_steps={self.worker_delay_steps!r}; expected None "
+                f"or 3..{spacing - 1} (fewer than the {spacing} steps between predictions)"
             )
         if self.worker_cpus is not None and not (
             self.worker_cpus and all(isinstance(c, int) and c >= 0 for c in self.worker_cpus)

@@ -229,3 +229,33 @@ def test_the_child_runs_as_background_work(rt_onnx):
         assert os.sched_getscheduler(pid) == os.SCHED_OTHER
         assert os.getpriority(os.PRIO_PROCESS, pid) == os.getpriority(os.PRIO_PROCESS, 0) + 7
         assert os.sched_getaffinity(pid) == {cpu}
+
+
+def _first_effect(ctl: Controller, steps: int) -> int:
+    q, dq = np.array(Q_READY, float), np.zeros(7)
+    for k in range(steps):
+        before = ctl.belief.inner.effects
+        o = ctl.step(q, dq, np.array([1, 0, -1]))
+        dq = o.joint_velocity
+        q = q + dq * ctl.dt
+        if ctl.belief.inner.effects != before:
+            return k
+    raise AssertionError("no prediction took effect")
+
+
+def test_a_longer_worker_delay_is_deterministic_and_exactly_that_much_later(rt_onnx):
+    """``worker_delay_steps``: the child's reply and the step's own computation give the same
+    outputs, and a prediction takes effect that many steps after its sample."""
+    fine = Controller(_cfg(rt_onnx, "fine"))
+    k_fine, p_fine = _first_effect(fine, 600), fine.belief.inner.pipeline_steps
+    with Controller(_cfg(rt_onnx, "worker", worker_delay_steps=60, worker_wait_s=10.0)) as ctl:
+        assert _first_effect(ctl, 600) - k_fine == 60 - p_fine
+        ctl.reset(np.array(Q_READY, float))
+        child = _drive(ctl, 1200)
+        assert ctl.belief.worker.late == 0
+    with Controller(_cfg(rt_onnx, "worker", worker_delay_steps=60, worker_wait_s=0.0)) as ctl:
+        ctl.belief.worker.kill()  # every prediction computed on its due step
+        here = _drive(ctl, 1200)
+    assert child == here
+    with pytest.raises(ConfigError, match="worker_delay_steps"):
+        _cfg(rt_onnx, "worker", worker_delay_steps=200)  # 200 steps between predictions

@@ -282,7 +282,7 @@ def compare(args, argv) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--model", default="models/rt-traj100k.onnx")
     ap.add_argument("--checkpoint", default="models/rt-traj100k.pt")
@@ -323,6 +323,11 @@ def main(argv: list[str] | None = None) -> int:
         help="ControllerConfig.worker_nice for split='worker' ('idle' or 0..19)",
     )
     ap.add_argument("--out", default="results/bench_step.json")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = _parser()
     args = ap.parse_args(argv)
     if args.compare:
         return compare(args, argv)

@@ -402,7 +402,7 @@ def _serve(driver: DriverNode, fbus, args: argparse.Namespace) -> bool:
     driver.on_other = on_other
     hb_every = P.every(P.HEARTBEAT["driver"], rate)
     trial, pending, seen = None, None, 0  # seen: JointStates received outside a trial
-    states_in_trial = 0
+    hb_next = hb_every  # the in-trial heartbeat: every hb_every states taken in (rx_state)
     t0 = last_rx = time.monotonic()
     while True:
         msg = bus.recv(timeout=2.0 / rate)
@@ -440,8 +440,11 @@ def _serve(driver: DriverNode, fbus, args: argparse.Namespace) -> bool:
         if fbus is not None:
             fbus.advance(driver.steps / rate)
         driver.cycle()
-        states_in_trial += 1  # by received state, not by step: a cycle may step nothing
-        if states_in_trial % hb_every == 0:
+        # by states taken in, not by steps or by recv calls: a cycle may step nothing, and its
+        # poll takes in the states that bunched behind this one (counting recv calls sent 79 %
+        # of the DBC's 10 Hz when the driver fell behind)
+        if driver.counters.rx_state >= hb_next:
+            hb_next = driver.counters.rx_state + hb_every
             hb = P.encode_heartbeat("driver", 1, driver.steps)
             driver.send(P.HEARTBEAT["driver"], hb)
 

@@ -192,6 +192,16 @@ def summarise(us: np.ndarray, kind: np.ndarray) -> dict:
     return res
 
 
+def print_table(name: str, table: dict, width: int) -> None:
+    """One line per step kind of a :func:`summarise` table, labelled ``name``."""
+    for k, v in table.items():
+        if isinstance(v, dict) and "count" in v:
+            print(
+                f"{name:{width}s} {k:15s} n={v['count']:7d}  p50 {v['p50_us']:7.1f}  "
+                f"p99 {v['p99_us']:7.1f}  p99.9 {v['p99.9_us']:7.1f}  max {v['max_us']:7.1f} us"
+            )
+
+
 def model_work(table: dict, parts: int) -> float:
     """p50 model work of one prediction [us]: its steps' medians less the plain step's."""
     plain = table["plain"]["p50_us"]
@@ -271,12 +281,7 @@ def compare(args, argv) -> int:
     }
     save_json(result, args.out)
     for sp, t in out.items():
-        for k, v in t.items():
-            if isinstance(v, dict) and "count" in v:
-                print(
-                    f"{sp:8s} {k:15s} n={v['count']:7d}  p50 {v['p50_us']:7.1f}  "
-                    f"p99 {v['p99_us']:7.1f}  p99.9 {v['p99.9_us']:7.1f}  max {v['max_us']:7.1f} us"
-                )
+        print_table(sp, t, 8)
         print(f"{sp}: ratio to plain {t.get('ratio_to_plain')}; worker {t['worker']}")
     print(f"-> {args.out}")
     return 0
@@ -410,12 +415,7 @@ def main(argv: list[str] | None = None) -> int:
     result["load_average"] = {"start": load_start, "end": loadavg()}
     save_json(result, args.out)
     for name, table in tables:
-        for k, v in table.items():
-            if isinstance(v, dict) and "count" in v:
-                print(
-                    f"{name:12s} {k:15s} n={v['count']:7d}  p50 {v['p50_us']:7.1f}  "
-                    f"p99 {v['p99_us']:7.1f}  p99.9 {v['p99.9_us']:7.1f}  max {v['max_us']:7.1f} us"
-                )
+        print_table(name, table, 12)
     print(f"ratio to plain: {ort.get('ratio_to_plain')}")
     for k, v in floor.items():
         print(f"fixed-work floor {k}: p50 {v['p50_us']}  p99 {v['p99_us']}  max {v['max_us']} us")

@@ -32,6 +32,7 @@ import time
 import numpy as np
 
 from benchmarks._machine import loadavg, machine, save_json
+from hil.view.chromium import CHROME_FLAGS, CHROMEDRIVER, CHROMIUM
 
 #: The SSE client (its own process): reads ``/events`` until stdin closes, then prints
 #: ``frames bytes``.
@@ -108,17 +109,7 @@ class BrowserClient:
     """The page itself in headless Chromium (Debian's, through selenium, the browser test's
     flags), drawing every frame it gets."""
 
-    FLAGS = (
-        "--headless",
-        "--no-sandbox",
-        "--disable-gpu",
-        "--disable-quic",
-        "--no-first-run",
-        "--disable-background-networking",
-        "--disable-component-update",
-        "--disable-sync",
-        "--window-size=1320,1100",
-    )
+    FLAGS = CHROME_FLAGS
 
     def __init__(self, url: str) -> None:
         import tempfile
@@ -127,11 +118,11 @@ class BrowserClient:
         from selenium.webdriver.chrome.service import Service
 
         opts = webdriver.ChromeOptions()
-        opts.binary_location = "/usr/bin/chromium"
+        opts.binary_location = str(CHROMIUM)
         self.profile = tempfile.mkdtemp(prefix="rtctl-view-bench-")
         for flag in (*self.FLAGS, f"--user-data-dir={self.profile}"):
             opts.add_argument(flag)
-        self.drv = webdriver.Chrome(service=Service("/usr/bin/chromedriver"), options=opts)
+        self.drv = webdriver.Chrome(service=Service(str(CHROMEDRIVER)), options=opts)
         self.drv.get(url)
         self.cpu0, self.t0 = self.cpu_s(), time.monotonic()
 

@@ -27,21 +27,11 @@ pytest.importorskip("pybullet")
 pytest.importorskip("can")
 webdriver = pytest.importorskip("selenium.webdriver", reason="selenium (the 'view' extra)")
 
+from hil.view.chromium import CHROME_FLAGS, CHROMEDRIVER, CHROMIUM  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[2]
-CHROMIUM, CHROMEDRIVER = Path("/usr/bin/chromium"), Path("/usr/bin/chromedriver")
 SCREENSHOT = ROOT / "results" / "view_screenshot.png"
 MODEL = ROOT / "models" / "rt-operators.onnx"
-CHROME_FLAGS = (
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--window-size=1320,1100",
-)
 
 pytestmark = [
     pytest.mark.slow,  # 15-25 s: the run's start, Chromium's, a reach in real time

@@ -92,11 +92,14 @@ class TorchPredictor:
 
 KINDS = (
     "plain", "sample", "states", "encode", "decode", "goals", "submit", "reply", "effect",
-    "fallback",
+    "backstop", "fallback",
 )  # fmt: skip
-#: kinds that carry model work (``submit``/``reply``/``effect``/``fallback``: split="worker"'s
-#: hand-over, its reply read, taking effect, and a due step that computed a late one itself)
-WORK = ("states", "encode", "decode", "goals", "submit", "reply", "effect", "fallback")
+#: kinds that carry model work (``submit``/``reply``/``effect``/``backstop``/``fallback``:
+#: split="worker"'s hand-over, its reply read, taking effect, one of the fine split's units run
+#: here because the reply was late, a due step that ran more than one)
+WORK = (
+    "states", "encode", "decode", "goals", "submit", "reply", "effect", "backstop", "fallback",
+)  # fmt: skip
 
 
 def kinds(cfg, steps_since_reset: np.ndarray) -> np.ndarray:

@@ -31,7 +31,8 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 
 from rtctl.errors import ConfigError
-from rtctl.goals import GoalJob, fuse_step, goal_parts, goals_from_prediction, prepare
+from rtctl.fine import PredictionResult, fine_units, run_unit, unit_count
+from rtctl.goals import GoalJob, fuse_step, goals_from_prediction, prepare
 from rtctl.history import HistoryBuffer
 from rtctl.intent import MaxEntPredictor
 
@@ -106,6 +107,13 @@ class MaxEntBelief:
             self.probs = self.maxent.update(x, v_u)
 
 
+#: ``split="worker"``'s default delay, in the fine split's steps
+#: (:attr:`RTBelief.units_per_prediction`): the child has ``WORKER_DELAY_UNITS - 1`` times
+#: the fine split's steps before the backstop
+#: starts (measured: results/bench_step_1000_worker*.json, README "Measured")
+WORKER_DELAY_UNITS = 3
+
+
 class RTBelief:
     """The Robot Trajectron's belief, as a pipeline spread over consecutive control steps.
 
@@ -127,7 +135,6 @@ class RTBelief:
     """
 
     _WORK = ("", "decode", "goals")
-    _WORK_FINE = ("", "encode", "decode", "goals", "encode")
 
     def __init__(self, predictor: Predictor, goals: np.ndarray, cfg: ControllerConfig) -> None:
         self.predictor = predictor
@@ -152,18 +159,18 @@ class RTBelief:
         # the fine split's encoder in two steps, the model states (numpy) and the graph call,
         # where Predictor.encode is exactly those two (a graph without goal inputs)
         self._split_encoder = fine and not getattr(predictor, "goal_input", False)
-        #: steps from the history sample to the step the prediction takes effect on
-        self.pipeline_steps = (
-            1
-            + self._split_encoder
-            + max(self.decode_parts, 1)
-            + goal_parts(cfg.goal.method, cfg.goal_rows)
-            if fine
-            else cfg.decode_parts + 1
+        #: the fine split's units of one prediction (:func:`rtctl.fine.unit_count`)
+        self.units_per_prediction = (
+            unit_count(cfg, self.decode_parts, self._split_encoder) if fine else 0
         )
-        if self.offload and cfg.worker_delay_steps is not None:  # the child's slack, chosen
-            self.pipeline_steps = cfg.worker_delay_steps
+        #: steps from the history sample to the step the prediction takes effect on
+        self.pipeline_steps = self.units_per_prediction if fine else cfg.decode_parts + 1
         spacing = cfg.predict_every * cfg.steps_per_tick
+        if self.offload:  # the child's slack before the backstop, then the backstop's steps
+            d = cfg.worker_delay_steps
+            self.pipeline_steps = (
+                min(WORKER_DELAY_UNITS * self.units_per_prediction, spacing - 1) if d is None else d
+            )
         if fine and self.pipeline_steps >= spacing:
             raise ConfigError(
                 f"ControllerConfig.split={cfg.split!r}: a prediction's "
@@ -198,7 +205,7 @@ class RTBelief:
         self.learned = None
         self._job: DecodeJob | None = None
         self._goal_job: GoalJob | None = None
-        self._states: np.ndarray | None = None
+        self._work_units: Any = None  # the fine split's units in progress (rtctl.fine)
         self._pred: Prediction | None = None
         self.prediction: np.ndarray | None = None
         self.prediction_cov: np.ndarray | None = None
@@ -208,8 +215,8 @@ class RTBelief:
     def set_goals(self, goals: np.ndarray) -> None:
         self.goals = goals
         prepare(goals, self.cfg.goal)
-        if self.offload:  # a prediction in flight was over the old goals: dropped (by ticket)
-            self._stage, self._request, self._reply = 0, None, None
+        if self.fine or self.offload:  # a prediction in flight over the old goals: dropped
+            self._stage, self._request, self._reply, self._work_units = 0, None, None, None
         self._restart()
 
     def _restart(self) -> None:
@@ -262,53 +269,49 @@ class RTBelief:
             self.goals if p.goal_input else None,
         )
 
-    def _step_fine(self, sampled: bool, history: HistoryBuffer) -> None:
-        """The fine split: one bounded unit of the prediction's work per step (class doc)."""
-        cfg, p, stage = self.cfg, self.predictor, self._stage
-        self.work = self._WORK_FINE[stage]
-        if stage == 1 and self._split_encoder:  # the encoder's states, on the step after
-            self._states = p.states(history.positions(), history.inputs() if p.user_input else None)
-            self.work = "states"
-            self._stage = 4
-        elif stage in (1, 4):  # the encoder (its graph call, after the states)
-            if stage == 4:  # Predictor.encode's second half (a graph without goal inputs)
-                assert self._states is not None
-                self._enc, self._states = p.encode_states(self._states[None]), None
-            else:
-                self._encode(history)
-            assert self._enc is not None
-            if self.decode_parts > 1:
-                self._job = p.decode_job(self._enc, cfg.goal_modes, self.decode_parts)
-            self._stage = 2
-        elif stage == 2:  # one GRU chunk per step
-            if self._job is None:
-                assert self._enc is not None
-                self._pred = p.decode(self._enc, cfg.goal_modes)[0]
-            elif (done := self._job.advance()) is not None:
-                self._pred, self._job = done[0], None
-            if self._job is None:
-                assert self._pred is not None
-                self._goal_job = GoalJob(self._pred, self.goals, cfg.goal, cfg.goal_rows)
-                self._stage = 3
-        elif stage == 3:  # goal inference in parts; the last one takes effect
-            assert self._goal_job is not None
-            if (est := self._goal_job.advance()) is not None:
-                self._goal_job = None
-                self._apply(est)
-        if (
+    def _units(self, positions, inputs, goals):
+        """The fine split's units of one prediction (:func:`rtctl.fine.fine_units`)."""
+        return fine_units(
+            self.predictor, positions, inputs, goals, self.cfg, self.decode_parts,
+            self._split_encoder,
+        )  # fmt: skip
+
+    def _due_now(self, sampled: bool, history: HistoryBuffer) -> bool:
+        """A prediction starts from this step's history sample."""
+        return (
             sampled
-            and (history.samples - 1) % cfg.predict_every == 0
+            and (history.samples - 1) % self.cfg.predict_every == 0
             and history.ready
-            and stage == 0
-        ):
+            and self._stage == 0
+        )
+
+    def _step_fine(self, sampled: bool, history: HistoryBuffer) -> None:
+        """The fine split: one unit of the prediction's work per step (:mod:`rtctl.fine`),
+        from the step after the history sample; the last one takes effect."""
+        self.work = ""
+        if self._stage == 1:
+            if self._work_units is None:  # the step after the sample: the history is its
+                p = self.predictor
+                self._work_units = self._units(
+                    history.positions(), history.inputs() if p.user_input else None, self.goals
+                )
+            self.work, res = run_unit(self._work_units)
+            if res is not None:
+                self._work_units = None
+                self._take_result(res)
+        if self._due_now(sampled, history):
             self._stage = 1
 
     def _step_worker(self, sampled: bool, history: HistoryBuffer) -> None:
-        """``split="worker"``: hand the prediction over on the step after its history sample
-        (the sample step already carries the sample and the filter's motion update), read the
-        reply on the step before it is due and apply it on the fine split's step
-        (``pipeline_steps`` after the sample; class and :mod:`rtctl.offload` docs)."""
+        """``split="worker"``: hand the prediction over on the step after its history sample,
+        apply the child's reply ``pipeline_steps`` after the sample; where the reply is not
+        back :attr:`units_per_prediction` steps before that, run the fine split's units here,
+        one per step, the last on the due step (the backstop; dropped when the reply comes
+        first).
+        The outputs are the same either way (:mod:`rtctl.offload`)."""
         self.work = ""
+        w = self.worker
+        assert w is not None
         if self._stage == 2:  # the hand-over, one step after the sample
             p = self.predictor
             self._request = (
@@ -317,42 +320,44 @@ class RTBelief:
                 self.goals,
             )
             self._ticket += 1
-            assert self.worker is not None
-            self.worker.submit(self._ticket, *self._request)
+            w.submit(self._ticket, *self._request)
             self.work = "submit"
             self._due = self.pipeline_steps - 1
             self._stage = 1
         elif self._stage == 1:
             self._due -= 1
-            assert self.worker is not None
-            if self._due == 1:  # read the reply a step early, if it is back: two lighter steps
-                self._reply = self.worker.take(self._ticket, 0.0, count_late=False)
-                self.work = "reply" if self._reply is not None else ""
-            elif self._due == 0:
-                req, self._request = self._request, None
-                assert req is not None
-                res, self._reply = self._reply, None
-                if res is None:
-                    res = self.worker.take(self._ticket, self.cfg.worker_wait_s)
-                self.work = "effect"
-                if res is None:  # late or lost: the same computation here
-                    from rtctl.offload import fine_prediction
-
-                    pos, inp, goals = req
-                    res = fine_prediction(
-                        self.predictor, pos, inp, goals, self.cfg, self.decode_parts,
-                        self._split_encoder,
-                    )  # fmt: skip
-                    self.work = "fallback"
-                self._pred, self._enc = None, None
-                self._take(res.estimate, res.goal_probs, res.most_likely, res.most_likely_cov)
-        if (
-            sampled
-            and (history.samples - 1) % self.cfg.predict_every == 0
-            and history.ready
-            and self._stage == 0
-        ):
+            if self._reply is None:
+                starting = self._work_units is None and self._due < self.units_per_prediction
+                if starting:  # not back in time? counted, after the configured wait
+                    self._reply = w.take(self._ticket, self.cfg.worker_wait_s)
+                elif self._work_units is not None or self._due <= 1:  # a look, no system call
+                    self._reply = w.take(self._ticket, 0.0, count_late=False)
+                if self._reply is not None:  # back: a backstop running is dropped
+                    self.work, self._work_units = "reply", None
+                elif starting:  # the backstop, from here to the due step
+                    assert self._request is not None
+                    self._work_units = self._units(*self._request)
+            if self._work_units is not None:  # a backstop unit (all that remain: due step)
+                res = None
+                while res is None:
+                    kind, res = run_unit(self._work_units)
+                    self.work = "backstop" if self.work != "backstop" else "fallback"
+                    if self._due > 0:
+                        break
+                if res is not None:
+                    self._reply, self._work_units = res, None
+            if self._due == 0:
+                res, self._reply, self._request = self._reply, None, None
+                assert res is not None
+                if self.work not in ("backstop", "fallback"):
+                    self.work = "effect"
+                self._take_result(res)
+        if self._due_now(sampled, history):
             self._stage = 2
+
+    def _take_result(self, res: PredictionResult) -> None:
+        self._pred, self._enc = None, None
+        self._take(res.estimate, res.goal_probs, res.most_likely, res.most_likely_cov)
 
     def _take_effect(self) -> None:
         assert self._pred is not None

@@ -107,21 +107,24 @@ class ControllerConfig:
             ``"auto"`` (default): ``"fine"`` at ``rate_hz >= 500`` (200 steps between two
             predictions at 1 kHz), else ``"coarse"`` (the 250 Hz pipeline, unchanged);
             ``"worker"``: the fine split's work in a child process (:mod:`rtctl.offload`), its
-            result taking effect on the fine split's step (bit-identical outputs); the
-            control thread only hands the history over and reads the reply.
+            result taking effect ``worker_delay_steps`` after the sample; the control thread
+            hands the history over and reads the reply, and where the reply is late runs the
+            fine split's units itself, one per step (the backstop; the same outputs).
         goal_rows: rows of the goal map's 100 x 100 grid computed per step in the fine split.
-        worker_wait_s: ``split="worker"``: how long [s] the due step waits for a late reply
-            before it computes the prediction itself (same values, one slow step).
+        worker_wait_s: ``split="worker"``: how long [s] the step that would start the
+            backstop first waits for the reply (default 0: none; tests wait so that every
+            reply comes from the child).
         worker_nice: ``split="worker"``: how the child yields to the control loop where they
             share a core: ``"idle"`` (default; Linux's ``SCHED_IDLE``: it runs only on a core
-            nothing else wants, so a busy machine makes its replies late, computed on the step)
+            nothing else wants, so a busy machine makes its replies late: backstopped)
             or a niceness increment 0..19.
         worker_cpus: ``split="worker"``: the CPUs the child may run on (None: any), e.g. the
             cores your control thread is not pinned to.
         worker_delay_steps: ``split="worker"``: steps from the history sample to the step its
-            prediction takes effect on (None: the fine split's, so the outputs are the fine
-            split's bit for bit); more gives the child more slack before a late reply must be
-            computed in the step, at the cost of a staler prediction (still deterministic).
+            prediction takes effect on (None: :data:`rtctl.belief.WORKER_DELAY_UNITS` times
+            the fine split's steps, at most the steps between two predictions less one; the
+            fine split's own count gives its outputs bit for bit). More gives the child more
+            slack before the backstop, at the cost of a staler prediction; deterministic.
     """
 
     rate_hz: float = 250.0
@@ -149,7 +152,7 @@ class ControllerConfig:
     belief_filter: BeliefFilterConfig = field(default_factory=BeliefFilterConfig)
     split: str = "auto"
     goal_rows: int = 10
-    worker_wait_s: float = 0.002
+    worker_wait_s: float = 0.0
     worker_nice: int | str = "idle"
     worker_cpus: tuple[int, ...] | None = None
     worker_delay_steps: int | None = None

@@ -1,30 +1,31 @@
 """The RT belief's prediction in a child process, so that no control step carries model work.
 
-``ControllerConfig(split="worker")``: on the step that adds a history sample due for a
+``ControllerConfig(split="worker")``: on the step after a history sample due for a
 prediction, the control thread hands the history, the operator's inputs and the goals to a
 child process (:class:`PredictionWorker`, one per controller) and goes on; the child runs the
-fine split's computation (:func:`fine_prediction`: the encoder, the decoder's GRU chunks,
-:class:`rtctl.goals.GoalJob`'s parts, in the same order with the same arguments) and sends the
-result back. The result takes effect on the step the fine split's would,
-``RTBelief.pipeline_steps`` after the sample, whatever the child's timing, so the controller's
-output is bit-identical to ``split="fine"`` (tested) and a seed still gives the same run.
+fine split's units (:func:`rtctl.fine.fine_prediction`) and writes the result back. It takes
+effect ``RTBelief.pipeline_steps`` after the sample (``worker_delay_steps``; by default
+:data:`rtctl.belief.WORKER_DELAY_UNITS` times the fine split's steps), whatever the child's
+timing.
 
-The due step reads the reply if it is there. When it is not back yet, the step waits for it up
-to ``ControllerConfig.worker_wait_s``; then (a child that is late, or one that died: its pipe
-closes) the step runs :func:`fine_prediction` itself, which gives the same values at the cost
-of one slow step (counted in :attr:`PredictionWorker.late` and ``lost``; a lost child is not
-restarted, every later prediction runs on the control thread as in ``split="coarse"`` but in
-one step). The reply of a late prediction is dropped when the next one is read (by ticket).
+The backstop: when the reply is not back the fine split's step count before it is due, the
+control thread runs the same units itself, one per step, the last on the due step (the fine
+split's per-step share, never a whole prediction in one step), and drops them if the reply
+comes first. The units are the same calls with the same arguments in the same order, so the
+outputs are the same bits wherever the work ran (tested); a seed still gives the same run.
+With ``worker_delay_steps`` equal to the fine split's steps the outputs are the fine split's
+bit for bit. A child that died (counted in :attr:`PredictionWorker.lost`) is not restarted:
+every later prediction runs as the backstop. :attr:`PredictionWorker.late` counts backstops.
 
-Costs on the control thread: one pickled request of ~1 kB on the sample step, one pickled
-reply read on the due step (``benchmarks.bench_step --split worker``). Starting the child
-takes about a second: a fresh interpreter (``python -m rtctl.offload``, never a ``fork`` of a
-process that may hold onnxruntime's threads, and not :mod:`multiprocessing`'s ``spawn``, which
-re-imports the embedding program's main module) importing numpy and onnxruntime. It runs in
-its own session (a Ctrl-C meant for the control program does not reach it) and exits when the
-controller's end of its pipe closes, also when the control program is killed.
-:meth:`PredictionWorker.close` (or :meth:`rtctl.Controller.close`) stops it; so does garbage
-collection and interpreter exit.
+Costs on the control thread: the request (~1 kB) written to a shared-memory mailbox on the
+hand-over step, the reply read on the step before it is due (``benchmarks.bench_step
+--compare worker``). Starting the child takes about a second: a fresh interpreter (``python -m
+rtctl.offload``, never a ``fork`` of a process that may hold onnxruntime's threads, and not
+:mod:`multiprocessing`'s ``spawn``, which re-imports the embedding program's main module)
+importing numpy and onnxruntime. It runs in its own session (a Ctrl-C meant for the control
+program does not reach it) and exits when the controller's end of its pipe closes, also when
+the control program is killed. :meth:`PredictionWorker.close` (or
+:meth:`rtctl.Controller.close`) stops it; so does garbage collection and interpreter exit.
 """
 
 from __future__ import annotations
@@ -37,7 +38,6 @@ import sys
 import time
 import weakref
 import zlib
-from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
@@ -45,71 +45,14 @@ from typing import Any
 import numpy as np
 
 from rtctl.errors import ConfigError
-from rtctl.goals import GoalEstimate, GoalJob, prepare
+from rtctl.fine import PredictionResult, fine_prediction
+from rtctl.goals import GoalEstimate, prepare
 
 #: How long the child may take to start and load the model [s].
 START_TIMEOUT_S = 60.0
 #: How often the child looks for a request [s] (a prediction's result is due
 #: ``RTBelief.pipeline_steps`` steps after its request: 18 ms at 1 kHz).
 POLL_S = 0.0005
-
-
-@dataclass(frozen=True)
-class PredictionResult:
-    """One prediction's outputs, as :meth:`rtctl.belief.RTBelief` applies them.
-
-    Attributes:
-        estimate: the goal map (:class:`rtctl.goals.GoalEstimate`).
-        goal_probs: ``(1, G')`` a goal-aware model's posterior (``Encoding.goal_probs``) or None.
-        most_likely: ``(decode_steps, 3)`` [m] the most-likely mode's decoded means, all steps;
-        most_likely_cov: ``(decode_steps, 3, 3)`` [m^2] their covariances.
-    """
-
-    estimate: GoalEstimate
-    goal_probs: np.ndarray | None
-    most_likely: np.ndarray
-    most_likely_cov: np.ndarray
-
-
-def fine_prediction(
-    predictor,
-    positions: np.ndarray,
-    inputs: np.ndarray | None,
-    goals: np.ndarray,
-    cfg,
-    decode_parts: int,
-    split_encoder: bool,
-) -> PredictionResult:
-    """The fine split's work for one prediction, in one call (``RTBelief._step_fine`` step by
-    step: the same calls with the same arguments in the same order, so the same bits).
-
-    Args:
-        predictor: a :class:`rtctl.Predictor`.
-        positions: ``(H, 3)`` [m] the history; ``inputs``: ``(H, C)`` its input frames (None
-            for a model without the input); ``goals``: ``(G, 3)`` [m].
-        cfg: the :class:`rtctl.ControllerConfig` (``goal_modes``, ``goal``, ``goal_rows``).
-        decode_parts: the fine split's decoder parts; ``split_encoder``: its encoder in two
-            calls (a model without goal inputs).
-    """
-    p = predictor
-    if split_encoder:
-        enc = p.encode_states(p.states(positions, inputs if p.user_input else None)[None])
-    else:
-        enc = p.encode(positions, inputs if p.user_input else None, goals if p.goal_input else None)
-    if decode_parts > 1:
-        job = p.decode_job(enc, cfg.goal_modes, decode_parts)
-        while (done := job.advance()) is None:
-            pass
-        pred = done[0]
-    else:
-        pred = p.decode(enc, cfg.goal_modes)[0]
-    goal_job = GoalJob(pred, goals, cfg.goal, cfg.goal_rows)
-    while (est := goal_job.advance()) is None:
-        pass
-    best = int(np.flatnonzero(pred.mode_index == pred.best_mode)[0])
-    return PredictionResult(
-        est, enc.goal_probs, pred.extended_means[best], pred.extended_covs[best]
-    )
 
 
 #: :class:`rtctl.goals.GoalEstimate`'s array fields in :func:`_pack`'s order (``none`` is a
@@ -381,11 +324,12 @@ class PredictionWorker:
 
     def take(self, ticket: int, wait_s: float, count_late: bool = True) -> PredictionResult | None:
         """The reply to ``ticket``, waiting up to ``wait_s`` [s] for it; ``None`` when it is
-        not back by then (counted in :attr:`late` with ``count_late``) or the child is gone."""
+        not back by then (counted in :attr:`late` with ``count_late``) or the child is gone.
+        A look without a wait and without ``count_late`` makes no system call."""
         if not self.alive:
             return None
         res = self._box.get_reply(ticket)
-        if res is not None:
+        if res is not None or not (count_late or wait_s > 0):
             return res
         if self._proc.poll() is not None:
             self.lost = True

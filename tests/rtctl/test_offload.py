@@ -21,8 +21,19 @@ from rtctl.limits import Q_READY
 OPERATORS_ONNX = Path(__file__).resolve().parents[2] / "models" / "rt-operators.onnx"
 
 
-def _drive(ctl: Controller, steps: int, kill_at: int | None = None) -> list[tuple]:
-    """Seeded six-button presses on pure kinematics; every step's command and belief."""
+def _drive(
+    ctl: Controller,
+    steps: int,
+    kill_at: int | None = None,
+    kinds: list | None = None,
+    hooks: dict | None = None,
+    paced_from: int | None = None,
+) -> list[tuple]:
+    """Seeded six-button presses on pure kinematics; every step's command and belief (and,
+    into ``kinds``, what each step did of the model work). ``hooks``: ``{step: callable}``
+    called before that step; ``paced_from``: a 1 ms sleep after each step from that one on."""
+    import time
+
     rng = np.random.default_rng(3)
     q, dq = np.array(Q_READY, float), np.zeros(7)
     b = np.array([1, 0, -1])
@@ -32,7 +43,13 @@ def _drive(ctl: Controller, steps: int, kill_at: int | None = None) -> list[tupl
             b = np.where(rng.random(3) < 0.7, np.array([1, 0, -1]), rng.integers(-1, 2, 3))
         if i == kill_at:
             ctl.belief.worker.kill()
+        if hooks and i in hooks:
+            hooks[i]()
         o = ctl.step(q, dq, b)
+        if kinds is not None:
+            kinds.append(ctl.belief.work)
+        if paced_from is not None and i >= paced_from:
+            time.sleep(0.001)
         dq = o.joint_velocity
         q = q + dq * ctl.dt
         gp = None if o.goal_probs is None else o.goal_probs.tobytes()
@@ -58,11 +75,17 @@ def model(request, rt_onnx):
     return rt_onnx
 
 
+def _fine(model) -> tuple[list, int]:
+    """The fine split's outputs over 1500 steps and its steps per prediction."""
+    ctl = Controller(_cfg(model, "fine"))
+    return _drive(ctl, 1500), ctl.belief.inner.pipeline_steps
+
+
 def test_the_worker_gives_the_fine_split_bit_for_bit(model):
-    """With a wait long enough that every reply comes from the child, every step's command,
-    belief and prediction equal the fine split's, byte for byte."""
-    fine = _drive(Controller(_cfg(model, "fine")), 1500)
-    with Controller(_cfg(model, "worker", worker_wait_s=10.0)) as ctl:
+    """With the fine split's delay and a wait long enough that every reply comes from the
+    child, every step's command, belief and prediction equal the fine split's, byte for byte."""
+    fine, steps = _fine(model)
+    with Controller(_cfg(model, "worker", worker_wait_s=10.0, worker_delay_steps=steps)) as ctl:
         late0 = ctl.belief.worker.late
         worker = _drive(ctl, 1500)
         w = ctl.belief.worker
@@ -74,20 +97,55 @@ def test_the_worker_gives_the_fine_split_bit_for_bit(model):
 def test_a_killed_worker_changes_nothing_but_where_it_runs(model):
     """The child dies mid-run: the due steps compute the prediction themselves; the outputs
     stay the fine split's, and the loss is reported, never raised."""
-    fine = _drive(Controller(_cfg(model, "fine")), 1500)
-    with Controller(_cfg(model, "worker", worker_wait_s=10.0)) as ctl:
+    fine, steps = _fine(model)
+    with Controller(_cfg(model, "worker", worker_wait_s=10.0, worker_delay_steps=steps)) as ctl:
         out = _drive(ctl, 1500, kill_at=700)
         assert ctl.belief.worker.lost and not ctl.belief.worker.alive
     assert out == fine
 
 
-def test_a_late_reply_is_computed_on_the_step_and_counted(model):
-    """``worker_wait_s=0`` on back-to-back steps (far faster than 1 kHz): replies are late
-    whenever the child is slower than the loop; outputs are still the fine split's."""
-    fine = _drive(Controller(_cfg(model, "fine")), 800)
-    with Controller(_cfg(model, "worker", worker_wait_s=0.0)) as ctl:
-        out = _drive(ctl, 800)
+def test_a_late_reply_is_backstopped_and_counted(model):
+    """No wait, on back-to-back steps (far faster than 1 kHz): replies are late whenever the
+    child is slower than the loop, and the loop runs the units itself; outputs are still the
+    fine split's."""
+    fine, steps = _fine(model)
+    with Controller(_cfg(model, "worker", worker_delay_steps=steps)) as ctl:
+        out = _drive(ctl, 1500)
     assert out == fine
+
+
+def test_a_stalled_child_is_backstopped_one_unit_per_step(model):
+    """The child stopped (SIGSTOP, as a host that takes its core): at the default delay the loop
+    runs the fine split's units itself, one per step and never more, the last on the due step;
+    once the child runs again its replies are used. Every step's output is the same as with a
+    child that is always on time."""
+    import os
+    import signal
+
+    with Controller(_cfg(model, "worker", worker_wait_s=10.0)) as ctl:
+        rt = ctl.belief.inner
+        assert rt.pipeline_steps == min(3 * rt.units_per_prediction, 199)
+        on_time = _drive(ctl, 1500)
+        assert ctl.belief.worker.late == 0
+    with Controller(_cfg(model, "worker")) as ctl:
+        pid, kinds = ctl.belief.worker._proc.pid, []
+        os.kill(pid, signal.SIGSTOP)
+        late = [-ctl.belief.worker.late]  # the warm-up's steps count too
+        try:
+            hooks = {
+                900: lambda: (
+                    late.append(late[0] + ctl.belief.worker.late),
+                    os.kill(pid, signal.SIGCONT),
+                )
+            }
+            out = _drive(ctl, 1500, kinds=kinds, hooks=hooks, paced_from=900)
+        finally:
+            os.kill(pid, signal.SIGCONT)
+        assert ctl.belief.worker.alive
+    assert out == on_time
+    assert late[1] >= 4 and kinds[:900].count("backstop") == late[1] * rt.units_per_prediction
+    assert "fallback" not in kinds  # never more than one unit on a step
+    assert "reply" in kinds[900:]  # the child's own replies again
 
 
 def test_take_gives_up_after_its_wait(rt_onnx):
@@ -194,10 +252,11 @@ def test_worker_config_is_checked(rt_onnx):
             _cfg(rt_onnx, "worker", worker_cpus=bad)
 
 
-def test_new_goals_drop_the_prediction_in_flight(rt_onnx):
-    """``set_goals`` while a prediction is in flight: its reply (over the old goals) is never
+@pytest.mark.parametrize("split", ["worker", "fine"])
+def test_new_goals_drop_the_prediction_in_flight(rt_onnx, split):
+    """``set_goals`` while a prediction is in flight: its result (over the old goals) is never
     applied; the belief goes on over the new goals."""
-    with Controller(_cfg(rt_onnx, "worker", worker_wait_s=10.0)) as ctl:
+    with Controller(_cfg(rt_onnx, split, worker_wait_s=10.0)) as ctl:
         rt = ctl.belief.inner
         q, dq = np.array(Q_READY, float), np.zeros(7)
         changed = False
@@ -248,6 +307,7 @@ def test_a_longer_worker_delay_is_deterministic_and_exactly_that_much_later(rt_o
     outputs, and a prediction takes effect that many steps after its sample."""
     fine = Controller(_cfg(rt_onnx, "fine"))
     k_fine, p_fine = _first_effect(fine, 600), fine.belief.inner.pipeline_steps
+    assert p_fine < 60
     with Controller(_cfg(rt_onnx, "worker", worker_delay_steps=60, worker_wait_s=10.0)) as ctl:
         assert _first_effect(ctl, 600) - k_fine == 60 - p_fine
         ctl.reset(np.array(Q_READY, float))

@@ -1,0 +1,116 @@
+"""One RT prediction as the fine split's bounded units of work, in one place.
+
+``ControllerConfig(split="fine")`` runs one unit per control step; ``split="worker"`` runs
+them all in a child process (:mod:`rtctl.offload`) and, when the child's reply is late, runs
+them on the control thread again, one per step (the backstop). Both drive the same generator,
+:func:`fine_units`, so each makes the same onnxruntime and numpy calls with the same arguments
+in the same order: the same bits wherever the work ran.
+
+Units, for a graph without goal inputs: the encoder's model states (numpy), the encoder's graph
+call, then one GRU chunk per unit (the first with the decoder's start, the last with its output
+heads, :meth:`rtctl.Predictor.decode_job`), then :class:`rtctl.goals.GoalJob`'s parts; a graph
+with goal inputs runs its encoder as one unit (its states and goals in one call).
+:func:`unit_count` says how many there are.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Generator
+from dataclasses import dataclass
+
+import numpy as np
+
+from rtctl.goals import GoalEstimate, GoalJob, goal_parts
+
+
+@dataclass(frozen=True)
+class PredictionResult:
+    """One prediction's outputs, as :meth:`rtctl.belief.RTBelief` applies them.
+
+    Attributes:
+        estimate: the goal map (:class:`rtctl.goals.GoalEstimate`).
+        goal_probs: ``(1, G')`` a goal-aware model's posterior (``Encoding.goal_probs``) or None.
+        most_likely: ``(decode_steps, 3)`` [m] the most-likely mode's decoded means, all steps;
+        most_likely_cov: ``(decode_steps, 3, 3)`` [m^2] their covariances.
+    """
+
+    estimate: GoalEstimate
+    goal_probs: np.ndarray | None
+    most_likely: np.ndarray
+    most_likely_cov: np.ndarray
+
+
+def unit_count(cfg, decode_parts: int, split_encoder: bool) -> int:
+    """How many units :func:`fine_units` runs (the fine split's steps after the sample)."""
+    return 1 + split_encoder + max(decode_parts, 1) + goal_parts(cfg.goal.method, cfg.goal_rows)
+
+
+def fine_units(
+    predictor,
+    positions: np.ndarray,
+    inputs: np.ndarray | None,
+    goals: np.ndarray,
+    cfg,
+    decode_parts: int,
+    split_encoder: bool,
+) -> Generator[str, None, PredictionResult]:
+    """The units of one prediction: each ``next()`` runs one and yields its kind (``"states"``,
+    ``"encode"``, ``"decode"``, ``"goals"``); the last one returns the
+    :class:`PredictionResult` (``StopIteration.value``; :func:`run_unit` unwraps it).
+
+    Args:
+        predictor: a :class:`rtctl.Predictor`.
+        positions: ``(H, 3)`` [m] the history; ``inputs``: ``(H, C)`` its input frames (None
+            for a model without the input); ``goals``: ``(G, 3)`` [m]. Read, never written.
+        cfg: the :class:`rtctl.ControllerConfig` (``goal_modes``, ``goal``, ``goal_rows``).
+        decode_parts: the decoder's parts (:attr:`rtctl.belief.RTBelief.decode_parts`);
+            ``split_encoder``: the encoder in two units (a model without goal inputs).
+    """
+    p = predictor
+    inp = inputs if p.user_input else None
+    if split_encoder:
+        states = p.states(positions, inp)
+        yield "states"
+        enc = p.encode_states(states[None])
+    else:
+        enc = p.encode(positions, inp, goals if p.goal_input else None)
+    job = p.decode_job(enc, cfg.goal_modes, decode_parts) if decode_parts > 1 else None
+    yield "encode"
+    if job is None:
+        pred = p.decode(enc, cfg.goal_modes)[0]
+    else:
+        while (done := job.advance()) is None:
+            yield "decode"
+        pred = done[0]
+    goal_job = GoalJob(pred, goals, cfg.goal, cfg.goal_rows)
+    yield "decode"
+    while (est := goal_job.advance()) is None:
+        yield "goals"
+    best = int(np.flatnonzero(pred.mode_index == pred.best_mode)[0])
+    return PredictionResult(
+        est, enc.goal_probs, pred.extended_means[best], pred.extended_covs[best]
+    )
+
+
+def run_unit(units: Generator[str, None, PredictionResult]) -> tuple[str, PredictionResult | None]:
+    """Run the next unit: ``(kind, None)``, or ``("goals", result)`` for the last one."""
+    try:
+        return next(units), None
+    except StopIteration as stop:
+        return "goals", stop.value
+
+
+def fine_prediction(
+    predictor,
+    positions: np.ndarray,
+    inputs: np.ndarray | None,
+    goals: np.ndarray,
+    cfg,
+    decode_parts: int,
+    split_encoder: bool,
+) -> PredictionResult:
+    """All of :func:`fine_units` in one call (the child's work; arguments as there)."""
+    units = fine_units(predictor, positions, inputs, goals, cfg, decode_parts, split_encoder)
+    while (res := run_unit(units)[1]) is None:
+        pass
+    return res

@@ -12,9 +12,10 @@ with the coarse split also the states and that tick's history sample);
 ``decode`` (one decoder part); ``goals`` (goal inference or, with the fine split, one of its
 parts; the last takes effect). Reported per kind: count, p50 / p99 / p99.9 / max [us] of
 ``StepOutput.compute_us``; with ``--split worker`` (the work in a child process): ``submit``
-(the sample step that hands it over), ``reply`` (the step before it is due, which reads the
-reply), ``effect`` (the step it takes effect on),
-``fallback`` (a due step whose reply was late, computed on the step); ``prediction_tick`` =
+(the step after the sample, which hands it over), ``reply`` (the step that copies and checks
+the reply), ``unpack`` (the next, which unpacks it), ``effect`` (the step it takes effect on),
+``backstop`` (one of the fine split's units run here because the reply was late),
+``fallback`` (a due step that ran more than one unit); ``prediction_tick`` =
 all steps that carry model work, ``work`` = those and the history samples;
 ``ratio_to_plain``: their p99 and p99.9 over the plain step's.
 Beside them, from the same run, the fixed-work floor of :mod:`benchmarks.latency_floor` (the
@@ -91,14 +92,15 @@ class TorchPredictor:
 
 
 KINDS = (
-    "plain", "sample", "states", "encode", "decode", "goals", "submit", "reply", "effect",
-    "backstop", "fallback",
+    "plain", "sample", "states", "encode", "decode", "goals", "submit", "reply", "unpack",
+    "effect", "backstop", "fallback",
 )  # fmt: skip
-#: kinds that carry model work (``submit``/``reply``/``effect``/``backstop``/``fallback``:
-#: split="worker"'s hand-over, its reply read, taking effect, one of the fine split's units run
-#: here because the reply was late, a due step that ran more than one)
+#: kinds that carry model work (``submit``/``reply``/``unpack``/``effect``/``backstop``/
+#: ``fallback``: split="worker"'s hand-over, its reply read, unpacked, taking effect, one of
+#: the fine split's units run here because the reply was late, a due step that ran more)
 WORK = (
-    "states", "encode", "decode", "goals", "submit", "reply", "effect", "backstop", "fallback",
+    "states", "encode", "decode", "goals", "submit", "reply", "unpack", "effect", "backstop",
+    "fallback",
 )  # fmt: skip
 
 

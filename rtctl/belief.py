@@ -189,7 +189,6 @@ class RTBelief:
         #: computation when the child's reply is not back
         self._request: tuple | None = None
         self._due = 0  # steps until the in-flight prediction is due (split="worker")
-        self._reply: Any = None  # its reply (rtctl.offload.PredictionResult), read the step before
         self.reset(np.zeros(3), goals)
 
     def close(self) -> None:
@@ -200,7 +199,9 @@ class RTBelief:
     def reset(self, x0: np.ndarray, goals: np.ndarray) -> None:
         self.goals = goals
         self._stage = 0
-        self._request = self._reply = None  # an in-flight reply is dropped by its ticket
+        self._request = None  # an in-flight reply is dropped by its ticket
+        self._raw: np.ndarray | None = None  # split="worker": the reply read, not unpacked
+        self._staged: tuple | None = None  # ... unpacked, to take effect on the due step
         self._enc: Encoding | None = None
         self.learned = None
         self._job: DecodeJob | None = None
@@ -216,7 +217,8 @@ class RTBelief:
         self.goals = goals
         prepare(goals, self.cfg.goal)
         if self.fine or self.offload:  # a prediction in flight over the old goals: dropped
-            self._stage, self._request, self._reply, self._work_units = 0, None, None, None
+            self._stage, self._request, self._work_units = 0, None, None
+            self._raw = self._staged = None
         self._restart()
 
     def _restart(self) -> None:
@@ -326,38 +328,58 @@ class RTBelief:
             self._stage = 1
         elif self._stage == 1:
             self._due -= 1
-            if self._reply is None:
-                starting = self._work_units is None and self._due < self.units_per_prediction
-                if starting:  # not back in time? counted, after the configured wait
-                    self._reply = w.take(self._ticket, self.cfg.worker_wait_s)
-                elif self._work_units is not None or self._due <= 1:  # a look, no system call
-                    self._reply = w.take(self._ticket, 0.0, count_late=False)
-                if self._reply is not None:  # back: a backstop running is dropped
-                    self.work, self._work_units = "reply", None
-                elif starting:  # the backstop, from here to the due step
-                    assert self._request is not None
-                    self._work_units = self._units(*self._request)
-            if self._work_units is not None:  # a backstop unit (all that remain: due step)
-                res = None
-                while res is None:
-                    kind, res = run_unit(self._work_units)
-                    self.work = "backstop" if self.work != "backstop" else "fallback"
-                    if self._due > 0:
-                        break
-                if res is not None:
-                    self._reply, self._work_units = res, None
-            if self._due == 0:
-                res, self._reply, self._request = self._reply, None, None
-                assert res is not None
-                if self.work not in ("backstop", "fallback"):
-                    self.work = "effect"
-                self._take_result(res)
+            self._worker_step(w)
         if self._due_now(sampled, history):
             self._stage = 2
+
+    def _worker_step(self, w) -> None:
+        """A step of ``split="worker"`` between the hand-over and the due step. The reply is
+        looked for when the backstop would start (``units_per_prediction`` steps before the
+        due step) and on the backstop's steps; read (a checked copy) on one step, unpacked
+        with what taking effect will set on the next, applied on the due step: three light
+        steps (kinds ``reply``, ``unpack``, ``effect``)."""
+        from rtctl.offload import unpack
+
+        if self._raw is not None and self._staged is None and self._due > 0:
+            self._staged, self._raw = self._staged_effect(unpack(self._raw)), None
+            self.work = "unpack"
+        elif self._raw is None and self._staged is None:
+            starting = self._work_units is None and self._due < self.units_per_prediction
+            raw = None
+            if starting:  # not back in time? counted, after the configured wait
+                raw = w.take_raw(self._ticket, self.cfg.worker_wait_s)
+            elif self._work_units is not None and self._due >= 2:  # a look, no system call
+                raw = w.take_raw(self._ticket, 0.0, count_late=False)
+            if raw is not None:  # back: a backstop running is dropped
+                self._raw, self._work_units, self.work = raw, None, "reply"
+            elif starting:  # the backstop, from here to the due step
+                assert self._request is not None
+                self._work_units = self._units(*self._request)
+        if self._work_units is not None:  # a backstop unit (all that remain: due step)
+            res = None
+            while res is None:
+                kind, res = run_unit(self._work_units)
+                self.work = "backstop" if self.work != "backstop" else "fallback"
+                if self._due > 0:
+                    break
+            if res is not None:
+                self._staged, self._work_units = self._staged_effect(res), None
+        if self._due == 0:
+            if self._staged is None:  # read on the step before (a delay this short)
+                assert self._raw is not None
+                self._staged = self._staged_effect(unpack(self._raw))
+            staged, self._staged, self._raw, self._request = self._staged, None, None, None
+            if self.work not in ("backstop", "fallback"):
+                self.work = "effect"
+            self._commit(staged)
 
     def _take_result(self, res: PredictionResult) -> None:
         self._pred, self._enc = None, None
         self._take(res.estimate, res.goal_probs, res.most_likely, res.most_likely_cov)
+
+    def _staged_effect(self, res: PredictionResult) -> tuple:
+        """What taking effect will set, computed from ``res`` ahead of the due step."""
+        return self._staged_take(res.estimate, res.goal_probs, res.most_likely, res.most_likely_cov)
 
     def _take_effect(self) -> None:
         assert self._pred is not None
@@ -375,22 +397,30 @@ class RTBelief:
         """A prediction takes effect: its goal map ``est``, a goal-aware model's posterior
         ``gp`` (``(1, G')`` or None), the most-likely mode's means ``ml (decode_steps, 3)`` [m]
         and covariances ``covs (decode_steps, 3, 3)`` [m^2]."""
+        self._commit(self._staged_take(est, gp, ml, covs))
+
+    def _staged_take(self, est: GoalEstimate, gp, ml: np.ndarray, covs: np.ndarray) -> tuple:
+        """:meth:`_take`'s values, computed (nothing set): the fusion reads ``_log_b``, which
+        only a prediction taking effect changes, and one prediction is in flight at a time."""
         cfg = self.cfg
-        self.estimate, self.effects = est, self.effects + 1
         # a goal-aware model's own posterior over the goals, of the same prediction's encoding
-        self.learned = None if gp is None else np.asarray(gp[0, : len(self.goals)], np.float64)
+        learned = None if gp is None else np.asarray(gp[0, : len(self.goals)], np.float64)
+        log_b = self._log_b
         if len(self.goals) == 1:
-            self.probs = np.ones(1)
+            probs = np.ones(1)
         elif cfg.goal_fusion is None:
-            self.probs = est.probs
+            probs = est.probs
         else:
-            self._log_b, self.probs = fuse_step(self._log_b, est.probs, cfg.goal_fusion)
+            log_b, probs = fuse_step(self._log_b, est.probs, cfg.goal_fusion)
         below = np.flatnonzero(ml[:, 2] <= cfg.goal.plane_height)
         n = int(below[0]) + 1 if below.size else len(ml)
-        self.prediction = ml[:n].copy()
-        # a view of the decoder's fresh output (never written again): no copy on the step
-        self.prediction_cov = covs[:n]
-        self.n_pred = n
+        # the covariances: a view of the decoder's fresh output (never written again)
+        return est, learned, log_b, probs, ml[:n].copy(), covs[:n], n
+
+    def _commit(self, staged: tuple) -> None:
+        est, self.learned, self._log_b, self.probs, pred, cov, n = staged
+        self.estimate, self.effects = est, self.effects + 1
+        self.prediction, self.prediction_cov, self.n_pred = pred, cov, n
         self._stage = 0
 
 

@@ -93,58 +93,108 @@ class BeliefFilterConfig:
             raise ConfigError(f"BeliefFilterConfig.repeat={self.repeat}; expected 0 <= r <= 1")
 
 
-def predict(b: np.ndarray, h: float) -> np.ndarray:
-    """The hazard's prediction step: ``(1 - h) b + h (1 - b) / (G - 1)`` (a lone goal: ``b``)."""
-    G = b.shape[-1]
+# The arithmetic is on (G,) vectors of a few goals, where numpy's per-call cost (1-8 us a call
+# on this VM, most of it on a step that follows a sleep) is far more than the flops: each
+# function works on Python floats (the ``_..._list`` ones, which FilterBelief.step calls) and
+# its array form below wraps it, so the filter and the studies' replays share every bit.
+
+
+def _predict_list(b: list[float], h: float) -> list[float]:
+    G = len(b)
     if G < 2 or h == 0:
         return b
-    return (1.0 - h) * b + h * (1.0 - b) / (G - 1)
+    k, s = 1.0 - h, h / (G - 1)
+    return [k * p + s * (1.0 - p) for p in b]
+
+
+def _pool_list(b: list[float], loglik: list[float]) -> list[float] | None:
+    """:func:`pool` on floats; None: keep ``b``."""
+    if any(v != v for v in loglik):  # NaN: no information (numpy's max would be NaN)
+        return None
+    top = max(loglik)
+    if not math.isfinite(top):
+        return None
+    w = [p * math.exp(v - top) for p, v in zip(b, loglik, strict=True)]
+    s = sum(w)
+    return [v / s for v in w] if math.isfinite(s) and s > 0 else None
+
+
+def _cosines_list(
+    x: list[float], v: list[float], goals: list[list[float]]
+) -> tuple[list[float], list[float]]:
+    x0, x1, x2 = x
+    v0, v1, v2 = v
+    u3 = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    uxy = math.sqrt(v0 * v0 + v1 * v1)
+    c3: list[float] = []
+    cxy: list[float] = []
+    for g0, g1, g2 in goals:
+        d0, d1, d2 = g0 - x0, g1 - x1, g2 - x2
+        nxy2 = d0 * d0 + d1 * d1
+        dxy = d0 * v0 + d1 * v1
+        c3.append(
+            (dxy + d2 * v2) / max(math.sqrt(nxy2 + d2 * d2) * u3, _TINY) if u3 > _TINY else 0.0
+        )
+        cxy.append(dxy / max(math.sqrt(nxy2) * uxy, _TINY) if uxy > _TINY else 0.0)
+    return c3, cxy
+
+
+def _motion_list(
+    x: list[float], v: list[float], goals: list[list[float]], cfg: BeliefFilterConfig,
+    weight: float = 1.0,
+) -> list[float]:  # fmt: skip
+    c3, cxy = _cosines_list(x, v, goals)
+    b3, bxy = cfg.beta, cfg.beta_xy
+    return [weight * (b3 * a + bxy * c) for a, c in zip(c3, cxy, strict=True)]
+
+
+def _map_list(scores: list[float], alpha: float, outlier: float) -> list[float]:
+    G = len(scores)
+    tot = sum(scores)
+    q = [s / tot for s in scores] if math.isfinite(tot) and tot > 0 else [1.0 / G] * G
+    den = 1.0 + G * outlier
+    return [alpha * math.log((p + outlier) / den) for p in q]
+
+
+def predict(b: np.ndarray, h: float) -> np.ndarray:
+    """The hazard's prediction step: ``(1 - h) b + h (1 - b) / (G - 1)`` (a lone goal: ``b``)."""
+    if b.shape[-1] < 2 or h == 0:
+        return b
+    return np.array(_predict_list(np.asarray(b, np.float64).tolist(), h))
 
 
 def pool(b: np.ndarray, loglik: np.ndarray) -> np.ndarray:
     """Bayes' rule: ``b * exp(loglik)``, normalised (shifted by the max, so never overflows; a
     non-finite or all-zero product keeps ``b``)."""
-    top = float(loglik.max())
-    if not math.isfinite(top):
-        return b
-    w = b * np.exp(loglik - top)
-    s = float(w.sum())
-    return w / s if math.isfinite(s) and s > 0 else b
+    out = _pool_list(np.asarray(b, np.float64).tolist(), np.asarray(loglik, np.float64).tolist())
+    return b if out is None else np.array(out)
 
 
 def cosines(x: np.ndarray, v_u: np.ndarray, goals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(cos3, cos_xy)``, each ``(G,)``: the cosine between the command ``v_u (3,)`` and the
     direction from ``x (3,)`` [m] to each goal ``(G, 3)`` [m], in 3-D and in the x-y plane
     (0 where a direction has no length)."""
-    d = goals - x
-    n3 = np.sqrt(np.einsum("ij,ij->i", d, d))
-    nxy = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)
-    u3 = math.sqrt(float(v_u @ v_u))
-    uxy = math.sqrt(float(v_u[0] ** 2 + v_u[1] ** 2))
-    c3 = (d @ v_u) / np.maximum(n3 * u3, _TINY) if u3 > _TINY else np.zeros(len(d))
-    if uxy > _TINY:
-        cxy = (d[:, 0] * v_u[0] + d[:, 1] * v_u[1]) / np.maximum(nxy * uxy, _TINY)
-    else:
-        cxy = np.zeros(len(d))
-    return c3, cxy
+    c3, cxy = _cosines_list(
+        np.asarray(x, np.float64).tolist(),
+        np.asarray(v_u, np.float64).tolist(),
+        np.asarray(goals, np.float64).reshape(-1, 3).tolist(),
+    )
+    return np.array(c3), np.array(cxy)
 
 
 def motion_loglik(
     x: np.ndarray, v_u: np.ndarray, goals: np.ndarray, cfg: BeliefFilterConfig
 ) -> np.ndarray:
     """The commanded motion's log-likelihood per goal ``(G,)`` (up to a constant)."""
-    c3, cxy = cosines(x, v_u, goals)
-    return cfg.beta * c3 + cfg.beta_xy * cxy
+    g = np.asarray(goals, np.float64).reshape(-1, 3).tolist()
+    xl, vl = np.asarray(x, np.float64).tolist(), np.asarray(v_u, np.float64).tolist()
+    return np.array(_motion_list(xl, vl, g, cfg))
 
 
 def map_loglik(scores: np.ndarray, alpha: float, outlier: float) -> np.ndarray:
     """A goal map's tempered log-likelihood ``(G,)``: ``alpha log((q + eps) / (1 + G eps))``,
     ``q`` the scores normalised (uniform when they sum to 0 or are not finite)."""
-    s = np.asarray(scores, dtype=np.float64)
-    G = s.shape[-1]
-    tot = float(s.sum())
-    q = s / tot if math.isfinite(tot) and tot > 0 else np.full(G, 1.0 / G)
-    return alpha * np.log((q + outlier) / (1.0 + G * outlier))
+    return np.array(_map_list(np.asarray(scores, np.float64).tolist(), alpha, outlier))
 
 
 class FilterBelief:
@@ -204,7 +254,8 @@ class FilterBelief:
         self.probs: np.ndarray | None = np.full(n, 1.0 / n) if n else None
         self._effects = self._inner_effects()
         self._pressed = False
-        self._last_v: np.ndarray | None = None
+        self._last_v: list[float] | None = None
+        self._goal_list = self.goals.tolist()
         self.updates = 0
         self._sync()
 
@@ -221,13 +272,17 @@ class FilterBelief:
         history: HistoryBuffer,
     ) -> None:  # fmt: skip
         cfg, b = self.cfg, self.probs
-        if tick:
+        if tick:  # in floats: a few goals (the module's functions, their list forms)
             self._pressed = active
-            held = self._last_v is not None and bool(np.array_equal(v_u, self._last_v))
-            self._last_v = v_u.copy()
+            vl = v_u.tolist()
+            held = vl == self._last_v
+            self._last_v = vl
             if active and b is not None and len(b) > 1:
-                ll = motion_loglik(x, v_u, self.goals, cfg)
-                b = pool(predict(b, cfg.hazard), cfg.repeat * ll if held else ll)
+                w = cfg.repeat if held else 1.0
+                ll = _motion_list(x.tolist(), vl, self._goal_list, cfg, w)
+                out = _pool_list(_predict_list(b.tolist(), cfg.hazard), ll)
+                if out is not None:
+                    b = np.array(out)
                 self.updates += 1
         if self.inner is not None:
             self.inner.step(x, v_u, active, tick, sampled, history)
@@ -239,7 +294,10 @@ class FilterBelief:
                 if cfg.evidence == "learned" and learned is not None:
                     scores = learned
                 if self._pressed and cfg.alpha > 0 and b is not None and len(b) > 1:
-                    b = pool(b, map_loglik(scores, cfg.alpha, cfg.outlier))
+                    ll = _map_list(np.asarray(scores, np.float64).tolist(), cfg.alpha, cfg.outlier)
+                    out = _pool_list(b.tolist(), ll)
+                    if out is not None:
+                        b = np.array(out)
                     self.updates += 1
             self._sync()
         self.probs = b

@@ -46,6 +46,7 @@ class HistoryBuffer:
         """Empty the buffer and zero the counters (a new reach)."""
         self._pos: collections.deque[np.ndarray] = collections.deque(maxlen=self.keep)
         self._inp: collections.deque[np.ndarray] = collections.deque(maxlen=self.keep)
+        self._last: list[float] | None = None  # the latest position, as floats
         self.samples = 0
         self.active_samples = 0
 
@@ -53,11 +54,15 @@ class HistoryBuffer:
         """Add the position ``x (3,)`` [m] and the input frame ``user (4,)`` (copied; ``None``:
         unknown); returns True when the sample started the history over (a jump of more than
         :attr:`reset_jump` from the previous sample)."""
-        jumped = bool(self._pos) and float(np.linalg.norm(x - self._pos[-1])) > self.reset_jump
+        p = np.array(x, dtype=np.float64)
+        xl = p.tolist()  # the jump test in floats: a few numpy calls cost more than the math
+        last = self._last
+        jumped = last is not None and math.dist(xl, last) > self.reset_jump
         if jumped:
             self._pos.clear()
             self._inp.clear()
-        self._pos.append(np.array(x, dtype=np.float64))
+        self._last = xl
+        self._pos.append(p)
         self._inp.append(_UNKNOWN if user is None else np.array(user, dtype=np.float64))
         self.samples += 1
         if active:

@@ -17,9 +17,11 @@ With ``worker_delay_steps`` equal to the fine split's steps the outputs are the 
 bit for bit. A child that died (counted in :attr:`PredictionWorker.lost`) is not restarted:
 every later prediction runs as the backstop. :attr:`PredictionWorker.late` counts backstops.
 
-Costs on the control thread: the request (~1 kB) written to a shared-memory mailbox on the
-hand-over step, the reply read on the step before it is due (``benchmarks.bench_step
---compare worker``). Starting the child takes about a second: a fresh interpreter (``python -m
+Costs on the control thread, each on a step of its own (``benchmarks.bench_step --compare
+worker``): the request (~1 kB) written to a shared-memory mailbox on the hand-over step; the
+reply copied and checked on the step the backstop would start; unpacked, with what taking
+effect will set, on the next; applied on the due step. Starting the child takes about a
+second: a fresh interpreter (``python -m
 rtctl.offload``, never a ``fork`` of a process that may hold onnxruntime's threads, and not
 :mod:`multiprocessing`'s ``spawn``, which re-imports the embedding program's main module)
 importing numpy and onnxruntime. It runs in its own session (a Ctrl-C meant for the control
@@ -75,21 +77,21 @@ def _pack(res: PredictionResult) -> np.ndarray:
     return np.concatenate([np.asarray(head, np.float64)] + [a.ravel() for a in arrays])
 
 
-def _unpack(v: np.ndarray) -> PredictionResult:
-    """:func:`_pack`'s inverse, bit for bit and dtype for dtype."""
-    g, s_, d, gq = (int(x) for x in v[:4])
+def unpack(v: np.ndarray) -> PredictionResult:
+    """:func:`_pack`'s inverse, bit for bit and dtype for dtype (its arrays are views of
+    ``v`` where float64)."""
+    head = v[:16].tolist()  # one call, not sixteen numpy scalars
+    g, s_, d, gq = int(head[0]), int(head[1]), int(head[2]), int(head[3])
     shapes = [(g,), (g,), (s_,), (s_, 2), (s_, 2, 2), (s_,), (s_,), (d, 3), (d, 3, 3)]
     shapes += [] if gq < 0 else [(1, gq)]
     i, out = 16, []
     for j, shape in enumerate(shapes):
         n = math.prod(shape)
-        dt = _DTYPES[int(v[6 + j])]
+        code = int(head[6 + j])
         a = v[i : i + n]  # a view of the reply's own copy (float64 needs no other)
-        out.append((a if dt == _F64 else a.astype(dt)).reshape(shape))
+        out.append((a.astype(_DTYPES[code]) if code else a).reshape(shape))
         i += n
-    est = GoalEstimate(
-        none=float(v[4]), fallback=bool(v[5]), **dict(zip(_EST, out[:7], strict=True))
-    )
+    est = GoalEstimate(out[0], out[1], head[4], bool(head[5]), *out[2:7])
     return PredictionResult(est, out[9] if gq >= 0 else None, out[7], out[8])
 
 
@@ -146,7 +148,8 @@ class _Mailbox:
         hdr[4] = zlib.crc32(d[:n].data) ^ (h << 40 | c << 20 | g)
         hdr[0] = ticket
 
-    def get_reply(self, ticket: int) -> PredictionResult | None:
+    def get_raw(self, ticket: int) -> np.ndarray | None:
+        """The reply to ``ticket`` as its checked flat copy (:func:`unpack` reads it), or None."""
         hdr = self.rep_hdr
         if hdr[0] != ticket:
             return None
@@ -156,7 +159,11 @@ class _Mailbox:
         data = np.frombuffer(self.rep, np.float64, n).copy()
         if zlib.crc32(data.data) != hdr[2] or hdr[0] != ticket:
             return None
-        return _unpack(data)
+        return data
+
+    def get_reply(self, ticket: int) -> PredictionResult | None:
+        raw = self.get_raw(ticket)
+        return None if raw is None else unpack(raw)
 
     # -- the child's side -------------------------------------------------------------------
     def get_request(self, last: int) -> tuple | None:
@@ -323,22 +330,28 @@ class PredictionWorker:
             self._box.put_request(ticket, positions, inputs, goals)
 
     def take(self, ticket: int, wait_s: float, count_late: bool = True) -> PredictionResult | None:
-        """The reply to ``ticket``, waiting up to ``wait_s`` [s] for it; ``None`` when it is
+        """The reply to ``ticket`` (:meth:`take_raw`, unpacked)."""
+        raw = self.take_raw(ticket, wait_s, count_late)
+        return None if raw is None else unpack(raw)
+
+    def take_raw(self, ticket: int, wait_s: float, count_late: bool = True) -> np.ndarray | None:
+        """The reply to ``ticket`` as its checked flat copy (:func:`unpack` gives the
+        :class:`PredictionResult`), waiting up to ``wait_s`` [s] for it; ``None`` when it is
         not back by then (counted in :attr:`late` with ``count_late``) or the child is gone.
         A look without a wait and without ``count_late`` makes no system call."""
         if not self.alive:
             return None
-        res = self._box.get_reply(ticket)
-        if res is not None or not (count_late or wait_s > 0):
-            return res
+        raw = self._box.get_raw(ticket)
+        if raw is not None or not (count_late or wait_s > 0):
+            return raw
         if self._proc.poll() is not None:
             self.lost = True
             return None
         deadline = time.monotonic() + wait_s
         while time.monotonic() < deadline:
             time.sleep(POLL_S / 10)
-            if (res := self._box.get_reply(ticket)) is not None:
-                return res
+            if (raw := self._box.get_raw(ticket)) is not None:
+                return raw
         self.late += count_late
         return None
 

@@ -220,10 +220,10 @@ def _result(model, method: str = "grid"):
 
 @pytest.mark.parametrize("method", ["grid", "analytic"])
 def test_the_flat_reply_is_the_result_bit_for_bit(model, method):
-    from rtctl.offload import _pack, _unpack
+    from rtctl.offload import _pack, unpack
 
     res = _result(model, method)
-    back = _unpack(_pack(res).copy())
+    back = unpack(_pack(res).copy())
     for f in fields(res.estimate):
         a, b = getattr(res.estimate, f.name), getattr(back.estimate, f.name)
         if isinstance(a, np.ndarray):

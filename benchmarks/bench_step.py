@@ -11,9 +11,11 @@ work); ``states`` (the fine split's encoder states, numpy); ``encode`` (the enco
 with the coarse split also the states and that tick's history sample);
 ``decode`` (one decoder part); ``goals`` (goal inference or, with the fine split, one of its
 parts; the last takes effect). Reported per kind: count, p50 / p99 / p99.9 / max [us] of
-``StepOutput.compute_us``; with ``--split worker`` (the work in a child process): ``submit``
-(the step after the sample, which hands it over), ``reply`` (the step that copies and checks
-the reply), ``unpack`` (the next, which unpacks it), ``effect`` (the step it takes effect on),
+``StepOutput.compute_us``; with ``--split worker`` (the work in a child process):
+``request`` (the step after the sample, which gathers the request's floats), ``submit`` (the
+next, which hands it over), ``reply`` (the step that copies and checks the reply), ``unpack``
+(the next, which unpacks it), ``stage`` (the next, which computes what taking effect sets),
+``effect`` (the step it takes effect on),
 ``backstop`` (one of the fine split's units run here because the reply was late),
 ``fallback`` (a due step that ran more than one unit); ``prediction_tick`` =
 all steps that carry model work, ``work`` = those and the history samples;
@@ -92,15 +94,13 @@ class TorchPredictor:
 
 
 KINDS = (
-    "plain", "sample", "states", "encode", "decode", "goals", "submit", "reply", "unpack",
-    "effect", "backstop", "fallback",
+    "plain", "sample", "states", "encode", "decode", "goals", "request", "submit", "reply",
+    "unpack", "stage", "effect", "backstop", "fallback",
 )  # fmt: skip
-#: kinds that carry model work (``submit``/``reply``/``unpack``/``effect``/``backstop``/
-#: ``fallback``: split="worker"'s hand-over, its reply read, unpacked, taking effect, one of
-#: the fine split's units run here because the reply was late, a due step that ran more)
+#: kinds that carry model work (``request`` ... ``fallback``: split="worker"'s steps, module doc)
 WORK = (
-    "states", "encode", "decode", "goals", "submit", "reply", "unpack", "effect", "backstop",
-    "fallback",
+    "states", "encode", "decode", "goals", "request", "submit", "reply", "unpack", "stage",
+    "effect", "backstop", "fallback",
 )  # fmt: skip
 
 

@@ -31,14 +31,13 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 
 from rtctl.errors import ConfigError
-from rtctl.fine import PredictionResult, fine_units, run_unit, unit_count
-from rtctl.goals import GoalJob, fuse_step, goals_from_prediction, prepare
+from rtctl.fine import PredictionResult, effect_values, fine_units, run_unit, unit_count
+from rtctl.goals import GoalEstimate, GoalJob, fuse_step, goals_from_prediction, prepare
 from rtctl.history import HistoryBuffer
 from rtctl.intent import MaxEntPredictor
 
 if TYPE_CHECKING:
     from rtctl.config import ControllerConfig
-    from rtctl.goals import GoalEstimate
     from rtctl.predictor import DecodeJob, Encoding, Prediction, Predictor
 
 
@@ -143,7 +142,9 @@ class RTBelief:
         self.goals = goals
         # the hook of rtctl.belief_filter: the latest goal map and how many have taken effect
         self.effects = 0
-        self.estimate: GoalEstimate | None = None
+        self._estimate: Any = None  # GoalEstimate, or a worker reply's bytes (see estimate)
+        #: the latest goal map's probabilities over the goals (``(G,)``; ``estimate.probs``)
+        self.map_probs: np.ndarray | None = None
         #: a goal-aware model's posterior over the goals (``(G,)``, from the encoding of the
         #: latest prediction to take effect; ``None``: the model reads no goals)
         self.learned: np.ndarray | None = None
@@ -200,8 +201,9 @@ class RTBelief:
         self.goals = goals
         self._stage = 0
         self._request = None  # an in-flight reply is dropped by its ticket
-        self._raw: np.ndarray | None = None  # split="worker": the reply read, not unpacked
-        self._staged: tuple | None = None  # ... unpacked, to take effect on the due step
+        #: split="worker": the reply taken so far, ``(phase, value)``: ``"raw"`` (its checked
+        #: copy), ``"result"`` (unpacked), ``"staged"`` (what taking effect sets), or None
+        self._got: tuple | None = None
         self._enc: Encoding | None = None
         self.learned = None
         self._job: DecodeJob | None = None
@@ -218,11 +220,12 @@ class RTBelief:
         prepare(goals, self.cfg.goal)
         if self.fine or self.offload:  # a prediction in flight over the old goals: dropped
             self._stage, self._request, self._work_units = 0, None, None
-            self._raw = self._staged = None
+            self._got = None
         self._restart()
 
     def _restart(self) -> None:
         n = len(self.goals)
+        self._gflat = np.asarray(self.goals, np.float64).reshape(-1).tolist()  # the hand-over's
         self._log_b = np.zeros(n)
         # the authors' initial belief; a lone goal is certain (their grid score of one object
         # is ~0.18, so w_g stayed near its floor on every 4th trial: issue 14, defect 3)
@@ -314,17 +317,20 @@ class RTBelief:
         self.work = ""
         w = self.worker
         assert w is not None
-        if self._stage == 2:  # the hand-over, one step after the sample
-            p = self.predictor
-            self._request = (
-                history.positions(),
-                history.inputs() if p.user_input else None,
-                self.goals,
-            )
-            self._ticket += 1
-            w.submit(self._ticket, *self._request)
-            self.work = "submit"
+        if self._stage == 2:  # the step after the sample: the request, as floats
+            pos = history.flat_positions()  # arrays only if the backstop needs them
+            inp = history.flat_inputs() if self.predictor.user_input else []
+            self._request = (len(pos) // 3, pos, inp)
+            self.work = "request"
             self._due = self.pipeline_steps - 1
+            self._stage = 3
+        elif self._stage == 3:  # the next: the hand-over
+            assert self._request is not None
+            h, pos, inp = self._request
+            self._ticket += 1
+            w.submit_flat(self._ticket, h, len(inp) // h, len(self.goals), pos + inp + self._gflat)
+            self.work = "submit"
+            self._due -= 1
             self._stage = 1
         elif self._stage == 1:
             self._due -= 1
@@ -335,40 +341,45 @@ class RTBelief:
     def _worker_step(self, w) -> None:
         """A step of ``split="worker"`` between the hand-over and the due step. The reply is
         looked for when the backstop would start (``units_per_prediction`` steps before the
-        due step) and on the backstop's steps; read (a checked copy) on one step, unpacked
-        with what taking effect will set on the next, applied on the due step: three light
-        steps (kinds ``reply``, ``unpack``, ``effect``)."""
-        from rtctl.offload import unpack
-
-        if self._raw is not None and self._staged is None and self._due > 0:
-            self._staged, self._raw = self._staged_effect(unpack(self._raw)), None
-            self.work = "unpack"
-        elif self._raw is None and self._staged is None:
+        due step) and on the backstop's steps, then taken in light steps, one each: copied
+        and checked (kind ``reply``), its fast part unpacked with what taking effect will set
+        (``unpack``; :func:`rtctl.offload.unpack_fast`), applied on the due step
+        (``effect``)."""
+        got = self._got
+        if got is not None and got[0] == "raw" and self._due > 0:
+            self._got, self.work = ("staged", self._staged_reply(got[1])), "unpack"
+        elif got is None:
             starting = self._work_units is None and self._due < self.units_per_prediction
             raw = None
             if starting:  # not back in time? counted, after the configured wait
                 raw = w.take_raw(self._ticket, self.cfg.worker_wait_s)
-            elif self._work_units is not None and self._due >= 2:  # a look, no system call
+            elif self._work_units is not None and self._due >= 3:  # a look, no system call
                 raw = w.take_raw(self._ticket, 0.0, count_late=False)
             if raw is not None:  # back: a backstop running is dropped
-                self._raw, self._work_units, self.work = raw, None, "reply"
+                self._got, self._work_units, self.work = ("raw", raw), None, "reply"
             elif starting:  # the backstop, from here to the due step
                 assert self._request is not None
-                self._work_units = self._units(*self._request)
+                h, pos, inp = self._request
+                self._work_units = self._units(
+                    np.array(pos).reshape(h, 3),
+                    np.array(inp).reshape(h, -1) if inp else None,
+                    self.goals,
+                )
         if self._work_units is not None:  # a backstop unit (all that remain: due step)
             res = None
             while res is None:
-                kind, res = run_unit(self._work_units)
+                res = run_unit(self._work_units)[1]
                 self.work = "backstop" if self.work != "backstop" else "fallback"
                 if self._due > 0:
                     break
             if res is not None:
-                self._staged, self._work_units = self._staged_effect(res), None
+                self._got, self._work_units = ("staged", self._staged_effect(res)), None
         if self._due == 0:
-            if self._staged is None:  # read on the step before (a delay this short)
-                assert self._raw is not None
-                self._staged = self._staged_effect(unpack(self._raw))
-            staged, self._staged, self._raw, self._request = self._staged, None, None, None
+            got = self._got
+            assert got is not None
+            # taken too late for a step of its own (a delay this short): unpacked here
+            staged = got[1] if got[0] == "staged" else self._staged_reply(got[1])
+            self._got, self._request = None, None
             if self.work not in ("backstop", "fallback"):
                 self.work = "effect"
             self._commit(staged)
@@ -380,6 +391,24 @@ class RTBelief:
     def _staged_effect(self, res: PredictionResult) -> tuple:
         """What taking effect will set, computed from ``res`` ahead of the due step."""
         return self._staged_take(res.estimate, res.goal_probs, res.most_likely, res.most_likely_cov)
+
+    def _staged_reply(self, data: bytearray) -> tuple:
+        """What taking effect will set, from a worker reply's fast part (the child computed
+        :func:`rtctl.fine.effect_values`); the goal map's other fields stay packed."""
+        from rtctl.offload import unpack_fast
+
+        probs, learned, pred, cov, n, full = unpack_fast(data)
+        return self._staged_probs(full, probs, learned, pred, cov, n)
+
+    @property
+    def estimate(self) -> GoalEstimate | None:
+        """The latest goal map (:class:`rtctl.goals.GoalEstimate`; None before the first)."""
+        e = self._estimate
+        if e is not None and not isinstance(e, GoalEstimate):  # a reply's, unpacked when read
+            from rtctl.offload import unpack
+
+            e = self._estimate = unpack(np.frombuffer(e, np.float64)).estimate
+        return e
 
     def _take_effect(self) -> None:
         assert self._pred is not None
@@ -400,27 +429,29 @@ class RTBelief:
         self._commit(self._staged_take(est, gp, ml, covs))
 
     def _staged_take(self, est: GoalEstimate, gp, ml: np.ndarray, covs: np.ndarray) -> tuple:
-        """:meth:`_take`'s values, computed (nothing set): the fusion reads ``_log_b``, which
-        only a prediction taking effect changes, and one prediction is in flight at a time."""
-        cfg = self.cfg
-        # a goal-aware model's own posterior over the goals, of the same prediction's encoding
-        learned = None if gp is None else np.asarray(gp[0, : len(self.goals)], np.float64)
+        """:meth:`_take`'s values, computed (nothing set)."""
+        learned, pred, cov, n = effect_values(
+            gp, ml, covs, len(self.goals), self.cfg.goal.plane_height
+        )
+        return self._staged_probs(est, est.probs, learned, pred, cov, n)
+
+    def _staged_probs(self, est, map_probs, learned, pred, cov, n) -> tuple:
+        """The staged values with the belief's probabilities: the fusion reads ``_log_b``,
+        which only a prediction taking effect changes, and one prediction is in flight at a
+        time, so it may be computed ahead of the due step."""
         log_b = self._log_b
         if len(self.goals) == 1:
             probs = np.ones(1)
-        elif cfg.goal_fusion is None:
-            probs = est.probs
+        elif self.cfg.goal_fusion is None:
+            probs = map_probs
         else:
-            log_b, probs = fuse_step(self._log_b, est.probs, cfg.goal_fusion)
-        below = np.flatnonzero(ml[:, 2] <= cfg.goal.plane_height)
-        n = int(below[0]) + 1 if below.size else len(ml)
-        # the covariances: a view of the decoder's fresh output (never written again)
-        return est, learned, log_b, probs, ml[:n].copy(), covs[:n], n
+            log_b, probs = fuse_step(self._log_b, map_probs, self.cfg.goal_fusion)
+        return est, map_probs, learned, log_b, probs, pred, cov, n
 
     def _commit(self, staged: tuple) -> None:
-        est, self.learned, self._log_b, self.probs, pred, cov, n = staged
-        self.estimate, self.effects = est, self.effects + 1
-        self.prediction, self.prediction_cov, self.n_pred = pred, cov, n
+        self._estimate, self.map_probs, self.learned, self._log_b, self.probs = staged[:5]
+        self.prediction, self.prediction_cov, self.n_pred = staged[5:]
+        self.effects += 1
         self._stage = 0
 
 

@@ -289,12 +289,12 @@ class FilterBelief:
             effects = self._inner_effects()
             if effects != self._effects:  # a new goal map took effect on this step
                 self._effects = effects
-                scores = self.inner.estimate.probs
+                scores = self.inner.map_probs  # the goal map's (its estimate unpacked or not)
                 learned = getattr(self.inner, "learned", None)
                 if cfg.evidence == "learned" and learned is not None:
                     scores = learned
                 if self._pressed and cfg.alpha > 0 and b is not None and len(b) > 1:
-                    ll = _map_list(np.asarray(scores, np.float64).tolist(), cfg.alpha, cfg.outlier)
+                    ll = _map_list(scores.tolist(), cfg.alpha, cfg.outlier)
                     out = _pool_list(b.tolist(), ll)
                     if out is not None:
                         b = np.array(out)

@@ -389,10 +389,9 @@ class Controller:
         # only iterates while a button is held) every model tick with the user pressing
         sampled = tick and (active or cfg.history == "always")
         if sampled:
-            frame = np.empty(4)
-            frame[:3] = v_u * (speed / (cfg.v_max * cfg.v_max))
-            frame[3] = 1.0
-            self.history.push(x, active, frame)
+            k = speed / (cfg.v_max * cfg.v_max)
+            ux, uy, uz = v_u.tolist()
+            self.history.push(x, active, (ux * k, uy * k, uz * k, 1.0))
         self.belief.step(x, v_u, active, tick, sampled, self.history)
 
     def _finish(self, q, dq, u, cmd, v, status, weights, t0, fault=None) -> StepOutput:

@@ -40,6 +40,19 @@ class PredictionResult:
     most_likely_cov: np.ndarray
 
 
+def effect_values(
+    gp: np.ndarray | None, ml: np.ndarray, covs: np.ndarray, n_goals: int, plane_height: float
+) -> tuple[np.ndarray | None, np.ndarray, np.ndarray, int]:
+    """What a prediction taking effect sets beside its goal map: ``(learned, prediction,
+    prediction_cov, n)``: a goal-aware model's posterior over the ``n_goals`` goals (``(G,)``
+    float64, from ``gp (1, G')``; None without one), the most-likely means ``ml`` and
+    covariances ``covs`` up to the first point at or below the plane (``n`` of them; the means
+    copied, the covariances a view of the decoder's output, never written again)."""
+    learned = None if gp is None else np.asarray(gp[0, :n_goals], np.float64)
+    n = next((i + 1 for i, z in enumerate(ml[:, 2].tolist()) if z <= plane_height), len(ml))
+    return learned, ml[:n].copy(), covs[:n], n
+
+
 def unit_count(cfg, decode_parts: int, split_encoder: bool) -> int:
     """How many units :func:`fine_units` runs (the fine split's steps after the sample)."""
     return 1 + split_encoder + max(decode_parts, 1) + goal_parts(cfg.goal.method, cfg.goal_rows)

@@ -19,7 +19,7 @@ import numpy as np
 from rtctl.errors import ConfigError
 from rtctl.features import HISTORY_KEPT, INPUT_DIM, MIN_HISTORY
 
-_UNKNOWN = np.zeros(INPUT_DIM)
+_UNKNOWN = [0.0] * INPUT_DIM
 
 
 class HistoryBuffer:
@@ -44,26 +44,24 @@ class HistoryBuffer:
 
     def clear(self) -> None:
         """Empty the buffer and zero the counters (a new reach)."""
-        self._pos: collections.deque[np.ndarray] = collections.deque(maxlen=self.keep)
-        self._inp: collections.deque[np.ndarray] = collections.deque(maxlen=self.keep)
-        self._last: list[float] | None = None  # the latest position, as floats
+        # floats, not arrays: a sample and a hand-over cost a few list operations where numpy
+        # charged several calls (most of a 1 kHz step's model-tick cost on this VM, issue 17)
+        self._pos: collections.deque[list[float]] = collections.deque(maxlen=self.keep)
+        self._inp: collections.deque[list[float]] = collections.deque(maxlen=self.keep)
         self.samples = 0
         self.active_samples = 0
 
-    def push(self, x: np.ndarray, active: bool = True, user: np.ndarray | None = None) -> bool:
+    def push(self, x, active: bool = True, user=None) -> bool:
         """Add the position ``x (3,)`` [m] and the input frame ``user (4,)`` (copied; ``None``:
-        unknown); returns True when the sample started the history over (a jump of more than
-        :attr:`reset_jump` from the previous sample)."""
-        p = np.array(x, dtype=np.float64)
-        xl = p.tolist()  # the jump test in floats: a few numpy calls cost more than the math
-        last = self._last
-        jumped = last is not None and math.dist(xl, last) > self.reset_jump
+        unknown; arrays or sequences of floats); returns True when the sample started the
+        history over (a jump of more than :attr:`reset_jump` from the previous sample)."""
+        xl = _floats(x, 3)
+        jumped = bool(self._pos) and math.dist(xl, self._pos[-1]) > self.reset_jump
         if jumped:
             self._pos.clear()
             self._inp.clear()
-        self._last = xl
-        self._pos.append(p)
-        self._inp.append(_UNKNOWN if user is None else np.array(user, dtype=np.float64))
+        self._pos.append(xl)
+        self._inp.append(_UNKNOWN if user is None else _floats(user, INPUT_DIM))
         self.samples += 1
         if active:
             self.active_samples += 1
@@ -79,8 +77,23 @@ class HistoryBuffer:
 
     def positions(self) -> np.ndarray:
         """The kept positions ``(n, 3)`` [m], oldest first (a new array)."""
-        return np.asarray(self._pos).reshape(-1, 3)
+        return np.array(self._pos, dtype=np.float64).reshape(-1, 3)
 
     def inputs(self) -> np.ndarray:
         """The input frames ``(n, 4)`` of the kept positions, oldest first (a new array)."""
-        return np.asarray(self._inp).reshape(-1, INPUT_DIM)
+        return np.array(self._inp, dtype=np.float64).reshape(-1, INPUT_DIM)
+
+    def flat_positions(self) -> list[float]:
+        """:meth:`positions` as a flat list of floats (row-major)."""
+        return [v for p in self._pos for v in p]
+
+    def flat_inputs(self) -> list[float]:
+        """:meth:`inputs` as a flat list of floats (row-major)."""
+        return [v for u in self._inp for v in u]
+
+
+def _floats(a, n: int) -> list[float]:
+    """``a`` as ``n`` Python floats (a float64 array or list in one call)."""
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.shape == (n,):
+        return a.tolist()
+    return np.asarray(a, dtype=np.float64).reshape(n).tolist()

@@ -18,10 +18,12 @@ bit for bit. A child that died (counted in :attr:`PredictionWorker.lost`) is not
 every later prediction runs as the backstop. :attr:`PredictionWorker.late` counts backstops.
 
 Costs on the control thread, each on a step of its own (``benchmarks.bench_step --compare
-worker``): the request (~1 kB) written to a shared-memory mailbox on the hand-over step; the
-reply copied and checked on the step the backstop would start; unpacked, with what taking
-effect will set, on the next; applied on the due step. Starting the child takes about a
-second: a fresh interpreter (``python -m
+worker``): the request's floats gathered; the request (~1 kB) written to a shared-memory
+mailbox; the reply copied and checked, on the step the backstop would start; its fast part
+(:func:`pack_reply`: what taking effect sets, which the child computed) unpacked; applied on
+the due step. The goal map's other fields stay packed until ``RTBelief.estimate`` is read.
+
+Starting the child takes about a second: a fresh interpreter (``python -m
 rtctl.offload``, never a ``fork`` of a process that may hold onnxruntime's threads, and not
 :mod:`multiprocessing`'s ``spawn``, which re-imports the embedding program's main module)
 importing numpy and onnxruntime. It runs in its own session (a Ctrl-C meant for the control
@@ -35,6 +37,7 @@ from __future__ import annotations
 import math
 import os
 import pickle
+import struct
 import subprocess
 import sys
 import time
@@ -47,7 +50,7 @@ from typing import Any
 import numpy as np
 
 from rtctl.errors import ConfigError
-from rtctl.fine import PredictionResult, fine_prediction
+from rtctl.fine import PredictionResult, effect_values, fine_prediction
 from rtctl.goals import GoalEstimate, prepare
 
 #: How long the child may take to start and load the model [s].
@@ -81,18 +84,88 @@ def unpack(v: np.ndarray) -> PredictionResult:
     """:func:`_pack`'s inverse, bit for bit and dtype for dtype (its arrays are views of
     ``v`` where float64)."""
     head = v[:16].tolist()  # one call, not sixteen numpy scalars
-    g, s_, d, gq = int(head[0]), int(head[1]), int(head[2]), int(head[3])
+    key = (*head[:4], *head[6:16])
+    plan = _PLANS.get(key)
+    if plan is None:
+        plan = _PLANS[key] = _plan(key)
+    out = [
+        v[a:b].reshape(shape) if dt is None else v[a:b].astype(dt).reshape(shape)
+        for a, b, shape, dt in plan
+    ]
+    est = GoalEstimate(out[0], out[1], head[4], bool(head[5]), *out[2:7])
+    return PredictionResult(est, out[9] if len(out) > 9 else None, out[7], out[8])
+
+
+#: :func:`unpack`'s slicing plans, by header (sizes and dtype codes): a handful per controller
+_PLANS: dict[tuple, list] = {}
+
+
+def _plan(key: tuple) -> list[tuple[int, int, tuple[int, ...], np.dtype | None]]:
+    g, s_, d, gq = (int(x) for x in key[:4])
     shapes = [(g,), (g,), (s_,), (s_, 2), (s_, 2, 2), (s_,), (s_,), (d, 3), (d, 3, 3)]
     shapes += [] if gq < 0 else [(1, gq)]
-    i, out = 16, []
+    i, plan = 16, []
     for j, shape in enumerate(shapes):
         n = math.prod(shape)
-        code = int(head[6 + j])
-        a = v[i : i + n]  # a view of the reply's own copy (float64 needs no other)
-        out.append((a.astype(_DTYPES[code]) if code else a).reshape(shape))
+        code = int(key[4 + j])
+        plan.append((i, i + n, shape, _DTYPES[code] if code else None))
         i += n
-    est = GoalEstimate(out[0], out[1], head[4], bool(head[5]), *out[2:7])
-    return PredictionResult(est, out[9] if gq >= 0 else None, out[7], out[8])
+    if len(_PLANS) > 64:  # goal counts change rarely; never grow without bound
+        _PLANS.clear()
+    return plan
+
+
+#: A reply's fast part, ahead of the full result (:func:`_pack`): what taking effect sets, so
+#: the control thread unpacks a handful of arrays (:func:`unpack_fast`) and the goal map's
+#: other fields only when read: ``n`` (prediction points), ``G``, ``G'`` (-1: no learned
+#: posterior), the prediction's and its covariances' dtype codes (:data:`_DTYPES`), and the
+#: full part's offset [bytes]; then ``probs (G,)`` f64, ``learned (G',)`` f64, the prediction
+#: ``(n, 3)`` and its covariances ``(n, 3, 3)`` in their own dtypes.
+_FAST = struct.Struct("<qqqqqq")
+
+
+def pack_reply(res: PredictionResult, n_goals: int, plane_height: float) -> bytes:
+    """A reply's bytes: the fast part (:data:`_FAST`), then :func:`_pack`'s full result."""
+    learned, pred, cov, n = effect_values(
+        res.goal_probs, res.most_likely, res.most_likely_cov, n_goals, plane_height
+    )
+    probs = np.asarray(res.estimate.probs, np.float64)
+    body = probs.tobytes() + (b"" if learned is None else learned.tobytes())
+    body += pred.tobytes() + cov.tobytes()
+    pad = -(_FAST.size + len(body)) % 8
+    off = _FAST.size + len(body) + pad
+    head = _FAST.pack(
+        n, len(probs), -1 if learned is None else len(learned),
+        _DTYPES.index(pred.dtype), _DTYPES.index(cov.dtype), off,
+    )  # fmt: skip
+    return head + body + bytes(pad) + _pack(res).tobytes()
+
+
+def unpack_fast(data: bytearray) -> tuple:
+    """A reply's fast part: ``(probs, learned, prediction, prediction_cov, n, full)``, views of
+    ``data`` (``full``: the full result's bytes, for :func:`unpack`)."""
+    n, g, gl, pc, cc, off = _FAST.unpack_from(data)
+    i = _FAST.size
+    probs = np.frombuffer(data, np.float64, g, i)
+    i += 8 * g
+    learned = None
+    if gl >= 0:
+        learned = np.frombuffer(data, np.float64, gl, i)
+        i += 8 * gl
+    pdt, cdt = _DTYPES[pc], _DTYPES[cc]
+    pred = np.frombuffer(data, pdt, 3 * n, i).reshape(n, 3)
+    cov = np.frombuffer(data, cdt, 9 * n, i + pdt.itemsize * 3 * n).reshape(n, 3, 3)
+    return probs, learned, pred, cov, n, memoryview(data)[off:]
+
+
+def unpack_reply(data: bytearray) -> PredictionResult:
+    """A reply's full result (:func:`pack_reply`'s second part)."""
+    return unpack(np.frombuffer(data, np.float64, offset=_FAST.unpack_from(data)[5]))
+
+
+_SEQ = struct.Struct("<q")
+_REQ_HEAD = struct.Struct("<qqqq")  # after the sequence number: H, C, G, CRC
+_REP_HEAD = struct.Struct("<qqq")  # sequence number, length, CRC
 
 
 class _Mailbox:
@@ -134,36 +207,43 @@ class _Mailbox:
 
     # -- the controller's side --------------------------------------------------------------
     def put_request(self, ticket: int, positions, inputs, goals) -> None:
-        h, c, g = len(positions), 0 if inputs is None else inputs.shape[1], len(goals)
-        n = h * 3 + h * c + g * 3
-        if n > self.REQ_FLOATS:
-            raise ConfigError(f"split='worker': a request of {n} floats (H={h}, G={g}) is too big")
-        d = self.req
-        d[: h * 3] = positions.reshape(-1)
-        if c:
-            d[h * 3 : h * 3 + h * c] = inputs.reshape(-1)
-        d[h * 3 + h * c : n] = goals.reshape(-1)
-        hdr = self.req_hdr
-        hdr[1], hdr[2], hdr[3] = h, c, g
-        hdr[4] = zlib.crc32(d[:n].data) ^ (h << 40 | c << 20 | g)
-        hdr[0] = ticket
+        """A request from arrays: ``positions (H, 3)``, ``inputs (H, C)`` or None, ``goals
+        (G, 3)``."""
+        c = 0 if inputs is None else inputs.shape[1]
+        flat = positions.reshape(-1).tolist() + (
+            [] if inputs is None else inputs.reshape(-1).tolist()
+        )
+        self.put_flat(ticket, len(positions), c, len(goals), flat + goals.reshape(-1).tolist())
 
-    def get_raw(self, ticket: int) -> np.ndarray | None:
-        """The reply to ``ticket`` as its checked flat copy (:func:`unpack` reads it), or None."""
-        hdr = self.rep_hdr
-        if hdr[0] != ticket:
+    def put_flat(self, ticket: int, h: int, c: int, g: int, values: list[float]) -> None:
+        """A request as floats: ``H`` positions, ``H`` input frames of ``C``, ``G`` goals,
+        row-major, in that order (one numpy call and a CRC on the control thread)."""
+        n = len(values)
+        if n != h * 3 + h * c + g * 3 or n > self.REQ_FLOATS:
+            raise ConfigError(
+                f"split='worker': a request of {n} floats (H={h}, C={c}, G={g}); expected "
+                f"{h * 3 + h * c + g * 3}, at most {self.REQ_FLOATS}"
+            )
+        d = self.req
+        d[:n] = values
+        crc = zlib.crc32(d[:n].data) ^ (h << 40 | c << 20 | g)
+        _REQ_HEAD.pack_into(self._mm, 8, h, c, g, crc)
+        _SEQ.pack_into(self._mm, 0, ticket)  # last: the request is whole
+
+    def get_raw(self, ticket: int) -> bytearray | None:
+        """The reply to ``ticket`` as its checked copy (:func:`unpack_fast`, :func:`unpack_reply`
+        read it), or None."""
+        seq, n, crc = _REP_HEAD.unpack_from(self._mm, self._REP_HDR)
+        if seq != ticket or not _FAST.size <= n <= self.REP_BYTES:
             return None
-        n = int(hdr[1])
-        if not 0 < n <= self.REP_BYTES // 8:
-            return None
-        data = np.frombuffer(self.rep, np.float64, n).copy()
-        if zlib.crc32(data.data) != hdr[2] or hdr[0] != ticket:
+        data = bytearray(self.rep[:n])
+        if zlib.crc32(data) != crc or _SEQ.unpack_from(self._mm, self._REP_HDR)[0] != ticket:
             return None
         return data
 
     def get_reply(self, ticket: int) -> PredictionResult | None:
         raw = self.get_raw(ticket)
-        return None if raw is None else unpack(raw)
+        return None if raw is None else unpack_reply(raw)
 
     # -- the child's side -------------------------------------------------------------------
     def get_request(self, last: int) -> tuple | None:
@@ -181,14 +261,14 @@ class _Mailbox:
         inp = d[h * 3 : h * 3 + h * c].reshape(h, c) if c else None
         return ticket, pos, inp, d[h * 3 + h * c :].reshape(g, 3)
 
-    def put_reply(self, ticket: int, res: PredictionResult) -> None:
-        data = _pack(res)
-        if data.nbytes > self.REP_BYTES:
-            raise ConfigError(f"split='worker': a reply of {data.nbytes} bytes is too big")
+    def put_reply(self, ticket: int, data: bytes) -> None:
+        """A reply's bytes (:func:`pack_reply`) for ``ticket``."""
+        if len(data) > self.REP_BYTES:
+            raise ConfigError(f"split='worker': a reply of {len(data)} bytes is too big")
         hdr = self.rep_hdr
         hdr[0] = -1  # invalid while it is written
-        np.frombuffer(self.rep, np.float64, data.size)[:] = data
-        hdr[1], hdr[2] = data.size, zlib.crc32(data.data)
+        self.rep[: len(data)] = data
+        hdr[1], hdr[2] = len(data), zlib.crc32(data)
         hdr[0] = ticket
 
     def close(self) -> None:
@@ -241,7 +321,7 @@ def _serve(requests: Connection, replies: Connection) -> None:
         last, positions, inputs, goals = req
         prepare(goals, cfg.goal)  # the goal grid's cached weights: speed only
         res = fine_prediction(predictor, positions, inputs, goals, cfg, decode_parts, split_encoder)
-        box.put_reply(last, res)
+        box.put_reply(last, pack_reply(res, len(goals), cfg.goal.plane_height))
 
 
 def _stop(proc: subprocess.Popen, requests: Connection, replies: Connection, box) -> None:
@@ -329,14 +409,19 @@ class PredictionWorker:
         if self.alive:
             self._box.put_request(ticket, positions, inputs, goals)
 
+    def submit_flat(self, ticket: int, h: int, c: int, g: int, values: list[float]) -> None:
+        """:meth:`submit` from floats (:meth:`_Mailbox.put_flat`)."""
+        if self.alive:
+            self._box.put_flat(ticket, h, c, g, values)
+
     def take(self, ticket: int, wait_s: float, count_late: bool = True) -> PredictionResult | None:
         """The reply to ``ticket`` (:meth:`take_raw`, unpacked)."""
         raw = self.take_raw(ticket, wait_s, count_late)
-        return None if raw is None else unpack(raw)
+        return None if raw is None else unpack_reply(raw)
 
-    def take_raw(self, ticket: int, wait_s: float, count_late: bool = True) -> np.ndarray | None:
-        """The reply to ``ticket`` as its checked flat copy (:func:`unpack` gives the
-        :class:`PredictionResult`), waiting up to ``wait_s`` [s] for it; ``None`` when it is
+    def take_raw(self, ticket: int, wait_s: float, count_late: bool = True) -> bytearray | None:
+        """The reply to ``ticket`` as its checked copy (:func:`unpack_fast` and
+        :func:`unpack_reply` read it), waiting up to ``wait_s`` [s] for it; ``None`` when it is
         not back by then (counted in :attr:`late` with ``count_late``) or the child is gone.
         A look without a wait and without ``count_late`` makes no system call."""
         if not self.alive:

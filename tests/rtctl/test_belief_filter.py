@@ -205,6 +205,7 @@ class _Inner:
 
     def __init__(self, grid, learned):
         self.estimate = types.SimpleNamespace(probs=np.asarray(grid, float))
+        self.map_probs = self.estimate.probs
         self.learned = np.asarray(learned, float)
         self.effects, self.prediction, self.n_pred = 0, None, 0
 

@@ -192,8 +192,10 @@ def test_torn_or_forged_mailbox_slots_are_refused(rt_onnx, tmp_path):
     box.req_hdr[3] = 3  # a forged goal count
     assert box.get_request(0) is None
 
+    from rtctl.offload import pack_reply
+
     res = _result(rt_onnx)
-    box.put_reply(5, res)
+    box.put_reply(5, pack_reply(res, len(PAPER_CUBES), 0.0))
     assert box.get_reply(4) is None  # not the awaited ticket
     ok = box.get_reply(5)
     assert ok is not None and ok.most_likely.tobytes() == res.most_likely.tobytes()
@@ -319,3 +321,30 @@ def test_a_longer_worker_delay_is_deterministic_and_exactly_that_much_later(rt_o
     assert child == here
     with pytest.raises(ConfigError, match="worker_delay_steps"):
         _cfg(rt_onnx, "worker", worker_delay_steps=200)  # 200 steps between predictions
+
+
+@pytest.mark.parametrize("method", ["grid", "analytic"])
+def test_the_replys_fast_part_is_what_the_loop_would_compute(model, method):
+    """The child's share of taking effect (:func:`rtctl.fine.effect_values`, packed ahead of
+    the full result) equals the control thread's own, bit for bit and dtype for dtype; the
+    full part still unpacks to the whole result."""
+    from rtctl.fine import effect_values
+    from rtctl.offload import pack_reply, unpack_fast, unpack_reply
+
+    res = _result(model, method)
+    G, plane = len(PAPER_CUBES), 0.02
+    data = bytearray(pack_reply(res, G, plane))
+    probs, learned, pred, cov, n, full = unpack_fast(data)
+    want = effect_values(res.goal_probs, res.most_likely, res.most_likely_cov, G, plane)
+    assert n == want[3] and 0 < n <= len(res.most_likely)
+    for got, exp in ((learned, want[0]), (pred, want[1]), (cov, want[2])):
+        if exp is None:
+            assert got is None
+        else:
+            assert got.dtype == exp.dtype and got.shape == exp.shape
+            assert got.tobytes() == exp.tobytes()
+    assert probs.tobytes() == res.estimate.probs.tobytes()
+    back = unpack_reply(data)
+    assert back.most_likely.tobytes() == res.most_likely.tobytes()
+    assert back.estimate.crossed.dtype == res.estimate.crossed.dtype
+    assert len(full) > 0 and bytes(full) == bytes(data[len(data) - len(full) :])  # the tail

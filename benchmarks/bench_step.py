@@ -19,7 +19,9 @@ next, which hands it over), ``reply`` (the step that copies and checks the reply
 ``backstop`` (one of the fine split's units run here because the reply was late),
 ``fallback`` (a due step that ran more than one unit); ``prediction_tick`` =
 all steps that carry model work, ``work`` = those and the history samples;
-``ratio_to_plain``: their p99 and p99.9 over the plain step's.
+``ratio_to_plain``: their p99 and p99.9 over the plain step's; ``tail_exceedances``: how many
+of them lie above the plain step's p99 and p99.9, beside the count expected of plain steps and
+the chance of at least that many (:func:`exceedances`).
 Beside them, from the same run, the fixed-work floor of :mod:`benchmarks.latency_floor` (the
 same small-numpy workload, back to back and paced at the rate). ``--paced`` runs the steps on
 the rate's clock (sleep, then spin to each deadline, as ``hil.run --realtime``) instead of back
@@ -31,6 +33,7 @@ decode on one step) in place of onnxruntime; the ratio is of the model work per 
 from __future__ import annotations
 
 import argparse
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -194,7 +197,33 @@ def summarise(us: np.ndarray, kind: np.ndarray) -> dict:
             for k in (*KINDS[1:], "prediction_tick", "work")
             if k in res
         }
+        plain = us[masks["plain"]]
+        res["tail_exceedances"] = {
+            k: exceedances(us[masks[k]], plain) for k in ("prediction_tick", "work") if k in res
+        }
     return res
+
+
+def exceedances(a: np.ndarray, plain: np.ndarray) -> dict:
+    """How many of the steps ``a`` lie above the plain steps' p99 and p99.9, beside how many
+    would if they were plain steps (1 % and 0.1 % of them) and the Poisson probability of at
+    least that many by chance: a p99.9 of a few thousand steps is their few worst, so this
+    says whether the tail is heavier or only looks it."""
+    out = {}
+    for q in (99.0, 99.9):
+        over = int((a > np.percentile(plain, q)).sum())
+        lam = a.size * (1 - q / 100)
+        # P(X >= over), X ~ Poisson(lam): 1 - sum_{k < over} e^-lam lam^k / k!
+        term, cdf = math.exp(-lam), 0.0
+        for k in range(over):
+            cdf += term
+            term *= lam / (k + 1)
+        out[f"p{q:g}"] = {
+            "over": over,
+            "expected": round(lam, 1),
+            "p_value": round(max(0.0, 1 - cdf), 4),
+        }
+    return out
 
 
 def print_table(name: str, table: dict, width: int) -> None:

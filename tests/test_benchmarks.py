@@ -40,3 +40,19 @@ def test_a_run_is_compared_with_the_floor_of_its_own_set_up():
     assert floor_ratios([runs[2], merge_blocks([_block("empty_fifo", 0)])]) == {
         "processes_fifo@250Hz": None
     }
+
+
+def test_tail_exceedances_count_against_what_plain_steps_would_give():
+    """``bench_step.exceedances``: steps drawn from the plain steps' own distribution land
+    above its p99 about 1 % of the time (no alarm); steps that are all slower do not."""
+    import numpy as np
+
+    from benchmarks.bench_step import exceedances
+
+    rng = np.random.default_rng(0)
+    plain = rng.lognormal(5.0, 0.3, 200_000)
+    same = exceedances(rng.lognormal(5.0, 0.3, 5_000), plain)
+    assert abs(same["p99"]["over"] - 50) < 25 and same["p99"]["expected"] == 50.0
+    assert same["p99"]["p_value"] > 0.001
+    slow = exceedances(plain[:5_000] * 1.5, plain)
+    assert slow["p99"]["over"] > 200 and slow["p99"]["p_value"] < 1e-6

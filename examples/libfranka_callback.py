@@ -7,8 +7,8 @@ millisecond, both within the Panda's velocity, acceleration and jerk limits *at 
 
 * ``--rate 1000`` (default): the controller runs at 1 kHz itself, one ``step()`` per
   callback; its model work is spread one bounded unit per step (``split="fine"``), or with
-  ``--split worker`` runs in a background process whose result takes effect on the same
-  step (the same commands, bit for bit; the callback then only hands over and reads back:
+  ``--split worker`` runs in a background process (the callback hands the history over and
+  takes the result in a few light steps; a late result is backstopped one unit per step:
   what a real 1 kHz loop should use, README "1 kHz");
 * ``--rate 250`` (or any divisor of 1000): the controller steps every 4th millisecond and an
   :class:`rtctl.Interpolator` ramps between its commands through a 1 kHz limiter. (Holding
@@ -144,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
         period = 1e-3
         t_ms[0] += 1
     worker = getattr(ctl.belief, "worker", None)
-    worker = None if worker is None else worker.stats()  # late: computed in the callback
+    worker = None if worker is None else worker.stats()  # late: backstopped, one unit per callback
     ctl.close()
     bad = limit_violations(np.array(sent))
     print(

@@ -65,8 +65,8 @@ class RunConfig:
         cubes: the scene's cube centres ``(x, y, z)`` [m], base frame (1 to 8 cubes).
         belief: ``"own"`` (the mode's belief), or a benchmark bound that replaces the goal
             probabilities the mode's law sees (lockstep only): ``"oracle"`` (the cube the
-            operator is reaching for, certain; :class:`rtctl.belief.OracleBelief`) or
-            ``"uniform"`` (every cube equally likely; :class:`rtctl.belief.UniformBelief`).
+            operator is reaching for, certain; :class:`rtctl.bounds.OracleBelief`) or
+            ``"uniform"`` (every cube equally likely; :class:`rtctl.bounds.UniformBelief`).
         auth_key: authenticated frames (:mod:`hil.secoc`) under the key of this source: a
             file, or ``"env:NAME"`` (``"env"``: ``RTCTL_CAN_KEY``); the source, never the
             key, so a config can be printed and recorded. ``None``: the plain protocol.

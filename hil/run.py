@@ -160,7 +160,8 @@ def _bound_belief(cfg: RunConfig, rig: _Rig):
     so it knows a change of mind the moment the operator makes it."""
     if cfg.belief == "own":
         return None
-    from rtctl.belief import OracleBelief, UniformBelief, make_belief
+    from rtctl.belief import make_belief
+    from rtctl.bounds import OracleBelief, UniformBelief
 
     ccfg = cfg.controller_config()
     inner = make_belief(ccfg, np.asarray(ccfg.goals, dtype=float).reshape(-1, 3))

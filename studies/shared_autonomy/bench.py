@@ -11,8 +11,8 @@ A **method** is a law and a belief (:data:`METHODS`):
   (:data:`rtctl.goals.AUTHORS_GRID`: corner lattice, scaled units, both Gaussian bugs) and
   their unclipped goal weight (``AssistConfig(w_g_max=None)``);
 * the **bounds** of each law: ``rt-oracle`` / ``maxent-oracle`` (the law fed the cube the
-  operator is reaching for, certain: :class:`rtctl.belief.OracleBelief`) and ``rt-uniform`` /
-  ``maxent-uniform`` (every cube equally likely: :class:`rtctl.belief.UniformBelief`); the RT
+  operator is reaching for, certain: :class:`rtctl.bounds.OracleBelief`) and ``rt-uniform`` /
+  ``maxent-uniform`` (every cube equally likely: :class:`rtctl.bounds.UniformBelief`); the RT
   bounds keep RT's predicted trajectory for the trajectory-following field;
 * ``rt`` is the shipped default (:class:`rtctl.ControllerConfig` with ``mode="rt"``: issue 15's
   calibrated Bayes filter over the goals with the confidence goal weight) on ``--model``;

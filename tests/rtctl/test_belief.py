@@ -109,7 +109,8 @@ def _drive(ctl, user, steps):
 
 
 def test_the_oracle_bound_is_certain_of_the_intended_goal_and_follows_a_change_of_mind():
-    from rtctl.belief import MaxEntBelief, OracleBelief
+    from rtctl.belief import MaxEntBelief
+    from rtctl.bounds import OracleBelief
 
     cfg = ControllerConfig(mode="maxent", goals=PAPER_CUBES)
     goals = np.asarray(PAPER_CUBES)
@@ -131,7 +132,8 @@ def test_the_oracle_bound_is_certain_of_the_intended_goal_and_follows_a_change_o
 
 def test_the_uniform_bound_ignores_the_input_but_keeps_rts_prediction(rt_onnx):
     from rtctl.assist import AssistConfig
-    from rtctl.belief import RTBelief, UniformBelief
+    from rtctl.belief import RTBelief
+    from rtctl.bounds import UniformBelief
     from rtctl.predictor import Predictor
 
     # RT's own belief under the authors' max rule, whose uniform goal weight is gamma / G

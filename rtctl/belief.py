@@ -201,7 +201,7 @@ class RTBelief:
         self._stage = 0
         self._request = None  # an in-flight reply is dropped by its ticket
         #: split="worker": the reply taken so far, ``(phase, value)``: ``"raw"`` (its checked
-        #: copy), ``"result"`` (unpacked), ``"staged"`` (what taking effect sets), or None
+        #: copy) or ``"staged"`` (what taking effect sets; also the backstop's), or None
         self._got: tuple | None = None
         self._enc: Encoding | None = None
         self.learned = None
@@ -327,7 +327,7 @@ class RTBelief:
             assert self._request is not None
             h, pos, inp = self._request
             self._ticket += 1
-            w.submit_flat(self._ticket, h, len(inp) // h, len(self.goals), pos + inp + self._gflat)
+            w.submit(self._ticket, h, len(inp) // h, len(self.goals), pos + inp + self._gflat)
             self.work = "submit"
             self._due -= 1
             self._stage = 1
@@ -372,7 +372,10 @@ class RTBelief:
                 if self._due > 0:
                     break
             if res is not None:
-                self._got, self._work_units = ("staged", self._staged_effect(res)), None
+                staged = self._staged_take(
+                    res.estimate, res.goal_probs, res.most_likely, res.most_likely_cov
+                )
+                self._got, self._work_units = ("staged", staged), None
         if self._due == 0:
             got = self._got
             assert got is not None
@@ -386,10 +389,6 @@ class RTBelief:
     def _take_result(self, res: PredictionResult) -> None:
         self._pred, self._enc = None, None
         self._take(res.estimate, res.goal_probs, res.most_likely, res.most_likely_cov)
-
-    def _staged_effect(self, res: PredictionResult) -> tuple:
-        """What taking effect will set, computed from ``res`` ahead of the due step."""
-        return self._staged_take(res.estimate, res.goal_probs, res.most_likely, res.most_likely_cov)
 
     def _staged_reply(self, data: bytearray) -> tuple:
         """What taking effect will set, from a worker reply's fast part (the child computed

@@ -113,17 +113,8 @@ def run_unit(units: Generator[str, None, PredictionResult]) -> tuple[str, Predic
         return "goals", stop.value
 
 
-def fine_prediction(
-    predictor,
-    positions: np.ndarray,
-    inputs: np.ndarray | None,
-    goals: np.ndarray,
-    cfg,
-    decode_parts: int,
-    split_encoder: bool,
-) -> PredictionResult:
-    """All of :func:`fine_units` in one call (the child's work; arguments as there)."""
-    units = fine_units(predictor, positions, inputs, goals, cfg, decode_parts, split_encoder)
+def run_all(units: Generator[str, None, PredictionResult]) -> PredictionResult:
+    """All the remaining units of :func:`fine_units` in one call (the child's work)."""
     while (res := run_unit(units)[1]) is None:
         pass
     return res

@@ -3,7 +3,7 @@
 ``ControllerConfig(split="worker")``: on the step after a history sample due for a
 prediction, the control thread hands the history, the operator's inputs and the goals to a
 child process (:class:`PredictionWorker`, one per controller) and goes on; the child runs the
-fine split's units (:func:`rtctl.fine.fine_prediction`) and writes the result back. It takes
+fine split's units (:func:`rtctl.fine.fine_units`, to the end) and writes the result back. It takes
 effect ``RTBelief.pipeline_steps`` after the sample (``worker_delay_steps``; by default
 :data:`rtctl.belief.WORKER_DELAY_UNITS` times the fine split's steps), whatever the child's
 timing.
@@ -50,7 +50,7 @@ from typing import Any
 import numpy as np
 
 from rtctl.errors import ConfigError
-from rtctl.fine import PredictionResult, effect_values, fine_prediction
+from rtctl.fine import PredictionResult, effect_values, fine_units, run_all
 from rtctl.goals import GoalEstimate, prepare
 
 #: How long the child may take to start and load the model [s].
@@ -320,7 +320,8 @@ def _serve(requests: Connection, replies: Connection) -> None:
             continue
         last, positions, inputs, goals = req
         prepare(goals, cfg.goal)  # the goal grid's cached weights: speed only
-        res = fine_prediction(predictor, positions, inputs, goals, cfg, decode_parts, split_encoder)
+        units = fine_units(predictor, positions, inputs, goals, cfg, decode_parts, split_encoder)
+        res = run_all(units)
         box.put_reply(last, pack_reply(res, len(goals), cfg.goal.plane_height))
 
 
@@ -404,13 +405,9 @@ class PredictionWorker:
     def alive(self) -> bool:
         return not self.lost and self._finalizer.alive
 
-    def submit(self, ticket: int, positions, inputs, goals) -> None:
-        """Hand one prediction's inputs to the child (copied: the caller may reuse them)."""
-        if self.alive:
-            self._box.put_request(ticket, positions, inputs, goals)
-
-    def submit_flat(self, ticket: int, h: int, c: int, g: int, values: list[float]) -> None:
-        """:meth:`submit` from floats (:meth:`_Mailbox.put_flat`)."""
+    def submit(self, ticket: int, h: int, c: int, g: int, values: list[float]) -> None:
+        """Hand one prediction's inputs to the child as floats (:meth:`_Mailbox.put_flat`:
+        ``H`` positions, ``H`` input frames of ``C``, ``G`` goals, row-major; copied)."""
         if self.alive:
             self._box.put_flat(ticket, h, c, g, values)
 

@@ -207,8 +207,8 @@ def test_torn_or_forged_mailbox_slots_are_refused(rt_onnx, tmp_path):
 
 
 def _result(model, method: str = "grid"):
+    from rtctl.fine import fine_units, run_all
     from rtctl.goals import GoalConfig
-    from rtctl.offload import fine_prediction
     from rtctl.predictor import Predictor
 
     cfg = _cfg(model, "fine")
@@ -217,7 +217,7 @@ def _result(model, method: str = "grid"):
     p = Predictor(model)
     pos = np.array([0.4, 0.0, 0.4]) + np.cumsum(np.full((10, 3), [0.01, 0.004, -0.01]), 0)
     inp = np.tile([0.5, 0.2, -0.5, 1.0], (10, 1))
-    return fine_prediction(p, pos, inp, np.array(PAPER_CUBES), cfg, 4, not p.goal_input)
+    return run_all(fine_units(p, pos, inp, np.array(PAPER_CUBES), cfg, 4, not p.goal_input))
 
 
 @pytest.mark.parametrize("method", ["grid", "analytic"])

@@ -19,16 +19,20 @@ the virtual bus, a seeded operator) for ``--minutes`` at ``--rate``, then one mi
 
 ``--blocks N`` interleaves the variants (A B A B ...) in N blocks per rate, summed per
 variant, so that a floor and the run it bounds see the same stretch of the machine's load
-(``miss_share_over_floor``: each variant over ``empty``, or ``empty_fifo`` for the FIFO ones).
+(each variant over ``empty``, or ``empty_fifo`` for the FIFO ones).
 
-Reported per run: cycles, deadline misses (count, share, episodes, lateness in periods, worst),
-driver step latency p50/p99/max, frames sent/received/rejected, the hypervisor's steal time over
-the run (``steal_ms``, /proc/stat: stalls of a whole vCPU that no priority escapes); with node
-processes also where each node's cycles spend their time (``robot_phases``: bus receive,
-physics, bus send; ``driver_phases``: bus receive, the controller's step, bus send; p50/p99/max
-each and the ten worst cycles with their split and how late the robot's loop woke for them,
-:class:`hil.latency.PhaseTimer`). ``--split worker``: the driver's model work in a child
-process (rtctl/offload.py). Run it on an idle machine.
+Reported per run: cycles; late starts (hil/pacing.py: cycles that began more than a tenth of a
+period after their deadline, whatever the cause; ``late_start_over``: the counts at other
+tolerances; ``late_start_share_over_floor`` is what the target of 2x compares) and the older
+overrun count (``deadline_misses``: count, share, episodes, lateness in periods, worst;
+``miss_share_over_floor``; ``skipped``: deadlines the pacer dropped after an overrun, unless
+``--catch-up``); driver step latency p50/p99/max, frames sent/received/rejected, the
+hypervisor's steal time over the run (``steal_ms``, /proc/stat: stalls of a whole vCPU that no
+priority escapes); with node processes also where each node's cycles spend their time
+(``robot_phases``: bus receive, physics, bus send; ``driver_phases``: bus receive, the
+controller's step, bus send; p50/p99/max each and the ten worst cycles with their split and how
+late the robot's loop woke for them, :class:`hil.latency.PhaseTimer`). ``--split worker``: the
+driver's model work in a child process (rtctl/offload.py). Run it on an idle machine.
 """
 
 from __future__ import annotations
@@ -49,16 +53,18 @@ VARIANTS = {
 }
 
 
-def soak_empty(rate: float, seconds: float, spin_us: float, rt_priority: int = 0) -> dict:
+def soak_empty(
+    rate: float, seconds: float, spin_us: float, rt_priority: int = 0, catch_up: bool = False
+) -> dict:
     """The pacer alone: ``seconds`` of empty cycles at ``rate`` (``rt_priority`` > 0: under
-    ``SCHED_FIFO``)."""
+    ``SCHED_FIFO``; ``catch_up``: the pacer's policy after an overrun, as the HIL's)."""
     import time
 
     from hil.pacing import Pacer
     from rtctl.realtime import prepare_realtime, release_realtime
 
     setup = prepare_realtime(rt_priority)
-    pacer = Pacer(rate, spin_us)
+    pacer = Pacer(rate, spin_us, skip_missed=not catch_up)
     t0 = time.monotonic()
     try:
         while time.monotonic() - t0 < seconds:
@@ -72,13 +78,21 @@ def soak_empty(rate: float, seconds: float, spin_us: float, rt_priority: int = 0
         "rate_hz": rate,
         "seconds": seconds,
         "spin_us": spin_us,
+        "catch_up": catch_up,
         "cycles": s.cycles,
         "deadline_misses": s.misses,
         "miss_share": s.misses / max(s.cycles, 1),
         "episodes": s.episodes,
         "late_periods": list(s.late_periods),
         "worst_lateness_ms": s.worst_lateness_ms,
+        **_late_starts(s.as_dict()),
     }
+
+
+def _late_starts(stats: dict) -> dict:
+    """The late-start fields of a pacer's ``as_dict()`` (hil/pacing.py)."""
+    keys = ("late_tolerance", "late_starts", "late_start_share", "late_start_over", "skipped")
+    return {k: stats[k] for k in keys} | {"worst_start_ms": stats["worst_start_ms"]}
 
 
 def steal_ms() -> float | None:
@@ -96,11 +110,11 @@ def steal_ms() -> float | None:
 
 def soak(
     rate: float, seconds: float, model: str, seed: int, spin_us: float, variant: str,
-    split: str = "auto",
+    split: str = "auto", catch_up: bool = False,
 ) -> dict:  # fmt: skip
     """One run, with the hypervisor's steal time over it (``steal_ms``)."""
     s0 = steal_ms()
-    r = _soak(rate, seconds, model, seed, spin_us, variant, split)
+    r = _soak(rate, seconds, model, seed, spin_us, variant, split, catch_up)
     s1 = steal_ms()
     r["steal_ms"] = None if s0 is None or s1 is None else round(s1 - s0, 1)
     return r
@@ -108,10 +122,10 @@ def soak(
 
 def _soak(
     rate: float, seconds: float, model: str, seed: int, spin_us: float, variant: str,
-    split: str = "auto",
+    split: str = "auto", catch_up: bool = False,
 ) -> dict:  # fmt: skip
     if variant.startswith("empty"):
-        return soak_empty(rate, seconds, spin_us, VARIANTS[variant]["rt_priority"])
+        return soak_empty(rate, seconds, spin_us, VARIANTS[variant]["rt_priority"], catch_up)
     from hil.config import RunConfig
 
     opts = VARIANTS[variant]
@@ -123,6 +137,7 @@ def _soak(
         rate_hz=rate,
         max_wall_s=seconds,
         spin_us=spin_us,
+        catch_up=catch_up,
         rt_priority=opts["rt_priority"],
         freeze_gc=opts.get("freeze_gc", True),
         realtime=True,
@@ -144,6 +159,7 @@ def _soak(
         "rate_hz": rate,
         "seconds": seconds,
         "spin_us": spin_us,
+        "catch_up": catch_up,
         "cycles": res["cycles"],
         "trials": res["summary"]["trials"],
         "success": res["summary"]["success"],
@@ -152,6 +168,7 @@ def _soak(
         "episodes": rt["episodes"],
         "late_periods": rt["late_periods"],
         "worst_lateness_ms": rt["worst_lateness_ms"],
+        **_late_starts(rt),
         "step_latency_us": res["step_latency_us"],
         "frames": res["frames"],
         "robot_rejected": res["robot"]["rejected"],
@@ -180,10 +197,20 @@ def merge_blocks(blocks: list[dict]) -> dict:
     """One variant's interleaved blocks as one run: counts summed, the worst of the worst, the
     ten worst cycles over all blocks; each block's own record kept under ``blocks``."""
     first = blocks[0]
-    out = {k: first[k] for k in ("variant", "setup", "rate_hz", "spin_us") if k in first}
+    keys = ("variant", "setup", "rate_hz", "spin_us", "catch_up")
+    out = {k: first[k] for k in keys if k in first}
     for k in ("seconds", "cycles", "deadline_misses", "episodes"):
         out[k] = sum(b[k] for b in blocks)
     out["miss_share"] = out["deadline_misses"] / max(out["cycles"], 1)
+    if all("late_starts" in b for b in blocks):
+        out["late_tolerance"] = first["late_tolerance"]
+        out["late_starts"] = sum(b["late_starts"] for b in blocks)
+        out["skipped"] = sum(b["skipped"] for b in blocks)
+        out["late_start_share"] = out["late_starts"] / max(out["cycles"], 1)
+        out["late_start_over"] = {
+            k: sum(b["late_start_over"][k] for b in blocks) for k in first["late_start_over"]
+        }
+        out["worst_start_ms"] = max(b["worst_start_ms"] for b in blocks)
     out["late_periods"] = [sum(c) for c in zip(*(b["late_periods"] for b in blocks), strict=True)]
     out["worst_lateness_ms"] = max(b["worst_lateness_ms"] for b in blocks)
     for k in ("trials", "success", "late_commands", "robot_rejected", "driver_rejected"):
@@ -212,19 +239,48 @@ def _p99(lat: dict) -> float:
     return lat.get("p99") or 0.0
 
 
-def floor_ratios(runs: list[dict]) -> dict:
-    """Each run's miss share over its floor's (:data:`FLOOR`; ``empty`` otherwise) at the same
-    rate and length, where the floor ran: ``{"variant@rate": ratio}``."""
+def floor_ratios(runs: list[dict], share: str = "miss_share") -> dict:
+    """Each run's ``share`` (``"miss_share"``: overruns; ``"late_start_share"``: late starts)
+    over its floor's (:data:`FLOOR`; ``empty`` otherwise) at the same rate and length, where
+    the floor ran and measured it: ``{"variant@rate": ratio}`` (None where the floor's is 0)."""
     by = {(r["variant"], r["rate_hz"], r["seconds"]): r for r in runs}
     out = {}
     for r in runs:
-        if r["variant"].startswith("empty"):
+        if r["variant"].startswith("empty") or share not in r:
             continue
         f = by.get((FLOOR.get(r["variant"], "empty"), r["rate_hz"], r["seconds"]))
-        if f is not None:
+        if f is not None and share in f:
             key = f"{r['variant']}@{r['rate_hz']:g}Hz"
-            out[key] = round(r["miss_share"] / f["miss_share"], 2) if f["miss_share"] else None
+            out[key] = round(r[share] / f[share], 2) if f[share] else None
     return out
+
+
+def tolerance_ratios(runs: list[dict]) -> dict:
+    """Late starts over the floor's at each of the pacer's lateness thresholds [periods]:
+    ``{"variant@rate": {threshold: ratio}}``, so the ratio can be read at any tolerance."""
+    by = {(r["variant"], r["rate_hz"], r["seconds"]): r for r in runs}
+    out = {}
+    for r in runs:
+        if r["variant"].startswith("empty") or "late_start_over" not in r:
+            continue
+        f = by.get((FLOOR.get(r["variant"], "empty"), r["rate_hz"], r["seconds"]))
+        if f is not None and "late_start_over" in f:
+            out[f"{r['variant']}@{r['rate_hz']:g}Hz"] = {
+                k: round(n / f["late_start_over"][k] * f["cycles"] / r["cycles"], 2)
+                if f["late_start_over"][k]
+                else None
+                for k, n in r["late_start_over"].items()
+            }
+    return out
+
+
+def ratios_of(runs: list[dict]) -> dict:
+    """The result's three comparisons with the same-run floor."""
+    return {
+        "late_start_share_over_floor": floor_ratios(runs, "late_start_share"),
+        "late_start_over_floor_by_tolerance": tolerance_ratios(runs),
+        "miss_share_over_floor": floor_ratios(runs),
+    }
 
 
 def table(runs: list[dict]) -> str:
@@ -254,6 +310,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--model", default="models/rt-traj100k.onnx")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--spin-us", type=float, default=500.0, help="busy-wait before deadlines")
+    ap.add_argument(
+        "--catch-up",
+        action="store_true",
+        help="the pacer runs every passed deadline's cycle after an overrun (default: drops "
+        "them, hil/pacing.py), in the floor as in the HIL",
+    )
     ap.add_argument("--variants", nargs="+", choices=sorted(VARIANTS), default=["freeze", "fifo"])
     ap.add_argument(
         "--split",
@@ -292,7 +354,7 @@ def main(argv: list[str] | None = None) -> int:
 
         res = json.loads(Path(args.out).read_text())
         res["runs"] = [merge_blocks(r["blocks"]) if "blocks" in r else r for r in res["runs"]]
-        res["miss_share_over_floor"] = floor_ratios(res["runs"])
+        res |= ratios_of(res["runs"])
         res["remerged_by"] = "python -m benchmarks.hil_soak --remerge --out " + args.out
         save_json(res, args.out)
         print(f"-> {args.out}")
@@ -306,7 +368,7 @@ def main(argv: list[str] | None = None) -> int:
     runs = []
     if args.blocks == 1:
         for v in args.variants:
-            a = (args.model, args.seed, args.spin_us, v, args.split)
+            a = (args.model, args.seed, args.spin_us, v, args.split, args.catch_up)
             runs.append(soak(args.rate, 60 * args.minutes, *a))
             for r in args.rates:
                 runs.append(soak(r, args.rate_seconds, *a))
@@ -318,22 +380,26 @@ def main(argv: list[str] | None = None) -> int:
             blocks: dict[str, list[dict]] = {v: [] for v in args.variants}
             for b in range(args.blocks):
                 for v in args.variants:
-                    a = (args.model, args.seed, args.spin_us, v, args.split)
+                    a = (args.model, args.seed, args.spin_us, v, args.split, args.catch_up)
                     blocks[v].append(soak(rate, seconds / args.blocks, *a))
                 print(f"{rate:g} Hz: block {b + 1}/{args.blocks} done", flush=True)
             runs += [merge_blocks(blocks[v]) for v in args.variants]
     for r in runs:
+        print(
+            f"{r['variant']:14s} {r['rate_hz']:6.0f} Hz: {r['late_starts']} late starts "
+            f"({100 * r['late_start_share']:.3f} %, worst {r['worst_start_ms']:.2f} ms late)"
+        )
         if r["variant"].startswith("empty"):
             print(
                 f"{r['variant']:10s} {r['rate_hz']:6.0f} Hz {r['seconds']:5.0f} s: "
-                f"{r['cycles']} cycles, {r['deadline_misses']} misses "
+                f"{r['cycles']} cycles, {r['deadline_misses']} overruns "
                 f"({100 * r['miss_share']:.3f} %, {r['episodes']} episodes), "
                 f"worst {r['worst_lateness_ms']:.2f} ms late"
             )
             continue
         print(
             f"{r['variant']:8s} {r['rate_hz']:6.0f} Hz {r['seconds']:5.0f} s: {r['cycles']} "
-            f"cycles, {r['deadline_misses']} misses ({100 * r['miss_share']:.3f} %, "
+            f"cycles, {r['deadline_misses']} overruns ({100 * r['miss_share']:.3f} %, "
             f"{r['episodes']} episodes), worst "
             f"{r['worst_lateness_ms']:.2f} ms late; step p50/p99/max "
             f"{r['step_latency_us']['p50']:.0f}/{r['step_latency_us']['p99']:.0f}/"
@@ -351,14 +417,17 @@ def main(argv: list[str] | None = None) -> int:
             new = {(r["variant"], r["rate_hz"], r["seconds"]) for r in runs}
             keep = [r for r in old["runs"] if (r["variant"], r["rate_hz"], r["seconds"]) not in new]
             runs = keep + runs
-    ratios = floor_ratios(runs)
-    for k, v in ratios.items():
-        print(f"misses over the same-run floor, {k}: {v}")
+    ratios = ratios_of(runs)
+    for k, v in ratios["late_start_share_over_floor"].items():
+        print(f"late starts over the same-run floor, {k}: {v}")
+    for k, v in ratios["miss_share_over_floor"].items():
+        print(f"overruns over the same-run floor, {k}: {v}")
     result = {
         "benchmark": "hil_soak",
         "command": cmd,
-        "miss_share_over_floor": ratios,
+        **ratios,
         "target_over_floor": 2.0,
+        "target_measure": "late_start_share_over_floor",
         "runs": runs,
         "machine": machine(),
     }

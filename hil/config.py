@@ -54,6 +54,9 @@ class RunConfig:
         realtime: pace the lockstep loop by the monotonic clock and count deadline misses
             (the separate processes are always paced).
         spin_us: with pacing, busy-wait this long [us] before each deadline.
+        catch_up: with pacing, run a cycle for every deadline that passed during an overrun,
+            back to back, instead of dropping them (:class:`hil.pacing.Pacer`'s
+            ``skip_missed``).
         rt_priority: ``SCHED_FIFO`` priority 1..99 of the paced loop (0: off).
         freeze_gc: with ``realtime``, freeze the garbage collector after set-up and at each
             trial start.
@@ -86,6 +89,7 @@ class RunConfig:
     log: str | None = None
     realtime: bool = False
     spin_us: float = 500.0
+    catch_up: bool = False
     rt_priority: int = 0
     freeze_gc: bool = True
     switch: bool = False
@@ -130,7 +134,7 @@ class RunConfig:
             raise _fail("interface", self.interface, f"one of {', '.join(INTERFACES)}")
         if self.channel is not None and not isinstance(self.channel, str):
             raise _fail("channel", self.channel, "a channel name or None")
-        for name in ("realtime", "freeze_gc", "switch", "record_paths"):
+        for name in ("realtime", "catch_up", "freeze_gc", "switch", "record_paths"):
             if not isinstance(getattr(self, name), bool):
                 raise _fail(name, getattr(self, name), "True or False")
         if self.auth_key is not None and not (isinstance(self.auth_key, str) and self.auth_key):

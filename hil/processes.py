@@ -79,6 +79,7 @@ def _node_args(cfg: RunConfig, channel: str, timeout_s: float) -> dict[str, list
         common += ["--cubes", cubes_arg(cfg.cubes)]
     robot = ["--rounds", str(cfg.rounds), "--max-trial-s", f"{cfg.max_trial_s:g}"]
     robot += ["--rt-priority", str(cfg.rt_priority), "--spin-us", f"{cfg.spin_us:g}"]
+    robot += ["--catch-up"] if cfg.catch_up else []
     if cfg.max_wall_s is not None:
         robot += ["--session-s", f"{cfg.max_wall_s:g}"]
     driver = ["--mode", cfg.mode, "--seed", str(cfg.seed)]

@@ -133,11 +133,17 @@ class RunReport:
             )
         if self.realtime:
             rt = self.realtime
-            out.append(
-                f"  real time: {rt['deadline_misses']} of {rt['cycles']} cycles late "
+            line = (
+                f"  real time: {rt['deadline_misses']} of {rt['cycles']} cycles overran "
                 f"({100 * rt['miss_share']:.3f} %, {rt['episodes']} episodes), worst "
                 f"{rt['worst_lateness_ms']:.2f} ms"
             )
+            if "late_starts" in rt:  # hil/pacing.py's late starts, and deadlines dropped
+                line += (
+                    f"; {rt['late_starts']} began late ({100 * rt['late_start_share']:.3f} %, "
+                    f"> {rt['late_tolerance']:g} period), {rt['skipped']} dropped"
+                )
+            out.append(line)
         if self.human is not None:
             h = self.human
             out.append(

@@ -378,6 +378,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--wait-s", type=float, default=60.0, help="wait this long for the peers")
     ap.add_argument("--spin-us", type=float, default=500.0, help="busy-wait before deadlines")
+    ap.add_argument(
+        "--catch-up",
+        action="store_true",
+        help="after an overrun, run every passed deadline's cycle (default: drop them)",
+    )
     ap.add_argument("--rt-priority", type=int, default=0, help="SCHED_FIFO priority (0: off)")
     ap.add_argument("--gui", action="store_true", help="open PyBullet's window")
     return ap
@@ -446,7 +451,7 @@ def _serve(robot: RobotNode, args: argparse.Namespace, ch: str) -> dict:
         scene_tx += 1
 
     setup = prepare_realtime(args.rt_priority)
-    pacer = Pacer(args.rate, args.spin_us)
+    pacer = Pacer(args.rate, args.spin_us, skip_missed=not args.catch_up)
     scene_every = P.every(P.SCENE, args.rate)
     session.begin()
     session.start()
@@ -470,7 +475,8 @@ def _serve(robot: RobotNode, args: argparse.Namespace, ch: str) -> dict:
         elif args.max_wall_s is not None and elapsed > args.max_wall_s:
             break
         else:
-            robot.late_start_us = 1e6 * max(0.0, pacer.wait())
+            pacer.wait()
+            robot.late_start_us = 1e6 * pacer.last_start
     if session.done:
         for _ in range(3):  # frames can be lost: say it more than once
             announce(P.DONE)

@@ -147,7 +147,9 @@ def _build(cfg: RunConfig, gui: bool, device=None) -> _Rig:
             )
         home = np.array(Q_READY, dtype=float)
         rig.session = TrialSession(rig.robot, cubes, home, cfg.rounds, cfg.max_trial_s)
-        rig.pacer = Pacer(cfg.rate_hz, cfg.spin_us) if cfg.realtime else None
+        rig.pacer = (
+            Pacer(cfg.rate_hz, cfg.spin_us, skip_missed=not cfg.catch_up) if cfg.realtime else None
+        )
     except BaseException:
         rig.close()
         raise

@@ -20,6 +20,7 @@ _OPTIONS = {
     "channel": "--channel",
     "faults": "--faults",
     "spin_us": "--spin-us",
+    "catch_up": "--catch-up",
     "rt_priority": "--rt-priority",
     "auth_key": "--auth-key",
 }
@@ -85,6 +86,12 @@ def parser(description: str | None = None) -> argparse.ArgumentParser:
         default=500.0,
         help="with --realtime: busy-wait the last SPIN_US before each deadline instead of "
         "sleeping (a sleeping core wakes with cold caches; default 500)",
+    )
+    ap.add_argument(
+        "--catch-up",
+        action="store_true",
+        help="with --realtime: after an overrun run a cycle for every deadline that passed, "
+        "back to back (default: drop them, as the Panda's clock and ros2_control do)",
     )
     ap.add_argument(
         "--rt-priority",
@@ -325,6 +332,7 @@ def config(
         log=args.log,
         realtime=args.realtime or person is not None,
         spin_us=args.spin_us,
+        catch_up=args.catch_up,
         rt_priority=args.rt_priority,
         freeze_gc=not args.no_gc_freeze,
         auth_key=args.auth_key,

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from benchmarks.hil_soak import floor_ratios, merge_blocks
+from benchmarks.hil_soak import floor_ratios, merge_blocks, ratios_of
 
 
 def _block(variant: str, misses: int, cycles: int = 1000, **kw) -> dict:
@@ -40,6 +40,36 @@ def test_a_run_is_compared_with_the_floor_of_its_own_set_up():
     assert floor_ratios([runs[2], merge_blocks([_block("empty_fifo", 0)])]) == {
         "processes_fifo@250Hz": None
     }
+
+
+def _late(variant: str, late: int, over: tuple[int, ...], cycles: int = 1000) -> dict:
+    bins = ("0.01", "0.05", "0.1", "0.25", "0.5", "1.0", "2.0", "4.0")
+    return _block(
+        variant, 0, cycles, late_tolerance=0.1, late_starts=late, skipped=over[-1],
+        late_start_share=late / cycles, late_start_over=dict(zip(bins, over, strict=True)),
+        worst_start_ms=float(late),
+    )  # fmt: skip
+
+
+def test_late_starts_add_up_over_blocks_and_compare_with_the_floor_at_every_tolerance():
+    a = _late("empty_fifo", 2, (9, 5, 2, 1, 1, 0, 0, 0))
+    b = _late("empty_fifo", 2, (3, 3, 2, 1, 1, 1, 0, 0))
+    floor = merge_blocks([a, b])
+    assert floor["late_starts"] == 4 and floor["late_start_share"] == 4 / 2000
+    assert floor["late_start_over"]["0.01"] == 12 and floor["late_start_over"]["1.0"] == 1
+    assert floor["worst_start_ms"] == 2.0 and floor["skipped"] == 0
+    h = _late("processes_fifo", 3, (20, 10, 3, 1, 1, 1, 0, 0))
+    hil = merge_blocks([h, h])  # the same two 60 s blocks as the floor's
+    r = ratios_of([floor, hil])
+    assert r["late_start_share_over_floor"] == {"processes_fifo@250Hz": 1.5}
+    by_tol = r["late_start_over_floor_by_tolerance"]["processes_fifo@250Hz"]
+    # per cycle: both ran 2000 cycles; a threshold the floor never crossed has no ratio
+    assert by_tol["0.01"] == round(40 / 12, 2) and by_tol["0.1"] == 1.5
+    assert by_tol["1.0"] == 2.0 and by_tol["2.0"] is None
+    assert r["miss_share_over_floor"] == {"processes_fifo@250Hz": None}  # no overruns in either
+    # runs from before late starts were counted get no late-start ratio, and no error
+    old = merge_blocks([_block("empty_fifo", 1)])
+    assert ratios_of([old, hil])["late_start_share_over_floor"] == {}
 
 
 def test_tail_exceedances_count_against_what_plain_steps_would_give():

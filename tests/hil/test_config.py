@@ -29,6 +29,7 @@ from rtctl.intent import MaxEntConfig
         ("rt_priority", 100, "1..99"),
         ("spin_us", -1.0, ">= 0"),
         ("realtime", "yes", "True or False"),
+        ("catch_up", 1, "True or False"),
         ("operator", {"policy": "greedy"}, "OperatorConfig"),
         ("faults", "drop=2", "probability"),
         ("cubes", ((0.5, 0.1),), "(x, y, z)"),

@@ -1,10 +1,10 @@
-"""Real-time pacing: deadlines and miss accounting."""
+"""Real-time pacing: deadlines, late starts, overruns, and what happens after an overrun."""
 
 import time
 
 import pytest
 
-from hil.pacing import Pacer
+from hil.pacing import LATE_START_BINS, Pacer
 
 
 def test_pacer_holds_the_rate():
@@ -17,8 +17,8 @@ def test_pacer_holds_the_rate():
     assert p.stats.cycles == 100
 
 
-def test_a_stall_is_one_episode_of_misses_binned_by_periods():
-    p = Pacer(1000.0, spin_us=0)
+def test_with_catch_up_a_stall_is_one_episode_of_overruns_binned_by_periods():
+    p = Pacer(1000.0, spin_us=0, skip_missed=False)
     p.wait()
     time.sleep(0.0155)  # a 15 ms stall: the next ~15 deadlines are already past
     n = 0
@@ -28,10 +28,106 @@ def test_a_stall_is_one_episode_of_misses_binned_by_periods():
     assert s.episodes == 1 and s.misses == n >= 10
     assert s.worst_lateness_ms >= 10.0
     assert sum(s.late_periods) == s.misses and s.late_periods[-1] >= 1  # >= 4 periods late
+    assert s.skipped == 0 and s.late_starts >= n  # every caught-up cycle began late
     d = s.as_dict()
     assert d["miss_share"] == s.misses / s.cycles
 
 
-def test_bad_rate_is_refused():
-    with pytest.raises(ValueError, match="rate_hz"):
-        Pacer(0.0)
+def test_by_default_the_deadlines_a_stall_passed_are_dropped_and_counted_as_late_starts():
+    p = Pacer(1000.0, spin_us=0)
+    p.wait()
+    t_stall = time.monotonic()
+    time.sleep(0.0155)
+    late = p.wait()  # the overrun: runs at once, the passed deadlines are dropped
+    assert late > 0.010
+    s = p.stats
+    assert s.misses == 1 and s.episodes == 1
+    assert s.skipped == int(late * 1000) >= 10
+    assert s.late_starts >= s.skipped
+    assert s.late_start_over[-1] == s.skipped  # dropped deadlines count as later than any bin
+    # the loop is back on the original grid: the next wait is not an overrun and ends on a
+    # deadline of t0 + n / rate, so no more cycles than deadlines have been booked
+    assert p.wait() <= 0
+    assert p.stats.misses == 1
+    assert s.cycles <= (time.monotonic() - t_stall) * 1000 + 3
+
+
+class FakeClock:
+    """A clock for the pacer (``hil.pacing.time``): ``sleep`` oversleeps by ``wake_late``
+    [s]; every clock read costs ``tick`` [s], so a spin loop ends; ``work(s)`` is a cycle's
+    own time. ``slept`` and ``spun`` [s] add up where the waits went."""
+
+    def __init__(self, wake_late=0.0, tick=1e-6):
+        self.t, self.wake_late, self.tick = 100.0, wake_late, tick
+        self.slept = self.spun = 0.0
+
+    def monotonic(self):
+        self.t += self.tick
+        self.spun += self.tick
+        return self.t
+
+    def sleep(self, s):
+        self.t += s + self.wake_late
+        self.slept += s + self.wake_late
+
+    def work(self, s):
+        self.t += s
+
+
+def test_a_wake_up_after_the_deadline_is_a_late_start_even_for_an_empty_loop(monkeypatch):
+    """The overrun count cannot see this: the loop came back before its deadline and slept
+    across it."""
+    clock = FakeClock(wake_late=0.002)  # every sleep wakes 2 ms (half a 250 Hz period) late
+    monkeypatch.setattr("hil.pacing.time", clock)
+    p = Pacer(250.0, spin_us=500)
+    for _ in range(10):
+        p.wait()
+    s = p.stats
+    assert s.misses == 0  # never came back after a deadline
+    # every cycle slept across its deadline: a sleep to 0.5 ms before it, 2 ms too long
+    assert s.late_starts == s.cycles == 10
+    assert s.worst_start_ms == pytest.approx(1.5, abs=0.01) and p.last_start >= 0.0015
+    over = dict(zip(LATE_START_BINS, s.late_start_over, strict=True))
+    assert over[0.25] == 10 and over[0.5] == 0  # 1.5 ms is 0.375 of a 4 ms period
+    assert s.as_dict()["late_start_share"] == 1.0
+    # with a tolerance above the lateness the same wake-ups are on time
+    clock2 = FakeClock(wake_late=0.002)
+    monkeypatch.setattr("hil.pacing.time", clock2)
+    lax = Pacer(250.0, spin_us=500, late_tolerance=0.6)
+    for _ in range(10):
+        lax.wait()
+    assert lax.stats.late_starts == 0 and lax.stats.late_start_over[3] == 10  # 0.25 bin
+
+
+def test_the_spin_is_cut_to_keep_the_core_below_max_duty(monkeypatch):
+    """0.7 ms of work per 1 ms period: with max_duty 0.8 the pacer spins 0.1 ms, with 1.0 it
+    spins the 0.3 ms left (of the 0.5 ms asked for); the rest of each wait is a sleep."""
+
+    def spun_per_cycle(duty):
+        clock = FakeClock()
+        monkeypatch.setattr("hil.pacing.time", clock)
+        p = Pacer(1000.0, spin_us=500, max_duty=duty)
+        p.wait()
+        clock.spun = 0.0
+        for _ in range(100):
+            clock.work(0.0007)
+            p.wait()
+        assert p.stats.misses == 0 and p.stats.late_starts == 0
+        return clock.spun / 100
+
+    assert spun_per_cycle(0.8) == pytest.approx(0.0001, abs=0.00002)
+    assert spun_per_cycle(1.0) == pytest.approx(0.0003, abs=0.00002)
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"rate_hz": 0.0}, "rate_hz"),
+        ({"rate_hz": 100.0, "max_duty": 0.0}, "max_duty"),
+        ({"rate_hz": 100.0, "max_duty": 1.5}, "max_duty"),
+        ({"rate_hz": 100.0, "late_tolerance": -0.1}, "late_tolerance"),
+    ],
+)
+def test_bad_settings_are_refused(kw, match):
+    with pytest.raises(ValueError, match=match):
+        Pacer(**kw)

@@ -71,7 +71,9 @@ def test_realtime_mode_paces_and_counts_a_stalled_cycle(monkeypatch):
     res = go(seed=1, max_trial_s=0.25, realtime=True)
     wall = time.monotonic() - t
     rt = res["realtime"]
-    assert res["cycles"] == 4 * int(0.25 * 250) == rt["cycles"]
+    # the pacer counts deadlines: the cycles run and the ones it dropped after the stall
+    assert res["cycles"] == 4 * int(0.25 * 250) == rt["cycles"] - rt["skipped"]
+    assert 5 <= rt["skipped"] <= rt["late_starts"] and rt["worst_start_ms"] < 4.0
     assert wall >= 0.9 * res["cycles"] / 250  # paced, not as fast as possible
     assert 1 <= rt["episodes"] <= rt["deadline_misses"] <= rt["cycles"]
     assert rt["worst_lateness_ms"] >= 20.0  # the stall, not just jitter

@@ -32,13 +32,16 @@ priority escapes); with node processes also where each node's cycles spend their
 (``robot_phases``: bus receive, physics, bus send; ``driver_phases``: bus receive, the
 controller's step, bus send; p50/p99/max each and the ten worst cycles with their split and how
 late the robot's loop woke for them, :class:`hil.latency.PhaseTimer`). ``--split worker``: the
-driver's model work in a child process (rtctl/offload.py). Run it on an idle machine.
+driver's model work in a child process (rtctl/offload.py). ``--robot-cpu N``: the robot's
+process on CPU N alone, the other nodes on the rest (``hil.run --robot-cpu``), and the floor's
+empty loop on CPU N too. Run it on an idle machine.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import dataclass
 
 from benchmarks._machine import machine, save_json
 
@@ -53,16 +56,37 @@ VARIANTS = {
 }
 
 
+@dataclass(frozen=True)
+class SoakOptions:
+    """What every run of one soak shares: the shipped ``model``, the operator's ``seed``, the
+    pacer's ``spin_us`` [us] and ``catch_up`` policy, the driver's ``split``, and
+    ``robot_cpu`` (the robot's process pinned to that CPU, the other nodes to the rest; the
+    floor's empty loop runs on the same CPU; None: no pinning)."""
+
+    model: str = "models/rt-traj100k.onnx"
+    seed: int = 0
+    spin_us: float = 500.0
+    split: str = "auto"
+    catch_up: bool = False
+    robot_cpu: int | None = None
+
+
 def soak_empty(
-    rate: float, seconds: float, spin_us: float, rt_priority: int = 0, catch_up: bool = False
-) -> dict:
+    rate: float, seconds: float, spin_us: float, rt_priority: int = 0, catch_up: bool = False,
+    cpu: int | None = None,
+) -> dict:  # fmt: skip
     """The pacer alone: ``seconds`` of empty cycles at ``rate`` (``rt_priority`` > 0: under
-    ``SCHED_FIFO``; ``catch_up``: the pacer's policy after an overrun, as the HIL's)."""
+    ``SCHED_FIFO``; ``catch_up``: the pacer's policy after an overrun, as the HIL's; ``cpu``:
+    on that CPU only)."""
+    import os
     import time
 
     from hil.pacing import Pacer
     from rtctl.realtime import prepare_realtime, release_realtime
 
+    affinity = os.sched_getaffinity(0)
+    if cpu is not None:
+        os.sched_setaffinity(0, {cpu})
     setup = prepare_realtime(rt_priority)
     pacer = Pacer(rate, spin_us, skip_missed=not catch_up)
     t0 = time.monotonic()
@@ -71,6 +95,7 @@ def soak_empty(
             pacer.wait()
     finally:
         release_realtime(setup)
+        os.sched_setaffinity(0, affinity)
     s = pacer.stats
     return {
         "variant": "empty" if rt_priority == 0 else "empty_fifo",
@@ -79,6 +104,7 @@ def soak_empty(
         "seconds": seconds,
         "spin_us": spin_us,
         "catch_up": catch_up,
+        "cpu": cpu,
         "cycles": s.cycles,
         "deadline_misses": s.misses,
         "miss_share": s.misses / max(s.cycles, 1),
@@ -108,43 +134,39 @@ def steal_ms() -> float | None:
         return None
 
 
-def soak(
-    rate: float, seconds: float, model: str, seed: int, spin_us: float, variant: str,
-    split: str = "auto", catch_up: bool = False,
-) -> dict:  # fmt: skip
+def soak(rate: float, seconds: float, variant: str, o: SoakOptions) -> dict:
     """One run, with the hypervisor's steal time over it (``steal_ms``)."""
     s0 = steal_ms()
-    r = _soak(rate, seconds, model, seed, spin_us, variant, split, catch_up)
+    r = _soak(rate, seconds, variant, o)
     s1 = steal_ms()
     r["steal_ms"] = None if s0 is None or s1 is None else round(s1 - s0, 1)
     return r
 
 
-def _soak(
-    rate: float, seconds: float, model: str, seed: int, spin_us: float, variant: str,
-    split: str = "auto", catch_up: bool = False,
-) -> dict:  # fmt: skip
+def _soak(rate: float, seconds: float, variant: str, o: SoakOptions) -> dict:
+    opts = VARIANTS[variant]
     if variant.startswith("empty"):
-        return soak_empty(rate, seconds, spin_us, VARIANTS[variant]["rt_priority"], catch_up)
+        return soak_empty(rate, seconds, o.spin_us, opts["rt_priority"], o.catch_up, o.robot_cpu)
     from hil.config import RunConfig
 
-    opts = VARIANTS[variant]
+    processes = variant.startswith("processes")
     cfg = RunConfig(
         mode="rt",
-        model=model,
+        model=o.model,
         rounds=10_000,
-        seed=seed,
+        seed=o.seed,
         rate_hz=rate,
         max_wall_s=seconds,
-        spin_us=spin_us,
-        catch_up=catch_up,
+        spin_us=o.spin_us,
+        catch_up=o.catch_up,
         rt_priority=opts["rt_priority"],
+        robot_cpu=o.robot_cpu if processes else None,
         freeze_gc=opts.get("freeze_gc", True),
         realtime=True,
-        interface="local" if variant.startswith("processes") else "virtual",
-        controller={} if split == "auto" else {"split": split},
+        interface="local" if processes else "virtual",
+        controller={} if o.split == "auto" else {"split": o.split},
     )
-    if variant.startswith("processes"):
+    if processes:
         from hil.processes import run_processes
 
         res = run_processes(cfg).to_dict()
@@ -158,8 +180,9 @@ def _soak(
         "setup": rt["setup"],
         "rate_hz": rate,
         "seconds": seconds,
-        "spin_us": spin_us,
-        "catch_up": catch_up,
+        "spin_us": o.spin_us,
+        "catch_up": o.catch_up,
+        "cpu": cfg.robot_cpu,
         "cycles": res["cycles"],
         "trials": res["summary"]["trials"],
         "success": res["summary"]["success"],
@@ -174,7 +197,7 @@ def _soak(
         "robot_rejected": res["robot"]["rejected"],
         "late_commands": res["robot"].get("late_commands"),
         "driver_rejected": res["driver"]["rejected"],
-        "split": split,
+        "split": o.split,
         **_phases(res),
     }
 
@@ -197,7 +220,7 @@ def merge_blocks(blocks: list[dict]) -> dict:
     """One variant's interleaved blocks as one run: counts summed, the worst of the worst, the
     ten worst cycles over all blocks; each block's own record kept under ``blocks``."""
     first = blocks[0]
-    keys = ("variant", "setup", "rate_hz", "spin_us", "catch_up")
+    keys = ("variant", "setup", "rate_hz", "spin_us", "catch_up", "cpu")
     out = {k: first[k] for k in keys if k in first}
     for k in ("seconds", "cycles", "deadline_misses", "episodes"):
         out[k] = sum(b[k] for b in blocks)
@@ -316,6 +339,14 @@ def main(argv: list[str] | None = None) -> int:
         help="the pacer runs every passed deadline's cycle after an overrun (default: drops "
         "them, hil/pacing.py), in the floor as in the HIL",
     )
+    ap.add_argument(
+        "--robot-cpu",
+        type=int,
+        default=None,
+        metavar="N",
+        help="pin the HIL's robot process to CPU N and its other nodes to the rest "
+        "(hil.run --robot-cpu); the floor's empty loop runs on CPU N too",
+    )
     ap.add_argument("--variants", nargs="+", choices=sorted(VARIANTS), default=["freeze", "fifo"])
     ap.add_argument(
         "--split",
@@ -365,13 +396,13 @@ def main(argv: list[str] | None = None) -> int:
 
         print(table(json.loads(Path(args.out).read_text())["runs"]))
         return 0
+    o = SoakOptions(args.model, args.seed, args.spin_us, args.split, args.catch_up, args.robot_cpu)
     runs = []
     if args.blocks == 1:
         for v in args.variants:
-            a = (args.model, args.seed, args.spin_us, v, args.split, args.catch_up)
-            runs.append(soak(args.rate, 60 * args.minutes, *a))
+            runs.append(soak(args.rate, 60 * args.minutes, v, o))
             for r in args.rates:
-                runs.append(soak(r, args.rate_seconds, *a))
+                runs.append(soak(r, args.rate_seconds, v, o))
             print(f"{v}: done", flush=True)
     else:
         for rate, seconds in [(args.rate, 60 * args.minutes)] + [
@@ -380,8 +411,7 @@ def main(argv: list[str] | None = None) -> int:
             blocks: dict[str, list[dict]] = {v: [] for v in args.variants}
             for b in range(args.blocks):
                 for v in args.variants:
-                    a = (args.model, args.seed, args.spin_us, v, args.split, args.catch_up)
-                    blocks[v].append(soak(rate, seconds / args.blocks, *a))
+                    blocks[v].append(soak(rate, seconds / args.blocks, v, o))
                 print(f"{rate:g} Hz: block {b + 1}/{args.blocks} done", flush=True)
             runs += [merge_blocks(blocks[v]) for v in args.variants]
     for r in runs:

@@ -58,6 +58,11 @@ class RunConfig:
             back to back, instead of dropping them (:class:`hil.pacing.Pacer`'s
             ``skip_missed``).
         rt_priority: ``SCHED_FIFO`` priority 1..99 of the paced loop (0: off).
+        robot_cpu: with separate processes (:func:`hil.processes.run_processes`), pin the
+            robot's process to this CPU and the other nodes (the driver, its prediction child,
+            the operator) to the rest, so that nothing else runs on the robot's core: the
+            in-VM stand-in for a core of its own (``None``: no pinning; the lockstep loop is
+            one process and refuses it).
         freeze_gc: with ``realtime``, freeze the garbage collector after set-up and at each
             trial start.
         switch: the operator changes its mind once per trial, to another cube on the table.
@@ -91,6 +96,7 @@ class RunConfig:
     spin_us: float = 500.0
     catch_up: bool = False
     rt_priority: int = 0
+    robot_cpu: int | None = None
     freeze_gc: bool = True
     switch: bool = False
     record_paths: bool = False
@@ -118,6 +124,9 @@ class RunConfig:
             raise _fail("seed", self.seed, "a seed >= 0")
         if not 0 <= self.rt_priority <= 99:
             raise _fail("rt_priority", self.rt_priority, "0 (off) or a priority 1..99")
+        cpu = self.robot_cpu
+        if cpu is not None and (isinstance(cpu, bool) or not isinstance(cpu, int) or cpu < 0):
+            raise _fail("robot_cpu", cpu, "a CPU number >= 0 or None")
         self._positive("rate_hz", self.rate_hz)
         try:
             steps_per_tick(self.rate_hz)

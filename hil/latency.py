@@ -81,9 +81,13 @@ class PhaseTimer:
 
     def __init__(self, phases: tuple[str, ...], worst: int = 10) -> None:
         self.phases = phases
-        self.hist = {p: LatencyHistogram() for p in (*phases, "total")}
-        self._worst: list[tuple[float, int, dict[str, float]]] = []  # a min-heap by total
         self._keep = worst
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every cycle so far (e.g. a node's start-up, before the measured session)."""
+        self.hist = {p: LatencyHistogram() for p in (*self.phases, "total")}
+        self._worst: list[tuple[float, int, dict[str, float]]] = []  # a min-heap by total
         self._t0 = self._t = 0
         self._cur: dict[str, float] = {}
         self._wake = 0.0

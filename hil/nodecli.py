@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -108,7 +109,10 @@ def guarded(node: str, fn: Callable[[list[str] | None], int], argv: list[str] | 
 
 
 def write_report(report: dict, out: str | None) -> None:
-    """Write a node's JSON report to ``out`` (atomically) or to stdout."""
+    """Write a node's JSON report to ``out`` (atomically) or to stdout, with the CPUs the
+    node's process was allowed (``cpus``; ``hil.run --robot-cpu``)."""
+    if hasattr(os, "sched_getaffinity"):
+        report = {**report, "cpus": sorted(os.sched_getaffinity(0))}
     text = json.dumps(report, indent=1) + "\n"
     if out:
         Path(out).parent.mkdir(parents=True, exist_ok=True)

@@ -67,6 +67,26 @@ def _refuse_unsupported(cfg: RunConfig) -> None:
             )
 
 
+def node_cpus(cfg: RunConfig) -> dict[str, set[int]] | None:
+    """The CPUs of each node process for ``cfg.robot_cpu`` (None: no pinning): the robot on
+    that CPU, the driver and the operator on the others this process may use."""
+    if cfg.robot_cpu is None:
+        return None
+    mine = os.sched_getaffinity(0)
+    if cfg.robot_cpu not in mine:
+        raise ConfigError(
+            f"RunConfig.robot_cpu={cfg.robot_cpu}: not a CPU this process may use "
+            f"({', '.join(map(str, sorted(mine)))})"
+        )
+    rest = mine - {cfg.robot_cpu}
+    if not rest:
+        raise ConfigError(
+            f"RunConfig.robot_cpu={cfg.robot_cpu}: the only CPU this process may use; the "
+            "driver and the operator need another"
+        )
+    return {"robot": {cfg.robot_cpu}, "driver": rest, "operator": rest}
+
+
 def _node_args(cfg: RunConfig, channel: str, timeout_s: float) -> dict[str, list[str]]:
     """Each node process's command-line arguments."""
     from hil.nodecli import cubes_arg
@@ -113,7 +133,8 @@ def run_processes(
     ``cfg.interface`` must cross processes (``"local"`` or ``"socketcan"``); ``operator``,
     ``switch``, ``record_paths``, ``belief`` and ``controller`` overrides other than ``split``
     are lockstep-only and refused. With ``cfg.rt_priority`` the robot runs under
-    ``SCHED_FIFO`` at that priority and the driver one below it.
+    ``SCHED_FIFO`` at that priority and the driver one below it. ``cfg.robot_cpu`` pins the
+    robot to that CPU and the other nodes to the rest (:func:`node_cpus`).
     ``cfg.max_wall_s`` ends the session after that long (the robot drops the unfinished trial
     and announces the end; for soaks), whatever ``rounds`` says. ``cfg.log``: a python-can log
     of every frame on the bus (wall-clock time stamps), written by a listener in this process.
@@ -127,9 +148,10 @@ def run_processes(
         per_round = len(cfg.cubes) * (cfg.max_trial_s + 5.0)
         timeout_s = 60.0 + (cfg.max_wall_s or cfg.rounds * per_round)
     args = _node_args(cfg, channel, timeout_s)
+    cpus = node_cpus(cfg)
     logging = _start_log(cfg.interface, channel, cfg.log) if cfg.log else None
     try:
-        rep = _launch(args, timeout_s, cfg.rounds * len(cfg.cubes) if progress else None)
+        rep = _launch(args, timeout_s, cfg.rounds * len(cfg.cubes) if progress else None, cpus)
     finally:
         if logging is not None:
             notifier, logger, bus, _ = logging
@@ -170,9 +192,16 @@ def _tail(f) -> str:
     return " | ".join(f.read().decode(errors="replace").strip().splitlines()[-5:])
 
 
-def _launch(args: dict[str, list[str]], timeout_s: float, trials: int | None) -> dict[str, dict]:
+def _launch(
+    args: dict[str, list[str]],
+    timeout_s: float,
+    trials: int | None,
+    cpus: dict[str, set[int]] | None = None,
+) -> dict[str, dict]:
     """Start the node processes, wait for them, return their JSON reports by node; with
-    ``trials``, a progress bar over that many trials (counted in the robot's stderr)."""
+    ``trials``, a progress bar over that many trials (counted in the robot's stderr); with
+    ``cpus``, each node pinned to its CPUs as it starts (before its imports are done, so the
+    driver's prediction child, started later, inherits the driver's)."""
     from rtctl.progress import Progress
 
     bar = Progress(trials, desc="hil processes", unit="trial") if trials else None
@@ -184,6 +213,8 @@ def _launch(args: dict[str, list[str]], timeout_s: float, trials: int | None) ->
             for n in ("driver", "operator", "robot"):
                 cmd = [sys.executable, "-m", f"hil.{n}", *args[n], "--out", str(out[n])]
                 procs[n] = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=errs[n])
+                if cpus is not None:
+                    os.sched_setaffinity(procs[n].pid, cpus[n])
             t0 = time.monotonic()
             while any(p.poll() is None for p in procs.values()):
                 failed = [n for n, p in procs.items() if p.returncode not in (None, 0)]

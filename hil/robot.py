@@ -440,6 +440,7 @@ def _serve(robot: RobotNode, args: argparse.Namespace, ch: str) -> dict:
     from rtctl.limits import Q_READY
 
     _wait_for_peers(robot, args, ch)
+    robot.phases.reset()  # the cycles timed are the session's, as the pacer's counts
     session = TrialSession(
         robot, np.array(args.cubes), np.array(Q_READY), args.rounds, args.max_trial_s
     )

@@ -276,8 +276,16 @@ def run(
     from hil.human.runner import person_report
     from hil.nodecli import auth_of
     from hil.pacing import prepare_realtime, release_realtime
+    from rtctl.errors import ConfigError
     from rtctl.progress import Progress
 
+    if cfg.robot_cpu is not None:
+        if device is not None:
+            device.close()
+        raise ConfigError(
+            f"RunConfig.robot_cpu={cfg.robot_cpu}: pins the robot's process of the separate "
+            "processes (--processes); the lockstep loop is one process (use taskset for it)"
+        )
     try:
         rig = _build(cfg, gui, device)
     except BaseException:

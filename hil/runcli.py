@@ -22,6 +22,7 @@ _OPTIONS = {
     "spin_us": "--spin-us",
     "catch_up": "--catch-up",
     "rt_priority": "--rt-priority",
+    "robot_cpu": "--robot-cpu",
     "auth_key": "--auth-key",
 }
 
@@ -101,6 +102,14 @@ def parser(description: str | None = None) -> argparse.ArgumentParser:
         "CAP_SYS_NICE; refused -> reported, normal priority; default 0: off); with "
         "--processes: the robot process's priority (measured: the HIL then misses as few "
         "deadlines as an empty loop, results/hil_soak.json)",
+    )
+    ap.add_argument(
+        "--robot-cpu",
+        type=int,
+        default=None,
+        metavar="N",
+        help="with --processes: pin the robot process to CPU N and the driver, its prediction "
+        "child and the operator to the other CPUs (default: no pinning)",
     )
     ap.add_argument(
         "--no-gc-freeze",
@@ -334,6 +343,7 @@ def config(
         spin_us=args.spin_us,
         catch_up=args.catch_up,
         rt_priority=args.rt_priority,
+        robot_cpu=args.robot_cpu,
         freeze_gc=not args.no_gc_freeze,
         auth_key=args.auth_key,
         human=person,

@@ -400,6 +400,8 @@ class PredictionWorker:
         self.late = 0
         #: set when the child died; every later prediction runs in-thread
         self.lost = False
+        #: the CPUs the child may run on, read once it is ready (None where the OS cannot say)
+        self.cpus = _cpus(self._proc.pid)
 
     @property
     def alive(self) -> bool:
@@ -447,7 +449,15 @@ class PredictionWorker:
         self._finalizer()
 
     def stats(self) -> dict[str, Any]:
-        return {"late": self.late, "lost": self.lost, "alive": self.alive}
+        return {"late": self.late, "lost": self.lost, "alive": self.alive, "cpus": self.cpus}
+
+
+def _cpus(pid: int) -> list[int] | None:
+    """The CPUs process ``pid`` may run on (None where the OS has no affinity call)."""
+    try:
+        return sorted(os.sched_getaffinity(pid))
+    except (AttributeError, OSError):
+        return None
 
 
 if __name__ == "__main__":  # the child: python -m rtctl.offload REQUEST_FD REPLY_FD

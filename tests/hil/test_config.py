@@ -30,6 +30,8 @@ from rtctl.intent import MaxEntConfig
         ("spin_us", -1.0, ">= 0"),
         ("realtime", "yes", "True or False"),
         ("catch_up", 1, "True or False"),
+        ("robot_cpu", -1, "a CPU number >= 0"),
+        ("robot_cpu", True, "a CPU number >= 0"),
         ("operator", {"policy": "greedy"}, "OperatorConfig"),
         ("faults", "drop=2", "probability"),
         ("cubes", ((0.5, 0.1),), "(x, y, z)"),

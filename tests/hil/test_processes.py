@@ -46,6 +46,36 @@ def test_three_processes_run_a_round_on_the_local_bus(tmp_path):
         assert 0.8 * hz < counts[fid] / (t1 - t0) < 1.25 * hz, hex(fid)
 
 
+@pytest.mark.slow  # ~15 s: three processes, a short session
+def test_robot_cpu_gives_the_robot_a_cpu_of_its_own():
+    import os
+
+    cpus = sorted(os.sched_getaffinity(0))
+    if len(cpus) < 2:
+        pytest.skip("needs two CPUs")
+    cfg = RunConfig(mode="rt", interface="local", max_wall_s=3.0, robot_cpu=cpus[-1])
+    nodes = run_processes(cfg).to_dict()["nodes"]
+    assert nodes["robot"]["cpus"] == [cpus[-1]]
+    assert nodes["driver"]["cpus"] == nodes["operator"]["cpus"] == cpus[:-1]
+
+
+def test_robot_cpu_is_refused_where_it_cannot_be_given(monkeypatch):
+    import os
+
+    from hil.processes import node_cpus
+
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
+    with pytest.raises(ConfigError, match=r"RunConfig.robot_cpu=5: not a CPU .* \(0, 1\)"):
+        node_cpus(RunConfig(interface="local", robot_cpu=5))
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {1})
+    with pytest.raises(ConfigError, match="robot_cpu=1: the only CPU"):
+        node_cpus(RunConfig(interface="local", robot_cpu=1))
+    with pytest.raises(ConfigError, match="robot_cpu=0: pins the robot's process"):
+        from hil.run import run
+
+        run(RunConfig(robot_cpu=0))
+
+
 def test_the_cli_refuses_what_processes_do_not_support(capsys):
     from hil.run import main
 

@@ -48,6 +48,9 @@ __all__ = [
 #: later than each, so that a late-start share can be read at any of these tolerances.
 LATE_START_BINS = (0.01, 0.05, 0.1, 0.25, 0.5, 1.0, 2.0, 4.0)
 
+#: Cycles over which :class:`Pacer` averages its duty (``max_duty``): 0.26 s at 1 kHz.
+DUTY_WINDOW = 256
+
 
 @dataclass
 class PacerStats:
@@ -93,11 +96,16 @@ class Pacer:
     Args:
         rate_hz: the loop's rate [Hz] (> 0).
         spin_us: busy-wait up to this long [us] before each deadline instead of sleeping.
-        max_duty: the most of each period the loop keeps its core busy, working and spinning:
-            the spin is cut so that work plus spin stays within it (default 0.8). Linux stops a
-            ``SCHED_FIFO`` process that runs more than ``sched_rt_runtime_us`` of every
-            ``sched_rt_period_us`` (950 of 1000 ms by default) for the rest of that second:
-            a 1 kHz loop with 0.55 ms of work and 0.5 ms of spin was stopped 50 ms at a time.
+        max_duty: the most of its time, on average, the loop keeps its core busy, working and
+            spinning (default 0.9): while the running average (:data:`DUTY_WINDOW` cycles)
+            is at or above it, the spin is cut so that work plus spin stays within
+            ``max_duty`` of the period. Linux stops a ``SCHED_FIFO`` process that runs more
+            than ``sched_rt_runtime_us`` of every ``sched_rt_period_us`` (950 of 1000 ms by
+            default): a 1 kHz loop with 0.55 ms of work and 0.5 ms of spin was stopped 50 ms
+            at a time. The average, not each cycle: cutting every cycle's spin to 0.8 of the
+            period made a 1 kHz robot with 0.3 ms of work sleep to 0.2 ms before half its
+            deadlines, and a wake-up that close is often late (2-minute checks, robot pinned:
+            37 late starts against 16 with the average; the floor's 8 and 10).
         skip_missed: after an overrun, drop the deadlines that have passed (default) instead of
             running a cycle for each, back to back (see the module docstring).
         late_tolerance: a cycle that begins more than this many periods after its deadline is a
@@ -109,7 +117,7 @@ class Pacer:
         rate_hz: float,
         spin_us: float = 500.0,
         late_tolerance: float = 0.1,
-        max_duty: float = 0.8,
+        max_duty: float = 0.9,
         skip_missed: bool = True,
     ) -> None:
         if rate_hz <= 0:
@@ -127,6 +135,8 @@ class Pacer:
         self._over = [0] * len(LATE_START_BINS)
         self._tol = late_tolerance * self.period
         self._busy = max_duty * self.period
+        self._max_duty = max_duty
+        self._duty = 0.0  # running average of (work + spin) / period
         self.skip_missed = skip_missed
         self._released: float | None = None  # when the last wait() let a cycle begin
         self.stats = PacerStats(late_tolerance=late_tolerance)
@@ -152,13 +162,18 @@ class Pacer:
             s.worst_lateness_ms = max(s.worst_lateness_ms, 1e3 * late)
             self._bins[min(int(late / self.period), len(self._bins) - 1)] += 1
             s.late_periods = tuple(self._bins)
+            self._duty += (1.0 - self._duty) / DUTY_WINDOW  # busy all period, and more
             if self.skip_missed and late >= self.period:
                 self._skip(int(late / self.period))
             self._start(late % self.period if self.skip_missed else late)
             return late
         self._in_miss = False
         work = 0.0 if self._released is None else now - self._released
-        spin = min(self.spin, max(0.0, self._busy - work))
+        spin = self.spin
+        if self._duty >= self._max_duty:
+            spin = min(spin, max(0.0, self._busy - work))
+        duty = min(work + min(spin, -late), self.period) / self.period
+        self._duty += (duty - self._duty) / DUTY_WINDOW
         if -late > spin:
             time.sleep(-late - spin)
         while (t := time.monotonic()) < due:

@@ -99,24 +99,40 @@ def test_a_wake_up_after_the_deadline_is_a_late_start_even_for_an_empty_loop(mon
     assert lax.stats.late_starts == 0 and lax.stats.late_start_over[3] == 10  # 0.25 bin
 
 
-def test_the_spin_is_cut_to_keep_the_core_below_max_duty(monkeypatch):
-    """0.7 ms of work per 1 ms period: with max_duty 0.8 the pacer spins 0.1 ms, with 1.0 it
-    spins the 0.3 ms left (of the 0.5 ms asked for); the rest of each wait is a sleep."""
-
-    def spun_per_cycle(duty):
-        clock = FakeClock()
-        monkeypatch.setattr("hil.pacing.time", clock)
-        p = Pacer(1000.0, spin_us=500, max_duty=duty)
+def spun_per_cycle(monkeypatch, works, duty=0.9, rate=1000.0):
+    """Run a pacer on :class:`FakeClock` with the cycles' own times ``works`` [s]; returns the
+    mean spin [s] per cycle over the last half, and the pacer."""
+    clock = FakeClock()
+    monkeypatch.setattr("hil.pacing.time", clock)
+    p = Pacer(rate, spin_us=500, max_duty=duty)
+    p.wait()
+    half = len(works) // 2
+    for i, w in enumerate(works):
+        if i == half:
+            clock.spun = 0.0
+        clock.work(w)
         p.wait()
-        clock.spun = 0.0
-        for _ in range(100):
-            clock.work(0.0007)
-            p.wait()
-        assert p.stats.misses == 0 and p.stats.late_starts == 0
-        return clock.spun / 100
+    return clock.spun / (len(works) - half), p
 
-    assert spun_per_cycle(0.8) == pytest.approx(0.0001, abs=0.00002)
-    assert spun_per_cycle(1.0) == pytest.approx(0.0003, abs=0.00002)
+
+def test_the_spin_is_cut_where_the_loop_would_keep_its_core_busier_than_max_duty(monkeypatch):
+    """0.7 ms of work per 1 ms period with 0.5 ms of spin asked for would keep the core busy
+    all the time (a SCHED_FIFO process doing that is stopped by the kernel): once the average
+    reaches max_duty the spin is cut, to about 0.2 ms with 0.9 and 0.1 ms with 0.8."""
+    spun, p = spun_per_cycle(monkeypatch, [0.0007] * 4000, duty=0.9)
+    assert p.stats.misses == 0 and p.stats.late_starts == 0
+    assert spun == pytest.approx(0.0002, abs=0.00003)
+    spun, _ = spun_per_cycle(monkeypatch, [0.0007] * 4000, duty=0.8)
+    assert spun == pytest.approx(0.0001, abs=0.00003)
+
+
+def test_a_long_cycle_now_and_then_keeps_its_whole_spin(monkeypatch):
+    """The average, not each cycle: one 0.7 ms cycle in ten among 0.1 ms ones (average duty
+    ~0.66) spins the whole 0.5 ms every time, so the rare long one does not have to wake up
+    from a sleep just before its deadline."""
+    spun, p = spun_per_cycle(monkeypatch, [0.0007 if i % 10 == 0 else 0.0001 for i in range(4000)])
+    assert spun == pytest.approx(0.0005, abs=0.00002)
+    assert p.stats.misses == 0 and p.stats.late_starts == 0
 
 
 @pytest.mark.parametrize(

@@ -324,7 +324,7 @@ def table(runs: list[dict]) -> str:
     return "\n".join(rows)
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--rate", type=float, default=250.0)
@@ -376,6 +376,36 @@ def main(argv: list[str] | None = None) -> int:
         help="re-merge --out's interleaved runs from their blocks with this version's "
         "merge_blocks (run nothing; the blocks are the measurement)",
     )
+    return ap
+
+
+def _print_runs(runs: list[dict]) -> None:
+    """One line of late starts and one of overruns per run."""
+    for r in runs:
+        print(
+            f"{r['variant']:14s} {r['rate_hz']:6.0f} Hz: {r['late_starts']} late starts "
+            f"({100 * r['late_start_share']:.3f} %, worst {r['worst_start_ms']:.2f} ms late)"
+        )
+        if r["variant"].startswith("empty"):
+            print(
+                f"{r['variant']:10s} {r['rate_hz']:6.0f} Hz {r['seconds']:5.0f} s: "
+                f"{r['cycles']} cycles, {r['deadline_misses']} overruns "
+                f"({100 * r['miss_share']:.3f} %, {r['episodes']} episodes), "
+                f"worst {r['worst_lateness_ms']:.2f} ms late"
+            )
+            continue
+        print(
+            f"{r['variant']:8s} {r['rate_hz']:6.0f} Hz {r['seconds']:5.0f} s: {r['cycles']} "
+            f"cycles, {r['deadline_misses']} overruns ({100 * r['miss_share']:.3f} %, "
+            f"{r['episodes']} episodes), worst "
+            f"{r['worst_lateness_ms']:.2f} ms late; step p50/p99/max "
+            f"{r['step_latency_us']['p50']:.0f}/{r['step_latency_us']['p99']:.0f}/"
+            f"{r['step_latency_us']['max']:.0f} us; rejected {r['robot_rejected']}"
+        )
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = _parser()
     args = ap.parse_args(argv)
     if args.blocks < 1:
         ap.error(f"--blocks {args.blocks}: expected >= 1")
@@ -414,27 +444,7 @@ def main(argv: list[str] | None = None) -> int:
                     blocks[v].append(soak(rate, seconds / args.blocks, v, o))
                 print(f"{rate:g} Hz: block {b + 1}/{args.blocks} done", flush=True)
             runs += [merge_blocks(blocks[v]) for v in args.variants]
-    for r in runs:
-        print(
-            f"{r['variant']:14s} {r['rate_hz']:6.0f} Hz: {r['late_starts']} late starts "
-            f"({100 * r['late_start_share']:.3f} %, worst {r['worst_start_ms']:.2f} ms late)"
-        )
-        if r["variant"].startswith("empty"):
-            print(
-                f"{r['variant']:10s} {r['rate_hz']:6.0f} Hz {r['seconds']:5.0f} s: "
-                f"{r['cycles']} cycles, {r['deadline_misses']} overruns "
-                f"({100 * r['miss_share']:.3f} %, {r['episodes']} episodes), "
-                f"worst {r['worst_lateness_ms']:.2f} ms late"
-            )
-            continue
-        print(
-            f"{r['variant']:8s} {r['rate_hz']:6.0f} Hz {r['seconds']:5.0f} s: {r['cycles']} "
-            f"cycles, {r['deadline_misses']} overruns ({100 * r['miss_share']:.3f} %, "
-            f"{r['episodes']} episodes), worst "
-            f"{r['worst_lateness_ms']:.2f} ms late; step p50/p99/max "
-            f"{r['step_latency_us']['p50']:.0f}/{r['step_latency_us']['p99']:.0f}/"
-            f"{r['step_latency_us']['max']:.0f} us; rejected {r['robot_rejected']}"
-        )
+    _print_runs(runs)
     cmd = "python -m benchmarks.hil_soak " + " ".join(argv if argv is not None else sys.argv[1:])
     for r in runs:
         r["command"] = cmd

@@ -23,8 +23,9 @@ variant, so that a floor and the run it bounds see the same stretch of the machi
 
 Reported per run: cycles; late starts (hil/pacing.py: cycles that began more than a tenth of a
 period after their deadline, whatever the cause; ``late_start_over``: the counts at other
-tolerances; ``late_start_share_over_floor`` is what the target of 2x compares) and the older
-overrun count (``deadline_misses``: count, share, episodes, lateness in periods, worst;
+tolerances; ``late_start_share_over_floor`` is what the target of 2x compares, and
+``late_start_ratio_test`` whether the counts put it over or under 2x by more than chance) and
+the older overrun count (``deadline_misses``: count, share, episodes, lateness in periods, worst;
 ``miss_share_over_floor``; ``skipped``: deadlines the pacer dropped after an overrun, unless
 ``--catch-up``); driver step latency p50/p99/max, frames sent/received/rejected, the
 hypervisor's steal time over the run (``steal_ms``, /proc/stat: stalls of a whole vCPU that no
@@ -40,6 +41,7 @@ empty loop on CPU N too. Run it on an idle machine.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from dataclasses import dataclass
 
@@ -297,10 +299,56 @@ def tolerance_ratios(runs: list[dict]) -> dict:
     return out
 
 
+def binomial_tails(k: int, n: int, p: float) -> tuple[float, float]:
+    """``(P(X >= k), P(X <= k))`` for ``X ~ Binomial(n, p)``, summed in logs (n in the
+    thousands)."""
+    if n == 0:
+        return 1.0, 1.0
+    if p <= 0.0 or p >= 1.0:
+        at = 0 if p <= 0.0 else n
+        return float(k <= at), float(k >= at)
+
+    def pmf(i: int) -> float:
+        log = math.lgamma(n + 1) - math.lgamma(i + 1) - math.lgamma(n - i + 1)
+        return math.exp(log + i * math.log(p) + (n - i) * math.log1p(-p))
+
+    pm = [pmf(i) for i in range(n + 1)]
+    return min(1.0, sum(pm[k:])), min(1.0, sum(pm[: k + 1]))
+
+
+def ratio_tests(runs: list[dict], target: float = 2.0) -> dict:
+    """Whether each run's late starts lie above or below ``target`` x its floor's by more than
+    chance: given ``a`` late starts in ``ca`` cycles and the floor's ``b`` in ``cb``, and both
+    Poisson with the run's rate ``target`` x the floor's, ``a`` of the ``a + b`` is binomial
+    with ``p = target ca / (target ca + cb)``. ``p_over``: P(at least ``a``), small where the
+    ratio is over the target; ``p_under``: P(at most ``a``), small where it is under.
+    ``{"variant@rate": {"late_starts", "floor_late_starts", "p_over", "p_under"}}``."""
+    by = {(r["variant"], r["rate_hz"], r["seconds"]): r for r in runs}
+    out = {}
+    for r in runs:
+        if r["variant"].startswith("empty") or "late_starts" not in r:
+            continue
+        f = by.get((FLOOR.get(r["variant"], "empty"), r["rate_hz"], r["seconds"]))
+        if f is None or "late_starts" not in f:
+            continue
+        a, b = r["late_starts"], f["late_starts"]
+        p = target * r["cycles"] / (target * r["cycles"] + f["cycles"])
+        over, under = binomial_tails(a, a + b, p)
+        out[f"{r['variant']}@{r['rate_hz']:g}Hz"] = {
+            "late_starts": a,
+            "floor_late_starts": b,
+            "target": target,
+            "p_over": round(over, 4),
+            "p_under": round(under, 4),
+        }
+    return out
+
+
 def ratios_of(runs: list[dict]) -> dict:
-    """The result's three comparisons with the same-run floor."""
+    """The result's comparisons with the same-run floor."""
     return {
         "late_start_share_over_floor": floor_ratios(runs, "late_start_share"),
+        "late_start_ratio_test": ratio_tests(runs),
         "late_start_over_floor_by_tolerance": tolerance_ratios(runs),
         "miss_share_over_floor": floor_ratios(runs),
     }
@@ -459,7 +507,11 @@ def main(argv: list[str] | None = None) -> int:
             runs = keep + runs
     ratios = ratios_of(runs)
     for k, v in ratios["late_start_share_over_floor"].items():
-        print(f"late starts over the same-run floor, {k}: {v}")
+        t = ratios["late_start_ratio_test"].get(k, {})
+        print(
+            f"late starts over the same-run floor, {k}: {v} (target <= 2; by chance if 2: "
+            f"P(as many or more) {t.get('p_over')}, P(as few or fewer) {t.get('p_under')})"
+        )
     for k, v in ratios["miss_share_over_floor"].items():
         print(f"overruns over the same-run floor, {k}: {v}")
     result = {

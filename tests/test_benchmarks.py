@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
-from benchmarks.hil_soak import floor_ratios, merge_blocks, ratios_of
+import math
+
+import pytest
+
+from benchmarks.hil_soak import binomial_tails, floor_ratios, merge_blocks, ratios_of
 
 
 def _block(variant: str, misses: int, cycles: int = 1000, **kw) -> dict:
@@ -70,6 +74,26 @@ def test_late_starts_add_up_over_blocks_and_compare_with_the_floor_at_every_tole
     # runs from before late starts were counted get no late-start ratio, and no error
     old = merge_blocks([_block("empty_fifo", 1)])
     assert ratios_of([old, hil])["late_start_share_over_floor"] == {}
+
+
+def test_the_ratio_test_says_when_a_count_is_over_or_under_twice_the_floors_by_more_than_chance():
+    # exact binomial tails, against a direct sum
+    over, under = binomial_tails(57, 74, 2 / 3)
+    direct = sum(math.comb(74, k) * (2 / 3) ** k * (1 / 3) ** (74 - k) for k in range(57, 75))
+    assert over == pytest.approx(direct, rel=1e-9) and 0.03 < over < 0.04
+    assert over + under == pytest.approx(1 + math.comb(74, 57) * (2 / 3) ** 57 / 3**17)
+    assert binomial_tails(0, 0, 0.5) == (1.0, 1.0)
+
+    def runs(hil, floor):
+        return [merge_blocks([_late("empty_fifo", floor, (floor,) * 8)]),
+                merge_blocks([_late("processes_fifo", hil, (hil,) * 8)])]  # fmt: skip
+
+    t = ratios_of(runs(57, 17))["late_start_ratio_test"]["processes_fifo@250Hz"]
+    assert t["p_over"] < 0.05 and t["p_under"] > 0.95  # 3.35x: over 2x, not by chance
+    t = ratios_of(runs(12, 2))["late_start_ratio_test"]["processes_fifo@250Hz"]
+    assert t["p_over"] > 0.1  # 6x, but two floor events cannot tell
+    t = ratios_of(runs(20, 40))["late_start_ratio_test"]["processes_fifo@250Hz"]
+    assert t["p_under"] < 1e-4  # 0.5x: under 2x by far
 
 
 def test_tail_exceedances_count_against_what_plain_steps_would_give():

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from benchmarks.hil_soak import binomial_tails, floor_ratios, merge_blocks, ratios_of
+from benchmarks.soak_compare import binomial_tails, floor_ratios, merge_blocks, ratios_of
 
 
 def _block(variant: str, misses: int, cycles: int = 1000, **kw) -> dict:

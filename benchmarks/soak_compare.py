@@ -66,39 +66,42 @@ def _p99(lat: dict) -> float:
     return lat.get("p99") or 0.0
 
 
-def floor_ratios(runs: list[dict], share: str = "miss_share") -> dict:
-    """Each run's ``share`` (``"miss_share"``: overruns; ``"late_start_share"``: late starts)
-    over its floor's (:data:`FLOOR`; ``empty`` otherwise) at the same rate and length, where
-    the floor ran and measured it: ``{"variant@rate": ratio}`` (None where the floor's is 0)."""
+def _with_floors(runs: list[dict], field: str):
+    """``(label, run, floor)`` for each run (not a floor itself) whose floor (:data:`FLOOR`;
+    ``empty`` otherwise) ran at the same rate and length, where both measured ``field``;
+    ``label`` is ``"variant@rateHz"``."""
     by = {(r["variant"], r["rate_hz"], r["seconds"]): r for r in runs}
-    out = {}
     for r in runs:
-        if r["variant"].startswith("empty") or share not in r:
+        if r["variant"].startswith("empty") or field not in r:
             continue
         f = by.get((FLOOR.get(r["variant"], "empty"), r["rate_hz"], r["seconds"]))
-        if f is not None and share in f:
-            key = f"{r['variant']}@{r['rate_hz']:g}Hz"
-            out[key] = round(r[share] / f[share], 2) if f[share] else None
-    return out
+        if f is not None and field in f:
+            yield f"{r['variant']}@{r['rate_hz']:g}Hz", r, f
+
+
+def floor_ratios(runs: list[dict], share: str = "miss_share") -> dict:
+    """Each run's ``share`` (``"miss_share"``: overruns; ``"late_start_share"``: late starts)
+    over its floor's (:func:`_with_floors`): ``{"variant@rate": ratio}`` (None where the
+    floor's is 0)."""
+    return {
+        key: round(r[share] / f[share], 2) if f[share] else None
+        for key, r, f in _with_floors(runs, share)
+    }
 
 
 def tolerance_ratios(runs: list[dict]) -> dict:
-    """Late starts over the floor's at each of the pacer's lateness thresholds [periods]:
-    ``{"variant@rate": {threshold: ratio}}``, so the ratio can be read at any tolerance."""
-    by = {(r["variant"], r["rate_hz"], r["seconds"]): r for r in runs}
-    out = {}
-    for r in runs:
-        if r["variant"].startswith("empty") or "late_start_over" not in r:
-            continue
-        f = by.get((FLOOR.get(r["variant"], "empty"), r["rate_hz"], r["seconds"]))
-        if f is not None and "late_start_over" in f:
-            out[f"{r['variant']}@{r['rate_hz']:g}Hz"] = {
-                k: round(n / f["late_start_over"][k] * f["cycles"] / r["cycles"], 2)
-                if f["late_start_over"][k]
-                else None
-                for k, n in r["late_start_over"].items()
-            }
-    return out
+    """Late starts over the floor's at each of the pacer's lateness thresholds [periods], per
+    cycle: ``{"variant@rate": {threshold: ratio}}``, so the ratio can be read at any
+    tolerance."""
+    return {
+        key: {
+            k: round(n / f["late_start_over"][k] * f["cycles"] / r["cycles"], 2)
+            if f["late_start_over"][k]
+            else None
+            for k, n in r["late_start_over"].items()
+        }
+        for key, r, f in _with_floors(runs, "late_start_over")
+    }
 
 
 def binomial_tails(k: int, n: int, p: float) -> tuple[float, float]:
@@ -125,18 +128,12 @@ def ratio_tests(runs: list[dict], target: float = 2.0) -> dict:
     with ``p = target ca / (target ca + cb)``. ``p_over``: P(at least ``a``), small where the
     ratio is over the target; ``p_under``: P(at most ``a``), small where it is under.
     ``{"variant@rate": {"late_starts", "floor_late_starts", "p_over", "p_under"}}``."""
-    by = {(r["variant"], r["rate_hz"], r["seconds"]): r for r in runs}
     out = {}
-    for r in runs:
-        if r["variant"].startswith("empty") or "late_starts" not in r:
-            continue
-        f = by.get((FLOOR.get(r["variant"], "empty"), r["rate_hz"], r["seconds"]))
-        if f is None or "late_starts" not in f:
-            continue
+    for key, r, f in _with_floors(runs, "late_starts"):
         a, b = r["late_starts"], f["late_starts"]
         p = target * r["cycles"] / (target * r["cycles"] + f["cycles"])
         over, under = binomial_tails(a, a + b, p)
-        out[f"{r['variant']}@{r['rate_hz']:g}Hz"] = {
+        out[key] = {
             "late_starts": a,
             "floor_late_starts": b,
             "target": target,

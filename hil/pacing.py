@@ -134,7 +134,6 @@ class Pacer:
         self._bins = [0] * 5
         self._over = [0] * len(LATE_START_BINS)
         self._tol = late_tolerance * self.period
-        self._busy = max_duty * self.period
         self._max_duty = max_duty
         self._duty = 0.0  # running average of (work + spin) / period
         self.skip_missed = skip_missed
@@ -171,7 +170,7 @@ class Pacer:
         work = 0.0 if self._released is None else now - self._released
         spin = self.spin
         if self._duty >= self._max_duty:
-            spin = min(spin, max(0.0, self._busy - work))
+            spin = min(spin, max(0.0, self._max_duty * self.period - work))
         duty = min(work + min(spin, -late), self.period) / self.period
         self._duty += (duty - self._duty) / DUTY_WINDOW
         if -late > spin:

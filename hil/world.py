@@ -70,6 +70,8 @@ with _pybullet_quiet(2, 2):  # the banner
 ARM_JOINTS = tuple(range(7))
 FINGER_JOINTS = (9, 10)
 GRASP_LINK = 11
+#: Where a fixed cube taken off the table waits [m], base frame: under the floor plane (z = -1).
+PARKED_AT = (0.0, 0.0, -10.0)
 
 
 @dataclass(frozen=True)
@@ -133,6 +135,11 @@ class PandaWorld:
         self.table = p.loadURDF("table/table.urdf", [0.5, 0, -0.62])
         self.robot = p.loadURDF("franka_panda/panda.urdf", [0, 0, 0], useFixedBase=True)
         self.objects: list[int] = []
+        # fixed cubes taken off the table, kept out of sight for the next place_objects, by
+        # their scale; loading a URDF takes ~0.3 ms (it parses the file), more than a 1 kHz
+        # robot cycle can spare at a round's start, and moving a body back ~10 us
+        self._fixed: dict[int, float] = {}  # body -> scale, for the cubes place_objects made
+        self._parked: dict[float, list[int]] = {}
         self._forces = [self.config.motor_force] * len(ARM_JOINTS)
         self._cid = p._client  # hot-path calls skip BulletClient's per-call wrapper
 
@@ -159,7 +166,7 @@ class PandaWorld:
         c, p = self.config, self.p
         self.command_velocity(np.zeros(len(ARM_JOINTS)))
         for body in self.objects:
-            p.removeBody(body)
+            self._take_off(body)
         self.objects = []
         for _ in range(c.n_objects):
             xy = (rng.uniform(*c.x_range), rng.uniform(*c.y_range))
@@ -182,14 +189,30 @@ class PandaWorld:
         ``centres (n, 3)`` [m] (the HIL scene: the paper's cubes, static)."""
         p = self.p
         for body in self.objects:
-            p.removeBody(body)
-        self.objects = [
-            p.loadURDF(
-                "cube_small.urdf", [float(v) for v in c], useFixedBase=True, globalScaling=scale
-            )
-            for c in np.asarray(centres, dtype=float)
-        ]
+            self._take_off(body)
+        self.objects = []
+        for c in np.asarray(centres, dtype=float):
+            at = [float(v) for v in c]
+            pool = self._parked.get(scale)
+            if pool:
+                body = pool.pop()
+                p.resetBasePositionAndOrientation(body, at, (0.0, 0.0, 0.0, 1.0))
+            else:
+                body = p.loadURDF("cube_small.urdf", at, useFixedBase=True, globalScaling=scale)
+                self._fixed[body] = scale
+            self.objects.append(body)
         return list(self.objects)
+
+    def _take_off(self, body: int) -> None:
+        """Take ``body`` out of the scene: a fixed cube is parked under the floor plane (static
+        against static: it touches nothing) for :meth:`place_objects` to reuse; any other body
+        is removed."""
+        scale = self._fixed.get(body)
+        if scale is None:
+            self.p.removeBody(body)
+            return
+        self.p.resetBasePositionAndOrientation(body, PARKED_AT, (0.0, 0.0, 0.0, 1.0))
+        self._parked.setdefault(scale, []).append(body)
 
     def _settle(self) -> None:
         """Step ``settle_steps`` times, or until every cube sleeps.
@@ -213,8 +236,8 @@ class PandaWorld:
 
     def remove_object(self, body: int) -> None:
         """Take one cube off the table."""
-        self.p.removeBody(body)
         self.objects.remove(body)
+        self._take_off(body)
 
     def object_position(self, body: int) -> np.ndarray:
         """Centre of a cube ``(3,) [m]``, base frame."""

@@ -336,6 +336,7 @@ class OperatorNode:
         self.cubes = np.asarray(cubes, dtype=float)
         self.order = GoalOrder(len(self.cubes), rng)
         self.every = steps_per_tick(rate_hz)
+        self.naps = 0  # the process loop's sleeps between ticks (nap_s)
         self.switch, self.record = switch, record
         self.goal: int | None = None
         self.target: int | None = None
@@ -446,9 +447,28 @@ def _main(argv: list[str] | None) -> int:
     finally:
         bus.shutdown()
     report = {"node": "operator", "seed": args.seed, "done": done, "states_seen": states}
+    report["naps"] = node.naps
     report |= {"auth": auth_report(bus)}
     write_report(report | {"inputs": node.inputs, "frames_sent": node.frames_sent}, args.out)
     return 0
+
+
+#: The longest the operator process sleeps between looks at its queue [s] (:func:`nap_s`).
+NAP_S = 0.01
+
+
+def nap_s(states_to_tick: int, rate_hz: float) -> float:
+    """How long the operator process may sleep [s] with ``states_to_tick`` ``JointState`` frames
+    to come before its next tick, at ``rate_hz``: until two states before the tick, at most
+    :data:`NAP_S`; 0 when the tick is two states away or less.
+
+    Why: a process blocked on its bus is woken by every frame, 1,000 times a second at 1 kHz,
+    for a person who looks 10 times a second; each wake-up is the robot's cost (its send wakes
+    the sleeper) and takes the other CPU. Asleep, it is not woken: the frames queue and are
+    handled in order on waking, so every tick still falls on its state, sent on time, and a
+    ``Scene`` frame is handled at most ``NAP_S`` late (the process blocks on the bus outside a
+    trial, so a trial's start is seen at once)."""
+    return min(NAP_S, (states_to_tick - 2) / rate_hz) if states_to_tick > 2 else 0.0
 
 
 def _serve(node: OperatorNode, args: argparse.Namespace) -> tuple[bool, int]:
@@ -459,9 +479,19 @@ def _serve(node: OperatorNode, args: argparse.Namespace) -> tuple[bool, int]:
     kin, bus = PandaKinematics(), node.bus
     trial, pending = None, None
     states, ticks = 0, 0
+    napped = False
     t0 = last_rx = time.monotonic()
     while True:
-        msg = bus.recv(timeout=0.5)
+        msg = bus.recv(timeout=0.0)
+        if msg is None and not napped and node.active and pending is None:
+            nap = nap_s((-ticks) % node.every, args.rate)
+            if nap > 0.0:  # at most once per empty queue: a silent robot still times out
+                time.sleep(nap)
+                napped, node.naps = True, node.naps + 1
+                continue
+        if msg is None:
+            msg = bus.recv(timeout=0.5)
+        napped = False
         now = time.monotonic()
         if args.max_wall_s is not None and now - t0 > args.max_wall_s:
             return False, states

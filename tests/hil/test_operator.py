@@ -138,3 +138,13 @@ def test_style_fields_are_checked():
         TwistConfig(speed=0.5)
     with pytest.raises(ConfigError, match="slow_radius"):
         TwistConfig(slow_radius=0.0)
+
+
+def test_the_operator_process_naps_only_where_no_tick_can_fall():
+    from hil.operator import NAP_S, nap_s
+
+    assert nap_s(99, 1000.0) == NAP_S  # long before the tick: the longest nap
+    assert nap_s(5, 1000.0) == pytest.approx(0.003)  # wakes two states before it
+    assert nap_s(4, 250.0) == pytest.approx(0.008)
+    for near in (2, 1, 0):  # the tick is the next state or the one after: block on the bus
+        assert nap_s(near, 1000.0) == 0.0

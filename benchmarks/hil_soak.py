@@ -211,6 +211,8 @@ def _phases(res: dict) -> dict:
     out = {f"{n}_phases": nodes[n]["cycle_phases"] for n in ("robot", "driver") if n in nodes}
     if "driver" in nodes:
         out["worker"] = nodes["driver"].get("worker")
+    if "robot" in nodes and "trial_change_us" in nodes["robot"]:
+        out["trial_change_us"] = nodes["robot"]["trial_change_us"]
     return out
 
 

@@ -55,6 +55,13 @@ def merge_blocks(blocks: list[dict]) -> dict:
                 "worst_cycles": sorted(worst, key=lambda w: -w["total_us"])[:10],
                 "phases_per_block": [b[node]["phases"] for b in blocks],
             }
+    if all("trial_change_us" in b for b in blocks):  # the robot's change-overs (hil.robot)
+        changes = [b["trial_change_us"] for b in blocks]
+        out["trial_change_us"] = {
+            "n": sum(c["n"] for c in changes),
+            "max": max((c["max"] for c in changes if c["n"]), default=None),
+            "p50_per_block": [c.get("p50") for c in changes],
+        }
     for k in ("split", "worker"):
         if k in first:
             out[k] = first[k] if k == "split" else [b.get(k) for b in blocks]

@@ -245,8 +245,10 @@ class JointState:
 
 
 def encode_state(q: np.ndarray, dq: np.ndarray, mode: int, counter: int) -> bytes:
-    qi = np.rint(np.asarray(q) / Q_SCALE).astype(np.int64).tolist()
-    di = np.rint(np.asarray(dq) / DQ_SCALE).astype(np.int64).tolist()
+    # round() on Python floats rounds half to even, as np.rint: the same counts, in a third of
+    # the time for 7-vectors (the robot sends this every cycle)
+    qi = [round(x / Q_SCALE) for x in np.asarray(q, dtype=np.float64).tolist()]
+    di = [round(x / DQ_SCALE) for x in np.asarray(dq, dtype=np.float64).tolist()]
     return _seal(STATE, bytearray(_STATE.pack(*qi, *di, counter & 0xFF, mode, 0)))
 
 
@@ -270,6 +272,12 @@ def encode_command(dq: np.ndarray, counter: int) -> bytes:
 def decode_command(data: bytes) -> tuple[np.ndarray, int]:
     """``(dq (7,) [rad/s], counter)``."""
     check_frame(COMMAND, data)
+    return unpack_command(data)
+
+
+def unpack_command(data: bytes) -> tuple[np.ndarray, int]:
+    """:func:`decode_command` of a frame that has passed :func:`check_frame` (the robot checks
+    every frame before it looks at its ID's fields; this skips the second CRC)."""
     v = _COMMAND.unpack(data)
     return np.array(v[:7], dtype=np.float64) * DQ_SCALE, v[7]
 

@@ -91,6 +91,8 @@ class RobotNode:
         self.bus, self.world, self.cfg = bus, world, cfg
         self.limits = PANDA.with_margin().joint  # what a command may ask (libfranka margins)
         self.reflex_limits = PANDA.joint  # what trips a reflex (the FCI limits)
+        self._q_min, self._q_max = self.reflex_limits.q_min, self.reflex_limits.q_max
+        self._q: np.ndarray | None = None  # the arm's position [rad] while a cycle polls
         steps = cfg.physics_dt * cfg.rate_hz
         self.substeps = max(1, round(1.0 / steps))
         world.p.setTimeStep(cfg.physics_dt)
@@ -171,7 +173,7 @@ class RobotNode:
         elif fid == P.ENABLE:
             self._request(P.decode_byte(fid, data)[0])
         else:
-            self._command(*P.decode_command(data))
+            self._command(*P.unpack_command(data))  # checked above
 
     def _estop(self, engage: int) -> None:
         if engage:  # any non-zero value engages (fail safe)
@@ -223,7 +225,7 @@ class RobotNode:
         if why is not None:
             self._reject(P.ERR_COUNTER, why)
             return
-        if np.any(np.abs(dq) > self.limits.dq_max):
+        if (np.abs(dq) > self.limits.dq_max).any():
             self._reject(P.ERR_LIMIT, "limit")
             return
         self._last_idx = idx
@@ -243,18 +245,18 @@ class RobotNode:
         lim, dt = self.reflex_limits, self.dt
         gap = idx - self._ref_idx  # >= 1: the answered states' spacing [cycles]
         a = (dq - self._v_ref) / (gap * dt)
-        if np.any(np.abs(a) > lim.ddq_max + P.DQ_SCALE / (gap * dt)):
+        if (np.abs(a) > lim.ddq_max + P.DQ_SCALE / (gap * dt)).any():
             return P.ERR_VELOCITY_DISCONTINUITY
         span = 0.5 * (gap + self._ref_gap) * dt  # between the two differences' midpoints
         jerk = (a - self._a_ref) / span
-        if np.any(np.abs(jerk) > lim.dddq_max + 2 * P.DQ_SCALE / (dt * span)):
+        if (np.abs(jerk) > lim.dddq_max + 2 * P.DQ_SCALE / (dt * span)).any():
             return P.ERR_ACCELERATION_DISCONTINUITY
-        q = self.world.joint_state()[0]
+        q = self._q if self._q is not None else self.world.joint_state()[0]
         room_up = np.maximum(lim.q_max - q, 0.0)
         room_dn = np.maximum(q - lim.q_min, 0.0)
         # stoppable at half the deceleration: v^2 / (2 * ddq_max / 2) <= room
         cap_up, cap_dn = np.sqrt(lim.ddq_max * room_up), np.sqrt(lim.ddq_max * room_dn)
-        if np.any(dq > cap_up + P.DQ_SCALE) or np.any(-dq > cap_dn + P.DQ_SCALE):
+        if (dq > cap_up + P.DQ_SCALE).any() or (-dq > cap_dn + P.DQ_SCALE).any():
             return P.ERR_POSITION_LIMITS
         self._v_ref, self._a_ref, self._ref_idx, self._ref_gap = dq, a, idx, gap
         return 0
@@ -279,16 +281,21 @@ class RobotNode:
         ph = self.phases
         ph.start(self.late_start_us)
         self._since_cmd += 1  # a command received in this poll sets it back to 0
-        self.poll()
+        # the arm does not move while the frames are handled: one read serves the reflexes
+        # (the position-limit check of every command) and this cycle's own checks
+        q = self._q = self.world.joint_state()[0]
+        try:
+            self.poll()
+        finally:
+            self._q = None  # outside a cycle (homing, a direct handle()) the arm is read anew
         ph.mark("bus_rx")
-        q, dq = self.world.joint_state()
         if self.mode == P.ENABLED:
             if self._since_cmd > 0:
                 self.late_commands += 1
             if self._since_cmd > self.cfg.watchdog_cycles:
                 self.mode = P.COMM_FAULT
                 self._flag(P.ERR_WATCHDOG)
-            elif not self.reflex_limits.within_position(q):
+            elif not ((q >= self._q_min) & (q <= self._q_max)).all():  # NaN: outside
                 self._trip(P.ERR_POSITION_LIMITS)
         if self.mode == P.ENABLED:
             target = self._cmd
@@ -457,9 +464,11 @@ def _serve(robot: RobotNode, args: argparse.Namespace, ch: str) -> dict:
     session.begin()
     session.start()
     announce(P.RUNNING)
+    boundary_us: list[float] = []  # each trial's change-over, in the cycle that ends it
     t0 = time.monotonic()
     while not session.done:
         if not session.cycle():
+            tb = time.perf_counter()
             trial = session.end()
             announce(P.TRIAL_OVER)
             gc_checkpoint()
@@ -468,6 +477,7 @@ def _serve(robot: RobotNode, args: argparse.Namespace, ch: str) -> dict:
                 session.begin()
                 session.start()
                 announce(P.RUNNING)
+            boundary_us.append(1e6 * (time.perf_counter() - tb))
         elif session.k % scene_every == 0:
             announce(P.RUNNING)
         elapsed = time.monotonic() - t0
@@ -489,7 +499,15 @@ def _serve(robot: RobotNode, args: argparse.Namespace, ch: str) -> dict:
         "frames_sent": robot.frames_sent,
         "realtime": {**pacer.stats.as_dict(), "setup": setup},
         "cycle_phases": robot.phases.report(),
+        "trial_change_us": _summary(boundary_us),
     }
+
+
+def _summary(us: list[float]) -> dict:
+    """p50 and max [us] of ``us`` and how many."""
+    if not us:
+        return {"n": 0}
+    return {"n": len(us), "p50": float(np.median(us)), "max": float(max(us))}
 
 
 if __name__ == "__main__":

@@ -25,7 +25,8 @@ nothing, so the default configs draw as before).
 (``Twist`` with ``input="twist"``) per 0.1 s tick. As its own process (``python -m
 hil.operator``, :func:`main`) it follows the robot's ``Scene`` frames, sees the arm through the
 ``JointState`` frames (forward kinematics of the measured joints) and announces its target in
-its heartbeat.
+its heartbeat; within a trial it sleeps between its ticks (:func:`nap_s`) rather than wake for
+every state.
 
 Calibration (:data:`CALIBRATION`): the teleop path / straight-line ratio should be ≈ 1.35, the
 paper's teleop row (specs/shared-control.md §3.1, §4.3). Measured in teleop on operator seeds

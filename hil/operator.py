@@ -25,8 +25,8 @@ nothing, so the default configs draw as before).
 (``Twist`` with ``input="twist"``) per 0.1 s tick. As its own process (``python -m
 hil.operator``, :func:`main`) it follows the robot's ``Scene`` frames, sees the arm through the
 ``JointState`` frames (forward kinematics of the measured joints) and announces its target in
-its heartbeat; within a trial it sleeps between its ticks (:func:`nap_s`) rather than wake for
-every state.
+its heartbeat; within a trial it sleeps between its ticks (:func:`hil.operatorproc.nap_s`)
+rather than wake for every state.
 
 Calibration (:data:`CALIBRATION`): the teleop path / straight-line ratio should be ≈ 1.35, the
 paper's teleop row (specs/shared-control.md §3.1, §4.3). Measured in teleop on operator seeds
@@ -40,7 +40,6 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -432,6 +431,7 @@ def main(argv: list[str] | None = None) -> int:
 def _main(argv: list[str] | None) -> int:
     from hil.bus import make_bus
     from hil.nodecli import auth_report, common_options, secure_bus, write_report
+    from hil.operatorproc import serve
 
     ap = argparse.ArgumentParser(
         prog="python -m hil.operator",
@@ -444,7 +444,7 @@ def _main(argv: list[str] | None) -> int:
     bus = secure_bus(make_bus(args.interface, args.channel, 1)[0][0], args)
     node = OperatorNode(bus, op, np.array(args.cubes), np.random.default_rng(args.seed), args.rate)
     try:
-        done, states = _serve(node, args)
+        done, states = serve(node, args)
     finally:
         bus.shutdown()
     report = {"node": "operator", "seed": args.seed, "done": done, "states_seen": states}
@@ -452,79 +452,6 @@ def _main(argv: list[str] | None) -> int:
     report |= {"auth": auth_report(bus)}
     write_report(report | {"inputs": node.inputs, "frames_sent": node.frames_sent}, args.out)
     return 0
-
-
-#: The longest the operator process sleeps between looks at its queue [s] (:func:`nap_s`).
-NAP_S = 0.01
-
-
-def nap_s(states_to_tick: int, rate_hz: float) -> float:
-    """How long the operator process may sleep [s] with ``states_to_tick`` ``JointState`` frames
-    to come before its next tick, at ``rate_hz``: until two states before the tick, at most
-    :data:`NAP_S`; 0 when the tick is two states away or less.
-
-    Why: a process blocked on its bus is woken by every frame, 1,000 times a second at 1 kHz,
-    for a person who looks 10 times a second; each wake-up is the robot's cost (its send wakes
-    the sleeper) and takes the other CPU. Asleep, it is not woken: the frames queue and are
-    handled in order on waking, so every tick still falls on its state, sent on time, and a
-    ``Scene`` frame is handled at most ``NAP_S`` late (the process blocks on the bus outside a
-    trial, so a trial's start is seen at once)."""
-    return min(NAP_S, (states_to_tick - 2) / rate_hz) if states_to_tick > 2 else 0.0
-
-
-def _serve(node: OperatorNode, args: argparse.Namespace) -> tuple[bool, int]:
-    """The process loop: trials from the ``Scene`` frames, a tick every ``node.every``
-    ``JointState`` frames; returns (whether the session ended, states seen)."""
-    from rtctl.kinematics import PandaKinematics
-
-    kin, bus = PandaKinematics(), node.bus
-    trial, pending = None, None
-    states, ticks = 0, 0
-    napped = False
-    t0 = last_rx = time.monotonic()
-    while True:
-        msg = bus.recv(timeout=0.0)
-        if msg is None and not napped and node.active and pending is None:
-            nap = nap_s((-ticks) % node.every, args.rate)
-            if nap > 0.0:  # at most once per empty queue: a silent robot still times out
-                time.sleep(nap)
-                napped, node.naps = True, node.naps + 1
-                continue
-        if msg is None:
-            msg = bus.recv(timeout=0.5)
-        napped = False
-        now = time.monotonic()
-        if args.max_wall_s is not None and now - t0 > args.max_wall_s:
-            return False, states
-        if msg is None:
-            if now - last_rx > args.idle_s:
-                return False, states
-            node.heartbeat()
-            continue
-        last_rx = now
-        fid, data = msg.arbitration_id, bytes(msg.data)
-        try:
-            if fid == P.SCENE:
-                sc = P.decode_scene(data)
-                if sc.phase == P.DONE:
-                    return True, states
-                if sc.phase == P.TRIAL_OVER and node.active:
-                    node.end_trial()
-                elif sc.phase == P.RUNNING and sc.trial != trial:
-                    trial, pending = sc.trial, sc
-                    node.active = False
-            elif fid == P.STATE:
-                q = P.decode_state(data).q
-                states += 1
-                if pending is not None:
-                    node.begin_trial(pending.round, pending.cubes(), kin.ee_pose(q).position)
-                    pending, ticks = None, 0
-                if ticks % node.every == 0:
-                    node.tick(kin.ee_pose(q).position)
-                    node.heartbeat()
-                ticks += 1
-        except P.ProtocolError:
-            pass  # a person ignores a garbled display; the robot counts bus errors
 
 
 if __name__ == "__main__":

@@ -44,7 +44,8 @@ As its own process (``python -m hil.robot``, :func:`main`) the robot also owns t
 around the arm, a :class:`hil.session.TrialSession` (the cubes, the trials, the grasp trigger),
 and announces it in ``Scene`` frames: ``RUNNING`` at 10 Hz and at every trial start,
 ``TRIAL_OVER`` at a trial's end, ``DONE`` when the session ends. It publishes its state until
-both peers' heartbeats are heard, then paces the cycles by the monotonic clock.
+both peers' heartbeats are heard, then paces the cycles by the monotonic clock (the loop:
+:mod:`hil.robotproc`).
 
     python -m hil.robot --interface local --channel hil-1 --rounds 1 --out robot.json
 """
@@ -52,10 +53,8 @@ both peers' heartbeats are heard, then paces the cycles by the monotonic clock.
 from __future__ import annotations
 
 import argparse
-import sys
-import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import can
 import numpy as np
@@ -399,6 +398,7 @@ def _main(argv: list[str] | None) -> int:
     args = _parser().parse_args(argv)
     from hil.bus import make_bus
     from hil.nodecli import auth_report, secure_bus, write_report
+    from hil.robotproc import serve
     from hil.world import PandaWorld, WorldConfig
 
     (raw,), ch = make_bus(args.interface, args.channel, 1)
@@ -408,106 +408,12 @@ def _main(argv: list[str] | None) -> int:
         cfg = RobotConfig(rate_hz=args.rate, watchdog_cycles=args.watchdog_cycles)
         robot = RobotNode(bus, world, cfg)
         report = {"node": "robot", "interface": args.interface, "channel": ch}
-        report |= {"rate_hz": args.rate, **_serve(robot, args, ch), "auth": auth_report(bus)}
+        report |= {"rate_hz": args.rate, **serve(robot, args, ch), "auth": auth_report(bus)}
     finally:
         world.close()
         bus.shutdown()
     write_report(report, args.out)
     return 0
-
-
-def _wait_for_peers(robot: RobotNode, args: argparse.Namespace, ch: str) -> None:
-    """Publish the (disabled) state until both peers' heartbeats are heard."""
-    from hil.pacing import Pacer
-    from rtctl.errors import RtctlError
-    from rtctl.limits import Q_READY
-
-    seen: set[int] = set()
-    peers = {P.HEARTBEAT["driver"], P.HEARTBEAT["operator"]}
-    robot.on_other = lambda m: seen.add(m.arbitration_id)
-    robot.home(np.array(Q_READY))
-    pacer = Pacer(args.rate, args.spin_us)
-    t0 = time.monotonic()
-    while not peers <= seen:
-        if time.monotonic() - t0 > args.wait_s:
-            missing = sorted(f"0x{i:03X}" for i in peers - seen)
-            raise RtctlError(
-                f"no heartbeat from {', '.join(missing)} "
-                f"on {args.interface}:{ch} within {args.wait_s:g} s"
-            )
-        robot.cycle()
-        pacer.wait()
-
-
-def _serve(robot: RobotNode, args: argparse.Namespace, ch: str) -> dict:
-    """The process loop: the session's trials, paced, announced in ``Scene`` frames; returns the
-    robot's report."""
-    from hil.pacing import Pacer, gc_checkpoint, prepare_realtime
-    from hil.session import TrialSession
-    from rtctl.limits import Q_READY
-
-    _wait_for_peers(robot, args, ch)
-    robot.phases.reset()  # the cycles timed are the session's, as the pacer's counts
-    session = TrialSession(
-        robot, np.array(args.cubes), np.array(Q_READY), args.rounds, args.max_trial_s
-    )
-    scene_tx = 0
-
-    def announce(phase: int) -> None:
-        nonlocal scene_tx
-        robot.send(P.SCENE, P.encode_scene(session.frame(phase), scene_tx))
-        scene_tx += 1
-
-    setup = prepare_realtime(args.rt_priority)
-    pacer = Pacer(args.rate, args.spin_us, skip_missed=not args.catch_up)
-    scene_every = P.every(P.SCENE, args.rate)
-    session.begin()
-    session.start()
-    announce(P.RUNNING)
-    boundary_us: list[float] = []  # each trial's change-over, in the cycle that ends it
-    t0 = time.monotonic()
-    while not session.done:
-        if not session.cycle():
-            tb = time.perf_counter()
-            trial = session.end()
-            announce(P.TRIAL_OVER)
-            gc_checkpoint()
-            sys.stderr.write(f"hil.robot: trial {len(session.trials)}: {asdict(trial)}\n")
-            if not session.done:
-                session.begin()
-                session.start()
-                announce(P.RUNNING)
-            boundary_us.append(1e6 * (time.perf_counter() - tb))
-        elif session.k % scene_every == 0:
-            announce(P.RUNNING)
-        elapsed = time.monotonic() - t0
-        if args.session_s is not None and elapsed > args.session_s:
-            session.finish()
-        elif args.max_wall_s is not None and elapsed > args.max_wall_s:
-            break
-        else:
-            pacer.wait()
-            robot.late_start_us = 1e6 * pacer.last_start
-    if session.done:
-        for _ in range(3):  # frames can be lost: say it more than once
-            announce(P.DONE)
-    return {
-        "trials": [asdict(t) for t in session.trials],
-        "done": session.done,
-        "rounds_completed": session.round,
-        **robot.report(),
-        "frames_sent": robot.frames_sent,
-        "realtime": {**pacer.stats.as_dict(), "setup": setup},
-        "cycle_phases": robot.phases.report(),
-        "trial_change_us": _summary(boundary_us),
-    }
-
-
-def _summary(us: list[float]) -> dict:
-    """p50 and max [us] of ``us`` and how many."""
-    if not us:
-        return {"n": 0}
-    return {"n": len(us), "p50": float(np.median(us)), "max": float(max(us))}
 
 
 if __name__ == "__main__":

@@ -24,7 +24,7 @@ def test_three_processes_run_a_round_on_the_local_bus(tmp_path):
     assert sorted(t["goal"] for t in res["trials"]) == [0, 1, 2, 3]
     assert res["robot"]["rejected"] == 0 and res["driver"]["rejected"] == 0
     assert res["nodes"]["driver"]["done"] and res["nodes"]["operator"]["done"]
-    # the operator slept between its ticks (hil.operator.nap_s) and still saw every state:
+    # the operator slept between its ticks (hil.operatorproc.nap_s) and still saw every state:
     # the frames queued while it slept
     op = res["nodes"]["operator"]
     assert op["naps"] > 0 and op["states_seen"] >= 0.95 * res["realtime"]["cycles"]

@@ -1,0 +1,91 @@
+"""The operator node's process loop (``python -m hil.operator``): trials from the robot's
+``Scene`` frames, one look at the arm per 0.1 s tick through the ``JointState`` frames.
+
+Split from :mod:`hil.operator` so that the simulated person (:class:`hil.operator.Operator`,
+:class:`hil.operator.OperatorNode`) and the process around it (the bus loop, its sleeps) are
+read apart.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import TYPE_CHECKING
+
+from hil import protocol as P
+
+if TYPE_CHECKING:
+    from hil.operator import OperatorNode
+
+
+#: The longest the operator process sleeps between looks at its queue [s] (:func:`nap_s`).
+NAP_S = 0.01
+
+
+def nap_s(states_to_tick: int, rate_hz: float) -> float:
+    """How long the operator process may sleep [s] with ``states_to_tick`` ``JointState`` frames
+    to come before its next tick, at ``rate_hz``: until two states before the tick, at most
+    :data:`NAP_S`; 0 when the tick is two states away or less.
+
+    Why: a process blocked on its bus is woken by every frame, 1,000 times a second at 1 kHz,
+    for a person who looks 10 times a second; each wake-up is the robot's cost (its send wakes
+    the sleeper) and takes the other CPU. Asleep, it is not woken: the frames queue and are
+    handled in order on waking, so every tick still falls on its state, sent on time, and a
+    ``Scene`` frame is handled at most ``NAP_S`` late (the process blocks on the bus outside a
+    trial, so a trial's start is seen at once)."""
+    return min(NAP_S, (states_to_tick - 2) / rate_hz) if states_to_tick > 2 else 0.0
+
+
+def serve(node: OperatorNode, args: argparse.Namespace) -> tuple[bool, int]:
+    """The process loop: trials from the ``Scene`` frames, a tick every ``node.every``
+    ``JointState`` frames; returns (whether the session ended, states seen)."""
+    from rtctl.kinematics import PandaKinematics
+
+    kin, bus = PandaKinematics(), node.bus
+    trial, pending = None, None
+    states, ticks = 0, 0
+    napped = False
+    t0 = last_rx = time.monotonic()
+    while True:
+        msg = bus.recv(timeout=0.0)
+        if msg is None and not napped and node.active and pending is None:
+            nap = nap_s((-ticks) % node.every, args.rate)
+            if nap > 0.0:  # at most once per empty queue: a silent robot still times out
+                time.sleep(nap)
+                napped, node.naps = True, node.naps + 1
+                continue
+        if msg is None:
+            msg = bus.recv(timeout=0.5)
+        napped = False
+        now = time.monotonic()
+        if args.max_wall_s is not None and now - t0 > args.max_wall_s:
+            return False, states
+        if msg is None:
+            if now - last_rx > args.idle_s:
+                return False, states
+            node.heartbeat()
+            continue
+        last_rx = now
+        fid, data = msg.arbitration_id, bytes(msg.data)
+        try:
+            if fid == P.SCENE:
+                sc = P.decode_scene(data)
+                if sc.phase == P.DONE:
+                    return True, states
+                if sc.phase == P.TRIAL_OVER and node.active:
+                    node.end_trial()
+                elif sc.phase == P.RUNNING and sc.trial != trial:
+                    trial, pending = sc.trial, sc
+                    node.active = False
+            elif fid == P.STATE:
+                q = P.decode_state(data).q
+                states += 1
+                if pending is not None:
+                    node.begin_trial(pending.round, pending.cubes(), kin.ee_pose(q).position)
+                    pending, ticks = None, 0
+                if ticks % node.every == 0:
+                    node.tick(kin.ee_pose(q).position)
+                    node.heartbeat()
+                ticks += 1
+        except P.ProtocolError:
+            pass  # a person ignores a garbled display; the robot counts bus errors

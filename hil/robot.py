@@ -90,7 +90,6 @@ class RobotNode:
         self.bus, self.world, self.cfg = bus, world, cfg
         self.limits = PANDA.with_margin().joint  # what a command may ask (libfranka margins)
         self.reflex_limits = PANDA.joint  # what trips a reflex (the FCI limits)
-        self._q_min, self._q_max = self.reflex_limits.q_min, self.reflex_limits.q_max
         self._q: np.ndarray | None = None  # the arm's position [rad] while a cycle polls
         steps = cfg.physics_dt * cfg.rate_hz
         self.substeps = max(1, round(1.0 / steps))
@@ -294,7 +293,7 @@ class RobotNode:
             if self._since_cmd > self.cfg.watchdog_cycles:
                 self.mode = P.COMM_FAULT
                 self._flag(P.ERR_WATCHDOG)
-            elif not ((q >= self._q_min) & (q <= self._q_max)).all():  # NaN: outside
+            elif not self.reflex_limits.within_position(q):  # NaN: outside
                 self._trip(P.ERR_POSITION_LIMITS)
         if self.mode == P.ENABLED:
             target = self._cmd

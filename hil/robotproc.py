@@ -49,6 +49,7 @@ def wait_for_peers(robot: RobotNode, args: argparse.Namespace, ch: str) -> None:
 def serve(robot: RobotNode, args: argparse.Namespace, ch: str) -> dict:
     """The process loop: the session's trials, paced, announced in ``Scene`` frames; returns the
     robot's report."""
+    from hil.latency import LatencyHistogram
     from hil.pacing import Pacer, gc_checkpoint, prepare_realtime
     from hil.session import TrialSession
     from rtctl.limits import Q_READY
@@ -71,7 +72,7 @@ def serve(robot: RobotNode, args: argparse.Namespace, ch: str) -> dict:
     session.begin()
     session.start()
     announce(P.RUNNING)
-    boundary_us: list[float] = []  # each trial's change-over, in the cycle that ends it
+    change_us = LatencyHistogram()  # each trial's change-over, in the cycle that ends it
     t0 = time.monotonic()
     while not session.done:
         if not session.cycle():
@@ -84,7 +85,7 @@ def serve(robot: RobotNode, args: argparse.Namespace, ch: str) -> dict:
                 session.begin()
                 session.start()
                 announce(P.RUNNING)
-            boundary_us.append(1e6 * (time.perf_counter() - tb))
+            change_us.add(1e6 * (time.perf_counter() - tb))
         elif session.k % scene_every == 0:
             announce(P.RUNNING)
         elapsed = time.monotonic() - t0
@@ -106,12 +107,5 @@ def serve(robot: RobotNode, args: argparse.Namespace, ch: str) -> dict:
         "frames_sent": robot.frames_sent,
         "realtime": {**pacer.stats.as_dict(), "setup": setup},
         "cycle_phases": robot.phases.report(),
-        "trial_change_us": _summary(boundary_us),
+        "trial_change_us": {"n": change_us.n, **change_us.summary()},
     }
-
-
-def _summary(us: list[float]) -> dict:
-    """p50 and max [us] of ``us`` and how many."""
-    if not us:
-        return {"n": 0}
-    return {"n": len(us), "p50": float(np.median(us)), "max": float(max(us))}

@@ -53,9 +53,10 @@ class JointLimits:
     dtau_max: np.ndarray
 
     def within_position(self, q: np.ndarray) -> bool:
-        """True when every joint of ``q`` ``(7,)`` [rad] lies inside ``[q_min, q_max]``."""
+        """True when every joint of ``q`` ``(7,)`` [rad] lies inside ``[q_min, q_max]`` (a NaN
+        joint does not). One reduction: the robot node checks this every cycle."""
         q = np.asarray(q)
-        return bool(np.all(q >= self.q_min) and np.all(q <= self.q_max))
+        return bool(((q >= self.q_min) & (q <= self.q_max)).all())
 
 
 @dataclass(frozen=True)

@@ -29,8 +29,8 @@ def _seeds(text: str) -> list[int]:
 
 
 def one(job: tuple[str, str, str | None, bool, int]) -> dict:
-    from hil.config import RunConfig
     from hil.run import run
+    from hil.run.config import RunConfig
     from rtctl.assist import AssistConfig
 
     name, mode, model, filt, seed = job

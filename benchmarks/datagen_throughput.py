@@ -3,7 +3,7 @@
     python benchmarks/datagen_throughput.py --n 2000 --workers 2 \
         --out results/datagen_throughput.json
 
-1. Runs ``hil.datagen.generate`` for ``--n`` trajectories on ``--workers`` processes into a
+1. Runs ``datagen.reaching.generate`` for ``--n`` trajectories on ``--workers`` processes into a
    temporary directory: trajectories/s, simulated ticks/s, the projected time for 100,000, and
    the per-phase split each worker measured (physics = PyBullet steps, qp = MMC kinematics +
    QP, record = reading the pose and joints, reset = respawning cubes and the arm).
@@ -21,9 +21,9 @@ import time
 import numpy as np
 
 from benchmarks._machine import machine, save_json
-from hil.datagen import GeneratorConfig, generate
-from hil.mmc import MMC, SOLVERS, MMCConfig
-from hil.world import PandaWorld
+from datagen.reaching import GeneratorConfig, generate
+from hil.world.mmc import MMC, SOLVERS, MMCConfig
+from hil.world.panda import PandaWorld
 from rtctl import data
 from rtctl.kinematics import PandaKinematics, Pose, manipulability_gradient
 

@@ -10,7 +10,7 @@ counter window would show). A survivable fault must leave every full trial succe
 trial ending ``ENABLED`` with no reflex; ``silence=1s@0.5s`` must trip the watchdog
 (``COMM_FAULT``, latched for the trial, the next trial homed and enabled again) and
 ``estop=0.5s`` must latch ``ESTOP`` for the rest of the round (never released). With
-``--auth`` each cell also runs in the authenticated mode (``hil.secoc``) and records whether
+``--auth`` each cell also runs in the authenticated mode (``hil.bus.secoc``) and records whether
 its trials equal the plain run's (bar the error flag that names the refusal).
 """
 
@@ -39,8 +39,8 @@ _KEY_ENV = "RTCTL_FAULT_MATRIX_KEY"
 
 
 def cell(spec: str, max_trial_s: float, auth: bool) -> dict:
-    from hil.config import RunConfig
     from hil.run import run
+    from hil.run.config import RunConfig
 
     cfg = RunConfig(
         mode="teleop",

@@ -4,7 +4,7 @@
 
 Runs ``hil.run`` in ``--realtime`` mode (monotonic-clock pacing, RT mode on the shipped model,
 the virtual bus, a seeded operator) for ``--minutes`` at ``--rate``, then one minute at each of
-``--rates``, once per process set-up variant (hil/pacing.py):
+``--rates``, once per process set-up variant (hil/run/pacing.py):
 
 * ``freeze``: the default, the garbage collector frozen after set-up and at every trial;
 * ``fifo``: the same under ``SCHED_FIFO`` priority 10 (needs root; reported when refused);
@@ -21,7 +21,7 @@ the virtual bus, a seeded operator) for ``--minutes`` at ``--rate``, then one mi
 variant, so that a floor and the run it bounds see the same stretch of the machine's load
 (each variant over ``empty``, or ``empty_fifo`` for the FIFO ones).
 
-Reported per run: cycles; late starts (hil/pacing.py: cycles that began more than a tenth of a
+Reported per run: cycles; late starts (hil/run/pacing.py: cycles that began more than a tenth of a
 period after their deadline, whatever the cause; ``late_start_over``: the counts at other
 tolerances; ``late_start_share_over_floor`` is what the target of 2x compares, and
 ``late_start_ratio_test`` whether the counts put it over or under 2x by more than chance) and
@@ -32,7 +32,7 @@ hypervisor's steal time over the run (``steal_ms``, /proc/stat: stalls of a whol
 priority escapes); with node processes also where each node's cycles spend their time
 (``robot_phases``: bus receive, physics, bus send; ``driver_phases``: bus receive, the
 controller's step, bus send; p50/p99/max each and the ten worst cycles with their split and how
-late the robot's loop woke for them, :class:`hil.latency.PhaseTimer`). ``--split worker``: the
+late the robot's loop woke for them, :class:`hil.nodes.latency.PhaseTimer`). ``--split worker``: the
 driver's model work in a child process (rtctl/offload.py). ``--robot-cpu N``: the robot's
 process on CPU N alone, the other nodes on the rest (``hil.run --robot-cpu``), and the floor's
 empty loop on CPU N too. Run it on an idle machine.
@@ -83,7 +83,7 @@ def soak_empty(
     import os
     import time
 
-    from hil.pacing import Pacer
+    from hil.run.pacing import Pacer
     from rtctl.realtime import prepare_realtime, release_realtime
 
     affinity = os.sched_getaffinity(0)
@@ -118,7 +118,7 @@ def soak_empty(
 
 
 def _late_starts(stats: dict) -> dict:
-    """The late-start fields of a pacer's ``as_dict()`` (hil/pacing.py)."""
+    """The late-start fields of a pacer's ``as_dict()`` (hil/run/pacing.py)."""
     keys = ("late_tolerance", "late_starts", "late_start_share", "late_start_over", "skipped")
     return {k: stats[k] for k in keys} | {"worst_start_ms": stats["worst_start_ms"]}
 
@@ -149,7 +149,7 @@ def _soak(rate: float, seconds: float, variant: str, o: SoakOptions) -> dict:
     opts = VARIANTS[variant]
     if variant.startswith("empty"):
         return soak_empty(rate, seconds, o.spin_us, opts["rt_priority"], o.catch_up, o.robot_cpu)
-    from hil.config import RunConfig
+    from hil.run.config import RunConfig
 
     processes = variant.startswith("processes")
     cfg = RunConfig(
@@ -169,7 +169,7 @@ def _soak(rate: float, seconds: float, variant: str, o: SoakOptions) -> dict:
         controller={} if o.split == "auto" else {"split": o.split},
     )
     if processes:
-        from hil.processes import run_processes
+        from hil.run.processes import run_processes
 
         res = run_processes(cfg).to_dict()
     else:
@@ -205,7 +205,7 @@ def _soak(rate: float, seconds: float, variant: str, o: SoakOptions) -> dict:
 
 
 def _phases(res: dict) -> dict:
-    """The node processes' cycle phases (hil.latency.PhaseTimer) and the driver's prediction
+    """The node processes' cycle phases (hil.nodes.latency.PhaseTimer) and the driver's prediction
     worker, where the run had node processes."""
     nodes = res.get("nodes") or {}
     out = {f"{n}_phases": nodes[n]["cycle_phases"] for n in ("robot", "driver") if n in nodes}
@@ -247,7 +247,7 @@ def _parser() -> argparse.ArgumentParser:
         "--catch-up",
         action="store_true",
         help="the pacer runs every passed deadline's cycle after an overrun (default: drops "
-        "them, hil/pacing.py), in the floor as in the HIL",
+        "them, hil/run/pacing.py), in the floor as in the HIL",
     )
     ap.add_argument(
         "--robot-cpu",

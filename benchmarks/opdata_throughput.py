@@ -2,14 +2,14 @@
 
     python -m benchmarks.opdata_throughput --out results/opdata_throughput.json
 
-1. **Throughput**: ``hil.opdata.generate`` on ``--workers`` processes into a temporary
+1. **Throughput**: ``datagen.operators.generate`` on ``--workers`` processes into a temporary
    directory, per assistance mode alone and for the default mix (every style, mode and family):
    trials/s, CPU-s per trial, and the projected wall time for 20,000 trials. Shards of
    ``--trials / workers`` (the generator's default is 100; a smaller shard pays the RT model's
    load more often, so the projection is a little pessimistic).
 2. **Kinematic vs HIL**: for operator seeds ``0 .. --seeds - 1`` in teleop, one round of the
    paper's table by ``hil.run.run`` (lockstep, PyBullet + CAN, 250 Hz) and by
-   ``hil.kinematic.run`` of the same ``RunConfig`` at 250 Hz and at the generator's 100 Hz.
+   ``hil.run.kinematic.run`` of the same ``RunConfig`` at 250 Hz and at the generator's 100 Hz.
    The first trial of a seed starts from the same state with the same operator draws: its time,
    inputs, path and outcome are compared trial for trial, with how many 0.1 s operator ticks
    pass before the two runs' inputs first differ and the largest grasp-point gap until then.
@@ -28,9 +28,9 @@ from dataclasses import replace
 import numpy as np
 
 from benchmarks._machine import machine, save_json
-from hil import kinematic
-from hil.config import RunConfig
-from hil.opdata import OperatorDataConfig, generate
+from datagen.operators import OperatorDataConfig, generate
+from hil.run import kinematic
+from hil.run.config import RunConfig
 from rtctl import data
 
 TARGET_TRIALS = 20_000

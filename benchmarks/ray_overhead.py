@@ -5,7 +5,7 @@
 The same MMC dataset (``--n`` trajectories in shards of ``--shard-size``, seed 0) is made on
 the same 2 cores, in alternation, ``--rounds`` times each:
 
-* ``pool``: :func:`hil.datagen.run_shards` with ``workers=2`` (``--workers 2``);
+* ``pool``: :func:`datagen.reaching.run_shards` with ``workers=2`` (``--workers 2``);
 * ``ray``: the same call with ``ray=`` a ``ray.cluster_utils.Cluster`` on this machine
   (every process on 127.0.0.1, no dashboard, no usage statistics): 1 node of 2 CPUs, then
   2 simulated nodes of 1 CPU each.
@@ -48,7 +48,7 @@ def _files(d: Path) -> dict[str, bytes]:
 
 
 def _one(cfg, out: Path, ray: str | None) -> dict:
-    from hil.datagen import generate_shard, run_shards
+    from datagen.reaching import generate_shard, run_shards
 
     shutil.rmtree(out, ignore_errors=True)
     t0 = time.perf_counter()
@@ -129,7 +129,7 @@ def _layout(cfg, nodes: int, rounds: int, work: Path, reference: dict[str, bytes
 def manifest_rewrite_s(manifest: Path, shards: int, reps: int = 5) -> float:
     """The driver's manifest rewrite after each shard, for a manifest of ``shards`` records
     (copies of a measured run's; a million trajectories in shards of 500 is 2,000) [s]."""
-    from hil.shards import _write_json
+    from datagen.shards import _write_json
 
     m = json.loads(manifest.read_text())
     m["shards"] = [dict(m["shards"][0], index=i) for i in range(shards)]
@@ -213,7 +213,7 @@ def main(argv: list[str] | None = None) -> int:
     # loopback only: the driver resolves 127.0.0.1 to itself (read when ray is first imported)
     os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
-    from hil.datagen import GeneratorConfig
+    from datagen.reaching import GeneratorConfig
 
     cfg = GeneratorConfig(n=args.n, shard_size=args.shard_size, seed=0)
     blocks: dict[str, dict] = {}

@@ -1,11 +1,11 @@
-"""What the authenticated bus mode (hil/secoc.py) costs: per frame, on the bus, per round.
+"""What the authenticated bus mode (hil/bus/secoc.py) costs: per frame, on the bus, per round.
 
     python -m benchmarks.secoc_cost --out results/secoc_cost.json
 
 * ``mac_us``: sealing and opening one JointCommand (``--reps`` times each, fresh frames),
   p50 / p99 [us].
 * ``bus_load``: the worst-case share of a 1 / 5 Mbit/s CAN FD bus at 250 Hz, plain and secured
-  (:func:`hil.protocol.bus_load` with :data:`hil.secoc.SECURED_LENGTHS`).
+  (:func:`hil.bus.protocol.bus_load` with :data:`hil.bus.secoc.SECURED_LENGTHS`).
 * ``round``: a lockstep teleop round (seed 5, 4 trials of at most 2.5 s), plain and
   authenticated, in alternation ``--rounds`` times each: wall time per cycle, and whether the
   trials are identical (they must be: the mode changes frames, never motion).
@@ -32,8 +32,8 @@ def _pct(a: list[float]) -> dict:
 
 
 def mac_cost(reps: int) -> dict:
-    from hil import protocol as P
-    from hil import secoc as S
+    from hil.bus import protocol as P
+    from hil.bus import secoc as S
 
     key = S.Key(bytes(range(32)))
     tx, rx = S.Authenticator(key), S.Authenticator(key)
@@ -51,8 +51,8 @@ def mac_cost(reps: int) -> dict:
 
 
 def rounds(n: int) -> dict:
-    from hil.config import RunConfig
     from hil.run import run
+    from hil.run.config import RunConfig
 
     os.environ.setdefault("RTCTL_BENCH_KEY", bytes(range(40, 72)).hex())
     per_cycle: dict[str, list[float]] = {"plain": [], "authenticated": []}
@@ -82,8 +82,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rounds", type=int, default=3, help="lockstep rounds per mode")
     ap.add_argument("--out", default="results/secoc_cost.json")
     args = ap.parse_args(argv)
-    from hil import protocol as P
-    from hil import secoc as S
+    from hil.bus import protocol as P
+    from hil.bus import secoc as S
 
     traffic = P.default_traffic(250.0)
     result = {

@@ -55,7 +55,7 @@ def merge_blocks(blocks: list[dict]) -> dict:
                 "worst_cycles": sorted(worst, key=lambda w: -w["total_us"])[:10],
                 "phases_per_block": [b[node]["phases"] for b in blocks],
             }
-    if all("trial_change_us" in b for b in blocks):  # the robot's change-overs (hil.robot)
+    if all("trial_change_us" in b for b in blocks):  # the robot's change-overs (hil.nodes.robot)
         changes = [b["trial_change_us"] for b in blocks]
         out["trial_change_us"] = {
             "n": sum(c["n"] for c in changes),

@@ -167,8 +167,8 @@ def measure(
     """The run of the module docstring; returns the result dict. ``rt_priority``: the loop
     (not the view's process, nor the reader, started before) under ``SCHED_FIFO`` at this
     priority (0: the normal scheduler)."""
-    from hil.config import RunConfig
-    from hil.run import _build
+    from hil.run.config import RunConfig
+    from hil.run.lockstep import _build
     from hil.view import LiveView
     from rtctl.realtime import prepare_realtime, release_realtime
 

@@ -1,20 +1,16 @@
-"""The robot world: a simulated Panda (PyBullet) behind a CAN bus, the MMC controller that made
-the training data, the data generator, and the simulated operator.
+"""The robot world: a simulated Panda (PyBullet) behind a CAN bus, a simulated operator, and the
+runs that put ``rtctl.Controller.step()`` between them. May import :mod:`rtctl`, never the
+reverse. One concept a sub-package, each importing only those above it in this list:
 
-Imports pybullet, python-can and cantools; may import :mod:`rtctl`, never the reverse.
+* :mod:`hil.bus`: the CAN contract and codecs, the authenticated mode, the transports, faults;
+* :mod:`hil.world`: the PyBullet Panda, the MMC controller, the scenes (data);
+* :mod:`hil.person`: the simulated operator's policies and styles (NumPy only);
+* :mod:`hil.nodes`: the robot, driver and operator nodes, the trial session and its books;
+* :mod:`hil.human` (a person at the controls), :mod:`hil.view` (the live browser view);
+* :mod:`hil.run`: the run's config and report, the one trial loop, the lockstep, kinematic and
+  process runners, ``python -m hil.run``;
+* the node processes, ``python -m hil.robot|driver|operator``: :mod:`hil.robot`,
+  :mod:`hil.driver`, :mod:`hil.operator`.
 
-The hardware-in-the-loop harness, one concept a module:
-
-* ``franka.dbc`` the bus contract; ``protocol`` its codecs, the frame constructor, the send
-  periods (``CYCLE_MS``) and bus load; ``bus`` / ``localbus`` which bus; ``faults`` fault
-  injection on a node's sends;
-* the three nodes, each a class and its process ``main()`` (``python -m hil.<node>``):
-  ``robot`` (the PyBullet Panda, ``world``), ``driver`` (``rtctl.Controller.step()``),
-  ``operator`` (the simulated six-button participant); ``nodecli`` their shared options;
-* ``session`` the trials around the robot (cubes, goal order, grasp trigger, books), ``trial``
-  the trial record and summary;
-* ``config`` (``RunConfig``) what a run is asked to do, ``report`` (``RunReport``) what it
-  reports; ``run`` the lockstep runner and the ``python -m hil.run`` command line,
-  ``processes`` the same run as three processes; ``pacing`` real-time pacing, ``latency``
-  the streaming step-latency summary, ``figures`` the round figure.
+The layers and one HIL cycle: docs/architecture.md (generated from the import graph).
 """

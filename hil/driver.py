@@ -1,328 +1,35 @@
-"""The driver node: reads robot state and the operator's input off the bus, runs
-``Controller.step()`` at the fixed rate, sends joint-velocity commands, and keeps a bounded record
-of its steps.
+"""The driver's process (``python -m hil.driver``): a :class:`hil.nodes.driver.DriverNode`
+running ``rtctl.Controller.step()`` on every ``JointState`` it receives, the trials taken from
+the robot's ``Scene`` frames.
 
-The operator's input is the latest ``Buttons`` or ``Twist`` frame, whichever came last
-(:attr:`DriverNode.buttons`): a ``Buttons`` frame gives the int ``(3,)`` direction in
-{-1, 0, 1} (rescaled to ``v_max`` by the controller), a ``Twist`` frame a float ``(3,)``
-grasp-point velocity [m/s], base frame (the controller assists its direction and keeps its
-speed, capped at ``v_max``). The input array's dtype is what tells the controller which it is.
-
-It trusts nothing it has not checked (every refusal is counted by reason in
-:attr:`DriverCounters.by_reason`): a frame under an extended ID (``extended_id``), with a bad
-length or CRC, or an unknown ID (by :class:`hil.protocol.FrameError`); a ``JointState`` whose
-counter repeats (``repeated_state``) or jumps further than the cycles since the last one allow
-(``state_counter``), or whose joints moved more since the last one than the controller's own
-jump check allows (``implausible_state``: a spoofed state is refused here, never reaches the
-controller, so it cannot fault it for the rest of the trial; after ``stale_cycles`` cycles
-without a state the next one resynchronises); a ``Buttons`` or ``Twist`` frame whose counter
-repeats or jumps (``input_repeated``, ``input_counter``: :class:`hil.protocol.RollingCounter`
-at the operator's tick). It steps the controller once per new ``JointState`` that shows the
-robot ``ENABLED`` and sends the command under that state's counter (the robot takes only
-answers to states it published since it took the enable: this is the trial-start handshake);
-a cycle without such a state *holds*: the controller is not stepped on old data and nothing
-is sent (the robot holds the last command, and its watchdog brakes the arm if no state comes
-back).
-:meth:`DriverNode.cycle` is one deterministic step (the lockstep run calls it directly).
-
-It never resets or enables the robot over an e-stop by itself: once it has seen one (an
-``EStop`` engage frame, or the robot's mode ``ESTOP``), :meth:`DriverNode.begin_trial` leaves
-the robot alone (counted in ``estop_holds``) until :meth:`DriverNode.recover` is called, once
-the e-stop's source has released it.
-
-As its own process (``python -m hil.driver``, :func:`main`) it steps once per received
-``JointState``, follows the robot's ``Scene`` frames (a new trial: reset the controller on the
-cubes present, reset and enable the robot; ``DONE``: exit; a Scene whose counter does not
-advance or which announces any trial but the next one is refused, :meth:`DriverNode.take_scene`)
-and sends a heartbeat at 10 Hz.
-
-    python -m hil.driver --interface local --channel hil-1 --mode rt --out driver.json
+    python -m hil.driver --interface local --channel hil-1 --mode rt --model M.onnx --out d.json
 """
 
 from __future__ import annotations
 
 import argparse
 import time
-from collections import deque
-from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field, replace
-from typing import TYPE_CHECKING
+from dataclasses import asdict
 
 import can
-import numpy as np
 
-from hil import protocol as P
-from hil.latency import LatencyHistogram, PhaseTimer
-from rtctl.controller import Controller, Status, StepRecord
-from rtctl.laws import NO_WEIGHTS
-
-if TYPE_CHECKING:
-    from hil.faults import FaultyBus
-
-#: How far past the cycles since the last frame a state or input counter may jump (lost frames
-#: and bunching; :class:`hil.protocol.RollingCounter`).
-SLACK = 2
+from hil.bus import protocol as P
+from hil.bus.faults import FaultConfig, FaultyBus
+from hil.bus.transport import make_bus
+from hil.nodes.cli import auth_report, common_options, guarded, secure_bus, write_report
+from hil.nodes.driver import DriverNode
+from hil.run.pacing import gc_checkpoint, prepare_realtime
+from rtctl.config import ControllerConfig
+from rtctl.controller import Controller
+from rtctl.errors import ConfigError
 
 
-@dataclass
-class DriverCounters:
-    """Frames the driver received, rejected (``by_reason``: :class:`~hil.protocol.FrameError`
-    values and the module docstring's reasons), held cycles, commands sent, trial starts that
-    left an e-stopped robot alone (``estop_holds``). ``rx_buttons`` counts every valid
-    user-input frame, ``Buttons`` and ``Twist`` alike (so ``rx_state + rx_buttons`` is what the
-    driver took in); ``rx_twist`` the ``Twist`` frames among them."""
-
-    rx_state: int = 0
-    rx_buttons: int = 0
-    rx_twist: int = 0
-    rejected: int = 0
-    stale_state: int = 0
-    holds: int = 0
-    tx_command: int = 0
-    estop_holds: int = 0
-    by_reason: dict = field(default_factory=dict)
-
-
-class DriverNode:
-    """``Controller.step()`` on a bus. ``keep``: recent cycles kept in :attr:`log` (a bounded
-    deque of :class:`rtctl.controller.StepRecord`, the controller's own record type; ``step``
-    is the cycle's index in the trial, a held cycle has status ``Status.HOLD``); every step's
-    compute time goes into :attr:`latency`."""
-
-    def __init__(
-        self,
-        bus: can.BusABC | FaultyBus,
-        controller: Controller,
-        stale_cycles: int = 5,
-        keep: int = 512,
-    ) -> None:
-        self.bus, self.ctl = bus, controller
-        self.stale_cycles = stale_cycles
-        self.counters = DriverCounters()
-        if getattr(bus, "authenticates", False):  # a hil.secoc.SecureBus: count its refusals
-            bus.on_reject = lambda fid, why: self._reject(why)
-        self.log: deque[StepRecord] = deque(maxlen=keep)
-        self.steps = 0  # cycles run, over every trial (the node's clock)
-        self.latency = LatencyHistogram()  # compute_us of the steps that ran the controller
-        #: each cycle's time by phase: bus receive, the controller's step, bus send
-        self.phases = PhaseTimer(("bus_rx", "step", "bus_tx"))
-        # called with every other valid-ID frame (inside the CRC check: a ProtocolError it
-        # raises counts as a rejected frame); the driver process watches the Scene frames
-        self.on_other: Callable[[can.Message], None] | None = None
-        rate = controller.cfg.rate_hz
-        # the controller's own jump check per state cycle [rad] (rtctl.config jump_factor)
-        self._jump = controller.cfg.jump_factor * controller.limits.joint.dq_max / rate
-        every = P.every(P.BUTTONS, rate)
-        self._inputs_rx = {fid: P.RollingCounter(every, SLACK) for fid in (P.BUTTONS, P.TWIST)}
-        self._scene_rx = P.RollingCounter(P.every(P.SCENE, rate), SLACK + 1)
-        self.scene_trial: int | None = None  # the trial the last RUNNING Scene taken announced
-        self.estop_seen = False  # an e-stop was seen; only recover() clears it
-        self.reset_state()
-
-    def reset_state(self) -> None:
-        """Forget the last state, user input and counters (a new trial)."""
-        self.q: np.ndarray | None = None
-        self.dq = np.zeros(7)
-        self.robot_mode = P.DISABLED
-        # the latest user input: int (3,) buttons or float (3,) twist [m/s] (module docstring)
-        self.buttons: np.ndarray = np.zeros(3, dtype=np.int64)
-        self._state_counter: int | None = None
-        self._answered: int | None = None  # the state counter the last command answered
-        self._age = 10**9
-        self._tx = 0
-        self._k = 0
-
-    @property
-    def _enabled(self) -> bool:
-        return self.robot_mode == P.ENABLED
-
-    def forget_pose(self) -> None:
-        """Forget the last state (the robot homes between trials: its next one may jump)."""
-        self.q, self._state_counter = None, None
-
-    def _reject(self, why: str) -> None:
-        self.counters.rejected += 1
-        self.counters.by_reason[why] = self.counters.by_reason.get(why, 0) + 1
-
-    def _check_state(self, st: P.JointState) -> str | None:
-        """Why a decoded ``JointState`` is refused (``None``: taken; module docstring)."""
-        last = self._state_counter
-        if last is None or self._age > self.stale_cycles:  # none, or stale: resynchronise
-            return None
-        step = (st.counter - last) % 256
-        if step == 0:
-            return "repeated_state"
-        if step > 1 + SLACK + self._age:
-            return "state_counter"
-        if self.q is not None and (np.abs(st.q - self.q) > self._jump * step + 1e-3).any():
-            return "implausible_state"
-        return None
-
-    def handle(self, msg: can.Message) -> None:
-        """Check and take in one received frame."""
-        fid, data = msg.arbitration_id, bytes(msg.data)
-        if msg.is_extended_id:  # the protocol's IDs are 11-bit
-            self._reject("extended_id")
-            return
-        try:
-            if fid == P.STATE:
-                st = P.decode_state(data)
-                why = self._check_state(st)
-                if why is not None:
-                    self._reject(why)
-                    return
-                self._state_counter = st.counter
-                self.q, self.dq, self.robot_mode = st.q, st.dq, st.mode
-                self.estop_seen |= st.mode == P.ESTOPPED
-                self._age = 0
-                self.counters.rx_state += 1
-            elif fid in (P.BUTTONS, P.TWIST):
-                if fid == P.BUTTONS:
-                    bits, counter = P.decode_byte(fid, data)
-                    user: np.ndarray = P.bits_to_buttons(bits)
-                else:
-                    user, counter = P.decode_twist(data)
-                why = self._inputs_rx[fid].check(counter, self.steps)
-                if why is not None:
-                    self._reject(f"input_{why}")
-                    return
-                self.buttons = user
-                self.counters.rx_buttons += 1
-                self.counters.rx_twist += fid == P.TWIST
-            elif fid not in P.LENGTHS:
-                self._reject(P.FrameError.UNKNOWN_ID.value)
-            else:
-                if fid == P.ESTOP:
-                    self.estop_seen |= P.decode_byte(fid, data)[0] != 0
-                if self.on_other is not None:
-                    self.on_other(msg)
-        except P.ProtocolError as e:
-            self._reject(e.reason.value)
-
-    def take_scene(self, sc: P.SceneFrame) -> bool:
-        """Whether to act on a ``Scene`` frame: its counter advances as the robot's
-        (``scene_repeated``, ``scene_counter``) and a ``RUNNING`` one announces the current or
-        the next trial (``scene_trial``); a new trial forgets the last pose."""
-        new = sc.phase == P.RUNNING and sc.trial != self.scene_trial
-        if new and self.scene_trial is not None and sc.trial != (self.scene_trial + 1) & 0xFFFF:
-            self._reject("scene_trial")
-            return False
-        why = self._scene_rx.check(sc.counter, self.steps)
-        if why is not None:
-            self._reject(f"scene_{why}")
-            return False
-        if new:
-            self.scene_trial = sc.trial
-            self.forget_pose()
-        return True
-
-    def poll(self) -> None:
-        while (msg := self.bus.recv(timeout=0.0)) is not None:
-            self.handle(msg)
-
-    def send(self, fid: int, data: bytes) -> None:
-        self.bus.send(P.frame(fid, data))
-
-    def enable(self) -> None:
-        self.send(P.ENABLE, P.encode_byte(P.ENABLE, P.EnableRequest.ENABLE, self._tx))
-
-    def reset_robot(self) -> None:
-        self.send(P.ENABLE, P.encode_byte(P.ENABLE, P.EnableRequest.RESET, self._tx))
-
-    def estop(self) -> None:
-        self.send(P.ESTOP, P.encode_byte(P.ESTOP, 1, self._tx))
-        self.estop_seen = True
-
-    def recover(self) -> None:
-        """Ask the robot to recover (``RESET``, then ``ENABLE``) and clear the driver's e-stop
-        latch: the one way out of an e-stop, for whoever controls the driver to call once the
-        e-stop's source has released it (the robot refuses the reset while it is engaged)."""
-        self.estop_seen = False
-        self.reset_robot()
-        self.enable()
-
-    def begin_trial(self, q0: np.ndarray, goals: Sequence[Sequence[float]]) -> None:
-        """A new trial from the arm's pose ``q0 (7,) [rad]`` with ``goals`` (the cube centres on
-        the table [m]): take in what is still on the bus (the last trial's last frames, so its
-        last state is not mistaken for the new trial's first), reset and enable the robot (not
-        over an e-stop: module docstring), forget the last trial's state, reset the
-        controller."""
-        self.poll()
-        if self.estop_seen or self.robot_mode == P.ESTOPPED:
-            self.estop_seen = True
-            self.counters.estop_holds += 1
-        else:
-            self.reset_robot()
-            self.enable()
-        self.reset_state()
-        self.ctl.reset(np.asarray(q0, dtype=float))
-        self.ctl.set_goals([tuple(float(v) for v in g) for g in goals])
-
-    def cycle(self) -> StepRecord:
-        """Poll, step the controller on a new state and send its command under that state's
-        counter (or hold: send nothing), record."""
-        ph = self.phases
-        ph.start()
-        self._age += 1
-        self.poll()
-        ph.mark("bus_rx")
-        q, counter = self.q, self._state_counter
-        if q is None or counter is None or counter == self._answered or not self._enabled:
-            self.counters.holds += 1
-            if q is not None and self._age > self.stale_cycles:
-                self.counters.stale_state += 1
-            rec = StepRecord(
-                self._k,
-                np.zeros(7) if q is None else q.copy(),
-                self.dq.copy(),
-                self.buttons.copy(),
-                np.zeros(7),
-                np.zeros(3),
-                int(Status.HOLD),
-                None,
-                0.0,
-                None,
-                NO_WEIGHTS,
-            )
-        else:
-            self.ctl.step(q, self.dq, self.buttons)
-            # the controller's own record (its arrays are already copies), renumbered by the
-            # driver's cycle so that held cycles and steps share one index
-            rec = replace(self.ctl.last_record, step=self._k)
-            ph.mark("step")
-            self.send(P.COMMAND, P.encode_command(rec.joint_velocity, counter))
-            self._answered = counter
-            self.counters.tx_command += 1
-        self._tx = (self._tx + 1) & 0xFF
-        self.log.append(rec)
-        if rec.status <= Status.IDLE:  # OK or IDLE: the controller ran on good input
-            self.latency.add(rec.compute_us)
-        self.steps += 1
-        self._k += 1
-        ph.mark("bus_tx")
-        ph.end()
-        return rec
-
-    def report(self) -> dict:
-        """The driver's part of a run report: counters, steps run, step latency [us]."""
-        return {
-            "driver": asdict(self.counters),
-            "driver_log_steps": self.steps,
-            "step_latency_us": self.latency.summary(),
-        }
-
-
-# -- the driver as its own process --------------------------------------------------------------
 def main(argv: list[str] | None = None) -> int:
     """``python -m hil.driver``: the driver node as a process (module docstring)."""
-    from hil.nodecli import guarded
-
     return guarded("driver", _main, argv)
 
 
 def _parser() -> argparse.ArgumentParser:
-    from hil.nodecli import common_options
-
     ap = argparse.ArgumentParser(
         prog="python -m hil.driver",
         description="Controller.step() as a CAN node, one step per JointState (hil/driver.py).",
@@ -350,13 +57,6 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _main(argv: list[str] | None) -> int:
-    from hil.bus import make_bus
-    from hil.faults import FaultConfig, FaultyBus
-    from hil.nodecli import auth_report, secure_bus, write_report
-    from hil.pacing import prepare_realtime
-    from rtctl import ControllerConfig
-    from rtctl.errors import ConfigError
-
     args = _parser().parse_args(argv)
     if not 0 <= args.rt_priority <= 99:
         raise ConfigError(f"--rt-priority {args.rt_priority}: expected 0 (off) or 1..99")
@@ -388,8 +88,6 @@ def _main(argv: list[str] | None) -> int:
 def _serve(driver: DriverNode, fbus, args: argparse.Namespace) -> bool:
     """The process loop: a step per ``JointState``, trials from the ``Scene`` frames; returns
     whether the robot announced the end of the session."""
-    from hil.pacing import gc_checkpoint
-
     bus, rate = driver.bus, args.rate
     scene: list[P.SceneFrame] = []
 

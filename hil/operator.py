@@ -1,438 +1,103 @@
-"""The simulated six-button operator (specs/shared-control.md §4): there are no participants.
+"""The simulated operator's process (``python -m hil.operator``): an
+:class:`hil.nodes.operator.OperatorNode` that takes its trials from the robot's ``Scene``
+frames and looks at the arm once per 0.1 s tick through the ``JointState`` frames (forward
+kinematics of the measured joints), announcing its target in its heartbeat; within a trial it
+sleeps between its ticks (:func:`nap_s`) rather than wake for every state.
 
-A closed-loop, goal-directed, noisy button presser. It looks at the grasp point every 0.1 s
-(``tick``), through a reaction delay and perception noise that grows with distance, decides every
-``m`` ticks, and otherwise holds its buttons. Output: a ``(3,)`` int direction in ``{-1, 0, 1}``
-(base frame), or with ``input="twist"`` a float ``(3,)`` twist [m/s] (:mod:`hil.twist_operator`).
-
-Policies (``OperatorConfig.policy``):
-
-* ``"greedy"``: one axis at a time, the one with the largest weighted error (z weighted 0.7, so
-  descending tends to come last), with hysteresis;
-* ``"multi"``: every axis whose error exceeds the dead band (diagonals);
-* ``"boltzmann"``: a noisily rational choice among the 26 directions, P(c) ∝ exp(beta cos(c, e)).
-
-``multi_prob`` mixes greedy and multi per trial. Slips (a wrong button for a few ticks), pauses
-(no button), fine taps near the target and an optional intent switch from goal A to goal B at a
-random fraction of the way (the tick is recorded) complete the model; for the benchmark's
-styles (:mod:`hil.styles`) a laggy repeat of the last command and a hesitation before a new
-press (:class:`OperatorConfig`). Everything comes from the ``numpy.random.Generator`` given to
-:meth:`Operator.reset`, so a seed fixes the whole behaviour (a mechanism that is off draws
-nothing, so the default configs draw as before).
-
-:class:`OperatorNode` puts the operator on the bus: it picks each trial's goal
-(:class:`hil.session.GoalOrder`), optionally an intent switch, and sends one ``Buttons`` frame
-(``Twist`` with ``input="twist"``) per 0.1 s tick. As its own process (``python -m
-hil.operator``, :func:`main`) it follows the robot's ``Scene`` frames, sees the arm through the
-``JointState`` frames (forward kinematics of the measured joints) and announces its target in
-its heartbeat; within a trial it sleeps between its ticks (:func:`hil.operatorproc.nap_s`)
-rather than wake for every state.
-
-Calibration (:data:`CALIBRATION`): the teleop path / straight-line ratio should be ≈ 1.35, the
-paper's teleop row (specs/shared-control.md §3.1, §4.3). Measured in teleop on operator seeds
-1000-1009 (one round each, disjoint from any study's reported seeds; ``rtctl study
-shared-autonomy`` re-measures it): the spec's proposals taken literally
-(:meth:`OperatorConfig.draw_uncalibrated`) gave 1.585; the four mechanism changes alone 1.374;
-with the multi-axis share shifted too (:meth:`OperatorConfig.draw`) 1.336.
+    python -m hil.operator --interface local --channel hil-1 --seed 0 --out operator.json
 """
 
 from __future__ import annotations
 
 import argparse
-import itertools
-from collections import deque
-from collections.abc import Callable
-from dataclasses import dataclass
+import time
 
 import numpy as np
 
-from hil import protocol as P
-from hil.session import GoalOrder, Instruction
-from hil.twist_operator import TwistConfig, TwistHand
-from rtctl.errors import ConfigError
-from rtctl.features import steps_per_tick
+from hil.bus import protocol as P
+from hil.bus.transport import make_bus
+from hil.nodes.cli import auth_report, common_options, guarded, secure_bus, write_report
+from hil.nodes.operator import OperatorNode
+from hil.person.operator import Operator, OperatorConfig
+from rtctl.kinematics import PandaKinematics
 
-_DIRS = np.array([c for c in itertools.product((-1, 0, 1), repeat=3) if any(c)], dtype=float)
-_POLICIES = ("greedy", "multi", "boltzmann")
-_SINGLE = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
-#: What the calibration changed (module doc), one item per change.
-CALIBRATION = (
-    "Perception noise is temporally correlated: an Ornstein-Uhlenbeck process with correlation "
-    "time noise_tau_s = 1 s and the spec's marginal sd (the spec's white noise is "
-    "noise_tau_s = 0). A misjudged position is a slowly drifting bias, not a fresh draw every "
-    "0.1 s; white noise of up to 5 cm made the operator flick the x/y buttons all the way down.",
-    "Its distance gain sigma_gain (kappa) is drawn from U(0.01, 0.03) per operator (default "
-    "0.02) instead of the spec's proposal 0.05, which with the x2 depth factor is a 4-5 cm depth "
-    "error at the start and made the operator wander +-5-10 cm in x.",
-    "A slip happens when the operator presses a new button combination (slip_on_press), not at "
-    "every re-decision while a button is simply held (every tick during the fine approach).",
-    "The fine approach (half dead band, one-tick taps) starts within 3 dead bands of the aim "
-    "point in 3-D (fine_3d), not in x-y only, which kept it on during the whole descent.",
-    "The multi-axis share per trial, the spec's calibration knob rho (multi_prob), is drawn "
-    "from U(0.4, 1.0) instead of U(0.2, 0.8).",
-)
-#: Uniform ranges of the per-participant draws, in draw order: multi_prob (before calibration),
-#: sigma0 [m], deadband [m], p_slip, p_pause, z_last_prob.
-_DRAW_RANGES = {
-    "multi_prob": (0.2, 0.8),
-    "sigma0": (0.003, 0.008),
-    "deadband": (0.008, 0.016),
-    "p_slip": (0.02, 0.08),
-    "p_pause": (0.01, 0.05),
-    "z_last_prob": (0.2, 0.8),
-}
-
-#: What :meth:`OperatorConfig.draw_uncalibrated` sets: the spec's proposals (module doc).
-_UNCALIBRATED: dict = dict(sigma_gain=0.05, noise_tau_s=0.0, slip_on_press=False, fine_3d=False)
+#: The longest the operator process sleeps between looks at its queue [s] (:func:`nap_s`).
+NAP_S = 0.01
 
 
-def _draw_spread(rng: np.random.Generator) -> dict:
-    """The six per-participant draws of :data:`_DRAW_RANGES`, in order."""
-    return {name: float(rng.uniform(a, b)) for name, (a, b) in _DRAW_RANGES.items()}
+def nap_s(states_to_tick: int, rate_hz: float) -> float:
+    """How long the operator process may sleep [s] with ``states_to_tick`` ``JointState`` frames
+    to come before its next tick, at ``rate_hz``: until two states before the tick, at most
+    :data:`NAP_S`; 0 when the tick is two states away or less.
+
+    Why: a process blocked on its bus is woken by every frame, 1,000 times a second at 1 kHz,
+    for a person who looks 10 times a second; each wake-up is the robot's cost (its send wakes
+    the sleeper) and takes the other CPU. Asleep, it is not woken: the frames queue and are
+    handled in order on waking, so every tick still falls on its state, sent on time, and a
+    ``Scene`` frame is handled at most ``NAP_S`` late (the process blocks on the bus outside a
+    trial, so a trial's start is seen at once)."""
+    return min(NAP_S, (states_to_tick - 2) / rate_hz) if states_to_tick > 2 else 0.0
 
 
-@dataclass(frozen=True)
-class OperatorConfig:
-    """One simulated participant's parameters (defaults: the spec's proposals, calibrated as the
-    module doc says).
-
-    Units: ``delay_ticks``, ``decide_every``, ``switch_latency`` in 0.1 s operator ticks;
-    ``sigma0``, ``deadband``, ``aim_height`` in m; ``sigma_gain`` in m of noise sd per m of
-    distance to the aim point; ``noise_tau_s`` [s] the noise's correlation time (0: white);
-    ``p_slip``, ``p_pause`` per decision (a slip per new press when ``slip_on_press``).
-
-    For the styles (all off by default): ``input`` "buttons" or "twist" (a continuous hand,
-    ``twist`` its :class:`~hil.twist_operator.TwistConfig`; no slips or policy); ``p_repeat``
-    the probability per tick of repeating the last command (Reddy et al. 2018's laggy pilot);
-    ``p_hesitate`` the probability per new press of first releasing everything for
-    ``hesitate_ticks`` (lo, hi) ticks and re-aiming on a fresh look.
-    """
-
-    policy: str = "greedy"
-    multi_prob: float = 0.5
-    delay_ticks: tuple[int, int] = (2, 3)
-    decide_every: tuple[int, int] = (1, 2)
-    sigma0: float = 0.005
-    sigma_gain: float = 0.02
-    depth_factor: float = 2.0
-    axis_weights: tuple[float, float, float] = (1.0, 1.0, 0.7)
-    z_last_prob: float = 0.5
-    deadband: float = 0.012
-    hysteresis: float = 1.5
-    p_slip: float = 0.05
-    p_pause: float = 0.03
-    beta: float = 10.0
-    aim_height: float = 0.07
-    switch_fraction: tuple[float, float] | None = None
-    switch_latency: tuple[int, int] = (2, 4)
-    noise_tau_s: float = 1.0
-    slip_on_press: bool = True
-    fine_3d: bool = True
-    input: str = "buttons"
-    p_repeat: float = 0.0
-    p_hesitate: float = 0.0
-    hesitate_ticks: tuple[int, int] = (2, 6)
-    twist: TwistConfig = TwistConfig()
-
-    def __post_init__(self) -> None:
-        lo, hi = self.hesitate_ticks
-        ok = {
-            "policy": (self.policy in _POLICIES, "greedy, multi or boltzmann"),
-            "input": (self.input in P.USER_INPUT, "buttons or twist"),
-            "p_repeat": (0.0 <= self.p_repeat < 1.0, "a probability in [0, 1)"),
-            "p_hesitate": (0.0 <= self.p_hesitate < 1.0, "a probability in [0, 1)"),
-            "hesitate_ticks": (1 <= lo <= hi, "ticks 1 <= lo <= hi"),
-        }
-        for name, (good, why) in ok.items():
-            if not good:
-                raise ConfigError(f"OperatorConfig.{name}={getattr(self, name)!r}; expected {why}")
-
-    @staticmethod
-    def draw(rng: np.random.Generator) -> OperatorConfig:
-        """A random participant (the spread of §4.6: dead band, noise, slips, diagonals),
-        calibrated (module doc). The first six draws are those of :meth:`draw_uncalibrated`, so a
-        seed keeps its dead band, slip and pause rates."""
-        u = _draw_spread(rng)
-        u["multi_prob"] += 0.2  # U(0.4, 1.0)
-        return OperatorConfig(**u, sigma_gain=float(rng.uniform(0.01, 0.03)))
-
-    @staticmethod
-    def draw_uncalibrated(rng: np.random.Generator) -> OperatorConfig:
-        """The participant :meth:`draw` gave before the calibration (the spec's proposals:
-        white noise with kappa = 0.05, a slip per decision, fine approach by x-y distance,
-        multi_prob from U(0.2, 0.8)); kept to report the calibration's "before"."""
-        return OperatorConfig(**_draw_spread(rng), **_UNCALIBRATED)
+def serve(node: OperatorNode, args: argparse.Namespace) -> tuple[bool, int]:
+    """The process loop: trials from the ``Scene`` frames, a tick every ``node.every``
+    ``JointState`` frames; returns (whether the session ended, states seen)."""
+    kin, bus = PandaKinematics(), node.bus
+    trial, pending = None, None
+    states, ticks = 0, 0
+    napped = False
+    t0 = last_rx = time.monotonic()
+    while True:
+        msg = bus.recv(timeout=0.0)
+        if msg is None and not napped and node.active and pending is None:
+            nap = nap_s((-ticks) % node.every, args.rate)
+            if nap > 0.0:  # at most once per empty queue: a silent robot still times out
+                time.sleep(nap)
+                napped, node.naps = True, node.naps + 1
+                continue
+        if msg is None:
+            msg = bus.recv(timeout=0.5)
+        napped = False
+        now = time.monotonic()
+        if args.max_wall_s is not None and now - t0 > args.max_wall_s:
+            return False, states
+        if msg is None:
+            if now - last_rx > args.idle_s:
+                return False, states
+            node.heartbeat()
+            continue
+        last_rx = now
+        fid, data = msg.arbitration_id, bytes(msg.data)
+        try:
+            if fid == P.SCENE:
+                sc = P.decode_scene(data)
+                if sc.phase == P.DONE:
+                    return True, states
+                if sc.phase == P.TRIAL_OVER and node.active:
+                    node.end_trial()
+                elif sc.phase == P.RUNNING and sc.trial != trial:
+                    trial, pending = sc.trial, sc
+                    node.active = False
+            elif fid == P.STATE:
+                q = P.decode_state(data).q
+                states += 1
+                if pending is not None:
+                    node.begin_trial(pending.round, pending.cubes(), kin.ee_pose(q).position)
+                    pending, ticks = None, 0
+                if ticks % node.every == 0:
+                    node.tick(kin.ee_pose(q).position)
+                    node.heartbeat()
+                ticks += 1
+        except P.ProtocolError:
+            pass  # a person ignores a garbled display; the robot counts bus errors
 
 
-class Operator:
-    """Call :meth:`reset` per trial, then :meth:`tick` every 0.1 s with the true grasp point."""
-
-    def __init__(self, cfg: OperatorConfig = OperatorConfig()) -> None:
-        self.cfg = cfg
-
-    def reset(
-        self,
-        goal: np.ndarray,
-        rng: np.random.Generator,
-        start: np.ndarray,
-        switch_to: np.ndarray | None = None,
-    ) -> None:
-        c = self.cfg
-        self.rng = rng
-        self.goal = np.asarray(goal, dtype=float)
-        self.switch_to = None if switch_to is None else np.asarray(switch_to, dtype=float)
-        self.delay = int(rng.integers(c.delay_ticks[0], c.delay_ticks[1] + 1))
-        self.seen: deque[np.ndarray] = deque(maxlen=self.delay + 1)
-        # AR(1) factor of the standardised perception noise per 0.1 s tick (0: white noise)
-        self.noise_a = float(np.exp(-0.1 / c.noise_tau_s)) if c.noise_tau_s > 0 else 0.0
-        self.noise_z = rng.standard_normal(3) if self.noise_a > 0 else np.zeros(3)
-        self.multi = c.policy == "multi" or (c.policy == "greedy" and rng.random() < c.multi_prob)
-        w = np.array(c.axis_weights)
-        if rng.random() < c.z_last_prob:
-            w[2] *= 0.5
-        self.w = w
-        # the command held now: int (3,) buttons, or a float (3,) twist [m/s] with input "twist"
-        self.buttons = np.zeros(3, dtype=float if c.input == "twist" else int)
-        self.axis: int | None = None
-        self.hold = 0
-        self.slip = 0
-        self.pause = 0
-        self.wait = 0
-        self.k = 0
-        self.switch_tick: int | None = None
-        self.d0 = float(np.linalg.norm(self.aim(self.goal) - np.asarray(start)))
-        self.switch_at = (
-            float(rng.uniform(*c.switch_fraction))
-            if (switch_to is not None and c.switch_fraction)
-            else None
-        )
-        # the style mechanisms draw after everything above, and only when on
-        self.hand = TwistHand(c.twist, rng) if c.input == "twist" else None
-        self.hesitated = False
-
-    def aim(self, goal: np.ndarray) -> np.ndarray:
-        return np.array([goal[0], goal[1], self.cfg.aim_height])
-
-    def _perceive(self, p: np.ndarray) -> np.ndarray:
-        c = self.cfg
-        self.seen.append(np.asarray(p, dtype=float).copy())
-        old = self.seen[0]
-        sig = c.sigma0 + c.sigma_gain * float(np.linalg.norm(self.aim(self.goal) - old))
-        s = np.array([sig * c.depth_factor, sig, sig])
-        a = self.noise_a
-        self.noise_z = a * self.noise_z + np.sqrt(1.0 - a * a) * self.rng.standard_normal(3)
-        return old + s * self.noise_z
-
-    def _release(self) -> np.ndarray:
-        self.buttons = np.zeros(3, dtype=self.buttons.dtype)
-        return self.buttons.copy()
-
-    def tick(self, p: np.ndarray) -> np.ndarray:
-        """The command for the next 0.1 s, given the true grasp point ``p (3,) [m]``: int
-        ``(3,)`` buttons in {-1, 0, 1}, or a float ``(3,)`` twist [m/s] (``input="twist"``)."""
-        c, rng = self.cfg, self.rng
-        self.k += 1
-        est = self._perceive(p)
-        if self.switch_at is not None and self.switch_tick is None:
-            travelled = self.d0 - float(np.linalg.norm(self.aim(self.goal) - np.asarray(p)))
-            if travelled >= self.switch_at * self.d0:
-                self.goal, self.switch_to = self.switch_to, None  # type: ignore[assignment]
-                self.switch_tick = self.k
-                self.wait = int(rng.integers(c.switch_latency[0], c.switch_latency[1] + 1))
-        if self.wait > 0:
-            self.wait -= 1
-            return self.buttons.copy()
-        if c.p_repeat > 0 and rng.random() < c.p_repeat:
-            return self.buttons.copy()  # laggy: the last command once more
-        if self.pause > 0:
-            self.pause -= 1
-            return self._release()
-        if self.slip > 0:
-            self.slip -= 1
-            return self.buttons.copy()
-        if self.hold > 0:
-            self.hold -= 1
-            return self.buttons.copy()
-        self.hold = int(rng.integers(c.decide_every[0], c.decide_every[1] + 1)) - 1
-        if rng.random() < c.p_pause:
-            self.pause = int(rng.integers(1, 6)) - 1
-            return self._release()
-        if self.hand is not None:
-            self.buttons = self.hand.push(self.aim(self.goal) - est, c.deadband)
-            return self.buttons.copy()
-        if not c.slip_on_press and rng.random() < c.p_slip:
-            self.slip = int(rng.geometric(0.5)) - 1
-            self.buttons = _SINGLE[int(rng.integers(6))].copy()
-            return self.buttons.copy()
-        new = self._decide(self.aim(self.goal) - est)
-        pressing = new.any() and not np.array_equal(new, self.buttons)
-        if c.p_hesitate > 0 and pressing and not self.hesitated and rng.random() < c.p_hesitate:
-            lo, hi = c.hesitate_ticks  # let go, look again, then press on a fresh decision
-            self.pause, self.hold, self.axis = int(rng.integers(lo, hi + 1)) - 1, 0, None
-            self.hesitated = True
-            return self._release()
-        self.hesitated = False
-        if c.slip_on_press and pressing:
-            if rng.random() < c.p_slip:  # a new press hits a random button instead
-                self.slip = int(rng.geometric(0.5)) - 1
-                new = _SINGLE[int(rng.integers(6))].copy()
-        self.buttons = new
-        return self.buttons.copy()
-
-    def _decide(self, e: np.ndarray) -> np.ndarray:
-        c = self.cfg
-        near = float(np.linalg.norm(e if c.fine_3d else e[:2])) < 3 * c.deadband
-        band = c.deadband / 2 if near else c.deadband
-        if near:
-            self.hold = 0  # fine approach: one-tick taps
-        if c.policy == "boltzmann":
-            n = float(np.linalg.norm(e))
-            if n < band:
-                return np.zeros(3, dtype=int)
-            cos = _DIRS @ e / (np.linalg.norm(_DIRS, axis=1) * n)
-            logits = c.beta * cos
-            p = np.exp(logits - logits.max())
-            return _DIRS[int(self.rng.choice(len(_DIRS), p=p / p.sum()))].astype(int)
-        if self.multi:
-            return np.where(np.abs(e) > band, np.sign(e), 0).astype(int)
-        score = np.abs(e) * self.w
-        best = int(np.argmax(score))
-        if self.axis is not None and abs(e[self.axis]) >= band:
-            if score[best] < c.hysteresis * score[self.axis]:
-                best = self.axis
-        if abs(e[best]) < band:
-            self.axis = None
-            return np.zeros(3, dtype=int)
-        self.axis = best
-        out = np.zeros(3, dtype=int)
-        out[best] = int(np.sign(e[best]))
-        return out
-
-
-class OperatorNode:
-    """An :class:`Operator` on a bus, for a scene of ``cubes (n, 3) [m]``.
-
-    Call :meth:`begin_trial` when a trial starts and :meth:`tick` every ``every`` control cycles
-    (one operator tick, 0.1 s: :func:`rtctl.features.steps_per_tick`); each tick sends one
-    ``Buttons`` frame (``Twist`` with ``input="twist"``). All draws (the goal order, the switch
-    target, the operator's own) come
-    from ``rng``. ``switch``: in every trial with another cube on the table the operator changes
-    its mind once, to a cube drawn from ``rng`` (the operator's ``switch_fraction`` says
-    when). ``record``: keep the grasp point and the input of every tick (:meth:`instruction`;
-    int buttons, or the twist [m/s] as floats, exactly as sent).
-    """
-
-    def __init__(
-        self,
-        bus,
-        operator: Operator,
-        cubes: np.ndarray,
-        rng: np.random.Generator,
-        rate_hz: float,
-        switch: bool = False,
-        record: bool = False,
-    ) -> None:
-        self.bus, self.op, self.rng = bus, operator, rng
-        self.cubes = np.asarray(cubes, dtype=float)
-        self.order = GoalOrder(len(self.cubes), rng)
-        self.every = steps_per_tick(rate_hz)
-        self.naps = 0  # the process loop's sleeps between ticks (nap_s)
-        self.switch, self.record = switch, record
-        self.goal: int | None = None
-        self.target: int | None = None
-        self.active = False
-        self.inputs = 0  # ticks with a non-zero input (a button held, the stick pushed)
-        self.twist = operator.cfg.input == "twist"
-        self.frames_sent = 0
-        self._tx: dict[int, int] = {}
-        self._switched = False
-        self._path: list[list[float]] = []
-        self._pressed: list[list] = []  # int buttons or float twists, per tick
-
-    def send(self, fid: int, data_of: Callable[[int], bytes]) -> None:
-        """Send frame ``fid`` with the bytes ``data_of(counter)`` (a rolling counter per ID)."""
-        c = self._tx.get(fid, 0)
-        self._tx[fid] = (c + 1) & 0xFF
-        self.bus.send(P.frame(fid, data_of(c)))
-        self.frames_sent += 1
-
-    def begin_trial(self, round_: int, present: list[int], x: np.ndarray) -> int | None:
-        """A trial of round ``round_`` starts with ``present`` cubes on the table and the grasp
-        point at ``x (3,) [m]``: pick the goal (and a switch target), reset the operator.
-        Returns the goal (``None``: the table is empty, nothing to do)."""
-        g = self.order.next(round_, present)
-        self.goal, self.target, self._switched = g, g, False
-        self._path, self._pressed = [], []
-        self.active = g is not None
-        if g is None:
-            return None
-        switch_to = None
-        if self.switch and len(present) > 1:
-            others = [i for i in present if i != g]
-            self.target = others[int(self.rng.integers(len(others)))]
-            switch_to = self.cubes[self.target]
-            self._switched = True
-        self.op.reset(self.cubes[g], self.rng, x, switch_to=switch_to)
-        return g
-
-    def tick(self, x: np.ndarray) -> np.ndarray:
-        """One operator tick: look at the grasp point ``x (3,) [m]``, press, send the input; returns
-        what is held for the next 0.1 s (zero outside a trial): the direction ``(3,)`` in {-1, 0,
-        1}, or the twist ``(3,) [m/s]`` as the Twist frame carries it (``quantize_twist``)."""
-        if self.active:
-            if self.record:
-                self._path.append([float(v) for v in x])
-            b = self.op.tick(x)
-            if self.twist:
-                b = P.quantize_twist(b)
-            if self.record:
-                self._pressed.append([float(v) if self.twist else int(v) for v in b])
-        else:
-            b = np.zeros(3, dtype=float if self.twist else int)
-        self.inputs += int(b.any())
-        self._send_input(b)
-        return b
-
-    def _send_input(self, b: np.ndarray) -> None:
-        fid = P.TWIST if self.twist else P.BUTTONS
-        self.send(fid, lambda c: P.encode_input(fid, b, c))
-
-    def end_trial(self) -> None:
-        """The trial is over: release every button (centre the stick)."""
-        self.active = False
-        self._send_input(np.zeros(3, dtype=float if self.twist else int))
-
-    def heartbeat(self) -> None:
-        """Say we are here, and which cube we aim for (``NO_CUBE``: none)."""
-        state = P.NO_CUBE if self.target is None else self.target
-        self.send(P.HEARTBEAT["operator"], lambda c: P.encode_heartbeat("operator", state, c))
-
-    def instruction(self) -> Instruction:
-        """What the operator was told in the current trial (:class:`hil.session.Instruction`)."""
-        tick = self.op.switch_tick if self.goal is not None else None
-        return Instruction(
-            goal=self.goal,
-            target=self.target,
-            switch_goal=self.target if self._switched else None,
-            switch_tick=None if tick is None else tick - 1,
-            path=self._path if self.record else None,
-            buttons=self._pressed if self.record else None,
-        )
-
-
-# -- the operator as its own process ------------------------------------------------------------
 def main(argv: list[str] | None = None) -> int:
     """``python -m hil.operator``: the operator node as a process (module docstring)."""
-    from hil.nodecli import guarded
-
     return guarded("operator", _main, argv)
 
 
 def _main(argv: list[str] | None) -> int:
-    from hil.bus import make_bus
-    from hil.nodecli import auth_report, common_options, secure_bus, write_report
-    from hil.operatorproc import serve
-
     ap = argparse.ArgumentParser(
         prog="python -m hil.operator",
         description="The simulated six-button operator as a CAN node (hil/operator.py).",

@@ -81,7 +81,7 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         print(_extra("hil.opdata", "sim", "generate").command(args))
         return 0
     datagen = _extra("hil.datagen", "sim", "generate")
-    WorldConfig = _extra("hil.world", "sim", "generate").WorldConfig
+    WorldConfig = _extra("hil.world.panda", "sim", "generate").WorldConfig
     config = datagen.GeneratorConfig(
         n=args.n,
         seed=args.seed,

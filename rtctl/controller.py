@@ -171,7 +171,7 @@ class Controller:
         self, cfg: ControllerConfig, solver: Any = None, belief: GoalBelief | None = None
     ) -> None:
         """``solver``: an object with ``solve(q, v_lin, (pose, J)) -> dq`` and
-        ``set_reference_orientation(R)``, e.g. ``hil.mmc.MMCTwistSolver``; default the
+        ``set_reference_orientation(R)``, e.g. ``hil.world.mmc.MMCTwistSolver``; default the
         damped-least-squares :class:`~rtctl.kinematics.TwistSolver`. ``belief``: a
         :class:`~rtctl.belief.GoalBelief` to use with the law of ``cfg.mode`` instead of the
         mode's own (:func:`rtctl.belief.make_belief`), e.g. an oracle for a benchmark's bound."""

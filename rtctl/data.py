@@ -16,7 +16,7 @@ key            shape, dtype     meaning
 ``reach_point`` (N, 3) f32      optional: the point the controller servoed to [m]
 ============== ================ ===========================================================
 
-Operator data (``rtctl generate --source operators``, :mod:`hil.opdata`) adds, all optional:
+Operator data (``rtctl generate --source operators``, :mod:`datagen.operators`) adds, all optional:
 ``user`` (SumT, 3) f32, the operator's input held at each tick (buttons in {-1, 0, 1}, or the
 continuous style's twist [m/s]); per trajectory (N,) int64 ``style``, ``assist_mode`` and
 ``scene_family`` (codes: indices into :data:`OPERATOR_STYLES`, :data:`ASSIST_MODES`,
@@ -66,7 +66,7 @@ _OPTIONAL: dict[str, tuple[str, tuple[int | None, ...], str]] = {
 }
 _KINDS = {"f": ("f", "float"), "i": ("iu", "integer"), "b": ("b", "bool")}
 #: The codes of operator data's ``style``, ``assist_mode`` and ``scene_family`` (fixed: a code
-#: keeps its meaning; :mod:`hil.styles`, ``rtctl.config.MODES``, :mod:`hil.opscenes`).
+#: keeps its meaning; :mod:`hil.person.styles`, ``rtctl.config.MODES``, :mod:`hil.world.scenes`).
 OPERATOR_STYLES = (
     "six_button",
     "continuous",
@@ -76,7 +76,7 @@ OPERATOR_STYLES = (
     "hesitant",
     "switch",
 )
-#: The styles whose ``user`` is a twist [m/s] (:mod:`hil.styles`' ``input="twist"``); every
+#: The styles whose ``user`` is a twist [m/s] (:mod:`hil.person.styles`' ``input="twist"``); every
 #: other style's is six-button state in {-1, 0, 1}.
 TWIST_STYLES = ("continuous",)
 ASSIST_MODES = ("teleop", "maxent", "rt")
@@ -196,6 +196,11 @@ def _check_optional(path: str | Path, k: str, v: np.ndarray, n_ticks: int, n: in
     kinds, name = _KINDS[kind]
     if v.dtype.kind not in kinds:
         raise DataError(path, f"field '{k}' has dtype {v.dtype}, expected {name}")
+
+
+def shard_name(index: int) -> str:
+    """The file name of a dataset directory's shard ``index``: ``shard-NNNNN.npz``."""
+    return f"shard-{index:05d}.npz"
 
 
 def read_npz(path: str | Path) -> TrajectorySet:

@@ -1,4 +1,4 @@
-"""``rtctl generate``'s options for operator data (``--source operators``, :mod:`hil.opdata`),
+"""``rtctl generate``'s options for operator data (``--source operators``, :mod:`datagen.operators`),
 apart from :mod:`rtctl.cli` so it stays small. argparse only: the generator itself is imported
 by the command when it runs."""
 
@@ -53,7 +53,7 @@ def add_options(g: argparse.ArgumentParser) -> None:
         choices=SOURCES,
         default="mmc",
         help="mmc: the MMC reaching motions (default); operators: the simulated operator "
-        "styles drive the Panda in teleop and assisted modes (hil/opdata.py)",
+        "styles drive the Panda in teleop and assisted modes (datagen/operators.py)",
     )
     g.add_argument("--trials", type=positive_int, help="operators: trials (trajectories) to make")
     styles, modes = names_of(data.OPERATOR_STYLES), names_of(data.ASSIST_MODES)
@@ -116,7 +116,7 @@ def info_lines(stats: dict, manifest: dict | None) -> list[str]:
         c = manifest["config"]
         lines.append(
             f"  generator         operators v{c['generator_version']}  seed {c['seed']}  "
-            f"{c['rate_hz']:g} Hz  (hil.opdata, kinematic)"
+            f"{c['rate_hz']:g} Hz  (datagen.operators, kinematic)"
         )
     if "split" in stats:
         sp = stats["split"]

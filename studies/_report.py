@@ -3,11 +3,14 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import platform
 import subprocess
 import sys
+import time
+from collections.abc import Callable
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -55,3 +58,24 @@ def write(out_dir: str | Path, name: str, result: dict, markdown: str) -> tuple[
     j.write_text(json.dumps(result, indent=1) + "\n")
     m.write_text(markdown.rstrip() + "\n")
     return j, m
+
+
+def run_and_write(
+    name: str,
+    parser: argparse.ArgumentParser,
+    run_study: Callable[[argparse.Namespace, list[str], float], dict],
+    markdown: Callable[[dict], str],
+    figure: str,
+    argv: list[str] | None,
+) -> int:
+    """A study's ``main``: parse ``argv`` (default: the command line), run the study, write
+    ``study_NAME.json`` and ``.md`` under ``--out`` (:func:`write`), print the markdown and what
+    was written (the study's own ``figure`` file among it)."""
+    t0 = time.monotonic()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = parser.parse_args(argv)
+    result = run_study(args, argv, t0)
+    j, m = write(args.out, name, result, markdown(result))
+    sys.stdout.write(Path(m).read_text())
+    sys.stdout.write(f"\nwrote {j}, {m}, {Path(args.out) / figure}\n")
+    return 0

@@ -1,6 +1,6 @@
 """A person at the controls: human operator input for the HIL harness, and its recording.
 
-Beside the simulated operator (:mod:`hil.operator`), a human drives the arm over the same bus
+Beside the simulated operator (:mod:`hil.person.operator`), a human drives the arm over the same bus
 frames: ``Buttons`` (six buttons, +-x, +-y, +-z) from a keyboard, or ``Twist`` [m/s] from a
 gamepad or a SpaceMouse, every 0.1 s operator tick. One concept a module:
 
@@ -14,7 +14,7 @@ gamepad or a SpaceMouse, every 0.1 s operator tick. One concept a module:
 * ``config``: :class:`~hil.human.config.HumanConfig`, what a person's session asks for
   (``RunConfig.human``);
 * ``node``: :class:`~hil.human.node.HumanOperatorNode`, the operator node a person drives;
-* ``recorder``: the session in the operator-data format (:mod:`hil.opdata`'s shards);
+* ``recorder``: the session in the operator-data format (:mod:`datagen.operators`'s shards);
 * ``runner``: what :mod:`hil.run` does for a person (the node and recorder in the rig, the
   halt, the report's part) and the command's set-up around the run (device, live view, Ctrl-C).
 

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hil.twist_operator import MAX_SPEED
+from hil.person.twist import MAX_SPEED
 from rtctl.errors import ConfigError
 
 OUTPUTS = ("twist", "buttons")

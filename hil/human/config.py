@@ -1,5 +1,5 @@
 """What a person's session asks for: :class:`HumanConfig`, the ``human`` field of
-:class:`hil.config.RunConfig` (``python -m hil.run --operator human``)."""
+:class:`hil.run.config.RunConfig` (``python -m hil.run --operator human``)."""
 
 from __future__ import annotations
 

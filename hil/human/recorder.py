@@ -1,6 +1,6 @@
 """A person's session in the operator-data format, so the existing commands read it.
 
-:class:`Recorder` writes what :mod:`hil.opdata` writes (``rtctl generate --source operators``):
+:class:`Recorder` writes what :mod:`datagen.operators` writes (``rtctl generate --source operators``):
 a directory of ``shard-NNNNN.npz`` files in the interchange format (:mod:`rtctl.data`) and a
 ``manifest.json``, so ``rtctl data info DIR``, ``rtctl evaluate ... --data DIR`` and ``rtctl
 train --data DIR`` read it like generated data. One session is one shard, rewritten atomically
@@ -10,7 +10,7 @@ second session into the same directory adds the next shard.
 Per trial (one trajectory): ``ee`` (grasp point [m] and quaternion x, y, z, w, base frame),
 ``joint_pos`` [rad], ``joint_vel`` [rad/s] and ``user`` (the input held: buttons in
 {-1, 0, 1}, or the twist [m/s]) at 20 Hz. The control loop samples every cycle (the state
-before the cycle's step and the input held for it, as :class:`hil.kinematic.Rows` does); the
+before the cycle's step and the input held for it, as :class:`hil.run.kinematic.Rows` does); the
 record is those samples at ``t = i / 20 s``, linearly interpolated between the two cycles
 around each instant (positions, joints; quaternions normalised after, with the sign of the
 first), the input the one held at that instant (so any control rate works, 250 Hz included).
@@ -246,10 +246,8 @@ class Recorder:
         )
 
     def _write(self) -> None:
-        from hil.shards import shard_name
-
         ts = self.trajectory_set()
-        name = shard_name(self.index)
+        name = dataset.shard_name(self.index)
         sha = dataset.write_npz(self.out / name, ts)
         m = self.manifest
         record = {

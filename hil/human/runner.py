@@ -55,7 +55,7 @@ def sample(rig) -> None:
 
 
 def person_report(rig) -> dict:
-    """The report's ``human`` part (hil.report.RunReport.human)."""
+    """The report's ``human`` part (hil.run.report.RunReport.human)."""
     h = rig.cfg.human
     o, rec = rig.operator, rig.recorder
     return {

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from hil.protocol import MODE_NAMES
+from hil.bus.protocol import MODE_NAMES
 from hil.view.snapshot import Snapshot
 
 #: The arm's chain as the page draws it: link origins from the base to the hand, then the

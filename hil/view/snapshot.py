@@ -32,7 +32,7 @@ class Snapshot:
         trial_t: time into the current trial [s].
         round, trial: the session's round and trial index; ``done``: the session is over.
         mode: the controller's mode (``"rt"``, ``"maxent"``, ``"teleop"``).
-        robot_mode: the robot node's mode (a :data:`hil.protocol.MODE_NAMES` index).
+        robot_mode: the robot node's mode (a :data:`hil.bus.protocol.MODE_NAMES` index).
         q: ``(7,)`` [rad] the joint positions the driver last took (None before any).
         x: ``(3,)`` [m] the grasp point (the session's books).
         user: ``(3,)`` the input the driver stepped on (buttons in {-1, 0, 1} or a twist

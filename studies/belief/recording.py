@@ -90,8 +90,8 @@ def trials_from_run(res: dict[str, Any], scene: str, style: str, cubes: list) ->
 def run_job(job: dict[str, Any]) -> dict[str, Any]:
     """One teleop lockstep run of ``job`` (scene, style, seed, rounds, cubes); its result's
     trials, JSON-able (top level so that a process pool can call it)."""
+    from hil.person.styles import style_config
     from hil.run import RunConfig, run
-    from hil.styles import style_config
 
     cfg = RunConfig(
         mode="teleop",
@@ -110,7 +110,7 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
 
 def make_jobs(spec) -> list[dict[str, Any]]:
     """Jobs of ``(scene, style, seeds, rounds)`` specs (:mod:`studies.belief.settings`)."""
-    from studies.shared_autonomy.scenes import builtin
+    from hil.world.scenes import builtin
 
     scenes = builtin()
     return [

@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import sys
-import time
-from pathlib import Path
 
 from rtctl.argtypes import positive_int
 from studies.intent.report import markdown
@@ -82,13 +79,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """``rtctl study intent ARGS``: run the study and write the report under ``--out``."""
-    from studies._report import write
+    from studies._report import run_and_write
 
-    t0 = time.monotonic()
-    argv = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser().parse_args(argv)
-    result = run_study(args, argv, t0)
-    j, m = write(args.out, "intent", result, markdown(result))
-    sys.stdout.write(Path(m).read_text())
-    sys.stdout.write(f"\nwrote {j}, {m}, {Path(args.out) / 'study_intent.png'}\n")
-    return 0
+    return run_and_write("intent", build_parser(), run_study, markdown, "study_intent.png", argv)

@@ -79,7 +79,7 @@ PAPER = {
 
 def operator_config(seed: int):
     """The participant of ``seed`` (as ``hil.run`` draws it) with the spec's switch fraction."""
-    from hil.operator import OperatorConfig
+    from hil.person.operator import OperatorConfig
 
     return replace(
         OperatorConfig.draw(np.random.default_rng([seed, 1])), switch_fraction=SWITCH_FRACTION

@@ -6,7 +6,7 @@ Protocol (specs/shared-control.md §3.1, §4; every choice below is also written
 ``study_shared_autonomy.json``):
 
 1. **Participants.** Operator ``i`` (``i = 0 .. --operators - 1``) has the seed ``--seed + i``:
-   its parameters are ``hil.operator.OperatorConfig.draw(default_rng([seed, 1]))`` (what
+   its parameters are ``hil.person.operator.OperatorConfig.draw(default_rng([seed, 1]))`` (what
    ``hil.run.run(seed=seed)`` draws by itself) and every one of its runs uses the run seed
    ``seed``, so the four methods see the same first-round cube order (common random numbers;
    the operator's noise draws diverge as soon as the robot moves differently).

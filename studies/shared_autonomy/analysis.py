@@ -90,7 +90,7 @@ def build_result(
 ) -> dict[str, Any]:
     """Everything the JSON holds (see the package doc); ``offline``: the ``calibration`` and
     ``tuning`` measurement logs (:func:`settings.calibration_log`, :func:`settings.tuning_log`)."""
-    from hil.operator import CALIBRATION
+    from hil.person.operator import CALIBRATION
     from rtctl.data import sha256_file
     from studies import _report
 

@@ -22,9 +22,9 @@ A **method** is a law and a belief (:data:`METHODS`):
   probabilities), ``rt-filter`` (the filter and confidence weight named explicitly: the
   shipped default's runs under the name earlier results used).
 
-A **cell** is ``"<scene>/<style>"``: a table (:mod:`studies.shared_autonomy.scenes`) and an
-operator style (:mod:`hil.styles`). In every cell operator ``i`` has the seed ``seed + i``
-(its parameters ``hil.styles.style_config(style, seed)``, its random table if the scene is
+A **cell** is ``"<scene>/<style>"``: a table (:mod:`hil.world.scenes`) and an
+operator style (:mod:`hil.person.styles`). In every cell operator ``i`` has the seed ``seed + i``
+(its parameters ``hil.person.styles.style_config(style, seed)``, its random table if the scene is
 drawn) and every method of it runs with that run seed, so the methods see the same
 first-round cube order. A **job** is one ``hil.run.run`` of (cell, operator seed, method).
 """
@@ -41,9 +41,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from hil.world.scenes import Scene
 from rtctl.errors import ConfigError
 from studies.shared_autonomy.run import summarise_run
-from studies.shared_autonomy.scenes import Scene
 
 #: Every method the benchmark knows, in report order.
 METHODS = (
@@ -76,7 +76,7 @@ BOUNDS = {"rt": ("rt-uniform", "rt-oracle"), "maxent": ("maxent-uniform", "maxen
 
 
 def method_run_kwargs(method: str, model: str) -> dict[str, Any]:
-    """The :class:`hil.config.RunConfig` fields of ``method`` (mode, model, belief,
+    """The :class:`hil.run.config.RunConfig` fields of ``method`` (mode, model, belief,
     controller overrides)."""
     from rtctl.assist import AssistConfig
     from rtctl.goals import AUTHORS_GRID, GoalConfig
@@ -160,8 +160,8 @@ def make_jobs(
 def run_bench_job(job: dict[str, Any]) -> dict[str, Any]:
     """One lockstep ``hil.run.run`` of ``job``, summarised (:func:`summarise_run`); top level
     so that a process pool can call it."""
+    from hil.person.styles import style_config
     from hil.run import RunConfig, run
-    from hil.styles import style_config
 
     kw = method_run_kwargs(job["method"], job["model"])
     cfg = RunConfig(

@@ -16,11 +16,11 @@ import time
 from pathlib import Path
 from typing import Any
 
+from hil.world.scenes import builtin, load_scenes
 from rtctl.errors import ConfigError
 from studies.shared_autonomy import bench
 from studies.shared_autonomy.bench_analysis import analyse, precision
 from studies.shared_autonomy.bench_report import write_bench
-from studies.shared_autonomy.scenes import builtin, load_scenes
 from studies.shared_autonomy.settings import CAL_SEED0
 
 #: Operators x rounds per cell and method of a default benchmark run (the 45 min budget on 2
@@ -40,7 +40,7 @@ def wants_benchmark(args: argparse.Namespace) -> bool:
 def resolve(args: argparse.Namespace) -> dict[str, Any]:
     """The benchmark's scenes, styles, cells, methods and seeds from ``args`` (one-line
     :class:`ConfigError` for anything wrong)."""
-    from hil.styles import STYLES
+    from hil.person.styles import STYLES
 
     if args.quick:
         args.cells = args.cells or QUICK_CELLS

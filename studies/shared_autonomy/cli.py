@@ -10,9 +10,10 @@ from pathlib import Path
 
 from rtctl.argtypes import positive_int
 from studies import shared_autonomy
+from studies.jobs import run_jobs
 from studies.shared_autonomy.analysis import build_result
 from studies.shared_autonomy.report import write_outputs
-from studies.shared_autonomy.run import make_jobs, run_jobs
+from studies.shared_autonomy.run import make_jobs, run_one
 from studies.shared_autonomy.settings import (
     CAL_SEED0,
     METHODS,
@@ -90,7 +91,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument(
         "--styles",
         metavar="A,B",
-        help="operator styles (hil/styles.py: six_button, continuous, noisy, laggy, "
+        help="operator styles (hil/person/styles.py: six_button, continuous, noisy, laggy, "
         "single_axis, hesitant, switch; default all but single_axis and hesitant, the budget)",
     )
     b.add_argument(
@@ -190,7 +191,7 @@ def main(argv: list[str] | None = None) -> int:
         *make_jobs(cal_seeds, lambda s: ["teleop"], 1, model, True, None),
         *make_jobs(cal_seeds, lambda s: ["teleop"], 1, model, False, None),
     ]
-    res = run_jobs(jobs + cal_jobs, args.workers, "shared-autonomy")
+    res = run_jobs(run_one, jobs + cal_jobs, args.workers, "shared-autonomy", "method")
     runs = dict(
         zip(((j["seed"], j["method"], j["calibrated"]) for j in jobs + cal_jobs), res, strict=True)
     )

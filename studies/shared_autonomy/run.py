@@ -110,30 +110,6 @@ def run_one(job: dict[str, Any]) -> dict[str, Any]:
     return summarise_run(res, job["rounds"])
 
 
-def run_jobs(jobs: list[dict[str, Any]], workers: int, desc: str) -> list[dict[str, Any]]:
-    """:func:`run_one` over ``jobs`` (in order; a spawn pool when ``workers > 1``), with a
-    progress bar over runs. The results do not depend on ``workers``: every run is seeded."""
-    from rtctl.progress import Progress
-
-    bar = Progress(len(jobs), desc=desc, unit="run")
-    out: list[dict[str, Any]] = []
-    try:
-        if workers <= 1:
-            for job in jobs:
-                out.append(run_one(job))
-                bar.update(extra=f"done {job['method']} seed {job['seed']}")
-        else:
-            import multiprocessing as mp
-
-            with mp.get_context("spawn").Pool(workers) as pool:
-                for job, r in zip(jobs, pool.imap(run_one, jobs, chunksize=1), strict=True):
-                    out.append(r)
-                    bar.update(extra=f"done {job['method']} seed {job['seed']}")
-    finally:
-        bar.close()
-    return out
-
-
 def make_jobs(seeds, methods_of, rounds, model, calibrated, rt_assist) -> list[dict[str, Any]]:
     """One job (:func:`run_one`'s argument) per seed in ``seeds`` and method in
     ``methods_of(seed)``, all with the same ``rounds``, ``model``, ``calibrated`` and

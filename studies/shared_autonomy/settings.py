@@ -33,7 +33,7 @@ PAPER_ROW = {"teleop": "teleop", "maxent-frozen": "maxent", "rt": "rt", "rt-tune
 PAPER_STRAIGHT_M = 1.82
 TARGET_RATIO = 1.35
 GOAL_REDUCTION_PCT = 20.0
-#: The offline calibration (hil/operator.py): teleop path / straight, pooled over the trials of
+#: The offline calibration (hil/person/operator.py): teleop path / straight, pooled over the trials of
 #: operators 1000-1009, one round each, ``OperatorConfig.draw`` variants.
 CALIBRATION_LOG = "shared_autonomy_calibration_log.json"
 #: The search for a better RT setting, on the tuning operators only (seeds 2000-2009, one round
@@ -55,7 +55,7 @@ def tuning_log() -> dict[str, Any]:
 
 def operator_config(seed: int, calibrated: bool = True):
     """The participant of ``seed`` (as ``hil.run.run(seed=seed)`` draws it)."""
-    from hil.operator import OperatorConfig
+    from hil.person.operator import OperatorConfig
 
     rng = np.random.default_rng([seed, 1])
     return OperatorConfig.draw(rng) if calibrated else OperatorConfig.draw_uncalibrated(rng)

@@ -85,7 +85,7 @@ def test_masked_encoder_equals_running_on_valid_frames_only():
 
 
 def tiny_dataset(tmp_path):
-    from hil.datagen import GeneratorConfig, generate
+    from datagen.reaching import GeneratorConfig, generate
 
     generate(
         GeneratorConfig(n=24, shard_size=12, seed=4), tmp_path / "d", workers=1, progress=False

@@ -3,8 +3,8 @@ counted by reason; the genuine driver is never locked out; the arm protects itse
 
 CAN has no authentication: a sender that behaves exactly like the genuine one (the next
 counter, a valid CRC) cannot be told apart, and no test here asks for that. Unit-level tests
-drive :class:`hil.robot.RobotNode`, :class:`hil.driver.DriverNode` and
-:class:`hil.session.TrialSession` on python-can's ``virtual`` bus; a lockstep-level one runs a
+drive :class:`hil.nodes.robot.RobotNode`, :class:`hil.nodes.driver.DriverNode` and
+:class:`hil.nodes.session.TrialSession` on python-can's ``virtual`` bus; a lockstep-level one runs a
 whole round with an attacker on the run's own virtual channel.
 """
 
@@ -19,11 +19,11 @@ can = pytest.importorskip("can")
 pytest.importorskip("pybullet")
 
 from benchmarks.fault_matrix import SURVIVABLE  # noqa: E402 (one list: test and benchmark)
-from hil import protocol as P  # noqa: E402
-from hil.driver import DriverNode  # noqa: E402
-from hil.robot import RobotConfig, RobotNode  # noqa: E402
-from hil.session import TrialSession  # noqa: E402
-from hil.world import PandaWorld  # noqa: E402
+from hil.bus import protocol as P  # noqa: E402
+from hil.nodes.driver import DriverNode  # noqa: E402
+from hil.nodes.robot import RobotConfig, RobotNode  # noqa: E402
+from hil.nodes.session import TrialSession  # noqa: E402
+from hil.world.panda import PandaWorld  # noqa: E402
 from rtctl import Controller, ControllerConfig  # noqa: E402
 from rtctl.controller import Status  # noqa: E402
 from rtctl.limits import PANDA, Q_READY  # noqa: E402
@@ -353,8 +353,8 @@ def lockstep_round(attack: bool):
     """A short teleop round; with ``attack``, a second party on the run's virtual channel sends
     at every operator tick a +64 takeover, a 200-frame-old replay, an extended-ID command, a
     spoofed JointState and spoofed Buttons. Returns (report, the attacker's frame count)."""
-    from hil import run as hrun
-    from hil.config import RunConfig
+    from hil.run import lockstep as hrun
+    from hil.run.config import RunConfig
 
     cfg = RunConfig(mode="teleop", model=None, rounds=1, seed=5, max_trial_s=2.5)
     rig = hrun._build(cfg, gui=False)
@@ -381,9 +381,7 @@ def lockstep_round(attack: bool):
 
     rig.operator.tick = tick_and_attack
     try:
-        t0 = 0.0
-        while not rig.session.done:
-            hrun._trial(rig, t0, None)
+        hrun.trial_loop(rig, 0.0)[0].run()
     finally:
         spy.shutdown()
         rig.close()
@@ -410,8 +408,8 @@ def test_a_lockstep_round_under_attack_runs_exactly_as_without_it():
 def faulted(spec, seed=1, max_trial_s=40.0, cubes=4):
     """A teleop round under ``spec`` on the paper's first ``cubes`` cubes (the robot at its real
     rate, 250 Hz)."""
-    from hil.config import RunConfig
     from hil.run import run
+    from hil.run.config import RunConfig
     from rtctl.config import PAPER_CUBES
 
     cfg = RunConfig(

@@ -4,9 +4,9 @@ import dataclasses
 
 import pytest
 
-from hil.config import RunConfig
-from hil.report import RunReport
-from hil.trial import Trial
+from hil.nodes.trial import Trial
+from hil.run.config import RunConfig
+from hil.run.report import RunReport
 from rtctl.config import PAPER_CUBES
 from rtctl.errors import ConfigError
 from rtctl.intent import MaxEntConfig
@@ -69,7 +69,7 @@ def test_the_controller_gets_the_scenes_cubes_as_goals_and_the_overrides():
 def test_the_operator_is_drawn_from_the_seed_and_switches_when_asked():
     import numpy as np
 
-    from hil.operator import OperatorConfig
+    from hil.person.operator import OperatorConfig
 
     cfg = RunConfig(seed=7)
     assert cfg.operator_config() == OperatorConfig.draw(np.random.default_rng([7, 1]))

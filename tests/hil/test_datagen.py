@@ -7,9 +7,9 @@ import pytest
 
 pytest.importorskip("pybullet")
 
-from hil import datagen  # noqa: E402
-from hil.datagen import GeneratorConfig, generate, generate_shard  # noqa: E402
-from hil.world import PandaWorld  # noqa: E402
+from datagen import reaching as datagen  # noqa: E402
+from datagen.reaching import GeneratorConfig, generate, generate_shard  # noqa: E402
+from hil.world.panda import PandaWorld  # noqa: E402
 from rtctl import data  # noqa: E402
 from rtctl.errors import ConfigError, DataError  # noqa: E402
 from rtctl.limits import PANDA  # noqa: E402

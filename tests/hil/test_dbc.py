@@ -1,5 +1,5 @@
-"""hil/franka.dbc is the contract: every message's ID, length and cycle time agrees with the
-codecs (``hil.protocol``) and with what the nodes really put on the bus."""
+"""hil/bus/franka.dbc is the contract: every message's ID, length and cycle time agrees with the
+codecs (``hil.bus.protocol``) and with what the nodes really put on the bus."""
 
 from collections import Counter
 from pathlib import Path
@@ -9,7 +9,7 @@ import pytest
 cantools = pytest.importorskip("cantools")
 can = pytest.importorskip("can")
 
-from hil import protocol as P  # noqa: E402
+from hil.bus import protocol as P  # noqa: E402
 from rtctl.features import MODEL_DT, steps_per_tick  # noqa: E402
 
 DB = cantools.database.load_file(str(P.DBC_PATH))
@@ -87,7 +87,7 @@ def frame_counts(path: Path) -> tuple[Counter, float, float]:
     "rate, user_input", [(100.0, "buttons"), (250.0, "buttons"), (250.0, "twist")]
 )
 def test_the_lockstep_nodes_send_each_frame_at_its_dbc_cycle_time(tmp_path, rate, user_input):
-    from hil.operator import OperatorConfig
+    from hil.person.operator import OperatorConfig
     from hil.run import RunConfig, run
 
     log = tmp_path / "bus.log"

@@ -8,8 +8,8 @@ import pytest
 
 can = pytest.importorskip("can")
 
-from hil import protocol as P  # noqa: E402
-from hil.driver import DriverNode  # noqa: E402
+from hil.bus import protocol as P  # noqa: E402
+from hil.nodes.driver import DriverNode  # noqa: E402
 from rtctl import Controller, ControllerConfig  # noqa: E402
 from rtctl.controller import Status, StepRecord  # noqa: E402
 from rtctl.limits import Q_READY  # noqa: E402

@@ -6,7 +6,7 @@ import pytest
 pytest.importorskip("pybullet")
 pytest.importorskip("can")
 
-from hil.faults import FaultConfig  # noqa: E402
+from hil.bus.faults import FaultConfig  # noqa: E402
 from hil.run import RunConfig, run  # noqa: E402
 from rtctl import ConfigError  # noqa: E402
 

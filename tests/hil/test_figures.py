@@ -1,4 +1,4 @@
-"""The HIL round figure (hil.figures) marks what went wrong and says what it plots: built from
+"""The HIL round figure (hil.run.figures) marks what went wrong and says what it plots: built from
 small synthetic traces and trial records (an ok, an e-stopped, a faulted and a failed trial)
 and read back through matplotlib's objects, no simulator."""
 
@@ -14,9 +14,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
-from hil import figures as F  # noqa: E402
-from hil import protocol as P  # noqa: E402
-from hil.trial import Trial  # noqa: E402
+from hil.bus import protocol as P  # noqa: E402
+from hil.nodes.trial import Trial  # noqa: E402
+from hil.run import figures as F  # noqa: E402
 
 RATE = 50.0
 N = 250  # cycles per trial: 5 s
@@ -217,7 +217,7 @@ def test_round_figure_writes_a_png(tmp_path):
 
 
 def test_report_lines_say_what_straight_is():
-    from hil.report import STRAIGHT_NOTE, RunReport
+    from hil.run.report import STRAIGHT_NOTE, RunReport
 
     t = _trial(0, 2)
     r = RunReport(

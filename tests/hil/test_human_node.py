@@ -12,13 +12,13 @@ import can
 import numpy as np
 import pytest
 
-from hil import protocol as P
+from hil.bus import protocol as P
 from hil.human.config import HumanConfig
 from hil.human.devices import DeviceLost, KeyboardInput
 from hil.human.keys import KeyState
 from hil.human.node import HumanOperatorNode
 from hil.human.recorder import Recorder, held_at, resample
-from hil.twist_operator import MAX_SPEED
+from hil.person.twist import MAX_SPEED
 from rtctl import data
 from rtctl.config import PAPER_CUBES
 from rtctl.errors import ConfigError, DataError
@@ -49,7 +49,7 @@ class Scripted:
 
 @pytest.fixture
 def buses():
-    from hil.bus import make_bus
+    from hil.bus.transport import make_bus
 
     bs, _ = make_bus("virtual", None, 2)
     yield bs
@@ -304,8 +304,8 @@ def test_bad_human_settings_are_config_errors(kw):
 
 
 def test_a_person_needs_real_time_and_no_simulated_participant():
-    from hil.config import RunConfig
-    from hil.operator import OperatorConfig
+    from hil.person.operator import OperatorConfig
+    from hil.run.config import RunConfig
 
     with pytest.raises(ConfigError, match="realtime"):
         RunConfig(mode="teleop", human=HumanConfig())
@@ -325,7 +325,7 @@ def test_a_person_needs_real_time_and_no_simulated_participant():
     ],
 )
 def test_cli_refuses_in_one_line(argv, says, capsys, monkeypatch):
-    from hil.run import main
+    from hil.run.cli import main
 
     monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
     assert main(["--mode", "teleop", "--interface", "virtual", *argv]) == 2
@@ -372,7 +372,7 @@ def test_a_pad_unplugged_mid_run_brings_the_arm_to_rest_and_ends_in_one_line(
         return real_read()
 
     pad.read = read  # type: ignore[method-assign]
-    from hil.run import main
+    from hil.run.cli import main
 
     log, out = tmp_path / "bus.log", tmp_path / "run.json"
     argv = ["--mode", "teleop", "--interface", "virtual", "--operator", "human", "--input",
@@ -404,7 +404,7 @@ def test_a_pad_unplugged_mid_run_brings_the_arm_to_rest_and_ends_in_one_line(
 def test_view_without_the_live_view_is_one_line(capsys, monkeypatch):
     import sys
 
-    from hil.run import main
+    from hil.run.cli import main
 
     monkeypatch.setitem(sys.modules, "hil.view", None)  # a checkout without hil/view/
     argv = ["--mode", "teleop", "--interface", "virtual", "--operator", "human", "--view"]

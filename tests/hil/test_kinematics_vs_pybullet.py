@@ -5,7 +5,7 @@ import pytest
 
 pybullet = pytest.importorskip("pybullet")
 
-from hil.world import GRASP_LINK, PandaWorld  # noqa: E402
+from hil.world.panda import GRASP_LINK, PandaWorld  # noqa: E402
 from rtctl.limits import PANDA  # noqa: E402
 
 

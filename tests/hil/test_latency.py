@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from hil.latency import BINS_PER_DECADE, LatencyHistogram
+from hil.nodes.latency import BINS_PER_DECADE, LatencyHistogram
 
 
 def test_percentiles_are_within_the_bin_resolution_and_the_max_is_exact(rng):
@@ -34,8 +34,8 @@ def test_empty_and_out_of_range_samples():
 def test_the_phase_timer_splits_cycles_and_keeps_the_worst(monkeypatch):
     """With a fake clock: each phase's time lands in its histogram, the total in ``total``, and
     the worst cycles (by total) are kept, worst first, with their split and late start."""
-    from hil import latency
-    from hil.latency import PhaseTimer
+    from hil.nodes import latency
+    from hil.nodes.latency import PhaseTimer
 
     now = [0]
     monkeypatch.setattr(latency.time, "perf_counter_ns", lambda: now[0])

@@ -8,7 +8,7 @@ import pytest
 
 can = pytest.importorskip("can")
 
-from hil.localbus import LocalBus, channel_dir  # noqa: E402
+from hil.bus.localbus import LocalBus, channel_dir  # noqa: E402
 
 
 def _name(tmp_path) -> str:
@@ -61,7 +61,7 @@ def test_a_frame_crosses_processes_and_a_dead_peer_is_forgotten(tmp_path):
     rx = LocalBus(ch)
     try:
         code = (
-            f"import can; from hil.localbus import LocalBus; b = LocalBus({ch!r}); "
+            f"import can; from hil.bus.localbus import LocalBus; b = LocalBus({ch!r}); "
             "b.send(can.Message(arbitration_id=0x300, data=b'hi', is_extended_id=False)); "
             "import os; os._exit(0)"  # dies without shutdown: leaves its socket file behind
         )

@@ -5,7 +5,7 @@ import pytest
 
 pytest.importorskip("qpsolvers")
 
-from hil.mmc import MMC, SOLVERS, MMCConfig, pose_error, rpy_zyx  # noqa: E402
+from hil.world.mmc import MMC, SOLVERS, MMCConfig, pose_error, rpy_zyx  # noqa: E402
 from rtctl.errors import ConfigError  # noqa: E402
 from rtctl.kinematics import Pose  # noqa: E402
 from rtctl.limits import PANDA, Q_READY  # noqa: E402
@@ -115,7 +115,7 @@ def test_bad_config():
 
 
 def test_mmc_behind_the_controllers_twist_solver_interface():
-    from hil.mmc import MMCTwistSolver
+    from hil.world.mmc import MMCTwistSolver
     from rtctl import Controller, ControllerConfig
     from rtctl.limits import PANDA, Q_READY
 

@@ -1,4 +1,4 @@
-"""Operator-driven training data (hil.opdata): determinism, resume, fields, the split, the CLI."""
+"""Operator-driven training data (datagen.operators): determinism, resume, fields, the split, the CLI."""
 
 import json
 from dataclasses import replace
@@ -8,11 +8,11 @@ import pytest
 
 pytest.importorskip("can")
 
-from hil import opdata  # noqa: E402
-from hil.opdata import OperatorDataConfig, generate, make_shard  # noqa: E402
-from hil.opscenes import FAMILIES, family_cubes  # noqa: E402
-from hil.protocol import quantize_twist  # noqa: E402
-from hil.styles import STYLES  # noqa: E402
+from datagen import operators as opdata  # noqa: E402
+from datagen.operators import OperatorDataConfig, generate, make_shard  # noqa: E402
+from hil.bus.protocol import quantize_twist  # noqa: E402
+from hil.person.styles import STYLES  # noqa: E402
+from hil.world.scenes import FAMILIES, family_cubes  # noqa: E402
 from rtctl import data  # noqa: E402
 from rtctl.cli import main  # noqa: E402
 from rtctl.errors import ConfigError, DataError  # noqa: E402
@@ -160,7 +160,7 @@ def test_split_is_disjoint_by_style_scene_and_round():
 
 
 def test_scene_families_keep_the_benchmark_rules():
-    scenes = pytest.importorskip("studies.shared_autonomy.scenes")
+    scenes = pytest.importorskip("hil.world.scenes")
     assert tuple(FAMILIES) == data.SCENE_FAMILIES and set(STYLES) == set(data.OPERATOR_STYLES)
     for family in FAMILIES:
         for s in range(200):

@@ -5,8 +5,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from hil.operator import Operator, OperatorConfig
-from hil.twist_operator import TwistConfig
+from hil.person.operator import Operator, OperatorConfig
+from hil.person.twist import TwistConfig
 from rtctl import ConfigError, Controller, ControllerConfig
 from rtctl.limits import Q_READY
 
@@ -141,7 +141,7 @@ def test_style_fields_are_checked():
 
 
 def test_the_operator_process_naps_only_where_no_tick_can_fall():
-    from hil.operatorproc import NAP_S, nap_s
+    from hil.operator import NAP_S, nap_s
 
     assert nap_s(99, 1000.0) == NAP_S  # long before the tick: the longest nap
     assert nap_s(5, 1000.0) == pytest.approx(0.003)  # wakes two states before it

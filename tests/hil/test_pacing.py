@@ -4,7 +4,7 @@ import time
 
 import pytest
 
-from hil.pacing import LATE_START_BINS, Pacer
+from hil.run.pacing import LATE_START_BINS, Pacer
 
 
 def test_pacer_holds_the_rate():
@@ -53,7 +53,7 @@ def test_by_default_the_deadlines_a_stall_passed_are_dropped_and_counted_as_late
 
 
 class FakeClock:
-    """A clock for the pacer (``hil.pacing.time``): ``sleep`` oversleeps by ``wake_late``
+    """A clock for the pacer (``hil.run.pacing.time``): ``sleep`` oversleeps by ``wake_late``
     [s]; every clock read costs ``tick`` [s], so a spin loop ends; ``work(s)`` is a cycle's
     own time. ``slept`` and ``spun`` [s] add up where the waits went."""
 
@@ -78,7 +78,7 @@ def test_a_wake_up_after_the_deadline_is_a_late_start_even_for_an_empty_loop(mon
     """The overrun count cannot see this: the loop came back before its deadline and slept
     across it."""
     clock = FakeClock(wake_late=0.002)  # every sleep wakes 2 ms (half a 250 Hz period) late
-    monkeypatch.setattr("hil.pacing.time", clock)
+    monkeypatch.setattr("hil.run.pacing.time", clock)
     p = Pacer(250.0, spin_us=500)
     for _ in range(10):
         p.wait()
@@ -92,7 +92,7 @@ def test_a_wake_up_after_the_deadline_is_a_late_start_even_for_an_empty_loop(mon
     assert s.as_dict()["late_start_share"] == 1.0
     # with a tolerance above the lateness the same wake-ups are on time
     clock2 = FakeClock(wake_late=0.002)
-    monkeypatch.setattr("hil.pacing.time", clock2)
+    monkeypatch.setattr("hil.run.pacing.time", clock2)
     lax = Pacer(250.0, spin_us=500, late_tolerance=0.6)
     for _ in range(10):
         lax.wait()
@@ -103,7 +103,7 @@ def spun_per_cycle(monkeypatch, works, duty=0.9, rate=1000.0):
     """Run a pacer on :class:`FakeClock` with the cycles' own times ``works`` [s]; returns the
     mean spin [s] per cycle over the last half, and the pacer."""
     clock = FakeClock()
-    monkeypatch.setattr("hil.pacing.time", clock)
+    monkeypatch.setattr("hil.run.pacing.time", clock)
     p = Pacer(rate, spin_us=500, max_duty=duty)
     p.wait()
     half = len(works) // 2

@@ -7,9 +7,9 @@ import pytest
 pytest.importorskip("pybullet")
 pytest.importorskip("can")
 
-from hil import protocol as P  # noqa: E402
-from hil.config import RunConfig  # noqa: E402
-from hil.processes import run_processes  # noqa: E402
+from hil.bus import protocol as P  # noqa: E402
+from hil.run.config import RunConfig  # noqa: E402
+from hil.run.processes import run_processes  # noqa: E402
 from rtctl.errors import ConfigError, RtctlError  # noqa: E402
 
 
@@ -24,7 +24,7 @@ def test_three_processes_run_a_round_on_the_local_bus(tmp_path):
     assert sorted(t["goal"] for t in res["trials"]) == [0, 1, 2, 3]
     assert res["robot"]["rejected"] == 0 and res["driver"]["rejected"] == 0
     assert res["nodes"]["driver"]["done"] and res["nodes"]["operator"]["done"]
-    # the operator slept between its ticks (hil.operatorproc.nap_s) and still saw every state:
+    # the operator slept between its ticks (hil.operator.nap_s) and still saw every state:
     # the frames queued while it slept
     op = res["nodes"]["operator"]
     assert op["naps"] > 0 and op["states_seen"] >= 0.95 * res["realtime"]["cycles"]
@@ -66,7 +66,7 @@ def test_robot_cpu_gives_the_robot_a_cpu_of_its_own():
 def test_robot_cpu_is_refused_where_it_cannot_be_given(monkeypatch):
     import os
 
-    from hil.processes import node_cpus
+    from hil.run.processes import node_cpus
 
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
     with pytest.raises(ConfigError, match=r"RunConfig.robot_cpu=5: not a CPU .* \(0, 1\)"):
@@ -81,7 +81,7 @@ def test_robot_cpu_is_refused_where_it_cannot_be_given(monkeypatch):
 
 
 def test_the_cli_refuses_what_processes_do_not_support(capsys):
-    from hil.run import main
+    from hil.run.cli import main
 
     with pytest.raises(SystemExit) as e:
         main(["--processes", "--figure", "x.png"])
@@ -108,7 +108,7 @@ def test_what_only_the_lockstep_run_does_is_refused_by_name(field, value):
 
 
 def test_socketcan_processes():
-    from hil.bus import socketcan_available
+    from hil.bus.transport import socketcan_available
 
     ok, why = socketcan_available("vcan0")
     if not ok:
@@ -119,7 +119,7 @@ def test_socketcan_processes():
 
 
 def test_a_node_without_its_bus_says_how_to_make_it(capsys):
-    from hil.bus import socketcan_available
+    from hil.bus.transport import socketcan_available
     from hil.operator import main
 
     ok, _ = socketcan_available("vcan9")
@@ -131,7 +131,7 @@ def test_a_node_without_its_bus_says_how_to_make_it(capsys):
 
 
 def test_the_driver_runs_one_priority_below_the_robot_and_takes_the_split():
-    from hil.processes import _node_args
+    from hil.run.processes import _node_args
 
     args = _node_args(
         RunConfig(interface="local", rt_priority=10, controller={"split": "worker"}), "c", 60.0
@@ -149,7 +149,7 @@ def test_the_driver_runs_one_priority_below_the_robot_and_takes_the_split():
 
 
 def test_the_driver_refuses_a_priority_out_of_range(capsys):
-    from hil.driver import main
+    from hil.nodes.driver import main
 
     assert main(["--interface", "local", "--channel", "x", "--rt-priority", "200"]) != 0
     err = capsys.readouterr().err.strip().splitlines()

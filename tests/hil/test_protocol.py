@@ -5,7 +5,7 @@ import pytest
 
 cantools = pytest.importorskip("cantools")
 
-from hil import protocol as P  # noqa: E402
+from hil.bus import protocol as P  # noqa: E402
 
 DB = cantools.database.load_file(str(P.DBC_PATH))
 

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from hil.datagen import GeneratorConfig, generate_shard, run_shards
+from datagen.reaching import GeneratorConfig, generate_shard, run_shards
 from rtctl.cli import main
 
 HAVE_RAY = importlib.util.find_spec("ray") is not None
@@ -171,7 +171,7 @@ def test_the_cli_takes_a_cluster_address(cluster, local_mmc, tmp_path, capsys, d
 @needs_ray
 @pytest.mark.slow
 def test_operator_data_on_two_nodes_equals_local_workers(cluster, tmp_path, deadline):
-    from hil.opdata import OperatorDataConfig, generate
+    from datagen.operators import OperatorDataConfig, generate
 
     cfg = OperatorDataConfig(n=4, shard_size=2, seed=2, modes=("teleop", "maxent"))
     generate(cfg, tmp_path / "local", workers=2, progress=False)
@@ -199,7 +199,7 @@ def test_a_worker_killed_mid_shard_is_retried_and_the_files_are_the_same(
 def test_a_shard_failing_three_times_stops_the_run_and_a_rerun_resumes(
     cluster, local_mmc, tmp_path, deadline
 ):
-    from hil.raypool import ShardFailed
+    from datagen.raypool import ShardFailed
 
     out = tmp_path / "out"
     make = functools.partial(_die_mid_shard, tmp_path / "killed", True)
@@ -277,7 +277,7 @@ def test_the_generators_do_not_import_ray():
     import sys
 
     code = (
-        "import sys, rtctl.cli, hil.datagen, hil.opdata, hil.raypool\n"
+        "import sys, rtctl.cli, datagen.reaching, datagen.operators, datagen.raypool\n"
         "assert 'ray' not in sys.modules\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)

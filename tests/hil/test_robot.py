@@ -11,9 +11,9 @@ import pytest
 can = pytest.importorskip("can")
 pytest.importorskip("pybullet")
 
-from hil import protocol as P  # noqa: E402
-from hil.robot import RobotConfig, RobotNode  # noqa: E402
-from hil.world import PandaWorld  # noqa: E402
+from hil.bus import protocol as P  # noqa: E402
+from hil.nodes.robot import RobotConfig, RobotNode  # noqa: E402
+from hil.world.panda import PandaWorld  # noqa: E402
 from rtctl.limits import Q_READY  # noqa: E402
 
 _chan = itertools.count()

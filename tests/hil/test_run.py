@@ -45,7 +45,7 @@ def test_logs_are_identical_for_a_seed_and_cantools_decodes_them(tmp_path):
     assert la == lb and a["logged_frames"] > 1000
     head = b"\n".join(la.splitlines()[:40]) + b"\n"
     r = subprocess.run(
-        [sys.executable, "-m", "cantools", "decode", "hil/franka.dbc"],
+        [sys.executable, "-m", "cantools", "decode", "hil/bus/franka.dbc"],
         input=head,
         capture_output=True,
         cwd=str(__import__("pathlib").Path(__file__).resolve().parents[2]),
@@ -56,7 +56,7 @@ def test_logs_are_identical_for_a_seed_and_cantools_decodes_them(tmp_path):
 def test_realtime_mode_paces_and_counts_a_stalled_cycle(monkeypatch):
     import time
 
-    from hil.driver import DriverNode
+    from hil.nodes.driver import DriverNode
 
     cycle, calls = DriverNode.cycle, []
 
@@ -82,7 +82,7 @@ def test_realtime_mode_paces_and_counts_a_stalled_cycle(monkeypatch):
 
 
 def test_socketcan_detection_falls_back_to_virtual_with_a_notice(capsys):
-    from hil.bus import default_interface, socketcan_available
+    from hil.bus.transport import default_interface, socketcan_available
 
     ok, why = socketcan_available("vcan0")
     iface, ch = default_interface("vcan0")
@@ -95,7 +95,7 @@ def test_socketcan_detection_falls_back_to_virtual_with_a_notice(capsys):
 
 
 def test_socketcan_round(tmp_path):
-    from hil.bus import socketcan_available
+    from hil.bus.transport import socketcan_available
 
     ok, why = socketcan_available("vcan0")
     if not ok:
@@ -120,7 +120,7 @@ def test_the_command_line_runs_a_round_and_writes_its_json(tmp_path, capsys):
     """``python -m hil.run`` end to end through ``main`` (the path ``make demo`` takes)."""
     import json
 
-    from hil.run import main
+    from hil.run.cli import main
 
     out = tmp_path / "teleop.json"
     rc = main(["--mode", "teleop", "--rounds", "1", "--seed", "0", "--out", str(out), "--json"])

@@ -11,8 +11,8 @@ import pytest
 pytest.importorskip("pybullet")
 pytest.importorskip("can")
 
-import hil.run  # noqa: E402
-from hil.bus import socketcan_available  # noqa: E402
+import hil.run.cli  # noqa: E402
+from hil.bus.transport import socketcan_available  # noqa: E402
 
 NOISE = ("Traceback", "not properly shut down", "pybullet build time", "argv[0]=")
 
@@ -24,7 +24,7 @@ def _no_run(*args, **kwargs):
 def one_line_error(argv, capfd, caplog) -> str:
     """Run ``main(argv)``: exit status 2 and exactly one line on stderr, which it returns."""
     with caplog.at_level(logging.WARNING):
-        rc = hil.run.main(argv)
+        rc = hil.run.cli.main(argv)
         gc.collect()  # python-can warns from a bus's __del__ when it was not shut down
     out, err = capfd.readouterr()
     assert rc == 2 and out == "", (rc, out)
@@ -78,7 +78,7 @@ def test_a_model_with_bad_metadata_is_one_line_naming_the_file(
 def test_the_default_model_is_found_from_any_working_directory(
     tmp_path, capfd, caplog, monkeypatch
 ):
-    if not hil.run.DEFAULT_MODEL.is_file():
+    if not hil.run.cli.DEFAULT_MODEL.is_file():
         pytest.skip("needs the shipped model")
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(hil.run, "run", _no_run)
@@ -101,7 +101,7 @@ def test_a_failing_build_shuts_its_buses_down(rt_onnx, tmp_path, capfd, caplog):
 
 
 def test_bus_handles_opened_before_a_failure_are_shut_down():
-    from hil.bus import _open
+    from hil.bus.transport import _open
 
     made = []
 
@@ -123,12 +123,12 @@ def test_bus_handles_opened_before_a_failure_are_shut_down():
 QUIET = """
 import multiprocessing as mp, sys
 def world(_):
-    from hil.world import PandaWorld
+    from hil.world.panda import PandaWorld
     w = PandaWorld()
     w.close()
     return 1
 if __name__ == "__main__":
-    import hil.world
+    import hil.world.panda
     world(0)
     if "pool" in sys.argv:
         with mp.get_context("spawn").Pool(1) as pool:
@@ -143,7 +143,7 @@ def test_pybullet_prints_nothing_on_import_and_connect(tmp_path, pool):
     script = tmp_path / "quiet.py"
     script.write_text(QUIET)
     argv = [sys.executable, str(script)] + (["pool"] if pool else [])
-    r = subprocess.run(argv, capture_output=True, text=True, cwd=hil.run.DEFAULT_MODEL.parents[1])
+    r = subprocess.run(argv, capture_output=True, text=True, cwd=hil.run.cli.DEFAULT_MODEL.parents[1])
     assert r.returncode == 0, r.stderr
     assert r.stdout == "done\n" and r.stderr == ""
 
@@ -151,7 +151,7 @@ def test_pybullet_prints_nothing_on_import_and_connect(tmp_path, pool):
 def test_what_else_pybullet_says_still_comes_through(capfd):
     import os
 
-    from hil.world import _pybullet_quiet
+    from hil.world.panda import _pybullet_quiet
 
     with _pybullet_quiet(1, 2):
         os.write(1, b"argv[0]=\nb3Error: a real message\n")

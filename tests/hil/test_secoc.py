@@ -1,4 +1,4 @@
-"""The authenticated mode (hil/secoc.py, issue 16): the attacks the plain protocol cannot tell
+"""The authenticated mode (hil/bus/secoc.py, issue 16): the attacks the plain protocol cannot tell
 from a genuine sender fail once frames carry freshness and a MAC, while a genuine run is
 bit-identical in its trials; the key is never shown.
 
@@ -17,11 +17,11 @@ import pytest
 can = pytest.importorskip("can")
 pytest.importorskip("pybullet")
 
-from hil import protocol as P  # noqa: E402
-from hil import secoc as S  # noqa: E402
-from hil.driver import DriverNode  # noqa: E402
-from hil.robot import RobotConfig, RobotNode  # noqa: E402
-from hil.world import PandaWorld  # noqa: E402
+from hil.bus import protocol as P  # noqa: E402
+from hil.bus import secoc as S  # noqa: E402
+from hil.nodes.driver import DriverNode  # noqa: E402
+from hil.nodes.robot import RobotConfig, RobotNode  # noqa: E402
+from hil.world.panda import PandaWorld  # noqa: E402
 from rtctl import Controller, ControllerConfig  # noqa: E402
 from rtctl.errors import ConfigError  # noqa: E402
 from rtctl.limits import Q_READY  # noqa: E402
@@ -153,7 +153,7 @@ def test_a_new_key_file_is_the_owners_only_and_never_overwritten(tmp_path):
 
 def test_the_secured_dbc_is_the_committed_one_and_decodes_the_layout():
     cantools = pytest.importorskip("cantools")
-    assert S.DBC_PATH.read_text() == S.secured_dbc()  # python -m hil.secoc --write-dbc
+    assert S.DBC_PATH.read_text() == S.secured_dbc()  # python -m hil.bus.secoc --write-dbc
     db = cantools.database.load_file(str(S.DBC_PATH))
     auth = S.Authenticator(KEY)
     for fid, plain in PLAIN.items():
@@ -284,8 +284,8 @@ def lockstep(auth, attack=False, faults=None):
     """A short teleop round, plain or authenticated; with ``attack``, a keyless second party
     sends at every operator tick every attack of the issue: a +64 takeover, replays of genuine
     frames 200 old, a plain RESET + ENABLE, a spoofed Scene and JointState, spoofed Buttons."""
-    from hil import run as hrun
-    from hil.config import RunConfig
+    from hil.run import lockstep as hrun
+    from hil.run.config import RunConfig
 
     cfg = RunConfig(
         mode="teleop", model=None, seed=5, max_trial_s=2.5, faults=faults, auth_key=auth
@@ -317,8 +317,7 @@ def lockstep(auth, attack=False, faults=None):
 
     rig.operator.tick = tick_and_attack
     try:
-        while not rig.session.done:
-            hrun._trial(rig, 0.0, None)
+        hrun.trial_loop(rig, 0.0)[0].run()
     finally:
         spy.shutdown()
         rig.close()
@@ -358,7 +357,7 @@ def test_every_attack_fails_in_a_whole_authenticated_round(key_env):
 
 
 def test_the_key_never_reaches_a_report_or_a_log(tmp_path, monkeypatch):
-    from hil.run import main
+    from hil.run.cli import main
 
     key = bytes(range(60, 92))
     (tmp_path / "k").write_text(key.hex())
@@ -375,7 +374,7 @@ def test_the_key_never_reaches_a_report_or_a_log(tmp_path, monkeypatch):
 
 
 def test_a_bad_auth_key_is_one_line_before_anything_runs(tmp_path, capsys):
-    from hil.run import main
+    from hil.run.cli import main
 
     assert main(["--mode", "teleop", "--auth-key", str(tmp_path / "nope")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -395,8 +394,8 @@ def test_the_secured_bus_load_is_the_protected_frames_grown_by_16_bytes():
 
 # -- separate processes: the issue's reproduction, with the key -----------------------------------
 def test_node_processes_get_the_keys_source_never_the_key(tmp_path):
-    from hil.config import RunConfig
-    from hil.processes import _node_args
+    from hil.run.config import RunConfig
+    from hil.run.processes import _node_args
 
     key = bytes(range(1, 33))
     (tmp_path / "k").write_text(key.hex())
@@ -414,8 +413,8 @@ def test_an_attacker_on_the_local_bus_gets_nothing_through_to_authenticated_proc
     import os
     import threading
 
-    from hil.config import RunConfig
-    from hil.processes import run_processes
+    from hil.run.config import RunConfig
+    from hil.run.processes import run_processes
     from rtctl.config import PAPER_CUBES
 
     (tmp_path / "k").write_text(bytes(range(2, 34)).hex())

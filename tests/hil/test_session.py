@@ -1,16 +1,16 @@
-"""The trial session (hil.session): the goal order, rounds, the books, on a stand-in robot."""
+"""The trial session (hil.nodes.session): the goal order, rounds, the books, on a stand-in robot."""
 
 import numpy as np
 import pytest
 
-from hil import protocol as P
-from hil.session import GoalOrder, Instruction, TrialSession
+from hil.bus import protocol as P
+from hil.nodes.session import GoalOrder, Instruction, TrialSession
 
 CUBES = np.array([[0.5, 0.1, 0.03], [0.5, -0.1, 0.03], [0.4, 0.1, 0.03], [0.4, -0.1, 0.03]])
 
 
 class World:
-    """What a session needs of ``hil.world.PandaWorld``: the grasp point follows ``path``."""
+    """What a session needs of ``hil.world.panda.PandaWorld``: the grasp point follows ``path``."""
 
     def __init__(self, path):
         self.path, self.i, self.bodies = path, 0, []
@@ -27,7 +27,7 @@ class World:
 
 
 class Robot:
-    """A stand-in :class:`hil.robot.RobotNode`: each cycle moves the world one step on."""
+    """A stand-in :class:`hil.nodes.robot.RobotNode`: each cycle moves the world one step on."""
 
     class cfg:  # noqa: N801
         rate_hz = 10.0

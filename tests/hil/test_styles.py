@@ -1,4 +1,4 @@
-"""The benchmark's operator styles (hil/styles.py): seeded, each its own mechanism, each
+"""The benchmark's operator styles (hil/person/styles.py): seeded, each its own mechanism, each
 completes a lockstep teleop trial."""
 
 from dataclasses import replace
@@ -6,9 +6,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from hil.operator import OperatorConfig
-from hil.styles import STYLES, style_config, summarize_style, trial_figures
+from hil.person.operator import OperatorConfig
+from hil.person.styles import STYLES, style_config
 from rtctl.errors import ConfigError
+from studies.styles.tuning import summarize_style, trial_figures
 
 #: One cube, close to home: a short trial per style (the tuning command runs the full scene).
 ONE_CUBE = ((0.5871, -0.1281, 0.03),)

@@ -379,8 +379,8 @@ def test_bad_arguments_are_config_errors(kw):
 def test_a_running_rigs_frame_matches_pybullet_and_carries_the_predictions_spread():
     pytest.importorskip("pybullet")
     pytest.importorskip("can")
-    from hil.config import RunConfig
-    from hil.run import _build
+    from hil.run.config import RunConfig
+    from hil.run.lockstep import _build
 
     cfg = RunConfig(mode="rt", seed=2, max_trial_s=30.0)
     rig = _build(cfg, gui=False)

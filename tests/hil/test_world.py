@@ -1,11 +1,11 @@
-"""hil.world.PandaWorld: the HIL scene's fixed cubes."""
+"""hil.world.panda.PandaWorld: the HIL scene's fixed cubes."""
 
 import numpy as np
 import pytest
 
 pytest.importorskip("pybullet")
 
-from hil.world import PARKED_AT, PandaWorld, WorldConfig  # noqa: E402
+from hil.world.panda import PARKED_AT, PandaWorld, WorldConfig  # noqa: E402
 
 CUBES = np.array([[0.5, 0.1, 0.05], [0.6, -0.1, 0.05], [0.45, 0.0, 0.05]])
 

@@ -161,7 +161,7 @@ def _dataset_dir(path: Path, **settings) -> bytes:
 
 
 def test_generate_names_the_settings_that_differ(tmp_path, capsys, monkeypatch):
-    _no_work(monkeypatch, "hil.datagen.generate_shard")
+    _no_work(monkeypatch, "datagen.reaching.generate_shard")
     d = tmp_path / "d"
     manifest = _dataset_dir(d, n=1, seed=1)
     line = _refused(capsys, ["generate", "--n", "1", "--seed", "2", "--out", str(d)], str(d))
@@ -176,7 +176,7 @@ def test_generate_names_the_settings_that_differ(tmp_path, capsys, monkeypatch):
 
 def test_generate_refuses_a_directory_of_other_files(tmp_path, files, capsys, monkeypatch):
     pytest.importorskip("hil.datagen")
-    _no_work(monkeypatch, "hil.datagen.generate_shard")
+    _no_work(monkeypatch, "datagen.reaching.generate_shard")
     (tmp_path / "notes.txt").write_text("mine\n")
     (tmp_path / "old.tmp").write_text("mine too\n")
     _refused(capsys, ["generate", "--n", "1", "--out", str(tmp_path)], str(tmp_path), "manifest")
@@ -283,7 +283,7 @@ def test_generate_summary_counts_in_the_singular(tmp_path, capsys, monkeypatch):
     pytest.importorskip("hil.datagen")
     manifest = {"count": 1, "shards": [{}], "discarded": 0, "attempts": 1}
     manifest |= {"discard_rate": 0.0, "wall_s_last_run": 0.5}
-    monkeypatch.setattr("hil.datagen.generate", lambda *a, **k: manifest)
+    monkeypatch.setattr("datagen.reaching.generate", lambda *a, **k: manifest)
     assert main(["generate", "--n", "1", "--out", str(tmp_path / "d")]) == 0
     out = capsys.readouterr().out
     assert "1 trajectory in 1 shard, 0 of 1 attempt discarded" in out

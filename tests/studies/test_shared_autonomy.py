@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from studies import stats
+from studies.jobs import run_jobs
 from studies.shared_autonomy import analysis, cli, run, settings
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -159,7 +160,7 @@ def test_worker_count_does_not_change_a_run(quick):
         }
         for op in r["operators"]
     ]
-    got = json.loads(json.dumps(run.run_jobs(jobs, workers=2, desc="test")))
+    got = json.loads(json.dumps(run_jobs(run.run_one, jobs, 2, "test", "method")))
     assert got == [op["runs"]["teleop"] for op in r["operators"]]
 
 

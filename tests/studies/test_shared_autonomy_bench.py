@@ -84,7 +84,7 @@ def test_unknown_styles_methods_and_empty_cells_are_refused():
 
 
 def test_every_method_is_a_valid_run_config_and_rt_filter_is_the_calibrated_belief():
-    from hil.config import RunConfig
+    from hil.run.config import RunConfig
     from rtctl.config import ControllerConfig
 
     for m in bench.METHODS:

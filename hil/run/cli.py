@@ -1,0 +1,410 @@
+"""The command line of ``python -m hil.run``: its options, checks and messages, and
+:func:`main`, which runs the lockstep (:func:`hil.run.lockstep.run`) or the three processes
+(:func:`hil.run.processes.run_processes`) and prints or writes the report."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+from hil.bus.secoc import load_key
+from hil.bus.transport import choose_interface, socketcan_available, socketcan_help
+from hil.human.config import INPUTS, HumanConfig
+from hil.human.runner import run_command
+from hil.human.terminal import HOLD_S, REPEAT_HOLD_S
+from hil.run import lockstep
+from hil.run.config import RunConfig
+from hil.run.processes import default_channel, run_processes
+from rtctl.errors import ConfigError, RtctlError
+from rtctl.predictor import load_model
+
+#: ``--model``'s default: the shipped model, found from this file (not the working directory).
+DEFAULT_MODEL = Path(__file__).resolve().parents[2] / "models" / "rt-operators.onnx"
+#: The option that sets each RunConfig field (the one-line errors name the option).
+_OPTIONS = {
+    "mode": "--mode",
+    "rounds": "--rounds",
+    "seed": "--seed",
+    "rate_hz": "--rate",
+    "max_trial_s": "--max-trial-s",
+    "channel": "--channel",
+    "faults": "--faults",
+    "spin_us": "--spin-us",
+    "catch_up": "--catch-up",
+    "rt_priority": "--rt-priority",
+    "robot_cpu": "--robot-cpu",
+    "auth_key": "--auth-key",
+}
+
+
+def parser(description: str | None = None) -> argparse.ArgumentParser:
+    """The options (``description``: hil.run's module docstring, the ``--help`` text)."""
+    ap = argparse.ArgumentParser(
+        prog="python -m hil.run",
+        description=description,
+        formatter_class=argparse.RawTextHelpFormatter,
+    )
+    ap.add_argument("--mode", choices=("rt", "maxent", "teleop"), default="rt")
+    ap.add_argument(
+        "--model",
+        default=None,
+        help="exported RT model (--mode rt; default: the repository's models/rt-operators.onnx)",
+    )
+    ap.add_argument("--rounds", type=int, default=1)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--rate", type=float, default=250.0, help="control and state rate [Hz]")
+    ap.add_argument("--max-trial-s", type=float, default=40.0)
+    ap.add_argument(
+        "--interface",
+        default=None,
+        choices=("socketcan", "virtual", "local"),
+        help="default: socketcan on vcan0 when the kernel has CAN and vcan0 exists, else virtual "
+        "(local: machine-local sockets between processes, for --processes without CAN)",
+    )
+    ap.add_argument(
+        "--processes",
+        action="store_true",
+        help="run robot, driver and operator as separate processes (python -m hil.robot, ...; "
+        "real time; needs --interface socketcan or local; default local without CAN)",
+    )
+    ap.add_argument("--channel", default=None, help="socketcan device or virtual channel name")
+    ap.add_argument(
+        "--faults",
+        default=None,
+        help="inject faults into the driver's commands, e.g. "
+        "drop=0.05,delay=2ms,corrupt=0.01,duplicate=0.01,reorder=0.01,silence=300ms@5s,estop=8s",
+    )
+    ap.add_argument(
+        "--auth-key",
+        metavar="SOURCE",
+        help="authenticated frames (hil/bus/secoc.py: freshness + truncated HMAC on every frame "
+        "that moves the arm) under the key in this file, or env:NAME (an environment "
+        "variable; 'env': RTCTL_CAN_KEY); make one with python -m hil.bus.secoc --new-key FILE",
+    )
+    ap.add_argument("--figure", help="PNG of the first round (path, weights, goal belief)")
+    ap.add_argument("--gui", action="store_true", help="open PyBullet's window (use --realtime)")
+    ap.add_argument(
+        "--log", help="python-can log of every frame (.asc, .blf, .log; bus time stamps)"
+    )
+    pace = ap.add_mutually_exclusive_group()
+    pace.add_argument("--lockstep", action="store_true", help="as fast as the CPU allows (default)")
+    pace.add_argument(
+        "--realtime", action="store_true", help="pace cycles by the monotonic clock, count misses"
+    )
+    ap.add_argument(
+        "--spin-us",
+        type=float,
+        default=500.0,
+        help="with --realtime: busy-wait the last SPIN_US before each deadline instead of "
+        "sleeping (a sleeping core wakes with cold caches; default 500)",
+    )
+    ap.add_argument(
+        "--catch-up",
+        action="store_true",
+        help="with --realtime: after an overrun run a cycle for every deadline that passed, "
+        "back to back (default: drop them, as the Panda's clock and ros2_control do)",
+    )
+    ap.add_argument(
+        "--rt-priority",
+        type=int,
+        default=0,
+        help="with --realtime: run under SCHED_FIFO at this priority 1..99 (needs root or "
+        "CAP_SYS_NICE; refused -> reported, normal priority; default 0: off); with "
+        "--processes: the robot process's priority (measured: the HIL then misses as few "
+        "deadlines as an empty loop, results/hil_soak.json)",
+    )
+    ap.add_argument(
+        "--robot-cpu",
+        type=int,
+        default=None,
+        metavar="N",
+        help="with --processes: pin the robot process to CPU N and the driver, its prediction "
+        "child and the operator to the other CPUs (default: no pinning)",
+    )
+    ap.add_argument(
+        "--no-gc-freeze",
+        action="store_true",
+        help="with --realtime: do not freeze the garbage collector after set-up and at each "
+        "trial (hil/run/pacing.py says why it is frozen)",
+    )
+    _human_options(ap)
+    ap.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    ap.add_argument(
+        "--quiet", action="store_true", help="no progress bar (--json implies it) and no notices"
+    )
+    ap.add_argument("--out", help="also write the JSON here")
+    return ap
+
+
+def _human_options(ap: argparse.ArgumentParser) -> None:
+    """The options of a person at the controls (hil/human/, README "Drive it yourself")."""
+
+    g = ap.add_argument_group(
+        "a person at the controls (--operator human; the loop runs in real time)"
+    )
+    g.add_argument(
+        "--operator",
+        choices=("simulated", "human"),
+        default="simulated",
+        help="who drives: the simulated six-button operator (default) or you",
+    )
+    g.add_argument(
+        "--input",
+        choices=INPUTS,
+        default="keyboard",
+        help="with --operator human: keyboard (this terminal's keys: arrows +-x/+-y, a/z "
+        "+-z, Space stop, q quit; with --view the page's keys too), browser (the --view "
+        "page's keys only), gamepad (pygame), spacemouse (pyspacemouse); default keyboard",
+    )
+    g.add_argument(
+        "--view",
+        action="store_true",
+        help="serve a live view of the run in the browser (hil.view; the URL is printed)",
+    )
+    g.add_argument("--view-port", type=int, default=8765, help="the live view's port (8765)")
+    g.add_argument(
+        "--record",
+        metavar="DIR",
+        help="write the session in the operator-data format (rtctl data info DIR, rtctl "
+        "evaluate ... --data DIR --split all; a second session adds a shard)",
+    )
+    g.add_argument(
+        "--send",
+        choices=("twist", "buttons"),
+        default=None,
+        help="what a gamepad or SpaceMouse sends: twist frames [m/s] (default) or the six buttons",
+    )
+    g.add_argument(
+        "--deadband",
+        type=float,
+        default=None,
+        help="an analogue device's dead band, a fraction of full deflection "
+        "(default: gamepad 0.15, SpaceMouse 0.1)",
+    )
+    g.add_argument(
+        "--speed",
+        type=float,
+        default=0.1,
+        help="an analogue device's twist at full deflection [m/s] (default 0.1, the v_max)",
+    )
+    g.add_argument(
+        "--axes",
+        metavar="MAP",
+        default=None,
+        help="an analogue device's axes for base x,y,z with signs: gamepad axis numbers "
+        "(default 1-,0-,4-) or SpaceMouse axes (default y+,x-,z+)",
+    )
+    g.add_argument(
+        "--device-index", type=int, default=0, help="which gamepad or SpaceMouse (default 0)"
+    )
+    g.add_argument(
+        "--key-hold-s",
+        type=float,
+        default=HOLD_S,
+        help=f"terminal keys: a press holds its key this long [s] (default {HOLD_S}: longer "
+        "than the usual key-repeat delay; a terminal reports no key release)",
+    )
+    g.add_argument(
+        "--key-repeat-hold-s",
+        type=float,
+        default=REPEAT_HOLD_S,
+        help=f"terminal keys: each key repeat holds it this long [s] (default {REPEAT_HOLD_S})",
+    )
+
+
+#: The option that sets each HumanConfig field.
+_HUMAN_OPTIONS = {
+    "input": "--input",
+    "output": "--send",
+    "deadband": "--deadband",
+    "speed": "--speed",
+    "axes": "--axes",
+    "device_index": "--device-index",
+    "key_hold_s": "--key-hold-s",
+    "key_repeat_hold_s": "--key-repeat-hold-s",
+    "record": "--record",
+}
+
+
+def human(args: argparse.Namespace):
+    """The :class:`hil.human.config.HumanConfig` of ``--operator human`` (``None``: the
+    simulated operator); an option used without it is refused."""
+
+    if args.operator != "human":
+        given = [
+            o
+            for o, v in (
+                ("--input", args.input != "keyboard"),
+                ("--record", args.record is not None),
+                ("--send", args.send is not None),
+                ("--deadband", args.deadband is not None),
+                ("--axes", args.axes is not None),
+            )
+            if v
+        ]
+        if given:
+            raise ConfigError(f"{', '.join(given)}: with --operator human only")
+        return None
+    if args.processes:
+        raise ConfigError("--operator human runs the nodes in one process: drop --processes")
+    try:
+        return HumanConfig(
+            input=args.input,
+            output=args.send,
+            deadband=args.deadband,
+            speed=args.speed,
+            axes=args.axes,
+            device_index=args.device_index,
+            key_hold_s=args.key_hold_s,
+            key_repeat_hold_s=args.key_repeat_hold_s,
+            record=args.record,
+        )
+    except ConfigError as e:
+        msg = str(e)
+        name, _, rest = msg.removeprefix("HumanConfig.").partition("=")
+        if msg.startswith("HumanConfig.") and name in _HUMAN_OPTIONS:
+            raise ConfigError(f"{_HUMAN_OPTIONS[name]} {rest}") from None
+        raise
+
+
+def bus(args: argparse.Namespace) -> tuple[str, str | None, str | None]:
+    """The interface and channel: as given, else SocketCAN where the kernel has it; and the
+    notice that says why not, shown after the run (None: none), so that an error stays the
+    only line."""
+
+    if args.interface == "socketcan":
+        ch = args.channel or "vcan0"
+        ok, why = socketcan_available(ch)
+        if not ok:
+            raise ConfigError(f"--interface {socketcan_help(ch, why)}")
+        return "socketcan", ch, None
+    if args.interface is not None:
+        return args.interface, args.channel, None
+    if args.processes:
+        ok, _ = socketcan_available(args.channel or "vcan0")
+        return ("socketcan" if ok else "local"), args.channel, None
+    iface, _, notice = choose_interface(args.channel or "vcan0")
+    return iface, args.channel if iface == "socketcan" else None, notice
+
+
+def model_path(args: argparse.Namespace) -> str | None:
+    """The model file of mode rt, checked (onnx only, fast) before anything is built."""
+    if args.mode != "rt":
+        return args.model
+
+    path = Path(args.model) if args.model is not None else DEFAULT_MODEL
+    if not path.is_file():
+        given = f"--model {args.model}" if args.model is not None else f"default model {path}"
+        raise ConfigError(
+            f"{given}: no such file; export one from a checkpoint with `rtctl export "
+            "models/rt-operators.pt -o models/rt-operators.onnx` (the repository ships both), "
+            "or run --mode teleop or maxent, which need none"
+        )
+    load_model(path)
+    return str(path)
+
+
+def option_error(e: Exception) -> str:
+    """A RunConfig error as the command line's: ``RunConfig.rate_hz=333.0; ...`` reads
+    ``--rate 333.0; ...``."""
+    msg = str(e)
+    field_name, eq, rest = msg.removeprefix("RunConfig.").partition("=")
+    option = _OPTIONS.get(field_name) if msg.startswith("RunConfig.") and eq else None
+    if option is None:
+        return msg
+    return rest[rest.index(option) :] if option in rest else f"{option} {rest}"
+
+
+def join_hint(cfg: RunConfig) -> str:
+    """Where the node processes meet, and how another python-can party joins them."""
+    kind = "rtctl_local" if cfg.interface == "local" else cfg.interface
+    return (
+        f"{cfg.interface}:{cfg.channel} (join with can.Bus(interface={kind!r}, "
+        f"channel={cfg.channel!r}) or python -m can.logger -i {kind} -c {cfg.channel})"
+    )
+
+
+def config(
+    args: argparse.Namespace, model: str | None, interface: str, channel: str | None
+) -> RunConfig:
+    """The run the command line asks for (RunConfig validates it); a person at the controls
+    (``--operator human``) is paced in real time."""
+    person = human(args)
+    return RunConfig(
+        mode=args.mode,
+        model=model,
+        rounds=args.rounds,
+        seed=args.seed,
+        rate_hz=args.rate,
+        max_trial_s=args.max_trial_s,
+        interface=interface,
+        channel=channel,
+        faults=args.faults,
+        log=args.log,
+        realtime=args.realtime or person is not None,
+        spin_us=args.spin_us,
+        catch_up=args.catch_up,
+        rt_priority=args.rt_priority,
+        robot_cpu=args.robot_cpu,
+        freeze_gc=not args.no_gc_freeze,
+        auth_key=args.auth_key,
+        human=person,
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m hil.run``: a bad option value and any of the project's errors end it with
+    one line on stderr and exit status 2 (argparse's own usage errors also exit with 2)."""
+    try:
+        return _main(argv)
+    except RtctlError as e:
+        print(f"hil.run: error: {e}", file=sys.stderr)
+        return 2
+
+
+def _main(argv: list[str] | None) -> int:
+    ap = parser(lockstep.__doc__)
+    args = ap.parse_args(argv)
+    if args.processes:
+        bad = [f for f in ("figure", "gui") if getattr(args, f)]
+        if bad or args.lockstep:
+            ap.error(
+                f"--processes runs in real time and does not support "
+                f"{', '.join('--' + b for b in bad) or '--lockstep'}"
+            )
+    model = model_path(args)
+    if args.auth_key:
+        load_key(args.auth_key)  # a missing or short key is one line before anything is built
+    interface, channel, notice = bus(args)
+    try:
+        cfg = config(args, model, interface, channel)
+    except ConfigError as e:
+        raise ConfigError(option_error(e)) from None
+    progress = not (args.json or args.quiet) and cfg.human is None
+    if args.processes:
+        cfg = replace(cfg, channel=default_channel(cfg))
+        if not args.quiet:  # now, so that a second party can join the run's bus while it runs
+            print(f"hil.run: nodes on {join_hint(cfg)}", file=sys.stderr)
+        report = run_processes(cfg, progress=progress)
+    else:
+        report = run_command(lockstep.run, cfg, args, progress)
+    res = report.to_dict()
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps(res, indent=1) + "\n")
+    if args.json:
+        print(json.dumps(res, indent=1))
+    else:
+        print("\n".join(report.lines()))
+        if args.figure:
+            print(f"  wrote {args.figure}")
+    if notice is not None and not args.quiet:
+        print(notice, file=sys.stderr)
+    if report.human is not None and report.human["failed"]:
+        print(f"hil.run: error: {report.human['halt']}; the arm was stopped", file=sys.stderr)
+        return 2
+    return 0
+

@@ -30,7 +30,7 @@ demo: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/ruff format --check rtctl export hil studies tests benchmarks examples
+	$(BIN)/ruff format --check rtctl export hil datagen studies tests benchmarks examples
 	$(BIN)/mypy rtctl
 
 test: $(STAMP) lint

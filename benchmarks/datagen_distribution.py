@@ -19,7 +19,7 @@ import numpy as np
 from benchmarks._machine import save_json
 from export import baselines
 from export.windows import ade_fde, chunk_windows
-from rtctl import data
+from rtctl import data, datastats
 
 DEFAULT_REF = (
     Path(__file__).resolve().parents[2] / "shared" / "reference" / "authors_generator_200.npz"
@@ -58,7 +58,7 @@ def main() -> None:
     ours = data.load(args.data)
     manifest = data.read_manifest(args.data)
     ref = data.load(args.reference)
-    so, sr = data.statistics(ours), data.statistics(ref)
+    so, sr = datastats.statistics(ours), datastats.statistics(ref)
     split = data.split(ours)
     cv_ours = cv_metrics(ours.subset(split["test"][: args.n_cv]))
     cv_ref = cv_metrics(ref)

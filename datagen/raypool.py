@@ -1,4 +1,5 @@
-"""Shards as Ray tasks: ``rtctl generate --ray`` (:func:`datagen.reaching.run_shards` with ``ray=``).
+"""Shards as Ray tasks: ``rtctl generate --ray`` (:func:`datagen.reaching.run_shards` with
+``ray=``).
 
 Each shard is one Ray task (one CPU). The worker makes the shard, writes it as the local path
 does (:func:`rtctl.data.write_npz`, into a private temporary directory on its own disk) and

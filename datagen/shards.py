@@ -1,6 +1,6 @@
-"""A directory of shards: what the sharded generators (:mod:`datagen.reaching`, :mod:`datagen.operators`)
-and both ways of running them (the process pool of :func:`datagen.reaching.run_shards`, the Ray tasks
-of :mod:`datagen.raypool`) agree on.
+"""A directory of shards: what the sharded generators (:mod:`datagen.reaching`,
+:mod:`datagen.operators`) and both ways of running them (the process pool of
+:func:`datagen.reaching.run_shards`, the Ray tasks of :mod:`datagen.raypool`) agree on.
 
 A shard is ``shard-NNNNN.npz`` (:func:`shard_name`, written by :func:`rtctl.data.write_npz`);
 the directory's manifest lists the finished shards (:func:`_shard_record`: counts, costs,
@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from rtctl import data as dataset
+from rtctl import datastats
 from rtctl.data import shard_name
 from rtctl.errors import ConfigError, DataError
 
@@ -59,8 +60,8 @@ def _shard_record(ts: dataset.TrajectorySet, report: ShardReport, sha: str) -> d
 
 
 #: What :func:`datagen.reaching.run_shards` needs of a generator's settings
-#: (:class:`datagen.reaching.GeneratorConfig`, :class:`datagen.operators.OperatorDataConfig`): ``n``,
-#: ``n_shards``, ``shard_count(i)``, ``to_dict()``.
+#: (:class:`datagen.reaching.GeneratorConfig`, :class:`datagen.operators.OperatorDataConfig`):
+#: ``n``, ``n_shards``, ``shard_count(i)``, ``to_dict()``.
 ShardedConfig = Any
 #: ``make_shard(config, index, on_trajectory) -> (TrajectorySet, ShardReport)``: one shard,
 #: deterministic in ``(config, index)``; a module-level function (the workers import it).
@@ -161,6 +162,6 @@ def _finish(
     m["attempts"] = attempts
     m["discarded"] = discarded
     m["discard_rate"] = round(discarded / attempts, 4) if attempts else None
-    m["statistics"] = dataset.statistics(ts)
+    m["statistics"] = datastats.statistics(ts)
     if summarize is not None:
         m |= summarize(ts)

@@ -37,7 +37,7 @@ from export.windows import (
     constant_input,
     window_goals,
 )
-from rtctl import data
+from rtctl import data, datastats
 from rtctl.errors import DataError
 from rtctl.progress import Progress, plural
 
@@ -372,7 +372,7 @@ def evaluate(
         "protocols": {},
     }
     if operators:
-        result["operator_styles"] = data.operator_statistics(ts).get("style", {})
+        result["operator_styles"] = datastats.operator_statistics(ts).get("style", {})
     total = len(models) * sum(len(w) for w in windows.values())
     bar = Progress(total, desc="evaluate", unit="window") if progress else None
     tick = bar.update if bar else None

@@ -268,11 +268,11 @@ def _format_info(path: str, stats: dict, manifest: dict | None) -> str:
 
 
 def _cmd_data_info(args: argparse.Namespace) -> int:
-    from rtctl import data
+    from rtctl import data, datastats
 
     p = Path(args.path)
     ts = data.require(data.load(p), p, 1, "`rtctl data info`")
-    stats = data.statistics(ts)
+    stats = datastats.statistics(ts)
     if len(ts) >= 3:
         split = data.split(ts)
         stats["split"] = {"seed": data.SPLIT_SEED} | {k: len(v) for k, v in split.items()}

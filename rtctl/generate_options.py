@@ -1,6 +1,6 @@
-"""``rtctl generate``'s options for operator data (``--source operators``, :mod:`datagen.operators`),
-apart from :mod:`rtctl.cli` so it stays small. argparse only: the generator itself is imported
-by the command when it runs."""
+"""``rtctl generate``'s options for operator data (``--source operators``,
+:mod:`datagen.operators`), apart from :mod:`rtctl.cli` so it stays small. argparse only: the
+generator itself is imported by the command when it runs."""
 
 from __future__ import annotations
 

@@ -428,7 +428,8 @@ def bus_load(
     lengths: dict[int, int] | None = None,
 ) -> float:
     """Share of the bus ``frames`` ({frame ID: frames per second}) take, worst case; ``lengths``
-    overrides :data:`LENGTHS` by ID (the authenticated mode's, ``hil.bus.secoc.SECURED_LENGTHS``)."""
+    overrides :data:`LENGTHS` by ID (the authenticated mode's,
+    ``hil.bus.secoc.SECURED_LENGTHS``)."""
     t = 0.0
     lengths = LENGTHS if lengths is None else LENGTHS | lengths
     for fid, rate in frames.items():

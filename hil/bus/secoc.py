@@ -11,7 +11,8 @@ included), followed by a freshness value and a truncated MAC::
     K_id    = HMAC-SHA256(K, b"rtctl-secoc-v1" | id (u16 LE))
 
 (16 bytes more per frame: the CAN FD lengths of :data:`SECURED_LENGTHS`, documented signal by
-signal in ``hil/bus/franka_secoc.dbc``, which :func:`secured_dbc` writes from ``hil/bus/franka.dbc``.)
+signal in ``hil/bus/franka_secoc.dbc``, which :func:`secured_dbc` writes from
+``hil/bus/franka.dbc``.)
 
 * **Protected** (:data:`PROTECTED`): JointCommand, EnableRequest, EStop, Scene, JointState,
   Buttons, Twist. Informational frames (RobotStatus, heartbeats) stay plain: forging them can
@@ -271,8 +272,8 @@ DBC_PATH = Path(__file__).with_name("franka_secoc.dbc")
 
 
 def secured_dbc(plain: str | None = None) -> str:
-    """``hil/bus/franka_secoc.dbc``: ``hil/bus/franka.dbc`` with each protected message's length grown by
-    :data:`AUTH_BYTES` and its ``freshness`` and ``mac`` signals after the plain ones."""
+    """``hil/bus/franka_secoc.dbc``: ``hil/bus/franka.dbc`` with each protected message's length
+    grown by :data:`AUTH_BYTES` and its ``freshness`` and ``mac`` signals after the plain ones."""
     text = P.DBC_PATH.read_text() if plain is None else plain
     out = []
     current: int | None = None
@@ -333,7 +334,8 @@ def main(argv: list[str] | None = None) -> int:
 def _main(argv: list[str] | None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m hil.bus.secoc",
-        description="The HIL bus's authenticated mode (hil/bus/secoc.py): make a key, write the DBC.",
+        description="The HIL bus's authenticated mode (hil/bus/secoc.py): make a key, "
+        "write the DBC.",
     )
     ap.add_argument("--new-key", metavar="FILE", help="write a new random key here (mode 0600)")
     ap.add_argument(

@@ -14,6 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from hil.bus.localbus import LocalBus
 from rtctl.errors import ConfigError
 
 _channels = itertools.count()
@@ -86,8 +87,6 @@ def make_bus(interface: str, channel: str | None, n: int = 3) -> tuple[list, str
         ch = channel or f"rtctl-hil-{next(_channels)}"
         return _open(n, lambda: can.Bus(interface="virtual", channel=ch)), ch
     if interface == "local":
-        from hil.bus.localbus import LocalBus
-
         ch = channel or f"rtctl-hil-{os.getpid()}-{next(_channels)}"
         return _open(n, lambda: LocalBus(channel=ch)), ch
     if interface != "socketcan":

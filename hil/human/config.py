@@ -6,6 +6,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from hil.human.axes import parse_sources
+from hil.human.spacemouse import AXES
 from hil.human.terminal import HOLD_S, REPEAT_HOLD_S
 from rtctl.errors import ConfigError
 
@@ -76,9 +78,6 @@ class HumanConfig:
         ):
             raise fail("device_index", "an index >= 0")
         if self.axes is not None:
-            from hil.human.axes import parse_sources
-            from hil.human.spacemouse import AXES
-
             parse_sources(self.axes, AXES if self.input == "spacemouse" else None)
 
     @property

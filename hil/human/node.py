@@ -1,9 +1,9 @@
 """The operator node a person drives: the simulated operator's place on the bus, a human's input.
 
-:class:`HumanOperatorNode` has :class:`hil.person.operator.OperatorNode`'s interface, so the lockstep
-runner (:mod:`hil.run`) drives it the same way: :meth:`begin_trial` when a trial starts (the
-goal comes from the same seeded :class:`hil.nodes.session.GoalOrder`, and the person is told it),
-:meth:`tick` every 0.1 s operator tick (read the device, send one ``Buttons`` or ``Twist``
+:class:`HumanOperatorNode` has :class:`hil.person.operator.OperatorNode`'s interface, so the
+lockstep runner (:mod:`hil.run`) drives it the same way: :meth:`begin_trial` when a trial starts
+(the goal comes from the same seeded :class:`hil.nodes.session.GoalOrder`, and the person is told
+it), :meth:`tick` every 0.1 s operator tick (read the device, send one ``Buttons`` or ``Twist``
 frame), :meth:`end_trial`, :meth:`instruction`. Its ``Twist`` frames carry
 :func:`hil.bus.protocol.quantize_twist` of the device's command (speeds beyond the frame's range
 are clipped to :data:`hil.person.twist.MAX_SPEED` first), exactly what the driver decodes.
@@ -36,8 +36,8 @@ from hil.nodes.session import GoalOrder, Instruction
 from hil.person.twist import MAX_SPEED
 from rtctl.features import steps_per_tick
 
-#: The grasp trigger's zone (hil.nodes.trial.grasp_trigger): within this of a cube's centre in x-y [m]
-#: and below this height [m].
+#: The grasp trigger's zone (hil.nodes.trial.grasp_trigger): within this of a cube's centre in x-y
+#: [m] and below this height [m].
 GRASP_RADIUS, GRASP_HEIGHT = 0.07, 0.1
 
 

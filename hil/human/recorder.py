@@ -1,11 +1,11 @@
 """A person's session in the operator-data format, so the existing commands read it.
 
-:class:`Recorder` writes what :mod:`datagen.operators` writes (``rtctl generate --source operators``):
-a directory of ``shard-NNNNN.npz`` files in the interchange format (:mod:`rtctl.data`) and a
-``manifest.json``, so ``rtctl data info DIR``, ``rtctl evaluate ... --data DIR`` and ``rtctl
-train --data DIR`` read it like generated data. One session is one shard, rewritten atomically
-after every finished trial (a crash, a lost device or ``q`` keeps every finished trial); a
-second session into the same directory adds the next shard.
+:class:`Recorder` writes what :mod:`datagen.operators` writes (``rtctl generate --source
+operators``): a directory of ``shard-NNNNN.npz`` files in the interchange format
+(:mod:`rtctl.data`) and a ``manifest.json``, so ``rtctl data info DIR``, ``rtctl evaluate ...
+--data DIR`` and ``rtctl train --data DIR`` read it like generated data. One session is one shard,
+rewritten atomically after every finished trial (a crash, a lost device or ``q`` keeps every
+finished trial); a second session into the same directory adds the next shard.
 
 Per trial (one trajectory): ``ee`` (grasp point [m] and quaternion x, y, z, w, base frame),
 ``joint_pos`` [rad], ``joint_vel`` [rad/s] and ``user`` (the input held: buttons in
@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from rtctl import data as dataset
+from rtctl import datastats
 from rtctl.config import PAPER_CUBES
 from rtctl.errors import ConfigError, DataError
 
@@ -269,7 +270,7 @@ class Recorder:
         m["attempts"] = sum(s["attempts"] for s in m["shards"])
         m["discarded"] = sum(s["discarded"] for s in m["shards"])
         m["discard_rate"] = round(m["discarded"] / m["attempts"], 4) if m["attempts"] else 0.0
-        m["statistics"] = dataset.statistics(whole)
+        m["statistics"] = datastats.statistics(whole)
         m["codes"] = {
             "style": list(dataset.OPERATOR_STYLES),
             "assist_mode": list(dataset.ASSIST_MODES),

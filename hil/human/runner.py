@@ -24,10 +24,13 @@ import numpy as np
 
 from hil.human.axes import AxisMap, parse_sources
 from hil.human.devices import InputDevice, InputDeviceError, KeyboardInput
+from hil.human.gamepad import Gamepad, GamepadConfig
 from hil.human.keys import KeyState
 from hil.human.node import HumanOperatorNode
 from hil.human.recorder import Recorder, check_record_dir
-from rtctl.errors import ConfigError
+from hil.human.spacemouse import AXES, SpaceMouse, SpaceMouseConfig
+from hil.human.terminal import terminal_keyboard
+from hil.view import LiveView
 
 #: A person's halted session ends once every joint is slower than this [rad/s] (or after 1 s).
 REST_RAD_S = 0.01
@@ -99,8 +102,6 @@ def open_device(cfg, page_keys: KeyState | None = None) -> InputDevice:
             raise InputDeviceError("--input browser takes its keys from the live view: add --view")
         return KeyboardInput([page_keys], "keyboard (browser page)")
     if cfg.input == "keyboard":
-        from hil.human.terminal import terminal_keyboard
-
         extra = () if page_keys is None else (page_keys,)
         return terminal_keyboard(cfg.key_hold_s, cfg.key_repeat_hold_s, extra)
 
@@ -110,11 +111,8 @@ def open_device(cfg, page_keys: KeyState | None = None) -> InputDevice:
         return AxisMap(sources, band, cfg.speed, cfg.sends)
 
     if cfg.input == "gamepad":
-        from hil.human.gamepad import Gamepad, GamepadConfig
-
         g = GamepadConfig()
         return Gamepad(GamepadConfig(cfg.device_index, axis_map(g.axes, None), g.quit_button))
-    from hil.human.spacemouse import AXES, SpaceMouse, SpaceMouseConfig
 
     m = SpaceMouseConfig()
     return SpaceMouse(SpaceMouseConfig(cfg.device_index, axis_map(m.axes, AXES), m.quit_button))
@@ -127,12 +125,6 @@ def run_command(run, cfg, args, progress: bool):
     page_keys = None
     view = None
     if args.view:
-        try:
-            from hil.view import LiveView
-        except ImportError as e:
-            raise ConfigError(
-                f"--view needs the live view (hil.view), which is missing: {e}"
-            ) from None
         keyed = cfg.human is not None and cfg.human.input in ("keyboard", "browser")
         page_keys = KeyState() if keyed else None
         view = LiveView(port=args.view_port, on_key=None if page_keys is None else page_keys.set)

@@ -11,6 +11,7 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+from hil.bus.secoc import load_key, secure, wall_clock_us
 from hil.bus.transport import INTERFACES
 from rtctl.config import PAPER_CUBES
 from rtctl.errors import ConfigError, RtctlError
@@ -49,7 +50,6 @@ def secure_bus(bus, args: argparse.Namespace):
     over it, fresh by the wall clock."""
     if not args.auth_key:
         return bus
-    from hil.bus.secoc import load_key, secure, wall_clock_us
 
     try:
         key = load_key(args.auth_key)

@@ -44,18 +44,15 @@ from __future__ import annotations
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
-from typing import TYPE_CHECKING
 
 import can
 import numpy as np
 
 from hil.bus import protocol as P
+from hil.bus.faults import FaultyBus
 from hil.nodes.latency import LatencyHistogram, PhaseTimer
 from rtctl.controller import Controller, Status, StepRecord
 from rtctl.laws import NO_WEIGHTS
-
-if TYPE_CHECKING:
-    from hil.bus.faults import FaultyBus
 
 #: How far past the cycles since the last frame a state or input counter may jump (lost frames
 #: and bunching; :class:`hil.bus.protocol.RollingCounter`).

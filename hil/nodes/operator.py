@@ -119,7 +119,8 @@ class OperatorNode:
         self.send(P.HEARTBEAT["operator"], lambda c: P.encode_heartbeat("operator", state, c))
 
     def instruction(self) -> Instruction:
-        """What the operator was told in the current trial (:class:`hil.nodes.session.Instruction`)."""
+        """What the operator was told in the current trial
+        (:class:`hil.nodes.session.Instruction`)."""
         tick = self.op.switch_tick if self.goal is not None else None
         return Instruction(
             goal=self.goal,

@@ -15,9 +15,10 @@ earlier (a wrong grasp may take a cube a later trial was meant for). A trial:
    the grasp trigger (:func:`hil.nodes.trial.grasp_trigger`: within 7 cm of a cube in x-y and below
    10 cm, the XY-nearest cube is grasped) and the time limit;
 4. :meth:`TrialSession.end` books the :class:`~hil.nodes.trial.Trial` (its ``robot_errors``: every
-   error flag the robot raised since the books opened, :attr:`hil.nodes.robot.RobotNode.errors_seen`,
-   so an e-stop or a fault cleared by a later reset stays in the record), takes the grasped
-   cube off the table and moves on to the next trial, round, or the end of the session.
+   error flag the robot raised since the books opened,
+   :attr:`hil.nodes.robot.RobotNode.errors_seen`, so an e-stop or a fault cleared by a later reset
+   stays in the record), takes the grasped cube off the table and moves on to the next trial,
+   round, or the end of the session.
 
 The books are what an observer of the bus and the world can measure: the time from the first
 non-zero input frame the robot receives to the trigger, inputs (``Buttons`` frames with a

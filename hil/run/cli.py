@@ -407,4 +407,3 @@ def _main(argv: list[str] | None) -> int:
         print(f"hil.run: error: {report.human['halt']}; the arm was stopped", file=sys.stderr)
         return 2
     return 0
-

@@ -7,16 +7,16 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
+from hil.bus.faults import FaultConfig
+from hil.bus.transport import INTERFACES
+from hil.human.config import HumanConfig
+from hil.person.operator import OperatorConfig
 from rtctl.config import MODES, PAPER_CUBES, ControllerConfig
 from rtctl.errors import ConfigError
-
-if TYPE_CHECKING:
-    from hil.human.config import HumanConfig
-    from hil.person.operator import OperatorConfig
 
 #: ``RunConfig.belief`` values: the mode's own belief, or a benchmark bound.
 BELIEFS = ("own", "oracle", "uniform")
@@ -107,7 +107,6 @@ class RunConfig:
     human: HumanConfig | None = None
 
     def __post_init__(self) -> None:
-        from hil.bus.transport import INTERFACES
         from rtctl.features import steps_per_tick
 
         if self.mode not in MODES:
@@ -164,15 +163,12 @@ class RunConfig:
             raise _fail(name, v, "a finite number > 0")
 
     def _check_operator(self) -> None:
-        from hil.person.operator import OperatorConfig
-
         if self.operator is not None and not isinstance(self.operator, OperatorConfig):
             raise _fail("operator", self.operator, "an hil.person.operator.OperatorConfig or None")
 
     def _check_human(self) -> None:
         if self.human is None:
             return
-        from hil.human.config import HumanConfig
 
         if not isinstance(self.human, HumanConfig):
             raise _fail("human", self.human, "an hil.human.config.HumanConfig or None")
@@ -186,7 +182,6 @@ class RunConfig:
             return
         if not isinstance(self.faults, str):
             raise _fail("faults", self.faults, "a fault spec like 'drop=0.05,delay=2ms' or None")
-        from hil.bus.faults import FaultConfig
 
         try:
             FaultConfig.parse(self.faults, seed=self.seed)
@@ -236,8 +231,6 @@ class RunConfig:
     def operator_config(self) -> OperatorConfig:
         """The participant: ``operator``, or the one ``seed`` draws; with ``switch`` and no
         ``switch_fraction`` of its own, it switches between 20 % and 80 % of the way."""
-        from hil.person.operator import OperatorConfig
-
         op = self.operator or OperatorConfig.draw(np.random.default_rng([self.seed, 1]))
         if self.switch and op.switch_fraction is None:
             op = replace(op, switch_fraction=(0.2, 0.8))

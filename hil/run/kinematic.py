@@ -12,14 +12,14 @@ Pinocchio's forward kinematics (``panda_grasptarget``; it agrees with PyBullet's
 Everything else is the lockstep HIL's (:func:`hil.run.run`), reused, not rewritten:
 
 * the operator is :class:`hil.nodes.operator.OperatorNode` (the same
-  :class:`~hil.person.operator.Operator`, goal order, switch draw and 0.1 s tick), whose frames go straight to the books: its
-  ``Buttons``/``Twist`` frames are encoded and decoded as on the bus, so a button is in
-  {-1, 0, 1} and a twist is quantised by :func:`hil.bus.protocol.quantize_twist`, exactly what the
-  driver hands the controller;
+  :class:`~hil.person.operator.Operator`, goal order, switch draw and 0.1 s tick), whose frames go
+  straight to the books: its ``Buttons``/``Twist`` frames are encoded and decoded as on the bus, so
+  a button is in {-1, 0, 1} and a twist is quantised by :func:`hil.bus.protocol.quantize_twist`,
+  exactly what the driver hands the controller;
 * the trials are a :class:`hil.nodes.session.TrialSession` (the grasp trigger
-  :func:`hil.nodes.trial.grasp_trigger`: within 7 cm of a cube in x-y and below 0.1 m; the time limit;
-  time from the first press, inputs, path) around :class:`KinematicArm`, which stands in for the
-  robot node and its world;
+  :func:`hil.nodes.trial.grasp_trigger`: within 7 cm of a cube in x-y and below 0.1 m; the time
+  limit; time from the first press, inputs, path) around :class:`KinematicArm`, which stands in for
+  the robot node and its world;
 * the trial is the lockstep's trial loop (:class:`hil.run.loop.TrialLoop`): each cycle runs
   operator (every ``steps_per_tick`` cycles), controller, arm, in that order, and the
   controller is reset and given the cubes on the table at each trial start, as
@@ -137,8 +137,8 @@ class Wire:
 
 @dataclass
 class Rows:
-    """A trial's record every ``every`` control cycles (20 Hz in :mod:`datagen.operators`): grasp pose,
-    joints and the operator's input held at that cycle."""
+    """A trial's record every ``every`` control cycles (20 Hz in :mod:`datagen.operators`): grasp
+    pose, joints and the operator's input held at that cycle."""
 
     every: int
     ee: list[np.ndarray] = field(default_factory=list)

@@ -5,16 +5,16 @@
 Three nodes on one bus: the robot (:mod:`hil.nodes.robot`), the driver running the controller
 (:mod:`hil.nodes.driver`) and the simulated six-button operator (:mod:`hil.nodes.operator`),
 which watches the arm in the simulator (as a person watches the real one) and publishes its
-buttons. The trials around them are a :class:`hil.nodes.session.TrialSession`. The bus is python-can's ``virtual`` interface
-(in-process) unless ``--interface socketcan`` is given and the kernel has CAN; with
-``--processes`` each node is its own process (``hil.run.processes``).
+buttons. The trials around them are a :class:`hil.nodes.session.TrialSession`. The bus is
+python-can's ``virtual`` interface (in-process) unless ``--interface socketcan`` is given and the
+kernel has CAN; with ``--processes`` each node is its own process (``hil.run.processes``).
 
 Lockstep: each control cycle runs operator (every 0.1 s), driver, robot, in that order, as fast
 as the CPU allows, so a seed gives the same run bit for bit. The trials are the trial loop's
 (:class:`hil.run.loop.TrialLoop`); what a run asks for beyond the nodes (pacing, faults, a
 log, a trace, a view, a person) is a listener on it (:mod:`hil.run.parts`). A round visits the
-cubes (the paper's 4) in a seeded random order; a trial ends with the grasp trigger (grasp point within
-7 cm of a cube in x-y and below 10 cm, the XY-nearest cube is "grasped" and removed) or after
+cubes (the paper's 4) in a seeded random order; a trial ends with the grasp trigger (grasp point
+within 7 cm of a cube in x-y and below 10 cm, the XY-nearest cube is "grasped" and removed) or after
 ``--max-trial-s``; the next trial starts from home.
 
 Real time (``--realtime``): cycle ``n`` is due at ``t0 + n / rate``; the loop sleeps until

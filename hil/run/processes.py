@@ -17,7 +17,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from hil.nodes.cli import merge_auth
+from hil.bus.transport import make_bus
+from hil.nodes.cli import cubes_arg, merge_auth
 from hil.nodes.trial import Trial
 from hil.run.config import RunConfig
 from hil.run.report import RunReport, realtime_report
@@ -30,8 +31,6 @@ NODES = ("robot", "driver", "operator")
 def _start_log(interface: str, channel: str, path: str):
     """A listener on the bus writing every frame to ``path`` (any python-can log format)."""
     import can
-
-    from hil.bus.transport import make_bus
 
     class Count(can.Listener):
         n = 0
@@ -89,8 +88,6 @@ def node_cpus(cfg: RunConfig) -> dict[str, set[int]] | None:
 
 def _node_args(cfg: RunConfig, channel: str, timeout_s: float) -> dict[str, list[str]]:
     """Each node process's command-line arguments."""
-    from hil.nodes.cli import cubes_arg
-
     common = ["--interface", cfg.interface, "--channel", channel, "--rate", f"{cfg.rate_hz:g}"]
     common += ["--max-wall-s", f"{timeout_s:g}"]
     if cfg.auth_key:  # the key's source, never the key (command lines are public)

@@ -6,8 +6,8 @@
 Protocol (specs/shared-control.md §3.2, §3.3, §4.5; every choice below is also written into
 ``study_intent.json``):
 
-1. **Recording.** The simulated six-button operator (``hil.person.operator``) drives the PyBullet Panda
-   over the virtual CAN bus in teleop (``hil.run.run(mode="teleop", switch=True,
+1. **Recording.** The simulated six-button operator (``hil.person.operator``) drives the PyBullet
+   Panda over the virtual CAN bus in teleop (``hil.run.run(mode="teleop", switch=True,
    record_paths=True)``, lockstep, one round per seed, seeds ``--seed``, ``--seed + 1``, ...).
    Each seed is one simulated participant (``OperatorConfig.draw``) whose switch fraction is the
    spec's U(0.3, 0.6) of the initial distance to goal A. A trial is kept when it switched from A to

@@ -33,8 +33,8 @@ PAPER_ROW = {"teleop": "teleop", "maxent-frozen": "maxent", "rt": "rt", "rt-tune
 PAPER_STRAIGHT_M = 1.82
 TARGET_RATIO = 1.35
 GOAL_REDUCTION_PCT = 20.0
-#: The offline calibration (hil/person/operator.py): teleop path / straight, pooled over the trials of
-#: operators 1000-1009, one round each, ``OperatorConfig.draw`` variants.
+#: The offline calibration (hil/person/operator.py): teleop path / straight, pooled over the trials
+#: of operators 1000-1009, one round each, ``OperatorConfig.draw`` variants.
 CALIBRATION_LOG = "shared_autonomy_calibration_log.json"
 #: The search for a better RT setting, on the tuning operators only (seeds 2000-2009, one round
 #: each, calibrated operators; per-operator means, then the mean over the 10): time per trial

@@ -77,4 +77,3 @@ def main(argv: list[str] | None = None) -> int:
         )
     w(f"wrote {args.out} ({out['wall_s']} s)\n")
     return 0
-

@@ -1,4 +1,5 @@
-"""Operator-driven training data (datagen.operators): determinism, resume, fields, the split, the CLI."""
+"""Operator-driven training data (datagen.operators): determinism, resume, fields, the split, the
+CLI."""
 
 import json
 from dataclasses import replace

@@ -143,7 +143,9 @@ def test_pybullet_prints_nothing_on_import_and_connect(tmp_path, pool):
     script = tmp_path / "quiet.py"
     script.write_text(QUIET)
     argv = [sys.executable, str(script)] + (["pool"] if pool else [])
-    r = subprocess.run(argv, capture_output=True, text=True, cwd=hil.run.cli.DEFAULT_MODEL.parents[1])
+    r = subprocess.run(
+        argv, capture_output=True, text=True, cwd=hil.run.cli.DEFAULT_MODEL.parents[1]
+    )
     assert r.returncode == 0, r.stderr
     assert r.stdout == "done\n" and r.stderr == ""
 

@@ -3,7 +3,7 @@ import zipfile
 import numpy as np
 import pytest
 
-from rtctl import data
+from rtctl import data, datastats
 from rtctl.errors import DataError
 from tests.conftest import REFERENCE
 
@@ -32,7 +32,7 @@ def test_roundtrip_is_byte_reproducible(tmp_path):
 @pytest.mark.skipif(not REFERENCE.is_file(), reason="shared/reference not beside the checkout")
 def test_reads_the_authors_reference():
     ts = data.load(REFERENCE)
-    s = data.statistics(ts)
+    s = datastats.statistics(ts)
     assert s["count"] == 200 and s["frequency_hz"] == 20
     assert s["length"]["min"] == 60 and s["length"]["max"] == 189
     assert s["speed_10hz"]["p50"] == pytest.approx(0.10, abs=0.01)

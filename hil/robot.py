@@ -122,9 +122,9 @@ def serve(robot: RobotNode, args: argparse.Namespace, ch: str) -> dict:
     session = TrialSession(
         robot, np.array(args.cubes), np.array(Q_READY), args.rounds, args.max_trial_s
     )
-    scene = SceneAnnouncer(robot, args.rate)
     setup = prepare_realtime(args.rt_priority)
     clock = Clock(robot, args)
+    scene = SceneAnnouncer(robot, args.rate)
     TrialLoop(session, [clock, scene], enable_cycle=False).run()
     if session.done:
         for _ in range(3):  # frames can be lost: say it more than once

@@ -372,6 +372,13 @@ def test_the_repeat_check_catches_a_copy(tmp_path, monkeypatch):
 
 
 # -- the report and the architecture page ----------------------------------------------------------
+def test_the_architecture_page_is_current():
+    """docs/architecture.md is what ``python -m tests.test_layout --architecture`` writes."""
+    from tests.architecture import page
+
+    assert (ROOT / "docs" / "architecture.md").read_text() == page()
+
+
 def report() -> str:
     known = modules()
     sizes = sorted(((len(p.read_text().splitlines()), n) for n, p in known.items()), reverse=True)

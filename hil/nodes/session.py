@@ -1,16 +1,19 @@
 """The experiment around the simulated robot: cubes, trials, rounds and their books.
 
-One :class:`TrialSession` owns what happens on the table, in both runners: the lockstep run
-(``hil.run``, one process, the loop tells every node what happens) and the robot process
-(``python -m hil.robot``, which announces it in ``Scene`` frames). A round places every cube
+One :class:`TrialSession` owns what happens on the table, in every runner (each drives it
+through the trial loop, :class:`hil.run.loop.TrialLoop`): the lockstep run (``hil.run``, one
+process, the loop tells every node what happens), the kinematic runner (no physics, no bus) and
+the robot process (``python -m hil.robot``, which announces it in ``Scene`` frames); the arm it
+runs on is an :class:`Arm`. A round places every cube
 (``cubes``, ``(n, 3) [m]``) and runs one trial per cube, or fewer when the table is empty
 earlier (a wrong grasp may take a cube a later trial was meant for). A trial:
 
 1. :meth:`TrialSession.begin`: the round's cubes are placed (when the table is empty) and the
    arm is homed (:meth:`hil.nodes.robot.RobotNode.home`: the node falls back to ``DISABLED``, the
    driver resets and enables it);
-2. :meth:`TrialSession.start`: the trial's books open at the arm's grasp point (the lockstep run
-   first gives the robot the cycle in which it takes the enable; the robot process at once);
+2. :meth:`TrialSession.start`: the trial's books open at the arm's grasp point (a one-process
+   runner first gives the arm the cycle in which it takes the enable; the robot process at
+   once);
 3. :meth:`TrialSession.cycle` every control cycle: the robot node's cycle, the grasp-point path,
    the grasp trigger (:func:`hil.nodes.trial.grasp_trigger`: within 7 cm of a cube in x-y and below
    10 cm, the XY-nearest cube is grasped) and the time limit;
@@ -35,7 +38,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import can
 import numpy as np
@@ -44,6 +47,7 @@ from hil.bus import protocol as P
 from hil.nodes.trial import Trial, grasp_trigger
 
 
+@runtime_checkable
 class Table(Protocol):
     """What the session needs of the world: cubes placed and taken off, the grasp point."""
 
@@ -60,6 +64,7 @@ class Table(Protocol):
         ...
 
 
+@runtime_checkable
 class Arm(Protocol):
     """What the session needs of the arm it runs trials on: the robot node
     (:class:`hil.nodes.robot.RobotNode`, in its :class:`~hil.world.panda.PandaWorld`) or the

@@ -1,5 +1,5 @@
-"""Trial records, the grasp trigger and the per-run summary, shared by the one-process HIL run
-(``hil.run``) and the scene of the separate robot process (``hil.scene``)."""
+"""Trial records, the grasp trigger and the per-run summary, what every runner books
+(:class:`hil.nodes.session.TrialSession`) and reports (:mod:`hil.run.report`)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""A live view of a HIL run in the browser, served from this machine (issue 18).
+"""A live view of a HIL run in the browser, served from this machine.
 
 :class:`~hil.view.live.LiveView` serves a page (``static/``: plain HTML, JavaScript and canvas,
 nothing loaded from elsewhere) that draws the arm from above (x-y) and from the side (x-z): its

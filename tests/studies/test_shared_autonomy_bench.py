@@ -7,8 +7,9 @@ import math
 import numpy as np
 import pytest
 
+from hil.world import scenes
 from rtctl.errors import ConfigError
-from studies.shared_autonomy import bench, bench_analysis, cli, scenes
+from studies.shared_autonomy import bench, bench_analysis, cli
 
 
 def test_the_built_in_scenes_are_what_their_names_say():

@@ -149,7 +149,7 @@ def test_the_driver_runs_one_priority_below_the_robot_and_takes_the_split():
 
 
 def test_the_driver_refuses_a_priority_out_of_range(capsys):
-    from hil.nodes.driver import main
+    from hil.driver import main
 
     assert main(["--interface", "local", "--channel", "x", "--rt-priority", "200"]) != 0
     err = capsys.readouterr().err.strip().splitlines()

@@ -78,9 +78,9 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     generate_options.check(args, getattr(args, "argv", []))
     check_output(args.out, "--out", directory=True)
     if args.source == "operators":
-        print(_extra("hil.opdata", "sim", "generate").command(args))
+        print(_extra("datagen.operators", "sim", "generate").command(args))
         return 0
-    datagen = _extra("hil.datagen", "sim", "generate")
+    datagen = _extra("datagen.reaching", "sim", "generate")
     WorldConfig = _extra("hil.world.panda", "sim", "generate").WorldConfig
     config = datagen.GeneratorConfig(
         n=args.n,

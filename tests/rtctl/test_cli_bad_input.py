@@ -146,7 +146,7 @@ def test_directory_outputs_are_checked_before_any_work(command, tmp_path, files,
 # -- 2. generate into a directory made with other settings ----------------------------------------
 def _dataset_dir(path: Path, **settings) -> bytes:
     """A dataset directory's manifest as ``rtctl generate`` would start it (no shards)."""
-    datagen = pytest.importorskip("hil.datagen")
+    datagen = pytest.importorskip("datagen.reaching")
     path.mkdir()
     manifest = {
         "format": data.FORMAT_NAME,
@@ -175,7 +175,7 @@ def test_generate_names_the_settings_that_differ(tmp_path, capsys, monkeypatch):
 
 
 def test_generate_refuses_a_directory_of_other_files(tmp_path, files, capsys, monkeypatch):
-    pytest.importorskip("hil.datagen")
+    pytest.importorskip("datagen.reaching")
     _no_work(monkeypatch, "datagen.reaching.generate_shard")
     (tmp_path / "notes.txt").write_text("mine\n")
     (tmp_path / "old.tmp").write_text("mine too\n")
@@ -280,7 +280,7 @@ def test_evaluate_shows_progress_and_counts_in_the_singular(files, capsys):
 
 
 def test_generate_summary_counts_in_the_singular(tmp_path, capsys, monkeypatch):
-    pytest.importorskip("hil.datagen")
+    pytest.importorskip("datagen.reaching")
     manifest = {"count": 1, "shards": [{}], "discarded": 0, "attempts": 1}
     manifest |= {"discard_rate": 0.0, "wall_s_last_run": 0.5}
     monkeypatch.setattr("datagen.reaching.generate", lambda *a, **k: manifest)

@@ -45,8 +45,8 @@ def one_line_error(argv, capfd, caplog) -> str:
     ],
 )
 def test_a_bad_option_is_one_line_before_anything_is_built(argv, says, capfd, caplog, monkeypatch):
-    monkeypatch.setattr(hil.run, "run", _no_run)
-    monkeypatch.setattr(hil.run, "_build", _no_run)
+    monkeypatch.setattr(hil.run.lockstep, "run", _no_run)
+    monkeypatch.setattr(hil.run.lockstep, "_build", _no_run)
     assert says in one_line_error(argv, capfd, caplog)
 
 
@@ -54,7 +54,7 @@ def test_socketcan_without_kernel_can_says_so_and_what_to_do(capfd, caplog, monk
     ok, why = socketcan_available("vcan0")
     if ok:
         pytest.skip("this kernel has CAN and vcan0")
-    monkeypatch.setattr(hil.run, "run", _no_run)
+    monkeypatch.setattr(hil.run.lockstep, "run", _no_run)
     err = one_line_error(["--interface", "socketcan"], capfd, caplog)
     assert why in err and "needs a channel" not in err
     assert "sudo ip link add dev vcan0 type vcan" in err and "--interface virtual" in err
@@ -70,7 +70,7 @@ def test_a_model_with_bad_metadata_is_one_line_naming_the_file(
         if p.key == "rtctl.dt_s":
             p.value = "nan"
     onnx.save(proto, str(tmp_path / "nan-dt.onnx"))
-    monkeypatch.setattr(hil.run, "run", _no_run)
+    monkeypatch.setattr(hil.run.lockstep, "run", _no_run)
     err = one_line_error(["--model", str(tmp_path / "nan-dt.onnx")], capfd, caplog)
     assert f"{tmp_path / 'nan-dt.onnx'}: metadata rtctl.dt_s=nan" in err
 
@@ -81,7 +81,7 @@ def test_the_default_model_is_found_from_any_working_directory(
     if not hil.run.cli.DEFAULT_MODEL.is_file():
         pytest.skip("needs the shipped model")
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(hil.run, "run", _no_run)
+    monkeypatch.setattr(hil.run.lockstep, "run", _no_run)
     err = one_line_error(["--rate", "333"], capfd, caplog)  # got past the model
     assert "--rate" in err and "model" not in err
 

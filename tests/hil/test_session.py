@@ -29,8 +29,7 @@ class World:
 class Robot:
     """A stand-in :class:`hil.nodes.robot.RobotNode`: each cycle moves the world one step on."""
 
-    class cfg:  # noqa: N801
-        rate_hz = 10.0
+    rate_hz = 10.0
 
     def __init__(self, world):
         self.world, self.mode, self.errors, self.homed = world, P.ENABLED, 5, 0

@@ -308,7 +308,7 @@ def run_shards(
     args = (config, out, make_shard, workers, progress, generator, summarize, unit)
     if ray is None:
         return _make_shards(*args, None)
-    from hil import raypool  # the scale extra: only on this path
+    from datagen import raypool  # the scale extra: only on this path
 
     # connected before any work: a missing ray or an unreachable cluster leaves out untouched
     with raypool.Connection(ray, cpus=workers if ray == "local" else None) as conn:

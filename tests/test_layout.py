@@ -70,7 +70,10 @@ HIL_FORBIDDEN_EXTERNAL = {"hil.bus": {"pybullet", "pinocchio"}, "hil.world": {"c
 #: All the simulated person may import outside the standard library and rtctl.
 PERSON_EXTERNAL = {"numpy"}
 #: The imports of hil by hil inside a function, ``(importer, imported): reason`` (at most 15).
-HIL_LATE_IMPORTS: dict[tuple[str, str], str] = {}
+HIL_LATE_IMPORTS: dict[tuple[str, str], str] = {
+    ("hil.human.runner", "hil.view"): "the live view is optional: without hil/view/, --view is "
+    "one line of error, every other run unchanged",
+}
 #: Statements in a row that two functions may share before they count as one repeated
 #: (names, strings and numbers aside; options and lines of output are not counted).
 REPEAT_STATEMENTS = 6

@@ -30,7 +30,7 @@ from hil.human.node import HumanOperatorNode
 from hil.human.recorder import Recorder, check_record_dir
 from hil.human.spacemouse import AXES, SpaceMouse, SpaceMouseConfig
 from hil.human.terminal import terminal_keyboard
-from hil.view import LiveView
+from rtctl.errors import ConfigError
 
 #: A person's halted session ends once every joint is slower than this [rad/s] (or after 1 s).
 REST_RAD_S = 0.01
@@ -125,6 +125,12 @@ def run_command(run, cfg, args, progress: bool):
     page_keys = None
     view = None
     if args.view:
+        try:  # the live view is optional: a checkout without hil/view/ gets one line
+            from hil.view import LiveView
+        except ImportError as e:
+            raise ConfigError(
+                f"--view needs the live view (hil.view), which is missing: {e}"
+            ) from None
         keyed = cfg.human is not None and cfg.human.input in ("keyboard", "browser")
         page_keys = KeyState() if keyed else None
         view = LiveView(port=args.view_port, on_key=None if page_keys is None else page_keys.set)

@@ -1,4 +1,8 @@
-"""The lockstep HIL run: whole trials over the virtual CAN bus, reproducible for a seed."""
+"""The lockstep HIL run: whole trials over the virtual CAN bus, reproducible for a seed.
+
+That a seed gives the same run, trials and bus log bit for bit, is held by the pinned digests
+of tests/hil/test_lockstep_digest.py (one round a mode, its trials and its whole bus log): a
+second run of a seed here would only repeat them."""
 
 import pytest
 
@@ -27,22 +31,13 @@ def test_a_lockstep_round_reaches_every_cube(mode):
 
 
 @pytest.mark.slow
-def test_same_seed_same_run():
-    a = go(rounds=1, seed=4, max_trial_s=8.0)
-    b = go(rounds=1, seed=4, max_trial_s=8.0)
-    assert a["trials"] == b["trials"]
-    assert a["robot"] == b["robot"]
-
-
-@pytest.mark.slow
-def test_logs_are_identical_for_a_seed_and_cantools_decodes_them(tmp_path):
+def test_cantools_decodes_the_bus_log(tmp_path):
     import subprocess
     import sys
 
     a = go(seed=6, max_trial_s=1.0, log=str(tmp_path / "a.log"))
-    go(seed=6, max_trial_s=1.0, log=str(tmp_path / "b.log"))
-    la, lb = (tmp_path / "a.log").read_bytes(), (tmp_path / "b.log").read_bytes()
-    assert la == lb and a["logged_frames"] > 1000
+    la = (tmp_path / "a.log").read_bytes()
+    assert a["logged_frames"] > 1000
     head = b"\n".join(la.splitlines()[:40]) + b"\n"
     r = subprocess.run(
         [sys.executable, "-m", "cantools", "decode", "hil/bus/franka.dbc"],

@@ -6,6 +6,7 @@ Attackers here are second parties on the same python-can ``virtual`` channel wit
 what they send is what a node on a real CAN bus could send.
 """
 
+import copy
 import itertools
 import os
 import stat
@@ -325,23 +326,35 @@ def lockstep(auth, attack=False, faults=None):
     return trials, rig.robot.report(), rig.driver.counters, n["attacks"], wire
 
 
+ENV_KEY = bytes(range(50, 82)).hex()
+
+
 @pytest.fixture
 def key_env(monkeypatch):
-    monkeypatch.setenv(S.KEY_ENV, bytes(range(50, 82)).hex())
+    monkeypatch.setenv(S.KEY_ENV, ENV_KEY)
     return "env"
 
 
-def test_a_genuine_authenticated_round_is_bit_identical_in_its_trials(key_env):
+@pytest.fixture(scope="module")
+def genuine_secured():
+    """``lockstep("env")`` under :data:`ENV_KEY`, once: the authenticated round without an
+    attacker that both tests below compare with (each takes a copy)."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv(S.KEY_ENV, ENV_KEY)
+        return lockstep("env")
+
+
+def test_a_genuine_authenticated_round_is_bit_identical_in_its_trials(genuine_secured):
     plain, rob0, drv0, _, wire0 = lockstep(None)
-    trials, rob, drv, _, wire = lockstep(key_env)
+    trials, rob, drv, _, wire = copy.deepcopy(genuine_secured)
     assert trials == plain  # times, paths, inputs, grasps and flags, bit for bit
     assert rob["accepted"] == rob0["accepted"] and rob["rejected"] == drv.rejected == 0
     assert {len(w) for w in wire} == {S.SECURED_LENGTHS[P.COMMAND]}
     assert {len(w) for w in wire0} == {P.LENGTHS[P.COMMAND]}
 
 
-def test_every_attack_fails_in_a_whole_authenticated_round(key_env):
-    plain, *_ = lockstep(key_env)
+def test_every_attack_fails_in_a_whole_authenticated_round(key_env, genuine_secured):
+    plain = copy.deepcopy(genuine_secured[0])
     trials, rob, drv, n, _ = lockstep(key_env, attack=True)
     assert n > 50
     for t in plain + trials:

@@ -76,14 +76,20 @@ def run(ctl, steps, seed=0, q0=None):
     return h.hexdigest()
 
 
+@pytest.fixture(scope="module")
+def run_3(rt) -> str:
+    """``run(rt, 10_000, seed=3)``, once: the run the two tests below repeat and compare."""
+    return run(rt, 10_000, seed=3)
+
+
 @pytest.mark.slow
-def test_identical_inputs_give_bit_identical_outputs(rt):
-    assert run(rt, 10_000, seed=3) == run(rt, 10_000, seed=3)
+def test_identical_inputs_give_bit_identical_outputs(rt, run_3):
+    assert run(rt, 10_000, seed=3) == run_3
     assert run(rt, 2_000, seed=3) != run(rt, 2_000, seed=4)
 
 
 @pytest.mark.slow
-def test_bit_identical_across_processes(rt, rt_onnx):
+def test_bit_identical_across_processes(rt_onnx, run_3):
     code = f"""
 import sys
 sys.path.insert(0, {str(__file__.rsplit("/", 1)[0])!r})
@@ -93,7 +99,7 @@ from rtctl.config import PAPER_CUBES
 print(run(Controller(ControllerConfig(model={str(rt_onnx)!r}, goals=PAPER_CUBES)), 10_000, seed=3))
 """
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert r.stdout.strip() == run(rt, 10_000, seed=3)
+    assert r.stdout.strip() == run_3
 
 
 joint = st.tuples(

@@ -75,16 +75,18 @@ def model(request, rt_onnx):
     return rt_onnx
 
 
-def _fine(model) -> tuple[list, int]:
-    """The fine split's outputs over 1500 steps and its steps per prediction."""
+@pytest.fixture(scope="module")
+def fine_run(model) -> tuple[list, int]:
+    """The fine split's outputs over 1500 steps and its steps per prediction, once a model:
+    what each worker run below must equal (its outputs are bytes, never changed)."""
     ctl = Controller(_cfg(model, "fine"))
     return _drive(ctl, 1500), ctl.belief.inner.pipeline_steps
 
 
-def test_the_worker_gives_the_fine_split_bit_for_bit(model):
+def test_the_worker_gives_the_fine_split_bit_for_bit(model, fine_run):
     """With the fine split's delay and a wait long enough that every reply comes from the
     child, every step's command, belief and prediction equal the fine split's, byte for byte."""
-    fine, steps = _fine(model)
+    fine, steps = fine_run
     with Controller(_cfg(model, "worker", worker_wait_s=10.0, worker_delay_steps=steps)) as ctl:
         late0 = ctl.belief.worker.late
         worker = _drive(ctl, 1500)
@@ -94,21 +96,21 @@ def test_the_worker_gives_the_fine_split_bit_for_bit(model):
     assert worker == fine
 
 
-def test_a_killed_worker_changes_nothing_but_where_it_runs(model):
+def test_a_killed_worker_changes_nothing_but_where_it_runs(model, fine_run):
     """The child dies mid-run: the due steps compute the prediction themselves; the outputs
     stay the fine split's, and the loss is reported, never raised."""
-    fine, steps = _fine(model)
+    fine, steps = fine_run
     with Controller(_cfg(model, "worker", worker_wait_s=10.0, worker_delay_steps=steps)) as ctl:
         out = _drive(ctl, 1500, kill_at=700)
         assert ctl.belief.worker.lost and not ctl.belief.worker.alive
     assert out == fine
 
 
-def test_a_late_reply_is_backstopped_and_counted(model):
+def test_a_late_reply_is_backstopped_and_counted(model, fine_run):
     """No wait, on back-to-back steps (far faster than 1 kHz): replies are late whenever the
     child is slower than the loop, and the loop runs the units itself; outputs are still the
     fine split's."""
-    fine, steps = _fine(model)
+    fine, steps = fine_run
     with Controller(_cfg(model, "worker", worker_delay_steps=steps)) as ctl:
         out = _drive(ctl, 1500)
     assert out == fine

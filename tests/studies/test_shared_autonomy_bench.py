@@ -3,6 +3,7 @@ share and tests on hand-made runs, the resumable job loop, and one small end-to-
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -188,31 +189,38 @@ def test_a_small_benchmark_on_a_scene_file_writes_the_tables_the_json_and_the_he
 
 
 def slow_job(job):
-    """A run that takes a while (top level: the spawn pool imports it)."""
+    """A run that takes a while (top level: the spawn pool imports it); a 30 s one first leaves
+    a file named by its seed in the directory $RTCTL_TEST_STARTED, where that is set."""
+    import os
     import time
 
+    if job["seed"] >= 2 and os.environ.get("RTCTL_TEST_STARTED"):
+        (Path(os.environ["RTCTL_TEST_STARTED"]) / str(job["seed"])).touch()
     time.sleep(0.4 if job["seed"] < 2 else 30)
     return {"job": job, "trials": [], "means": {}}
 
 
-def test_sigterm_stops_the_workers_and_keeps_the_finished_runs(tmp_path):
+def test_sigterm_stops_the_workers_and_keeps_the_finished_runs(tmp_path, tmp_path_factory):
     import os
     import signal
     import subprocess
     import sys
     import time
 
+    started = tmp_path_factory.mktemp("started")  # the 30 s jobs the workers have begun
     code = (
         "from pathlib import Path; from studies.shared_autonomy import bench; "
         "from tests.studies.test_shared_autonomy_bench import slow_job; "
         "jobs = [{'cell': 'a/x', 'seed': s, 'method': 'teleop'} for s in range(6)]; "
         f"bench.run_cached(jobs, 2, Path({str(tmp_path)!r}), 'sha', fn=slow_job)"
     )
-    proc = subprocess.Popen([sys.executable, "-c", code], start_new_session=True)
+    env = {**os.environ, "RTCTL_TEST_STARTED": str(started)}
+    proc = subprocess.Popen([sys.executable, "-c", code], start_new_session=True, env=env)
     deadline = time.monotonic() + 60
     while len(list(tmp_path.glob("*.json"))) < 2 and time.monotonic() < deadline:
-        time.sleep(0.2)
-    time.sleep(1.0)  # the workers are inside the 30 s jobs now
+        time.sleep(0.05)
+    while len(list(started.iterdir())) < 2 and time.monotonic() < deadline:
+        time.sleep(0.05)  # until both workers are inside their 30 s jobs
     proc.send_signal(signal.SIGTERM)
     try:
         proc.wait(timeout=20)

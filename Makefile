@@ -33,8 +33,10 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check rtctl export hil datagen studies tests benchmarks examples
 	$(BIN)/mypy rtctl
 
+# two xdist workers, the serial tests alone (pyproject's addopts, tests/conftest.py); the closing
+# line is the wall time ("N passed in X s"), after the 15 slowest set-ups, calls and tear-downs
 test: $(STAMP) lint
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q --durations=15
 
 clean-venv:
 	rm -rf $(VENV)

@@ -4,6 +4,13 @@ numpy picks OpenBLAS's kernels by CPU, and pinned bit-for-bit digests (a seeded 
 the lockstep HIL rounds) differ in their last bits between an AVX-512 machine's kernels and an
 AVX2 one's. ``OPENBLAS_CORETYPE=Haswell`` (AVX2, on every x86-64 machine of this project) is set
 here, before numpy is first imported, so a pinned value tests the code, not the machine.
+
+Under pytest-xdist (``-n 2``, pyproject's addopts) a test marked ``serial`` (real-time
+processes, pacing, wall-clock assertions, process pools, Chromium) runs alone: no other test
+runs on any worker while it does (:class:`_Gate`, a lock the workers share). The serial tests
+form one xdist group, scheduled last, and the slow tests go first, so the two workers rarely
+wait for each other; a module whose tests share a module-scoped fixture is one xdist group
+(the fixture is made once, not on each worker). Without xdist (``-n 0``) nothing changes.
 """
 
 from __future__ import annotations
@@ -12,6 +19,9 @@ import os
 
 os.environ.setdefault("OPENBLAS_CORETYPE", "Haswell")  # before numpy: see the docstring
 
+import fcntl  # noqa: E402
+import shutil  # noqa: E402
+from collections.abc import Callable  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -54,3 +64,125 @@ def rt_onnx(tmp_path_factory) -> Path:
     checkpoint.save(d / "m.pt", RobotTrajectron().eval(), "rt", {"record": {"seed": 0}})
     export(d / "m.pt", d / "m.onnx")
     return d / "m.onnx"
+
+
+@pytest.fixture(scope="session")
+def made_once(tmp_path_factory) -> Callable[[str, Callable[[Path], object]], Path]:
+    """``made_once(name, make)``: the directory ``name`` that ``make(directory)`` fills, made
+    once a run and shared by the xdist workers (the first to ask makes it, under a lock; the
+    others wait for it), for a module fixture that a serial test shares with the others."""
+    run_dir = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):  # <the run's directory>/popen-gwN (xdist's)
+        run_dir = run_dir.parent
+
+    def get(name: str, make: Callable[[Path], object]) -> Path:
+        out = run_dir / name
+        with open(run_dir / f"{name}.lock", "a") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            if not (out / ".made").is_file():
+                shutil.rmtree(out, ignore_errors=True)
+                out.mkdir()
+                make(out)
+                (out / ".made").touch()
+        return out
+
+    return get
+
+
+# -- serial tests under pytest-xdist ----------------------------------------------------------
+#: Fixture scopes whose value a module's tests share: such a module is one xdist group.
+_SHARED_SCOPES = ("module", "class", "package")
+_GATE = pytest.StashKey["_Gate"]()
+
+
+class _Gate:
+    """A readers-writer lock over two files that the workers of one run share (beside their
+    temporary directories): every test holds ``room`` shared, a serial test holds it alone.
+    ``turn`` is taken on the way in, by a serial test until it is done, so that a serial test
+    waiting for the room is not starved by the other worker's stream of tests: each of them
+    waits behind it at ``turn``. The kernel drops a dead worker's locks."""
+
+    def __init__(self, run_dir: Path) -> None:
+        self.turn = open(run_dir / "serial.turn", "a")  # held for the session
+        self.room = open(run_dir / "serial.room", "a")
+
+    def enter(self, alone: bool) -> None:
+        fcntl.flock(self.turn, fcntl.LOCK_EX)
+        fcntl.flock(self.room, fcntl.LOCK_EX if alone else fcntl.LOCK_SH)
+        if not alone:
+            fcntl.flock(self.turn, fcntl.LOCK_UN)
+
+    def leave(self, alone: bool) -> None:
+        fcntl.flock(self.room, fcntl.LOCK_UN)
+        if alone:
+            fcntl.flock(self.turn, fcntl.LOCK_UN)
+
+    def close(self) -> None:
+        self.turn.close()
+        self.room.close()
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    # an xdist worker: its --basetemp is <the run's directory>/popen-gwN (set by the controller)
+    if getattr(config, "workerinput", None) is not None and config.option.basetemp:
+        config.stash[_GATE] = _Gate(Path(config.option.basetemp).parent)
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    gate = config.stash.get(_GATE, None)
+    if gate is not None:
+        gate.close()
+
+
+def _shares_a_fixture(item: pytest.Item) -> bool:
+    info = getattr(item, "_fixtureinfo", None)  # None: not a test function (a doctest)
+    defs = {} if info is None else info.name2fixturedefs
+    return any(d and d[-1].scope in _SHARED_SCOPES for d in defs.values())
+
+
+@pytest.hookimpl(tryfirst=True)  # before xdist reads the xdist_group marks
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The serial tests are one xdist group; a module with a shared fixture is another."""
+    for item in items:
+        if item.get_closest_marker("serial") is not None:
+            item.add_marker(pytest.mark.xdist_group("serial"))
+        elif _shares_a_fixture(item):
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
+
+
+@pytest.hookimpl(tryfirst=True)  # before the worker sends xdist its list
+def pytest_collection_finish(session: pytest.Session) -> None:
+    """On an xdist worker (after the deselection and pytest's own fixture order), the order in
+    which the scheduler deals out the work units (the worker sends it this list): the units
+    with a slow test first, the serial group last; a unit's tests stay together, in order."""
+    if session.config.stash.get(_GATE, None) is None:
+        return
+    first: dict[str, int] = {}
+    weight: dict[str, tuple[bool, bool]] = {}
+    for i, item in enumerate(session.items):
+        unit = _unit(item)
+        first.setdefault(unit, i)
+        serial, slow = unit == "serial", item.get_closest_marker("slow") is not None
+        was = weight.get(unit, (serial, True))
+        weight[unit] = (serial, was[1] and not slow)
+    session.items.sort(key=lambda it: (*weight[_unit(it)], first[_unit(it)]))
+
+
+def _unit(item: pytest.Item) -> str:
+    """The xdist work unit of ``item`` (its group, else the test alone)."""
+    mark = item.get_closest_marker("xdist_group")
+    return str(mark.args[0]) if mark is not None else item.nodeid
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None):
+    """Set-up, call and tear-down of ``item`` inside the gate (alone if it is serial)."""
+    gate = item.config.stash.get(_GATE, None)
+    if gate is None:
+        return (yield)
+    alone = item.get_closest_marker("serial") is not None
+    gate.enter(alone)
+    try:
+        return (yield)
+    finally:
+        gate.leave(alone)

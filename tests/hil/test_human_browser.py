@@ -38,6 +38,7 @@ def _state(url: str) -> dict | None:
 
 
 @pytest.mark.slow  # a real-time HIL session (~12 s)
+@pytest.mark.serial  # the session is paced in real time, the keys posted by the wall clock
 def test_a_browser_session_with_diagonals_completes_a_trial(tmp_path):
     rec, out = tmp_path / "rec", tmp_path / "run.json"
     cmd = [sys.executable, "-m", "hil.run", "--operator", "human", "--input", "browser",

@@ -333,6 +333,7 @@ def test_cli_refuses_in_one_line(argv, says, capsys, monkeypatch):
     assert len(err) == 1 and says in err[0] and "Traceback" not in err[0], err
 
 
+@pytest.mark.serial  # a run paced in real time; the pad goes 1.5 s (wall clock) into it
 def test_a_pad_unplugged_mid_run_brings_the_arm_to_rest_and_ends_in_one_line(
     tmp_path, capsys, monkeypatch
 ):

@@ -23,6 +23,7 @@ TMUX = shutil.which("tmux") or "/usr/bin/tmux"
 pytestmark = [
     pytest.mark.skipif(not Path(TMUX).exists(), reason="needs tmux"),
     pytest.mark.slow,  # a real-time HIL session (~15 s) and rtctl evaluate
+    pytest.mark.serial,  # the session is paced in real time, the keys typed by the wall clock
 ]
 STATUS = re.compile(
     r"grasp point x ([-+]\d\.\d+) y ([-+]\d\.\d+) z ([-+]\d\.\d+) m \| cube (\d+): "

@@ -7,6 +7,7 @@ import pytest
 from hil.run.pacing import LATE_START_BINS, Pacer
 
 
+@pytest.mark.serial  # the monotonic clock: a busy neighbour makes the pacer late
 def test_pacer_holds_the_rate():
     p = Pacer(500.0, spin_us=300)
     t = time.monotonic()
@@ -17,6 +18,7 @@ def test_pacer_holds_the_rate():
     assert p.stats.cycles == 100
 
 
+@pytest.mark.serial  # one episode: a preemption in the catch-up would make two
 def test_with_catch_up_a_stall_is_one_episode_of_overruns_binned_by_periods():
     p = Pacer(1000.0, spin_us=0, skip_missed=False)
     p.wait()
@@ -33,6 +35,7 @@ def test_with_catch_up_a_stall_is_one_episode_of_overruns_binned_by_periods():
     assert d["miss_share"] == s.misses / s.cycles
 
 
+@pytest.mark.serial  # late starts and deadlines by the monotonic clock
 def test_by_default_the_deadlines_a_stall_passed_are_dropped_and_counted_as_late_starts():
     p = Pacer(1000.0, spin_us=0)
     p.wait()

@@ -14,6 +14,7 @@ from rtctl.errors import ConfigError, RtctlError  # noqa: E402
 
 
 @pytest.mark.slow
+@pytest.mark.serial  # three real-time processes: rates and latencies by the wall clock
 def test_three_processes_run_a_round_on_the_local_bus(tmp_path):
     log = tmp_path / "bus.log"
     cfg = RunConfig(mode="rt", rounds=1, seed=0, interface="local", log=str(log))
@@ -51,6 +52,7 @@ def test_three_processes_run_a_round_on_the_local_bus(tmp_path):
 
 
 @pytest.mark.slow  # ~15 s: three processes, a short session
+@pytest.mark.serial  # three real-time processes, one pinned to a CPU of its own
 def test_robot_cpu_gives_the_robot_a_cpu_of_its_own():
     import os
 
@@ -89,6 +91,7 @@ def test_the_cli_refuses_what_processes_do_not_support(capsys):
 
 
 @pytest.mark.slow  # ~6 s: a driver process starts and fails
+@pytest.mark.serial  # real-time processes
 def test_a_failing_node_stops_the_run_with_its_error():
     with pytest.raises(RtctlError, match=r"hil\.driver exited with 2: .*no-such\.onnx"):
         run_processes(RunConfig(mode="rt", model="no-such.onnx", interface="local"))
@@ -107,6 +110,7 @@ def test_what_only_the_lockstep_run_does_is_refused_by_name(field, value):
         run_processes(RunConfig(interface="local", **{field: value}))
 
 
+@pytest.mark.serial  # three real-time processes
 def test_socketcan_processes():
     from hil.bus.transport import socketcan_available
 

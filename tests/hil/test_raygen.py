@@ -149,6 +149,7 @@ def local_mmc(tmp_path_factory) -> Path:
 # -- the cluster -------------------------------------------------------------------------------
 @needs_ray
 @pytest.mark.slow  # ~15 s: the cluster's start is shared by the module
+@pytest.mark.serial  # a Ray cluster of two nodes, the local pool of two workers
 def test_mmc_on_two_nodes_equals_local_workers(cluster, local_mmc, tmp_path, capsys, deadline):
     m = run_shards(MMC, tmp_path, generate_shard, ray=cluster.address)
     assert "generate [########################] 4/4 100.0%" in capsys.readouterr().err
@@ -161,6 +162,7 @@ def test_mmc_on_two_nodes_equals_local_workers(cluster, local_mmc, tmp_path, cap
 
 @needs_ray
 @pytest.mark.slow
+@pytest.mark.serial  # a Ray cluster of two nodes, the local pool of two workers
 def test_the_cli_takes_a_cluster_address(cluster, local_mmc, tmp_path, capsys, deadline):
     argv = ["generate", "--n", "4", "--shard-size", "2", "--seed", "3", "--out", str(tmp_path)]
     assert main([*argv, "--ray", cluster.address, "--quiet"]) == 0
@@ -170,6 +172,7 @@ def test_the_cli_takes_a_cluster_address(cluster, local_mmc, tmp_path, capsys, d
 
 @needs_ray
 @pytest.mark.slow
+@pytest.mark.serial  # a Ray cluster of two nodes, the local pool of two workers
 def test_operator_data_on_two_nodes_equals_local_workers(cluster, tmp_path, deadline):
     from datagen.operators import OperatorDataConfig, generate
 
@@ -182,6 +185,7 @@ def test_operator_data_on_two_nodes_equals_local_workers(cluster, tmp_path, dead
 
 @needs_ray
 @pytest.mark.slow
+@pytest.mark.serial  # a Ray cluster of two nodes, the local pool of two workers
 def test_a_worker_killed_mid_shard_is_retried_and_the_files_are_the_same(
     cluster, local_mmc, tmp_path, deadline
 ):
@@ -196,6 +200,7 @@ def test_a_worker_killed_mid_shard_is_retried_and_the_files_are_the_same(
 
 @needs_ray
 @pytest.mark.slow
+@pytest.mark.serial  # a Ray cluster of two nodes, the local pool of two workers
 def test_a_shard_failing_three_times_stops_the_run_and_a_rerun_resumes(
     cluster, local_mmc, tmp_path, deadline
 ):
@@ -220,6 +225,7 @@ def test_a_shard_failing_three_times_stops_the_run_and_a_rerun_resumes(
 
 @needs_ray
 @pytest.mark.slow
+@pytest.mark.serial  # a Ray cluster of two nodes, the local pool of two workers
 def test_sigterm_stops_a_ray_run_like_ctrl_c_and_the_rerun_resumes(
     cluster, local_mmc, tmp_path, deadline
 ):
@@ -248,6 +254,7 @@ def test_sigterm_stops_a_ray_run_like_ctrl_c_and_the_rerun_resumes(
 
 @needs_ray
 @pytest.mark.slow
+@pytest.mark.serial  # a Ray cluster of two nodes, the local pool of two workers
 def test_no_ray_process_listens_off_loopback(cluster, deadline):
     # after the runs above, while the nodes and their workers are up
     assert _listeners_off_loopback() <= cluster.rtctl_listening_before

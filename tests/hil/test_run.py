@@ -48,6 +48,7 @@ def test_cantools_decodes_the_bus_log(tmp_path):
     assert r.returncode == 0 and b"JointState(" in r.stdout and b"JointCommand(" in r.stdout
 
 
+@pytest.mark.serial  # paced by the wall clock: worst start < 4 ms, the stall's misses
 def test_realtime_mode_paces_and_counts_a_stalled_cycle(monkeypatch):
     import time
 

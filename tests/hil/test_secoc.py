@@ -419,6 +419,7 @@ def test_node_processes_get_the_keys_source_never_the_key(tmp_path):
 
 
 @pytest.mark.slow  # a real-time round of three processes, ~15 s
+@pytest.mark.serial  # real-time processes; the attacker's 20 ms rhythm by the wall clock
 def test_an_attacker_on_the_local_bus_gets_nothing_through_to_authenticated_processes(tmp_path):
     """As the issue reproduced the takeover: a second python-can party on the ``rtctl_local``
     bus during ``hil.run --processes``, here every 20 ms a +64 takeover with a valid CRC, a

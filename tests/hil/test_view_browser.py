@@ -35,6 +35,7 @@ MODEL = ROOT / "models" / "rt-operators.onnx"
 
 pytestmark = [
     pytest.mark.slow,  # 15-25 s: the run's start, Chromium's, a reach in real time
+    pytest.mark.serial,  # Chromium and a real-time run
     pytest.mark.skipif(
         not (CHROMIUM.exists() and CHROMEDRIVER.exists()),
         reason="no /usr/bin/chromium and /usr/bin/chromedriver (Debian: apt-get install "

@@ -116,6 +116,7 @@ def test_a_late_reply_is_backstopped_and_counted(model, fine_run):
     assert out == fine
 
 
+@pytest.mark.serial  # the idle-priority child must get a core back within the paced steps
 def test_a_stalled_child_is_backstopped_one_unit_per_step(model):
     """The child stopped (SIGSTOP, as a host that takes its core): at the default delay the loop
     runs the fine split's units itself, one per step and never more, the last on the due step;

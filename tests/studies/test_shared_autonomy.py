@@ -102,13 +102,17 @@ def test_seeds_overlapping_the_calibration_operators_are_refused(tmp_path):
         cli.main(["--seed", "995", "--out", str(tmp_path)])
 
 
+def _quick_study(out: Path) -> None:
+    assert cli.main(["--quick", "--out", str(out), "--model", str(MODEL)]) == 0
+
+
 @pytest.fixture(scope="module")
-def quick(tmp_path_factory):
+def quick(made_once):
+    """The --quick study's files, made once a run (the serial test below shares them)."""
     if not MODEL.is_file():
         pytest.skip("needs the shipped model")
     pytest.importorskip("pybullet")
-    out = tmp_path_factory.mktemp("sa")
-    assert cli.main(["--quick", "--out", str(out), "--model", str(MODEL)]) == 0
+    out = made_once("study-shared-autonomy-quick", _quick_study)
     return out, json.loads((out / "study_shared_autonomy.json").read_text())
 
 
@@ -147,6 +151,7 @@ def test_quick_run_writes_json_markdown_and_png_for_every_method(quick):
 
 
 @pytest.mark.slow
+@pytest.mark.serial  # a process pool of two
 def test_worker_count_does_not_change_a_run(quick):
     _, r = quick
     jobs = [

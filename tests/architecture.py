@@ -9,6 +9,7 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
+from hil.run.loop import HOOKS
 from tests import test_layout as L
 
 #: The runners whose listeners the page lists: (title, file, function or Class.method).
@@ -16,14 +17,6 @@ RUNNERS = (
     ("Lockstep (`python -m hil.run`)", "hil/run/lockstep.py", "trial_loop"),
     ("Kinematic (no physics, no bus)", "hil/run/kinematic.py", "KinematicRun.__init__"),
     ("Robot process (`python -m hil.robot`)", "hil/robot.py", "serve"),
-)
-HOOKS = (
-    "trial_begins",
-    "trial_starts",
-    "before_cycle",
-    "after_cycle",
-    "trial_over",
-    "trial_booked",
 )
 
 

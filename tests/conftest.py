@@ -21,6 +21,7 @@ os.environ.setdefault("OPENBLAS_CORETYPE", "Haswell")  # before numpy: see the d
 
 import fcntl  # noqa: E402
 import shutil  # noqa: E402
+import sys  # noqa: E402
 from collections.abc import Callable  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -172,6 +173,14 @@ def _unit(item: pytest.Item) -> str:
     """The xdist work unit of ``item`` (its group, else the test alone)."""
     mark = item.get_closest_marker("xdist_group")
     return str(mark.args[0]) if mark is not None else item.nodeid
+
+
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    """On an xdist worker torch computes on one thread: the two workers have a core each, and
+    torch's two threads beside the other worker's test wait on each other at every step (a
+    training test took 2-3x as long). Each test, as a test's training may have set another."""
+    if item.config.stash.get(_GATE, None) is not None and "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(1)
 
 
 @pytest.hookimpl(wrapper=True)

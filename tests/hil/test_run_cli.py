@@ -138,8 +138,7 @@ if __name__ == "__main__":
 
 
 @pytest.mark.slow  # ~3 s: a spawned worker imports pinocchio and pybullet again
-@pytest.mark.serial  # a process pool (pool=True)
-@pytest.mark.parametrize("pool", [False, True])
+@pytest.mark.parametrize("pool", [False, pytest.param(True, marks=pytest.mark.serial)])  # a pool
 def test_pybullet_prints_nothing_on_import_and_connect(tmp_path, pool):
     script = tmp_path / "quiet.py"
     script.write_text(QUIET)

@@ -135,20 +135,30 @@ def pytest_unconfigure(config: pytest.Config) -> None:
         gate.close()
 
 
-def _shares_a_fixture(item: pytest.Item) -> bool:
+def _shared_group(item: pytest.Item) -> str | None:
+    """The module of ``item`` if it uses a fixture its module's tests share, with the values of
+    those fixtures' parameters (each value is made once, so its tests may go apart); else None."""
     info = getattr(item, "_fixtureinfo", None)  # None: not a test function (a doctest)
     defs = {} if info is None else info.name2fixturedefs
-    return any(d and d[-1].scope in _SHARED_SCOPES for d in defs.values())
+    shared = sorted(n for n, d in defs.items() if d and d[-1].scope in _SHARED_SCOPES)
+    if not shared:
+        return None
+    params = getattr(item, "callspec", None)
+    values = (
+        [] if params is None else [f"{n}={params.params[n]}" for n in shared if n in params.params]
+    )
+    name = item.nodeid.split("::")[0] + "".join(f" {v}" for v in values)
+    return name.replace("]", ")")  # xdist reads a name ending in "]" as no group
 
 
 @pytest.hookimpl(tryfirst=True)  # before xdist reads the xdist_group marks
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """The serial tests are one xdist group; a module with a shared fixture is another."""
+    """The serial tests are one xdist group; the tests that share a module's fixture (at one
+    value of its parameters) are another."""
     for item in items:
-        if item.get_closest_marker("serial") is not None:
-            item.add_marker(pytest.mark.xdist_group("serial"))
-        elif _shares_a_fixture(item):
-            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
+        group = "serial" if item.get_closest_marker("serial") is not None else _shared_group(item)
+        if group is not None:
+            item.add_marker(pytest.mark.xdist_group(group))
 
 
 @pytest.hookimpl(tryfirst=True)  # before the worker sends xdist its list

@@ -159,36 +159,40 @@ def test_the_recording_is_operator_data(session):
     assert np.linalg.norm(ts.ee[-1, :2] - ts.target[0, :2]) < 0.07
 
 
+def _run_all(*argvs: list[str], timeout: float) -> list[subprocess.CompletedProcess]:
+    """The commands side by side (they only read), each as ``subprocess.run`` would give it."""
+    procs = [
+        subprocess.Popen(a, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        for a in argvs
+    ]
+    out = []
+    try:
+        for a, p in zip(argvs, procs, strict=True):
+            stdout, stderr = p.communicate(timeout=timeout)
+            out.append(subprocess.CompletedProcess(a, p.returncode, stdout, stderr))
+    finally:
+        for p in procs:  # after a time-out: none left running
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    return out
+
+
 def test_rtctl_data_info_and_evaluate_read_the_recording(session):
     rec, *_ = session
     env_py = [sys.executable, "-m", "rtctl.cli"]
-    info = subprocess.run(
-        [*env_py, "data", "info", str(rec), "--json"], capture_output=True, text=True, timeout=60
+    model = str(ROOT / "models" / "rt-operators.onnx")
+    info, text, ev = _run_all(
+        [*env_py, "data", "info", str(rec), "--json"],
+        [*env_py, "data", "info", str(rec)],
+        [*env_py, "evaluate", model, "--data", str(rec), "--split", "all", "--json", "--quiet"],
+        timeout=120,
     )
     assert info.returncode == 0, info.stderr
     stats = json.loads(info.stdout)["statistics"]
     assert stats["count"] == 1 and stats["operator"]["style"] == {"six_button": 1}
-    text = subprocess.run(
-        [*env_py, "data", "info", str(rec)], capture_output=True, text=True, timeout=60
-    )
     assert text.returncode == 0, text.stderr
     assert re.search(r"trajectories\s+1 ", text.stdout) and "a person" in text.stdout, text.stdout
-    ev = subprocess.run(
-        [
-            *env_py,
-            "evaluate",
-            str(ROOT / "models" / "rt-operators.onnx"),
-            "--data",
-            str(rec),
-            "--split",
-            "all",
-            "--json",
-            "--quiet",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
     assert ev.returncode == 0, ev.stderr
     res = json.loads(ev.stdout)
     assert "all trajectories" in json.dumps(res)

@@ -95,6 +95,15 @@ class Run:
 
 
 @pytest.fixture
+def run():
+    """The run, started before Chromium (the test asks for it before ``browser``): the two
+    start side by side instead of one after the other."""
+    r = Run()
+    yield r
+    r.stop()
+
+
+@pytest.fixture
 def browser():
     from selenium.webdriver.chrome.service import Service
 
@@ -123,12 +132,11 @@ def _wait(what, timeout: float, step: float = 0.1):
     pytest.fail(f"timed out after {timeout} s waiting for {what.__doc__ or what}")
 
 
-def test_the_page_drives_the_arm_and_shows_the_belief(browser):
+def test_the_page_drives_the_arm_and_shows_the_belief(run, browser):
     from selenium.webdriver.common.action_chains import ActionChains
     from selenium.webdriver.common.by import By
     from selenium.webdriver.common.keys import Keys
 
-    run = Run()
     try:
         browser.get(run.wait_url(60))
 

@@ -325,6 +325,7 @@ def test_a_stalled_view_drops_snapshots_and_never_blocks_the_offer():
     assert not v.running
 
 
+@pytest.mark.serial  # the view process keeps up with an offer every 5 ms (wall clock)
 def test_a_page_that_reads_nothing_holds_up_neither_the_offers_nor_other_pages():
     v = LiveView(port=0, max_hz=1e6).start()
     try:

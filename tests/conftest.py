@@ -8,8 +8,8 @@ here, before numpy is first imported, so a pinned value tests the code, not the 
 Under pytest-xdist (``-n 2``, pyproject's addopts) a test marked ``serial`` (real-time
 processes, pacing, wall-clock assertions, process pools, Chromium) runs alone: no other test
 runs on any worker while it does (:class:`_Gate`, a lock the workers share). The serial tests
-form one xdist group, scheduled last, and the slow tests go first, so the two workers rarely
-wait for each other; a module whose tests share a module-scoped fixture is one xdist group
+form one xdist group, dealt out last, after the work units with a slow test, so the workers
+seldom wait for each other; the tests that share a module-scoped fixture form another group
 (the fixture is made once, not on each worker). Without xdist (``-n 0``) nothing changes.
 """
 
@@ -180,9 +180,12 @@ def pytest_collection_finish(session: pytest.Session) -> None:
 
 
 def _unit(item: pytest.Item) -> str:
-    """The xdist work unit of ``item`` (its group, else the test alone)."""
-    mark = item.get_closest_marker("xdist_group")
-    return str(mark.args[0]) if mark is not None else item.nodeid
+    """The xdist work unit of ``item``: its groups' names as xdist joins them, else the test."""
+    names = {
+        str(m.args[0] if m.args else m.kwargs.get("name", "default"))
+        for m in item.iter_markers("xdist_group")
+    }
+    return "_".join(sorted(names)) if names else item.nodeid
 
 
 def pytest_runtest_setup(item: pytest.Item) -> None:

@@ -14,8 +14,11 @@ def test_pacer_holds_the_rate():
     for _ in range(100):
         p.wait()
     wall = time.monotonic() - t
-    assert wall >= 100 / 500 * 0.999  # never early
-    assert p.stats.cycles == 100
+    # every wait is one deadline; a stall of a period or more (a preempted VM) drops the
+    # deadlines it passed, and they count too: the grid is kept, never early
+    n = 100 + p.stats.skipped
+    assert p.stats.cycles == n
+    assert wall >= n / 500 * 0.999
 
 
 @pytest.mark.serial  # one episode: a preemption in the catch-up would make two

@@ -16,18 +16,12 @@ seldom wait for each other; the tests that share a module-scoped fixture form an
 from __future__ import annotations
 
 import os
-import sys
 
 os.environ.setdefault("OPENBLAS_CORETYPE", "Haswell")  # before numpy: see the docstring
-# The tests start some hundred Python processes (the HIL's nodes, the CLI, the examples, the
-# prediction worker, pools); where the environment says not to write bytecode, each of them
-# compiled the project again (a sixth of an example's or a worker's test). Written, to the
-# git-ignored __pycache__ directories, by this process, the xdist workers and their children.
-if os.environ.pop("PYTHONDONTWRITEBYTECODE", None) is not None:
-    sys.dont_write_bytecode = False
 
 import fcntl  # noqa: E402
 import shutil  # noqa: E402
+import sys  # noqa: E402
 from collections.abc import Callable  # noqa: E402
 from pathlib import Path  # noqa: E402
 

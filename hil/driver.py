@@ -67,7 +67,9 @@ def _main(argv: list[str] | None) -> int:
     ctl = Controller(cfg)
     (raw,), _ = make_bus(args.interface, args.channel, 1)
     fbus = FaultyBus(raw, FaultConfig.parse(args.faults, seed=args.seed)) if args.faults else None
-    driver = DriverNode(secure_bus(fbus if fbus is not None else raw, args), ctl)
+    driver = DriverNode(
+        secure_bus(fbus if fbus is not None else raw, args), ctl, n_cubes=len(args.cubes)
+    )
     setup = prepare_realtime(args.rt_priority)  # after the controller: its worker is not FIFO
     try:
         done = _serve(driver, fbus, args)

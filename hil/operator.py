@@ -18,6 +18,7 @@ from hil.bus import protocol as P
 from hil.bus.transport import make_bus
 from hil.nodes.cli import auth_report, common_options, guarded, secure_bus, write_report
 from hil.nodes.operator import OperatorNode
+from hil.nodes.scene import SceneFollower
 from hil.person.operator import Operator, OperatorConfig
 from rtctl.kinematics import PandaKinematics
 
@@ -41,8 +42,14 @@ def nap_s(states_to_tick: int, rate_hz: float) -> float:
 
 def serve(node: OperatorNode, args: argparse.Namespace) -> tuple[bool, int]:
     """The process loop: trials from the ``Scene`` frames, a tick every ``node.every``
-    ``JointState`` frames; returns (whether the session ended, states seen)."""
+    ``JointState`` frames; returns (whether the session ended, states seen).
+
+    Refused, counted in ``node.counts`` and never acted on: a frame under an extended ID (the
+    protocol's IDs are 11-bit), one that fails its length or CRC, a ``Scene`` that
+    :class:`hil.nodes.scene.SceneFollower` refuses (a cube the operator lacks, not the robot's
+    next frame)."""
     kin, bus = PandaKinematics(), node.bus
+    scenes = SceneFollower(len(node.cubes), args.rate)
     trial, pending = None, None
     states, ticks = 0, 0
     napped = False
@@ -67,10 +74,17 @@ def serve(node: OperatorNode, args: argparse.Namespace) -> tuple[bool, int]:
             node.heartbeat()
             continue
         last_rx = now
+        if msg.is_extended_id:  # 0x00000280 is not the robot's Scene
+            node.refuse("extended_id")
+            continue
         fid, data = msg.arbitration_id, bytes(msg.data)
         try:
             if fid == P.SCENE:
                 sc = P.decode_scene(data)
+                why = scenes.check(sc, states)
+                if why is not None:
+                    node.refuse(why)
+                    continue
                 if sc.phase == P.DONE:
                     return True, states
                 if sc.phase == P.TRIAL_OVER and node.active:
@@ -88,8 +102,8 @@ def serve(node: OperatorNode, args: argparse.Namespace) -> tuple[bool, int]:
                     node.tick(kin.ee_pose(q).position)
                     node.heartbeat()
                 ticks += 1
-        except P.ProtocolError:
-            pass  # a person ignores a garbled display; the robot counts bus errors
+        except P.ProtocolError as e:  # a person ignores a garbled display; counted here
+            node.refuse(e.reason.value)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -114,6 +128,7 @@ def _main(argv: list[str] | None) -> int:
         bus.shutdown()
     report = {"node": "operator", "seed": args.seed, "done": done, "states_seen": states}
     report["naps"] = node.naps
+    report["rejected_by_reason"] = dict(node.counts)
     report |= {"auth": auth_report(bus)}
     write_report(report | {"inputs": node.inputs, "frames_sent": node.frames_sent}, args.out)
     return 0

@@ -134,6 +134,7 @@ def serve(robot: RobotNode, args: argparse.Namespace, ch: str) -> dict:
         "done": session.done,
         "rounds_completed": session.round,
         **robot.report(),
+        "session_refused": dict(session.refused),
         "frames_sent": robot.frames_sent,
         "realtime": {**clock.pacer.stats.as_dict(), "setup": setup},
         "cycle_phases": robot.phases.report(),

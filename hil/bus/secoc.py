@@ -15,8 +15,10 @@ signal in ``hil/bus/franka_secoc.dbc``, which :func:`secured_dbc` writes from
 ``hil/bus/franka.dbc``.)
 
 * **Protected** (:data:`PROTECTED`): JointCommand, EnableRequest, EStop, Scene, JointState,
-  Buttons, Twist. Informational frames (RobotStatus, heartbeats) stay plain: forging them can
-  make a node think a peer is alive, never move the arm (the robot's watchdog is on commands).
+  Buttons, Twist, and the operator's heartbeat (the target it names goes into the trial
+  record). RobotStatus and the robot's and driver's heartbeats stay plain: forging them can
+  make a node think a peer is alive (the robot process waits for both heartbeats before its
+  first trial), never move the arm (the robot's watchdog is on commands) or change a record.
 * **Freshness** is a monotonic counter per sender and frame ID, never a window: a receiver
   takes a frame only if its freshness is above the last one it took for that ID (a replay is
   not, whatever its age; a held frame arriving after a newer one is not), and not below the
@@ -63,6 +65,7 @@ from rtctl.errors import ConfigError
 
 #: Frame IDs sent secured in the authenticated mode (module docstring).
 PROTECTED = (P.ESTOP, P.COMMAND, P.STATE, P.ENABLE, P.SCENE, P.BUTTONS, P.TWIST)
+PROTECTED += (P.HEARTBEAT["operator"],)  # its target goes into the trial record
 FRESHNESS_BYTES, MAC_BYTES = 8, 8
 AUTH_BYTES = FRESHNESS_BYTES + MAC_BYTES
 #: The CAN FD length of each protected frame when secured (every one a valid FD length).

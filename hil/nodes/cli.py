@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 from collections.abc import Callable
@@ -91,6 +92,10 @@ def parse_cubes(text: str) -> tuple[tuple[float, float, float], ...]:
         raise ConfigError(f"--cubes {text!r}: expected JSON [[x, y, z], ...] ({e})") from None
     if not rows or any(len(c) != 3 for c in rows):
         raise ConfigError(f"--cubes {text!r}: expected one or more [x, y, z] triples")
+    if len(rows) > 8:
+        raise ConfigError(f"--cubes: {len(rows)} cubes; a Scene frame names at most 8")
+    if not all(math.isfinite(v) for c in rows for v in c):
+        raise ConfigError(f"--cubes {text!r}: expected finite coordinates [m]")
     return tuple((x, y, z) for x, y, z in rows)
 
 

@@ -33,7 +33,8 @@ the e-stop's source has released it.
 As its own process (``python -m hil.driver``, :mod:`hil.driver`) it steps once per received
 ``JointState``, follows the robot's ``Scene`` frames (a new trial: reset the controller on the
 cubes present, reset and enable the robot; ``DONE``: exit; a Scene whose counter does not
-advance or which announces any trial but the next one is refused, :meth:`DriverNode.take_scene`)
+advance, which announces any trial but the next one or names a cube the driver lacks is
+refused, :meth:`DriverNode.take_scene`)
 and sends a heartbeat at 10 Hz.
 
     python -m hil.driver --interface local --channel hil-1 --mode rt --out driver.json
@@ -51,6 +52,7 @@ import numpy as np
 from hil.bus import protocol as P
 from hil.bus.faults import FaultyBus
 from hil.nodes.latency import LatencyHistogram, PhaseTimer
+from hil.nodes.scene import SceneFollower
 from rtctl.controller import Controller, Status, StepRecord
 from rtctl.laws import NO_WEIGHTS
 
@@ -82,7 +84,8 @@ class DriverNode:
     """``Controller.step()`` on a bus. ``keep``: recent cycles kept in :attr:`log` (a bounded
     deque of :class:`rtctl.controller.StepRecord`, the controller's own record type; ``step``
     is the cycle's index in the trial, a held cycle has status ``Status.HOLD``); every step's
-    compute time goes into :attr:`latency`."""
+    compute time goes into :attr:`latency`. ``n_cubes``: the scene's cubes, which a ``Scene``
+    frame may name (default: the controller's goals; 8, a Scene's most, without any)."""
 
     def __init__(
         self,
@@ -90,6 +93,7 @@ class DriverNode:
         controller: Controller,
         stale_cycles: int = 5,
         keep: int = 512,
+        n_cubes: int | None = None,
     ) -> None:
         self.bus, self.ctl = bus, controller
         self.stale_cycles = stale_cycles
@@ -109,8 +113,8 @@ class DriverNode:
         self._jump = controller.cfg.jump_factor * controller.limits.joint.dq_max / rate
         every = P.every(P.BUTTONS, rate)
         self._inputs_rx = {fid: P.RollingCounter(every, SLACK) for fid in (P.BUTTONS, P.TWIST)}
-        self._scene_rx = P.RollingCounter(P.every(P.SCENE, rate), SLACK + 1)
-        self.scene_trial: int | None = None  # the trial the last RUNNING Scene taken announced
+        n = (len(controller.cfg.goals) or 8) if n_cubes is None else n_cubes
+        self.scenes = SceneFollower(n, rate)  # the robot's Scene frames (the process follows them)
         self.estop_seen = False  # an e-stop was seen; only recover() clears it
         self.reset_state()
 
@@ -195,19 +199,16 @@ class DriverNode:
             self._reject(e.reason.value)
 
     def take_scene(self, sc: P.SceneFrame) -> bool:
-        """Whether to act on a ``Scene`` frame: its counter advances as the robot's
-        (``scene_repeated``, ``scene_counter``) and a ``RUNNING`` one announces the current or
-        the next trial (``scene_trial``); a new trial forgets the last pose."""
-        new = sc.phase == P.RUNNING and sc.trial != self.scene_trial
-        if new and self.scene_trial is not None and sc.trial != (self.scene_trial + 1) & 0xFFFF:
-            self._reject("scene_trial")
-            return False
-        why = self._scene_rx.check(sc.counter, self.steps)
+        """Whether to act on a ``Scene`` frame (:meth:`hil.nodes.scene.SceneFollower.check`:
+        its phase, its cubes within the node's, the current or the next trial, a counter that
+        advances as the robot's; a refusal is counted by its reason); a new trial forgets the
+        last pose."""
+        new = self.scenes.is_new(sc)
+        why = self.scenes.check(sc, self.steps)
         if why is not None:
-            self._reject(f"scene_{why}")
+            self._reject(why)
             return False
         if new:
-            self.scene_trial = sc.trial
             self.forget_pose()
         return True
 

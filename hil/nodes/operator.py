@@ -55,10 +55,17 @@ class OperatorNode:
         self.inputs = 0  # ticks with a non-zero input (a button held, the stick pushed)
         self.twist = operator.cfg.input == "twist"
         self.frames_sent = 0
+        #: frames the process refused, by reason (``extended_id``, the protocol's and
+        #: :mod:`hil.nodes.scene`'s reasons; :mod:`hil.operator`)
+        self.counts: dict[str, int] = {}
         self._tx: dict[int, int] = {}
         self._switched = False
         self._path: list[list[float]] = []
         self._pressed: list[list] = []  # int buttons or float twists, per tick
+
+    def refuse(self, why: str) -> None:
+        """Count a refused frame under ``why``."""
+        self.counts[why] = self.counts.get(why, 0) + 1
 
     def send(self, fid: int, data_of: Callable[[int], bytes]) -> None:
         """Send frame ``fid`` with the bytes ``data_of(counter)`` (a rolling counter per ID)."""

@@ -185,13 +185,23 @@ class TrialSession:
         # input frame that does not advance them counts no press
         every = P.every(P.BUTTONS, self.rate_hz)
         self._inputs_rx = {fid: P.RollingCounter(every) for fid in (P.BUTTONS, P.TWIST)}
+        self._heartbeat_rx = P.RollingCounter(P.every(P.HEARTBEAT["operator"], self.rate_hz))
+        #: the operator's frames not taken, by reason (``extended_id``, the protocol's,
+        #: ``input_repeated``/``input_counter``, ``heartbeat_repeated``/``heartbeat_counter``,
+        #: ``heartbeat_target``: a cube the session does not have)
+        self.refused: dict[str, int] = {}
         robot.on_other = self.observe
 
     # -- the bus ----------------------------------------------------------------------------------
     def observe(self, msg: can.Message) -> None:
-        """Count the operator's presses and read its target off its heartbeat (frames whose
-        counter does not advance as the operator's, :class:`hil.bus.protocol.RollingCounter`, are
-        not the operator's presses)."""
+        """Count the operator's presses and read its target off its heartbeat. Not taken
+        (counted in :attr:`refused`): an extended ID, a bad length or CRC, a counter that does
+        not advance as the operator's (:class:`hil.bus.protocol.RollingCounter`), a heartbeat
+        naming a cube the session does not have. (A plain frame that behaves exactly as the
+        operator's is taken: in the authenticated mode the operator's heartbeat is protected.)"""
+        if msg.is_extended_id:
+            self._refuse("extended_id")
+            return
         fid, data = msg.arbitration_id, bytes(msg.data)
         try:
             if fid in (P.BUTTONS, P.TWIST):
@@ -201,17 +211,29 @@ class TrialSession:
                 else:
                     v, counter = P.decode_twist(data)
                     pressed = bool(v.any())
-                if self._inputs_rx[fid].check(counter, self.robot.cycles) is not None:
+                why = self._inputs_rx[fid].check(counter, self.robot.cycles)
+                if why is not None:
+                    self._refuse(f"input_{why}")
                     return
                 if pressed and self.running:
                     self._inputs += 1
                     if self._first is None:
                         self._first = self.k
             elif fid == P.HEARTBEAT["operator"]:
-                _, state, _ = P.decode_heartbeat(fid, data)
+                _, state, counter = P.decode_heartbeat(fid, data)
+                if state != P.NO_CUBE and state >= len(self.cubes):
+                    self._refuse("heartbeat_target")
+                    return
+                why = self._heartbeat_rx.check(counter, self.robot.cycles)
+                if why is not None:
+                    self._refuse(f"heartbeat_{why}")
+                    return
                 self.target = None if state == P.NO_CUBE else int(state)
-        except P.ProtocolError:
-            pass  # the robot node counts nothing it does not act on
+        except P.ProtocolError as e:
+            self._refuse(e.reason.value)  # the robot node acts on none of these
+
+    def _refuse(self, why: str) -> None:
+        self.refused[why] = self.refused.get(why, 0) + 1
 
     def frame(self, phase: int) -> P.SceneFrame:
         """The ``Scene`` frame that announces the session now in ``phase``."""
@@ -256,6 +278,8 @@ class TrialSession:
         if told is None:
             told = Instruction(goal=self.target, target=self.target)
         grasped, target = self.grasped, told.target
+        if target is not None and not 0 <= target < len(self.cubes):
+            target = None  # never a cube the session lacks (observe() refuses them)
         straight = (
             float(np.linalg.norm(np.array([*self.cubes[target, :2], 0.095]) - self._start))
             if target is not None

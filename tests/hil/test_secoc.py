@@ -49,6 +49,7 @@ PLAIN = {
     P.SCENE: P.encode_scene(P.SceneFrame(1, 0, 0b1111, P.NO_CUBE, P.RUNNING), 3),
     P.BUTTONS: P.encode_byte(P.BUTTONS, 0b1, 3),
     P.TWIST: P.encode_twist(np.array([0.01, 0.0, 0.0]), 3),
+    P.HEARTBEAT["operator"]: P.encode_heartbeat("operator", 2, 3),
 }
 
 
@@ -164,7 +165,7 @@ def test_the_secured_dbc_is_the_committed_one_and_decodes_the_layout():
         d = db.decode_message(fid, data, decode_choices=False)
         assert d["freshness"] == int.from_bytes(data[-16:-8], "little")
         assert d["mac"] == int.from_bytes(data[-8:], "little")
-    for fid in (P.STATUS, *P.HEARTBEAT.values()):  # informational frames stay plain
+    for fid in (P.STATUS, P.HEARTBEAT["robot"], P.HEARTBEAT["driver"]):  # informational: plain
         assert db.get_message_by_frame_id(fid).length == P.LENGTHS[fid]
 
 

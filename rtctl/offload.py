@@ -17,9 +17,20 @@ With ``worker_delay_steps`` equal to the fine split's steps the outputs are the 
 bit for bit. A child that died (counted in :attr:`PredictionWorker.lost`) is not restarted:
 every later prediction runs as the backstop. :attr:`PredictionWorker.late` counts backstops.
 
+A reply is taken only when its CRC matches (a slot caught mid-write) *and* its content can be
+the reply to the request (:func:`check_reply`): every size what the request and the model ask
+for (``G`` goals, 1 to ``decode_steps`` points, the decoded modes, a goal-aware model's
+posterior), the dtype codes those of floats (a boolean ``crossed``), the offsets and the length
+exactly what the sizes give, the probabilities, the prediction and its covariances finite, the
+probabilities in [0, 1] and (``method="analytic"``) summing to 1. A reply that is not is
+refused before anything of it takes effect, counted by its reason in
+:attr:`PredictionWorker.refused`, and the backstop runs as for a late reply; as the backstop
+computes the same bits, a refusal changes no output, only where the work ran.
+
 Costs on the control thread, each on a step of its own (``benchmarks.bench_step --compare
 worker``): the request's floats gathered; the request (~1 kB) written to a shared-memory
-mailbox; the reply copied and checked, on the step the backstop would start; its fast part
+mailbox; the reply copied and checked (its CRC, then :func:`check_reply`: 14 us on the
+development VM), on the step the backstop would start; its fast part
 (:func:`pack_reply`: what taking effect sets, which the child computed) unpacked; applied on
 the due step. The goal map's other fields stay packed until ``RTBelief.estimate`` is read.
 
@@ -43,6 +54,7 @@ import sys
 import time
 import weakref
 import zlib
+from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
@@ -161,6 +173,124 @@ def unpack_fast(data: bytearray) -> tuple:
 def unpack_reply(data: bytearray) -> PredictionResult:
     """A reply's full result (:func:`pack_reply`'s second part)."""
     return unpack(np.frombuffer(data, np.float64, offset=_FAST.unpack_from(data)[5]))
+
+
+#: why a reply was refused (:func:`check_reply`; the keys of :attr:`PredictionWorker.refused`):
+#: not the awaited request's, a size not what the request or the model asks for, a dtype code
+#: that is not the field's, offsets or a length that disagree with the sizes, a non-finite
+#: value, a value out of its range, the goal map's probabilities not the fast part's
+REFUSALS = ("ticket", "count", "dtype", "layout", "nonfinite", "range", "mismatch")
+#: :func:`_pack`'s dtype codes (:data:`_DTYPES`) a genuine result's fields may have: floats,
+#: and ``crossed`` a bool (``probs, raw, crossed, crossing_mean, crossing_cov, crossing_time,
+#: weights, most_likely, most_likely_cov, goal_probs``)
+_FLOATS = (0, 1)
+_EST_CODES = frozenset(
+    (a, b, 2, c, d, e, f) for a in _FLOATS for b in _FLOATS for c in _FLOATS for d in _FLOATS
+    for e in _FLOATS for f in _FLOATS
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class ReplySpec:
+    """What every reply to this worker's requests is, whatever the request (the model's facts
+    and the configuration; the request gives the goal count).
+
+    Attributes:
+        decode_steps: the model's decoded points (``most_likely``'s rows; the fast part's
+            ``n`` is 1 to this many).
+        modes: the decoded modes ``S`` (``goal_modes="ml"``: 1; ``"all"``: the model's ``K``).
+        goal_input: a goal-aware model (the reply holds its posterior; none otherwise).
+        normalised: the goal map's probabilities sum to 1 (``method="analytic"``; the grid's
+            are scores, non-negative).
+    """
+
+    decode_steps: int
+    modes: int
+    goal_input: bool
+    normalised: bool
+
+
+def check_reply(data: bytes | bytearray, spec: ReplySpec, goals: int) -> tuple[str, str] | None:
+    """Why ``data`` cannot be the reply (:func:`pack_reply`) to a request over ``goals`` goals:
+    ``(reason, what)``, ``reason`` one of :data:`REFUSALS`, ``what`` naming the field, its value
+    and what was expected; None where it can. Reads ``data`` through views only (what a reply's
+    header claims is never allocated)."""
+    size = len(data)
+    if size < _FAST.size:
+        return "layout", f"{size} bytes; expected at least {_FAST.size}"
+    n, g, gl, pc, cc, off = _FAST.unpack_from(data)
+    if g != goals:
+        return "count", f"probs has {g} goals; expected {goals}, the request's"
+    if not 1 <= n <= spec.decode_steps:
+        return "count", f"{n} prediction points; expected 1 to {spec.decode_steps}"
+    if spec.goal_input != (gl >= 0) or gl > goals:
+        want = f"0 to {goals}" if spec.goal_input else "-1 (a model without goal inputs)"
+        return "count", f"a learned posterior of {gl} goals; expected {want}"
+    if pc not in _FLOATS or cc not in _FLOATS:
+        return "dtype", f"prediction dtype codes ({pc}, {cc}); expected float codes {_FLOATS}"
+    pdt, cdt = _DTYPES[pc], _DTYPES[cc]
+    body = 8 * (g + max(gl, 0)) + (pdt.itemsize * 3 + cdt.itemsize * 9) * n
+    full = _FAST.size + body + (-(_FAST.size + body) % 8)
+    if off != full or size < full + 128 or (size - full) % 8:
+        return "layout", f"full part at byte {off} of {size}; expected at {full}, 16 floats or more"
+    head = np.frombuffer(data, np.float64, 16, off).tolist()
+    s_, d, gq = spec.modes, spec.decode_steps, head[3]
+    ok_gq = (
+        gq == -1 if gl < 0 else 1 <= gq <= _Mailbox.REP_BYTES and gq == int(gq) and gl == min(gq, g)
+    )
+    if head[:3] != [goals, s_, d] or not ok_gq:
+        return "count", (
+            f"goal map sizes (G, S, D, G')={tuple(head[:4])}; expected ({goals}, {s_}, {d}, "
+            f"{'-1' if gl < 0 else f'>= {max(gl, 1)}'})"
+        )
+    codes = head[6:16]
+    if (
+        tuple(codes[:7]) not in _EST_CODES
+        or codes[7:9] != [pc, cc]
+        or codes[9] not in (_FLOATS if gl >= 0 else (0,))
+    ):
+        return "dtype", (
+            f"goal map dtype codes {codes}; expected float codes {_FLOATS}, crossed's 2, the "
+            f"prediction's ({pc}, {cc}), {'a float code' if gl >= 0 else '0'} last"
+        )
+    lengths = [g, g, s_, 2 * s_, 4 * s_, s_, s_, 3 * d, 9 * d] + ([int(gq)] if gl >= 0 else [])
+    if size - off != 8 * (16 + sum(lengths)):
+        return "layout", (
+            f"goal map of {(size - off) // 8} floats; expected {16 + sum(lengths)} by its sizes"
+        )
+    none, fallback = head[4], head[5]
+    if fallback not in (0.0, 1.0) or not (none != none or 0.0 <= none <= 1.0):
+        return "range", f"goal map none={none}, fallback={fallback}; expected NaN or [0, 1], 0 or 1"
+    # finite: each array's squares' sum (NaN or inf where any value is; values beyond ~1e19
+    # in float32, ~1e154 in float64, which no genuine reply holds, are refused too): one BLAS
+    # call each, ~0.5 us
+    f64 = np.frombuffer(data, np.float64, g + max(gl, 0), _FAST.size)
+    i = _FAST.size + 8 * len(f64)
+    v = np.frombuffer(data, np.float64, offset=off)
+    at_mean, at_weights = 16 + 2 * g + s_, 16 + 2 * g + 8 * s_
+    for name, a in (
+        ("probs or learned posterior", f64),
+        ("prediction", np.frombuffer(data, pdt, 3 * n, i)),
+        ("prediction covariances", np.frombuffer(data, cdt, 9 * n, i + pdt.itemsize * 3 * n)),
+        ("goal map probs, raw or crossed", v[16:at_mean]),
+        ("goal map weights, most likely mode or posterior", v[at_weights:]),
+    ):
+        if not math.isfinite(a.dot(a)):
+            bad = a[~np.isfinite(a)]
+            what = bad[0] if len(bad) else f"{np.abs(a).max():g}"
+            return "nonfinite", f"{name} hold {what}; expected finite, of a sane size"
+    p = f64.tolist()
+    lo, hi = min(p[:g]), max(p[:g])
+    if lo < 0.0 or (spec.normalised and hi > 1.0):
+        want = "[0, 1]" if spec.normalised else ">= 0 (grid scores)"
+        return "range", f"probs in [{lo}, {hi}]; expected {want}"
+    if spec.normalised and abs(math.fsum(p[:g]) - 1.0) > 1e-6:
+        return "range", f"probs sum to {math.fsum(p[:g])}; expected 1"
+    if gl > 0 and (min(p[g:]) < 0.0 or max(p[g:]) > 1.0):
+        return "range", f"learned posterior in [{min(p[g:])}, {max(p[g:])}]; expected [0, 1]"
+    if data[_FAST.size : _FAST.size + 8 * g] != data[off + 128 : off + 128 + 8 * g]:
+        return "mismatch", "the goal map's probs differ from the fast part's; expected the same"
+    return None
 
 
 _SEQ = struct.Struct("<q")
@@ -398,6 +528,26 @@ class PredictionWorker:
             raise ConfigError(f"ControllerConfig.split='worker': {model}: {detail}")
         #: due steps whose reply was not back in time (the step computed it itself)
         self.late = 0
+        #: replies refused by :func:`check_reply`, by reason (:data:`REFUSALS`; the step
+        #: computed each itself); :attr:`refusal` the last one's reason and detail
+        self.refused: dict[str, int] = {}
+        self.refusal: tuple[str, str] | None = None
+        self._asked = (0, 0)  # the latest request's ticket and goal count
+        self._refused_ticket = 0  # the latest refused reply's ticket: never looked at again
+        from rtctl.graph import load_model
+
+        try:
+            facts = load_model(model)[1]  # the model file's word, not the child's
+        except ConfigError:
+            self._finalizer()
+            raise
+        #: what every reply must be (:func:`check_reply`)
+        self.spec = ReplySpec(
+            decode_steps=facts["decode_steps"],
+            modes=1 if cfg.goal_modes == "ml" else facts["K"],
+            goal_input=facts["goal_input"],
+            normalised=cfg.goal.method == "analytic",
+        )
         #: set when the child died; every later prediction runs in-thread
         self.lost = False
         #: the CPUs the child may run on, read once it is ready (None where the OS cannot say)
@@ -411,6 +561,7 @@ class PredictionWorker:
         """Hand one prediction's inputs to the child as floats (:meth:`_Mailbox.put_flat`:
         ``H`` positions, ``H`` input frames of ``C``, ``G`` goals, row-major; copied)."""
         if self.alive:
+            self._asked = (ticket, g)
             self._box.put_flat(ticket, h, c, g, values)
 
     def take(self, ticket: int, wait_s: float, count_late: bool = True) -> PredictionResult | None:
@@ -421,13 +572,17 @@ class PredictionWorker:
     def take_raw(self, ticket: int, wait_s: float, count_late: bool = True) -> bytearray | None:
         """The reply to ``ticket`` as its checked copy (:func:`unpack_fast` and
         :func:`unpack_reply` read it), waiting up to ``wait_s`` [s] for it; ``None`` when it is
-        not back by then (counted in :attr:`late` with ``count_late``) or the child is gone.
-        A look without a wait and without ``count_late`` makes no system call."""
-        if not self.alive:
+        not back by then (counted in :attr:`late` with ``count_late``), when it cannot be the
+        reply to the request (:func:`check_reply`; counted in :attr:`refused`, and None from
+        then on for that ticket) or the child is gone. A look without a wait and without
+        ``count_late`` makes no system call."""
+        if not self.alive or ticket == self._refused_ticket:
             return None
         raw = self._box.get_raw(ticket)
-        if raw is not None or not (count_late or wait_s > 0):
-            return raw
+        if raw is not None:
+            return self._checked(ticket, raw)
+        if not (count_late or wait_s > 0):
+            return None
         if self._proc.poll() is not None:
             self.lost = True
             return None
@@ -435,8 +590,21 @@ class PredictionWorker:
         while time.monotonic() < deadline:
             time.sleep(POLL_S / 10)
             if (raw := self._box.get_raw(ticket)) is not None:
-                return raw
+                return self._checked(ticket, raw)
         self.late += count_late
+        return None
+
+    def _checked(self, ticket: int, raw: bytearray) -> bytearray | None:
+        """``raw`` where it can be the reply to request ``ticket``; None (counted) where not."""
+        asked, goals = self._asked
+        if asked != ticket:
+            fault: tuple[str, str] | None = ("ticket", f"reply {ticket}; expected {asked}")
+        else:
+            fault = check_reply(raw, self.spec, goals)
+        if fault is None:
+            return raw
+        self._refused_ticket, self.refusal = ticket, fault
+        self.refused[fault[0]] = self.refused.get(fault[0], 0) + 1
         return None
 
     def kill(self) -> None:
@@ -449,7 +617,10 @@ class PredictionWorker:
         self._finalizer()
 
     def stats(self) -> dict[str, Any]:
-        return {"late": self.late, "lost": self.lost, "alive": self.alive, "cpus": self.cpus}
+        return {
+            "late": self.late, "refused": dict(self.refused), "lost": self.lost,
+            "alive": self.alive, "cpus": self.cpus,
+        }  # fmt: skip
 
 
 def _cpus(pid: int) -> list[int] | None:

@@ -28,10 +28,12 @@ def _drive(
     kinds: list | None = None,
     hooks: dict | None = None,
     paced_from: int | None = None,
+    outputs: list | None = None,
 ) -> list[tuple]:
     """Seeded six-button presses on pure kinematics; every step's command and belief (and,
-    into ``kinds``, what each step did of the model work). ``hooks``: ``{step: callable}``
-    called before that step; ``paced_from``: a 1 ms sleep after each step from that one on."""
+    into ``kinds``, what each step did of the model work; into ``outputs``, its
+    :class:`rtctl.StepOutput`). ``hooks``: ``{step: callable}`` called before that step;
+    ``paced_from``: a 1 ms sleep after each step from that one on."""
     import time
 
     rng = np.random.default_rng(3)
@@ -48,6 +50,8 @@ def _drive(
         o = ctl.step(q, dq, b)
         if kinds is not None:
             kinds.append(ctl.belief.work)
+        if outputs is not None:
+            outputs.append(o)
         if paced_from is not None and i >= paced_from:
             time.sleep(0.001)
         dq = o.joint_velocity
@@ -92,6 +96,7 @@ def test_the_worker_gives_the_fine_split_bit_for_bit(model, fine_run):
         worker = _drive(ctl, 1500)
         w = ctl.belief.worker
         assert w.alive and w.late == late0  # every reply came from the child, none computed here
+        assert w.refused == {}  # and each could be the reply to its request
         assert ctl.belief.inner.effects >= 5
     assert worker == fine
 
@@ -209,7 +214,7 @@ def test_torn_or_forged_mailbox_slots_are_refused(rt_onnx, tmp_path):
     box.close()
 
 
-def _result(model, method: str = "grid"):
+def _result(model, method: str = "grid", predictor=None):
     from rtctl.fine import fine_units, run_all
     from rtctl.goals import GoalConfig
     from rtctl.predictor import Predictor
@@ -217,7 +222,7 @@ def _result(model, method: str = "grid"):
     cfg = _cfg(model, "fine")
     cfg = replace(cfg, goal=replace(cfg.goal, method=method)) if method != "grid" else cfg
     assert isinstance(cfg.goal, GoalConfig)
-    p = Predictor(model)
+    p = Predictor(model) if predictor is None else predictor
     pos = np.array([0.4, 0.0, 0.4]) + np.cumsum(np.full((10, 3), [0.01, 0.004, -0.01]), 0)
     inp = np.tile([0.5, 0.2, -0.5, 1.0], (10, 1))
     return run_all(fine_units(p, pos, inp, np.array(PAPER_CUBES), cfg, 4, not p.goal_input))
@@ -351,3 +356,114 @@ def test_the_replys_fast_part_is_what_the_loop_would_compute(model, method):
     assert back.most_likely.tobytes() == res.most_likely.tobytes()
     assert back.estimate.crossed.dtype == res.estimate.crossed.dtype
     assert len(full) > 0 and bytes(full) == bytes(data[len(data) - len(full) :])  # the tail
+
+
+#: how each forged reply (:func:`_forge`) is refused (:data:`rtctl.offload.REFUSALS`)
+FORGED = {"nan": "nonfinite", "count": "count", "shape": "count", "dtype": "dtype",
+          "range": "range", "full": "count", "mismatch": "mismatch",
+          "layout": "layout"}  # fmt: skip
+
+
+def _forge(data: bytes, kind: str) -> bytes:
+    """A genuine reply's bytes (:func:`rtctl.offload.pack_reply`) altered so that they cannot be
+    a reply to the request: ``"nan"`` probabilities, an absurd point ``"count"`` (10^6), a
+    wrong ``"shape"`` (one goal fewer than asked for), a prediction ``"dtype"`` code that names
+    no dtype, probabilities out of ``"range"`` (and not summing to 1), a ``"full"`` part (the
+    goal map) whose mode count is 10^6, a goal map whose probabilities are not the fast
+    part's (``"mismatch"``), or a float cut off the end (``"layout"``). The mailbox
+    recomputes the CRC."""
+    from rtctl.offload import _FAST
+
+    b = bytearray(data)
+    n, g, gl, pc, cc, off = _FAST.unpack_from(b)
+    probs = np.frombuffer(b, np.float64, g, _FAST.size)
+    if kind == "nan":
+        probs[:] = np.nan
+    elif kind == "count":
+        _FAST.pack_into(b, 0, 10**6, g, gl, pc, cc, off)
+    elif kind == "shape":
+        _FAST.pack_into(b, 0, n, g - 1, gl, pc, cc, off)
+    elif kind == "dtype":
+        _FAST.pack_into(b, 0, n, g, gl, 9, cc, off)
+    elif kind == "range":
+        probs[:] = [3.0, -1.0, 0.5, 0.5]
+    elif kind == "full":
+        np.frombuffer(b, np.float64, 16, off)[1] = 1e6
+    elif kind == "mismatch":
+        np.frombuffer(b, np.float64, 17, off)[16] += 1e-3
+    elif kind == "layout":
+        return data[:-8]
+    else:
+        raise AssertionError(kind)
+    return bytes(b)
+
+
+def test_crc_valid_replies_that_cannot_be_right_are_refused_and_backstopped(rt_onnx):
+    """The child stopped and, in its place, every request answered in the mailbox with a
+    reply whose CRC is right but whose content cannot be (:func:`_forge`: NaN probabilities,
+    10^6 points, a goal fewer than asked for), in turn: no step raises, every reply is refused
+    and counted by its reason, and every step's output is the backstop's (the same run again
+    with the child killed, byte for byte: finite, never FAULT); the goal map stays readable."""
+    import os
+    import signal
+    from collections import Counter
+
+    from rtctl.controller import Status
+    from rtctl.offload import pack_reply
+
+    STEPS = 900  # three predictions answered
+    with Controller(_cfg(rt_onnx, "worker", belief="own")) as ctl:  # RT's map the output's
+        rt, w = ctl.belief, ctl.belief.worker
+        genuine = pack_reply(_result(rt_onnx, predictor=rt.predictor), len(PAPER_CUBES), 0.12)
+        late0, sent = w.late, {}
+
+        def forge() -> None:
+            if rt._stage == 1 and rt._ticket not in sent:  # handed over: the reply is awaited
+                kind = ("nan", "count", "shape")[len(sent) % 3]
+                w._box.put_reply(rt._ticket, _forge(genuine, kind))
+                sent[rt._ticket] = kind
+            assert np.isfinite(rt.probs).all()
+            assert rt.estimate is None or np.isfinite(rt.estimate.probs).all()
+
+        os.kill(w._proc.pid, signal.SIGSTOP)
+        outputs: list = []
+        try:
+            hooks = dict.fromkeys(range(STEPS), forge)
+            out = _drive(ctl, STEPS, hooks=hooks, outputs=outputs)
+        finally:
+            os.kill(w._proc.pid, signal.SIGCONT)
+        assert len(sent) >= 3 and w.alive and w.late == late0
+        assert w.stats()["refused"] == Counter(FORGED[k] for k in sent.values())
+        ctl.reset(np.array(Q_READY, float))
+        w.kill()  # the same run again, every prediction the backstop's for a lost child
+        lost = _drive(ctl, STEPS)
+        assert w.lost
+    assert all(o.status in (Status.OK, Status.IDLE) for o in outputs)
+    assert all(np.isfinite(o.goal_probs).all() for o in outputs)
+    assert all(o.prediction is None or np.isfinite(o.prediction).all() for o in outputs)
+    assert out == lost
+
+
+@pytest.mark.parametrize("method", ["grid", "analytic"])
+def test_check_reply_takes_genuine_replies_and_names_each_forgery(model, method):
+    """:func:`rtctl.offload.check_reply`: a genuine reply (both kinds of graph, both goal
+    maps) can be the reply to its request; each forgery of :func:`_forge` cannot, for its
+    reason, and the detail names what it found; a reply over other goals is refused too."""
+    from rtctl.offload import REFUSALS, ReplySpec, check_reply, pack_reply
+    from rtctl.predictor import Predictor
+
+    p = Predictor(model)
+    spec = ReplySpec(p.decode_steps, 1, p.goal_input, normalised=method == "analytic")
+    genuine = pack_reply(_result(model, method, predictor=p), len(PAPER_CUBES), 0.12)
+    assert check_reply(genuine, spec, len(PAPER_CUBES)) is None
+    assert check_reply(bytearray(genuine), spec, len(PAPER_CUBES)) is None
+    for kind, reason in FORGED.items():
+        fault = check_reply(_forge(genuine, kind), spec, len(PAPER_CUBES))
+        assert fault is not None and fault[0] == reason in REFUSALS, (kind, fault)
+        assert "expected" in fault[1]
+    assert check_reply(_forge(genuine, "count"), spec, 4)[1].startswith("1000000 prediction")
+    assert check_reply(_forge(genuine, "nan"), spec, 4)[1] == (
+        "probs or learned posterior hold nan; expected finite, of a sane size"
+    )
+    assert check_reply(genuine, spec, 5)[0] == "count"  # a request over five goals
+    assert check_reply(genuine[:20], spec, 4)[0] == "layout"

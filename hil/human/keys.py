@@ -30,7 +30,9 @@ may also release a key by itself: with ``hold_s`` a key-down holds the key for `
 seconds, and each further key-down of the same key (a key repeat) for ``repeat_hold_s`` from
 then (the module :mod:`hil.human.terminal` says how long these are and why). A key that is
 never released is therefore released anyway: the expiry is checked whenever the state is read,
-so it holds even when the thread feeding the state has stopped.
+so it holds even when the thread feeding the state has stopped. The browser page's key-ups may
+never come either (the page closed or frozen, its connection gone): it renews the keys it holds
+and :func:`page_keys` releases a key the page stopped renewing (:data:`PAGE_HOLD_S`).
 """
 
 from __future__ import annotations
@@ -57,6 +59,11 @@ LAYOUT: Mapping[str, tuple[int, int]] = {
 STOP_KEY = " "
 #: The quit key: asks to end the session (:attr:`KeyState.quits`).
 QUIT_KEY = "q"
+#: The browser page's dead-man [s]: the page renews every key it holds every
+#: :data:`PAGE_RENEW_S` (``hil/view/static/view.js``), and a key not renewed for
+#: :data:`PAGE_HOLD_S` releases itself (:func:`page_keys`): a page that vanishes, freezes or
+#: loses its connection with a key down lets go of it within 0.35 s.
+PAGE_RENEW_S, PAGE_HOLD_S = 0.1, 0.35
 
 
 def normalise(key: object) -> str | None:
@@ -166,3 +173,10 @@ class KeyState:
         now = self.clock()
         for k in [k for k, t in self._down.items() if t <= now]:
             del self._down[k]
+
+
+def page_keys(clock: Callable[[], float] = time.monotonic) -> KeyState:
+    """The key state the live view's page feeds: each key-down holds its key for
+    :data:`PAGE_HOLD_S`, renewed by the page's renewals (:data:`PAGE_RENEW_S`), so a key is
+    released by its key-up or, when none comes, by the page's silence."""
+    return KeyState(hold_s=PAGE_HOLD_S, repeat_hold_s=PAGE_HOLD_S, clock=clock)

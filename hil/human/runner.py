@@ -9,7 +9,8 @@ input held), and once the node halts (``q``, a lost device) the zero input held 
 result. In the report: :func:`person_report`, ``RunReport.human``.
 
 Around the run (:func:`run_command`): the live view (``--view``, :mod:`hil.view`, imported only
-then; its page's keys into a :class:`~hil.human.keys.KeyState`), the device
+then; its page's keys into :func:`~hil.human.keys.page_keys`, let go when the page stops renewing
+them), the device
 (:func:`open_device`, one line when it is absent) and Ctrl-C as the person's quit.
 """
 
@@ -26,6 +27,7 @@ from hil.human.axes import AxisMap, parse_sources
 from hil.human.devices import InputDevice, InputDeviceError, KeyboardInput
 from hil.human.gamepad import Gamepad, GamepadConfig
 from hil.human.keys import KeyState
+from hil.human.keys import page_keys as keys_of_page
 from hil.human.node import HumanOperatorNode
 from hil.human.recorder import Recorder, check_record_dir
 from hil.human.spacemouse import AXES, SpaceMouse, SpaceMouseConfig
@@ -132,7 +134,7 @@ def run_command(run, cfg, args, progress: bool):
                 f"--view needs the live view (hil.view), which is missing: {e}"
             ) from None
         keyed = cfg.human is not None and cfg.human.input in ("keyboard", "browser")
-        page_keys = KeyState() if keyed else None
+        page_keys = keys_of_page() if keyed else None
         view = LiveView(port=args.view_port, on_key=None if page_keys is None else page_keys.set)
         view.start()
         sys.stderr.write(f"hil.run: live view at {view.url}\n")

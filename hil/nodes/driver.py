@@ -23,6 +23,13 @@ answers to states it published since it took the enable: this is the trial-start
 a cycle without such a state *holds*: the controller is not stepped on old data and nothing
 is sent (the robot holds the last command, and its watchdog brakes the arm if no state comes
 back).
+
+**The input dead-man.** The operator sends its input every 0.1 s tick, held or not. When no
+valid ``Buttons`` or ``Twist`` frame has come for :data:`INPUT_TIMEOUT_TICKS` ticks (0.3 s: a
+frozen or dead operator process, a cut wire), the input held drops to zero (counted in
+``input_timeouts``): the controller then decelerates the arm to rest within its limits, so
+the grasp point stops within the timeout plus the limiter's braking distance of the last input
+frame, whatever the operator was holding.
 :meth:`DriverNode.cycle` is one deterministic step (the lockstep run calls it directly).
 
 It never resets or enables the robot over an e-stop by itself: once it has seen one (an
@@ -59,13 +66,17 @@ from rtctl.laws import NO_WEIGHTS
 #: How far past the cycles since the last frame a state or input counter may jump (lost frames
 #: and bunching; :class:`hil.bus.protocol.RollingCounter`).
 SLACK = 2
+#: The input dead-man: a user input older than this many of the operator's 0.1 s ticks (the
+#: DBC's cycle time of Buttons and Twist) is dropped to zero (module docstring).
+INPUT_TIMEOUT_TICKS = 3
 
 
 @dataclass
 class DriverCounters:
     """Frames the driver received, rejected (``by_reason``: :class:`~hil.bus.protocol.FrameError`
     values and the module docstring's reasons), held cycles, commands sent, trial starts that
-    left an e-stopped robot alone (``estop_holds``). ``rx_buttons`` counts every valid
+    left an e-stopped robot alone (``estop_holds``), inputs dropped to zero by the dead-man
+    (``input_timeouts``, once per silence). ``rx_buttons`` counts every valid
     user-input frame, ``Buttons`` and ``Twist`` alike (so ``rx_state + rx_buttons`` is what the
     driver took in); ``rx_twist`` the ``Twist`` frames among them."""
 
@@ -77,6 +88,7 @@ class DriverCounters:
     holds: int = 0
     tx_command: int = 0
     estop_holds: int = 0
+    input_timeouts: int = 0
     by_reason: dict = field(default_factory=dict)
 
 
@@ -112,6 +124,7 @@ class DriverNode:
         # the controller's own jump check per state cycle [rad] (rtctl.config jump_factor)
         self._jump = controller.cfg.jump_factor * controller.limits.joint.dq_max / rate
         every = P.every(P.BUTTONS, rate)
+        self.input_timeout = INPUT_TIMEOUT_TICKS * every  # [cycles]
         self._inputs_rx = {fid: P.RollingCounter(every, SLACK) for fid in (P.BUTTONS, P.TWIST)}
         n = (len(controller.cfg.goals) or 8) if n_cubes is None else n_cubes
         self.scenes = SceneFollower(n, rate)  # the robot's Scene frames (the process follows them)
@@ -125,6 +138,7 @@ class DriverNode:
         self.robot_mode = P.DISABLED
         # the latest user input: int (3,) buttons or float (3,) twist [m/s] (module docstring)
         self.buttons: np.ndarray = np.zeros(3, dtype=np.int64)
+        self._input_age = 0  # cycles since the last valid input frame
         self._state_counter: int | None = None
         self._answered: int | None = None  # the state counter the last command answered
         self._age = 10**9
@@ -186,6 +200,7 @@ class DriverNode:
                     self._reject(f"input_{why}")
                     return
                 self.buttons = user
+                self._input_age = 0
                 self.counters.rx_buttons += 1
                 self.counters.rx_twist += fid == P.TWIST
             elif fid not in P.LENGTHS:
@@ -260,7 +275,11 @@ class DriverNode:
         ph = self.phases
         ph.start()
         self._age += 1
+        self._input_age += 1
         self.poll()
+        if self._input_age > self.input_timeout and self.buttons.any():  # the dead-man
+            self.buttons = np.zeros_like(self.buttons)
+            self.counters.input_timeouts += 1
         ph.mark("bus_rx")
         q, counter = self.q, self._state_counter
         if q is None or counter is None or counter == self._answered or not self._enabled:

@@ -83,8 +83,8 @@ def test_a_browser_session_with_diagonals_completes_a_trial(tmp_path):
             diagonal |= len(want) == 2
             for k in held - want:
                 _post(url, k, False)
-            for k in want - held:
-                _post(url, k, True)
+            for k in want:  # new ones, and the held ones renewed as the page renews them
+                _post(url, k, True)  # (a key not renewed for 0.35 s is let go)
             held = want
             time.sleep(0.05)
         for k in held:

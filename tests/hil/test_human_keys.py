@@ -144,3 +144,34 @@ def test_quit_key_releases_everything_and_is_counted():
     ks.set("Q", True)
     ks.set("q", False)
     assert ks.direction().tolist() == [0, 0, 0] and ks.quits == 1
+
+
+def test_the_pages_keys_let_go_when_the_page_stops_renewing_them():
+    """The browser page's dead-man: a key-down the page no longer renews (the page closed, frozen
+    or cut off) is released :data:`PAGE_HOLD_S` after the last renewal; renewals at the page's
+    rate hold it."""
+    from hil.human.keys import PAGE_HOLD_S, PAGE_RENEW_S, page_keys
+
+    now = [0.0]
+    keys = page_keys(clock=lambda: now[0])
+    keys.set("ArrowUp", True)
+    for _ in range(20):  # 2 s held, renewed at the page's rate
+        now[0] += PAGE_RENEW_S
+        assert keys.direction().tolist() == [1, 0, 0]
+        keys.set("ArrowUp", True)
+    now[0] += PAGE_HOLD_S - 0.01
+    assert keys.held() == ("ArrowUp",)
+    now[0] += 0.02  # the page went silent: no key-up will ever come
+    assert keys.held() == () and not keys.direction().any()
+
+
+def test_the_page_renews_its_keys_at_the_rate_the_run_expects():
+    import re
+    from pathlib import Path
+
+    from hil.human.keys import PAGE_HOLD_S, PAGE_RENEW_S
+
+    js = (Path(__file__).resolve().parents[2] / "hil/view/static/view.js").read_text()
+    (ms,) = re.findall(r"const RENEW_MS = (\d+);", js)
+    assert int(ms) / 1000 == PAGE_RENEW_S and PAGE_HOLD_S >= 3 * PAGE_RENEW_S
+    assert "setInterval(() => { held.forEach((k) => post(k, true, true)); }, RENEW_MS)" in js

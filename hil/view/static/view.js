@@ -15,8 +15,8 @@
   const WINDOW_S = 30; // the rolling plots' span [s]
   const PLOT_EVERY_MS = 200; // the rolling plots are redrawn at 5 Hz (the scene at every frame)
 
-  const state = { frames: 0, last: null, posted: 0, postErrors: 0, series: [], trialKey: null,
-                  plotted: -1e9 };
+  const state = { frames: 0, last: null, posted: 0, renewed: 0, postErrors: 0, series: [],
+                  trialKey: null, plotted: -1e9 };
   window.rtView = state;
   const held = new Set();
   const $ = (id) => document.getElementById(id);
@@ -357,12 +357,21 @@
   }
 
   // -- keys -----------------------------------------------------------------------------------
-  function post(key, down) {
+  // the dead-man: every key held is posted again every RENEW_MS; the run releases a key not
+  // renewed for 0.35 s (hil.human.keys.PAGE_RENEW_S, PAGE_HOLD_S), so a page that closes,
+  // freezes or loses its connection with a key down lets go of it
+  const RENEW_MS = 100;
+  function post(key, down, renew) {
     fetch("key", { method: "POST", headers: { "Content-Type": "application/json" },
                    body: JSON.stringify({ key, down }) })
-      .then((r) => { if (r.ok) state.posted += 1; else state.postErrors += 1; })
+      .then((r) => {
+        if (!r.ok) state.postErrors += 1;
+        else if (renew) state.renewed += 1;
+        else state.posted += 1;
+      })
       .catch(() => { state.postErrors += 1; });
   }
+  setInterval(() => { held.forEach((k) => post(k, true, true)); }, RENEW_MS);
   function name(e) {
     const k = e.key.length === 1 ? e.key.toLowerCase() : e.key;
     return KEYS.has(k) && !e.ctrlKey && !e.metaKey && !e.altKey ? k : null;

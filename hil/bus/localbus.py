@@ -2,8 +2,8 @@
 
 python-can's ``virtual`` bus lives inside one process, and its ``udp_multicast`` bus sends
 through the network stack (its traffic can leave the machine). :class:`LocalBus` is the small
-missing piece: every bus handle on a channel listens on a Unix socket in
-``$TMPDIR/rtctl-can/<channel>/`` and a sent frame goes to every other handle there, so the HIL
+missing piece: every bus handle on a channel listens on a Unix socket in the channel's
+directory (:func:`channel_dir`) and a sent frame goes to every other handle there, so the HIL
 nodes can run as separate processes (``python -m hil.robot`` / ``hil.driver`` /
 ``hil.operator``) on a machine without CAN, with the same code as on ``vcan0``. Nothing leaves
 the machine: Unix sockets have no network address.
@@ -16,6 +16,16 @@ first sender to meet it removes it. (Unix *datagram* sockets would be simpler, b
 only ``net.unix.max_dgram_qlen`` = 10 datagrams per receiver, which a 1 ms controller step
 overflows; a connected ``SOCK_SEQPACKET`` socket buffers by bytes.)
 
+The directories are this user's alone: whoever can write a channel's directory can bind a
+socket there and receive every frame, or delete the sockets and stop a run. The base is
+``$XDG_RUNTIME_DIR/rtctl-can`` where ``$XDG_RUNTIME_DIR`` is set and this user's (a directory,
+not a symlink, owned by this uid, no group or other write), else ``$TMPDIR/rtctl-can-<uid>``;
+the base and each channel's directory are made with mode 0700, and every handle, before it
+binds or connects anything, checks both with ``os.lstat``: a directory, not a symlink, owned
+by this uid, no group or other write, and for the base no group or other access at all.
+Anything else (another user made the directory first, or a symlink to one) is refused with a
+:class:`rtctl.errors.ConfigError` naming the path, its owner and mode.
+
 Use it through :func:`hil.run.make_bus` (``--interface local``) or directly:
 ``LocalBus(channel="hil")``.
 """
@@ -27,6 +37,7 @@ import errno
 import os
 import select
 import socket
+import stat
 import struct
 import tempfile
 import time
@@ -35,16 +46,78 @@ from pathlib import Path
 
 import can
 
+from rtctl.errors import ConfigError
+
 # wire format: arbitration id, flags (extended, fd, brs, remote, error), length, then the data
 _HEAD = struct.Struct("<IBB")
 _EXT, _FD, _BRS, _RTR, _ERR = 1, 2, 4, 8, 16
 
 
+def base_dir() -> Path:
+    """The directory of this user's channels (module doc): ``$XDG_RUNTIME_DIR/rtctl-can``
+    where ``$XDG_RUNTIME_DIR`` is this user's, else ``$TMPDIR/rtctl-can-<uid>``."""
+    run = os.environ.get("XDG_RUNTIME_DIR", "")
+    if os.path.isabs(run) and _fault(Path(run), 0o022) is None:
+        return Path(run) / "rtctl-can"
+    return Path(tempfile.gettempdir()) / f"rtctl-can-{os.getuid()}"
+
+
 def channel_dir(channel: str) -> Path:
-    """Where the sockets of ``channel`` live."""
+    """Where the sockets of ``channel`` live (in :func:`base_dir`)."""
     if not channel or "/" in channel or channel.startswith("."):
-        raise ValueError(f"LocalBus channel must be a plain name, got {channel!r}")
-    return Path(tempfile.gettempdir()) / "rtctl-can" / channel
+        raise ConfigError(f"LocalBus channel must be a plain name, got {channel!r}")
+    return base_dir() / channel
+
+
+def _fault(path: Path, forbidden: int) -> str | None:
+    """What makes ``path`` not this user's private directory (``forbidden``: the mode bits it
+    must not have), or None; read with ``os.lstat`` (a symlink is never followed)."""
+    try:
+        st = os.lstat(path)
+    except OSError as e:
+        return f"cannot be read ({e.strerror})"
+    mode, uid = stat.S_IMODE(st.st_mode), os.getuid()
+    what = (
+        "is a symlink" if stat.S_ISLNK(st.st_mode)
+        else "is not a directory" if not stat.S_ISDIR(st.st_mode)
+        else "is not this user's" if st.st_uid != uid
+        else "is open to others" if mode & forbidden
+        else None
+    )  # fmt: skip
+    if what is None:
+        return None
+    return f"{what} (owner uid {st.st_uid}, mode {mode:04o})"
+
+
+def _private_dir(path: Path, forbidden: int) -> None:
+    """Make ``path`` (mode 0700) unless it exists, then check it (:func:`_fault`).
+
+    Raises:
+        ConfigError: it is not this user's private directory (the path, its owner and mode,
+            and what is expected).
+    """
+    with contextlib.suppress(FileExistsError):
+        os.mkdir(path, 0o700)
+    if (fault := _fault(path, forbidden)) is not None:
+        access = "group or other access" if forbidden == 0o077 else "group or other write"
+        raise ConfigError(
+            f"LocalBus: {path} {fault}; expected a directory, not a symlink, owned by uid "
+            f"{os.getuid()} (this user) with no {access} (made here with mode 0700). Another "
+            "user may have "
+            "made it to read or stop this user's frames: remove it, or set TMPDIR"
+        )
+
+
+def open_channel_dir(channel: str) -> Path:
+    """:func:`channel_dir`, made where missing and checked, with its base (module doc).
+
+    Raises:
+        ConfigError: the channel name, or a directory that is not this user's private one.
+    """
+    d = channel_dir(channel)
+    _private_dir(d.parent, 0o077)
+    _private_dir(d, 0o022)
+    return d
 
 
 def encode(msg: can.Message) -> bytes:
@@ -88,8 +161,7 @@ class LocalBus(can.BusABC):
     def __init__(self, channel: str = "rtctl", peer_refresh_s: float = 0.05, **kwargs) -> None:
         self.channel_info = f"LocalBus {channel}"
         self._channel = str(channel)
-        self._dir = channel_dir(self._channel)
-        self._dir.mkdir(parents=True, exist_ok=True)
+        self._dir = open_channel_dir(self._channel)  # checked before anything binds there
         self._path = self._dir / f"{os.getpid()}-{id(self):x}.sock"
         self._listener = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         self._listener.bind(str(self._path))

@@ -94,3 +94,134 @@ def test_python_can_finds_it_as_a_plugin_interface(tmp_path):
     finally:
         a.shutdown()
         b.shutdown()
+
+
+# -- the directory is this user's alone (security review, finding 9) ---------------------------
+
+
+@pytest.fixture
+def short_tmp():
+    """A fresh directory with a short path (a Unix socket's path has at most 107 bytes;
+    pytest's ``tmp_path`` can be longer), removed afterwards."""
+    import shutil
+    import tempfile
+    from pathlib import Path
+
+    d = Path(tempfile.mkdtemp(prefix="lb-"))
+    yield d
+    shutil.rmtree(d, ignore_errors=True)
+
+
+@pytest.fixture
+def tmpdir_base(short_tmp, monkeypatch):
+    """``$TMPDIR`` is a fresh directory (and no ``$XDG_RUNTIME_DIR``): the base directory the
+    module picks lies in it and is made fresh by each test."""
+    import tempfile
+
+    monkeypatch.delenv("XDG_RUNTIME_DIR", raising=False)
+    monkeypatch.setattr(tempfile, "tempdir", str(short_tmp))
+    return short_tmp
+
+
+def test_the_genuine_path_makes_private_directories_and_exchanges_frames(tmpdir_base):
+    """Two handles on a fresh channel exchange a frame; the base and the channel directory
+    they made are this user's, mode 0700, in ``$TMPDIR``."""
+    import os
+    import stat
+
+    ch = "c"
+    a, b = LocalBus(ch), LocalBus(ch)
+    try:
+        a.send(can.Message(arbitration_id=0x123, data=b"ok", is_extended_id=False))
+        got = b.recv(timeout=1.0)
+        assert got is not None and bytes(got.data) == b"ok"
+    finally:
+        a.shutdown()
+        b.shutdown()
+    d = channel_dir(ch)
+    assert tmpdir_base in d.parents
+    for p in (d, d.parent):
+        st = os.lstat(p)
+        assert stat.S_ISDIR(st.st_mode) and st.st_uid == os.getuid()
+        assert stat.S_IMODE(st.st_mode) == 0o700, (p, oct(st.st_mode))
+
+
+@pytest.mark.parametrize(
+    ("which", "mode"), [("channel", 0o777), ("channel", 0o730), ("base", 0o755)]
+)
+def test_a_directory_open_to_others_is_refused(tmpdir_base, which, mode):
+    """Another user made the channel directory first, writable by all (or by the group), or
+    the base directory is readable by others: the handle refuses to open (a ConfigError
+    naming the path, its owner and mode and what is expected) and puts nothing there."""
+    import os
+
+    from rtctl.errors import ConfigError
+
+    ch = "c"
+    d = channel_dir(ch)
+    d.parent.mkdir(mode=0o700)
+    d.mkdir(mode=0o700)
+    os.chmod(d if which == "channel" else d.parent, mode)
+    bad = d if which == "channel" else d.parent
+    with pytest.raises(ConfigError) as e:
+        LocalBus(ch)
+    msg = str(e.value)
+    assert str(bad) in msg and f"{mode:04o}" in msg and f"uid {os.getuid()}" in msg
+    assert "expected" in msg
+    assert list(d.iterdir()) == []  # no socket bound in it: nothing sent or received
+
+
+def test_a_base_directory_that_is_a_symlink_is_refused(tmpdir_base):
+    """The base directory is a symlink (to a private-looking directory elsewhere): refused,
+    never followed."""
+    from rtctl.errors import ConfigError
+
+    ch = "c"
+    base = channel_dir(ch).parent
+    elsewhere = tmpdir_base / "elsewhere"
+    elsewhere.mkdir(mode=0o700)
+    base.symlink_to(elsewhere, target_is_directory=True)
+    with pytest.raises(ConfigError, match="symlink") as e:
+        LocalBus(ch)
+    assert str(base) in str(e.value)
+    assert list(elsewhere.iterdir()) == []
+
+
+def test_a_directory_owned_by_another_user_is_refused(tmpdir_base, monkeypatch):
+    """Directories that another uid owns (simulated: this process reports another uid, so
+    that the ones it makes are someone else's, as root's chown would make them): refused."""
+    import os
+
+    from rtctl.errors import ConfigError
+
+    ch = "c"
+    LocalBus(ch).shutdown()  # this user's directories, made and fine
+    real = os.getuid()
+    monkeypatch.setattr(os, "getuid", lambda: real + 1000)
+    d = channel_dir(ch)
+    if not d.parent.exists():  # a base named for the uid: the other user's, made by "root"
+        d.mkdir(parents=True, mode=0o700)
+        os.chmod(d.parent, 0o700)
+    with pytest.raises(ConfigError, match=f"uid {real}\\b") as e:
+        LocalBus(ch)
+    assert f"uid {real + 1000}" in str(e.value)
+
+
+def test_xdg_runtime_dir_is_the_base_where_it_is_this_users(short_tmp, monkeypatch):
+    """``$XDG_RUNTIME_DIR``, where it is set and this user's (mode 0700), holds the base; one
+    open to others is not used (the per-uid directory in ``$TMPDIR`` instead)."""
+    import os
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(short_tmp / "tmp"))
+    (short_tmp / "tmp").mkdir()
+    run = short_tmp / "run"
+    run.mkdir(mode=0o700)
+    monkeypatch.setenv("XDG_RUNTIME_DIR", str(run))
+    ch = "c"
+    assert channel_dir(ch).parent.parent == run
+    bus = LocalBus(ch)
+    bus.shutdown()
+    os.chmod(run, 0o777)
+    assert run not in channel_dir(ch).parents
+    assert str(os.getuid()) in channel_dir(ch).parent.name

@@ -8,7 +8,12 @@ included), followed by a freshness value and a truncated MAC::
 
     secured = plain | freshness (u64, little-endian) | MAC (8 bytes)
     MAC     = HMAC-SHA256(K_id, id (u16 LE) | plain | freshness)[:8]
-    K_id    = HMAC-SHA256(K, b"rtctl-secoc-v1" | id (u16 LE))
+    K_id    = HMAC-SHA256(K, b"rtctl-secoc-v2" | len(C) (u16 LE) | C | id (u16 LE))
+
+``C``, the *context*, binds every MAC to one bus and one run (:func:`context`): the channel's
+name and the run's nonce, a random value ``hil.run`` draws for each run and hands every node
+(``--auth-run``; not secret). A frame relayed from another channel, or from another run under
+the same key, fails the MAC: one key may serve a rig's runs, one after another or side by side.
 
 (16 bytes more per frame: the CAN FD lengths of :data:`SECURED_LENGTHS`, documented signal by
 signal in ``hil/bus/franka_secoc.dbc``, which :func:`secured_dbc` writes from
@@ -54,6 +59,7 @@ import hashlib
 import hmac
 import os
 import secrets
+import stat
 import struct
 import sys
 import time
@@ -75,7 +81,7 @@ REASONS = ("auth_missing", "auth_length", "auth_mac", "auth_freshness")
 #: The environment variable ``--auth-key env`` reads.
 KEY_ENV = "RTCTL_CAN_KEY"
 MIN_KEY_BYTES = 16
-_LABEL = b"rtctl-secoc-v1"
+_LABEL = b"rtctl-secoc-v2"
 _FV = struct.Struct("<Q")
 _ID = struct.Struct("<H")
 
@@ -97,9 +103,10 @@ class Key:
         """8 hex digits naming the key (a hash of it: safe to record)."""
         return hashlib.sha256(b"rtctl-key-id" + self._bytes).hexdigest()[:8]
 
-    def derive(self, frame_id: int) -> bytes:
-        """The MAC key of frame ID ``frame_id``."""
-        return hmac.digest(self._bytes, _LABEL + _ID.pack(frame_id), "sha256")
+    def derive(self, frame_id: int, context: bytes = b"") -> bytes:
+        """The MAC key of frame ID ``frame_id`` in ``context`` (:func:`context`)."""
+        label = _LABEL + _ID.pack(len(context)) + context
+        return hmac.digest(self._bytes, label + _ID.pack(frame_id), "sha256")
 
     def __repr__(self) -> str:
         return f"Key(id={self.id})"
@@ -110,7 +117,13 @@ class Key:
 def load_key(source: str) -> Key:
     """The key of ``source``: ``env`` (:data:`KEY_ENV`), ``env:NAME``, or a file path. The
     content is hex text (whitespace ignored) or raw bytes; at least 16 bytes.
-    :class:`~rtctl.errors.ConfigError`, naming the source and never the content, otherwise."""
+    :class:`~rtctl.errors.ConfigError`, naming the source and never the content, otherwise.
+
+    A key file must be a regular file (not a FIFO or a device: ``/dev/zero`` would be read
+    without end), owned by the user, readable by nobody else (mode ``0600`` or ``0400``, as
+    ssh asks of its keys; :func:`new_key_file` writes it so) and at most
+    :data:`MAX_KEY_FILE_BYTES`. A source that is no file and looks like a key itself (long hex
+    or base64 text) is not echoed in the error."""
     if source == "env" or source.startswith("env:"):
         name = source[4:] or KEY_ENV
         value = os.environ.get(name)
@@ -118,17 +131,63 @@ def load_key(source: str) -> Key:
             raise ConfigError(f"--auth-key {source}: the environment variable {name} is not set")
         raw = value.encode()
     else:
-        path = Path(source)
-        try:
-            raw = path.read_bytes()
-        except OSError as e:
-            raise ConfigError(f"--auth-key {source}: cannot read it ({e.strerror})") from None
+        raw = _read_key_file(source)
     text = raw.strip()
     try:
         key = bytes.fromhex(text.decode("ascii"))
     except (UnicodeDecodeError, ValueError):
         key = raw  # not hex text: the bytes themselves
     return Key(key, source)
+
+
+#: The largest key file read [bytes] (a 32-byte key in hex is 65).
+MAX_KEY_FILE_BYTES = 4096
+
+
+def _shown(source: str) -> str:
+    """``source`` as an error may show it: not when it looks like key material (someone gave
+    the key instead of its file)."""
+    looks_like_key = len(source) >= 2 * MIN_KEY_BYTES and not any(c in source for c in "/.~")
+    if looks_like_key:
+        return "(the value given, not shown: it looks like a key, not a file)"
+    return source
+
+
+def _read_key_file(source: str) -> bytes:
+    shown = _shown(source)
+    try:
+        # O_NONBLOCK: a FIFO opens at once (and is refused below) instead of waiting for a writer
+        fd = os.open(source, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOCTTY", 0))
+    except OSError as e:
+        raise ConfigError(f"--auth-key {shown}: cannot read it ({e.strerror})") from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise ConfigError(
+                f"--auth-key {shown}: not a regular file; expected a key file (mode 0600) or "
+                "env:NAME"
+            )
+        if hasattr(os, "getuid") and st.st_uid != os.getuid():
+            raise ConfigError(
+                f"--auth-key {shown}: owned by uid {st.st_uid}, not by this user "
+                f"(uid {os.getuid()}); expected the user's own key file"
+            )
+        if st.st_mode & 0o077:
+            raise ConfigError(
+                f"--auth-key {shown}: mode {stat.S_IMODE(st.st_mode):04o} lets others read or "
+                f"write it; expected 0600 (chmod 600 {shown})"
+            )
+        raw = os.read(fd, MAX_KEY_FILE_BYTES + 1)
+        if len(raw) > MAX_KEY_FILE_BYTES:
+            raise ConfigError(
+                f"--auth-key {shown}: larger than {MAX_KEY_FILE_BYTES} bytes; expected a key "
+                "(32 bytes, hex)"
+            )
+        return raw
+    except OSError as e:
+        raise ConfigError(f"--auth-key {shown}: cannot read it ({e.strerror})") from None
+    finally:
+        os.close(fd)
 
 
 def new_key_file(path: str | Path) -> Key:
@@ -147,6 +206,30 @@ def new_key_file(path: str | Path) -> Key:
     return Key(key, str(path))
 
 
+def context(channel: str, run: str | None = None) -> bytes:
+    """The context a run's MACs are bound to (module docstring): the ``channel`` the nodes
+    meet on and the ``run``'s nonce (hex text; ``None``: none, as for nodes started by hand
+    without ``--auth-run``)."""
+    if run is not None:
+        try:
+            nonce = bytes.fromhex(run)
+        except ValueError:
+            raise ConfigError(f"--auth-run {run!r}: expected hex (hil.run draws one)") from None
+        if not 8 <= len(nonce) <= 32:
+            raise ConfigError(f"--auth-run: {len(nonce)} bytes; expected 8 to 32 (hex)")
+    else:
+        nonce = b""
+    name = channel.encode()
+    if len(name) > 255:
+        raise ConfigError(f"channel {channel[:40]!r}...: longer than 255 bytes")
+    return bytes([len(name)]) + name + nonce
+
+
+def new_run_nonce() -> str:
+    """A fresh run nonce (16 random bytes, hex): what ``hil.run`` passes as ``--auth-run``."""
+    return secrets.token_hex(16)
+
+
 def wall_clock_us() -> int:
     """Microseconds since the epoch: the freshness clock of node processes."""
     return time.time_ns() // 1000
@@ -157,11 +240,12 @@ class Authenticator:
 
     ``clock`` gives microseconds (freshness source and the receiver's floor, its value at
     construction); ``None`` counts from 0 (as a lockstep run's simulated clock at its start).
+    ``ctx``: the run's :func:`context` (every node of a run must share it).
     """
 
-    def __init__(self, key: Key, clock: Callable[[], int] | None = None) -> None:
+    def __init__(self, key: Key, clock: Callable[[], int] | None = None, ctx: bytes = b"") -> None:
         self.key_id = key.id
-        self._k = {fid: key.derive(fid) for fid in PROTECTED}
+        self._k = {fid: key.derive(fid, ctx) for fid in PROTECTED}
         self._clock = clock
         self._sent = dict.fromkeys(PROTECTED, -1)
         floor = clock() if clock is not None else 0
@@ -265,9 +349,10 @@ class SecureBus:
         return getattr(self.bus, name)
 
 
-def secure(bus, key: Key | None, clock: Callable[[], int] | None = None):
-    """``bus`` itself without a key, else a :class:`SecureBus` over it."""
-    return bus if key is None else SecureBus(bus, Authenticator(key, clock))
+def secure(bus, key: Key | None, clock: Callable[[], int] | None = None, ctx: bytes = b""):
+    """``bus`` itself without a key, else a :class:`SecureBus` over it, bound to ``ctx``
+    (:func:`context`)."""
+    return bus if key is None else SecureBus(bus, Authenticator(key, clock, ctx))
 
 
 # -- the secured DBC ------------------------------------------------------------------------------
@@ -306,7 +391,7 @@ def secured_dbc(plain: str | None = None) -> str:
                 " Authenticated mode (hil/bus/secoc.py): each protected message is the plain one "
                 "followed by freshness (u64, monotonic per sender and ID) and mac (the first 8 "
                 "bytes of HMAC-SHA256 over the ID, the plain bytes and the freshness, under the "
-                'key derived for the ID).";'
+                'key derived for the ID, the channel and the run).";'
             )
         out.append(line)
     if current is not None:

@@ -12,7 +12,7 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-from hil.bus.secoc import load_key, secure, wall_clock_us
+from hil.bus.secoc import context, load_key, secure, wall_clock_us
 from hil.bus.transport import INTERFACES
 from rtctl.config import PAPER_CUBES
 from rtctl.errors import ConfigError, RtctlError
@@ -44,20 +44,27 @@ def common_options(ap: argparse.ArgumentParser) -> None:
         help="authenticated frames (hil/bus/secoc.py) under the key in this file, or env:NAME "
         "(the environment variable NAME; 'env': RTCTL_CAN_KEY); never the key itself",
     )
+    ap.add_argument(
+        "--auth-run",
+        metavar="HEX",
+        help="the run's nonce, bound into every MAC with the channel (hil.run draws one per "
+        "run; nodes started by hand: the same for all three, or none)",
+    )
 
 
 def secure_bus(bus, args: argparse.Namespace):
     """The node's bus: ``bus`` itself, or with ``--auth-key`` a :class:`hil.bus.secoc.SecureBus`
-    over it, fresh by the wall clock."""
+    over it, fresh by the wall clock, bound to ``--channel`` and ``--auth-run``."""
     if not args.auth_key:
         return bus
 
     try:
         key = load_key(args.auth_key)
+        ctx = context(args.channel, args.auth_run)
     except BaseException:
         bus.shutdown()
         raise
-    return secure(bus, key, wall_clock_us)
+    return secure(bus, key, wall_clock_us, ctx)
 
 
 def auth_of(buses: dict) -> dict | None:

@@ -46,7 +46,7 @@ import can
 import numpy as np
 
 from hil.bus.faults import FaultConfig, FaultyBus
-from hil.bus.secoc import load_key, secure
+from hil.bus.secoc import context, load_key, secure
 from hil.bus.transport import make_bus
 from hil.human.runner import person, person_report
 from hil.nodes.cli import auth_of
@@ -132,14 +132,16 @@ def _build(cfg: RunConfig, gui: bool, device=None) -> Rig:
         def bus_time_us() -> int:  # the freshness clock of the authenticated mode: bus time
             return int(rig.cycles * 1_000_000 / cfg.rate_hz)
 
-        rig.robot = RobotNode(secure(rbus, key, bus_time_us), world, RobotConfig(cfg.rate_hz))
+        # bound to the bus (no nonce: a lockstep run is deterministic, its frames too)
+        ctx = context("virtual" if cfg.interface == "virtual" else ch) if key else b""
+        rig.robot = RobotNode(secure(rbus, key, bus_time_us, ctx), world, RobotConfig(cfg.rate_hz))
         if cfg.faults is not None:  # on the wire: under the authentication layer
             rig.fbus = FaultyBus(dbus, FaultConfig.parse(cfg.faults, seed=cfg.seed))
         driver_bus = rig.fbus if rig.fbus is not None else dbus
-        rig.driver = DriverNode(secure(driver_bus, key, bus_time_us), ctl)
+        rig.driver = DriverNode(secure(driver_bus, key, bus_time_us, ctx), ctl)
         rng = np.random.default_rng(cfg.seed)
         cubes = np.array(cfg.cubes)
-        obus = secure(obus, key, bus_time_us)
+        obus = secure(obus, key, bus_time_us, ctx)
         if cfg.human is not None:
             rig.operator, rig.recorder = person(cfg, obus, device, cubes, rng)
         else:

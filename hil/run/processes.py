@@ -17,6 +17,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from hil.bus.secoc import new_run_nonce
 from hil.bus.transport import make_bus
 from hil.nodes.cli import cubes_arg, merge_auth
 from hil.nodes.trial import Trial
@@ -91,7 +92,7 @@ def _node_args(cfg: RunConfig, channel: str, timeout_s: float) -> dict[str, list
     common = ["--interface", cfg.interface, "--channel", channel, "--rate", f"{cfg.rate_hz:g}"]
     common += ["--max-wall-s", f"{timeout_s:g}"]
     if cfg.auth_key:  # the key's source, never the key (command lines are public)
-        common += ["--auth-key", cfg.auth_key]
+        common += ["--auth-key", cfg.auth_key, "--auth-run", new_run_nonce()]
     if cfg.cubes != PAPER_CUBES:
         common += ["--cubes", cubes_arg(cfg.cubes)]
     robot = ["--rounds", str(cfg.rounds), "--max-trial-s", f"{cfg.max_trial_s:g}"]

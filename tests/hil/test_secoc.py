@@ -32,6 +32,16 @@ OTHER_KEY = S.Key(bytes(range(32)))
 _chan = itertools.count()
 
 
+def key_file(path, content):
+    """A key file as a user keeps one: the owner's only (mode 0600)."""
+    if isinstance(content, str):
+        path.write_text(content)
+    else:
+        path.write_bytes(content)
+    path.chmod(0o600)
+    return path
+
+
 def msg(fid, data, ext=False):
     return can.Message(arbitration_id=fid, data=data, is_fd=True, is_extended_id=ext)
 
@@ -110,8 +120,8 @@ def test_plain_frames_are_refused_except_an_estop_that_engages():
 # -- the key --------------------------------------------------------------------------------------
 def test_the_key_loads_from_a_file_or_the_environment_and_is_never_shown(tmp_path, monkeypatch):
     key = bytes(range(7, 39))
-    (tmp_path / "hex.key").write_text(key.hex() + "\n")
-    (tmp_path / "raw.key").write_bytes(key)
+    key_file(tmp_path / "hex.key", key.hex() + "\n")
+    key_file(tmp_path / "raw.key", key)
     monkeypatch.setenv("MY_KEY", key.hex())
     monkeypatch.setenv(S.KEY_ENV, key.hex())
     sources = [str(tmp_path / "hex.key"), str(tmp_path / "raw.key"), "env:MY_KEY", "env"]
@@ -137,7 +147,7 @@ def test_a_bad_key_is_one_error_naming_the_source_not_the_content(
     if not source.startswith("env:"):
         source = str(tmp_path / source)
         if content is not None:
-            (tmp_path / "short.key").write_text(content)
+            key_file(tmp_path / "short.key", content)
     with pytest.raises(ConfigError) as e:
         S.load_key(source)
     assert expected in str(e.value) and source in str(e.value)
@@ -281,6 +291,114 @@ def test_a_spoofed_scene_or_state_never_reaches_the_driver(channel):
     assert [s.trial for s in seen] == [0] and driver.q is not None  # the robot's own frames
 
 
+def test_a_frame_from_another_channel_or_run_fails_the_mac():
+    """The MAC binds the channel and the run's nonce: one key may serve two runs side by side
+    without either taking the other's frames (relayed by a keyless node)."""
+    run_a, run_b = S.new_run_nonce(), S.new_run_nonce()
+    assert run_a != run_b and len(bytes.fromhex(run_a)) == 16
+    plain = PLAIN[P.COMMAND]
+    sent = S.Authenticator(KEY, ctx=S.context("hil-1", run_a)).seal(P.COMMAND, plain)
+    for channel, run in (("hil-2", run_a), ("hil-1", run_b), ("hil-1", None)):
+        rx = S.Authenticator(KEY, ctx=S.context(channel, run))
+        assert rx.open(P.COMMAND, sent) == (None, "auth_mac")
+    assert S.Authenticator(KEY, ctx=S.context("hil-1", run_a)).open(P.COMMAND, sent) == (
+        plain,
+        None,
+    )
+
+
+def test_a_relay_between_two_runs_under_one_key_gets_nothing_through():
+    ch_a, ch_b = f"relay-a-{next(_chan)}", f"relay-b-{next(_chan)}"
+    a_tx = S.secure(
+        can.Bus(interface="virtual", channel=ch_a), KEY, None, S.context(ch_a, "00" * 8)
+    )
+    relay_in = can.Bus(interface="virtual", channel=ch_a)
+    relay_out = can.Bus(interface="virtual", channel=ch_b)
+    b_rx = S.secure(
+        can.Bus(interface="virtual", channel=ch_b), KEY, None, S.context(ch_b, "11" * 8)
+    )
+    try:
+        for c in range(5):
+            a_tx.send(P.frame(P.COMMAND, P.encode_command(np.zeros(7), c)))
+            relay_out.send(relay_in.recv(1.0))  # the keyless relay: bytes unchanged
+        assert b_rx.recv(0.0) is None and b_rx.counts["auth_mac"] == 5
+    finally:
+        for b in (a_tx, relay_in, relay_out, b_rx):
+            b.shutdown()
+
+
+def test_each_process_run_draws_its_own_nonce_and_every_node_gets_it(tmp_path):
+    from hil.run.config import RunConfig
+    from hil.run.processes import _node_args
+
+    cfg = RunConfig(mode="teleop", model=None, interface="local", auth_key="env")
+    runs = []
+    for _ in range(2):
+        args = _node_args(cfg, "ch", 10.0)
+        nonces = {a[a.index("--auth-run") + 1] for a in args.values()}
+        assert len(nonces) == 1
+        runs.append(nonces.pop())
+    assert runs[0] != runs[1]
+
+
+@pytest.mark.parametrize("bad", ["zz", "00" * 4, "00" * 40])
+def test_a_bad_run_nonce_is_refused(bad):
+    with pytest.raises(ConfigError, match="--auth-run"):
+        S.context("hil-1", bad)
+
+
+# -- the key's source: nothing but a small file of the user's own -------------------------------
+def test_a_device_or_a_fifo_is_refused_at_once_not_read_forever(tmp_path):
+    import threading
+
+    fifo = tmp_path / "key.fifo"
+    os.mkfifo(fifo)
+    errors = []
+
+    def load(source):
+        try:
+            S.load_key(source)
+        except ConfigError as e:
+            errors.append(str(e))
+
+    for source in ("/dev/zero", str(fifo)):
+        t = threading.Thread(target=load, args=(source,), daemon=True)
+        t.start()
+        t.join(5.0)
+        assert not t.is_alive(), f"{source}: still reading after 5 s"
+    assert len(errors) == 2 and all("not a regular file" in e for e in errors)
+
+
+def test_a_key_file_others_may_read_or_a_huge_one_is_refused(tmp_path):
+    path = key_file(tmp_path / "k", bytes(range(32)).hex())
+    for mode in (0o644, 0o640, 0o604, 0o660):
+        path.chmod(mode)
+        with pytest.raises(ConfigError, match=f"mode {mode:04o} lets others read or write"):
+            S.load_key(str(path))
+    path.chmod(0o400)
+    assert S.load_key(str(path)).id == S.Key(bytes(range(32))).id  # read-only by its owner
+    big = key_file(tmp_path / "big", b"0" * (S.MAX_KEY_FILE_BYTES + 1))
+    with pytest.raises(ConfigError, match="larger than"):
+        S.load_key(str(big))
+
+
+def test_a_key_file_of_another_user_is_refused(tmp_path, monkeypatch):
+    path = key_file(tmp_path / "k", bytes(range(32)).hex())
+    monkeypatch.setattr(os, "getuid", lambda: os.stat(path).st_uid + 1)
+    with pytest.raises(ConfigError, match="not by this user"):
+        S.load_key(str(path))
+
+
+def test_a_key_given_as_the_source_is_never_echoed():
+    key = bytes(range(32)).hex()
+    with pytest.raises(ConfigError) as e:
+        S.load_key(key)
+    assert key not in str(e.value) and key[:16] not in str(e.value)
+    assert "not shown" in str(e.value)
+    with pytest.raises(ConfigError, match="missing.key"):  # a path is shown, to fix a typo
+        S.load_key("./missing.key")
+
+
 # -- whole runs -----------------------------------------------------------------------------------
 def lockstep(auth, attack=False, faults=None):
     """A short teleop round, plain or authenticated; with ``attack``, a keyless second party
@@ -374,7 +492,7 @@ def test_the_key_never_reaches_a_report_or_a_log(tmp_path, monkeypatch):
     from hil.run.cli import main
 
     key = bytes(range(60, 92))
-    (tmp_path / "k").write_text(key.hex())
+    key_file(tmp_path / "k", key.hex())
     out, log = tmp_path / "r.json", tmp_path / "bus.log"
     argv = ["--mode", "teleop", "--max-trial-s", "1", "--auth-key", str(tmp_path / "k")]
     assert main(argv + ["--out", str(out), "--log", str(log)]) == 0
@@ -432,7 +550,7 @@ def test_an_attacker_on_the_local_bus_gets_nothing_through_to_authenticated_proc
     from hil.run.processes import run_processes
     from rtctl.config import PAPER_CUBES
 
-    (tmp_path / "k").write_text(bytes(range(2, 34)).hex())
+    key_file(tmp_path / "k", bytes(range(2, 34)).hex())
     channel = f"secoc-proc-{os.getpid()}"
     cfg = RunConfig(
         mode="teleop", model=None, interface="local", channel=channel,

@@ -20,6 +20,7 @@ import contextlib
 import logging
 import os
 import signal
+import socket
 import tempfile
 import threading
 import time
@@ -31,9 +32,12 @@ from typing import Any
 from datagen.shards import MakeShard, ShardedConfig, _shard_record, shard_name
 from rtctl import data as dataset
 from rtctl.errors import RtctlError
+from rtctl.generate_options import split_address
 
 #: Tries per shard before the run stops.
 ATTEMPTS = 3
+#: How long :func:`probe` waits for a cluster's address to take a TCP connection [s].
+PROBE_S = 2.0
 #: How often the driver collects finished shards and redraws the progress bar [s].
 POLL_S = 0.2
 
@@ -69,6 +73,40 @@ def import_ray(local: bool = False) -> ModuleType:
             f"--ray needs the scale extra (pip install 'rtctl[scale]'): {exc}"
         ) from None
     return ray
+
+
+def probe(address: str, timeout_s: float = PROBE_S) -> None:
+    """Refuse, in one line, a ``host:port`` where nothing takes a TCP connection within
+    ``timeout_s``: ``ray.init`` would wait for minutes there, warning every 5 s. A plain
+    connect, closed at once, to the address as given (``auto`` and ``local`` name none).
+
+    Raises:
+        RtctlError: not ``host:port`` (or a port outside 1..65535), a host that does not
+            resolve, a connection refused or not answered.
+    """
+    try:
+        hp = split_address(address)
+    except ValueError as exc:
+        raise RtctlError(f"--ray {address}: {exc}") from None
+    if hp is None:
+        return
+    start = "start one with `ray start --head`, or use --ray local"
+    try:
+        socket.create_connection(hp, timeout=timeout_s).close()
+    except socket.gaierror as exc:
+        raise RtctlError(f"--ray {address}: cannot resolve {hp[0]} ({exc.strerror})") from None
+    except ConnectionRefusedError:
+        raise RtctlError(
+            f"--ray {address}: nothing listens there (connection refused); {start}"
+        ) from None
+    except TimeoutError:
+        raise RtctlError(
+            f"--ray {address}: nothing answers there within {timeout_s:g} s; {start}"
+        ) from None
+    except OSError as exc:
+        raise RtctlError(
+            f"--ray {address}: cannot connect ({exc.strerror or exc}); {start}"
+        ) from None
 
 
 def _one_line(exc: BaseException) -> str:
@@ -154,7 +192,8 @@ class Connection:
         cpus: a ``"local"`` Ray's CPUs (default: this machine's).
 
     Raises:
-        RtctlError: on entry: ray is not installed, or no cluster at ``address``.
+        RtctlError: on entry: nothing listens at ``address`` (:func:`probe`, before ray is
+            imported), ray is not installed, or no cluster at ``address``.
     """
 
     def __init__(self, address: str, cpus: int | None = None) -> None:
@@ -164,9 +203,10 @@ class Connection:
         self._was_connected = True
 
     def __enter__(self) -> Connection:
+        probe(self.address)  # before ray: a wrong address is one line without it too
         ray = import_ray(local=self.address == "local")
         t0 = time.perf_counter()
-        self._was_connected = connect(ray, self.address, self.cpus)
+        self._was_connected = connect(ray, self.address, self.cpus, probed=True)
         self.connect_s = time.perf_counter() - t0
         self._ray = ray
         return self
@@ -273,17 +313,20 @@ class Connection:
                 ray.kill(counter)
 
 
-def connect(ray: ModuleType, address: str, cpus: int | None = None) -> bool:
+def connect(ray: ModuleType, address: str, cpus: int | None = None, probed: bool = False) -> bool:
     """Connect the driver to ``address`` (``"auto"``, ``"host:port"``) or, for ``"local"``,
     start a Ray of ``cpus`` CPUs on this machine bound to 127.0.0.1. No dashboard, no usage
     statistics, no worker output on the driver's terminal. Returns whether ray was already
-    connected (then it is left connected afterwards).
+    connected (then it is left connected afterwards). A ``host:port`` is first
+    :func:`probe` d (``probed``: the caller did).
 
     Raises:
         RtctlError: no cluster at ``address`` (one line).
     """
     if ray.is_initialized():
         return True
+    if not probed:
+        probe(address)
     kw: dict[str, Any] = {
         "include_dashboard": False,
         "log_to_driver": False,

@@ -46,6 +46,32 @@ def rate_hz(text: str) -> float:
     return r
 
 
+def split_address(text: str) -> tuple[str, int] | None:
+    """``(host, port)`` of a ``--ray`` cluster address (``HOST:PORT``, ``[IPv6]:PORT`` or
+    ``ray://HOST:PORT``); ``None`` for ``auto`` and ``local``, which name no address.
+
+    Raises:
+        ValueError: not ``HOST:PORT``, or a port outside 1..65535.
+    """
+    if text in ("auto", "local"):
+        return None
+    host, colon, port = text.removeprefix("ray://").rpartition(":")
+    host = host[1:-1] if host.startswith("[") and host.endswith("]") else host
+    digits = port.isascii() and port.isdigit()
+    if not colon or not host or not digits or not 1 <= int(port) <= 65535:
+        raise ValueError(f"expected auto, local or HOST:PORT (a port in 1..65535), got {text!r}")
+    return host, int(port)
+
+
+def ray_address(text: str) -> str:
+    """An argparse type: ``--ray``'s address (:func:`split_address`), as given."""
+    try:
+        split_address(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
 def add_options(g: argparse.ArgumentParser) -> None:
     """Add ``--source`` and the operator generator's options to ``rtctl generate``."""
     g.add_argument(
@@ -68,6 +94,7 @@ def add_options(g: argparse.ArgumentParser) -> None:
         "--ray",
         nargs="?",
         const="auto",
+        type=ray_address,
         metavar="auto|local|ADDRESS",
         help="one Ray task per shard (the scale extra): auto = the cluster `ray start` made "
         "(default), ADDRESS = its head's host:port, local = a Ray on this machine of --workers "

@@ -288,3 +288,68 @@ def test_the_generators_do_not_import_ray():
         "assert 'ray' not in sys.modules\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def _free_port() -> int:
+    """A loopback port nothing listens on (bound, then closed at once)."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _generate(tmp_path, ray: str) -> tuple[int, str, float]:
+    """``rtctl generate --ray RAY`` in a process of its own, bounded: status, stderr, wall [s]."""
+    import subprocess
+    import sys
+
+    argv = [sys.executable, "-m", "rtctl.cli", "generate", "--n", "2", "--quiet"]
+    argv += ["--out", str(tmp_path / "d"), "--ray", ray]
+    t0 = time.monotonic()
+    try:
+        p = subprocess.run(argv, capture_output=True, text=True, timeout=60)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"--ray {ray} still running after 60 s (it should be refused at once)")
+    return p.returncode, p.stderr, time.monotonic() - t0
+
+
+@pytest.mark.parametrize("port", ["99999", "0", "-1", "http", ""])
+def test_a_port_outside_1_to_65535_is_refused_when_parsed(tmp_path, port):
+    rc, err, _ = _generate(tmp_path, f"127.0.0.1:{port}")
+    last = err.strip().splitlines()[-1]  # argparse: usage and one error line
+    assert rc == 2 and "--ray: expected auto, local or HOST:PORT" in last, err
+    assert "a port in 1..65535" in last and "Traceback" not in err
+    assert not (tmp_path / "d").exists()
+
+
+def test_an_address_where_nothing_listens_is_one_line_and_at_once(tmp_path):
+    for ray in ("127.0.0.1:1", f"127.0.0.1:{_free_port()}"):
+        rc, err, wall = _generate(tmp_path, ray)
+        assert rc == 2 and err.count("\n") == 1, (rc, err)
+        says = f"rtctl: error: --ray {ray}: nothing listens there (connection refused); "
+        assert err == says + "start one with `ray start --head`, or use --ray local\n", err
+        assert wall < 30 and not (tmp_path / "d").exists()
+
+
+def test_the_probe_comes_before_ray_is_imported(tmp_path, monkeypatch, capsys):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
+    ray = f"127.0.0.1:{_free_port()}"
+    assert main(["generate", "--n", "2", "--out", str(tmp_path / "d"), "--ray", ray]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "nothing listens there (connection refused)" in err, err
+
+
+def test_the_probe_passes_where_something_listens():
+    import socket
+
+    from datagen import raypool
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        raypool.probe(f"127.0.0.1:{s.getsockname()[1]}")  # no error
+        raypool.probe("auto")  # nothing to probe: Ray finds the cluster itself
+        raypool.probe("local")

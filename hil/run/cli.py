@@ -13,11 +13,13 @@ from pathlib import Path
 from hil.bus.secoc import load_key
 from hil.bus.transport import choose_interface, socketcan_available, socketcan_help
 from hil.human.config import INPUTS, HumanConfig
+from hil.human.recorder import check_record_dir
 from hil.human.runner import run_command
 from hil.human.terminal import HOLD_S, REPEAT_HOLD_S
 from hil.run import lockstep
 from hil.run.config import RunConfig
 from hil.run.processes import default_channel, run_processes
+from rtctl.cli import FIGURE_SUFFIXES, check_output
 from rtctl.errors import ConfigError, RtctlError
 from rtctl.predictor import load_model
 
@@ -307,6 +309,29 @@ def model_path(args: argparse.Namespace) -> str | None:
     return str(path)
 
 
+def check_outputs(args: argparse.Namespace) -> None:
+    """Refuse, before anything is built, an output the run could not write at its end:
+    ``--out``, ``--figure`` (also an image format matplotlib cannot write), ``--log`` and the
+    ``--record`` directory (:func:`rtctl.cli.check_output`: a directory where a file is
+    expected or a file where a directory is, a place that takes no new files). Nothing is
+    created; the run makes the parents it needs.
+
+    Raises:
+        ConfigError: one line naming the path and the option.
+    """
+    for option, path in (("--out", args.out), ("--figure", args.figure), ("--log", args.log)):
+        if path is not None:
+            check_output(path, option)
+    if args.figure is not None and Path(args.figure).suffix.lower() not in FIGURE_SUFFIXES:
+        raise ConfigError(
+            f"{args.figure}: --figure cannot write {Path(args.figure).suffix!r} images; "
+            f"expected one of {', '.join(s for s in FIGURE_SUFFIXES if s)}"
+        )
+    if args.record is not None:
+        check_output(args.record, "--record", directory=True)
+        check_record_dir(args.record)
+
+
 def option_error(e: Exception) -> str:
     """A RunConfig error as the command line's: ``RunConfig.rate_hz=333.0; ...`` reads
     ``--rate 333.0; ...``."""
@@ -383,6 +408,7 @@ def _main(argv: list[str] | None) -> int:
         cfg = config(args, model, interface, channel)
     except ConfigError as e:
         raise ConfigError(option_error(e)) from None
+    check_outputs(args)
     progress = not (args.json or args.quiet) and cfg.human is None
     if args.processes:
         cfg = replace(cfg, channel=default_channel(cfg))

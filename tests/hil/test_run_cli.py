@@ -5,6 +5,7 @@ import gc
 import logging
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -48,6 +49,52 @@ def test_a_bad_option_is_one_line_before_anything_is_built(argv, says, capfd, ca
     monkeypatch.setattr(hil.run.lockstep, "run", _no_run)
     monkeypatch.setattr(hil.run.lockstep, "_build", _no_run)
     assert says in one_line_error(argv, capfd, caplog)
+
+
+def _no_simulation(monkeypatch) -> None:
+    """Every way ``main`` could start a run fails the test."""
+    monkeypatch.setattr(hil.run.lockstep, "run", _no_run)
+    monkeypatch.setattr(hil.run.lockstep, "_build", _no_run)
+    monkeypatch.setattr(hil.run.cli, "run_command", _no_run)
+    monkeypatch.setattr(hil.run.cli, "run_processes", _no_run)
+
+
+@pytest.mark.parametrize(
+    "argv, says",
+    [
+        (["--out", "/proc/x.json"], "/proc/x.json: /proc takes no new files"),
+        (["--out", "/proc/a/b/x.json"], "/proc/a/b/x.json: /proc takes no new files"),
+        (["--figure", "/proc/x.png"], "/proc/x.png: /proc takes no new files"),
+        (["--figure", "{tmp}/f.xyz"], "--figure cannot write '.xyz' images"),
+        (["--log", "/proc/x.asc"], "/proc/x.asc: /proc takes no new files"),
+        (["--out", "{tmp}"], "is a directory; --out expects a file"),
+        (["--out", "{tmp}/file/x.json"], "is a file, not a directory; --out expects a file"),
+        (["--operator", "human", "--record", "/proc/x"], "/proc/x: /proc takes no new files"),
+        (["--operator", "human", "--record", "{tmp}/file"], "--record expects a directory"),
+    ],
+)
+def test_an_output_that_cannot_be_written_is_one_line_before_the_run(
+    argv, says, tmp_path, capfd, caplog, monkeypatch
+):
+    (tmp_path / "file").write_text("not a directory")
+    argv = ["--mode", "teleop", *(a.replace("{tmp}", str(tmp_path)) for a in argv)]
+    _no_simulation(monkeypatch)
+    before = sorted(tmp_path.rglob("*"))
+    t0 = time.monotonic()
+    err = one_line_error(argv, capfd, caplog)
+    assert says.replace("{tmp}", str(tmp_path)) in err and time.monotonic() - t0 < 2
+    assert sorted(tmp_path.rglob("*")) == before  # nothing written, nothing created
+
+
+def test_outputs_that_can_be_written_pass_the_check(tmp_path, monkeypatch):
+    """The check creates nothing: the run makes the parents it needs."""
+    _no_simulation(monkeypatch)
+    new = tmp_path / "new" / "deeper"
+    argv = ["--mode", "teleop", "--out", str(new / "r.json"), "--figure", str(new / "f.png")]
+    argv += ["--log", str(new / "b.asc")]
+    with pytest.raises(AssertionError, match="before anything is built"):  # got to the run
+        hil.run.cli.main(argv)
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_socketcan_without_kernel_can_says_so_and_what_to_do(capfd, caplog, monkeypatch):

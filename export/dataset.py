@@ -27,6 +27,7 @@ from rtctl.data import TrajectorySet
 from rtctl.errors import ConfigError
 from rtctl.features import HISTORY, HORIZON, MIN_HISTORY
 from rtctl.progress import plural
+from rtctl.train_options import weights_ok
 
 
 @dataclass(frozen=True)
@@ -275,5 +276,7 @@ def check_mix(paths: list, weights: list[float] | None) -> None:
             f"--mix: {plural(len(weights), 'weight')} for {plural(len(paths), 'dataset')}; "
             "give one weight per --data, in the same order"
         )
-    if not all(np.isfinite(w) and w >= 0 for w in weights) or sum(weights) <= 0:
-        raise ConfigError(f"--mix {weights}: weights must be >= 0 and not all 0")
+    if not weights_ok([float(w) for w in weights]):
+        raise ConfigError(
+            f"--mix {weights}: weights must be finite, >= 0 and not all 0, with a finite sum"
+        )

@@ -11,15 +11,23 @@ import math
 SPLITS = ("test", "test_seen", "heldout", "val", "all")
 
 
+def weights_ok(got: list[float]) -> bool:
+    """Whether ``got`` can be normalised: each weight finite and >= 0, not all 0, and their sum
+    finite (``1e308,1e308`` sums to inf, and every share would come out 0)."""
+    return bool(got) and all(math.isfinite(w) and w >= 0 for w in got) and 0 < sum(got) < math.inf
+
+
 def weights(text: str) -> list[float]:
-    """An argparse type: comma-separated weights >= 0, not all 0 (``0.5,0.5``)."""
+    """An argparse type: comma-separated weights >= 0, not all 0, with a finite sum
+    (``0.5,0.5``; :func:`weights_ok`)."""
     try:
         got = [float(v) for v in text.split(",")]
     except ValueError:
         got = []
-    if not got or not all(math.isfinite(w) and w >= 0 for w in got) or sum(got) <= 0:
+    if not weights_ok(got):
         raise argparse.ArgumentTypeError(
-            f"expected comma-separated weights >= 0, not all 0, one per --data; got {text!r}"
+            "expected comma-separated finite weights >= 0, not all 0, with a finite sum, one "
+            f"per --data; got {text!r}"
         )
     return got
 

@@ -192,3 +192,21 @@ def test_cli_mix_and_its_refusals(sets, tmp_path, capsys):
         main([*argv[:5], "--mix", "0,0", "--out", str(tmp_path / "s"), *rest])
     assert refused.value.code == 2 and "weights >= 0, not all 0" in capsys.readouterr().err
     assert not (tmp_path / "s").exists()
+
+
+@pytest.mark.parametrize("mix", ["1e308,1e308", "1e308,1e308,1e308", "inf,1", "nan,1", "1,-1"])
+def test_cli_refuses_weights_whose_sum_is_not_finite_before_any_work(sets, tmp_path, mix, capsys):
+    argv = ["train", "--data", str(sets["mmc"]), "--data", str(sets["ops"]), "--mix", mix]
+    with pytest.raises(SystemExit) as refused:  # argparse: usage and one error line
+        main([*argv, "--out", str(tmp_path / "s"), "--epochs", "1", "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert refused.value.code == 2 and "Traceback" not in "\n".join(err)
+    assert "argument --mix: expected comma-separated finite weights >= 0" in err[-1], err
+    assert "with a finite sum" in err[-1] and repr(mix) in err[-1]
+    assert not (tmp_path / "s").exists()
+
+
+def test_train_refuses_weights_whose_sum_overflows_and_makes_no_run_directory(sets, tmp_path):
+    with pytest.raises(ConfigError, match=r"--mix \[1e\+308, 1e\+308\]: .*a finite sum"):
+        train([sets["mmc"], sets["ops"]], tmp_path / "s", CFG, progress=False, mix=[1e308, 1e308])
+    assert not (tmp_path / "s").exists()

@@ -50,6 +50,8 @@ from rtctl.errors import ConfigError
 
 # wire format: arbitration id, flags (extended, fd, brs, remote, error), length, then the data
 _HEAD = struct.Struct("<IBB")
+#: The most frames one receive reads from one sender's socket before it hands frames out.
+DRAIN_FRAMES = 64
 _EXT, _FD, _BRS, _RTR, _ERR = 1, 2, 4, 8, 16
 
 
@@ -222,11 +224,13 @@ class LocalBus(can.BusABC):
             self._in.append(conn)
 
     def _drain(self, ready: list) -> None:
+        """Read what the ready sockets hold, at most :data:`DRAIN_FRAMES` frames from each (a
+        sender that floods faster than this reads would keep a drain to its end going)."""
         for s in ready:
             if s is self._listener:
                 self._accept()
                 continue
-            while True:
+            for _ in range(DRAIN_FRAMES):
                 try:
                     raw = s.recv(4096)
                 except BlockingIOError:

@@ -78,6 +78,8 @@ AUTH_BYTES = FRESHNESS_BYTES + MAC_BYTES
 SECURED_LENGTHS = {fid: P.LENGTHS[fid] + AUTH_BYTES for fid in PROTECTED}
 #: Why a frame was refused by the authentication layer (the nodes' counter keys).
 REASONS = ("auth_missing", "auth_length", "auth_mac", "auth_freshness")
+#: The most refused frames a non-blocking :meth:`SecureBus.recv` reads before it returns.
+RECV_BUDGET = 64
 #: The environment variable ``--auth-key env`` reads.
 KEY_ENV = "RTCTL_CAN_KEY"
 MIN_KEY_BYTES = 16
@@ -330,8 +332,11 @@ class SecureBus:
         )
 
     def recv(self, timeout: float | None = None):
-        """The next frame that passes (``None`` when none did within ``timeout`` [s])."""
+        """The next frame that passes (``None`` when none did within ``timeout`` [s]; with
+        ``timeout`` 0, also after :data:`RECV_BUDGET` refused frames: a flood of bad frames
+        never holds a non-blocking receive)."""
         deadline = None if not timeout else time.monotonic() + timeout
+        refused = 0
         while True:
             msg = self.bus.recv(timeout=timeout)
             if msg is None:
@@ -339,8 +344,22 @@ class SecureBus:
             out = self._open(msg)
             if out is not None:
                 return out
+            refused += 1
             if deadline is not None:
                 timeout = max(0.0, deadline - time.monotonic())
+            if timeout == 0.0 and refused >= RECV_BUDGET:
+                return None
+
+    def take(self, limit: int):
+        """The frames that pass among the next ``limit`` on the bus at most, without waiting
+        (:func:`hil.bus.transport.receive`)."""
+        for _ in range(limit):
+            msg = self.bus.recv(timeout=0.0)
+            if msg is None:
+                return
+            out = self._open(msg)
+            if out is not None:
+                yield out
 
     def shutdown(self) -> None:
         self.bus.shutdown()

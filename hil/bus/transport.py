@@ -10,7 +10,7 @@ from __future__ import annotations
 import itertools
 import os
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +18,9 @@ from hil.bus.localbus import LocalBus
 from rtctl.errors import ConfigError
 
 _channels = itertools.count()
+#: The most frames a node reads off its bus in one cycle (:func:`receive`): a genuine cycle has
+#: a handful; a flood's excess waits for the next cycles instead of stalling this one.
+FRAMES_PER_CYCLE = 64
 
 VCAN_HELP = (
     "sudo ip link add dev vcan0 type vcan && sudo ip link set vcan0 mtu 72 "
@@ -114,3 +117,20 @@ def _open(n: int, make: Callable[[], Any]) -> list:
             b.shutdown()
         raise
     return buses
+
+
+def receive(bus, limit: int = FRAMES_PER_CYCLE) -> Iterator[Any]:
+    """The frames waiting on ``bus`` without waiting, at most ``limit`` of them read: a frame the
+    authentication layer refuses counts (:meth:`hil.bus.secoc.SecureBus.take`), so a flood of
+    bad frames costs a cycle at most ``limit`` reads, and what is left waits on the bus (the
+    genuine frames behind it grow old, and the robot's watchdog brakes the arm when they are
+    too old to answer)."""
+    take = getattr(bus, "take", None)
+    if take is not None:
+        yield from take(limit)
+        return
+    for _ in range(limit):
+        msg = bus.recv(timeout=0.0)
+        if msg is None:
+            return
+        yield msg

@@ -58,6 +58,7 @@ import numpy as np
 
 from hil.bus import protocol as P
 from hil.bus.faults import FaultyBus
+from hil.bus.transport import receive
 from hil.nodes.latency import LatencyHistogram, PhaseTimer
 from hil.nodes.scene import SceneFollower
 from rtctl.controller import Controller, Status, StepRecord
@@ -228,7 +229,9 @@ class DriverNode:
         return True
 
     def poll(self) -> None:
-        while (msg := self.bus.recv(timeout=0.0)) is not None:
+        """Take in the frames waiting, at most :data:`hil.bus.transport.FRAMES_PER_CYCLE` read
+        (a flood cannot stall a step)."""
+        for msg in receive(self.bus):
             self.handle(msg)
 
     def send(self, fid: int, data: bytes) -> None:

@@ -2,10 +2,11 @@
 
 Like a real arm it protects itself. Per control cycle (``rate_hz``, physics at 1 kHz):
 
-* every frame received since the last cycle is checked: an extended (29-bit) ID, wrong length,
-  failed CRC, unknown ID, a counter that does not answer a fresh state, or a joint velocity
-  beyond the Panda's limits (libfranka margins) -> the frame is rejected, counted by reason
-  (:attr:`RobotNode.counts`), and its error flag set in ``RobotStatus``;
+* every frame received since the last cycle (at most ``max_frames`` read per cycle: a flood's excess
+  waits, and the commands behind it grow stale until the watchdog brakes) is checked: an extended
+  (29-bit) ID, wrong length, failed CRC, unknown ID, a counter that does not answer a fresh state,
+  or a joint velocity beyond the Panda's limits (libfranka margins) -> the frame is rejected,
+  counted by reason (:attr:`RobotNode.counts`), and its error flag set in ``RobotStatus``;
 * a ``JointCommand``'s counter is that of the ``JointState`` it answers (``hil.bus.protocol``): it
   is taken only when that state was published since the last ``ENABLE``, at most
   ``watchdog_cycles`` cycles ago, and is newer than the last answer taken; else it is
@@ -54,6 +55,7 @@ import numpy as np
 
 from hil.bus import protocol as P
 from hil.bus.secoc import REASONS as AUTH_REASONS
+from hil.bus.transport import FRAMES_PER_CYCLE, receive
 from hil.nodes.latency import PhaseTimer
 from rtctl.limits import PANDA, JointCommandLimiter
 
@@ -68,11 +70,13 @@ REASONS = ("extended_id", "counter", "stale", "future", "limit", "estop_engaged"
 
 @dataclass(frozen=True)
 class RobotConfig:
-    """Robot-node settings: control rate [Hz], watchdog [cycles], physics step [s]."""
+    """Robot-node settings: control rate [Hz], watchdog [cycles], physics step [s], the most
+    frames read off the bus per cycle."""
 
     rate_hz: float = 250.0
     watchdog_cycles: int = 20
     physics_dt: float = 0.001
+    max_frames: int = FRAMES_PER_CYCLE
 
 
 class RobotNode:
@@ -264,9 +268,11 @@ class RobotNode:
         self.reflexes[P.REFLEX_NAMES[reflex]] += 1
 
     def poll(self) -> int:
-        """Handle every frame waiting on the bus; returns how many."""
+        """Handle the frames waiting on the bus, at most ``cfg.max_frames`` read
+        (:func:`hil.bus.transport.receive`: a flood cannot stall the cycle); returns how many
+        were handled."""
         n = 0
-        while (msg := self.bus.recv(timeout=0.0)) is not None:
+        for msg in receive(self.bus, self.cfg.max_frames):
             self.handle(msg)
             n += 1
         return n

@@ -186,7 +186,7 @@ def test_a_child_that_cannot_load_the_model_is_a_config_error(rt_onnx, tmp_path)
 def test_torn_or_forged_mailbox_slots_are_refused(rt_onnx, tmp_path):
     """A slot whose CRC does not match its data is never taken: a reply with the awaited
     ticket but changed bytes, a request with changed bytes or a changed header."""
-    from rtctl.offload import _Mailbox
+    from rtctl.offload_wire import _Mailbox
 
     box = _Mailbox(str(tmp_path / "box"), create=True)
     pos, inp, goals = np.ones((10, 3)), np.zeros((10, 4)), np.array(PAPER_CUBES)
@@ -200,7 +200,7 @@ def test_torn_or_forged_mailbox_slots_are_refused(rt_onnx, tmp_path):
     box.req_hdr[3] = 3  # a forged goal count
     assert box.get_request(0) is None
 
-    from rtctl.offload import pack_reply
+    from rtctl.offload_wire import pack_reply
 
     res = _result(rt_onnx)
     box.put_reply(5, pack_reply(res, len(PAPER_CUBES), 0.0))
@@ -230,7 +230,7 @@ def _result(model, method: str = "grid", predictor=None):
 
 @pytest.mark.parametrize("method", ["grid", "analytic"])
 def test_the_flat_reply_is_the_result_bit_for_bit(model, method):
-    from rtctl.offload import _pack, unpack
+    from rtctl.offload_wire import _pack, unpack
 
     res = _result(model, method)
     back = unpack(_pack(res).copy())
@@ -337,7 +337,7 @@ def test_the_replys_fast_part_is_what_the_loop_would_compute(model, method):
     the full result) equals the control thread's own, bit for bit and dtype for dtype; the
     full part still unpacks to the whole result."""
     from rtctl.fine import effect_values
-    from rtctl.offload import pack_reply, unpack_fast, unpack_reply
+    from rtctl.offload_wire import pack_reply, unpack_fast, unpack_reply
 
     res = _result(model, method)
     G, plane = len(PAPER_CUBES), 0.02
@@ -372,7 +372,7 @@ def _forge(data: bytes, kind: str) -> bytes:
     goal map) whose mode count is 10^6, a goal map whose probabilities are not the fast
     part's (``"mismatch"``), or a float cut off the end (``"layout"``). The mailbox
     recomputes the CRC."""
-    from rtctl.offload import _FAST
+    from rtctl.offload_wire import _FAST
 
     b = bytearray(data)
     n, g, gl, pc, cc, off = _FAST.unpack_from(b)
@@ -409,7 +409,7 @@ def test_crc_valid_replies_that_cannot_be_right_are_refused_and_backstopped(rt_o
     from collections import Counter
 
     from rtctl.controller import Status
-    from rtctl.offload import pack_reply
+    from rtctl.offload_wire import pack_reply
 
     STEPS = 900  # three predictions answered
     with Controller(_cfg(rt_onnx, "worker", belief="own")) as ctl:  # RT's map the output's
@@ -449,7 +449,7 @@ def test_check_reply_takes_genuine_replies_and_names_each_forgery(model, method)
     """:func:`rtctl.offload.check_reply`: a genuine reply (both kinds of graph, both goal
     maps) can be the reply to its request; each forgery of :func:`_forge` cannot, for its
     reason, and the detail names what it found; a reply over other goals is refused too."""
-    from rtctl.offload import REFUSALS, ReplySpec, check_reply, pack_reply
+    from rtctl.offload_wire import REFUSALS, ReplySpec, check_reply, pack_reply
     from rtctl.predictor import Predictor
 
     p = Predictor(model)

@@ -18,6 +18,7 @@ from hil.bus.faults import FaultConfig, FaultyBus
 from hil.bus.transport import make_bus
 from hil.nodes.cli import auth_report, common_options, guarded, secure_bus, write_report
 from hil.nodes.driver import DriverNode
+from hil.nodes.scene import DONE_QUIET_S
 from hil.run.pacing import gc_checkpoint, prepare_realtime
 from rtctl.config import ControllerConfig
 from rtctl.controller import Controller
@@ -91,33 +92,44 @@ def _serve(driver: DriverNode, fbus, args: argparse.Namespace) -> bool:
     """The process loop: a step per ``JointState``, trials from the ``Scene`` frames; returns
     whether the robot announced the end of the session."""
     bus, rate = driver.bus, args.rate
-    scene: list[P.SceneFrame] = []
+    scene: list[tuple[P.SceneFrame, int]] = []  # each with the states taken in before it
 
     def on_other(m: can.Message) -> None:
         if m.arbitration_id == P.SCENE:
             sc = P.decode_scene(bytes(m.data))
             if driver.take_scene(sc):
-                scene.append(sc)
+                scene.append((sc, driver.counters.rx_state))
 
     driver.on_other = on_other
     hb_every = P.every(P.HEARTBEAT["driver"], rate)
     trial, pending, seen = None, None, 0  # seen: JointStates received outside a trial
     hb_next = hb_every  # the in-trial heartbeat: every hb_every states taken in (rx_state)
     t0 = last_rx = time.monotonic()
+    # a DONE ends the session once the robot is quiet (DONE_QUIET_S): done_at, when it came;
+    # done, the states taken in before it (one more refutes it: the robot went on)
+    done_at, done = None, 0
     while True:
         msg = bus.recv(timeout=2.0 / rate)
         now = time.monotonic()
         if args.max_wall_s is not None and now - t0 > args.max_wall_s:
             return False
+        if done_at is not None and now - done_at > DONE_QUIET_S:
+            return True
         if msg is not None:
             last_rx = now
             driver.handle(msg)
         while scene:  # Scene frames, from handle() here or from the poll in cycle()
-            sc = scene.pop(0)
+            sc, states_before = scene.pop(0)
+            if done_at is not None and states_before > done:
+                done_at = None  # the robot went on after that DONE: not its own
+                driver.refuse("scene_done_refuted")
             if sc.phase == P.DONE:
-                return True
-            if sc.phase == P.RUNNING and sc.trial != trial:
+                done_at, done = (now if done_at is None else done_at), states_before
+            elif sc.phase == P.RUNNING and sc.trial != trial:
                 trial, pending = sc.trial, sc
+        if done_at is not None and driver.counters.rx_state > done:
+            done_at = None
+            driver.refuse("scene_done_refuted")
         if msg is None:
             if now - last_rx > args.idle_s:
                 return False

@@ -18,7 +18,7 @@ from hil.bus import protocol as P
 from hil.bus.transport import make_bus
 from hil.nodes.cli import auth_report, common_options, guarded, secure_bus, write_report
 from hil.nodes.operator import OperatorNode
-from hil.nodes.scene import SceneFollower
+from hil.nodes.scene import DONE_QUIET_S, SceneFollower
 from hil.person.operator import Operator, OperatorConfig
 from rtctl.kinematics import PandaKinematics
 
@@ -54,6 +54,7 @@ def serve(node: OperatorNode, args: argparse.Namespace) -> tuple[bool, int]:
     states, ticks = 0, 0
     napped = False
     t0 = last_rx = time.monotonic()
+    done_at = None  # a DONE ends the session once the robot is quiet (DONE_QUIET_S)
     while True:
         msg = bus.recv(timeout=0.0)
         if msg is None and not napped and node.active and pending is None:
@@ -68,6 +69,8 @@ def serve(node: OperatorNode, args: argparse.Namespace) -> tuple[bool, int]:
         now = time.monotonic()
         if args.max_wall_s is not None and now - t0 > args.max_wall_s:
             return False, states
+        if done_at is not None and now - done_at > DONE_QUIET_S:
+            return True, states
         if msg is None:
             if now - last_rx > args.idle_s:
                 return False, states
@@ -86,8 +89,8 @@ def serve(node: OperatorNode, args: argparse.Namespace) -> tuple[bool, int]:
                     node.refuse(why)
                     continue
                 if sc.phase == P.DONE:
-                    return True, states
-                if sc.phase == P.TRIAL_OVER and node.active:
+                    done_at = now if done_at is None else done_at
+                elif sc.phase == P.TRIAL_OVER and node.active:
                     node.end_trial()
                 elif sc.phase == P.RUNNING and sc.trial != trial:
                     trial, pending = sc.trial, sc
@@ -95,6 +98,9 @@ def serve(node: OperatorNode, args: argparse.Namespace) -> tuple[bool, int]:
             elif fid == P.STATE:
                 q = P.decode_state(data).q
                 states += 1
+                if done_at is not None:  # the robot goes on: that DONE was not its own
+                    done_at = None
+                    node.refuse("scene_done_refuted")
                 if pending is not None:
                     node.begin_trial(pending.round, pending.cubes(), kin.ee_pose(q).position)
                     pending, ticks = None, 0

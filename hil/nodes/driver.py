@@ -154,6 +154,10 @@ class DriverNode:
         """Forget the last state (the robot homes between trials: its next one may jump)."""
         self.q, self._state_counter = None, None
 
+    def refuse(self, why: str) -> None:
+        """Count a frame refused under ``why`` (the process loop's own refusals)."""
+        self._reject(why)
+
     def _reject(self, why: str) -> None:
         self.counters.rejected += 1
         self.counters.by_reason[why] = self.counters.by_reason.get(why, 0) + 1

@@ -27,6 +27,11 @@ from hil.bus import protocol as P
 #: state SLACK: the robot also sends a Scene at every trial's start and end).
 SCENE_SLACK = 3
 PHASES = (P.RUNNING, P.TRIAL_OVER, P.DONE)
+#: How long the robot must stay silent after a ``Scene(DONE)`` before a node process ends its
+#: session [s]: the robot's own DONE is the last thing it sends, so a ``JointState`` after it
+#: refutes it (a spoofed DONE in plain mode; counted as ``scene_done_refuted``, the session goes
+#: on).
+DONE_QUIET_S = 0.2
 
 
 class SceneFollower:

@@ -194,3 +194,38 @@ def test_the_driver_process_survives_a_scene_for_a_fifth_cube(bus_pair, tmp_path
 def test_a_follower_refuses_more_cubes_than_a_scene_frame_names():
     with pytest.raises(ValueError, match="1 to 8"):
         SceneFollower(9, RATE)
+
+
+# -- a Scene(DONE) the robot did not send ---------------------------------------------------------
+def test_a_done_the_robot_refutes_by_going_on_does_not_end_the_operator(bus_pair):
+    obus, robot = bus_pair
+    robot.send(frame(P.SCENE, scene(0, counter=0)))
+    robot.send(frame(P.STATE, state(0)))
+    robot.send(frame(P.SCENE, scene(0, P.DONE, counter=1)))  # spoofed: the robot goes on
+    robot.send(frame(P.STATE, state(1)))
+    done, states, node = serve_operator(obus)
+    assert not done and node.counts == {"scene_done_refuted": 1} and states == 2
+
+
+def test_the_robots_own_done_ends_the_operator_and_the_driver(bus_pair):
+    from hil.driver import _parser, _serve
+
+    obus, robot = bus_pair
+    robot.send(frame(P.SCENE, scene(0, counter=0)))
+    robot.send(frame(P.STATE, state(0)))
+    robot.send(frame(P.SCENE, scene(0, P.DONE, counter=1)))  # and then silence
+    done, _, node = serve_operator(obus)
+    assert done and node.counts == {}
+    dbus = can.Bus(interface="virtual", channel=robot.channel_info.rsplit(" ", 1)[1])
+    try:
+        driver = DriverNode(dbus, Controller(ControllerConfig(mode="teleop")), n_cubes=4)
+        args = _parser().parse_args(["--mode", "teleop", "--idle-s", "2", "--max-wall-s", "5"])
+        robot.send(frame(P.SCENE, scene(0, counter=0)))
+        robot.send(frame(P.STATE, state(0)))
+        robot.send(frame(P.SCENE, scene(0, P.DONE, counter=1)))
+        robot.send(frame(P.STATE, state(1)))  # a DONE refuted...
+        robot.send(frame(P.SCENE, scene(0, P.DONE, counter=2)))  # ... then the robot's own
+        assert _serve(driver, None, args) is True
+        assert driver.counters.by_reason == {"scene_done_refuted": 1}
+    finally:
+        dbus.shutdown()

@@ -19,7 +19,8 @@ cubes, resting at z = 0.03 m). The benchmark's built-in scenes (:func:`builtin`)
 
 A scene file (``--scenes FILE.json``) is ``{"scenes": [{"name": str, "cubes": [[x, y, z],
 ...]}]}``; :func:`load_scenes` validates it (:func:`check_scene`) and every problem is one line
-naming the file, the scene, the cube and what was expected.
+naming the file, the scene (its index and name), the cube and what was expected; a cube beyond
+the arm's reach (:data:`REACH_M`) is refused, not run as 0 % success.
 
 The scene families (:func:`family_cubes`, the dataset's ``scene_family`` codes) draw a table of
 the same five kinds from a ``numpy.random.Generator``, spread around the benchmark's (every
@@ -64,6 +65,13 @@ Z = 0.03
 CUBE_EDGE = 0.06
 #: A cube resting on the table has its centre at this height range [m] (0.03 for a 6 cm cube).
 ON_TABLE_Z = (0.02, 0.05)
+#: The arm's reach [m]: a cube's centre at most this far from the base, horizontally. The
+#: Panda's datasheet reach (855 mm); with the hand within 10 degrees of pointing down (as the
+#: assistance holds it) the grasp point reaches 0.84 m at table height (its kinematics,
+#: :class:`rtctl.kinematics.PandaKinematics`, optimised over the joint limits), and the grasp
+#: fires within 7 cm of a cube (:func:`hil.nodes.trial.grasp_trigger`). The tables drawn here
+#: reach out to 0.81 m (the wide family); a farther cube is never grasped, whatever the method.
+REACH_M = 0.855
 #: Cubes per scene: at least two (a belief has something to tell apart), at most what the HIL's
 #: Scene frame carries.
 MIN_CUBES, MAX_CUBES = 2, 8
@@ -132,7 +140,8 @@ def check_scene(name: str, cubes: Sequence) -> tuple[tuple[float, float, float],
     """The cubes of scene ``name`` as a tuple of (x, y, z) [m], or :class:`ConfigError` with
     one line naming the scene, the cube and the problem: not (x, y, z) numbers, outside the
     workspace (:class:`rtctl.config.Workspace`), not resting on the table (z in
-    :data:`ON_TABLE_Z`), overlapping another cube (closer than :data:`CUBE_EDGE` in x and y),
+    :data:`ON_TABLE_Z`), beyond the arm's reach (farther than :data:`REACH_M` from the base,
+    horizontally), overlapping another cube (closer than :data:`CUBE_EDGE` in x and y),
     fewer than 2 or more than 8 cubes."""
     if not isinstance(cubes, list | tuple):
         raise ConfigError(f"scene {name!r}: 'cubes' is {type(cubes).__name__}; expected a list")
@@ -160,6 +169,11 @@ def check_scene(name: str, cubes: Sequence) -> tuple[tuple[float, float, float],
             raise ConfigError(
                 f"scene {name!r} cube {i} ({x}, {y}, {z}): not on the table; expected its "
                 f"centre at z {ON_TABLE_Z[0]}..{ON_TABLE_Z[1]} m (0.03 for a 6 cm cube)"
+            )
+        if np.hypot(x, y) > REACH_M:
+            raise ConfigError(
+                f"scene {name!r} cube {i} ({x}, {y}, {z}): {np.hypot(x, y):.3f} m from the "
+                f"base; expected at most {REACH_M} m (the arm's reach, horizontally)"
             )
         for j, (a, b, _) in enumerate(out):
             if abs(x - a) < CUBE_EDGE and abs(y - b) < CUBE_EDGE:
@@ -196,7 +210,7 @@ def load_scenes(path: str | Path) -> list[Scene]:
         try:
             cubes = check_scene(name, item.get("cubes"))
         except ConfigError as e:
-            raise ConfigError(f"{p}: {e}") from None
+            raise ConfigError(f"{p}: scenes[{k}]: {e}") from None
         scenes.append(Scene(name, cubes))
     return scenes
 

@@ -76,6 +76,43 @@ def test_the_command_refuses_a_bad_scene_file_with_one_line(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
+#: A cube inside the workspace box (x <= 0.85, |y| <= 0.5) but 0.97 m from the base.
+BEYOND_REACH = [0.84, 0.485, 0.03]
+
+
+def test_a_cube_beyond_the_arms_reach_is_one_line_naming_file_scene_cube_and_limit(tmp_path):
+    doc = {"scenes": [{"name": "ok", "cubes": [[0.5, 0, 0.03], [0.4, 0.2, 0.03]]}]}
+    doc["scenes"].append({"name": "far", "cubes": [[0.5, 0, 0.03], BEYOND_REACH]})
+    path = _write(tmp_path, doc)
+    with pytest.raises(ConfigError) as e:
+        scenes.load_scenes(path)
+    msg = str(e.value)
+    assert msg.startswith(f"{path}: scenes[1]: scene 'far' cube 1 (0.84, 0.485, 0.03): ") and (
+        "0.970 m from the base; expected at most 0.855 m (the arm's reach" in msg
+    ), msg
+    assert "\n" not in msg
+
+
+def test_the_command_refuses_a_scene_beyond_reach_before_any_run(tmp_path, capsys):
+    path = _write(tmp_path, {"scenes": [{"name": "far", "cubes": [[0.5, 0, 0.03], BEYOND_REACH]}]})
+    assert cli.main(["--scenes", path, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "scene 'far' cube 1" in err and "the arm's reach" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_every_built_in_and_drawn_table_is_within_reach():
+    tables = [s.cubes for s in scenes.builtin().values() if not s.random]
+    tables += [scenes.random_cubes(seed) for seed in range(50)]
+    for family in scenes.FAMILIES:
+        rng = np.random.default_rng([3, len(family)])
+        tables += [scenes.family_cubes(family, rng).tolist() for _ in range(50)]
+    for t in tables:
+        scenes.check_scene("t", t)  # raises beyond reach
+    far = max(math.hypot(x, y) for t in tables for x, y, _ in t)
+    assert 0.75 < far <= scenes.REACH_M  # the wide family reaches out to 0.81 m
+
+
 def test_unknown_styles_methods_and_empty_cells_are_refused():
     with pytest.raises(ConfigError, match="--methods"):
         bench.parse_list("rt,psychic", bench.METHODS, "--methods")

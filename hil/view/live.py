@@ -269,7 +269,8 @@ class LiveView:
     def stats(self, timeout: float = 2.0) -> dict[str, Any]:
         """Counters: here (offers, snapshots taken and dropped, key events) and, while it
         runs, the view process's (``/stats.json``: frames built, sent and skipped, readers,
-        key events, refused requests). Not for the control thread (an HTTP request)."""
+        key events, refused requests, connections whose client went away or timed out). Not
+        for the control thread (an HTTP request)."""
         out: dict[str, Any] = {
             "offers": self.offers,
             "taken": self.taken,

@@ -11,7 +11,8 @@ path               method  what
                            JSON`` (:mod:`hil.view.frames`); a slow reader gets the latest
                            frame when it is ready again, the ones in between are dropped
 ``/state.json``    GET     the latest frame (204 before the first)
-``/stats.json``    GET     the counters: frames built, sent, skipped; readers; key events
+``/stats.json``    GET     the counters: frames built, sent, skipped; readers; key events;
+                           refusals; connections whose client went or timed out
 ``/key``           POST    ``{"key": KeyboardEvent.key, "down": bool}`` as
                            ``application/json``: the key's down/up goes to ``on_key``
 =================  ======  ===============================================================
@@ -21,11 +22,17 @@ Only the page's own origin is served: a request whose ``Host`` is not the view's
 that is not JSON (415; a cross-site form cannot send JSON without the browser asking first),
 too long (413), or not a short key name and a boolean (400). The page loads nothing from
 elsewhere (``Content-Security-Policy: default-src 'self'``).
+
+A client that goes away (a reset, a broken pipe: a closed tab, a dropped stream, half a request
+and gone) or stalls (nothing sent or taken for :attr:`ViewHandler.timeout`: an idle keep-alive,
+a slowloris) ends its connection, counted (``gone``, ``timed_out`` in ``/stats.json``), never
+printed on the person's terminal; any other failure on a connection is one line on stderr.
 """
 
 from __future__ import annotations
 
 import json
+import sys
 import threading
 from collections.abc import Callable
 from http import HTTPStatus
@@ -43,6 +50,8 @@ ASSETS = {
 MAX_KEY_BODY = 256  # [bytes]
 MAX_KEY_NAME = 24  # characters ("ArrowRight" is 10)
 KEEPALIVE_S = 2.0
+#: What a connection raises when its client has gone: an ordinary end of it, counted.
+CLIENT_GONE = (BrokenPipeError, ConnectionResetError, ConnectionAbortedError)
 
 
 class FrameHub:
@@ -150,6 +159,32 @@ class ViewHTTPServer(ThreadingHTTPServer):
         self.refused = 0  # requests answered with a 4xx (and snapshots it could not read)
         self.key_events = 0
         self.built = 0  # frames published (by whoever feeds the hub)
+        self.gone = 0  # connections whose client went away (reset, broken pipe)
+        self.timed_out = 0  # connections closed after ViewHandler.timeout of silence
+        self._ends = threading.Lock()
+
+    def count_end(self, exc: BaseException) -> bool:
+        """Count a connection that ``exc`` ended because its client went away or stalled;
+        whether it was one of those (else it is a failure to report)."""
+        name = "gone" if isinstance(exc, CLIENT_GONE) else None
+        name = "timed_out" if isinstance(exc, TimeoutError) else name
+        if name is None:
+            return False
+        with self._ends:
+            setattr(self, name, getattr(self, name) + 1)
+        return True
+
+    def handle_error(self, request: Any, client_address: Any) -> None:
+        """A connection's exception that reached the server: a client gone or stalled is
+        counted, anything else is one line on stderr (not socketserver's traceback)."""
+        exc = sys.exc_info()[1]
+        if exc is None or self.count_end(exc):
+            return
+        where = ":".join(str(v) for v in tuple(client_address)[:2])
+        text = (str(exc).strip().splitlines() or [""])[0]
+        sys.stderr.write(
+            f"hil.view: a connection from {where} failed: {type(exc).__name__}: {text}\n"
+        )
 
     def stats(self) -> dict[str, int]:
         """The counters ``/stats.json`` serves."""
@@ -161,6 +196,8 @@ class ViewHTTPServer(ThreadingHTTPServer):
             "readers": h.readers,
             "key_events": self.key_events,
             "refused": self.refused,
+            "gone": self.gone,
+            "timed_out": self.timed_out,
         }
 
 
@@ -176,6 +213,19 @@ class ViewHandler(BaseHTTPRequestHandler):
 
     def log_message(self, format: str, *args: Any) -> None:  # noqa: A002 (the base's name)
         pass  # quiet: the run's own output stays readable; refusals are counted
+
+    def log_error(self, format: str, *args: Any) -> None:  # noqa: A002 (the base's name)
+        # the base logs a request it timed out (``"Request timed out: %r"``, the TimeoutError)
+        # and goes on to close the connection: counted; the rest is quiet like log_message
+        if args and isinstance(args[0], TimeoutError):
+            self.server.count_end(args[0])
+
+    def handle_one_request(self) -> None:
+        try:
+            super().handle_one_request()
+        except CLIENT_GONE as e:  # reading the request or writing the answer
+            self.server.count_end(e)
+            self.close_connection = True
 
     def _refuse(self, status: HTTPStatus, why: str) -> None:
         self.server.refused += 1
@@ -288,7 +338,7 @@ class ViewHandler(BaseHTTPRequestHandler):
                     self.wfile.write(b"id: %d\ndata: %s\n\n" % (last, data))
                     hub.count_sent()
                 self.wfile.flush()
-        except (BrokenPipeError, ConnectionResetError, TimeoutError):
-            pass  # the reader went away
+        except (*CLIENT_GONE, TimeoutError) as e:
+            self.server.count_end(e)  # the reader went away, or stopped reading
         finally:
             hub.detach()

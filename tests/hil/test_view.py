@@ -9,6 +9,7 @@ import json
 import os
 import signal
 import socket
+import struct
 import threading
 import time
 import types
@@ -217,6 +218,67 @@ def test_the_stream_sends_the_latest_frame_and_skips_the_rest(server):
         hub.publish(b'{"seq":%d}' % i)
     assert hub.wait(1, 1.0) == (4, b'{"seq":4}') and hub.skipped == 2
     assert hub.wait(4, 0.05) is None  # nothing newer
+
+
+def _abort(sock: socket.socket) -> None:
+    """Close ``sock`` with a reset (RST), as a client that goes away does."""
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+    sock.close()
+
+
+def test_clients_that_go_away_or_stall_are_counted_and_never_printed(server, capfd, monkeypatch):
+    """Half a request then a reset, a stream dropped mid-way, a client too slow to finish its
+    request: each ends its connection quietly and is counted (a slowloris printed 37
+    tracebacks in 20 s on the person's terminal)."""
+    import hil.view.server as srv_mod
+
+    monkeypatch.setattr(srv_mod.ViewHandler, "timeout", 0.3)  # the slow client's wait [s]
+    monkeypatch.setattr(srv_mod, "KEEPALIVE_S", 0.05)  # the stream writes again at once
+    port = server.server_address[1]
+    for _ in range(3):  # half a request, then gone
+        s = socket.create_connection(("127.0.0.1", port), timeout=5)
+        s.sendall(b"GET / HT")
+        time.sleep(0.05)
+        _abort(s)
+    s = socket.create_connection(("127.0.0.1", port), timeout=5)  # a stream, then gone
+    s.sendall(f"GET /events HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n\r\n".encode())
+    got = b""
+    while b"retry: 1000" not in got and (part := s.recv(4096)):
+        got += part
+    assert b"retry: 1000" in got and server.hub.readers == 1
+    _abort(s)
+    slow = socket.create_connection(("127.0.0.1", port), timeout=5)  # never finishes
+    slow.sendall(f"GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n".encode())
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and not (
+        server.stats()["gone"] >= 4 and server.stats()["timed_out"] >= 1
+    ):
+        time.sleep(0.02)
+    assert slow.recv(1) == b""  # the server closed it
+    slow.close()
+    st = server.stats()
+    assert st["gone"] == 4 and st["timed_out"] == 1 and st["readers"] == 0, st
+    assert request(server, "GET", "/")[0] == 200  # still serving
+    out, err = capfd.readouterr()
+    assert err == "" and out == "", err
+
+
+def test_any_other_failure_on_a_connection_is_one_line(server, capfd, monkeypatch):
+    import hil.view.server as srv_mod
+
+    def broken(self):
+        raise RuntimeError("a bug in the handler")
+
+    monkeypatch.setattr(srv_mod.ViewHandler, "do_GET", broken)
+    with pytest.raises((http.client.HTTPException, OSError)):
+        request(server, "GET", "/")
+    deadline = time.monotonic() + 5
+    while time.monotonic() < deadline and "a bug" not in (err := capfd.readouterr().err):
+        time.sleep(0.02)
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert err.startswith("hil.view: a connection from 127.0.0.1:") and err.endswith(
+        ": RuntimeError: a bug in the handler\n"
+    ), err
 
 
 def test_the_last_reader_leaving_releases_held_keys():

@@ -20,6 +20,7 @@ pytest.importorskip("pybullet")
 
 from hil.bus import protocol as P  # noqa: E402
 from hil.bus import secoc as S  # noqa: E402
+from hil.bus.transport import FRAMES_PER_CYCLE  # noqa: E402
 from hil.nodes.driver import DriverNode  # noqa: E402
 from hil.nodes.robot import RobotConfig, RobotNode  # noqa: E402
 from hil.world.panda import PandaWorld  # noqa: E402
@@ -238,19 +239,26 @@ def test_replays_of_recorded_genuine_frames_of_any_age_fail(secured_robot, chann
     robot, drv, spy = secured_robot
     tap = channel()  # records the genuine frames off the wire, as an attacker would
     enable(robot, drv)
-    wire = []
-    for k in range(300):
+    wire: list[bytes] = []
+    backlog: list[bytes] = []
+    replayed = 0
+    per_cycle = FRAMES_PER_CYCLE - 8  # within what the robot reads in a cycle (a flood waits)
+    for k in range(340):
         genuine(robot, drv, slow(k))
         while (m := tap.recv(0.0)) is not None:
             if m.arbitration_id == P.COMMAND and bytes(m.data) not in wire:  # not a replay
                 wire.append(bytes(m.data))
         if k >= 280:  # replay every recorded frame 1..280 old (the plain robot took 129-255)
-            for old in wire[:-1]:
+            if not backlog:
+                backlog = wire[-281:-1]
+            chunk, backlog = backlog[:per_cycle], backlog[per_cycle:]
+            for old in chunk:
                 spy.send(msg(P.COMMAND, old))
+            replayed += len(chunk)
         robot.cycle()
-    replayed = sum(range(280, 300))
+    assert replayed >= 280
     assert robot.counts["auth_freshness"] == replayed
-    assert robot.accepted == 300 and robot.mode == P.ENABLED  # never locked out
+    assert robot.accepted == 340 and robot.mode == P.ENABLED  # never locked out
 
 
 def test_a_third_node_cannot_clear_an_estop_but_its_source_can(secured_robot):

@@ -19,7 +19,7 @@ from rtctl.config import MODES, PAPER_CUBES, ControllerConfig
 from rtctl.errors import ConfigError
 
 #: ``RunConfig.belief`` values: the mode's own belief, or a benchmark bound.
-BELIEFS = ("own", "oracle", "uniform")
+BELIEFS = ("own", "oracle", "uniform", "cv", "nomodel")
 #: ControllerConfig fields a RunConfig sets itself (``controller`` may not override them).
 _OWN = {"rate_hz": "rate_hz", "mode": "mode", "model": "model", "goals": "cubes"}
 
@@ -74,7 +74,11 @@ class RunConfig:
         belief: ``"own"`` (the mode's belief), or a benchmark bound that replaces the goal
             probabilities the mode's law sees (lockstep only): ``"oracle"`` (the cube the
             operator is reaching for, certain; :class:`rtctl.bounds.OracleBelief`) or
-            ``"uniform"`` (every cube equally likely; :class:`rtctl.bounds.UniformBelief`).
+            ``"uniform"`` (every cube equally likely; :class:`rtctl.bounds.UniformBelief`);
+            in mode ``"rt"`` the no-model bounds ``"cv"`` (the mode's belief, its learned
+            trajectory replaced by constant velocity: :class:`rtctl.bounds.ConstantVelocityPath`)
+            and ``"nomodel"`` (no ONNX loaded: the motion-only filter and a constant-velocity
+            path).
         auth_key: authenticated frames (:mod:`hil.bus.secoc`) under the key of this source: a
             file, or ``"env:NAME"`` (``"env"``: ``RTCTL_CAN_KEY``); the source, never the
             key, so a config can be printed and recorded. ``None``: the plain protocol.
@@ -151,6 +155,8 @@ class RunConfig:
             raise _fail("belief", self.belief, f"one of {', '.join(BELIEFS)}")
         if self.belief != "own" and self.mode == "teleop":
             raise _fail("belief", self.belief, "'own' in mode 'teleop' (it has no belief)")
+        if self.belief in ("cv", "nomodel") and self.mode != "rt":
+            raise _fail("belief", self.belief, "a no-model bound of mode 'rt' (RT's trajectory)")
         self._check_operator()
         self._check_human()
         self._check_faults()

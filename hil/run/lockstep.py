@@ -63,7 +63,8 @@ from hil.run.pacing import Pacer, prepare_realtime, release_realtime
 from hil.run.report import RunReport, realtime_report
 from hil.world.panda import PandaWorld, WorldConfig
 from rtctl.belief import make_belief
-from rtctl.bounds import OracleBelief, UniformBelief
+from rtctl.belief_filter import FilterBelief
+from rtctl.bounds import CV_STEPS, ConstantVelocityPath, OracleBelief, UniformBelief
 from rtctl.controller import Controller
 from rtctl.errors import ConfigError
 from rtctl.limits import Q_READY
@@ -163,11 +164,25 @@ def _build(cfg: RunConfig, gui: bool, device=None) -> Rig:
 def _bound_belief(cfg: RunConfig, rig: Rig):
     """The benchmark bound ``cfg.belief`` asks for, wrapping the mode's own belief (None:
     the controller builds its own). The oracle reads the operator's current goal every step,
-    so it knows a change of mind the moment the operator makes it."""
+    so it knows a change of mind the moment the operator makes it. ``"cv"`` and ``"nomodel"``
+    (mode ``"rt"``) are the no-model bounds: the law's trajectory from physics
+    (:class:`rtctl.bounds.ConstantVelocityPath`), over the mode's belief or over the
+    motion-only filter (no model loaded)."""
     if cfg.belief == "own":
         return None
     ccfg = cfg.controller_config()
-    inner = make_belief(ccfg, np.asarray(ccfg.goals, dtype=float).reshape(-1, 3))
+    goals = np.asarray(ccfg.goals, dtype=float).reshape(-1, 3)
+    plane = ccfg.goal.plane_height
+    if cfg.belief == "nomodel":  # no ONNX at all: the motion-only filter, a physics path
+        motion = FilterBelief(ccfg.belief_filter, goals, None)
+        return ConstantVelocityPath(motion, ccfg.predict_every, plane)
+    inner = make_belief(ccfg, goals)
+    if cfg.belief == "cv":  # the mode's belief; its learned trajectory replaced by physics
+        rt = getattr(inner, "inner", inner)  # the filter's RT belief, or RT's own
+        model = getattr(rt, "predictor", None)
+        return ConstantVelocityPath(
+            inner, ccfg.predict_every, plane, model.decode_steps if model else CV_STEPS
+        )
     if cfg.belief == "uniform":
         return UniformBelief(inner)
 

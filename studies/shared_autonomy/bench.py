@@ -10,6 +10,10 @@ A **method** is a law and a belief (:data:`METHODS`):
 * ``rt-paper``: the paper's configuration, the authors' arithmetic: their grid goal map
   (:data:`rtctl.goals.AUTHORS_GRID`: corner lattice, scaled units, both Gaussian bugs) and
   their unclipped goal weight (``AssistConfig(w_g_max=None)``);
+* the **no-model bounds** of RT: ``rt-cv`` (the shipped law and belief, the learned
+  most-likely trajectory replaced by a constant-velocity extrapolation of the history:
+  :class:`rtctl.bounds.ConstantVelocityPath`) and ``rt-nomodel`` (no ONNX at all: the
+  motion-only filter and a constant-velocity path); ``rt`` minus them is what the model adds;
 * the **bounds** of each law: ``rt-oracle`` / ``maxent-oracle`` (the law fed the cube the
   operator is reaching for, certain: :class:`rtctl.bounds.OracleBelief`) and ``rt-uniform`` /
   ``maxent-uniform`` (every cube equally likely: :class:`rtctl.bounds.UniformBelief`); the RT
@@ -60,6 +64,8 @@ METHODS = (
     "rt-filter",
     "rt-uniform",
     "rt-oracle",
+    "rt-cv",
+    "rt-nomodel",
 )
 #: The operator styles of a default run: every style but ``single_axis`` (close to
 #: ``six_button``'s greedy half) and ``hesitant`` (the slowest, 1.7x six_button's trial time),
@@ -73,6 +79,9 @@ DEFAULT_METHODS = tuple(m for m in METHODS if m not in ON_REQUEST)
 #: The law each method runs, whose oracle its captured share is measured against.
 LAW = {m: ("teleop" if m == "teleop" else m.split("-")[0]) for m in METHODS}
 BOUNDS = {"rt": ("rt-uniform", "rt-oracle"), "maxent": ("maxent-uniform", "maxent-oracle")}
+#: The no-model bounds of RT (``hil.run.config.RunConfig.belief``): what the learned model adds
+#: is ``rt`` minus these.
+NO_MODEL = {"rt-cv": "cv", "rt-nomodel": "nomodel"}
 
 
 def method_run_kwargs(method: str, model: str) -> dict[str, Any]:
@@ -91,7 +100,7 @@ def method_run_kwargs(method: str, model: str) -> dict[str, Any]:
         belief = method.split("-")[1] if method in BOUNDS["maxent"] else "own"
         ctl = {"maxent": MaxEntConfig(frozen_state=frozen)}
         return {"mode": "maxent", "model": None, "belief": belief, "controller": ctl}
-    belief = method.split("-")[1] if method in BOUNDS["rt"] else "own"
+    belief = method.split("-")[1] if method in BOUNDS["rt"] else NO_MODEL.get(method, "own")
     grid = {"belief": "own", "assist": AssistConfig(w_g_rule="max")}  # the pre-issue-15 default
     overrides: dict[str, dict[str, Any]] = {
         "rt-paper": {

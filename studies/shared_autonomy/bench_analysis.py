@@ -23,6 +23,14 @@ cells' rates; captured shares from those means); the tests and intervals over th
 (cell, operator) units, each unit's difference being that operator's per-trial mean
 difference; besides both MaxEnt variants, every method of a law is also compared with that
 law's uniform bound (``p_vs_rt-uniform``, ``time_vs_rt-uniform``: what its belief adds).
+
+**Model contribution** (``rt``'s row, ``model_contribution``, per cell and overall): ``rt``
+minus each no-model bound run (``rt-cv``: the learned trajectory replaced by constant velocity;
+``rt-nomodel``: no model at all), for ``time_s``, ``path_m`` and ``success``, each
+``{"diff", "ci95"}``: per cell over trials (time and path of the successful ones, as
+``time_vs_<maxent>``; success the difference of rates, normal interval), overall over the
+(cell, operator) units (path per round; with the sign-flip ``p`` for time and path). A
+negative time or path, or a positive success, is what the model adds.
 """
 
 from __future__ import annotations
@@ -32,10 +40,12 @@ from typing import Any
 
 import numpy as np
 
-from studies.shared_autonomy.bench import BOUNDS, LAW
+from studies.shared_autonomy.bench import BOUNDS, LAW, NO_MODEL
 from studies.stats import sign_flip_test
 
 BASELINES = ("maxent", "maxent-frozen")
+#: What the learned model adds: ``rt`` minus each no-model bound (module doc).
+MODEL = "rt"
 _METRICS = ("time_s", "inputs", "path_m", "time_penalised_s")
 
 
@@ -101,11 +111,72 @@ def cell_table(runs: dict[str, list[dict]]) -> dict[str, dict[str, Any]]:
                 for x in (m, base)
             ]
             rows[m][f"time_vs_{base}"] = _welch(*ok)
+    if MODEL in runs:
+        rows[MODEL]["model_contribution"] = {
+            b: _cell_contribution(runs[MODEL], runs[b]) for b in NO_MODEL if b in runs
+        }
     for row in rows.values():
         for k, v in row.items():
             if isinstance(v, float):
                 row[k] = _num(v)
     return rows
+
+
+def _rate_diff(a: list[bool], b: list[bool]) -> dict[str, Any]:
+    """Success rate of ``a`` minus that of ``b`` and its normal-approximation 95 % interval."""
+    if not a or not b:
+        return {"diff": None, "ci95": None}
+    pa, pb = float(np.mean(a)), float(np.mean(b))
+    h = 1.96 * math.sqrt(pa * (1 - pa) / len(a) + pb * (1 - pb) / len(b))
+    return {"diff": pa - pb, "ci95": [pa - pb - h, pa - pb + h]}
+
+
+def _cell_contribution(model: list[dict], bound: list[dict]) -> dict[str, Any]:
+    """One cell's ``model - bound``: time [s] and path [m] over successful trials (difference
+    of means, 95 % interval as ``time_vs_<maxent>``), success rate (module doc)."""
+    out: dict[str, Any] = {}
+    for key in ("time_s", "path_m"):
+        ok = [
+            [t[key] for r in rs for t in r["trials"] if t["success"] and t.get(key) is not None]
+            for rs in (model, bound)
+        ]
+        out[key] = _welch(*ok)
+    ok = [[bool(t["success"]) for r in rs for t in r["trials"]] for rs in (model, bound)]
+    out["success"] = _rate_diff(*ok)
+    return out
+
+
+def _units_mean(d: np.ndarray) -> dict[str, Any]:
+    """The mean of unit differences ``d`` and its 95 % interval (normal, over the units)."""
+    if d.size < 2:
+        return {"diff": float(d.mean()) if d.size else None, "ci95": None, "n_units": int(d.size)}
+    h = 1.96 * float(d.std(ddof=1)) / math.sqrt(d.size)
+    return {"diff": float(d.mean()), "ci95": [float(d.mean() - h), float(d.mean() + h)],
+            "n_units": int(d.size)}  # fmt: skip
+
+
+def _rate(run: dict) -> float:
+    """A run's success rate."""
+    return float(np.mean([t["success"] for t in run["trials"]]))
+
+
+def _overall_contribution(runs: dict[str, dict[str, list[dict]]], bound: str) -> dict[str, Any]:
+    """Pooled ``rt - bound`` over the (cell, operator) units: time and path per round (each
+    unit that operator's mean difference, with the sign-flip test's p), success rate."""
+    out: dict[str, Any] = {}
+    for key in ("time_s", "path_m"):
+        d = _paired(runs, MODEL, bound, key)
+        out[key] = _units_mean(d) | {"p": sign_flip_test(d) if d.size else None}
+    succ = np.array(
+        [
+            _rate(a) - _rate(b)
+            for c in runs
+            for a, b in zip(runs[c][MODEL], runs[c][bound], strict=True)
+            if a["trials"] and b["trials"]
+        ]
+    )
+    out["success"] = _units_mean(succ)
+    return out
 
 
 def belief_gap(rows: dict[str, dict]) -> dict[str, dict[str, float | None]]:
@@ -182,6 +253,10 @@ def overall_table(
             dp = _paired(runs, m, base, "path_m")
             rows[m][f"p_path_vs_{base}"] = sign_flip_test(dp) if dp.size else None
             rows[m][f"path_vs_{base}"] = float(dp.mean()) if dp.size else None
+    if MODEL in rows:
+        rows[MODEL]["model_contribution"] = {
+            b: _overall_contribution(runs, b) for b in NO_MODEL if b in rows
+        }
     return rows
 
 

@@ -78,6 +78,46 @@ def gap_table(result: dict) -> list[str]:
     return out
 
 
+def _pct_ci(d: dict | None) -> str:
+    if not d or d.get("diff") is None:
+        return "–"
+    if not d.get("ci95"):
+        return f"{100 * d['diff']:+.0f} pp"
+    lo, hi = d["ci95"]
+    return f"{100 * d['diff']:+.0f} pp [{100 * lo:+.0f}, {100 * hi:+.0f}]"
+
+
+def _ci3(d: dict | None) -> str:
+    if not d or d.get("diff") is None:
+        return "–"
+    if not d.get("ci95"):
+        return f"{d['diff']:+.3f}"
+    lo, hi = d["ci95"]
+    return f"{d['diff']:+.3f} [{lo:+.3f}, {hi:+.3f}]"
+
+
+def contribution_table(result: dict) -> list[str]:
+    """What the learned model adds: ``rt`` minus each no-model bound, overall and per cell
+    (``model_contribution`` of :mod:`bench_analysis`); empty where none was run."""
+    overall = result["overall"].get("rt", {}).get("model_contribution") or {}
+    if not overall:
+        return []
+    head = "| cell | rt − | Δ time [s, 95 %] | p (time) | Δ path [m, 95 %] | Δ success [95 %] |"
+    out = [head, "|" + "---|" * 6]
+    rows = [("overall", overall)] + [
+        (c, rows.get("rt", {}).get("model_contribution") or {})
+        for c, rows in result["cells"].items()
+    ]
+    for cell, contrib in rows:
+        for bound, d in contrib.items():
+            p = d["time_s"].get("p")
+            out.append(
+                f"| {cell} | {bound} | {_ci(d['time_s'])} | {_p(p) if p is not None else '–'} | "
+                f"{_ci3(d['path_m'])} | {_pct_ci(d['success'])} |"
+            )
+    return out
+
+
 def markdown(result: dict) -> str:
     """The benchmark's report: settings, the overall table, where beliefs matter, per cell."""
     s = result["settings"]
@@ -101,6 +141,20 @@ def markdown(result: dict) -> str:
             f"±{s['precision_cell_s']:.2f} s; overall (over all cells) it is given per row."
         )
     lines += ["", "## Overall (every cell weighted equally)", "", *method_table(result["overall"])]
+    contrib = contribution_table(result)
+    if contrib:
+        lines += [
+            "",
+            "## What the learned model adds",
+            "",
+            "rt minus its no-model bounds: rt-cv (the shipped law and belief, the learned "
+            "trajectory replaced by constant velocity) and rt-nomodel (no model: the "
+            "motion-only filter, a constant-velocity path). Negative time or path, positive "
+            "success: the model helps. Overall over (cell, operator) units (path per round), "
+            "per cell over trials (path per trial).",
+            "",
+            *contrib,
+        ]
     lines += [
         "",
         "The paper's Table II (10 people, one 4-cube table, time per trial): teleop "

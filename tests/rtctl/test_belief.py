@@ -215,3 +215,72 @@ def test_the_split_follows_the_rate_and_must_fit(rt_onnx):
     # at 100 Hz a prediction every 20 steps: 1 grid row per step cannot fit
     with pytest.raises(ConfigError, match="do not fit"):
         Controller(ControllerConfig(rate_hz=100, split="fine", goal_rows=1, **kw))
+
+
+def test_the_constant_velocity_path_keeps_the_last_backward_difference_down_to_the_plane():
+    from rtctl.bounds import constant_velocity_path
+
+    hist = np.array([[0.5, 0.0, 0.30], [0.51, 0.0, 0.29], [0.52, 0.0, 0.28]])  # 0.1 m/s, 0.1 s
+    path, n = constant_velocity_path(hist, steps=30, plane_height=0.255)
+    assert n == 3 and path.shape == (3, 3)  # 0.27, 0.26, 0.25: cut at the first on the plane
+    np.testing.assert_allclose(path[0], [0.53, 0.0, 0.27], atol=1e-12)
+    np.testing.assert_allclose(path[-1], [0.55, 0.0, 0.25], atol=1e-12)
+    level, n = constant_velocity_path(np.c_[hist[:, :2], [0.3] * 3], 30, 0.0)
+    assert n == 30 and np.allclose(level[:, 2], 0.3)  # level motion never reaches the plane
+
+
+class _Model:
+    """A stand-in model belief: its prediction takes effect when ``effects`` moves."""
+
+    def __init__(self):
+        self.effects, self.probs = 0, np.array([0.7, 0.3])
+        self.prediction, self.n_pred = np.zeros((5, 3)), 5
+
+    def reset(self, x0, goals):
+        pass
+
+    def set_goals(self, goals):
+        pass
+
+    def step(self, x, v_u, active, tick, sampled, history):
+        pass
+
+
+def test_the_cv_bound_keeps_the_beliefs_probabilities_and_renews_its_path_when_the_model_would():
+    from rtctl.bounds import ConstantVelocityPath
+    from rtctl.history import HistoryBuffer
+
+    inner = _Model()
+    b = ConstantVelocityPath(inner, predict_every=2, plane_height=0.0, steps=4)
+    goals = np.array([[0.5, 0.1, 0.03], [0.5, -0.1, 0.03]])
+    b.reset(np.zeros(3), goals)
+    h = HistoryBuffer()
+    for k in range(3):
+        h.push(np.array([0.4 + 0.01 * k, 0.0, 0.3]))
+    b.step(np.zeros(3), np.zeros(3), True, True, True, h)
+    assert b.prediction is None  # no prediction of the model took effect yet
+    inner.effects = 1  # now one does: the path is renewed from the history, not the model's
+    b.step(np.zeros(3), np.zeros(3), True, True, False, h)
+    assert b.n_pred == 4 and np.allclose(b.prediction[0], [0.43, 0.0, 0.3])
+    assert b.probs is inner.probs and b.effects == 1
+    b.set_goals(goals)
+    assert b.prediction is None and b.n_pred == 0
+
+
+def test_the_cv_bound_over_a_belief_without_a_model_renews_every_predict_every_samples():
+    from rtctl.belief_filter import BeliefFilterConfig, FilterBelief
+    from rtctl.bounds import ConstantVelocityPath
+    from rtctl.history import HistoryBuffer
+
+    goals = np.array([[0.5, 0.1, 0.03], [0.5, -0.1, 0.03]])
+    b = ConstantVelocityPath(FilterBelief(BeliefFilterConfig(), goals, None), 2, 0.0, steps=4)
+    b.reset(np.zeros(3), goals)
+    h = HistoryBuffer()
+    renewed = []
+    for k in range(6):
+        x = np.array([0.4 + 0.01 * k, 0.0, 0.3])
+        h.push(x)
+        b.step(x, np.array([0.1, 0.0, 0.0]), True, True, True, h)
+        renewed.append(b.effects)
+    assert renewed == [0, 1, 1, 2, 2, 3]  # every 2nd sample, once two positions are there
+    assert b.probs is not None and b.probs.sum() == pytest.approx(1.0)

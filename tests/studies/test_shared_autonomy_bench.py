@@ -308,3 +308,54 @@ def test_merge_adds_another_results_runs_and_refuses_other_settings_or_repeated_
     assert len(base["runs"]) == 4 and base["provenance"]["merged"][-1]["methods"] == ["maxent"]
     with pytest.raises(ConfigError, match="has no runs of rt-oracle"):
         merge_runs(base, other, "i.json", methods=("rt-oracle",))
+
+
+def test_the_model_contribution_is_rt_minus_each_no_model_bound_per_cell_and_overall():
+    runs = {
+        "teleop": [_run([8, 8]), _run([10, 10])],
+        "rt": [_run([5, 5]), _run([7, 7])],
+        "rt-cv": [_run([6, 6]), _run([7, 8])],
+        "rt-nomodel": [_run([6, 7]), _run([9, 9], ok=[True, False])],
+    }
+    rows = bench_analysis.cell_table(runs)
+    mc = rows["rt"]["model_contribution"]
+    assert set(mc) == {"rt-cv", "rt-nomodel"} and "model_contribution" not in rows["rt-cv"]
+    t = mc["rt-cv"]["time_s"]
+    assert t["diff"] == pytest.approx(6.0 - 6.75) and t["ci95"][0] < t["diff"] < t["ci95"][1]
+    assert mc["rt-cv"]["success"]["diff"] == 0.0
+    assert mc["rt-nomodel"]["success"]["diff"] == pytest.approx(1.0 - 0.75)
+    cells = {"a/x": rows, "b/x": bench_analysis.cell_table({k: v[:1] for k, v in runs.items()})}
+    overall = bench_analysis.overall_table(
+        cells, {"a/x": runs, "b/x": {k: v[:1] for k, v in runs.items()}}
+    )
+    o = overall["rt"]["model_contribution"]["rt-cv"]
+    # units: (a, op0) 5 - 6, (a, op1) 7 - 7.5, (b, op0) 5 - 6: the mean of the differences
+    assert o["time_s"]["diff"] == pytest.approx((-1 - 0.5 - 1) / 3) and o["time_s"]["n_units"] == 3
+    assert o["time_s"]["p"] == pytest.approx(0.25)  # 3 units, all faster: 2 / 2^3
+    assert o["success"]["diff"] == 0.0
+    from studies.shared_autonomy import bench_report
+
+    table = bench_report.contribution_table({"overall": overall, "cells": cells})
+    assert table[0].startswith("| cell | rt − |") and len(table) == 2 + 3 * 2
+    assert any(line.startswith("| overall | rt-cv | -0.83") for line in table)
+
+
+def test_the_no_model_bounds_are_rt_runs_and_rt_nomodel_loads_no_model(monkeypatch):
+    from hil.run import lockstep
+    from hil.run.config import RunConfig
+    from rtctl.bounds import ConstantVelocityPath
+
+    for m, belief in (("rt-cv", "cv"), ("rt-nomodel", "nomodel")):
+        kw = bench.method_run_kwargs(m, "models/rt-operators.onnx")
+        assert kw["mode"] == "rt" and kw["belief"] == belief and bench.LAW[m] == "rt"
+        assert m in bench.DEFAULT_METHODS
+    with pytest.raises(ConfigError, match="no-model bound"):
+        RunConfig(mode="maxent", model=None, belief="cv")
+
+    def no_model(*a, **k):
+        raise AssertionError("rt-nomodel loaded a model")
+
+    monkeypatch.setattr("rtctl.predictor.Predictor", no_model)
+    cfg = RunConfig(**bench.method_run_kwargs("rt-nomodel", "models/rt-operators.onnx"))
+    b = lockstep._bound_belief(cfg, rig=None)
+    assert isinstance(b, ConstantVelocityPath) and b.inner.inner is None  # the motion filter

@@ -78,7 +78,8 @@ class OperatorDataConfig:
     Attributes:
         n: trials (trajectories) to make.
         seed: master seed.
-        styles: operator styles to draw from (:data:`rtctl.data.OPERATOR_STYLES`).
+        styles: operator styles to draw from (:data:`rtctl.data.OPERATOR_STYLES`; default
+            :data:`rtctl.data.DATA_STYLES`, the project's seven).
         modes: assistance modes to draw from (:data:`rtctl.data.ASSIST_MODES`).
         families: scene families to draw from (:data:`rtctl.data.SCENE_FAMILIES`).
         heldout_share: share of rounds with a held-out style (and, drawn apart, with a
@@ -91,7 +92,7 @@ class OperatorDataConfig:
 
     n: int
     seed: int = 0
-    styles: tuple[str, ...] = dataset.OPERATOR_STYLES
+    styles: tuple[str, ...] = dataset.DATA_STYLES
     modes: tuple[str, ...] = dataset.ASSIST_MODES
     families: tuple[str, ...] = dataset.SCENE_FAMILIES
     heldout_share: float = 0.1
@@ -343,7 +344,7 @@ def command(args: argparse.Namespace) -> str:
     config = OperatorDataConfig(
         n=args.trials,
         seed=args.seed,
-        styles=args.styles or dataset.OPERATOR_STYLES,
+        styles=args.styles or dataset.DATA_STYLES,
         modes=args.modes or dataset.ASSIST_MODES,
         families=args.families or dataset.SCENE_FAMILIES,
         shard_size=args.shard_size or OperatorDataConfig.shard_size,

@@ -76,7 +76,14 @@ OPERATOR_STYLES = (
     "single_axis",
     "hesitant",
     "switch",
+    "reddy_laggy",
+    "reddy_noisy",
+    "single_dof",
+    "mode_switch",
 )
+#: The styles operator data is made of unless ``--styles`` says otherwise: the project's own
+#: seven (the field's four that follow them in :data:`OPERATOR_STYLES` are run on request).
+DATA_STYLES = OPERATOR_STYLES[:7]
 #: The styles whose ``user`` is a twist [m/s] (:mod:`hil.person.styles`' ``input="twist"``); every
 #: other style's is six-button state in {-1, 0, 1}.
 TWIST_STYLES = ("continuous",)

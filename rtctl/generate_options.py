@@ -83,7 +83,11 @@ def add_options(g: argparse.ArgumentParser) -> None:
     )
     g.add_argument("--trials", type=positive_int, help="operators: trials (trajectories) to make")
     styles, modes = names_of(data.OPERATOR_STYLES), names_of(data.ASSIST_MODES)
-    g.add_argument("--styles", type=styles, help="operators: styles, A,B (default all)")
+    g.add_argument(
+        "--styles",
+        type=styles,
+        help="operators: styles, A,B (default the project's seven, rtctl.data.DATA_STYLES)",
+    )
     g.add_argument("--modes", type=modes, help="operators: assistance modes (default all)")
     g.add_argument(
         "--families", type=names_of(data.SCENE_FAMILIES), help="operators: scene families"

@@ -12,13 +12,13 @@ Policies (``OperatorConfig.policy``):
 * ``"multi"``: every axis whose error exceeds the dead band (diagonals);
 * ``"boltzmann"``: a noisily rational choice among the 26 directions, P(c) ∝ exp(beta cos(c, e)).
 
-``multi_prob`` mixes greedy and multi per trial. Slips (a wrong button for a few ticks), pauses
-(no button), fine taps near the target and an optional intent switch from goal A to goal B at a
-random fraction of the way (the tick is recorded) complete the model; for the benchmark's
-styles (:mod:`hil.person.styles`) a laggy repeat of the last command and a hesitation before a new
-press (:class:`OperatorConfig`). Everything comes from the ``numpy.random.Generator`` given to
-:meth:`Operator.reset`, so a seed fixes the whole behaviour (a mechanism that is off draws
-nothing, so the default configs draw as before).
+``multi_prob`` mixes greedy and multi per trial. Slips (a wrong button for a few ticks), pauses (no
+button), fine taps near the target and an optional intent switch from goal A to goal B at a random
+fraction of the way (the tick is recorded) complete the model; for the benchmark's styles
+(:mod:`hil.person.styles`) a laggy repeat of the last command, a hesitation before a new press, and
+the field's noisy, single-DOF and mode-switching users (:class:`OperatorConfig`). Everything comes
+from the ``numpy.random.Generator`` given to :meth:`Operator.reset`, so a seed fixes the whole
+behaviour (a mechanism that is off draws nothing, so the default configs draw as before).
 
 The person only: putting it on the bus is :class:`hil.nodes.operator.OperatorNode`'s job.
 
@@ -46,6 +46,10 @@ _POLICIES = ("greedy", "multi", "boltzmann")
 #: What an operator can hold: six buttons, or a twist (hil.bus.protocol.USER_INPUT: their frames).
 INPUTS = ("buttons", "twist")
 _SINGLE = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
+#: Every button state (27, none included): the noisy pilot's random action.
+_STATES = np.array(list(itertools.product((-1, 0, 1), repeat=3)), dtype=int)
+#: The mode-switching user's modes: the axes each moves (x-y, then z).
+_MODES = (np.array([True, True, False]), np.array([False, False, True]))
 #: What the calibration changed (module doc), one item per change.
 CALIBRATION = (
     "Perception noise is temporally correlated: an Ornstein-Uhlenbeck process with correlation "
@@ -96,7 +100,13 @@ class OperatorConfig:
     ``twist`` its :class:`~hil.person.twist.TwistConfig`; no slips or policy); ``p_repeat``
     the probability per tick of repeating the last command (Reddy et al. 2018's laggy pilot);
     ``p_hesitate`` the probability per new press of first releasing everything for
-    ``hesitate_ticks`` (lo, hi) ticks and re-aiming on a fresh look.
+    ``hesitate_ticks`` (lo, hi) ticks and re-aiming on a fresh look. The field's users
+    (Reddy et al. 2018, Schaff and Walter 2020, Robot-TrajectronV3): ``p_random`` the
+    probability per tick of a uniformly random one of the 27 button states instead of the
+    decision (the noisy pilot); ``single_dof_ticks`` > 0: the button of the axis with the largest
+    perceived error, held that many ticks (the single-DOF user); ``mode_ticks`` > 0: one mode at a
+    time, x-y then z, switching every that many ticks from the trial's start, the decision
+    restricted to the mode's axes (the mode-switching user).
     """
 
     policy: str = "greedy"
@@ -123,6 +133,9 @@ class OperatorConfig:
     p_repeat: float = 0.0
     p_hesitate: float = 0.0
     hesitate_ticks: tuple[int, int] = (2, 6)
+    p_random: float = 0.0
+    single_dof_ticks: int = 0
+    mode_ticks: int = 0
     twist: TwistConfig = TwistConfig()
 
     def __post_init__(self) -> None:
@@ -133,6 +146,9 @@ class OperatorConfig:
             "p_repeat": (0.0 <= self.p_repeat < 1.0, "a probability in [0, 1)"),
             "p_hesitate": (0.0 <= self.p_hesitate < 1.0, "a probability in [0, 1)"),
             "hesitate_ticks": (1 <= lo <= hi, "ticks 1 <= lo <= hi"),
+            "p_random": (0.0 <= self.p_random < 1.0, "a probability in [0, 1)"),
+            "single_dof_ticks": (self.single_dof_ticks >= 0, "ticks >= 0 (0: off)"),
+            "mode_ticks": (self.mode_ticks >= 0, "ticks >= 0 (0: off)"),
         }
         for name, (good, why) in ok.items():
             if not good:
@@ -220,7 +236,21 @@ class Operator:
 
     def tick(self, p: np.ndarray) -> np.ndarray:
         """The command for the next 0.1 s, given the true grasp point ``p (3,) [m]``: int
-        ``(3,)`` buttons in {-1, 0, 1}, or a float ``(3,)`` twist [m/s] (``input="twist"``)."""
+        ``(3,)`` buttons in {-1, 0, 1}, or a float ``(3,)`` twist [m/s] (``input="twist"``).
+        A mode-switching user's command moves only the current mode's axes, whatever it
+        holds, slips or repeats (its device maps the buttons onto the mode)."""
+        out = self._tick(p)
+        if self.cfg.mode_ticks > 0:
+            mask = self._mode()
+            out = np.where(mask, out, 0).astype(out.dtype)
+            self.buttons = np.where(mask, self.buttons, 0).astype(self.buttons.dtype)
+        return out
+
+    def _mode(self) -> np.ndarray:
+        """The axes the mode-switching user's current mode moves (``(3,)`` bool)."""
+        return _MODES[((self.k - 1) // self.cfg.mode_ticks) % len(_MODES)]
+
+    def _tick(self, p: np.ndarray) -> np.ndarray:
         c, rng = self.cfg, self.rng
         self.k += 1
         est = self._perceive(p)
@@ -235,6 +265,10 @@ class Operator:
             return self.buttons.copy()
         if c.p_repeat > 0 and rng.random() < c.p_repeat:
             return self.buttons.copy()  # laggy: the last command once more
+        if c.p_random > 0 and rng.random() < c.p_random:  # the noisy pilot: a random action
+            return _STATES[int(rng.integers(len(_STATES)))].copy()  # this tick's only
+        if c.single_dof_ticks > 0:
+            return self._single_dof(self.aim(self.goal) - est)
         if self.pause > 0:
             self.pause -= 1
             return self._release()
@@ -270,7 +304,25 @@ class Operator:
         self.buttons = new
         return self.buttons.copy()
 
+    def _single_dof(self, e: np.ndarray) -> np.ndarray:
+        """The single-DOF user: the axis of largest perceived error ``e (3,) [m]``, pressed
+        toward it and held ``single_dof_ticks`` ticks; nothing within the dead band."""
+        if self.hold > 0:
+            self.hold -= 1
+            return self.buttons.copy()
+        self.hold = self.cfg.single_dof_ticks - 1
+        best = int(np.argmax(np.abs(e)))
+        self.buttons = np.zeros(3, dtype=int)
+        if abs(e[best]) >= self.cfg.deadband:
+            self.buttons[best] = int(np.sign(e[best]))
+        return self.buttons.copy()
+
     def _decide(self, e: np.ndarray) -> np.ndarray:
+        if self.cfg.mode_ticks > 0:  # the mode-switching user decides within its mode
+            e = np.where(self._mode(), e, 0.0)
+        return self._decide_all(e)
+
+    def _decide_all(self, e: np.ndarray) -> np.ndarray:
         c = self.cfg
         near = float(np.linalg.norm(e if c.fine_3d else e[:2])) < 3 * c.deadband
         band = c.deadband / 2 if near else c.deadband

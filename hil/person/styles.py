@@ -29,7 +29,18 @@ hesitant        stops before most new presses: with p_hesitate U(0.5, 0.9) it fi
 switch          changes its mind once per trial, between 20 % and 80 % of the way, after a
                 latency of lo..lo+2 ticks, lo U{2..4} (run with ``RunConfig(switch=True)``,
                 which draws the new goal)
+reddy_laggy     the field's laggy pilot (Reddy et al. 2018, Schaff and Walter 2020): the
+                previous command repeated with probability 0.8 each tick
+reddy_noisy     the field's noisy pilot: a uniformly random one of the 27 button states with
+                probability 0.5 each tick, else its own decision
+single_dof      Robot-TrajectronV3's single-DOF user: the button of the axis with the largest
+                error, held 5 ticks
+mode_switch     Robot-TrajectronV3's mode-switching user: x-y for 20 ticks, then z for 20,
+                and so on, its decisions within the mode
 ==============  ===========================================================================
+
+The last four follow the literature's definitions exactly (fixed parameters, on the seed's
+participant), so results compare with it; the first seven are ours, drawn per participant.
 
 The study ``python -m studies.styles`` tunes and reports them, on the tuning seeds from
 :data:`TUNING_SEED` (disjoint from the reported seeds 0..999, the operator calibration seeds
@@ -98,6 +109,22 @@ def _switch(base: OperatorConfig, rng: np.random.Generator) -> OperatorConfig:
     return replace(base, switch_fraction=(0.2, 0.8), switch_latency=(lo, lo + 2))
 
 
+def _reddy_laggy(base: OperatorConfig, rng: np.random.Generator) -> OperatorConfig:
+    return replace(base, p_repeat=0.8)
+
+
+def _reddy_noisy(base: OperatorConfig, rng: np.random.Generator) -> OperatorConfig:
+    return replace(base, p_random=0.5)
+
+
+def _single_dof(base: OperatorConfig, rng: np.random.Generator) -> OperatorConfig:
+    return replace(base, single_dof_ticks=5)
+
+
+def _mode_switch(base: OperatorConfig, rng: np.random.Generator) -> OperatorConfig:
+    return replace(base, mode_ticks=20)
+
+
 _MAKE: dict[str, Callable[[OperatorConfig, np.random.Generator], OperatorConfig]] = {
     "continuous": _continuous,
     "noisy": _noisy,
@@ -105,6 +132,10 @@ _MAKE: dict[str, Callable[[OperatorConfig, np.random.Generator], OperatorConfig]
     "single_axis": _single_axis,
     "hesitant": _hesitant,
     "switch": _switch,
+    "reddy_laggy": _reddy_laggy,
+    "reddy_noisy": _reddy_noisy,
+    "single_dof": _single_dof,
+    "mode_switch": _mode_switch,
 }
 
 

@@ -78,22 +78,18 @@ def gap_table(result: dict) -> list[str]:
     return out
 
 
-def _pct_ci(d: dict | None) -> str:
+def _interval(d: dict | None, nd: int = 2, scale: float = 1.0, unit: str = "") -> str:
+    """``diff [lo, hi]`` of a ``{"diff", "ci95"}`` (``diff`` alone without an interval)."""
     if not d or d.get("diff") is None:
         return "–"
-    if not d.get("ci95"):
-        return f"{100 * d['diff']:+.0f} pp"
-    lo, hi = d["ci95"]
-    return f"{100 * d['diff']:+.0f} pp [{100 * lo:+.0f}, {100 * hi:+.0f}]"
 
+    def f(v: float) -> str:
+        return f"{scale * v:+.{nd}f}"
 
-def _ci3(d: dict | None) -> str:
-    if not d or d.get("diff") is None:
-        return "–"
     if not d.get("ci95"):
-        return f"{d['diff']:+.3f}"
+        return f(d["diff"]) + unit
     lo, hi = d["ci95"]
-    return f"{d['diff']:+.3f} [{lo:+.3f}, {hi:+.3f}]"
+    return f"{f(d['diff'])}{unit} [{f(lo)}, {f(hi)}]"
 
 
 def contribution_table(result: dict) -> list[str]:
@@ -112,8 +108,9 @@ def contribution_table(result: dict) -> list[str]:
         for bound, d in contrib.items():
             p = d["time_s"].get("p")
             out.append(
-                f"| {cell} | {bound} | {_ci(d['time_s'])} | {_p(p) if p is not None else '–'} | "
-                f"{_ci3(d['path_m'])} | {_pct_ci(d['success'])} |"
+                f"| {cell} | {bound} | {_interval(d['time_s'])} | "
+                f"{_p(p) if p is not None else '–'} | {_interval(d['path_m'], 3)} | "
+                f"{_interval(d['success'], 0, 100.0, ' pp')} |"
             )
     return out
 

@@ -24,7 +24,14 @@ def test_the_styles_in_the_benchmarks_order():
         "single_axis",
         "hesitant",
         "switch",
+        "reddy_laggy",
+        "reddy_noisy",
+        "single_dof",
+        "mode_switch",
     )
+    from rtctl.data import DATA_STYLES
+
+    assert DATA_STYLES == STYLES[:7]  # operator data keeps its seven unless asked
 
 
 @pytest.mark.parametrize("seed", [0, 7, 1003, 3000])
@@ -47,6 +54,10 @@ def test_each_style_sets_its_own_mechanism_on_the_seeds_participant():
     assert got["single_axis"] == replace(base, multi_prob=0.0)
     assert got["hesitant"].p_hesitate >= 0.5 and base.p_hesitate == 0
     assert got["switch"].switch_fraction == (0.2, 0.8) and base.switch_fraction is None
+    assert got["reddy_laggy"] == replace(base, p_repeat=0.8)  # the field's, exactly
+    assert got["reddy_noisy"] == replace(base, p_random=0.5)
+    assert got["single_dof"] == replace(base, single_dof_ticks=5)
+    assert got["mode_switch"] == replace(base, mode_ticks=20)
     # the same person in every style: the six-button draw's dead band is kept
     assert all(c.deadband == base.deadband for c in got.values())
     # and every style is a different participant config
@@ -97,3 +108,67 @@ def test_each_style_completes_a_short_lockstep_teleop_trial(style):
     assert f["inputs"] > 0 and (f["inputs"], f["time_s"]) == (t.inputs, t.time_s)
     if style == "switch":
         assert t.switch_goal is not None and t.grasped == t.switch_goal
+
+
+def _ticks_of(op, n=200, seed=5, start=(0.3, 0.0, 0.4), goal=(0.6, 0.15, 0.03)):
+    """``n`` ticks of operator ``op`` from ``start``, the grasp point held still there (what it
+    presses depends only on where it sees itself)."""
+    op.reset(np.array(goal), np.random.default_rng(seed), np.array(start))
+    return np.array([op.tick(np.array(start)) for _ in range(n)])
+
+
+def _ticks(style, n=200, seed=5, **kw):
+    from hil.person.operator import Operator
+
+    return _ticks_of(Operator(style_config(style, seed)), n, seed, **kw)
+
+
+def test_the_fields_laggy_pilot_repeats_its_last_command_eight_times_in_ten():
+    from hil.person.operator import Operator
+
+    cfg = style_config("reddy_laggy", 5)
+    op = Operator(cfg)
+    op.reset(np.array([0.6, 0.15, 0.03]), np.random.default_rng(1), np.array([0.3, 0.0, 0.4]))
+    rng_draws = []
+    held = 0
+    x = np.array([0.3, 0.0, 0.4])
+    for _ in range(3000):  # moving toward the goal so that its decisions change
+        before = op.buttons.copy()
+        b = op.tick(x)
+        x = x + 0.01 * b
+        rng_draws.append(np.array_equal(b, before))
+        held += 1
+    assert 0.8 <= np.mean(rng_draws) <= 0.95  # 0.8 repeats, plus decisions that repeat
+
+
+def test_the_fields_noisy_pilot_takes_a_random_action_half_the_time():
+    from hil.person.operator import Operator
+
+    # a participant without slips, pauses or perception noise, held still far from its goal:
+    # its own decision is the same every tick, so the random actions show
+    exact = dict(p_slip=0.0, p_pause=0.0, sigma0=0.0, sigma_gain=0.0, multi_prob=1.0)
+    own = _ticks_of(Operator(replace(style_config("six_button", 5), **exact)), n=50)
+    assert len({tuple(r) for r in own[5:]}) == 1
+    a = _ticks_of(Operator(replace(style_config("reddy_noisy", 5), **exact)), n=4000)
+    agree = (a == own[-1]).all(axis=1).mean()
+    assert 0.5 < agree < 0.56  # its own half, plus 1/27 of the random half by chance
+    assert len({tuple(r) for r in a}) == 27  # every state, none included
+
+
+def test_the_single_dof_user_presses_one_axis_the_largest_error_five_ticks_at_a_time():
+    a = _ticks("single_dof", n=100, start=(0.3, 0.0, 0.6), goal=(0.6, 0.05, 0.03))
+    assert (np.abs(a).sum(axis=1) <= 1).all()  # one button at most
+    assert (a[:, 2] == -1).all()  # z: 0.53 m to the aim height, x 0.3 m: the largest
+    b = _ticks("single_dof", n=100, start=(0.3, 0.0, 0.12), goal=(0.6, 0.05, 0.03))
+    assert (b[:, 0] == 1).all()  # x now the largest
+    # a decision every 5 ticks: where the two errors are close, the axis changes only on them
+    c = _ticks("single_dof", n=200, start=(0.3, 0.0, 0.4), goal=(0.6, 0.05, 0.03))
+    changes = np.flatnonzero((c[1:] != c[:-1]).any(axis=1)) + 1
+    assert len(changes) and (changes % 5 == 0).all()
+
+
+def test_the_mode_switching_user_moves_x_y_then_z_twenty_ticks_each():
+    a = _ticks("mode_switch", n=80, start=(0.3, 0.0, 0.4), goal=(0.6, 0.15, 0.03))
+    mode = (np.arange(80) // 20) % 2  # 0: x-y, 1: z
+    assert not a[mode == 0, 2].any() and not a[mode == 1, :2].any()
+    assert a[mode == 0, :2].any() and a[mode == 1, 2].any()

@@ -24,6 +24,16 @@ floor, a certain one pulls with ``w_g_top`` (1.0: ``w_g' = sqrt(a_g)``, at least
 bisector share 0.5 whenever the command is within 75.5 deg of the goal direction, a_g >= 1/4).
 A lone goal is certain.
 
+``approach_height`` (ours; None: off, as the authors): the assistance comes down onto its cube,
+not onto a neighbour on the way. Each goal the GAF pulls toward, and the TFF's target, is held
+at ``approach_height`` or above (at the grasp point's own height once below it: never a pull
+upward) until the grasp point is within ``approach_radius`` of that goal in x-y (the TFF's: of
+the most probable goal): a pre-grasp point above the goal. A grasp that
+takes the x-y nearest cube below a trigger height (the HIL's 0.10 m) then never fires on a cube
+the assistance merely passed over, while the user's own command still descends wherever it is
+pressed. With cubes at least ``2 * approach_radius`` apart, the goal is the x-y nearest where the
+guard lets go.
+
 MaxEnt (RT_ws ``staticExecute``): ``v = v_max * unit(v_max * unit(sum_g p_g unit(g - x)) + v_u)``.
 
 Every function returns finite vectors for any finite input: zero-length directions give zero
@@ -57,6 +67,8 @@ class AssistConfig:
     w_tr_rule: str = "clip"
     w_g_top: float = 1.0
     w_g_power: float = 1.0
+    approach_height: float | None = None
+    approach_radius: float = 0.04
 
     def __post_init__(self) -> None:
         for name, value, allowed in (
@@ -74,6 +86,14 @@ class AssistConfig:
             self.w_g_top >= self.w_g_floor and self.w_g_power > 0
         ):
             raise ConfigError("AssistConfig: w_g_top >= w_g_floor and w_g_power > 0 required")
+        if self.approach_height is not None and not (
+            math.isfinite(self.approach_height) and self.approach_radius > 0
+        ):
+            raise ConfigError(
+                f"AssistConfig.approach_height={self.approach_height!r}, approach_radius="
+                f"{self.approach_radius!r}; expected a finite height [m] (or None) and a "
+                "radius > 0 [m]"
+            )
 
 
 def confidence_weight(p: list[float], cfg: AssistConfig) -> float:
@@ -186,10 +206,20 @@ def rt_blend(
     px, py, pz = x.tolist()
     gx = gy = gz = 0.0
     w_g = 0.0
+    guard = cfg.approach_height
+    r2 = cfg.approach_radius * cfg.approach_radius
+    top: list[float] | None = None  # the most probable goal (the TFF's guard)
     if probs is not None:
         p = probs.tolist()
         if p and math.isfinite(sum(p)) and max(p) > 0:
             gl = goals.tolist()
+            top = gl[p.index(max(p))]
+            if guard is not None:  # pre-grasp points above the goals not yet under the hand
+                hold = min(guard, pz)  # never a pull upward: below the guard, level
+                gl = [
+                    [a, b, c if (a - px) ** 2 + (b - py) ** 2 <= r2 else max(c, hold)]
+                    for a, b, c in gl
+                ]
             if cfg.goal_direction == "argmax":
                 a, b, c = gl[p.index(max(p))]
                 sx, sy, sz = _unit3(a - px, b - py, c - pz)
@@ -220,6 +250,9 @@ def rt_blend(
             target = predicted[below[min(cfg.tff_point, len(below)) - 1]].tolist()
     if target is not None:
         a, b, c = target
+        if guard is not None and c < min(guard, pz):
+            near = top is not None and (top[0] - px) ** 2 + (top[1] - py) ** 2 <= r2
+            c = c if near else min(guard, pz)
         ex, ey, ez = _unit3(a - px, b - py, c - pz)
         tx_, ty_, tz_ = v_max * ex, v_max * ey, v_max * ez
         if tx_ or ty_ or tz_:

@@ -15,6 +15,7 @@ from rtctl.assist import (
     trajectory_weight,
     user_velocity,
 )
+from rtctl.errors import ConfigError
 from rtctl.intent import MaxEntConfig, MaxEntPredictor
 from rtctl.limits import PANDA, JointCommandLimiter
 
@@ -42,11 +43,23 @@ def reference_rt_blend(x, v_u, goals, probs, predicted, n_past, n_pred, v_max, c
     ``rt_blend`` is the fast version of this)."""
     if not float(v_u @ v_u) > 0:
         return np.zeros(3), AssistWeights()
+    usable = probs is not None and np.isfinite(probs.sum()) and probs.max() > 0
+    top = goals[int(np.argmax(probs))] if usable else None
+    h = cfg.approach_height
+    if h is not None:  # the approach guard: goals not yet under the hand raised, never above x
+        hold = min(h, x[2])
+        far = ((goals[:, :2] - x[:2]) ** 2).sum(axis=1) > cfg.approach_radius**2
+        goals = goals.copy()
+        goals[far, 2] = np.maximum(goals[far, 2], hold)
     v_g = (
         np.zeros(3) if probs is None else goal_direction(x, goals, probs, v_max, cfg.goal_direction)
     )
     w_g = goal_weight(probs, cfg) if probs is not None and v_g.any() else 0.0
     target = trajectory_target(x, predicted, cfg.tff_point)
+    if h is not None and target is not None and target[2] < min(h, x[2]):
+        near = top is not None and ((top[:2] - x[:2]) ** 2).sum() <= cfg.approach_radius**2
+        if not near:
+            target = np.array([target[0], target[1], min(h, x[2])])
     v_tr = np.zeros(3)
     if target is not None:
         d = target - x
@@ -75,16 +88,17 @@ def reference_rt_blend(x, v_u, goals, probs, predicted, n_past, n_pred, v_max, c
         st.sampled_from(("weighted", "argmax")),
         st.integers(1, 5),
         st.sampled_from(("clip", "max")),
+        st.sampled_from((None, 0.12, 0.3)),
     ),
     none_probs=st.booleans(),
 )
 def test_scalar_rt_blend_agrees_with_the_vectorised_rules(
     x, v, p, pred, n_past, n_pred, switches, none_probs
 ):
-    w_g_rule, w_g_max, direction, tff, w_tr_rule = switches
+    w_g_rule, w_g_max, direction, tff, w_tr_rule, approach = switches
     cfg = AssistConfig(
         w_g_rule=w_g_rule, w_g_max=w_g_max, goal_direction=direction, tff_point=tff,
-        w_tr_rule=w_tr_rule,
+        w_tr_rule=w_tr_rule, approach_height=approach, approach_radius=0.3,
     )  # fmt: skip
     x, v_u = np.array(x), user_velocity(np.array(v), 0.1)
     probs = None if none_probs else np.array(p)
@@ -222,3 +236,28 @@ def test_limiter_keeps_velocity_acceleration_jerk_and_position(seed):
         q = q + v * dt
         assert np.all(q >= PANDA.joint.q_min) and np.all(q <= PANDA.joint.q_max)
         v_prev, a_prev = v, a
+
+
+def test_the_approach_guard_comes_down_onto_the_goal_not_onto_a_cube_on_the_way():
+    """Above a neighbour 8 cm short of the goal, at the HIL trigger's 0.10 m, the unguarded
+    law pulls down (the straight line to the goal's centre); the guarded one holds the height
+    until the hand is within 4 cm of the goal in x-y, then lets the goal pull it down."""
+    goals = np.array([[0.55, 0.05, 0.03], [0.63, 0.05, 0.03]])
+    p = np.array([0.0, 1.0])
+    x = np.array([0.55, 0.05, 0.10])
+    v_u = user_velocity(np.array([1, 0, 0]), 0.1)  # pressing on toward the goal, level
+    free, _ = rt_blend(x, v_u, goals, p, None, 0, 0, 0.1, AssistConfig())
+    guarded_cfg = AssistConfig(approach_height=0.12)
+    held, _ = rt_blend(x, v_u, goals, p, None, 0, 0, 0.1, guarded_cfg)
+    assert free[2] < -0.01 and held[2] == pytest.approx(0.0, abs=1e-12)  # level, not up
+    over = np.array([0.61, 0.05, 0.15])  # 2 cm short of the goal: within the radius
+    down, _ = rt_blend(over, v_u, goals, p, None, 0, 0, 0.1, guarded_cfg)
+    assert down[2] < -0.01
+    high = np.array([0.40, 0.05, 0.30])  # far and high: it pulls toward the point above
+    v, _ = rt_blend(high, v_u, goals, p, None, 0, 0, 0.1, guarded_cfg)
+    above = goals.copy()
+    above[:, 2] = 0.12
+    ref, _ = rt_blend(high, v_u, above, p, None, 0, 0, 0.1, AssistConfig())
+    np.testing.assert_allclose(v, ref, atol=1e-15)
+    with pytest.raises(ConfigError, match="approach"):
+        AssistConfig(approach_height=float("nan"))

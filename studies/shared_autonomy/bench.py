@@ -24,7 +24,9 @@ A **method** is a law and a belief (:data:`METHODS`):
   the max goal-weight rule: the default before issue 15), ``rt-fusion`` (those maps fused
   recursively, ``goal_fusion=0.9``), ``rt-analytic`` (normalised analytic goal
   probabilities), ``rt-filter`` (the filter and confidence weight named explicitly: the
-  shipped default's runs under the name earlier results used).
+  shipped default's runs under the name earlier results used), ``rt-approach`` (the shipped
+  default with the approach guard, ``AssistConfig.approach_height``: it comes down onto its
+  cube, not onto one it passes over).
 
 A **cell** is ``"<scene>/<style>"``: a table (:mod:`hil.world.scenes`) and an
 operator style (:mod:`hil.person.styles`). In every cell operator ``i`` has the seed ``seed + i``
@@ -62,6 +64,7 @@ METHODS = (
     "rt-fusion",
     "rt-analytic",
     "rt-filter",
+    "rt-approach",
     "rt-uniform",
     "rt-oracle",
     "rt-cv",
@@ -73,12 +76,15 @@ METHODS = (
 #: per minute, 60 min); ``--styles`` adds them.
 DEFAULT_STYLES = ("six_button", "continuous", "noisy", "laggy", "switch")
 #: Methods run only on request (``--methods``): the budget leaves them out of a default run.
-ON_REQUEST = ("rt-grid", "rt-fusion", "rt-analytic", "rt-filter")
+ON_REQUEST = ("rt-grid", "rt-fusion", "rt-analytic", "rt-filter", "rt-approach")
 #: The methods of a default run: every method but :data:`ON_REQUEST`, in report order.
 DEFAULT_METHODS = tuple(m for m in METHODS if m not in ON_REQUEST)
 #: The law each method runs, whose oracle its captured share is measured against.
 LAW = {m: ("teleop" if m == "teleop" else m.split("-")[0]) for m in METHODS}
 BOUNDS = {"rt": ("rt-uniform", "rt-oracle"), "maxent": ("maxent-uniform", "maxent-oracle")}
+#: ``rt-approach``'s pre-grasp height [m] (``AssistConfig.approach_height``): the HIL grasp
+#: trigger's 0.10 m and 2 cm to spare.
+APPROACH_HEIGHT = 0.12
 #: The no-model bounds of RT (``hil.run.config.RunConfig.belief``): what the learned model adds
 #: is ``rt`` minus these.
 NO_MODEL = {"rt-cv": "cv", "rt-nomodel": "nomodel"}
@@ -112,6 +118,9 @@ def method_run_kwargs(method: str, model: str) -> dict[str, Any]:
         "rt-fusion": grid | {"goal_fusion": 0.9},
         "rt-analytic": grid | {"goal": GoalConfig(method="analytic")},
         "rt-filter": {"belief": "filter", "assist": AssistConfig(w_g_rule="confidence")},
+        "rt-approach": {
+            "assist": AssistConfig(w_g_rule="confidence", approach_height=APPROACH_HEIGHT)
+        },
     }
     return {"mode": "rt", "model": model, "belief": belief, "controller": overrides.get(method, {})}
 

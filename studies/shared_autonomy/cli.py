@@ -92,7 +92,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--styles",
         metavar="A,B",
         help="operator styles (hil/person/styles.py: six_button, continuous, noisy, laggy, "
-        "single_axis, hesitant, switch; default all but single_axis and hesitant, the budget)",
+        "single_axis, hesitant, switch, and the field's reddy_laggy, reddy_noisy, single_dof, "
+        "mode_switch; default six_button, continuous, noisy, laggy, switch: the budget)",
     )
     b.add_argument(
         "--reanalyse",
@@ -121,7 +122,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--methods",
         metavar="A,B",
         help="methods (default teleop, maxent-frozen, maxent, maxent-uniform, maxent-oracle, "
-        "rt, rt-paper, rt-uniform, rt-oracle; also rt-fusion, rt-analytic)",
+        "rt, rt-paper, rt-uniform, rt-oracle, rt-cv, rt-nomodel; also rt-grid, rt-fusion, "
+        "rt-analytic, rt-filter)",
     )
     return p
 

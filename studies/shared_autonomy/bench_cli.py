@@ -21,7 +21,7 @@ from rtctl.errors import ConfigError
 from studies.shared_autonomy import bench
 from studies.shared_autonomy.bench_analysis import analyse, precision
 from studies.shared_autonomy.bench_report import write_bench
-from studies.shared_autonomy.settings import CAL_SEED0
+from studies.shared_autonomy.settings import CAL_SEED0, TUNE_SEED0
 
 #: Operators x rounds per cell and method of a default benchmark run (the 45 min budget on 2
 #: cores: 25 cells x 9 methods x 1 operator x 1 round, ~1,000 trials).
@@ -57,8 +57,13 @@ def resolve(args: argparse.Namespace) -> dict[str, Any]:
     cells = bench.select_cells(scenes, styles, args.cells)
     operators = args.operators if args.operators is not None else DEFAULT_OPERATORS
     rounds = args.rounds if args.rounds is not None else DEFAULT_ROUNDS
-    seeds = [args.seed + i for i in range(operators)]
-    if not seeds[-1] < CAL_SEED0:
+    if args.tuning:  # the tuning operators: evidence for choosing a setting, never a result
+        seeds = [TUNE_SEED0 + args.seed + i for i in range(operators)]
+        if seeds[-1] >= 3000:
+            raise ConfigError(f"--tuning: operator seeds {seeds[0]}..{seeds[-1]} pass 2999")
+    else:
+        seeds = [args.seed + i for i in range(operators)]
+    if not args.tuning and not seeds[-1] < CAL_SEED0:
         raise ConfigError(
             f"operator seeds {seeds[0]}..{seeds[-1]} reach the calibration/tuning seeds "
             f"{CAL_SEED0}.. (the operator styles are tuned on 3000..)"

@@ -119,6 +119,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--cells", metavar="GLOBS", help="cells to run, e.g. 'paper/*,*/noisy' (default all)"
     )
     b.add_argument(
+        "--tuning",
+        action="store_true",
+        help=f"run on the tuning operators {TUNE_SEED0} + --seed.. instead: evidence for "
+        "choosing a method's settings, never a reported result",
+    )
+    b.add_argument(
         "--methods",
         metavar="A,B",
         help="methods (default teleop, maxent-frozen, maxent, maxent-uniform, maxent-oracle, "

@@ -359,3 +359,17 @@ def test_the_no_model_bounds_are_rt_runs_and_rt_nomodel_loads_no_model(monkeypat
     cfg = RunConfig(**bench.method_run_kwargs("rt-nomodel", "models/rt-operators.onnx"))
     b = lockstep._bound_belief(cfg, rig=None)
     assert isinstance(b, ConstantVelocityPath) and b.inner.inner is None  # the motion filter
+
+
+def test_tuning_runs_take_the_tuning_operators_and_reported_runs_never_do():
+    from studies.shared_autonomy import bench_cli
+
+    parser = cli.build_parser()
+    args = parser.parse_args(["--benchmark", "--tuning", "--operators", "3", "--methods", "teleop"])
+    assert bench_cli.resolve(args)["seeds"] == [2000, 2001, 2002]
+    args = parser.parse_args(["--benchmark", "--seed", "2000", "--methods", "teleop"])
+    with pytest.raises(ConfigError, match="tuning seeds"):
+        bench_cli.resolve(args)
+    args = parser.parse_args(["--benchmark", "--tuning", "--seed", "999", "--operators", "2"])
+    with pytest.raises(ConfigError, match="pass 2999"):
+        bench_cli.resolve(args)

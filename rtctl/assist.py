@@ -32,7 +32,9 @@ the most probable goal): a pre-grasp point above the goal. A grasp that
 takes the x-y nearest cube below a trigger height (the HIL's 0.10 m) then never fires on a cube
 the assistance merely passed over, while the user's own command still descends wherever it is
 pressed. With cubes at least ``2 * approach_radius`` apart, the goal is the x-y nearest where the
-guard lets go.
+guard lets go. ``approach_clearance`` [m] (None: every goal is guarded) guards only a goal with
+another goal within that x-y distance of the way there (the segment from the hand to it, in
+x-y): where nothing lies on the way, the assistance keeps its straight line down.
 
 MaxEnt (RT_ws ``staticExecute``): ``v = v_max * unit(v_max * unit(sum_g p_g unit(g - x)) + v_u)``.
 
@@ -69,6 +71,7 @@ class AssistConfig:
     w_g_power: float = 1.0
     approach_height: float | None = None
     approach_radius: float = 0.04
+    approach_clearance: float | None = None
 
     def __post_init__(self) -> None:
         for name, value, allowed in (
@@ -86,8 +89,11 @@ class AssistConfig:
             self.w_g_top >= self.w_g_floor and self.w_g_power > 0
         ):
             raise ConfigError("AssistConfig: w_g_top >= w_g_floor and w_g_power > 0 required")
+        clear = self.approach_clearance
         if self.approach_height is not None and not (
-            math.isfinite(self.approach_height) and self.approach_radius > 0
+            math.isfinite(self.approach_height)
+            and self.approach_radius > 0
+            and (clear is None or (math.isfinite(clear) and clear > 0))
         ):
             raise ConfigError(
                 f"AssistConfig.approach_height={self.approach_height!r}, approach_radius="
@@ -170,6 +176,28 @@ def trajectory_weight(n_past: int, n_pred: int, cfg: AssistConfig) -> float:
     return min(max(r, cfg.w_tr_min), cfg.w_tr_max)
 
 
+def _guarded(goals: list[list[float]], i: int, px: float, py: float, r2: float, cfg) -> bool:
+    """Whether goal ``i`` is held at the approach height (module doc): the hand is not yet
+    within the approach radius of it (``r2``, squared) in x-y, and, with a clearance, another
+    goal lies within it of the way there."""
+    a, b = goals[i][0], goals[i][1]
+    if (a - px) ** 2 + (b - py) ** 2 <= r2:
+        return False
+    clear = cfg.approach_clearance
+    if clear is None:
+        return True
+    dx, dy = a - px, b - py
+    n2 = dx * dx + dy * dy
+    for j, (ox, oy, _) in enumerate(goals):
+        if j == i:
+            continue
+        t = min(max(((ox - px) * dx + (oy - py) * dy) / n2, 0.0), 1.0)
+        ex, ey = px + t * dx - ox, py + t * dy - oy
+        if ex * ex + ey * ey < clear * clear:
+            return True
+    return False
+
+
 def _unit3(a: float, b: float, c: float) -> tuple[float, float, float]:
     n = math.sqrt(a * a + b * b + c * c)
     return (a / n, b / n, c / n) if n > _TINY else (0.0, 0.0, 0.0)
@@ -208,17 +236,19 @@ def rt_blend(
     w_g = 0.0
     guard = cfg.approach_height
     r2 = cfg.approach_radius * cfg.approach_radius
-    top: list[float] | None = None  # the most probable goal (the TFF's guard)
+    top_guarded = True  # the most probable goal's guard (the TFF's; no belief: guarded)
     if probs is not None:
         p = probs.tolist()
         if p and math.isfinite(sum(p)) and max(p) > 0:
             gl = goals.tolist()
-            top = gl[p.index(max(p))]
+            top_i = p.index(max(p))
             if guard is not None:  # pre-grasp points above the goals not yet under the hand
                 hold = min(guard, pz)  # never a pull upward: below the guard, level
+                raised = [_guarded(gl, i, px, py, r2, cfg) for i in range(len(gl))]
+                top_guarded = raised[top_i]
                 gl = [
-                    [a, b, c if (a - px) ** 2 + (b - py) ** 2 <= r2 else max(c, hold)]
-                    for a, b, c in gl
+                    [a, b, max(c, hold) if up else c]
+                    for (a, b, c), up in zip(gl, raised, strict=True)
                 ]
             if cfg.goal_direction == "argmax":
                 a, b, c = gl[p.index(max(p))]
@@ -250,9 +280,8 @@ def rt_blend(
             target = predicted[below[min(cfg.tff_point, len(below)) - 1]].tolist()
     if target is not None:
         a, b, c = target
-        if guard is not None and c < min(guard, pz):
-            near = top is not None and (top[0] - px) ** 2 + (top[1] - py) ** 2 <= r2
-            c = c if near else min(guard, pz)
+        if guard is not None and c < min(guard, pz) and top_guarded:
+            c = min(guard, pz)
         ex, ey, ez = _unit3(a - px, b - py, c - pz)
         tx_, ty_, tz_ = v_max * ex, v_max * ey, v_max * ez
         if tx_ or ty_ or tz_:

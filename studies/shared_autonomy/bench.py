@@ -26,7 +26,8 @@ A **method** is a law and a belief (:data:`METHODS`):
   probabilities), ``rt-filter`` (the filter and confidence weight named explicitly: the
   shipped default's runs under the name earlier results used), ``rt-approach`` (the shipped
   default with the approach guard, ``AssistConfig.approach_height``: it comes down onto its
-  cube, not onto one it passes over).
+  cube, not onto one it passes over), ``rt-approach-clear`` (the guard only where another
+  cube lies within 8 cm of the way, ``AssistConfig.approach_clearance``).
 
 A **cell** is ``"<scene>/<style>"``: a table (:mod:`hil.world.scenes`) and an
 operator style (:mod:`hil.person.styles`). In every cell operator ``i`` has the seed ``seed + i``
@@ -65,6 +66,7 @@ METHODS = (
     "rt-analytic",
     "rt-filter",
     "rt-approach",
+    "rt-approach-clear",
     "rt-uniform",
     "rt-oracle",
     "rt-cv",
@@ -77,6 +79,7 @@ METHODS = (
 DEFAULT_STYLES = ("six_button", "continuous", "noisy", "laggy", "switch")
 #: Methods run only on request (``--methods``): the budget leaves them out of a default run.
 ON_REQUEST = ("rt-grid", "rt-fusion", "rt-analytic", "rt-filter", "rt-approach")
+ON_REQUEST += ("rt-approach-clear",)
 #: The methods of a default run: every method but :data:`ON_REQUEST`, in report order.
 DEFAULT_METHODS = tuple(m for m in METHODS if m not in ON_REQUEST)
 #: The law each method runs, whose oracle its captured share is measured against.
@@ -85,6 +88,9 @@ BOUNDS = {"rt": ("rt-uniform", "rt-oracle"), "maxent": ("maxent-uniform", "maxen
 #: ``rt-approach``'s pre-grasp height [m] (``AssistConfig.approach_height``): the HIL grasp
 #: trigger's 0.10 m and 2 cm to spare.
 APPROACH_HEIGHT = 0.12
+#: ``rt-approach-clear``'s clearance [m] (``AssistConfig.approach_clearance``): the HIL grasp
+#: trigger's 7 cm radius and 1 cm: a cube nearer the way than this could be grasped on it.
+APPROACH_CLEARANCE = 0.08
 #: The no-model bounds of RT (``hil.run.config.RunConfig.belief``): what the learned model adds
 #: is ``rt`` minus these.
 NO_MODEL = {"rt-cv": "cv", "rt-nomodel": "nomodel"}
@@ -120,6 +126,13 @@ def method_run_kwargs(method: str, model: str) -> dict[str, Any]:
         "rt-filter": {"belief": "filter", "assist": AssistConfig(w_g_rule="confidence")},
         "rt-approach": {
             "assist": AssistConfig(w_g_rule="confidence", approach_height=APPROACH_HEIGHT)
+        },
+        "rt-approach-clear": {
+            "assist": AssistConfig(
+                w_g_rule="confidence",
+                approach_height=APPROACH_HEIGHT,
+                approach_clearance=APPROACH_CLEARANCE,
+            )
         },
     }
     return {"mode": "rt", "model": model, "belief": belief, "controller": overrides.get(method, {})}

@@ -38,17 +38,30 @@ def goal_weight(probs: np.ndarray, cfg: AssistConfig) -> float:
     return min(w, cfg.w_g_max) if cfg.w_g_max is not None else w
 
 
+def _on_the_way(x, xy, i, cfg):
+    """Whether another goal lies within the clearance of the x-y way from ``x`` to goal ``i``."""
+    d = xy[i] - x
+    t = np.clip(((xy - x) @ d) / (d @ d), 0.0, 1.0)
+    gap = np.linalg.norm(x + t[:, None] * d - xy, axis=1)
+    gap[i] = np.inf
+    return bool((gap < cfg.approach_clearance).any())
+
+
 def reference_rt_blend(x, v_u, goals, probs, predicted, n_past, n_pred, v_max, cfg):
     """The RT law of rtctl/assist.py's docstring in numpy, rule by rule (the scalar
     ``rt_blend`` is the fast version of this)."""
     if not float(v_u @ v_u) > 0:
         return np.zeros(3), AssistWeights()
     usable = probs is not None and np.isfinite(probs.sum()) and probs.max() > 0
-    top = goals[int(np.argmax(probs))] if usable else None
     h = cfg.approach_height
+    top_guarded = True
     if h is not None:  # the approach guard: goals not yet under the hand raised, never above x
         hold = min(h, x[2])
         far = ((goals[:, :2] - x[:2]) ** 2).sum(axis=1) > cfg.approach_radius**2
+        if cfg.approach_clearance is not None:  # ... with another goal on the way there
+            far &= np.array([_on_the_way(x[:2], goals[:, :2], i, cfg) for i in range(len(goals))])
+        if usable:
+            top_guarded = bool(far[int(np.argmax(probs))])
         goals = goals.copy()
         goals[far, 2] = np.maximum(goals[far, 2], hold)
     v_g = (
@@ -56,10 +69,8 @@ def reference_rt_blend(x, v_u, goals, probs, predicted, n_past, n_pred, v_max, c
     )
     w_g = goal_weight(probs, cfg) if probs is not None and v_g.any() else 0.0
     target = trajectory_target(x, predicted, cfg.tff_point)
-    if h is not None and target is not None and target[2] < min(h, x[2]):
-        near = top is not None and ((top[:2] - x[:2]) ** 2).sum() <= cfg.approach_radius**2
-        if not near:
-            target = np.array([target[0], target[1], min(h, x[2])])
+    if h is not None and target is not None and target[2] < min(h, x[2]) and top_guarded:
+        target = np.array([target[0], target[1], min(h, x[2])])
     v_tr = np.zeros(3)
     if target is not None:
         d = target - x
@@ -89,16 +100,18 @@ def reference_rt_blend(x, v_u, goals, probs, predicted, n_past, n_pred, v_max, c
         st.integers(1, 5),
         st.sampled_from(("clip", "max")),
         st.sampled_from((None, 0.12, 0.3)),
+        st.sampled_from((None, 0.08, 0.5)),
     ),
     none_probs=st.booleans(),
 )
 def test_scalar_rt_blend_agrees_with_the_vectorised_rules(
     x, v, p, pred, n_past, n_pred, switches, none_probs
 ):
-    w_g_rule, w_g_max, direction, tff, w_tr_rule, approach = switches
+    w_g_rule, w_g_max, direction, tff, w_tr_rule, approach, clearance = switches
     cfg = AssistConfig(
         w_g_rule=w_g_rule, w_g_max=w_g_max, goal_direction=direction, tff_point=tff,
         w_tr_rule=w_tr_rule, approach_height=approach, approach_radius=0.3,
+        approach_clearance=clearance,
     )  # fmt: skip
     x, v_u = np.array(x), user_velocity(np.array(v), 0.1)
     probs = None if none_probs else np.array(p)
@@ -261,3 +274,17 @@ def test_the_approach_guard_comes_down_onto_the_goal_not_onto_a_cube_on_the_way(
     np.testing.assert_allclose(v, ref, atol=1e-15)
     with pytest.raises(ConfigError, match="approach"):
         AssistConfig(approach_height=float("nan"))
+
+
+def test_with_a_clearance_only_a_goal_with_a_cube_on_the_way_is_approached_from_above():
+    goals = np.array([[0.55, 0.05, 0.03], [0.63, 0.05, 0.03], [0.40, -0.30, 0.03]])
+    x = np.array([0.45, 0.05, 0.20])
+    v_u = user_velocity(np.array([1, 0, -1]), 0.1)
+    cfg = AssistConfig(approach_height=0.12, approach_clearance=0.08)
+    for goal, guarded in ((1, True), (2, False)):  # cube 0 lies on the way to 1, none to 2
+        p = np.eye(3)[goal]
+        got, _ = rt_blend(x, v_u, goals, p, None, 0, 0, 0.1, cfg)
+        free, _ = rt_blend(x, v_u, goals, p, None, 0, 0, 0.1, AssistConfig())
+        always, _ = rt_blend(x, v_u, goals, p, None, 0, 0, 0.1, AssistConfig(approach_height=0.12))
+        np.testing.assert_allclose(got, always if guarded else free, atol=1e-15)
+        assert not np.allclose(always, free)  # without a clearance both would be raised

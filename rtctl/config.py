@@ -49,6 +49,12 @@ class Workspace:
         return all(a <= v <= b for a, v, b in zip(self.lo, p, self.hi, strict=True))
 
 
+#: The shipped RT law's parameters: the confidence goal weight (for the calibrated filter) and
+#: the approach guard (:class:`rtctl.assist.AssistConfig`: ``approach_height`` 0.12 m,
+#: ``approach_clearance`` 0.08 m), chosen on the benchmark's tuning operators.
+SHIPPED_ASSIST = AssistConfig(w_g_rule="confidence", approach_height=0.12, approach_clearance=0.08)
+
+
 @dataclass(frozen=True)
 class ControllerConfig:
     """Everything a :class:`rtctl.Controller` needs.
@@ -137,9 +143,11 @@ class ControllerConfig:
     goal_fusion: float | None = None
     decode_parts: int = 4
     goal_modes: str = "ml"
-    # the shipped law: the goal weight follows the calibrated filter's confidence
-    # (AssistConfig() alone is the authors' max rule; ControllerConfig.paper() uses it)
-    assist: AssistConfig = field(default_factory=lambda: AssistConfig(w_g_rule="confidence"))
+    # the shipped law: the goal weight follows the calibrated filter's confidence, and the
+    # assistance comes down onto its cube, not onto one on the way (the approach guard, 0.12 m
+    # up until within 4 cm of the goal where another cube lies within 8 cm of the way);
+    # AssistConfig() alone is the authors' max rule, ControllerConfig.paper() uses it
+    assist: AssistConfig = field(default_factory=lambda: SHIPPED_ASSIST)
     goal: GoalConfig = field(default_factory=lambda: GoalConfig(method="grid"))
     maxent: MaxEntConfig = field(default_factory=MaxEntConfig)
     solver: TwistSolverConfig = field(default_factory=TwistSolverConfig)

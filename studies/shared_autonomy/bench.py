@@ -23,11 +23,10 @@ A **method** is a law and a belief (:data:`METHODS`):
 * further options as ``rt-<option>``: ``rt-grid`` (RT's own grid goal map as the belief with
   the max goal-weight rule: the default before issue 15), ``rt-fusion`` (those maps fused
   recursively, ``goal_fusion=0.9``), ``rt-analytic`` (normalised analytic goal
-  probabilities), ``rt-filter`` (the filter and confidence weight named explicitly: the
-  shipped default's runs under the name earlier results used), ``rt-approach`` (the shipped
-  default with the approach guard, ``AssistConfig.approach_height``: it comes down onto its
-  cube, not onto one it passes over), ``rt-approach-clear`` (the guard only where another
-  cube lies within 8 cm of the way, ``AssistConfig.approach_clearance``).
+  probabilities), ``rt-filter`` (the filter and confidence weight without the approach guard:
+  the shipped default before the guard), ``rt-approach`` (the approach guard,
+  ``AssistConfig.approach_height``, for every goal, not only where another cube lies on the
+  way as in the shipped default, ``rtctl.config.SHIPPED_ASSIST``).
 
 A **cell** is ``"<scene>/<style>"``: a table (:mod:`hil.world.scenes`) and an
 operator style (:mod:`hil.person.styles`). In every cell operator ``i`` has the seed ``seed + i``
@@ -66,7 +65,6 @@ METHODS = (
     "rt-analytic",
     "rt-filter",
     "rt-approach",
-    "rt-approach-clear",
     "rt-uniform",
     "rt-oracle",
     "rt-cv",
@@ -79,18 +77,11 @@ METHODS = (
 DEFAULT_STYLES = ("six_button", "continuous", "noisy", "laggy", "switch")
 #: Methods run only on request (``--methods``): the budget leaves them out of a default run.
 ON_REQUEST = ("rt-grid", "rt-fusion", "rt-analytic", "rt-filter", "rt-approach")
-ON_REQUEST += ("rt-approach-clear",)
 #: The methods of a default run: every method but :data:`ON_REQUEST`, in report order.
 DEFAULT_METHODS = tuple(m for m in METHODS if m not in ON_REQUEST)
 #: The law each method runs, whose oracle its captured share is measured against.
 LAW = {m: ("teleop" if m == "teleop" else m.split("-")[0]) for m in METHODS}
 BOUNDS = {"rt": ("rt-uniform", "rt-oracle"), "maxent": ("maxent-uniform", "maxent-oracle")}
-#: ``rt-approach``'s pre-grasp height [m] (``AssistConfig.approach_height``): the HIL grasp
-#: trigger's 0.10 m and 2 cm to spare.
-APPROACH_HEIGHT = 0.12
-#: ``rt-approach-clear``'s clearance [m] (``AssistConfig.approach_clearance``): the HIL grasp
-#: trigger's 7 cm radius and 1 cm: a cube nearer the way than this could be grasped on it.
-APPROACH_CLEARANCE = 0.08
 #: The no-model bounds of RT (``hil.run.config.RunConfig.belief``): what the learned model adds
 #: is ``rt`` minus these.
 NO_MODEL = {"rt-cv": "cv", "rt-nomodel": "nomodel"}
@@ -99,7 +90,10 @@ NO_MODEL = {"rt-cv": "cv", "rt-nomodel": "nomodel"}
 def method_run_kwargs(method: str, model: str) -> dict[str, Any]:
     """The :class:`hil.run.config.RunConfig` fields of ``method`` (mode, model, belief,
     controller overrides)."""
+    from dataclasses import replace
+
     from rtctl.assist import AssistConfig
+    from rtctl.config import SHIPPED_ASSIST
     from rtctl.goals import AUTHORS_GRID, GoalConfig
     from rtctl.intent import MaxEntConfig
 
@@ -124,16 +118,7 @@ def method_run_kwargs(method: str, model: str) -> dict[str, Any]:
         "rt-fusion": grid | {"goal_fusion": 0.9},
         "rt-analytic": grid | {"goal": GoalConfig(method="analytic")},
         "rt-filter": {"belief": "filter", "assist": AssistConfig(w_g_rule="confidence")},
-        "rt-approach": {
-            "assist": AssistConfig(w_g_rule="confidence", approach_height=APPROACH_HEIGHT)
-        },
-        "rt-approach-clear": {
-            "assist": AssistConfig(
-                w_g_rule="confidence",
-                approach_height=APPROACH_HEIGHT,
-                approach_clearance=APPROACH_CLEARANCE,
-            )
-        },
+        "rt-approach": {"assist": replace(SHIPPED_ASSIST, approach_clearance=None)},
     }
     return {"mode": "rt", "model": model, "belief": belief, "controller": overrides.get(method, {})}
 

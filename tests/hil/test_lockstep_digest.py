@@ -31,7 +31,7 @@ pytest.importorskip("can")
 
 #: mode -> sha256 of (trials JSON, bus log), for ``lockstep_digest(mode)``.
 PINNED = {
-    "rt": "2b093d64493fe0b821dc61fd49136dfa39cbc09ffb67e0542f5fba5b040a5a5c",
+    "rt": "4440e4847b028d5c0b0c1f93d6e14a2ed0a7a830219946689cbdb36f3c620bd5",
     "maxent": "587a5f97208eb43f51f932ad0d6c8ec7659943cf695e7421706c78f01de88e84",
     "teleop": "f16f4b7f0d1b494fb0b7cc774621629b322c6c397e4fa55f676c1345b760b14c",
 }

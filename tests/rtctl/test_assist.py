@@ -288,3 +288,12 @@ def test_with_a_clearance_only_a_goal_with_a_cube_on_the_way_is_approached_from_
         always, _ = rt_blend(x, v_u, goals, p, None, 0, 0, 0.1, AssistConfig(approach_height=0.12))
         np.testing.assert_allclose(got, always if guarded else free, atol=1e-15)
         assert not np.allclose(always, free)  # without a clearance both would be raised
+
+
+def test_the_shipped_law_guards_the_approach_and_the_papers_does_not():
+    from rtctl.config import SHIPPED_ASSIST, ControllerConfig
+
+    shipped = ControllerConfig(mode="teleop").assist
+    assert shipped == SHIPPED_ASSIST and shipped.w_g_rule == "confidence"
+    assert (shipped.approach_height, shipped.approach_clearance) == (0.12, 0.08)
+    assert ControllerConfig.paper(mode="teleop").assist.approach_height is None

@@ -120,6 +120,7 @@ def test_the_dead_man_drops_only_a_silent_input():
         bus.shutdown()
 
 
+@pytest.mark.slow  # ~5 s: three real-time processes, one stopped
 @pytest.mark.serial  # real-time processes
 def test_a_stopped_operator_process_leaves_the_arm_at_rest_within_the_bound(tmp_path):
     """Three processes on the machine-local bus; mid-reach the operator's process is stopped

@@ -239,16 +239,10 @@ def overall_table(
                 continue
             d = _paired(runs, m, base, "time_s")
             rows[m][f"p_vs_{base}"] = sign_flip_test(d) if d.size else None
-            if d.size > 1:
-                h = 1.96 * float(d.std(ddof=1)) / math.sqrt(d.size)
-                ci = [float(d.mean() - h), float(d.mean() + h)]
-                rows[m][f"time_vs_{base}"] = {
-                    "diff": float(d.mean()),
-                    "ci95": ci,
-                    "n_units": int(d.size),
-                }
-            else:
-                rows[m][f"time_vs_{base}"] = {"diff": None, "ci95": None, "n_units": int(d.size)}
+            diff = _units_mean(d)
+            if d.size < 2:  # one unit: no interval, and no difference reported either
+                diff["diff"] = None
+            rows[m][f"time_vs_{base}"] = diff
             # the same paired test on the path per round (the issue asks for time and path)
             dp = _paired(runs, m, base, "path_m")
             rows[m][f"p_path_vs_{base}"] = sign_flip_test(dp) if dp.size else None

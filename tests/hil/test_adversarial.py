@@ -8,7 +8,6 @@ drive :class:`hil.nodes.robot.RobotNode`, :class:`hil.nodes.driver.DriverNode` a
 whole round with an attacker on the run's own virtual channel.
 """
 
-import itertools
 from collections import deque
 from dataclasses import asdict
 
@@ -28,18 +27,7 @@ from rtctl import Controller, ControllerConfig  # noqa: E402
 from rtctl.controller import Status  # noqa: E402
 from rtctl.limits import PANDA, Q_READY  # noqa: E402
 
-_chan = itertools.count()
 Q7_MAX = PANDA.joint.q_max[6]
-
-
-@pytest.fixture
-def bus_pair():
-    ch = f"adversarial-{next(_chan)}"
-    a = can.Bus(interface="virtual", channel=ch)
-    b = can.Bus(interface="virtual", channel=ch)
-    yield a, b
-    a.shutdown()
-    b.shutdown()
 
 
 def make_robot(bus, q0=Q_READY, rate_hz=250.0):

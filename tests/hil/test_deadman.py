@@ -12,7 +12,6 @@ operator's process stopped by SIGSTOP).
 
 import os
 import signal
-import threading
 import time
 from dataclasses import replace
 from pathlib import Path as FsPath
@@ -26,6 +25,7 @@ pytest.importorskip("pybullet")
 from hil.bus import protocol as P  # noqa: E402
 from hil.nodes.driver import INPUT_TIMEOUT_TICKS  # noqa: E402
 from hil.run.loop import Listener, TrialLoop  # noqa: E402
+from tests.hil.parties import run_beside  # noqa: E402
 
 #: What the bound allows for the limiter's stop after the timeout [s] (module docstring).
 BRAKE_S = 0.1
@@ -126,7 +126,6 @@ def test_a_stopped_operator_process_leaves_the_arm_at_rest_within_the_bound(tmp_
     """Three processes on the machine-local bus; mid-reach the operator's process is stopped
     (SIGSTOP); a fourth party on the bus reads the JointState and Buttons frames."""
     from hil.run.config import RunConfig
-    from hil.run.processes import run_processes
     from rtctl.config import PAPER_CUBES
     from rtctl.kinematics import PandaKinematics
 
@@ -137,44 +136,35 @@ def test_a_stopped_operator_process_leaves_the_arm_at_rest_within_the_bound(tmp_
     )  # fmt: skip
     kin = PandaKinematics()
     seen = {"x": [], "speed": [], "t": [], "last_input_t": None, "stopped": None}
-    stop = threading.Event()
 
-    def watch() -> None:
-        spy = can.Bus(interface="rtctl_local", channel=channel)
-        try:
-            t_start = None
-            while not stop.is_set():
-                m = spy.recv(0.05)
-                if m is None:
-                    continue
-                now = time.monotonic()
-                if m.arbitration_id == P.BUTTONS and seen["stopped"] is None:
-                    seen["last_input_t"] = now
-                if m.arbitration_id != P.STATE:
-                    continue
-                st = P.decode_state(bytes(m.data))
-                if st.mode != P.ENABLED and t_start is None:
-                    continue
-                t_start = t_start or now
-                seen["t"].append(now)
-                seen["x"].append(kin.ee_pose(st.q).position)
-                seen["speed"].append(float(np.abs(st.dq).max()))
-                if seen["stopped"] is None and now - t_start > 1.0:
-                    seen["stopped"] = now
-                    _signal_operator(signal.SIGSTOP)
-                if seen["stopped"] is not None and now - seen["stopped"] > 1.5:
-                    _signal_operator(signal.SIGCONT)  # the run may end: what came after is cut
-                    return
-        finally:
-            spy.shutdown()
+    def watch(spy, stop) -> None:
+        t_start = None
+        while not stop.is_set():
+            m = spy.recv(0.05)
+            if m is None:
+                continue
+            now = time.monotonic()
+            if m.arbitration_id == P.BUTTONS and seen["stopped"] is None:
+                seen["last_input_t"] = now
+            if m.arbitration_id != P.STATE:
+                continue
+            st = P.decode_state(bytes(m.data))
+            if st.mode != P.ENABLED and t_start is None:
+                continue
+            t_start = t_start or now
+            seen["t"].append(now)
+            seen["x"].append(kin.ee_pose(st.q).position)
+            seen["speed"].append(float(np.abs(st.dq).max()))
+            if seen["stopped"] is None and now - t_start > 1.0:
+                seen["stopped"] = now
+                _signal_operator(signal.SIGSTOP)
+            if seen["stopped"] is not None and now - seen["stopped"] > 1.5:
+                _signal_operator(signal.SIGCONT)  # the run may end: what came after is cut
+                return
 
-    t = threading.Thread(target=watch, daemon=True)
-    t.start()
     try:
-        res = run_processes(cfg).to_dict()
+        res = run_beside(cfg, watch)
     finally:
-        stop.set()
-        t.join(5)
         _signal_operator(signal.SIGCONT)
     assert seen["stopped"] is not None and seen["last_input_t"] is not None
     assert res["driver"]["input_timeouts"] >= 1

@@ -9,7 +9,6 @@ three-process round, and reads the robot's worst cycles from its report.
 
 import itertools
 import os
-import threading
 import time
 
 import numpy as np
@@ -24,6 +23,7 @@ from hil.bus.transport import FRAMES_PER_CYCLE  # noqa: E402
 from hil.nodes.robot import RobotConfig, RobotNode  # noqa: E402
 from hil.world.panda import PandaWorld  # noqa: E402
 from rtctl.limits import Q_READY  # noqa: E402
+from tests.hil.parties import run_beside  # noqa: E402
 
 KEY = S.Key(bytes(range(100, 132)))
 FLOOD = 5_000  # frames queued at once (a bounded flood)
@@ -107,7 +107,6 @@ def test_a_flood_at_the_local_buses_rate_never_stalls_the_robot_longer_than_its_
     auth, tmp_path
 ):
     from hil.run.config import RunConfig
-    from hil.run.processes import run_processes
     from rtctl.config import PAPER_CUBES
 
     key = None
@@ -122,35 +121,24 @@ def test_a_flood_at_the_local_buses_rate_never_stalls_the_robot_longer_than_its_
         auth_key=None if key is None else str(key),
     )  # fmt: skip
     flood = {"sent": 0, "s": 0.0}
-    stop = threading.Event()
 
-    def attack() -> None:
-        spy = can.Bus(interface="rtctl_local", channel=channel)
-        try:
-            while not stop.is_set():  # wait for the trial: the robot enabled
-                m = spy.recv(0.05)
-                if m is not None and m.arbitration_id == P.STATE and m.data[43] == P.ENABLED:
-                    break
-            stop.wait(0.5)
-            t0 = time.monotonic()
-            bad = bad_frame(auth)
-            while not stop.is_set() and time.monotonic() - t0 < 1.5:  # a bounded flood
-                for _ in range(100):
-                    spy.send(bad)
-                flood["sent"] += 100
-                while spy.recv(0.0) is not None:  # keep this party's own queue empty
-                    pass
-            flood["s"] = time.monotonic() - t0
-        finally:
-            spy.shutdown()
+    def attack(spy, stop) -> None:
+        while not stop.is_set():  # wait for the trial: the robot enabled
+            m = spy.recv(0.05)
+            if m is not None and m.arbitration_id == P.STATE and m.data[43] == P.ENABLED:
+                break
+        stop.wait(0.5)
+        t0 = time.monotonic()
+        bad = bad_frame(auth)
+        while not stop.is_set() and time.monotonic() - t0 < 1.5:  # a bounded flood
+            for _ in range(100):
+                spy.send(bad)
+            flood["sent"] += 100
+            while spy.recv(0.0) is not None:  # keep this party's own queue empty
+                pass
+        flood["s"] = time.monotonic() - t0
 
-    t = threading.Thread(target=attack, daemon=True)
-    t.start()
-    try:
-        res = run_processes(cfg).to_dict()
-    finally:
-        stop.set()
-        t.join(5)
+    res = run_beside(cfg, attack)
     assert flood["sent"] > 10_000, flood
     robot = res["nodes"]["robot"]
     worst = robot["cycle_phases"]["worst_cycles"][0]["total_us"]

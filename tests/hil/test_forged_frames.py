@@ -5,7 +5,6 @@ with other ``--cubes``) could send, on python-can's ``virtual`` bus.
 """
 
 import argparse
-import itertools
 
 import numpy as np
 import pytest
@@ -24,18 +23,7 @@ from rtctl.config import PAPER_CUBES  # noqa: E402
 from rtctl.limits import Q_READY  # noqa: E402
 from tests.hil.test_session import CUBES, Robot, World, above  # noqa: E402
 
-_chan = itertools.count()
 RATE = 250.0
-
-
-@pytest.fixture
-def bus_pair():
-    ch = f"forged-{next(_chan)}"
-    a = can.Bus(interface="virtual", channel=ch)
-    b = can.Bus(interface="virtual", channel=ch)
-    yield a, b
-    a.shutdown()
-    b.shutdown()
 
 
 def frame(fid, data, ext=False):

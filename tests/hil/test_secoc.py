@@ -552,11 +552,10 @@ def test_an_attacker_on_the_local_bus_gets_nothing_through_to_authenticated_proc
     bus during ``hil.run --processes``, here every 20 ms a +64 takeover with a valid CRC, a
     replay of a genuine command 50 frames old, a RESET + ENABLE and a release of any e-stop."""
     import os
-    import threading
 
     from hil.run.config import RunConfig
-    from hil.run.processes import run_processes
     from rtctl.config import PAPER_CUBES
+    from tests.hil.parties import run_beside
 
     key_file(tmp_path / "k", bytes(range(2, 34)).hex())
     channel = f"secoc-proc-{os.getpid()}"
@@ -564,38 +563,28 @@ def test_an_attacker_on_the_local_bus_gets_nothing_through_to_authenticated_proc
         mode="teleop", model=None, interface="local", channel=channel,
         cubes=tuple(PAPER_CUBES[:2]), auth_key=str(tmp_path / "k"),
     )  # fmt: skip
-    stop, sent = threading.Event(), {"n": 0}
+    sent = {"n": 0}
 
-    def attack() -> None:
-        spy = can.Bus(interface="rtctl_local", channel=channel)
+    def attack(spy, stop) -> None:
         wire: list[bytes] = []
-        try:
-            while not stop.is_set():
-                while (m := spy.recv(0.0)) is not None:
-                    if m.arbitration_id == P.COMMAND:
-                        wire.append(bytes(m.data))
-                    if m.arbitration_id == P.STATE and len(wire) > 50:
-                        counter = m.data[42]  # the state's counter byte
-                        bad = P.encode_command(np.full(7, 0.35), counter + 64)
-                        spy.send(msg(P.COMMAND, bad))
-                        spy.send(msg(P.COMMAND, wire[-50]))
-                        for req in (P.EnableRequest.RESET, P.EnableRequest.ENABLE):
-                            spy.send(msg(P.ENABLE, P.encode_byte(P.ENABLE, req, 0)))
-                        spy.send(msg(P.ESTOP, P.encode_byte(P.ESTOP, 0, 0)))
-                        sent["n"] += 1
-                        stop.wait(0.02)
-                        break
-                stop.wait(0.002)
-        finally:
-            spy.shutdown()
+        while not stop.is_set():
+            while (m := spy.recv(0.0)) is not None:
+                if m.arbitration_id == P.COMMAND:
+                    wire.append(bytes(m.data))
+                if m.arbitration_id == P.STATE and len(wire) > 50:
+                    counter = m.data[42]  # the state's counter byte
+                    bad = P.encode_command(np.full(7, 0.35), counter + 64)
+                    spy.send(msg(P.COMMAND, bad))
+                    spy.send(msg(P.COMMAND, wire[-50]))
+                    for req in (P.EnableRequest.RESET, P.EnableRequest.ENABLE):
+                        spy.send(msg(P.ENABLE, P.encode_byte(P.ENABLE, req, 0)))
+                    spy.send(msg(P.ESTOP, P.encode_byte(P.ESTOP, 0, 0)))
+                    sent["n"] += 1
+                    stop.wait(0.02)
+                    break
+            stop.wait(0.002)
 
-    t = threading.Thread(target=attack, daemon=True)
-    t.start()
-    try:
-        res = run_processes(cfg).to_dict()
-    finally:
-        stop.set()
-        t.join(5)
+    res = run_beside(cfg, attack)
     assert sent["n"] > 100
     assert [tr["success"] for tr in res["trials"]] == [True, True]
     assert {tr["robot_mode_end"] for tr in res["trials"]} == {"ENABLED"}

@@ -225,6 +225,33 @@ def _cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_anchor(args: argparse.Namespace) -> int:
+    out = Path(args.output)
+    check_output(out, "-o/--output")
+    if args.report:
+        check_output(args.report, "--report")
+    fit = _extra("export.anchor_fit", "train", "anchor")
+    anchor, record = fit.fit(args.model, [(d, args.split) for d in args.data], args.rest_speed)
+    fit.write(args.model, anchor, out)
+    for name, r in record["regimes"].items():
+        if r["windows"]:
+            rms = {k: 1000 * r[k] ** 0.5 for k in ("mse_model", "mse_cv", "mse_anchored")}
+            print(
+                f"{name:9s} gain {r['gain']:.3f}  {r['windows']:5d} windows  RMS [mm]: model "
+                f"{rms['mse_model']:.2f}, const. velocity {rms['mse_cv']:.2f}, anchored "
+                f"{rms['mse_anchored']:.2f}"
+            )
+        else:
+            print(f"{name:9s} gain 1 (no windows)")
+    if args.report:
+        record["anchor"] = json.loads(anchor.to_json())
+        record["command"] = "rtctl " + shlex.join(args.argv)
+        Path(args.report).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.report).write_text(json.dumps(record, indent=1) + "\n")
+    print(f"wrote {out}")
+    return 0
+
+
 def _format_info(path: str, stats: dict, manifest: dict | None) -> str:
     L, sp, eh = stats["length"], stats["speed_10hz"], stats["end_height"]
     s, e = stats["start_xyz"], stats["end_xyz"]
@@ -422,6 +449,36 @@ def build_parser() -> argparse.ArgumentParser:
         "one decode over several steps (default 10)",
     )
     x.set_defaults(func=_cmd_export)
+
+    a = sub.add_parser(
+        "anchor",
+        help="fit an exported model's physics anchor on tuning data and write it into a copy",
+        description=(
+            "Fit how far the model's most-likely path may depart from constant velocity, per "
+            "input regime (unknown, rest, steady, changing: rtctl.anchor), as the least-squares "
+            "blend of the two on the t = 8 windows of --data's --split, and write the graph "
+            "again with the gains in its metadata; every rtctl.Predictor of the new file runs "
+            "the anchored path. Fit on data kept for tuning, never on what you report."
+        ),
+    )
+    a.add_argument("model", help="exported RT graph (.onnx)")
+    a.add_argument("--data", action="append", required=True, help="dataset (repeatable)")
+    a.add_argument(
+        "--split",
+        choices=train_options.SPLITS,
+        default="val",
+        help="the part of each set to fit on (default val)",
+    )
+    a.add_argument("-o", "--output", required=True, help="the anchored graph to write")
+    a.add_argument("--report", help="also write the fit's record (JSON) here")
+    a.add_argument(
+        "--rest-speed",
+        type=float,
+        default=0.01,
+        help="below this speed [m/s], with no input over the history, the arm is at rest "
+        "(default 0.01)",
+    )
+    a.set_defaults(func=_cmd_anchor)
 
     s = sub.add_parser(
         "study",

@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from rtctl.anchor import IDENTITY, METADATA_KEY, PhysicsAnchor, anchor_positions
 from rtctl.errors import ConfigError, PredictorInputError
 from rtctl.features import (
     INPUT_DIM,
@@ -70,9 +71,21 @@ class Encoding:
     present: np.ndarray
     origin: np.ndarray
     goal_probs: np.ndarray | None = None
+    #: With a :class:`~rtctl.anchor.PhysicsAnchor` (not the identity): ``(B, 3)`` the present
+    #: position [m] and velocity [m/s] of each history and ``(B,)`` its regime's gain.
+    cv_origin: np.ndarray | None = None
+    cv_velocity: np.ndarray | None = None
+    gain: np.ndarray | None = None
 
     def __len__(self) -> int:
         return self.probs.shape[0]
+
+    def anchored(self, positions: np.ndarray, dt: float) -> np.ndarray:
+        """Decoded ``positions (B, S, T, 3)`` [m] anchored to constant velocity with this
+        encoding's gains (:func:`rtctl.anchor.anchor_positions`); unchanged without gains."""
+        if self.gain is None or self.cv_origin is None or self.cv_velocity is None:
+            return positions
+        return anchor_positions(positions, self.cv_origin, self.cv_velocity, self.gain, dt)
 
 
 class Prediction:
@@ -110,7 +123,7 @@ class Prediction:
     def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """``n`` trajectories ``(n, H, 3)`` [m] drawn from the model: z ~ p(z|x) and Gaussian
         velocity noise fed back through the decoder. Seeded by ``rng`` alone."""
-        one = Encoding(*(a[self._i : self._i + 1] for a in _fields(self._enc)))
+        one = _row(self._enc, self._i)
         return self._predictor.sample(one, n, rng)[0]
 
 
@@ -160,11 +173,21 @@ class DecodeJob:
         out = heads.run(None, {"heads_hs": np.ascontiguousarray(H), "origin": self._enc.origin})
         arrays = dict(zip(DECODER_OUTPUTS, out, strict=True))
         arrays["mode_index"] = np.ascontiguousarray(self._idx)
-        return BatchPrediction(p, self._enc, arrays)
+        return BatchPrediction(p, self._enc, _anchored(p, self._enc, arrays))
 
 
-def _fields(e: Encoding) -> tuple[np.ndarray, ...]:
-    return e.probs, e.h_x, e.present, e.origin
+def _row(e: Encoding, i: int) -> Encoding:
+    """Row ``i`` of ``e`` as an encoding of one history."""
+    return Encoding(
+        **{k: None if a is None else a[i : i + 1] for k, a in vars(e).items()}  # type: ignore[arg-type]
+    )
+
+
+def _anchored(p: Predictor, enc: Encoding, arrays: dict) -> dict:
+    """``arrays`` with the decoded ``positions`` anchored (:mod:`rtctl.anchor`) where
+    ``enc`` carries gains."""
+    arrays["positions"] = enc.anchored(arrays["positions"], p.dt)
+    return arrays
 
 
 class BatchPrediction:
@@ -196,16 +219,27 @@ class Predictor:
     Args:
         path: the ``.onnx`` file.
         threads: onnxruntime intra-op threads (1 for a control loop).
+        anchor: the physics anchor the decoded paths get (:mod:`rtctl.anchor`); ``None``:
+            the one the file's metadata carries (``rtctl anchor``), the model's own path
+            where it carries none. :data:`rtctl.anchor.IDENTITY` runs the model's own path.
 
     Raises:
         ConfigError: the file is missing, is not ONNX, or is not an rtctl RT graph of this
             interface version (the message names the file and the field).
     """
 
-    def __init__(self, path: str | Path, threads: int = 1) -> None:
+    def __init__(
+        self, path: str | Path, threads: int = 1, anchor: PhysicsAnchor | None = None
+    ) -> None:
         self.path = Path(path)
         proto, facts = load_model(self.path)
         self.metadata: dict[str, str] = {p.key: p.value for p in proto.metadata_props}
+        if anchor is None:
+            text = self.metadata.get(METADATA_KEY)
+            anchor = IDENTITY if text is None else PhysicsAnchor.from_json(text, str(self.path))
+        #: The physics anchor every decoded path gets (:mod:`rtctl.anchor`).
+        self.anchor: PhysicsAnchor = anchor
+        self._anchor = None if anchor.is_identity else anchor
         self.dt: float = facts["dt_s"]
         self.history: int = facts["history"]
         self.horizon: int = facts["train_horizon"]
@@ -348,7 +382,16 @@ class Predictor:
             feed["goals"] = np.where(ok[..., None], g, 0.0).astype(np.float32)
             feed["goal_mask"] = ok.astype(np.float32)
         out = self._enc.run(None, feed)
-        return Encoding(out[0], out[1], out[2], out[3], out[4] if self.goal_input else None)
+        gp = out[4] if self.goal_input else None
+        if self._anchor is None:
+            return Encoding(out[0], out[1], out[2], out[3], gp)
+        s = np.asarray(states, dtype=np.float64)
+        return Encoding(
+            out[0], out[1], out[2], out[3], gp,
+            cv_origin=s[:, -1, :3].copy(),
+            cv_velocity=s[:, -1, 3:6].copy(),
+            gain=self._anchor.present_gains(s[..., : self._width]),
+        )  # fmt: skip
 
     def encode(
         self,
@@ -377,7 +420,7 @@ class Predictor:
         )
         arrays = dict(zip(DECODER_OUTPUTS, out, strict=True))
         arrays["mode_index"] = np.ascontiguousarray(idx)
-        return BatchPrediction(self, enc, arrays)
+        return BatchPrediction(self, enc, _anchored(self, enc, arrays))
 
     def decode_job(
         self, enc: Encoding, modes: str | np.ndarray = "ml", parts: int = 3
@@ -426,7 +469,7 @@ class Predictor:
                 "eps": eps,
             },
         )
-        return pos[:, :, : self.horizon].astype(np.float64)
+        return enc.anchored(pos[:, :, : self.horizon].astype(np.float64), self.dt)
 
     # -- one call -----------------------------------------------------------------------------
     def predict(

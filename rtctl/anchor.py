@@ -1,0 +1,191 @@
+"""The physics anchor: how far a learned path may depart from constant velocity.
+
+A most-likely trajectory under uncertainty is a hedge: where the person *may* turn, the model
+bends toward the turn, and it pays that bend wherever no turn comes (a steady press held on, a
+person at rest reading an instruction). The anchor keeps physics as the default and lets the
+model's departure from it through by a gain fitted on held-aside data:
+
+    path = cv + g (model - cv),    cv_t = p_now + v_now * t,
+
+with ``p_now``, ``v_now`` the present frame's position [m] and backward-difference velocity
+[m/s] (the paper's constant-velocity baseline) and ``g`` in [0, 1] chosen per *input regime*,
+read from the history the model already sees (its input frames, :func:`rtctl.features.input_frame`):
+
+* ``unknown``: no input known (a graph without the input, a replayed path, the MMC data);
+* ``rest``: the input is zero over the whole history and the grasp point is at rest;
+* ``steady``: the same non-zero input over the whole history;
+* ``changing``: anything else (a press begun, changed or released within the history).
+
+``g = 1`` everywhere is the model itself (:data:`IDENTITY`, what a graph without an anchor
+runs); ``g = 0`` is constant velocity. :func:`fit_gains` picks each regime's gain in closed form:
+the least-squares blend of the two on windows set aside for tuning, so on those windows the
+anchored path's squared error is never above the better of the two, regime by regime. The gains
+travel in the exported file's metadata (``rtctl anchor``), so every consumer of the graph (the
+controller, ``rtctl evaluate``, the studies) runs the same anchored path.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, fields
+
+import numpy as np
+
+from rtctl.errors import ConfigError
+from rtctl.features import INPUT_DIM, MODEL_DT, STATE_DIM
+
+#: The input regimes, in the order :func:`regimes` numbers them.
+REGIMES = ("unknown", "rest", "steady", "changing")
+#: The ONNX metadata key that carries an anchor (:meth:`PhysicsAnchor.to_json`).
+METADATA_KEY = "rtctl.anchor"
+
+
+@dataclass(frozen=True)
+class PhysicsAnchor:
+    """Per-regime gains on the model's departure from constant velocity (module docstring).
+
+    Attributes:
+        unknown, rest, steady, changing: the gain ``g`` in [0, 1] of each regime
+            (:data:`REGIMES`); 1 = the model's path, 0 = constant velocity.
+        rest_speed: below this present speed [m/s] (and with zero input over the history)
+            the grasp point counts as at rest.
+        fitted_on: where the gains came from (a data path and split), for the record.
+    """
+
+    unknown: float = 1.0
+    rest: float = 1.0
+    steady: float = 1.0
+    changing: float = 1.0
+    rest_speed: float = 0.01
+    fitted_on: str = ""
+
+    def __post_init__(self) -> None:
+        for name in REGIMES:
+            g = getattr(self, name)
+            if not (isinstance(g, int | float) and 0.0 <= float(g) <= 1.0):
+                raise ConfigError(f"PhysicsAnchor.{name}={g!r}; expected a gain in [0, 1]")
+        if not (np.isfinite(self.rest_speed) and self.rest_speed >= 0.0):
+            raise ConfigError(
+                f"PhysicsAnchor.rest_speed={self.rest_speed!r}; expected a speed >= 0 [m/s]"
+            )
+
+    @property
+    def gains(self) -> np.ndarray:
+        """``(4,)`` the gains in :data:`REGIMES` order."""
+        return np.array([float(getattr(self, n)) for n in REGIMES])
+
+    @property
+    def is_identity(self) -> bool:
+        """Every gain 1: the model's own path."""
+        return bool(np.all(self.gains == 1.0))
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self), sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str, source: str = "anchor") -> PhysicsAnchor:
+        """The anchor of :meth:`to_json`'s text; :class:`ConfigError` naming ``source`` and
+        the field when it is not one."""
+        try:
+            raw = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ConfigError(f"{source}: {METADATA_KEY} is not JSON ({exc.msg})") from exc
+        if not isinstance(raw, dict):
+            raise ConfigError(
+                f"{source}: {METADATA_KEY} is {type(raw).__name__}; expected an object"
+            )
+        known = {f.name for f in fields(cls)}
+        extra = sorted(set(raw) - known)
+        if extra:
+            raise ConfigError(f"{source}: {METADATA_KEY} has unknown field(s) {extra}")
+        try:
+            return cls(**raw)
+        except ConfigError as exc:
+            raise ConfigError(f"{source}: {exc}") from exc
+
+    def present_gains(self, states: np.ndarray) -> np.ndarray:
+        """``(B,)`` the gain of each history in ``states (B, history, C)``
+        (:func:`regimes`)."""
+        return self.gains[regimes(states, self.rest_speed)]
+
+
+#: The model's own path (every gain 1).
+IDENTITY = PhysicsAnchor()
+
+
+def regimes(states: np.ndarray, rest_speed: float = IDENTITY.rest_speed) -> np.ndarray:
+    """``(B,)`` int: the input regime (index into :data:`REGIMES`) of each history in
+    ``states (B, history, C)``: model frames, ``[p, v, a]`` (9 channels, SI) and, with
+    ``C >= 13``, the input frame (:func:`rtctl.features.input_frame`: the commanded velocity
+    over ``v_max`` and 1 = known); NaN rows are left padding. Fewer than 13 channels, or the
+    present frame's input not known: ``unknown``."""
+    s = np.asarray(states, dtype=np.float64)
+    B = s.shape[0]
+    out = np.zeros(B, dtype=np.int64)
+    if s.shape[-1] < STATE_DIM + INPUT_DIM:
+        return out
+    u = s[..., STATE_DIM : STATE_DIM + 3]
+    known = s[:, -1, STATE_DIM + 3] == 1.0
+    valid = np.isfinite(s[..., 0])  # (B, history)
+    same = np.where(valid[..., None], u == u[:, -1:], True).all(axis=(1, 2))
+    zero = np.all(u[:, -1] == 0.0, axis=-1)
+    speed = np.linalg.norm(s[:, -1, 3:6], axis=-1)
+    rest = same & zero & (speed < rest_speed)
+    out[known] = np.where(rest, 1, np.where(same & ~zero, 2, 3))[known]
+    return out
+
+
+def constant_velocity(origin: np.ndarray, velocity: np.ndarray, steps: int, dt: float = MODEL_DT):
+    """``(B, steps, 3)`` [m]: ``origin (B, 3)`` [m] moved at ``velocity (B, 3)`` [m/s] for
+    ``dt, 2 dt, ...``."""
+    t = dt * np.arange(1, steps + 1)
+    return origin[:, None, :] + velocity[:, None, :] * t[None, :, None]
+
+
+def anchor_positions(
+    positions: np.ndarray, origin: np.ndarray, velocity: np.ndarray, gains: np.ndarray,
+    dt: float = MODEL_DT,
+) -> np.ndarray:  # fmt: skip
+    """The anchored paths ``(B, S, T, 3)`` [m] of the decoded ``positions (B, S, T, 3)``:
+    ``cv + g (positions - cv)`` per row with ``gains (B,)``, the constant-velocity path from
+    ``origin (B, 3)`` [m] at ``velocity (B, 3)`` [m/s]. Rows with ``g = 1`` are returned
+    unchanged (the same values, bit for bit)."""
+    g = np.asarray(gains, dtype=np.float64)
+    if np.all(g == 1.0):
+        return positions
+    cv = constant_velocity(origin, velocity, positions.shape[2], dt)[:, None]
+    out = cv + g[:, None, None, None] * (positions - cv)
+    keep = g == 1.0
+    out[keep] = positions[keep]
+    return out.astype(positions.dtype, copy=False)
+
+
+def fit_gains(
+    model: np.ndarray, cv: np.ndarray, future: np.ndarray, regime: np.ndarray
+) -> dict[str, dict[str, float]]:
+    """Each regime's least-squares gain: ``g = clip(sum <d, e> / sum |d|^2, 0, 1)`` over its
+    windows, ``d = model - cv``, ``e = future - cv`` (every step and axis), from the model's
+    most-likely paths ``model (B, T, 3)``, the constant-velocity paths ``cv (B, T, 3)`` and the
+    true ``future (B, T, 3)`` [m]. A regime with no windows keeps ``g = 1``.
+
+    Returns per regime ``{"gain", "windows", "mse_model", "mse_cv", "mse_anchored"}`` (mean
+    squared position error [m^2] on those windows)."""
+    d = (model - cv).reshape(len(model), -1)
+    e = (future - cv).reshape(len(model), -1)
+    out: dict[str, dict[str, float]] = {}
+    for k, name in enumerate(REGIMES):
+        m = regime == k
+        n = int(m.sum())
+        if n == 0:
+            out[name] = {"gain": 1.0, "windows": 0}
+            continue
+        dd, de = float((d[m] ** 2).sum()), float((d[m] * e[m]).sum())
+        g = 1.0 if dd == 0.0 else float(np.clip(de / dd, 0.0, 1.0))
+        out[name] = {
+            "gain": g,
+            "windows": n,
+            "mse_model": float(((e[m] - d[m]) ** 2).mean()),
+            "mse_cv": float((e[m] ** 2).mean()),
+            "mse_anchored": float(((e[m] - g * d[m]) ** 2).mean()),
+        }
+    return out

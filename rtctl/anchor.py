@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import asdict, dataclass, fields
+from functools import cache, cached_property
 
 import numpy as np
 
@@ -69,10 +70,12 @@ class PhysicsAnchor:
                 f"PhysicsAnchor.rest_speed={self.rest_speed!r}; expected a speed >= 0 [m/s]"
             )
 
-    @property
+    @cached_property
     def gains(self) -> np.ndarray:
-        """``(4,)`` the gains in :data:`REGIMES` order."""
-        return np.array([float(getattr(self, n)) for n in REGIMES])
+        """``(4,)`` the gains in :data:`REGIMES` order (read-only)."""
+        g = np.array([float(getattr(self, n)) for n in REGIMES])
+        g.flags.writeable = False
+        return g
 
     @property
     def is_identity(self) -> bool:
@@ -103,10 +106,31 @@ class PhysicsAnchor:
         except ConfigError as exc:
             raise ConfigError(f"{source}: {exc}") from exc
 
-    def present_gains(self, states: np.ndarray) -> np.ndarray:
-        """``(B,)`` the gain of each history in ``states (B, history, C)``
-        (:func:`regimes`)."""
-        return self.gains[regimes(states, self.rest_speed)]
+    def rows(self, states: np.ndarray) -> AnchorRows:
+        """The anchor of each history in ``states (B, history, C)`` (model frames, SI, with
+        the input frames where the model reads them): its present position and velocity and
+        its regime's gain (:func:`regimes`)."""
+        s = np.asarray(states, dtype=np.float64)
+        gain = self.gains[regimes(s, self.rest_speed)]
+        return AnchorRows(s[:, -1, :3].copy(), s[:, -1, 3:6].copy(), gain)
+
+
+@dataclass(frozen=True)
+class AnchorRows:
+    """The anchor of ``B`` encoded histories: ``origin (B, 3)`` [m] and ``velocity (B, 3)``
+    [m/s], the present frame's (the constant-velocity path's start), and ``gain (B,)``."""
+
+    origin: np.ndarray
+    velocity: np.ndarray
+    gain: np.ndarray
+
+    def row(self, i: int) -> AnchorRows:
+        """History ``i`` alone."""
+        return AnchorRows(self.origin[i : i + 1], self.velocity[i : i + 1], self.gain[i : i + 1])
+
+    def apply(self, positions: np.ndarray, dt: float = MODEL_DT) -> np.ndarray:
+        """Decoded ``positions (B, S, T, 3)`` [m], anchored (:func:`anchor_positions`)."""
+        return anchor_positions(positions, self.origin, self.velocity, self.gain, dt)
 
 
 #: The model's own path (every gain 1).
@@ -120,26 +144,31 @@ def regimes(states: np.ndarray, rest_speed: float = IDENTITY.rest_speed) -> np.n
     over ``v_max`` and 1 = known); NaN rows are left padding. Fewer than 13 channels, or the
     present frame's input not known: ``unknown``."""
     s = np.asarray(states, dtype=np.float64)
-    B = s.shape[0]
-    out = np.zeros(B, dtype=np.int64)
     if s.shape[-1] < STATE_DIM + INPUT_DIM:
-        return out
+        return np.zeros(s.shape[0], dtype=np.int64)
     u = s[..., STATE_DIM : STATE_DIM + 3]
-    known = s[:, -1, STATE_DIM + 3] == 1.0
-    valid = np.isfinite(s[..., 0])  # (B, history)
-    same = np.where(valid[..., None], u == u[:, -1:], True).all(axis=(1, 2))
-    zero = np.all(u[:, -1] == 0.0, axis=-1)
-    speed = np.linalg.norm(s[:, -1, 3:6], axis=-1)
-    rest = same & zero & (speed < rest_speed)
-    out[known] = np.where(rest, 1, np.where(same & ~zero, 2, 3))[known]
-    return out
+    now = u[:, -1]
+    # padding rows are NaN (never equal), so compare only the valid rows
+    same = ((u == now[:, None]) | np.isnan(s[..., :1])).all(axis=(1, 2))
+    zero = ~now.any(axis=-1)
+    v = s[:, -1, 3:6]
+    still = np.einsum("ij,ij->i", v, v) < rest_speed * rest_speed
+    regime = np.where(same & zero & still, 1, np.where(same & ~zero, 2, 3))
+    return np.where(s[:, -1, STATE_DIM + 3] == 1.0, regime, 0)
 
 
 def constant_velocity(origin: np.ndarray, velocity: np.ndarray, steps: int, dt: float = MODEL_DT):
     """``(B, steps, 3)`` [m]: ``origin (B, 3)`` [m] moved at ``velocity (B, 3)`` [m/s] for
     ``dt, 2 dt, ...``."""
-    t = dt * np.arange(1, steps + 1)
-    return origin[:, None, :] + velocity[:, None, :] * t[None, :, None]
+    return origin[:, None, :] + velocity[:, None, :] * _times(steps, dt)
+
+
+@cache
+def _times(steps: int, dt: float) -> np.ndarray:
+    """``(1, steps, 1)`` [s]: ``dt, 2 dt, ...`` (read-only, made once per ``(steps, dt)``)."""
+    t = (dt * np.arange(1, steps + 1))[None, :, None]
+    t.flags.writeable = False
+    return t
 
 
 def anchor_positions(
@@ -148,15 +177,13 @@ def anchor_positions(
 ) -> np.ndarray:  # fmt: skip
     """The anchored paths ``(B, S, T, 3)`` [m] of the decoded ``positions (B, S, T, 3)``:
     ``cv + g (positions - cv)`` per row with ``gains (B,)``, the constant-velocity path from
-    ``origin (B, 3)`` [m] at ``velocity (B, 3)`` [m/s]. Rows with ``g = 1`` are returned
-    unchanged (the same values, bit for bit)."""
+    ``origin (B, 3)`` [m] at ``velocity (B, 3)`` [m/s], computed as ``positions + (1 - g)
+    (cv - positions)``, so rows with ``g = 1`` keep their values bit for bit."""
     g = np.asarray(gains, dtype=np.float64)
-    if np.all(g == 1.0):
+    if (g == 1.0).all():
         return positions
     cv = constant_velocity(origin, velocity, positions.shape[2], dt)[:, None]
-    out = cv + g[:, None, None, None] * (positions - cv)
-    keep = g == 1.0
-    out[keep] = positions[keep]
+    out = positions + (1.0 - g)[:, None, None, None] * (cv - positions)
     return out.astype(positions.dtype, copy=False)
 
 

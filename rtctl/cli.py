@@ -7,71 +7,24 @@ commands never load torch or pybullet.
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import shlex
 import signal
 import sys
-import tempfile
 import threading
 from collections.abc import Sequence
 from pathlib import Path
-from types import ModuleType
 
-from rtctl import generate_options, train_options
+from rtctl import anchor_cli, generate_options, train_options
 from rtctl.argtypes import nonneg_int as _nonneg_int
 from rtctl.argtypes import positive_int as _positive_int
+from rtctl.cli_support import check_output
+from rtctl.cli_support import extra as _extra
 from rtctl.errors import ConfigError, RtctlError
 from rtctl.progress import plural
 
 #: Exit status of a refused input (argparse's too) and of an interrupted run (128 + SIGINT).
 EXIT_REFUSED, EXIT_INTERRUPTED = 2, 130
-
-
-def _extra(module: str, extra: str, command: str) -> ModuleType:
-    """Import ``module`` for ``rtctl command``, or say which extra installs it."""
-    try:
-        return importlib.import_module(module)
-    except ImportError as exc:
-        raise RtctlError(
-            f"`rtctl {command}` needs the {extra} extra (pip install 'rtctl[{extra}]'): {exc}"
-        ) from exc
-
-
-def check_output(path: str | Path, option: str, directory: bool = False) -> Path:
-    """Refuse, before any work, an output path the command could not write: an existing
-    directory where a file is expected (or a file where a directory is), a path under a
-    regular file, or a place that takes no new files (``/proc``, a read-only mount). Nothing
-    is created or changed.
-
-    Raises:
-        ConfigError: one line naming the path and the option.
-    """
-    p = Path(path)
-    expects = f"{option} expects a {'directory' if directory else 'file'}"
-    if p.exists():
-        if directory and not p.is_dir():
-            raise ConfigError(f"{p}: exists and is not a directory; {expects}")
-        if not directory and p.is_dir():
-            raise ConfigError(f"{p}: is a directory; {expects}")
-        if not directory:
-            try:
-                open(p, "ab").close()  # opening to append changes nothing
-            except OSError as exc:
-                raise ConfigError(f"{p}: cannot be written ({exc.strerror}); {expects}") from None
-            return p
-    anchor = p if p.is_dir() else p.parent
-    while not anchor.exists() and anchor != anchor.parent:
-        anchor = anchor.parent
-    if not anchor.is_dir():
-        raise ConfigError(f"{p}: {anchor} is a file, not a directory; {expects}")
-    try:
-        tempfile.TemporaryFile(dir=anchor).close()
-    except OSError as exc:
-        raise ConfigError(
-            f"{p}: {anchor} takes no new files ({exc.strerror}); {expects} where you can write"
-        ) from None
-    return p
 
 
 def _cmd_generate(args: argparse.Namespace) -> int:
@@ -222,33 +175,6 @@ def _cmd_export(args: argparse.Namespace) -> int:
         f"history {meta['rtctl.history']} x {meta['rtctl.dt_s']} s, "
         f"{plural(int(meta['rtctl.decode_steps']), 'decode step')}, opset {onnx_export.OPSET}"
     )
-    return 0
-
-
-def _cmd_anchor(args: argparse.Namespace) -> int:
-    out = Path(args.output)
-    check_output(out, "-o/--output")
-    if args.report:
-        check_output(args.report, "--report")
-    fit = _extra("export.anchor_fit", "train", "anchor")
-    anchor, record = fit.fit(args.model, [(d, args.split) for d in args.data], args.rest_speed)
-    fit.write(args.model, anchor, out)
-    for name, r in record["regimes"].items():
-        if r["windows"]:
-            rms = {k: 1000 * r[k] ** 0.5 for k in ("mse_model", "mse_cv", "mse_anchored")}
-            print(
-                f"{name:9s} gain {r['gain']:.3f}  {r['windows']:5d} windows  RMS [mm]: model "
-                f"{rms['mse_model']:.2f}, const. velocity {rms['mse_cv']:.2f}, anchored "
-                f"{rms['mse_anchored']:.2f}"
-            )
-        else:
-            print(f"{name:9s} gain 1 (no windows)")
-    if args.report:
-        record["anchor"] = json.loads(anchor.to_json())
-        record["command"] = "rtctl " + shlex.join(args.argv)
-        Path(args.report).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.report).write_text(json.dumps(record, indent=1) + "\n")
-    print(f"wrote {out}")
     return 0
 
 
@@ -450,35 +376,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     x.set_defaults(func=_cmd_export)
 
-    a = sub.add_parser(
-        "anchor",
-        help="fit an exported model's physics anchor on tuning data and write it into a copy",
-        description=(
-            "Fit how far the model's most-likely path may depart from constant velocity, per "
-            "input regime (unknown, rest, steady, changing: rtctl.anchor), as the least-squares "
-            "blend of the two on the t = 8 windows of --data's --split, and write the graph "
-            "again with the gains in its metadata; every rtctl.Predictor of the new file runs "
-            "the anchored path. Fit on data kept for tuning, never on what you report."
-        ),
-    )
-    a.add_argument("model", help="exported RT graph (.onnx)")
-    a.add_argument("--data", action="append", required=True, help="dataset (repeatable)")
-    a.add_argument(
-        "--split",
-        choices=train_options.SPLITS,
-        default="val",
-        help="the part of each set to fit on (default val)",
-    )
-    a.add_argument("-o", "--output", required=True, help="the anchored graph to write")
-    a.add_argument("--report", help="also write the fit's record (JSON) here")
-    a.add_argument(
-        "--rest-speed",
-        type=float,
-        default=0.01,
-        help="below this speed [m/s], with no input over the history, the arm is at rest "
-        "(default 0.01)",
-    )
-    a.set_defaults(func=_cmd_anchor)
+    anchor_cli.add_parser(sub)
 
     s = sub.add_parser(
         "study",

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from rtctl.anchor import IDENTITY, METADATA_KEY, PhysicsAnchor, anchor_positions
+from rtctl.anchor import IDENTITY, METADATA_KEY, AnchorRows, PhysicsAnchor
 from rtctl.errors import ConfigError, PredictorInputError
 from rtctl.features import (
     INPUT_DIM,
@@ -71,21 +71,11 @@ class Encoding:
     present: np.ndarray
     origin: np.ndarray
     goal_probs: np.ndarray | None = None
-    #: With a :class:`~rtctl.anchor.PhysicsAnchor` (not the identity): ``(B, 3)`` the present
-    #: position [m] and velocity [m/s] of each history and ``(B,)`` its regime's gain.
-    cv_origin: np.ndarray | None = None
-    cv_velocity: np.ndarray | None = None
-    gain: np.ndarray | None = None
+    #: With a :class:`~rtctl.anchor.PhysicsAnchor` (not the identity): each history's anchor.
+    anchor: AnchorRows | None = None
 
     def __len__(self) -> int:
         return self.probs.shape[0]
-
-    def anchored(self, positions: np.ndarray, dt: float) -> np.ndarray:
-        """Decoded ``positions (B, S, T, 3)`` [m] anchored to constant velocity with this
-        encoding's gains (:func:`rtctl.anchor.anchor_positions`); unchanged without gains."""
-        if self.gain is None or self.cv_origin is None or self.cv_velocity is None:
-            return positions
-        return anchor_positions(positions, self.cv_origin, self.cv_velocity, self.gain, dt)
 
 
 class Prediction:
@@ -178,15 +168,19 @@ class DecodeJob:
 
 def _row(e: Encoding, i: int) -> Encoding:
     """Row ``i`` of ``e`` as an encoding of one history."""
+    gp, a, r = e.goal_probs, e.anchor, slice(i, i + 1)
     return Encoding(
-        **{k: None if a is None else a[i : i + 1] for k, a in vars(e).items()}  # type: ignore[arg-type]
-    )
+        e.probs[r], e.h_x[r], e.present[r], e.origin[r],
+        goal_probs=None if gp is None else gp[r],
+        anchor=None if a is None else a.row(i),
+    )  # fmt: skip
 
 
 def _anchored(p: Predictor, enc: Encoding, arrays: dict) -> dict:
     """``arrays`` with the decoded ``positions`` anchored (:mod:`rtctl.anchor`) where
     ``enc`` carries gains."""
-    arrays["positions"] = enc.anchored(arrays["positions"], p.dt)
+    if enc.anchor is not None:
+        arrays["positions"] = enc.anchor.apply(arrays["positions"], p.dt)
     return arrays
 
 
@@ -383,15 +377,8 @@ class Predictor:
             feed["goal_mask"] = ok.astype(np.float32)
         out = self._enc.run(None, feed)
         gp = out[4] if self.goal_input else None
-        if self._anchor is None:
-            return Encoding(out[0], out[1], out[2], out[3], gp)
-        s = np.asarray(states, dtype=np.float64)
-        return Encoding(
-            out[0], out[1], out[2], out[3], gp,
-            cv_origin=s[:, -1, :3].copy(),
-            cv_velocity=s[:, -1, 3:6].copy(),
-            gain=self._anchor.present_gains(s[..., : self._width]),
-        )  # fmt: skip
+        anchor = None if self._anchor is None else self._anchor.rows(states[..., : self._width])
+        return Encoding(out[0], out[1], out[2], out[3], gp, anchor)
 
     def encode(
         self,
@@ -469,7 +456,8 @@ class Predictor:
                 "eps": eps,
             },
         )
-        return enc.anchored(pos[:, :, : self.horizon].astype(np.float64), self.dt)
+        pos = pos[:, :, : self.horizon].astype(np.float64)
+        return pos if enc.anchor is None else enc.anchor.apply(pos, self.dt)
 
     # -- one call -----------------------------------------------------------------------------
     def predict(

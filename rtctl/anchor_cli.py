@@ -1,0 +1,107 @@
+"""``rtctl anchor``: fit an exported model's physics anchor (:mod:`rtctl.anchor`) on tuning
+data, or set it by hand, and write the graph again with it in the metadata
+(:mod:`export.anchor_fit` does the work)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+from pathlib import Path
+
+from rtctl.cli_support import check_output, extra
+from rtctl.errors import ConfigError
+from rtctl.train_options import SPLITS
+
+
+def add_parser(sub) -> None:
+    """Add ``anchor`` to ``rtctl``'s subcommands ``sub``."""
+    a = sub.add_parser(
+        "anchor",
+        help="fit an exported model's physics anchor on tuning data and write it into a copy",
+        description=(
+            "Fit how far the model's most-likely path may depart from constant velocity, per "
+            "input regime (unknown, rest, steady, changing: rtctl.anchor), as the least-squares "
+            "blend of the two on the t = 8 windows of --data's --split, and write the graph "
+            "again with the gains in its metadata; every rtctl.Predictor of the new file runs "
+            "the anchored path. Fit on data kept for tuning, never on what you report."
+        ),
+    )
+    a.add_argument("model", help="exported RT graph (.onnx)")
+    a.add_argument("--data", action="append", help="dataset to fit on (repeatable)")
+    a.add_argument(
+        "--gains",
+        type=_gains,
+        help="set the four gains by hand instead, U,R,S,C in [0, 1] (unknown, rest, steady, "
+        "changing; 1,1,1,1 = the model's own path, 0,0,0,0 = constant velocity)",
+    )
+    a.add_argument(
+        "--split",
+        choices=SPLITS,
+        default="val",
+        help="the part of each set to fit on (default val)",
+    )
+    a.add_argument("-o", "--output", required=True, help="the anchored graph to write")
+    a.add_argument("--report", help="also write the fit's record (JSON) here")
+    a.add_argument(
+        "--rest-speed",
+        type=float,
+        default=0.01,
+        help="below this speed [m/s], with no input over the history, the arm is at rest "
+        "(default 0.01)",
+    )
+    a.set_defaults(func=run)
+
+
+def _gains(text: str) -> tuple[float, ...]:
+    """``--gains``: four comma-separated numbers in [0, 1]."""
+    try:
+        g = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        g = ()
+    if len(g) != 4 or not all(0.0 <= v <= 1.0 for v in g):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected four gains in [0, 1], e.g. 1,0,0.5,1")
+    return g
+
+
+def run(args: argparse.Namespace) -> int:
+    out = Path(args.output)
+    check_output(out, "-o/--output")
+    if args.report:
+        check_output(args.report, "--report")
+    fit = extra("export.anchor_fit", "train", "anchor")
+    if args.gains is not None:
+        if args.data:
+            raise ConfigError("--gains sets the anchor by hand; give it without --data")
+        from rtctl.anchor import REGIMES, PhysicsAnchor
+
+        anchor = PhysicsAnchor(
+            **dict(zip(REGIMES, args.gains, strict=True)),
+            rest_speed=args.rest_speed,
+            fitted_on="set by hand (rtctl anchor --gains)",
+        )
+        fit.write(args.model, anchor, out)
+        set_ = ", ".join(f"{n} {g:g}" for n, g in zip(REGIMES, args.gains, strict=True))
+        print(f"wrote {out} (gains {set_})")
+        return 0
+    if not args.data:
+        raise ConfigError("give --data to fit on (or --gains to set the gains by hand)")
+    anchor, record = fit.fit(args.model, [(d, args.split) for d in args.data], args.rest_speed)
+    fit.write(args.model, anchor, out)
+    for name, r in record["regimes"].items():
+        if r["windows"]:
+            rms = {k: 1000 * r[k] ** 0.5 for k in ("mse_model", "mse_cv", "mse_anchored")}
+            print(
+                f"{name:9s} gain {r['gain']:.3f}  {r['windows']:5d} windows  RMS [mm]: model "
+                f"{rms['mse_model']:.2f}, const. velocity {rms['mse_cv']:.2f}, anchored "
+                f"{rms['mse_anchored']:.2f}"
+            )
+        else:
+            print(f"{name:9s} gain 1 (no windows)")
+    if args.report:
+        record["anchor"] = json.loads(anchor.to_json())
+        record["command"] = "rtctl " + shlex.join(args.argv)
+        Path(args.report).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.report).write_text(json.dumps(record, indent=1) + "\n")
+    print(f"wrote {out}")
+    return 0

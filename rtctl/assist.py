@@ -36,6 +36,12 @@ guard lets go. ``approach_clearance`` [m] (None: every goal is guarded) guards o
 another goal within that x-y distance of the way there (the segment from the hand to it, in
 x-y): where nothing lies on the way, the assistance keeps its straight line down.
 
+``descent_height`` (ours; None: off): at or below this height [m] the assisted velocity never
+descends faster than the user's own command does (its z-component is kept at or above
+``min(v_u,z, 0)``): the last part of the way down, through a grasp trigger's height, is the
+user's, so a belief that has not yet followed a change of mind cannot take the hand onto the
+cube it left.
+
 MaxEnt (RT_ws ``staticExecute``): ``v = v_max * unit(v_max * unit(sum_g p_g unit(g - x)) + v_u)``.
 
 Every function returns finite vectors for any finite input: zero-length directions give zero
@@ -72,6 +78,7 @@ class AssistConfig:
     approach_height: float | None = None
     approach_radius: float = 0.04
     approach_clearance: float | None = None
+    descent_height: float | None = None
 
     def __post_init__(self) -> None:
         for name, value, allowed in (
@@ -99,6 +106,11 @@ class AssistConfig:
                 f"AssistConfig.approach_height={self.approach_height!r}, approach_radius="
                 f"{self.approach_radius!r}; expected a finite height [m] (or None) and a "
                 "radius > 0 [m]"
+            )
+        if self.descent_height is not None and not math.isfinite(self.descent_height):
+            raise ConfigError(
+                f"AssistConfig.descent_height={self.descent_height!r}; expected a finite "
+                "height [m] (or None)"
             )
 
 
@@ -298,9 +310,11 @@ def rt_blend(
     )
     if not (ox or oy or oz):  # the blend cancelled out exactly: keep the user's command
         return v_u.copy(), AssistWeights(w_g, wg, w_tr, wtr, a_g, a_tr)
-    return np.array((v_max * ox, v_max * oy, v_max * oz)), AssistWeights(
-        w_g, wg, w_tr, wtr, a_g, a_tr
-    )
+    vz = v_max * oz
+    floor = cfg.descent_height
+    if floor is not None and pz <= floor and vz < min(uz, 0.0):
+        vz = min(uz, 0.0)  # the final descent is the user's (module doc)
+    return np.array((v_max * ox, v_max * oy, vz)), AssistWeights(w_g, wg, w_tr, wtr, a_g, a_tr)
 
 
 def maxent_blend(

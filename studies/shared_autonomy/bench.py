@@ -26,7 +26,9 @@ A **method** is a law and a belief (:data:`METHODS`):
   probabilities), ``rt-filter`` (the filter and confidence weight without the approach guard:
   the shipped default before the guard), ``rt-approach`` (the approach guard,
   ``AssistConfig.approach_height``, for every goal, not only where another cube lies on the
-  way as in the shipped default, ``rtctl.config.SHIPPED_ASSIST``).
+  way as in the shipped default, ``rtctl.config.SHIPPED_ASSIST``), ``rt-descent`` (the
+  shipped law with the user's final descent, ``AssistConfig.descent_height`` at
+  :data:`DESCENT_HEIGHT`).
 
 A **cell** is ``"<scene>/<style>"``: a table (:mod:`hil.world.scenes`) and an
 operator style (:mod:`hil.person.styles`). In every cell operator ``i`` has the seed ``seed + i``
@@ -65,6 +67,7 @@ METHODS = (
     "rt-analytic",
     "rt-filter",
     "rt-approach",
+    "rt-descent",
     "rt-uniform",
     "rt-oracle",
     "rt-cv",
@@ -76,9 +79,12 @@ METHODS = (
 #: per minute, 60 min); ``--styles`` adds them.
 DEFAULT_STYLES = ("six_button", "continuous", "noisy", "laggy", "switch")
 #: Methods run only on request (``--methods``): the budget leaves them out of a default run.
-ON_REQUEST = ("rt-grid", "rt-fusion", "rt-analytic", "rt-filter", "rt-approach")
+ON_REQUEST = ("rt-grid", "rt-fusion", "rt-analytic", "rt-filter", "rt-approach", "rt-descent")
 #: The methods of a default run: every method but :data:`ON_REQUEST`, in report order.
 DEFAULT_METHODS = tuple(m for m in METHODS if m not in ON_REQUEST)
+#: ``rt-descent``'s height [m] below which the descent is the user's: the approach guard's
+#: pre-grasp height, above the HIL's 0.10 m grasp trigger.
+DESCENT_HEIGHT = 0.12
 #: The law each method runs, whose oracle its captured share is measured against.
 LAW = {m: ("teleop" if m == "teleop" else m.split("-")[0]) for m in METHODS}
 BOUNDS = {"rt": ("rt-uniform", "rt-oracle"), "maxent": ("maxent-uniform", "maxent-oracle")}
@@ -119,6 +125,7 @@ def method_run_kwargs(method: str, model: str) -> dict[str, Any]:
         "rt-analytic": grid | {"goal": GoalConfig(method="analytic")},
         "rt-filter": {"belief": "filter", "assist": AssistConfig(w_g_rule="confidence")},
         "rt-approach": {"assist": replace(SHIPPED_ASSIST, approach_clearance=None)},
+        "rt-descent": {"assist": replace(SHIPPED_ASSIST, descent_height=DESCENT_HEIGHT)},
     }
     return {"mode": "rt", "model": model, "belief": belief, "controller": overrides.get(method, {})}
 

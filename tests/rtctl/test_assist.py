@@ -1,5 +1,7 @@
 """The assistance laws, the MaxEnt predictor and the command limiter."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -82,6 +84,9 @@ def reference_rt_blend(x, v_u, goals, probs, predicted, n_past, n_pred, v_max, c
     blend = (1 - wg) * (v_u + wtr * v_tr) + wg * v_g
     n = np.linalg.norm(blend)
     v = v_max * blend / n if n > 1e-12 else v_u.copy()
+    d = cfg.descent_height
+    if d is not None and x[2] <= d:  # the final descent is the user's: never below min(u_z, 0)
+        v[2] = max(v[2], min(v_u[2], 0.0))
     return v, AssistWeights(w_g, wg, w_tr, wtr, a_g, a_tr)
 
 
@@ -101,17 +106,18 @@ def reference_rt_blend(x, v_u, goals, probs, predicted, n_past, n_pred, v_max, c
         st.sampled_from(("clip", "max")),
         st.sampled_from((None, 0.12, 0.3)),
         st.sampled_from((None, 0.08, 0.5)),
+        st.sampled_from((None, 0.12, 0.5)),
     ),
     none_probs=st.booleans(),
 )
 def test_scalar_rt_blend_agrees_with_the_vectorised_rules(
     x, v, p, pred, n_past, n_pred, switches, none_probs
 ):
-    w_g_rule, w_g_max, direction, tff, w_tr_rule, approach, clearance = switches
+    w_g_rule, w_g_max, direction, tff, w_tr_rule, approach, clearance, descent = switches
     cfg = AssistConfig(
         w_g_rule=w_g_rule, w_g_max=w_g_max, goal_direction=direction, tff_point=tff,
         w_tr_rule=w_tr_rule, approach_height=approach, approach_radius=0.3,
-        approach_clearance=clearance,
+        approach_clearance=clearance, descent_height=descent,
     )  # fmt: skip
     x, v_u = np.array(x), user_velocity(np.array(v), 0.1)
     probs = None if none_probs else np.array(p)
@@ -297,3 +303,30 @@ def test_the_shipped_law_guards_the_approach_and_the_papers_does_not():
     assert shipped == SHIPPED_ASSIST and shipped.w_g_rule == "confidence"
     assert (shipped.approach_height, shipped.approach_clearance) == (0.12, 0.08)
     assert ControllerConfig.paper(mode="teleop").assist.approach_height is None
+
+
+def test_below_the_descent_height_the_assistance_never_descends_faster_than_the_user():
+    """A belief still on the cube the user left, right under the hand: without the rule the
+    assistance takes the hand down onto it while the user presses sideways; with it the hand
+    stays level, and once the user presses down it follows at the user's rate, not faster."""
+    goals = np.array([[0.5, 0.0, 0.03], [0.5, 0.2, 0.03]])
+    p = np.array([0.98, 0.02])
+    x = np.array([0.47, 0.0, 0.115])  # under the approach height, by the old cube
+    sideways = user_velocity(np.array([1.0, 0.0, 0.0]), 0.1)
+    free = AssistConfig(w_g_rule="confidence", approach_height=0.12)
+    gated = replace(free, descent_height=0.12)
+    v_free, _ = rt_blend(x, sideways, goals, p, None, 0, 0, 0.1, free)
+    v_gated, _ = rt_blend(x, sideways, goals, p, None, 0, 0, 0.1, gated)
+    assert v_free[2] < -0.01  # the attraction pulls the hand down onto the old cube
+    assert v_gated[2] == 0.0 and v_gated[0] > 0  # level, and still the user's way
+    down = user_velocity(np.array([1.0, 0.0, -1.0]), 0.1)
+    v_down, _ = rt_blend(x, down, goals, p, None, 0, 0, 0.1, gated)
+    assert min(down[2], 0.0) <= v_down[2] < 0.0
+    # above the height the rule does nothing
+    high = np.array([0.47, 0.0, 0.2])
+    assert np.array_equal(
+        rt_blend(high, sideways, goals, p, None, 0, 0, 0.1, free)[0],
+        rt_blend(high, sideways, goals, p, None, 0, 0, 0.1, gated)[0],
+    )
+    with pytest.raises(ConfigError, match="descent_height"):
+        AssistConfig(descent_height=float("inf"))

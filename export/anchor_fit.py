@@ -39,7 +39,10 @@ def fit(
     """The anchor of ``model`` (an ``.onnx``) fitted on the t = 8 windows of each
     ``(dataset path, split)`` in ``data`` (``split`` as ``rtctl evaluate --split``; ``None``:
     its default), and the fit's record: per regime its gain, window count and the mean squared
-    error [m^2] of the model, constant velocity and the anchored path on those windows."""
+    error [m^2] of the model, constant velocity and the anchored path on those windows.
+
+    Each dataset weighs the same in the fit, whatever its window count (its windows weighted
+    ``1 / count``): a short recording of a person counts as much as a large simulated set."""
     from rtctl.predictor import Predictor
 
     if not data:
@@ -51,12 +54,13 @@ def fit(
         parts.append(protocol_windows(ts, "t8"))
         used.append(f"{path} ({which}, {len(parts[-1])} windows)")
     w = concat_windows(parts)
+    weight = np.concatenate([np.full(len(x), 1.0 / max(len(x), 1)) for x in parts])
     ml = most_likely(p, w)
     t = p.dt * np.arange(1, HORIZON + 1)[None, :, None]
     cv = w.present[:, None, :3] + w.present[:, None, 3:6] * t
     width = 9 + 4 * p.user_input  # the frames the model reads (9 channels: input unknown)
     reg = regimes(w.history[..., :width], rest_speed)
-    per = fit_gains(ml, cv, w.future, reg)
+    per = fit_gains(ml, cv, w.future, reg, weight)
     anchor = PhysicsAnchor(
         **{name: per[name]["gain"] for name in REGIMES},
         rest_speed=rest_speed,

@@ -188,17 +188,23 @@ def anchor_positions(
 
 
 def fit_gains(
-    model: np.ndarray, cv: np.ndarray, future: np.ndarray, regime: np.ndarray
+    model: np.ndarray,
+    cv: np.ndarray,
+    future: np.ndarray,
+    regime: np.ndarray,
+    weight: np.ndarray | None = None,
 ) -> dict[str, dict[str, float]]:
-    """Each regime's least-squares gain: ``g = clip(sum <d, e> / sum |d|^2, 0, 1)`` over its
-    windows, ``d = model - cv``, ``e = future - cv`` (every step and axis), from the model's
-    most-likely paths ``model (B, T, 3)``, the constant-velocity paths ``cv (B, T, 3)`` and the
-    true ``future (B, T, 3)`` [m]. A regime with no windows keeps ``g = 1``.
+    """Each regime's least-squares gain: ``g = clip(sum w <d, e> / sum w |d|^2, 0, 1)`` over
+    its windows, ``d = model - cv``, ``e = future - cv`` (every step and axis), from the
+    model's most-likely paths ``model (B, T, 3)``, the constant-velocity paths ``cv (B, T, 3)``
+    and the true ``future (B, T, 3)`` [m], each window weighted by ``weight (B,)`` (default
+    1). A regime with no windows keeps ``g = 1``.
 
-    Returns per regime ``{"gain", "windows", "mse_model", "mse_cv", "mse_anchored"}`` (mean
-    squared position error [m^2] on those windows)."""
+    Returns per regime ``{"gain", "windows", "mse_model", "mse_cv", "mse_anchored"}`` (the
+    weighted mean squared position error [m^2] on those windows)."""
     d = (model - cv).reshape(len(model), -1)
     e = (future - cv).reshape(len(model), -1)
+    w = np.ones(len(model)) if weight is None else np.asarray(weight, dtype=np.float64)
     out: dict[str, dict[str, float]] = {}
     for k, name in enumerate(REGIMES):
         m = regime == k
@@ -206,13 +212,19 @@ def fit_gains(
         if n == 0:
             out[name] = {"gain": 1.0, "windows": 0}
             continue
-        dd, de = float((d[m] ** 2).sum()), float((d[m] * e[m]).sum())
+        wm = w[m][:, None]
+        dd, de = float((wm * d[m] ** 2).sum()), float((wm * d[m] * e[m]).sum())
         g = 1.0 if dd == 0.0 else float(np.clip(de / dd, 0.0, 1.0))
         out[name] = {
             "gain": g,
             "windows": n,
-            "mse_model": float(((e[m] - d[m]) ** 2).mean()),
-            "mse_cv": float((e[m] ** 2).mean()),
-            "mse_anchored": float(((e[m] - g * d[m]) ** 2).mean()),
+            "mse_model": _mse(e[m] - d[m], wm),
+            "mse_cv": _mse(e[m], wm),
+            "mse_anchored": _mse(e[m] - g * d[m], wm),
         }
     return out
+
+
+def _mse(r: np.ndarray, w: np.ndarray) -> float:
+    """The ``w (B, 1)``-weighted mean of ``r (B, D)`` squared."""
+    return float((w * r**2).sum() / (float(w.sum()) * r.shape[1]))

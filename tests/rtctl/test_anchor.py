@@ -180,3 +180,16 @@ def test_rtctl_anchor_fits_writes_the_copy_and_its_record(tmp_path, capsys):
     # an output that is a directory is refused before any work
     assert main([*argv[:-1], str(tmp_path)]) == 2
     assert "is a directory" in capsys.readouterr().err
+
+
+def test_weights_let_a_small_set_count_as_much_as_a_large_one():
+    rng = np.random.default_rng(2)
+    small, large = 20, 2000
+    cv, model = rng.normal(size=(small + large, 12, 3)), rng.normal(size=(small + large, 12, 3))
+    truth = np.r_[np.zeros(small), np.ones(large)][:, None, None]  # the small set: physics
+    future = cv + truth * (model - cv)
+    reg = np.full(small + large, 2)
+    plain = fit_gains(model, cv, future, reg)["steady"]["gain"]
+    weight = np.r_[np.full(small, 1 / small), np.full(large, 1 / large)]
+    even = fit_gains(model, cv, future, reg, weight)["steady"]["gain"]
+    assert plain > 0.98 and even == pytest.approx(0.5, abs=0.05)

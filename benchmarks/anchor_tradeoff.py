@@ -1,0 +1,109 @@
+"""What a physics anchor can buy, and what it costs: the most-likely ADE over every window and
+over the constant-input windows, as a ratio to constant velocity, with one gain on the model's
+departure from constant velocity swept from 0 (constant velocity) to 1 (the model), per input
+regime and for all of them together.
+
+    python -m benchmarks.anchor_tradeoff --model models/rt-operators.onnx \\
+        --data data/op4000 --split heldout --out results/anchor_tradeoff.json
+
+The model runs once (its own path, :data:`rtctl.anchor.IDENTITY`); the sweep blends that path
+with constant velocity analytically (:func:`rtctl.anchor.anchor_positions` is that blend), so
+the figures are exactly what ``rtctl anchor --gains`` files would give. This is an analysis on
+windows you report: it says where a target lies, never which gain to ship (``rtctl anchor``
+fits those on tuning data).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+from benchmarks._machine import machine, save_json
+
+GRID = tuple(round(g, 2) for g in np.linspace(0.0, 1.0, 11))
+
+
+def _ade(pred: np.ndarray, future: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(pred - future, axis=-1).mean(-1)
+
+
+def sweep(model: str, data: str, split: str | None) -> dict:
+    """The sweep's record (module docstring)."""
+    from export.anchor_fit import most_likely
+    from export.evaluate import evaluation_set, protocol_windows
+    from export.windows import constant_input
+    from rtctl.anchor import IDENTITY, REGIMES, regimes
+    from rtctl.predictor import Predictor
+
+    p = Predictor(model, anchor=IDENTITY)
+    ts, which = evaluation_set(data, split)
+    w = protocol_windows(ts, "t8")
+    ml = most_likely(p, w)
+    t = p.dt * np.arange(1, ml.shape[1] + 1)[None, :, None]
+    cv = w.present[:, None, :3] + w.present[:, None, 3:6] * t
+    reg = regimes(w.history[..., : 9 + 4 * p.user_input])
+    const = constant_input(ts, w) if "user" in ts.extras else np.zeros(len(w), bool)
+    e_cv = _ade(cv, w.future)
+
+    def ratios(gains: np.ndarray) -> dict:
+        g = gains[reg][:, None, None]
+        e = _ade(cv + g * (ml - cv), w.future)
+        out = {"all": float(e.mean() / e_cv.mean())}
+        if const.any():
+            out["constant_input"] = float(e[const].mean() / e_cv[const].mean())
+        return out
+
+    curves = {}
+    for name in ("all_known", *REGIMES[1:]):
+        rows = []
+        for g in GRID:
+            gains = np.ones(len(REGIMES))
+            if name == "all_known":
+                gains[1:] = g
+            else:
+                gains[REGIMES.index(name)] = g
+            rows.append({"gain": g, **ratios(gains)})
+        curves[name] = rows
+    counts = {n: int((reg == k).sum()) for k, n in enumerate(REGIMES)}
+    const_by = {n: int((const & (reg == k)).sum()) for k, n in enumerate(REGIMES)}
+    return {
+        "model": model,
+        "data": f"{data} ({which})",
+        "windows": len(w),
+        "constant_input_windows": int(const.sum()),
+        "windows_by_regime": counts,
+        "constant_input_by_regime": const_by,
+        "ade_mm": {
+            "model": float(1000 * _ade(ml, w.future).mean()),
+            "cv": float(1000 * e_cv.mean()),
+        },
+        "curves": curves,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--model", default="models/rt-operators.onnx", help="exported RT graph")
+    ap.add_argument("--data", required=True, help="dataset (operator data, or a recording)")
+    ap.add_argument("--split", help="as rtctl evaluate --split (default its default)")
+    ap.add_argument("--out", default="results/anchor_tradeoff.json", help="JSON to write")
+    argv = sys.argv[1:]
+    args = ap.parse_args(argv)
+    result = {
+        "command": "python -m benchmarks.anchor_tradeoff " + " ".join(argv),
+        "machine": machine(),
+        **sweep(args.model, args.data, args.split),
+    }
+    save_json(result, args.out)
+    for name, rows in result["curves"].items():
+        cells = "  ".join(
+            f"{r['gain']:.1f}: {r['all']:.3f}/{r.get('constant_input', float('nan')):.3f}"
+            for r in rows
+        )
+        print(f"{name:9s} {cells}")
+
+
+if __name__ == "__main__":
+    main()

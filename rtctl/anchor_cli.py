@@ -28,7 +28,12 @@ def add_parser(sub) -> None:
         ),
     )
     a.add_argument("model", help="exported RT graph (.onnx)")
-    a.add_argument("--data", action="append", help="dataset to fit on (repeatable)")
+    a.add_argument(
+        "--data",
+        action="append",
+        help="dataset to fit on (repeatable); DIR:SPLIT takes that split of it instead of "
+        "--split's (e.g. a recording of your own driving, DIR:all)",
+    )
     a.add_argument(
         "--gains",
         type=_gains,
@@ -64,6 +69,14 @@ def _gains(text: str) -> tuple[float, ...]:
     return g
 
 
+def _data(text: str, split: str) -> tuple[str, str]:
+    """``--data DIR`` or ``DIR:SPLIT`` as ``(path, split)``."""
+    path, sep, own = text.rpartition(":")
+    if sep and own in SPLITS:
+        return path, own
+    return text, split
+
+
 def run(args: argparse.Namespace) -> int:
     out = Path(args.output)
     check_output(out, "-o/--output")
@@ -86,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if not args.data:
         raise ConfigError("give --data to fit on (or --gains to set the gains by hand)")
-    anchor, record = fit.fit(args.model, [(d, args.split) for d in args.data], args.rest_speed)
+    anchor, record = fit.fit(args.model, [_data(d, args.split) for d in args.data], args.rest_speed)
     fit.write(args.model, anchor, out)
     for name, r in record["regimes"].items():
         if r["windows"]:

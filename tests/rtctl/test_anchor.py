@@ -136,13 +136,27 @@ def test_every_decode_path_of_an_anchored_file_runs_the_anchored_path(zero_ancho
     assert np.allclose(draws[0], cv[None, : p.horizon], atol=1e-6)
 
 
-def test_the_identity_anchor_is_the_file_without_one_bit_for_bit(zero_anchor):
+def test_the_identity_anchor_is_the_graph_without_one_bit_for_bit(zero_anchor):
     path, _ = zero_anchor
     pos, inputs = _history()
-    plain = Predictor(SHIPPED).predict(pos, inputs, np.zeros((0, 3)))
-    forced = Predictor(path, anchor=IDENTITY).predict(pos, inputs, np.zeros((0, 3)))
-    assert Predictor(SHIPPED).anchor == IDENTITY
-    assert np.array_equal(plain.extended_means, forced.extended_means)
+    a = Predictor(SHIPPED, anchor=IDENTITY).predict(pos, inputs, np.zeros((0, 3)))
+    b = Predictor(path, anchor=IDENTITY).predict(pos, inputs, np.zeros((0, 3)))
+    assert np.array_equal(a.extended_means, b.extended_means)
+    moved = Predictor(SHIPPED).predict(pos, inputs, np.zeros((0, 3)))
+    assert not np.array_equal(a.extended_means, moved.extended_means)
+
+
+def test_the_shipped_model_carries_the_anchor_its_committed_fit_reports():
+    """models/rt-operators.onnx runs the anchor results/rt_anchor_fit.json records (the
+    command there wrote it), fitted on tuning data only."""
+    from pathlib import Path
+
+    record = json.loads((Path(__file__).parents[2] / "results/rt_anchor_fit.json").read_text())
+    shipped = Predictor(SHIPPED).anchor
+    assert not shipped.is_identity
+    assert json.loads(shipped.to_json()) == record["anchor"]
+    assert "val split" in shipped.fitted_on and "recordings/tuning" in shipped.fitted_on
+    assert "recordings/keyboard " not in shipped.fitted_on  # the test set is never fitted on
 
 
 def test_a_file_with_a_bad_anchor_is_refused_by_name(tmp_path):

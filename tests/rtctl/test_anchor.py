@@ -207,3 +207,31 @@ def test_weights_let_a_small_set_count_as_much_as_a_large_one():
     weight = np.r_[np.full(small, 1 / small), np.full(large, 1 / large)]
     even = fit_gains(model, cv, future, reg, weight)["steady"]["gain"]
     assert plain > 0.98 and even == pytest.approx(0.5, abs=0.05)
+
+
+def test_the_controller_follows_the_anchored_path_of_its_model_file(zero_anchor, tmp_path):
+    """A controller on a file whose gains are all 0 takes constant velocity as its trajectory
+    (the input frames it keeps put every history in a known-input regime); on the model's own
+    graph it takes the model's path: the anchor reaches the closed loop."""
+    from export import anchor_fit
+    from rtctl import Controller, ControllerConfig
+    from rtctl.limits import Q_READY
+
+    path, _ = zero_anchor
+    own = anchor_fit.write(SHIPPED, IDENTITY, tmp_path / "own.onnx")  # the graph's own path
+    goals = [(0.60, 0.04, 0.03), (0.41, -0.13, 0.03)]
+    preds = {}
+    for name, model in (("cv", path), ("own", own)):
+        ctl = Controller(ControllerConfig(rate_hz=100, mode="rt", model=str(model), goals=goals))
+        q, dq = np.array(Q_READY, float), np.zeros(7)
+        ctl.reset(q)
+        for _ in range(150):  # 1.5 s of +x
+            out = ctl.step(q, dq, np.array([1, 0, 0]))
+            q, dq = q + out.joint_velocity * 0.01, out.joint_velocity
+        preds[name] = (ctl.belief.prediction.copy(), ctl.history.positions()[-2:].copy())
+        ctl.close()
+    pred, last = preds["cv"]
+    v = (last[1] - last[0]) / 0.1
+    steps = np.arange(1, len(pred) + 1)[:, None] * 0.1
+    assert np.allclose(pred, last[1] + v * steps, atol=1e-6)
+    assert not np.allclose(preds["own"][0][: len(pred)], pred, atol=1e-4)

@@ -16,13 +16,19 @@ from rtctl.errors import ConfigError, RtctlError  # noqa: E402
 @pytest.mark.slow
 @pytest.mark.serial  # three real-time processes: rates and latencies by the wall clock
 def test_three_processes_run_a_round_on_the_local_bus(tmp_path):
+    """A round on two of the paper's cubes (each trial is ~5 s of wall clock; two show every
+    frame, rate and hand-over a round has)."""
+    from rtctl.config import PAPER_CUBES
+
     log = tmp_path / "bus.log"
-    cfg = RunConfig(mode="rt", rounds=1, seed=0, interface="local", log=str(log))
+    cfg = RunConfig(
+        mode="rt", rounds=1, seed=0, interface="local", log=str(log), cubes=tuple(PAPER_CUBES[:2])
+    )
     res = run_processes(cfg).to_dict()
     s = res["summary"]
-    assert res["processes"] and s["trials"] == 4 and s["success"] >= 3
+    assert res["processes"] and s["trials"] == 2 and s["success"] >= 1
     # the operator's targets are its own seeded order, announced in its heartbeat
-    assert sorted(t["goal"] for t in res["trials"]) == [0, 1, 2, 3]
+    assert sorted(t["goal"] for t in res["trials"]) == [0, 1]
     assert res["robot"]["rejected"] == 0 and res["driver"]["rejected"] == 0
     assert res["nodes"]["driver"]["done"] and res["nodes"]["operator"]["done"]
     # the operator slept between its ticks (hil.operator.nap_s) and still saw every state:

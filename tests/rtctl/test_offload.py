@@ -121,6 +121,7 @@ def test_a_late_reply_is_backstopped_and_counted(model, fine_run):
     assert out == fine
 
 
+@pytest.mark.slow  # paced steps with a stalled child, ~6 s per model
 @pytest.mark.serial  # the idle-priority child must get a core back within the paced steps
 def test_a_stalled_child_is_backstopped_one_unit_per_step(model):
     """The child stopped (SIGSTOP, as a host that takes its core): at the default delay the loop
@@ -284,6 +285,7 @@ def test_new_goals_drop_the_prediction_in_flight(rt_onnx, split):
         assert len(rt.estimate.probs) == 3
 
 
+@pytest.mark.slow  # ~5 s
 def test_the_child_runs_as_background_work(rt_onnx):
     """``worker_nice="idle"`` makes the child SCHED_IDLE; a number, that niceness; and
     ``worker_cpus`` its CPU affinity."""
@@ -312,6 +314,7 @@ def _first_effect(ctl: Controller, steps: int) -> int:
     raise AssertionError("no prediction took effect")
 
 
+@pytest.mark.slow  # two worker runs, ~6 s
 def test_a_longer_worker_delay_is_deterministic_and_exactly_that_much_later(rt_onnx):
     """``worker_delay_steps``: the child's reply and the step's own computation give the same
     outputs, and a prediction takes effect that many steps after its sample."""

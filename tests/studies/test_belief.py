@@ -81,6 +81,7 @@ def test_scoring_rules():
     assert np.allclose(tab["log"], np.log(p[:, 1]))
 
 
+@pytest.mark.slow  # records and replays the quick study's trials, ~25 s
 def test_quick_study_runs_and_writes_its_files(tmp_path):
     from studies.belief.cli import main
 

@@ -194,6 +194,7 @@ def test_the_job_loop_resumes_from_its_cache_without_rerunning(tmp_path):
     assert calls == [0, 1, 2, 0, 1, 2]  # a different model is a different job
 
 
+@pytest.mark.slow  # a dozen lockstep runs, ~12 s
 def test_a_small_benchmark_on_a_scene_file_writes_the_tables_the_json_and_the_heat_map(tmp_path):
     path = _write(
         tmp_path, {"scenes": [{"name": "pair", "cubes": [[0.45, 0.2, 0.03], [0.45, -0.2, 0.03]]}]}

@@ -95,7 +95,12 @@ def _joint_vector(x: Any, name: str, unit: str) -> np.ndarray:
 
 
 class Status(enum.IntEnum):
-    """What a step did."""
+    """What a step did, and what the caller does. OK (the user pressed) and IDLE (no input:
+    the command decelerates, then is zero): send the command, never skip an IDLE one. FAULT (an
+    input was refused, ``StepOutput.fault`` says which; latched): send the command, which brings
+    the arm to rest within the limits, fix the cause, then :meth:`Controller.reset`. HOLD: not a
+    step, a cycle the embedding held at zero velocity (stale robot state): log it, step again
+    when the state is fresh."""
 
     OK = 0  #: assisted (or teleoperated) motion
     IDLE = 1  #: no user input: decelerating or at rest
@@ -227,12 +232,21 @@ class Controller:
         current orientation is the one held.
 
         Raises:
-            KinematicsError: ``q`` or ``dq`` is not 7 finite real numbers (the message names
-                it, its shape or values and what was expected).
+            KinematicsError: ``q`` or ``dq`` is not 7 finite real numbers, or a joint of ``q``
+                lies outside the limits every step checks (the message names it, its value and
+                the range; every step after such a reset would fault).
         """
         q = _joint_vector(q, "q", "[rad]")
         if dq is not None:
             dq = _joint_vector(dq, "dq", "[rad/s]")
+        off = np.flatnonzero(np.abs(q - self._q_mid) > self._q_half)
+        if off.size:
+            i = int(off[0])
+            lo, hi = self._q_mid[i] - self._q_half[i], self._q_mid[i] + self._q_half[i]
+            raise KinematicsError(
+                f"reset: q{i + 1}={q[i]:.4f} rad is outside the joint limits [{lo:.4f}, {hi:.4f}] "
+                f"rad ({off.size} joint(s) outside); expected a joint position the arm can hold"
+            )
         pose = self.kin.ee_pose(q)
         self.solver.set_reference_orientation(pose.rotation)
         self.limiter.reset(dq)

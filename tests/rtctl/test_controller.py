@@ -284,6 +284,26 @@ def test_goal_fusion_gives_a_normalised_belief(rt):
 
 
 @pytest.mark.parametrize(
+    ("q", "match"),
+    [
+        (np.zeros(7), r"q4=0\.0000 rad is outside the joint limits \[-3\.0\d+, -0\.0\d+\]"),
+        (np.r_[Q_READY[:6], 4.0], r"q7=4\.0000 rad .* \(1 joint\(s\) outside\)"),
+        (np.r_[-3.0, Q_READY[1:3], 0.5, Q_READY[4:]], r"q1=-3\.0000 .* \(2 joint\(s\) outside\)"),
+    ],
+)
+def test_reset_refuses_a_joint_position_outside_the_limits_naming_the_joint(teleop, q, match):
+    """``q = zeros(7)`` used to be accepted, and then every step faulted "joint position outside
+    the limits" without saying which joint (q4's range is below zero)."""
+    before = teleop._q_prev.copy()
+    with pytest.raises(KinematicsError, match=match):
+        teleop.reset(np.asarray(q, float))
+    assert np.array_equal(teleop._q_prev, before)  # nothing was reset
+    ready = np.array(Q_READY, float)
+    teleop.reset(ready)  # a position inside the limits is taken
+    assert teleop.step(ready, np.zeros(7), np.array([1, 0, 0])).status == Status.OK
+
+
+@pytest.mark.parametrize(
     "dq, match",
     [
         (np.full(7, np.nan), r"dq=\[nan, .*not finite"),

@@ -99,9 +99,10 @@ class KeyboardInput:
         return np.clip(d, -1, 1)
 
     def release(self) -> None:
-        """Release every key (a trial starts with none held: press again)."""
+        """Release every key (a trial starts with none held: press again; a key still
+        repeating from the last trial stays up until it is let go, ``KeyState.release_all``)."""
         for s in self.states:
-            s.release_all()
+            s.release_all(mute=True)
 
     def close(self) -> None:
         self.release()

@@ -108,6 +108,7 @@ class KeyState:
         self.clock = clock
         self._lock = threading.Lock()
         self._down: dict[str, float] = {}  # key -> when it releases itself [s] (inf: never)
+        self._muted: dict[str, float] = {}  # key held over a release_all(mute) -> until when
         self.stops = 0  # stop-key presses seen
         self.quits = 0  # quit-key presses seen (the session should end)
         self.events = 0  # key events taken (of the layout's keys and the stop key)
@@ -137,7 +138,14 @@ class KeyState:
             self.events += 1
             if not down:
                 self._down.pop(name, None)
+                self._muted.pop(name, None)
                 return
+            if name in self._muted:
+                now = self.clock()
+                if self._muted[name] > now:  # a repeat of a key held over the boundary
+                    self._muted[name] = self._mute_until(now)
+                    return
+                del self._muted[name]
             if self.hold_s is None:
                 self._down[name] = math.inf
                 return
@@ -147,10 +155,23 @@ class KeyState:
             assert hold is not None  # repeat_hold_s defaults to hold_s
             self._down[name] = max(self._down.get(name, -math.inf), now + hold)
 
-    def release_all(self) -> None:
-        """Release every key (focus lost, a device gone, the end of a trial)."""
+    def release_all(self, mute: bool = False) -> None:
+        """Release every key (focus lost, a device gone, the end of a trial).
+
+        ``mute``: a key held now stays up while it goes on repeating: its key-downs are ignored
+        until its key-up or, with ``hold_s``, until it has been silent for ``repeat_hold_s``
+        (the terminal's repeats stopped); then a key-down is a new press. A trial starts so,
+        and a key still repeating from the last one never drives it."""
         with self._lock:
+            if mute:
+                now = self.clock()
+                self._expire()
+                for k in self._down:
+                    self._muted[k] = self._mute_until(now)
             self._down.clear()
+
+    def _mute_until(self, now: float) -> float:
+        return math.inf if self.hold_s is None else now + float(self.repeat_hold_s or 0.0)
 
     def held(self) -> tuple[str, ...]:
         """The keys down now, in layout order."""

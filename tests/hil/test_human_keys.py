@@ -175,3 +175,47 @@ def test_the_page_renews_its_keys_at_the_rate_the_run_expects():
     (ms,) = re.findall(r"const RENEW_MS = (\d+);", js)
     assert int(ms) / 1000 == PAGE_RENEW_S and PAGE_HOLD_S >= 3 * PAGE_RENEW_S
     assert "setInterval(() => { held.forEach((k) => post(k, true, true)); }, RENEW_MS)" in js
+
+
+def test_a_key_still_repeating_at_a_trial_boundary_never_drives_the_next_trial():
+    """A terminal's z held down through the grasp kept repeating into the next trial, which
+    then started with its clock running and the hand 7 cm low. After release_all(mute=True)
+    (every trial's start) those repeats are ignored; a new press after the repeats stop, or a
+    key that was not held, counts at once."""
+    clock = Clock()
+    ks = KeyState(hold_s=0.7, repeat_hold_s=0.15, clock=clock)
+
+    def repeats(key: str, seconds: float, every: float = 0.04) -> list[list[int]]:
+        seen = []
+        for _ in range(round(seconds / every)):
+            ks.set(key, True)
+            seen.append(ks.direction().tolist())
+            clock.t += every
+        return seen
+
+    repeats("z", 1.0)
+    assert ks.direction().tolist() == [0, 0, -1]
+    ks.release_all(mute=True)  # the next trial starts while z still repeats
+    assert ks.direction().tolist() == [0, 0, 0]
+    assert repeats("z", 1.0) == [[0, 0, 0]] * 25  # the same hold goes on: never taken
+    ks.set("ArrowUp", True)  # a key that was not held is a press at once
+    assert ks.direction().tolist() == [1, 0, 0]
+    ks.set("ArrowUp", False)
+    clock.t += 0.16  # z silent longer than a repeat period: let go
+    ks.set("z", True)
+    assert ks.direction().tolist() == [0, 0, -1]  # a new press
+    # with key-ups (the page): muted until its key-up, whatever renewals come first
+    page = KeyState(hold_s=0.35, repeat_hold_s=0.35, clock=clock)
+    page.set("a", True)
+    page.release_all(mute=True)
+    for _ in range(5):
+        clock.t += 0.1
+        page.set("a", True)
+        assert page.direction().tolist() == [0, 0, 0]
+    page.set("a", False)
+    page.set("a", True)
+    assert page.direction().tolist() == [0, 0, 1]
+    # a plain release (focus lost, device gone) mutes nothing
+    ks.release_all()
+    ks.set("z", True)
+    assert ks.direction().tolist() == [0, 0, -1]

@@ -438,5 +438,8 @@ def test_keys_held_over_a_trial_end_do_not_drive_the_next_trial(buses):
     node.end_trial()
     node.begin_trial(0, [0, 1, 3], np.zeros(3))  # Up is still down on the page
     assert node.tick(np.zeros(3)).tolist() == [0, 0, 0]
-    keys.set("ArrowUp", True)  # pressed again
+    keys.set("ArrowUp", True)  # its key repeats: still the old hold
+    assert node.tick(np.zeros(3)).tolist() == [0, 0, 0]
+    keys.set("ArrowUp", False)
+    keys.set("ArrowUp", True)  # let go and pressed again
     assert node.tick(np.zeros(3)).tolist() == [1, 0, 0]

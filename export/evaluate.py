@@ -344,19 +344,37 @@ def _errors(models, w: Windows, n_samples: int, seed: int, tick) -> dict[str, di
     }
 
 
+def evaluation_sets(
+    paths: list[str | Path], split: str | None = None
+) -> tuple[data.TrajectorySet, str]:
+    """:func:`evaluation_set` of each of ``paths``, joined (each set split by its own fixed
+    split first); one path: that set as it is. Sets of other rates are refused."""
+    parts = [evaluation_set(p, split) for p in paths]
+    if len(parts) == 1:
+        return parts[0]
+    rates = {str(p): ts.frequency_hz for p, (ts, _) in zip(paths, parts, strict=True)}
+    if len(set(rates.values())) > 1:
+        raise DataError(" + ".join(rates), f"are recorded at different rates {rates}")
+    which = "; ".join(f"{p}: {w}" for p, (_, w) in zip(paths, parts, strict=True))
+    return data.concatenate([ts for ts, _ in parts]), which
+
+
 def evaluate(
     model_paths: list[str | Path],
-    data_path: str | Path,
+    data_path: str | Path | list[str | Path],
     n_samples: int = 20,
     seed: int = 0,
     progress: bool = False,
     split: str | None = None,
 ) -> dict[str, Any]:
     """Evaluate checkpoints and the baselines on both protocols (with a progress bar on
-    stderr if ``progress``) on ``split`` of the set (:func:`evaluation_set`). The model files
-    are checked before the data is read."""
+    stderr if ``progress``) on ``split`` of the set (:func:`evaluation_set`), or of each of
+    several sets, joined (:func:`evaluation_sets`). The model files are checked before the
+    data is read."""
     models = load_models(model_paths)
-    ts, which = evaluation_set(data_path, split)
+    paths = [data_path] if isinstance(data_path, str | Path) else list(data_path)
+    ts, which = evaluation_sets(paths, split)
+    data_path = " + ".join(str(p) for p in paths)
     windows = {proto: protocol_windows(ts, proto) for proto in PROTOCOLS}
     if not len(windows["t8"]):
         raise DataError(

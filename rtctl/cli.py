@@ -155,10 +155,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
         Path(args.out).with_suffix(".md").write_text(ev.markdown(result) + "\n")
     if args.figure:
-        ts, _ = ev.evaluation_set(args.data, args.split)
+        ts, _ = ev.evaluation_sets(args.data, args.split)
         w = ev.protocol_windows(ts, "t8")
         rows = [int(r) for r in np.linspace(0, len(w) - 1, 4)]
-        names = {"model_name": args.models[0], "data_name": args.data}
+        names = {"model_name": args.models[0], "data_name": " + ".join(args.data)}
         print(f"wrote {fig.prediction_figure(model, w, rows, args.figure, **names)}")
     return 0
 
@@ -338,7 +338,13 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     e.add_argument("models", nargs="+", help="checkpoint files (.pt) or exported RT graphs (.onnx)")
-    e.add_argument("--data", required=True, help="dataset directory or .npz file")
+    e.add_argument(
+        "--data",
+        action="append",
+        required=True,
+        help="dataset directory or .npz file; repeat it to evaluate on several joined (e.g. "
+        "each of your recordings, each split by its own fixed split)",
+    )
     train_options.add_evaluate_split(e)
     e.add_argument("--samples", type=_positive_int, default=20, help="N of best-of-N samples")
     e.add_argument("--seed", type=_nonneg_int, default=0, help="seed of the samples")

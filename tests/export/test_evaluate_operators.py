@@ -114,3 +114,23 @@ def test_evaluate_cli_split_and_mmc_unchanged(files, capsys):
     assert res["trajectories"] == 1 and "constant_input" not in res["protocols"]["t8"]
     with pytest.raises(DataError, match="has no 'heldout' split"):
         evaluation_set(files["mmc"], "heldout")
+
+
+def test_several_data_are_evaluated_together_not_the_last_one_alone(files, tmp_path, capsys):
+    """A second --data used to replace the first, silently: now every set is evaluated,
+    each split by its own fixed split, joined; sets of other rates are refused."""
+    one = evaluate([files["rt"]], files["ops"], split="all")
+    two = evaluate([files["rt"]], [files["ops"], files["ops"]], split="all")
+    assert two["trajectories"] == 2 * one["trajectories"]
+    assert two["protocols"]["t8"]["windows"] == 2 * one["protocols"]["t8"]["windows"]
+    argv = ["evaluate", str(files["rt"]), "--data", str(files["ops"]), "--data", str(files["mmc"])]
+    assert main([*argv, "--split", "all", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert f"{files['ops']} + {files['mmc']}" in out
+    n_ops, n_mmc = len(data.load(files["ops"])), len(data.load(files["mmc"]))
+    assert f"{n_ops + n_mmc} trajectories" in out
+    slow = data.load(files["mmc"])
+    other = tmp_path / "mmc10.npz"
+    data.write_npz(other, data.TrajectorySet(slow.ee, slow.offsets, slow.target, 10, {}))
+    with pytest.raises(DataError, match="different rates"):
+        evaluate([files["rt"]], [files["mmc"], other], split="all")

@@ -56,12 +56,23 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     return 0
 
 
+#: ``rtctl train``'s epochs without ``--epochs``; with ``--max-minutes`` alone, UNTIL_CAP.
+DEFAULT_EPOCHS, UNTIL_CAP = 10, 1_000_000
+
+
+def _epochs(args: argparse.Namespace) -> int:
+    """``--epochs``, or its default: 10, or until the time cap when only that is given."""
+    if args.epochs is not None:
+        return int(args.epochs)
+    return UNTIL_CAP if args.max_minutes is not None else DEFAULT_EPOCHS
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     check_output(args.out, "--out", directory=True)
     training = _extra("export.train", "train", "train")
     cfg = training.TrainConfig(
         model=args.model,
-        epochs=args.epochs,
+        epochs=_epochs(args),
         seed=args.seed,
         max_minutes=args.max_minutes,
         threads=args.threads,
@@ -310,11 +321,21 @@ def build_parser() -> argparse.ArgumentParser:
         help="rt = Robot Trajectron (default); lstm = residual LSTM; mlp = direct MLP "
         "regressor; exp = exponential-decay extrapolation (k fitted, seconds)",
     )
-    t.add_argument("--epochs", type=_positive_int, default=10)
-    t.add_argument("--batch-size", type=_positive_int, default=256)
-    t.add_argument("--max-minutes", type=float, default=None, help="stop (resumably) after this")
-    t.add_argument("--seed", type=_nonneg_int, default=0)
-    t.add_argument("--threads", type=_positive_int, default=2, help="torch intra-op threads")
+    t.add_argument(
+        "--epochs",
+        type=_positive_int,
+        default=None,
+        help=f"epochs to train (default {DEFAULT_EPOCHS}; with --max-minutes alone, until the "
+        "time cap)",
+    )
+    t.add_argument("--batch-size", type=_positive_int, default=256, help="(default 256)")
+    t.add_argument(
+        "--max-minutes", type=float, default=None, help="stop (resumably) after this (default none)"
+    )
+    t.add_argument("--seed", type=_nonneg_int, default=0, help="(default 0)")
+    t.add_argument(
+        "--threads", type=_positive_int, default=2, help="torch intra-op threads (default 2)"
+    )
     t.add_argument(
         "--set",
         action="append",

@@ -51,3 +51,23 @@ def test_console_script_runs():
         [sys.executable, "-m", "rtctl.cli", "--help"], capture_output=True, text=True, check=True
     )
     assert "generate" in r.stdout
+
+
+@pytest.mark.parametrize(
+    ("extra", "epochs"),
+    [([], 10), (["--max-minutes", "2"], 1_000_000), (["--max-minutes", "2", "--epochs", "3"], 3)],
+)
+def test_max_minutes_alone_trains_until_the_cap_not_a_hidden_epoch_count(extra, epochs):
+    """`rtctl train --max-minutes 2` used to stop after the default 10 epochs (70 s)."""
+    from rtctl.cli import _epochs
+
+    args = build_parser().parse_args(["train", "--data", "d", "--out", "o", *extra])
+    assert _epochs(args) == epochs
+
+
+def test_train_help_shows_its_defaults(capsys):
+    with pytest.raises(SystemExit):
+        main(["train", "--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    for text in ("default 10; with --max-minutes alone, until the time cap", "(default 256)"):
+        assert text in out

@@ -40,9 +40,9 @@ def test_with_catch_up_a_stall_is_one_episode_of_overruns_binned_by_periods():
 
 @pytest.mark.serial  # late starts and deadlines by the monotonic clock
 def test_by_default_the_deadlines_a_stall_passed_are_dropped_and_counted_as_late_starts():
+    t_start = time.monotonic()  # no deadline of the pacer's grid lies before this
     p = Pacer(1000.0, spin_us=0)
     p.wait()
-    t_stall = time.monotonic()
     time.sleep(0.0155)
     late = p.wait()  # the overrun: runs at once, the passed deadlines are dropped
     assert late > 0.010
@@ -52,10 +52,11 @@ def test_by_default_the_deadlines_a_stall_passed_are_dropped_and_counted_as_late
     assert s.late_starts >= s.skipped
     assert s.late_start_over[-1] == s.skipped  # dropped deadlines count as later than any bin
     # the loop is back on the original grid: the next wait is not an overrun and ends on a
-    # deadline of t0 + n / rate, so no more cycles than deadlines have been booked
+    # deadline of t0 + n / rate, so no more cycles than deadlines have been booked since the
+    # pacer began (counted from before it, so a late first wait cannot shrink the count)
     assert p.wait() <= 0
     assert p.stats.misses == 1
-    assert s.cycles <= (time.monotonic() - t_stall) * 1000 + 3
+    assert s.cycles <= (time.monotonic() - t_start) * 1000 + 2
 
 
 class FakeClock:

@@ -87,7 +87,8 @@ class TerminalKeys:
     """Feed ``keys`` from the terminal on ``fd`` (module docstring); :meth:`start` begins.
 
     Raises (from :meth:`start`):
-        InputDeviceError: ``fd`` is not a terminal.
+        InputDeviceError: ``fd`` is not a terminal, or this process is not its foreground job
+            (a background job would be stopped, silently, on its first read).
     """
 
     def __init__(self, keys: KeyState, fd: int = 0) -> None:
@@ -105,6 +106,16 @@ class TerminalKeys:
             raise InputDeviceError(
                 "--input keyboard reads keys from a terminal, and standard input is none; run "
                 "it in a terminal (or tmux), or use --input browser --view"
+            )
+        try:
+            foreground = os.tcgetpgrp(self.fd)
+        except OSError:  # not this process's controlling terminal: nothing to check against
+            foreground = None
+        if foreground is not None and foreground != os.getpgrp():
+            raise InputDeviceError(
+                f"--input keyboard: this process (group {os.getpgrp()}) is not the terminal's "
+                f"foreground job (group {foreground}), so the terminal would stop it on its "
+                "first read; run it in the foreground (under timeout: timeout --foreground)"
             )
         self._saved = termios.tcgetattr(self.fd)
         mode = termios.tcgetattr(self.fd)

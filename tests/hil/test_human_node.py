@@ -443,3 +443,48 @@ def test_keys_held_over_a_trial_end_do_not_drive_the_next_trial(buses):
     keys.set("ArrowUp", False)
     keys.set("ArrowUp", True)  # let go and pressed again
     assert node.tick(np.zeros(3)).tolist() == [1, 0, 0]
+
+
+def test_a_background_job_at_the_terminal_is_told_so_not_stopped_silently():
+    """Under `timeout` without --foreground the runner is not the terminal's foreground job:
+    its first terminal call would stop it (SIGTTOU/SIGTTIN) with nothing said. Played with a
+    pty as the controlling terminal of a new session and the reader in another process group."""
+    import subprocess
+    import sys
+
+    code = r"""
+import os, pty, sys, time
+master, slave = pty.openpty()
+name = os.ttyname(slave)
+os.setsid()
+fd = os.open(name, os.O_RDWR)  # a session leader opening a tty: its controlling terminal
+os.tcsetpgrp(fd, os.getpgrp())
+pid = os.fork()
+if pid == 0:
+    os.setpgid(0, 0)  # a background job of that terminal
+    from hil.human.keys import KeyState
+    from hil.human.devices import InputDeviceError
+    from hil.human.terminal import TerminalKeys
+    try:
+        TerminalKeys(KeyState(), fd=fd).start()
+    except InputDeviceError as exc:
+        print(exc, flush=True)
+        os._exit(7)
+    os._exit(0)
+end = time.monotonic() + 10
+while time.monotonic() < end:
+    done, status = os.waitpid(pid, os.WNOHANG | os.WUNTRACED)
+    if done:
+        break
+    time.sleep(0.01)
+else:
+    status = -1
+if done and os.WIFSTOPPED(status):
+    os.kill(pid, 9)
+    print("stopped", flush=True)
+    sys.exit(3)
+sys.exit(os.waitstatus_to_exitcode(status) if done else 4)
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=30)
+    assert r.returncode == 7, (r.returncode, r.stdout, r.stderr)
+    assert "not the terminal's foreground job" in r.stdout and "timeout --foreground" in r.stdout

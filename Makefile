@@ -26,7 +26,7 @@ $(STAMP): pyproject.toml constraints.txt
 
 demo: $(STAMP)
 	$(BIN)/python -m hil.run --mode rt --model models/rt-operators.onnx --rounds 1 --seed 0 \
-		--out runs/demo/hil_rt.json --figure runs/demo/hil_rt.png
+		--out runs/demo/hil_rt.json --figure runs/demo/hil_rt.png --compare-teleop
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -87,6 +87,12 @@ def parser(description: str | None = None) -> argparse.ArgumentParser:
         "variable; 'env': RTCTL_CAN_KEY); make one with python -m hil.bus.secoc --new-key FILE",
     )
     ap.add_argument("--figure", help="PNG of the first round (path, weights, goal belief)")
+    ap.add_argument(
+        "--compare-teleop",
+        action="store_true",
+        help="after an assisted lockstep run, run the same operator and seed in teleop and print "
+        "both side by side (what the assistance bought)",
+    )
     ap.add_argument("--gui", action="store_true", help="open PyBullet's window (use --realtime)")
     ap.add_argument(
         "--log", help="python-can log of every frame (.asc, .blf, .log; bus time stamps)"
@@ -380,6 +386,24 @@ def config(
     )
 
 
+def compare_line(assisted: dict, teleop: dict) -> str:
+    """One line: the teleop run's means beside the assisted run's (each a
+    :func:`hil.nodes.trial.summarize` summary), and the assisted run's change [%]."""
+    if assisted["time_s_mean"] is None or teleop["time_s_mean"] is None:
+        return "  teleop, same operator and seed: no successful trial to compare"
+    pa, pt = (float(sum(x["path_per_round_m"])) for x in (assisted, teleop))
+
+    def pct(a: float, t: float) -> str:
+        return f"{100 * (a - t) / t:+.0f} %"
+
+    return (
+        f"  teleop, same operator and seed: mean time {teleop['time_s_mean']:.2f} s, inputs "
+        f"{teleop['inputs_mean']:.1f}, path {pt:.3f} m; assisted: time "
+        f"{pct(assisted['time_s_mean'], teleop['time_s_mean'])}, inputs "
+        f"{pct(assisted['inputs_mean'], teleop['inputs_mean'])}, path {pct(pa, pt)}"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m hil.run``: a bad option value and any of the project's errors end it with
     one line on stderr and exit status 2 (argparse's own usage errors also exit with 2)."""
@@ -409,6 +433,11 @@ def _main(argv: list[str] | None) -> int:
     except ConfigError as e:
         raise ConfigError(option_error(e)) from None
     check_outputs(args)
+    if args.compare_teleop and (args.processes or args.mode == "teleop" or cfg.human is not None):
+        raise ConfigError(
+            "--compare-teleop compares an assisted lockstep run (--mode rt or maxent, the "
+            "simulated operator, no --processes) with teleop"
+        )
     progress = not (args.json or args.quiet) and cfg.human is None
     if args.processes:
         cfg = replace(cfg, channel=default_channel(cfg))
@@ -427,6 +456,9 @@ def _main(argv: list[str] | None) -> int:
         print("\n".join(report.lines()))
         if args.figure:
             print(f"  wrote {args.figure}")
+        if args.compare_teleop:
+            base = lockstep.run(replace(cfg, mode="teleop", model=None, log=None, faults=None))
+            print(compare_line(report.summary, base.summary))
     if notice is not None and not args.quiet:
         print(notice, file=sys.stderr)
     if report.human is not None and report.human["failed"]:

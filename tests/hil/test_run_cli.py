@@ -43,6 +43,8 @@ def one_line_error(argv, capfd, caplog) -> str:
         (["--faults", "drop=1.5"], "--faults drop=1.5: expected a probability in [0, 1]"),
         (["--rounds", "0"], "--rounds 0; expected at least 1"),
         (["--mode", "teleop", "--max-trial-s", "0"], "--max-trial-s 0.0; expected"),
+        (["--mode", "teleop", "--compare-teleop"], "--compare-teleop compares an assisted"),
+        (["--processes", "--compare-teleop"], "--compare-teleop compares an assisted"),
     ],
 )
 def test_a_bad_option_is_one_line_before_anything_is_built(argv, says, capfd, caplog, monkeypatch):
@@ -206,3 +208,13 @@ def test_what_else_pybullet_says_still_comes_through(capfd):
         os.write(1, b"argv[0]=\nb3Error: a real message\n")
     out, err = capfd.readouterr()
     assert out == "" and err == "b3Error: a real message\n"
+
+
+def test_the_teleop_comparison_line_gives_both_runs_and_the_change():
+    rt = {"time_s_mean": 4.96, "inputs_mean": 49.0, "path_per_round_m": [1.797]}
+    teleop = {"time_s_mean": 6.19, "inputs_mean": 60.5, "path_per_round_m": [2.251]}
+    line = hil.run.cli.compare_line(rt, teleop)
+    assert "teleop, same operator and seed: mean time 6.19 s, inputs 60.5, path 2.251 m" in line
+    assert "assisted: time -20 %, inputs -19 %, path -20 %" in line
+    none = hil.run.cli.compare_line(rt, teleop | {"time_s_mean": None})
+    assert "no successful trial" in none

@@ -39,7 +39,7 @@ from export.windows import (
 )
 from rtctl import data, datastats
 from rtctl.errors import DataError
-from rtctl.progress import Progress, plural
+from rtctl.progress import Progress
 
 PROTOCOLS = ("t8", "t3-7")
 #: Passes over each batch of windows an RT model makes (most likely, modes, samples, NLL).
@@ -409,63 +409,3 @@ def evaluate(
     if bar:
         bar.close()
     return result
-
-
-def markdown(result: dict[str, Any]) -> str:
-    """A table per protocol: rows = predictors and modes, ADE/FDE [mm]."""
-    lines = [
-        f"Evaluation on {result['data']} "
-        f"({result['subset']}, {plural(result['trajectories'], 'trajectory', 'trajectories')})",
-        "",
-    ]
-    for proto, e in result["protocols"].items():
-        lines += [
-            f"### protocol {proto} ({plural(e['windows'], 'window')})",
-            "",
-            "| predictor | ADE [mm] | FDE [mm] | NLL |",
-            "|---|---|---|---|",
-        ]
-        for name, m in e["models"].items():
-            label = f"{m['kind']} `{Path(name).name}`"
-            for key, v in m.items():
-                if isinstance(v, dict):
-                    nll = m.get("nll_nats_per_step", "") if key == "most_likely" else ""
-                    lines.append(
-                        f"| {label} {key.replace('_', ' ')} | {v['ade_mm']:.2f} "
-                        f"| {v['fde_mm']:.2f} | {nll} |"
-                    )
-        for key, v in e["baselines"].items():
-            lines.append(f"| {key.replace('_', ' ')} | {v['ade_mm']:.2f} | {v['fde_mm']:.2f} | |")
-        lines.append("")
-        if "constant_input" in e:
-            lines += _operator_markdown(e)
-    return "\n".join(lines)
-
-
-def _ml_cell(section: dict, name: str) -> str:
-    """``ADE / FDE (x CV)`` of a model's most likely prediction in a section, or ``-``."""
-    if not section.get("windows"):
-        return "-"
-    m, r = section["models"][name]["most_likely"], section["ratio_to_constant_velocity"][name]
-    return f"{m['ade_mm']:.2f} / {m['fde_mm']:.2f} ({r['ade']}x CV)"
-
-
-def _operator_markdown(e: dict[str, Any]) -> list[str]:
-    """Operator data's rows: most likely on all and constant-input windows, per style."""
-    c = e["constant_input"]
-    lines = [
-        f"Most likely ADE / FDE [mm] and ADE ratio to constant velocity; constant input: "
-        f"{plural(c['windows'], 'window')} of {e['windows']} with the input constant over the "
-        "horizon",
-        "",
-        "| predictor | style | all windows | constant input |",
-        "|---|---|---|---|",
-    ]
-    for name, m in e["models"].items():
-        label = f"{m['kind']} `{Path(name).name}`"
-        lines.append(f"| {label} | all | {_ml_cell(e, name)} | {_ml_cell(c, name)} |")
-        for style, s in e["by_style"].items():
-            cells = f"{_ml_cell(s, name)} | {_ml_cell(s['constant_input'], name)}"
-            lines.append(f"| {label} | {style} ({s['windows']}) | {cells} |")
-    lines.append("")
-    return lines

@@ -160,11 +160,12 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     result = ev.evaluate(
         args.models, args.data, args.samples, args.seed, not args.quiet, split=args.split
     )
-    print(json.dumps(result, indent=1) if args.json else ev.markdown(result))
+    report = _extra("export.evaluate_report", "train", "evaluate")
+    print(json.dumps(result, indent=1) if args.json else report.markdown(result))
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
-        Path(args.out).with_suffix(".md").write_text(ev.markdown(result) + "\n")
+        Path(args.out).with_suffix(".md").write_text(report.markdown(result) + "\n")
     if args.figure:
         ts, _ = ev.evaluation_sets(args.data, args.split)
         w = ev.protocol_windows(ts, "t8")

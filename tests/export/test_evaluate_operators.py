@@ -134,3 +134,19 @@ def test_several_data_are_evaluated_together_not_the_last_one_alone(files, tmp_p
     data.write_npz(other, data.TrajectorySet(slow.ee, slow.offsets, slow.target, 10, {}))
     with pytest.raises(DataError, match="different rates"):
         evaluate([files["rt"]], [files["mmc"], other], split="all")
+
+
+def test_the_markdown_says_what_each_protocol_is_and_gives_a_verdict_against_physics(files):
+    from export.evaluate_report import markdown
+
+    res = evaluate([files["rt"]], files["ops"], split="all")
+    text = markdown(res)
+    assert "Windows: every non-overlapping 2 s chunk" in text and "a motion's start" in text
+    t8 = res["protocols"]["t8"]
+    ratio = (
+        t8["models"][str(files["rt"])]["most_likely"]["ade_mm"]
+        / (t8["baselines"]["constant_velocity"]["ade_mm"])
+    )
+    verdict = "better than physics here" if ratio < 1 else "**worse than physics here**"
+    assert f"most likely: {ratio:.3g}x constant velocity's ADE, {verdict}" in text
+    assert "per style: " in text  # operator data: a verdict per style too

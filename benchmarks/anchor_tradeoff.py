@@ -25,14 +25,11 @@ from benchmarks._machine import machine, save_json
 GRID = tuple(round(g, 2) for g in np.linspace(0.0, 1.0, 11))
 
 
-def _ade(pred: np.ndarray, future: np.ndarray) -> np.ndarray:
-    return np.linalg.norm(pred - future, axis=-1).mean(-1)
-
-
 def sweep(model: str, data: str, split: str | None) -> dict:
     """The sweep's record (module docstring)."""
     from export.anchor_fit import most_likely
-    from export.evaluate import evaluation_set, protocol_windows
+    from export.baselines import constant_velocity
+    from export.evaluate import evaluation_set, protocol_windows, window_errors
     from export.windows import constant_input
     from rtctl.anchor import IDENTITY, REGIMES, regimes
     from rtctl.predictor import Predictor
@@ -41,15 +38,14 @@ def sweep(model: str, data: str, split: str | None) -> dict:
     ts, which = evaluation_set(data, split)
     w = protocol_windows(ts, "t8")
     ml = most_likely(p, w)
-    t = p.dt * np.arange(1, ml.shape[1] + 1)[None, :, None]
-    cv = w.present[:, None, :3] + w.present[:, None, 3:6] * t
+    cv = constant_velocity(w)
     reg = regimes(w.history[..., : 9 + 4 * p.user_input])
     const = constant_input(ts, w) if "user" in ts.extras else np.zeros(len(w), bool)
-    e_cv = _ade(cv, w.future)
+    e_cv = window_errors(cv, w.future)[:, 0]
 
     def ratios(gains: np.ndarray) -> dict:
         g = gains[reg][:, None, None]
-        e = _ade(cv + g * (ml - cv), w.future)
+        e = window_errors(cv + g * (ml - cv), w.future)[:, 0]
         out = {"all": float(e.mean() / e_cv.mean())}
         if const.any():
             out["constant_input"] = float(e[const].mean() / e_cv[const].mean())
@@ -76,7 +72,7 @@ def sweep(model: str, data: str, split: str | None) -> dict:
         "windows_by_regime": counts,
         "constant_input_by_regime": const_by,
         "ade_mm": {
-            "model": float(1000 * _ade(ml, w.future).mean()),
+            "model": float(1000 * window_errors(ml, w.future)[:, 0].mean()),
             "cv": float(1000 * e_cv.mean()),
         },
         "curves": curves,

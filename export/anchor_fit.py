@@ -16,11 +16,11 @@ from typing import Any
 
 import numpy as np
 
+from export.baselines import constant_velocity
 from export.evaluate import evaluation_set, protocol_windows
 from export.windows import FRAME_DIM, Windows, concat_windows, window_goals
 from rtctl.anchor import IDENTITY, METADATA_KEY, REGIMES, PhysicsAnchor, fit_gains, regimes
 from rtctl.errors import ConfigError
-from rtctl.features import HORIZON
 
 
 def most_likely(predictor: Any, w: Windows, batch: int = 2048) -> np.ndarray:
@@ -56,8 +56,7 @@ def fit(
     w = concat_windows(parts)
     weight = np.concatenate([np.full(len(x), 1.0 / max(len(x), 1)) for x in parts])
     ml = most_likely(p, w)
-    t = p.dt * np.arange(1, HORIZON + 1)[None, :, None]
-    cv = w.present[:, None, :3] + w.present[:, None, 3:6] * t
+    cv = constant_velocity(w)
     width = 9 + 4 * p.user_input  # the frames the model reads (9 channels: input unknown)
     reg = regimes(w.history[..., :width], rest_speed)
     per = fit_gains(ml, cv, w.future, reg, weight)

@@ -39,7 +39,7 @@ def sweep(model: str, data: str, split: str | None) -> dict:
     w = protocol_windows(ts, "t8")
     ml = most_likely(p, w)
     cv = constant_velocity(w)
-    reg = regimes(w.history[..., : 9 + 4 * p.user_input])
+    reg = regimes(w.history[..., : p.frame_channels])
     const = constant_input(ts, w) if "user" in ts.extras else np.zeros(len(w), bool)
     e_cv = window_errors(cv, w.future)[:, 0]
 

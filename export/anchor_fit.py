@@ -57,8 +57,7 @@ def fit(
     weight = np.concatenate([np.full(len(x), 1.0 / max(len(x), 1)) for x in parts])
     ml = most_likely(p, w)
     cv = constant_velocity(w)
-    width = 9 + 4 * p.user_input  # the frames the model reads (9 channels: input unknown)
-    reg = regimes(w.history[..., :width], rest_speed)
+    reg = regimes(w.history[..., : p.frame_channels], rest_speed)  # what the model reads
     per = fit_gains(ml, cv, w.future, reg, weight)
     anchor = PhysicsAnchor(
         **{name: per[name]["gain"] for name in REGIMES},

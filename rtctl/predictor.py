@@ -247,7 +247,9 @@ class Predictor:
         self.user_input: bool = facts["user_input"]
         #: The graph reads the goal candidates (pass ``goals`` to :meth:`encode`).
         self.goal_input: bool = facts["goal_input"]
-        self._width = STATE_DIM + INPUT_DIM * self.user_input
+        #: Channels of a history frame the graph reads: the state, and the input frame where
+        #: :attr:`user_input` (9 or 13).
+        self.frame_channels: int = STATE_DIM + INPUT_DIM * self.user_input
         try:
             self._open(proto, threads)
         except ConfigError:
@@ -339,7 +341,7 @@ class Predictor:
         s = history_states(tail, self.history, self.dt)
         if not self.user_input:
             return s
-        out = np.zeros((self.history, self._width))
+        out = np.zeros((self.history, self.frame_channels))
         out[:, :STATE_DIM] = s
         if inputs is not None:
             u = np.asarray(inputs, dtype=np.float64)
@@ -362,8 +364,8 @@ class Predictor:
         ``goals (B, M, 3)`` [m]: the goal candidates of each row (NaN rows: none), read by a
         graph with :attr:`goal_input`; ``None``: none known."""
         mask = np.isfinite(states[..., 0]).astype(np.float32)
-        x = np.nan_to_num(states[..., : self._width]).astype(np.float32)
-        if x.shape[-1] < self._width:
+        x = np.nan_to_num(states[..., : self.frame_channels]).astype(np.float32)
+        if x.shape[-1] < self.frame_channels:
             x = np.concatenate((x, np.zeros((*x.shape[:-1], INPUT_DIM), np.float32)), -1)
         feed = {"history": x, "mask": mask}
         if self.goal_input:
@@ -377,7 +379,9 @@ class Predictor:
             feed["goal_mask"] = ok.astype(np.float32)
         out = self._enc.run(None, feed)
         gp = out[4] if self.goal_input else None
-        anchor = None if self._anchor is None else self._anchor.rows(states[..., : self._width])
+        anchor = (
+            None if self._anchor is None else self._anchor.rows(states[..., : self.frame_channels])
+        )
         return Encoding(out[0], out[1], out[2], out[3], gp, anchor)
 
     def encode(

@@ -18,7 +18,7 @@ PAPER_TABLE: dict[str, dict[str, tuple[float, float] | None]] = {
 }
 
 #: The authors' released RT checkpoint on trajectories of the reference run, t = 8, ADE/FDE
-#: [mm] (../shared/reference/README.md): evidence that the paper's figures are what their
+#: [mm] (as the reference run's notes give them): evidence that the paper's figures are what their
 #: training reaches on this task.
 AUTHORS_CHECKPOINT_MM = {"most_likely": (33.7, 62.1), "best_of_25_modes": (22.1, 39.5)}
 

@@ -25,7 +25,7 @@ $(STAMP): pyproject.toml constraints.txt
 	touch $@
 
 demo: $(STAMP)
-	$(BIN)/python -m hil.run --mode rt --model models/rt-operators.onnx --rounds 1 --seed 0 \
+	$(BIN)/python -m hil.run --mode rt --model rt-operators --rounds 1 --seed 0 \
 		--out runs/demo/hil_rt.json --figure runs/demo/hil_rt.png --compare-teleop
 
 lint: $(STAMP)

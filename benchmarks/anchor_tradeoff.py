@@ -3,7 +3,7 @@ over the constant-input windows, as a ratio to constant velocity, with one gain 
 departure from constant velocity swept from 0 (constant velocity) to 1 (the model), per input
 regime and for all of them together.
 
-    python -m benchmarks.anchor_tradeoff --model models/rt-operators.onnx \\
+    python -m benchmarks.anchor_tradeoff --model rt-operators \\
         --data data/op4000 --split heldout --out results/anchor_tradeoff.json
 
 The model runs once (its own path, :data:`rtctl.anchor.IDENTITY`); the sweep blends that path
@@ -81,7 +81,7 @@ def sweep(model: str, data: str, split: str | None) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--model", default="models/rt-operators.onnx", help="exported RT graph")
+    ap.add_argument("--model", default="rt-operators", help="exported RT graph")
     ap.add_argument("--data", required=True, help="dataset (operator data, or a recording)")
     ap.add_argument("--split", help="as rtctl evaluate --split (default its default)")
     ap.add_argument("--out", default="results/anchor_tradeoff.json", help="JSON to write")

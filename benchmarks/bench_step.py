@@ -323,8 +323,8 @@ def compare(args, argv) -> int:
 
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--model", default="models/rt-traj100k.onnx")
-    ap.add_argument("--checkpoint", default="models/rt-traj100k.pt")
+    ap.add_argument("--model", default="rt-traj100k")
+    ap.add_argument("--checkpoint", default="models/rt-traj100k/model.pt")
     ap.add_argument("--rate", type=float, default=250.0, help="control rate [Hz]")
     ap.add_argument("--steps", type=int, default=100_000)
     ap.add_argument("--torch-steps", type=int, default=20_000, help="0: no PyTorch run")

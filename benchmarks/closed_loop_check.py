@@ -1,6 +1,6 @@
 """A small closed-loop check of candidate RT models and beliefs on the paper's table.
 
-    python -m benchmarks.closed_loop_check --model models/rt-traj100k.onnx --model M2.onnx \
+    python -m benchmarks.closed_loop_check --model rt-traj100k --model M2.onnx \
         --seeds 0-4 --out results/closed_loop_check.json
 
 Each variant (teleop; MaxEnt; RT with each model, with its own grid belief and with the

@@ -23,7 +23,7 @@ from benchmarks._machine import machine, save_json
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--model", default="models/rt-traj100k.onnx")
+    ap.add_argument("--model", default="rt-traj100k")
     ap.add_argument("--calls", type=int, default=150)
     ap.add_argument("--sleep-ms", type=float, default=180.0)
     ap.add_argument("--out", default="results/cold_start.json")

@@ -65,7 +65,7 @@ class SoakOptions:
     ``robot_cpu`` (the robot's process pinned to that CPU, the other nodes to the rest; the
     floor's empty loop runs on the same CPU; None: no pinning)."""
 
-    model: str = "models/rt-traj100k.onnx"
+    model: str = "rt-traj100k"
     seed: int = 0
     spin_us: float = 500.0
     split: str = "auto"
@@ -240,7 +240,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--rate", type=float, default=250.0)
     ap.add_argument("--rates", type=float, nargs="*", default=[500.0, 1000.0])
     ap.add_argument("--rate-seconds", type=float, default=60.0)
-    ap.add_argument("--model", default="models/rt-traj100k.onnx")
+    ap.add_argument("--model", default="rt-traj100k")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--spin-us", type=float, default=500.0, help="busy-wait before deadlines")
     ap.add_argument(

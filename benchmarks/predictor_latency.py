@@ -51,8 +51,8 @@ def stats(ts: list[float]) -> dict[str, float]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--onnx", default="models/rt-traj100k.onnx")
-    ap.add_argument("--checkpoint", default="models/rt-traj100k.pt")
+    ap.add_argument("--onnx", default="rt-traj100k")
+    ap.add_argument("--checkpoint", default="models/rt-traj100k/model.pt")
     ap.add_argument("--onnx-k25", default="models/rt-traj100k-run1/model.onnx")
     ap.add_argument("--checkpoint-k25", default="models/rt-traj100k-run1/model.pt")
     ap.add_argument("--goal-method", choices=("analytic", "grid"), default="analytic")

@@ -65,7 +65,7 @@ def probe(name: str, seeds: range, model: str) -> dict:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--seeds", type=int, nargs=2, default=[2000, 2010], metavar=("FIRST", "END"))
-    ap.add_argument("--model", default="models/rt-traj100k.onnx")
+    ap.add_argument("--model", default="rt-traj100k")
     ap.add_argument("--out", default="results/rt_probe.json")
     args = ap.parse_args(argv)
     seeds = range(*args.seeds)

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks._machine import loadavg, machine, save_json
+from rtctl.models import resolve_model
 
 KINDS = ("plain", "sample", "encode", "decode", "goals")
 HERE = Path(__file__).resolve().parent
@@ -40,7 +41,7 @@ def trace(root: Path, steps: int, rates: list[float], out: Path) -> dict:
     import os
 
     env = dict(os.environ, PYTHONPATH=str(root))
-    model = Path("models/rt-traj100k.onnx").resolve()
+    model = resolve_model("rt-traj100k").resolve()
     subprocess.run(
         [sys.executable, str(HERE / "step_trace.py"), "--model", str(model), "--steps",
          str(steps), "--rates", *map(str, rates), "--out", str(out)],

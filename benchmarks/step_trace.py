@@ -106,7 +106,7 @@ def trace(ctl, steps: int, seed: int) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--model", default="models/rt-traj100k.onnx")
+    ap.add_argument("--model", default="rt-traj100k")
     ap.add_argument("--steps", type=int, default=20_000)
     ap.add_argument("--rates", type=float, nargs="+", default=[250.0])
     ap.add_argument("--setups", nargs="+", default=[s[0] for s in SETUPS])

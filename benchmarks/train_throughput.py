@@ -31,9 +31,9 @@ def main(argv: list[str] | None = None) -> int:
         "--records",
         nargs="*",
         default=[
-            "models/rt-traj100k.record.json",
-            "models/lstm-traj100k.record.json",
-            "models/mlp-traj100k.record.json",
+            "models/rt-traj100k/record.json",
+            "models/lstm-traj100k/record.json",
+            "models/mlp-traj100k/record.json",
         ],
     )
     ap.add_argument("--out", default="results/train_throughput.json")

@@ -263,7 +263,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--block", type=int, default=400, help="cycles per off / on block")
     ap.add_argument("--rate", type=float, default=250.0)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--model", default="models/rt-operators.onnx")
+    ap.add_argument("--model", default="rt-operators")
     ap.add_argument(
         "--client",
         choices=("sse", "browser"),

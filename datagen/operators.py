@@ -54,6 +54,7 @@ from rtctl.config import PAPER_CUBES, ControllerConfig
 from rtctl.controller import Controller
 from rtctl.errors import ConfigError
 from rtctl.limits import Q_READY
+from rtctl.models import resolve_model
 from rtctl.progress import plural
 
 #: Bump when a change alters the trajectories a seed produces.
@@ -65,8 +66,8 @@ ROUNDS_PER_SHARD, SHARDS_PER_SEED = 10_000, 100_000
 #: Cubes per trajectory in the ``cubes`` field (the HIL's Scene frame carries 8).
 MAX_CUBES = 8
 RECORD_HZ = 20
-#: ``model``'s default: the shipped model, from the repository root.
-DEFAULT_MODEL = "models/rt-traj100k.onnx"
+#: ``model``'s default: a shipped model (:mod:`rtctl.models`).
+DEFAULT_MODEL = "rt-traj100k"
 _ROOT = Path(__file__).resolve().parents[1]
 assert set(STYLES) == set(dataset.OPERATOR_STYLES)  # every style has a code in the format
 
@@ -144,8 +145,16 @@ class OperatorDataConfig:
 
     @property
     def model_path(self) -> Path:
+        """The model's file: a relative path from the repository root, else a shipped name."""
         p = Path(self.model)
-        return p if p.is_absolute() else _ROOT / p
+        if p.is_absolute():
+            return p
+        if (_ROOT / p).is_file():
+            return _ROOT / p
+        try:
+            return resolve_model(p)
+        except ConfigError:
+            return _ROOT / p  # refused by name in __post_init__
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)

@@ -27,7 +27,7 @@ GOALS = ((0.60, 0.04, 0.03), (0.59, -0.13, 0.03), (0.41, -0.13, 0.03), (0.41, 0.
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--mode", default="rt", choices=("rt", "maxent", "teleop"))
-    ap.add_argument("--model", default="models/rt-operators.onnx")
+    ap.add_argument("--model", default="rt-operators")
     ap.add_argument("--rate", type=float, default=250.0)
     ap.add_argument("--seconds", type=float, default=5.0)
     ap.add_argument(

@@ -107,7 +107,7 @@ def pattern(name: str, seconds: float):
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--mode", default="rt", choices=("rt", "maxent", "teleop"))
-    ap.add_argument("--model", default="models/rt-operators.onnx")
+    ap.add_argument("--model", default="rt-operators")
     ap.add_argument("--seconds", type=float, default=2.0)
     ap.add_argument("--rate", type=float, default=1000.0, help="controller rate [Hz]")
     ap.add_argument("--hold", action="store_true", help="hold commands instead of interpolating")

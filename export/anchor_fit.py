@@ -21,6 +21,7 @@ from export.evaluate import evaluation_set, protocol_windows
 from export.windows import FRAME_DIM, Windows, concat_windows, window_goals
 from rtctl.anchor import IDENTITY, METADATA_KEY, REGIMES, PhysicsAnchor, fit_gains, regimes
 from rtctl.errors import ConfigError
+from rtctl.models import resolve_model
 
 
 def most_likely(predictor: Any, w: Windows, batch: int = 2048) -> np.ndarray:
@@ -74,7 +75,7 @@ def write(model: str | Path, anchor: PhysicsAnchor, out: str | Path) -> Path:
 
     from rtctl.predictor import Predictor
 
-    proto = onnx.load(str(model))
+    proto = onnx.load(str(resolve_model(model)))
     keep = [(m.key, m.value) for m in proto.metadata_props if m.key != METADATA_KEY]
     del proto.metadata_props[:]
     for k, v in keep:

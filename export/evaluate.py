@@ -39,6 +39,7 @@ from export.windows import (
 )
 from rtctl import data, datastats
 from rtctl.errors import DataError
+from rtctl.models import SHIPPED
 from rtctl.progress import Progress
 
 PROTOCOLS = ("t8", "t3-7")
@@ -315,15 +316,21 @@ def operator_sections(
 
 def load_models(model_paths: list[str | Path]) -> list[tuple[str, Any, dict[str, Any]]]:
     """``(name, model, blob)`` of each ``.pt`` checkpoint or ``.onnx`` graph (a
-    :class:`rtctl.Predictor`, blob ``{"model": "rt-onnx"}``); every file is checked first."""
+    :class:`rtctl.Predictor`, blob ``{"model": "rt-onnx"}``; a shipped model's name is its
+    graph, :mod:`rtctl.models`); every file is checked first."""
     from rtctl.predictor import Predictor
 
     return [
         (str(p), Predictor(p), {"model": "rt-onnx"})
-        if str(p).endswith(".onnx")
+        if is_graph(p)
         else (str(p), *checkpoint.load(p))
         for p in model_paths
     ]
+
+
+def is_graph(model: str | Path) -> bool:
+    """Whether ``model`` names an exported graph: an ``.onnx`` path or a shipped model's name."""
+    return str(model).endswith(".onnx") or (not Path(model).is_file() and str(model) in SHIPPED)
 
 
 def _errors(models, w: Windows, n_samples: int, seed: int, tick) -> dict[str, dict]:

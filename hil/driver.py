@@ -37,7 +37,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     common_options(ap)
     ap.add_argument("--mode", choices=("rt", "maxent", "teleop"), default="rt")
-    ap.add_argument("--model", default="models/rt-operators.onnx")
+    ap.add_argument("--model", default="rt-operators")
     ap.add_argument("--faults", default=None, help="as hil.run --faults, on the driver's bus")
     ap.add_argument("--seed", type=int, default=0, help="seed of the fault injection")
     ap.add_argument(

@@ -21,6 +21,7 @@ from rtctl.argtypes import positive_int as _positive_int
 from rtctl.cli_support import check_output
 from rtctl.cli_support import extra as _extra
 from rtctl.errors import ConfigError, RtctlError
+from rtctl.models import SHIPPED
 from rtctl.progress import plural
 
 #: Exit status of a refused input (argparse's too) and of an interrupted run (128 + SIGINT).
@@ -140,7 +141,7 @@ def _check_evaluate_outputs(args: argparse.Namespace) -> None:
                 f"{args.figure}: --figure cannot write {Path(args.figure).suffix!r} images; "
                 f"expected one of {', '.join(s for s in FIGURE_SUFFIXES if s)}"
             )
-        if str(args.models[0]).endswith(".onnx"):
+        if str(args.models[0]).endswith(".onnx") or args.models[0] in SHIPPED:
             raise ConfigError(
                 f"--figure draws the first model, an RT checkpoint (.pt); {args.models[0]} is "
                 "an ONNX graph"
@@ -386,7 +387,7 @@ def build_parser() -> argparse.ArgumentParser:
             "at all."
         ),
     )
-    x.add_argument("model", help="RT checkpoint, e.g. models/rt-traj100k.pt")
+    x.add_argument("model", help="RT checkpoint, e.g. models/rt-operators/model.pt")
     x.add_argument("-o", "--output", help="output file (default: MODEL with .onnx)")
     x.add_argument(
         "--decode-steps",

@@ -14,6 +14,7 @@ from rtctl.features import MODEL_DT, steps_per_tick
 from rtctl.goals import GoalConfig
 from rtctl.intent import MaxEntConfig
 from rtctl.kinematics import TwistSolverConfig
+from rtctl.models import resolve_model
 
 MODES = ("rt", "maxent", "teleop")
 #: ``ControllerConfig.split``: how a prediction's model work is spread over control steps.
@@ -64,7 +65,8 @@ class ControllerConfig:
             history is sampled every model step).
         mode: ``"rt"`` (Robot Trajectron assistance), ``"maxent"`` (MaxEnt-IOC baseline) or
             ``"teleop"`` (the user's command only).
-        model: path of the exported ``.onnx`` model (mode ``"rt"``).
+        model: the exported ``.onnx`` model (mode ``"rt"``): a path, or a shipped model's
+            name (``"rt-operators"``, the default model; ``"rt-traj100k"``; :mod:`rtctl.models`).
         goals: object centres ``(x, y, z)`` [m], base frame; required (non-empty) in the
             modes with a belief (``"rt"``, ``"maxent"``): there is no default table.
         v_max: assisted speed [m/s] (the authors' 0.1).
@@ -177,8 +179,10 @@ class ControllerConfig:
         if self.mode == "rt":
             if self.model is None:
                 raise ConfigError("ControllerConfig.model: mode 'rt' needs an exported .onnx model")
-            if not Path(self.model).is_file():
-                raise ConfigError(f"ControllerConfig.model={str(self.model)!r}: no such file")
+            try:
+                resolve_model(self.model)
+            except ConfigError as exc:
+                raise ConfigError(f"ControllerConfig.model: {exc}") from None
         if not 0 < self.v_max <= 1.0:
             raise ConfigError(f"ControllerConfig.v_max={self.v_max}; expected 0 < v_max <= 1 m/s")
         if self.predict_every < 1:
@@ -268,7 +272,7 @@ class ControllerConfig:
     def paper(cls, **fields: Any) -> ControllerConfig:
         """The paper's RT configuration, as the authors' code runs it: RT's own goal map as the
         belief (no filter), their grid arithmetic (:data:`rtctl.goals.AUTHORS_GRID`) and goal
-        weight (the max rule, unclipped), for models/rt-traj100k.onnx; ``fields`` as for the
+        weight (the max rule, unclipped), for rt-traj100k; ``fields`` as for the
         constructor (``model``, ``goals``, ``rate_hz``, ...). The benchmark's ``rt-paper``."""
         from rtctl.goals import AUTHORS_GRID
 

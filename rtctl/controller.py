@@ -3,7 +3,7 @@
 ::
 
     from rtctl import Controller, ControllerConfig
-    cfg = ControllerConfig(rate_hz=250, mode="rt", model="models/rt-operators.onnx",
+    cfg = ControllerConfig(rate_hz=250, mode="rt", model="rt-operators",
                            goals=[(0.60, 0.04, 0.03), (0.41, -0.13, 0.03)])  # your objects [m]
     ctl = Controller(cfg)
     ctl.reset(q)

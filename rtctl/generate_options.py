@@ -93,7 +93,7 @@ def add_options(g: argparse.ArgumentParser) -> None:
         "--families", type=names_of(data.SCENE_FAMILIES), help="operators: scene families"
     )
     g.add_argument("--rate", type=rate_hz, default=100.0, help="operators: control rate [Hz]")
-    g.add_argument("--model", help="operators: RT model (default models/rt-traj100k.onnx)")
+    g.add_argument("--model", help="operators: RT model (default rt-traj100k)")
     g.add_argument(
         "--ray",
         nargs="?",

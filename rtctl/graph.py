@@ -13,6 +13,7 @@ from typing import Any
 
 from rtctl.errors import ConfigError
 from rtctl.features import HISTORY, HORIZON, INPUT_DIM, MODEL_DT, STATE_DIM
+from rtctl.models import resolve_model
 
 #: ``rtctl.model_kind`` of the exported graph (export/onnx.py writes it).
 MODEL_KIND = "rtctl.rt-predictor"
@@ -71,9 +72,7 @@ def load_model(path: str | Path) -> tuple[Any, dict[str, Any]]:
     """
     import onnx
 
-    path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: no such model file")
+    path = resolve_model(path)
     expected = "expected an RT graph made by `rtctl export MODEL.pt`"
     if path.stat().st_size == 0:
         raise ConfigError(f"{path}: is empty (0 bytes); {expected}")

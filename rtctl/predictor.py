@@ -3,7 +3,7 @@
 ::
 
     from rtctl import Predictor
-    p = Predictor("models/rt-operators.onnx")
+    p = Predictor("rt-operators")
     out = p.predict(history)     # history (N, 3) [m], base frame, spaced p.dt, oldest first
     out.most_likely              # (H, 3) [m]
     out.modes, out.mode_probs    # (K, H, 3) [m], (K,)
@@ -58,6 +58,7 @@ from rtctl.graph import (
     START_OUTPUTS,
     load_model,
 )
+from rtctl.models import resolve_model
 
 
 @dataclass(frozen=True)
@@ -211,7 +212,8 @@ class Predictor:
     """Runs an exported RT graph (``rtctl export``) with onnxruntime.
 
     Args:
-        path: the ``.onnx`` file.
+        path: the ``.onnx`` file, or a shipped model's name (``"rt-operators"``,
+            :mod:`rtctl.models`).
         threads: onnxruntime intra-op threads (1 for a control loop).
         anchor: the physics anchor the decoded paths get (:mod:`rtctl.anchor`); ``None``:
             the one the file's metadata carries (``rtctl anchor``), the model's own path
@@ -225,7 +227,7 @@ class Predictor:
     def __init__(
         self, path: str | Path, threads: int = 1, anchor: PhysicsAnchor | None = None
     ) -> None:
-        self.path = Path(path)
+        self.path = resolve_model(path)
         proto, facts = load_model(self.path)
         self.metadata: dict[str, str] = {p.key: p.value for p in proto.metadata_props}
         if anchor is None:

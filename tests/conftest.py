@@ -47,7 +47,7 @@ def rng() -> np.random.Generator:
 
 
 #: The shipped model (tests that need it skip until it exists).
-SHIPPED_ONNX = Path(__file__).resolve().parents[1] / "models" / "rt-traj100k.onnx"
+SHIPPED_ONNX = Path(__file__).resolve().parents[1] / "rtctl" / "models" / "rt-traj100k.onnx"
 
 
 @pytest.fixture(scope="session")

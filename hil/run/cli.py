@@ -21,10 +21,11 @@ from hil.run.config import RunConfig
 from hil.run.processes import default_channel, run_processes
 from rtctl.cli import FIGURE_SUFFIXES, check_output
 from rtctl.errors import ConfigError, RtctlError
+from rtctl.models import DEFAULT, resolve_model
 from rtctl.predictor import load_model
 
-#: ``--model``'s default: the shipped model, found from this file (not the working directory).
-DEFAULT_MODEL = Path(__file__).resolve().parents[2] / "models" / "rt-operators.onnx"
+#: ``--model``'s default: the shipped model, installed with rtctl (:mod:`rtctl.models`).
+DEFAULT_MODEL = DEFAULT
 #: The option that sets each RunConfig field (the one-line errors name the option).
 _OPTIONS = {
     "mode": "--mode",
@@ -53,7 +54,7 @@ def parser(description: str | None = None) -> argparse.ArgumentParser:
     ap.add_argument(
         "--model",
         default=None,
-        help="exported RT model (--mode rt; default: the repository's models/rt-operators.onnx)",
+        help="exported RT model (--mode rt; default: the repository's rt-operators)",
     )
     ap.add_argument("--rounds", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0)
@@ -303,14 +304,13 @@ def model_path(args: argparse.Namespace) -> str | None:
     if args.mode != "rt":
         return args.model
 
-    path = Path(args.model) if args.model is not None else DEFAULT_MODEL
-    if not path.is_file():
-        given = f"--model {args.model}" if args.model is not None else f"default model {path}"
+    try:
+        path = resolve_model(args.model if args.model is not None else DEFAULT_MODEL)
+    except ConfigError as exc:
         raise ConfigError(
-            f"{given}: no such file; export one from a checkpoint with `rtctl export "
-            "models/rt-operators.pt -o models/rt-operators.onnx` (the repository ships both), "
-            "or run --mode teleop or maxent, which need none"
-        )
+            f"--model: {exc}; export one from a checkpoint with `rtctl export MODEL.pt -o "
+            "OUT.onnx`, or run --mode teleop or maxent, which need none"
+        ) from None
     load_model(path)
     return str(path)
 

@@ -85,7 +85,7 @@ class RunConfig:
     """
 
     mode: str = "rt"
-    model: str | None = "models/rt-operators.onnx"
+    model: str | None = "rt-operators"
     rounds: int = 1
     seed: int = 0
     rate_hz: float = 250.0

@@ -43,9 +43,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--rt",
-        default="models/rt-traj100k.pt",
+        default="models/rt-traj100k/model.pt",
         help="shipped RT checkpoint for the most-likely and best-of-N-samples rows "
-        "(default models/rt-traj100k.pt, K = 1)",
+        "(default models/rt-traj100k/model.pt, K = 1)",
     )
     p.add_argument(
         "--rt-modes",
@@ -55,8 +55,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--lstm",
-        default="models/lstm-traj100k.pt",
-        help="residual-LSTM checkpoint (default models/lstm-traj100k.pt)",
+        default="models/lstm-traj100k/model.pt",
+        help="residual-LSTM checkpoint (default models/lstm-traj100k/model.pt)",
     )
     p.add_argument(
         "--samples", type=positive_int, default=20, help="N of best-of-N samples (default 20)"

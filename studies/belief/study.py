@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from rtctl.models import resolve_model
 from studies.belief import settings as S
 from studies.belief.calibrate import Batch, batch, filter_probs, fit, log_score
 from studies.belief.evidence import Evidence, evidence
@@ -183,7 +184,7 @@ def run_study(args: argparse.Namespace, argv: list[str], t0: float) -> dict[str,
         **res,
         "targets": targets(res["overall"]),
         "targets_motion_only": targets(res["overall"], "filter_motion"),
-        "model": {"path": str(args.model), "sha256": sha256_file(args.model)},
+        "model": {"path": str(args.model), "sha256": sha256_file(resolve_model(args.model))},
         "wall_s": {"record": round(t_rec, 1), "replay": round(t_rep, 1), "fit": round(t_fit, 1)},
         "files": {"figure": "study_belief_reliability.png"},
     }

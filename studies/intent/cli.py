@@ -56,7 +56,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=0,
         help=f"first recording seed; noise seed; tuning seeds start at seed + {TUNE_SEED_OFFSET}",
     )
-    p.add_argument("--model", default="models/rt-operators.onnx", help="exported RT model")
+    p.add_argument("--model", default="rt-operators", help="exported RT model")
     p.add_argument("--out", default="results", help="output directory")
     p.add_argument(
         "--quick",

@@ -10,6 +10,7 @@ from typing import Any
 
 from rtctl.config import PAPER_CUBES
 from rtctl.errors import ConfigError
+from rtctl.models import resolve_model
 from studies.intent.evaluation import (
     Counts,
     claims,
@@ -133,7 +134,7 @@ def run_study(args: argparse.Namespace, argv: list[str], t0: float) -> dict[str,
         "claims": claims(c, eps, "rt", judged),
         "claims_rt_fused": claims(c, eps, "rt_fused", judged),
         "claims_rt_filter": claims(c, eps, "rt_filter", judged),
-        "model": {"path": str(args.model), "sha256": sha256_file(args.model)},
+        "model": {"path": str(args.model), "sha256": sha256_file(resolve_model(args.model))},
         "files": {
             "recordings": "study_intent_trajectories.json",
             "figure": "study_intent.png",

@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from rtctl.models import resolve_model
 from studies.shared_autonomy.settings import (
     GOAL_REDUCTION_PCT,
     METRICS,
@@ -150,6 +151,6 @@ def build_result(
         "calibration": cal,
         "rt_tuning": offline["tuning"],
         "operators": operators,
-        "model": {"path": args.model, "sha256": sha256_file(args.model)},
+        "model": {"path": args.model, "sha256": sha256_file(resolve_model(args.model))},
         "provenance": _report.provenance("shared-autonomy", argv, wall_s),
     }

@@ -18,6 +18,7 @@ from typing import Any
 
 from hil.world.scenes import builtin, load_scenes
 from rtctl.errors import ConfigError
+from rtctl.models import resolve_model
 from studies.shared_autonomy import bench
 from studies.shared_autonomy.bench_analysis import analyse, precision
 from studies.shared_autonomy.bench_report import write_bench
@@ -68,8 +69,8 @@ def resolve(args: argparse.Namespace) -> dict[str, Any]:
             f"operator seeds {seeds[0]}..{seeds[-1]} reach the calibration/tuning seeds "
             f"{CAL_SEED0}.. (the operator styles are tuned on 3000..)"
         )
-    if any(m.startswith("rt") for m in methods) and not Path(args.model).is_file():
-        raise ConfigError(f"no model at {args.model} (the rt methods need --model)")
+    if any(m.startswith("rt") for m in methods):
+        resolve_model(args.model)  # the rt methods need --model: refused here, by name
     return {
         "scenes": {s.name: s for s in scenes},
         "styles": styles,
@@ -160,7 +161,7 @@ def main(args: argparse.Namespace, argv: list[str] | None) -> int:
 
     sel = resolve(args)
     has_rt = any(m.startswith("rt") for m in sel["methods"])
-    model_sha = sha256_file(args.model) if has_rt else "none"
+    model_sha = sha256_file(resolve_model(args.model)) if has_rt else "none"
     jobs = bench.make_jobs(
         sel["cells"], sel["scenes"], sel["seeds"], sel["methods"], sel["rounds"], args.model
     )

@@ -6,9 +6,10 @@ import argparse
 import sys
 import time
 from dataclasses import asdict
-from pathlib import Path
 
 from rtctl.argtypes import positive_int
+from rtctl.errors import ConfigError
+from rtctl.models import resolve_model
 from studies import shared_autonomy
 from studies.jobs import run_jobs
 from studies.shared_autonomy.analysis import build_result
@@ -49,7 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--seed", type=int, default=0, help="base seed: operator i has seed SEED + i (0)"
     )
-    p.add_argument("--model", default="models/rt-operators.onnx", help="exported RT model (.onnx)")
+    p.add_argument("--model", default="rt-operators", help="exported RT model (.onnx)")
     p.add_argument("--out", default="results", help="output directory (results)")
     p.add_argument(
         "--calibration-operators",
@@ -139,7 +140,6 @@ def _assist_overrides(text: str) -> dict[str, float | int | str]:
     from dataclasses import fields
 
     from rtctl.assist import AssistConfig
-    from rtctl.errors import ConfigError
 
     known = {f.name: f.type for f in fields(AssistConfig)}
     out: dict[str, float | int | str] = {}
@@ -167,7 +167,6 @@ def _assist_overrides(text: str) -> dict[str, float | int | str]:
 def main(argv: list[str] | None = None) -> int:
     """Run the study (see the package doc); returns 0."""
     args = build_parser().parse_args(argv)
-    from rtctl.errors import ConfigError
     from studies.shared_autonomy import bench_cli
 
     if bench_cli.wants_benchmark(args):
@@ -188,8 +187,10 @@ def main(argv: list[str] | None = None) -> int:
         )
     methods = list(METHODS) + (["rt-tuned"] if args.rt_assist is not None else [])
     model = args.model
-    if not Path(model).is_file():
-        raise SystemExit(f"rtctl study shared-autonomy: no model at {model}")
+    try:
+        resolve_model(model)
+    except ConfigError as exc:
+        raise SystemExit(f"rtctl study shared-autonomy: {exc}") from None
     offline = {"calibration": calibration_log(), "tuning": tuning_log()}  # fail before running
     t0 = time.monotonic()
     orders = {s: method_order(s, tuple(methods)) for s in seeds}

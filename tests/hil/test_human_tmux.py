@@ -18,6 +18,8 @@ from pathlib import Path
 
 import pytest
 
+from rtctl.models import shipped_path
+
 ROOT = Path(__file__).resolve().parents[2]
 TMUX = shutil.which("tmux") or "/usr/bin/tmux"
 pytestmark = [
@@ -181,7 +183,7 @@ def _run_all(*argvs: list[str], timeout: float) -> list[subprocess.CompletedProc
 def test_rtctl_data_info_and_evaluate_read_the_recording(session):
     rec, *_ = session
     env_py = [sys.executable, "-m", "rtctl.cli"]
-    model = str(ROOT / "models" / "rt-operators.onnx")
+    model = str(shipped_path("rt-operators"))
     info, text, ev = _run_all(
         [*env_py, "data", "info", str(rec), "--json"],
         [*env_py, "data", "info", str(rec)],

@@ -26,6 +26,8 @@ if __name__ == "__main__":  # a re-pin: the kernels of tests/conftest.py, before
 
 import pytest  # noqa: E402
 
+from rtctl.models import shipped_path
+
 pytest.importorskip("pybullet")
 pytest.importorskip("can")
 
@@ -36,7 +38,7 @@ PINNED = {
     "teleop": "f16f4b7f0d1b494fb0b7cc774621629b322c6c397e4fa55f676c1345b760b14c",
 }
 
-MODEL = Path(__file__).resolve().parents[2] / "models" / "rt-traj100k.onnx"
+MODEL = shipped_path("rt-traj100k")
 
 
 def lockstep_digest(mode: str) -> str:

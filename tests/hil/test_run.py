@@ -10,6 +10,7 @@ pytest.importorskip("pybullet")
 pytest.importorskip("can")
 
 from hil.run import RunConfig, run  # noqa: E402
+from rtctl.models import shipped_path
 
 
 def go(**kw) -> dict:
@@ -102,9 +103,8 @@ def test_socketcan_round(tmp_path):
 
 @pytest.mark.slow
 def test_rt_round_on_the_shipped_model():
-    from pathlib import Path
 
-    model = Path(__file__).resolve().parents[2] / "models" / "rt-traj100k.onnx"
+    model = shipped_path("rt-traj100k")
     if not model.is_file():
         pytest.skip("needs the shipped model")
     res = go(mode="rt", model=str(model), rounds=1, seed=0)

@@ -6,6 +6,7 @@ import logging
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -38,7 +39,7 @@ def one_line_error(argv, capfd, caplog) -> str:
 @pytest.mark.parametrize(
     "argv, says",
     [
-        (["--model", "nope.onnx"], "--model nope.onnx: no such file; export one"),
+        (["--model", "nope.onnx"], "--model: model 'nope.onnx': no such file"),
         (["--rate", "333"], "--rate 333.0; expected"),
         (["--faults", "drop=1.5"], "--faults drop=1.5: expected a probability in [0, 1]"),
         (["--rounds", "0"], "--rounds 0; expected at least 1"),
@@ -127,8 +128,6 @@ def test_a_model_with_bad_metadata_is_one_line_naming_the_file(
 def test_the_default_model_is_found_from_any_working_directory(
     tmp_path, capfd, caplog, monkeypatch
 ):
-    if not hil.run.cli.DEFAULT_MODEL.is_file():
-        pytest.skip("needs the shipped model")
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(hil.run.lockstep, "run", _no_run)
     err = one_line_error(["--rate", "333"], capfd, caplog)  # got past the model
@@ -193,7 +192,7 @@ def test_pybullet_prints_nothing_on_import_and_connect(tmp_path, pool):
     script.write_text(QUIET)
     argv = [sys.executable, str(script)] + (["pool"] if pool else [])
     r = subprocess.run(
-        argv, capture_output=True, text=True, cwd=hil.run.cli.DEFAULT_MODEL.parents[1]
+        argv, capture_output=True, text=True, cwd=Path(hil.run.cli.__file__).resolve().parents[2]
     )
     assert r.returncode == 0, r.stderr
     assert r.stdout == "done\n" and r.stderr == ""

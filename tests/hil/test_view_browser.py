@@ -28,10 +28,11 @@ pytest.importorskip("can")
 webdriver = pytest.importorskip("selenium.webdriver", reason="selenium (the 'view' extra)")
 
 from hil.view.chromium import CHROME_FLAGS, CHROMEDRIVER, CHROMIUM  # noqa: E402
+from rtctl.models import shipped_path  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 SCREENSHOT = ROOT / "results" / "view_screenshot.png"
-MODEL = ROOT / "models" / "rt-operators.onnx"
+MODEL = shipped_path("rt-operators")
 
 pytestmark = [
     pytest.mark.slow,  # 15-25 s: the run's start, Chromium's, a reach in real time

@@ -18,9 +18,10 @@ from rtctl.anchor import (
     regimes,
 )
 from rtctl.features import INPUT_DIM, input_frame
+from rtctl.models import shipped_path
 from rtctl.predictor import Predictor
 
-SHIPPED = "models/rt-operators.onnx"
+SHIPPED = str(shipped_path("rt-operators"))
 
 
 def states(inputs, speed=0.1, pad=0):
@@ -147,7 +148,7 @@ def test_the_identity_anchor_is_the_graph_without_one_bit_for_bit(zero_anchor):
 
 
 def test_the_shipped_model_carries_the_anchor_its_committed_fit_reports():
-    """models/rt-operators.onnx runs the anchor results/rt_anchor_fit.json records (the
+    """rt-operators runs the anchor results/rt_anchor_fit.json records (the
     command there wrote it), fitted on tuning data only."""
     from pathlib import Path
 

@@ -239,12 +239,12 @@ def test_the_shipped_rt_mode_is_the_filter_with_the_confidence_weight_and_the_pa
     from rtctl.belief_filter import FilterBelief
     from rtctl.goals import AUTHORS_GRID
 
-    model = "models/rt-operators.onnx"
+    model = "rt-operators"
     shipped = ControllerConfig(mode="rt", model=model, goals=PAPER_CUBES)
     assert shipped.goal_belief == "filter" and shipped.assist.w_g_rule == "confidence"
     assert isinstance(Controller(shipped).belief, FilterBelief)
     assert ControllerConfig(mode="maxent", goals=PAPER_CUBES).goal_belief == "own"
-    paper = ControllerConfig.paper(model="models/rt-traj100k.onnx", goals=PAPER_CUBES)
+    paper = ControllerConfig.paper(model="rt-traj100k", goals=PAPER_CUBES)
     assert paper.goal_belief == "own" and paper.goal == AUTHORS_GRID
     assert paper.assist.w_g_rule == "max" and paper.assist.w_g_max is None
     assert type(Controller(paper).belief) is RTBelief

@@ -241,7 +241,7 @@ def reach(ctl, cube, max_steps=250 * 20):
 
 def test_rt_reaches_a_cube_with_a_shorter_path_than_teleop(rt_onnx, teleop):
     if rt_onnx.parent.name != "models":
-        pytest.skip("needs the shipped trained model (models/rt-traj100k.onnx)")
+        pytest.skip("needs the shipped trained model (rt-traj100k)")
     ctl = Controller(ControllerConfig(model=str(rt_onnx), goals=PAPER_CUBES))
     p_rt, p_tel = reach(ctl, CUBE), reach(teleop, CUBE)
     assert p_rt is not None and p_tel is not None

@@ -8,7 +8,6 @@ their CRC), a model the child cannot load, a controller closed twice.
 from __future__ import annotations
 
 from dataclasses import fields, replace
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,8 +16,9 @@ from rtctl import Controller, ControllerConfig
 from rtctl.config import PAPER_CUBES
 from rtctl.errors import ConfigError
 from rtctl.limits import Q_READY
+from rtctl.models import shipped_path
 
-OPERATORS_ONNX = Path(__file__).resolve().parents[2] / "models" / "rt-operators.onnx"
+OPERATORS_ONNX = shipped_path("rt-operators")
 
 
 def _drive(
@@ -74,7 +74,7 @@ def model(request, rt_onnx):
     goal- and input-aware one."""
     if request.param == "operators":
         if not OPERATORS_ONNX.is_file():
-            pytest.skip("models/rt-operators.onnx is not in this checkout")
+            pytest.skip("rt-operators is not in this checkout")
         return OPERATORS_ONNX
     return rt_onnx
 

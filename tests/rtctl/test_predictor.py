@@ -104,7 +104,7 @@ def test_bad_histories_raise_named_errors(pred, bad, match):
 
 
 def test_bad_model_files(tmp_path, rt_onnx):
-    with pytest.raises(ConfigError, match="no such model file"):
+    with pytest.raises(ConfigError, match="no such file"):
         Predictor(tmp_path / "nope.onnx")
     (tmp_path / "junk.onnx").write_bytes(b"\x00\x01garbage" * 100)
     with pytest.raises(ConfigError, match="not an ONNX model"):

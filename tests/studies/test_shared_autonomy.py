@@ -8,12 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rtctl.models import shipped_path
 from studies import stats
 from studies.jobs import run_jobs
 from studies.shared_autonomy import analysis, cli, run, settings
 
 ROOT = Path(__file__).resolve().parents[2]
-MODEL = ROOT / "models" / "rt-traj100k.onnx"
+MODEL = shipped_path("rt-traj100k")
 TEX = ROOT.parent / "shared" / "paper" / "robot-trajectron.tex"
 
 

@@ -127,7 +127,7 @@ def test_every_method_is_a_valid_run_config_and_rt_filter_is_the_calibrated_beli
     from rtctl.config import ControllerConfig
 
     for m in bench.METHODS:
-        cfg = RunConfig(**bench.method_run_kwargs(m, "models/rt-traj100k.onnx"))
+        cfg = RunConfig(**bench.method_run_kwargs(m, "rt-traj100k"))
         assert bench.LAW[m] == ("teleop" if m == "teleop" else cfg.mode)
     kw = bench.method_run_kwargs("rt-filter", "m.onnx")
     goals = ((0.5, 0.1, 0.03), (0.5, -0.1, 0.03))  # mode maxent: mode rt would load the model
@@ -347,7 +347,7 @@ def test_the_no_model_bounds_are_rt_runs_and_rt_nomodel_loads_no_model(monkeypat
     from rtctl.bounds import ConstantVelocityPath
 
     for m, belief in (("rt-cv", "cv"), ("rt-nomodel", "nomodel")):
-        kw = bench.method_run_kwargs(m, "models/rt-operators.onnx")
+        kw = bench.method_run_kwargs(m, "rt-operators")
         assert kw["mode"] == "rt" and kw["belief"] == belief and bench.LAW[m] == "rt"
         assert m in bench.DEFAULT_METHODS
     with pytest.raises(ConfigError, match="no-model bound"):
@@ -357,7 +357,7 @@ def test_the_no_model_bounds_are_rt_runs_and_rt_nomodel_loads_no_model(monkeypat
         raise AssertionError("rt-nomodel loaded a model")
 
     monkeypatch.setattr("rtctl.predictor.Predictor", no_model)
-    cfg = RunConfig(**bench.method_run_kwargs("rt-nomodel", "models/rt-operators.onnx"))
+    cfg = RunConfig(**bench.method_run_kwargs("rt-nomodel", "rt-operators"))
     b = lockstep._bound_belief(cfg, rig=None)
     assert isinstance(b, ConstantVelocityPath) and b.inner.inner is None  # the motion filter
 

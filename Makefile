@@ -6,7 +6,7 @@ VENV    := .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed-$(shell cat pyproject.toml constraints.txt | sha256sum | cut -c1-12)
 
-.PHONY: demo test lint setup clean-venv
+.PHONY: demo test lint setup browser clean-venv
 
 setup: $(STAMP)
 
@@ -17,12 +17,16 @@ $(STAMP): pyproject.toml constraints.txt
 	$(BIN)/python -m pip install -q torch==2.13.0
 	# the rest at the versions the tests were pinned under (constraints.txt)
 	$(BIN)/python -m pip install -q -c constraints.txt -e '.[all]'
-	# the live view's browser test drives Debian's Chromium; installed where we may (root, apt)
-	test -x /usr/bin/chromium -a -x /usr/bin/chromedriver || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
-		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver >/dev/null; } || \
-		echo "note: no Chromium (needs root and apt-get); the browser tests will skip"
 	rm -f $(VENV)/.installed-*
 	touch $@
+
+# the live view's browser tests drive Debian's Chromium: the test set-up installs it where it may
+# (root and apt-get), saying so; elsewhere those tests skip with the reason. The demo needs none.
+browser:
+	@test -x /usr/bin/chromium -a -x /usr/bin/chromedriver || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
+		echo "make test: installing Debian's chromium and chromium-driver (apt-get) for the browser tests" && \
+		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver >/dev/null; } || \
+		echo "note: no Chromium (needs root and apt-get); the browser tests will skip"
 
 demo: $(STAMP)
 	$(BIN)/python -m hil.run --mode rt --model rt-operators --rounds 1 --seed 0 \
@@ -35,7 +39,7 @@ lint: $(STAMP)
 
 # two xdist workers, the serial tests alone (pyproject's addopts, tests/conftest.py); the closing
 # line is the wall time ("N passed in X s"), after the 15 slowest set-ups, calls and tear-downs
-test: $(STAMP) lint
+test: $(STAMP) browser lint
 	$(BIN)/python -m pytest -q --durations=15
 
 clean-venv:

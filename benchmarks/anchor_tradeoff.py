@@ -4,7 +4,7 @@ departure from constant velocity swept from 0 (constant velocity) to 1 (the mode
 regime and for all of them together.
 
     python -m benchmarks.anchor_tradeoff --model rt-operators \\
-        --data data/op4000 --split heldout --out results/anchor_tradeoff.json
+        --data data/op4000 --split heldout --out results/prediction/anchor_tradeoff.json
 
 The model runs once (its own path, :data:`rtctl.anchor.IDENTITY`); the sweep blends that path
 with constant velocity analytically (:func:`rtctl.anchor.anchor_positions` is that blend), so
@@ -84,7 +84,7 @@ def main() -> None:
     ap.add_argument("--model", default="rt-operators", help="exported RT graph")
     ap.add_argument("--data", required=True, help="dataset (operator data, or a recording)")
     ap.add_argument("--split", help="as rtctl evaluate --split (default its default)")
-    ap.add_argument("--out", default="results/anchor_tradeoff.json", help="JSON to write")
+    ap.add_argument("--out", default="results/prediction/anchor_tradeoff.json", help="JSON to write")
     argv = sys.argv[1:]
     args = ap.parse_args(argv)
     result = {

@@ -1,8 +1,8 @@
 """``Controller.step()`` latency at a control rate, split by what the step did.
 
-    python -m benchmarks.bench_step --rate 250 --steps 100000 --out results/bench_step.json
+    python -m benchmarks.bench_step --rate 250 --steps 100000 --out results/latency/bench_step.json
     python -m benchmarks.bench_step --rate 1000 --steps 200000 --torch-steps 0 \
-        --out results/bench_step_1000.json [--paced]
+        --out results/latency/bench_step_1000.json [--paced]
 
 The controller drives pure kinematics (q += dq * dt) with seeded six-button presses that change
 every 0.5 s, reset to home every 8 s. Step kinds, from what the belief reports it did
@@ -361,7 +361,7 @@ def _parser() -> argparse.ArgumentParser:
         default="idle",
         help="ControllerConfig.worker_nice for split='worker' ('idle' or 0..19)",
     )
-    ap.add_argument("--out", default="results/bench_step.json")
+    ap.add_argument("--out", default="results/latency/bench_step.json")
     return ap
 
 

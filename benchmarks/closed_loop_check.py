@@ -1,7 +1,7 @@
 """A small closed-loop check of candidate RT models and beliefs on the paper's table.
 
     python -m benchmarks.closed_loop_check --model rt-traj100k --model M2.onnx \
-        --seeds 0-4 --out results/closed_loop_check.json
+        --seeds 0-4 --out results/latency/closed_loop_check.json
 
 Each variant (teleop; MaxEnt; RT with each model, with its own grid belief and with the
 calibrated filter belief and the confidence goal weight, ``ControllerConfig(belief="filter")``
@@ -45,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--model", action="append", required=True, help="an exported RT model")
     ap.add_argument("--seeds", default="0-4", help="operator seeds, e.g. 0-4")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--out", default="results/closed_loop_check.json")
+    ap.add_argument("--out", default="results/latency/closed_loop_check.json")
     args = ap.parse_args(argv)
     variants = [("teleop", "teleop", None, False), ("maxent", "maxent", None, False)]
     for m in args.model:

@@ -1,6 +1,6 @@
 """How much slower the predictor's calls are when they run cold, as they do in a control loop.
 
-    python -m benchmarks.cold_start --calls 150 --out results/cold_start.json
+    python -m benchmarks.cold_start --calls 150 --out results/latency/cold_start.json
 
 ``Controller.step()`` runs the encoder once every 50 steps (250 Hz, a prediction every 0.2 s),
 and a real-time loop sleeps between steps; in between, other code (kinematics, numpy, the other
@@ -26,7 +26,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--model", default="rt-traj100k")
     ap.add_argument("--calls", type=int, default=150)
     ap.add_argument("--sleep-ms", type=float, default=180.0)
-    ap.add_argument("--out", default="results/cold_start.json")
+    ap.add_argument("--out", default="results/latency/cold_start.json")
     args = ap.parse_args(argv)
 
     from rtctl import Controller, ControllerConfig, Predictor

@@ -3,7 +3,7 @@
 Prints both side by side and writes JSON:
 
     python benchmarks/datagen_distribution.py --data data/traj100k \
-        --out results/datagen_distribution.json
+        --out results/data/datagen_distribution.json
 
 Constant-velocity ADE/FDE uses the t = 8 protocol (specs/rt-model.md §2) on the first
 ``--n-cv`` trajectories of our fixed test split, and on all 200 reference trajectories.
@@ -52,7 +52,7 @@ def main() -> None:
     ap.add_argument("--data", required=True, help="our dataset directory (rtctl generate)")
     ap.add_argument("--reference", default=str(DEFAULT_REF))
     ap.add_argument("--n-cv", type=int, default=1000, help="test trajectories for the CV check")
-    ap.add_argument("--out", default="results/datagen_distribution.json")
+    ap.add_argument("--out", default="results/data/datagen_distribution.json")
     args = ap.parse_args()
 
     ours = data.load(args.data)

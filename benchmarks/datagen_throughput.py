@@ -1,7 +1,7 @@
 """Generator throughput and where the time goes.
 
     python benchmarks/datagen_throughput.py --n 2000 --workers 2 \
-        --out results/datagen_throughput.json
+        --out results/data/datagen_throughput.json
 
 1. Runs ``datagen.reaching.generate`` for ``--n`` trajectories on ``--workers`` processes into a
    temporary directory: trajectories/s, simulated ticks/s, the projected time for 100,000, and
@@ -99,7 +99,7 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--shard-size", type=int, default=250)
     ap.add_argument("--seed", type=int, default=123)
-    ap.add_argument("--out", default="results/datagen_throughput.json")
+    ap.add_argument("--out", default="results/data/datagen_throughput.json")
     args = ap.parse_args()
 
     with tempfile.TemporaryDirectory() as tmp:

@@ -1,7 +1,7 @@
 """The fault-injection matrix: every ``--faults`` class at several trial lengths, plain and
 authenticated, with what should survive and what should end in a latched safe stop.
 
-    python -m benchmarks.fault_matrix --out results/fault_matrix.json
+    python -m benchmarks.fault_matrix --out results/hil/fault_matrix.json
 
 Each cell is a lockstep teleop round (seed 1, the paper's four cubes, the robot at 250 Hz) under
 one fault spec and one trial length: ``full`` (40 s, every trial runs to its grasp) and short
@@ -78,7 +78,7 @@ def verdict(spec: str, length: str, c: dict) -> bool:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--auth", action="store_true", help="also run each cell authenticated")
-    ap.add_argument("--out", default="results/fault_matrix.json")
+    ap.add_argument("--out", default="results/hil/fault_matrix.json")
     args = ap.parse_args(argv)
     from rtctl.progress import Progress
 

@@ -271,7 +271,7 @@ def _parser() -> argparse.ArgumentParser:
         help="interleave the variants in this many blocks per rate (A B A B ...), so that each "
         "sees the same stretch of the machine's load; their blocks are summed",
     )
-    ap.add_argument("--out", default="results/hil_soak.json")
+    ap.add_argument("--out", default="results/realtime/hil_soak.json")
     ap.add_argument(
         "--merge",
         action="store_true",

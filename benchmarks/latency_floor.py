@@ -1,6 +1,6 @@
 """What this machine allows: latency floors under the predictor and step() targets.
 
-    python -m benchmarks.latency_floor --out results/latency_floor.json
+    python -m benchmarks.latency_floor --out results/latency/latency_floor.json
 
 The latency targets of the predictor (most likely + goals p99 <= 0.3 ms) and of
 ``Controller.step()`` (plain step p99 <= 100 us) are tail targets. This benchmark measures
@@ -144,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--reps", type=int, default=20_000)
     ap.add_argument("--work-calls", type=int, default=80, help="numpy calls per fixed workload")
-    ap.add_argument("--out", default="results/latency_floor.json")
+    ap.add_argument("--out", default="results/latency/latency_floor.json")
     args = ap.parse_args(argv)
     fw = {
         "back_to_back": fixed_work(args.work_calls, args.reps, None),

@@ -1,6 +1,6 @@
 """Operator-data generator throughput, and how close its kinematic harness is to the HIL.
 
-    python -m benchmarks.opdata_throughput --out results/opdata_throughput.json
+    python -m benchmarks.opdata_throughput --out results/data/opdata_throughput.json
 
 1. **Throughput**: ``datagen.operators.generate`` on ``--workers`` processes into a temporary
    directory, per assistance mode alone and for the default mix (every style, mode and family):
@@ -142,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--rate", type=float, default=100.0, help="the generator's rate [Hz]")
     ap.add_argument("--seeds", type=int, default=6, help="operator seeds for the HIL comparison")
-    ap.add_argument("--out", default="results/opdata_throughput.json")
+    ap.add_argument("--out", default="results/data/opdata_throughput.json")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     res: dict = {"machine": machine(), "rate_hz": args.rate, "workers": args.workers}

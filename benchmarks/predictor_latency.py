@@ -1,6 +1,6 @@
 """Prediction latency of the deploy path: onnxruntime vs PyTorch eager, one thread.
 
-    python -m benchmarks.predictor_latency --calls 10000 --out results/predictor_latency.json
+    python -m benchmarks.predictor_latency --calls 10000 --out results/latency/predictor_latency.json
 
 Each call is what a controller does on a model tick: features from the last 10 positions,
 encode, decode (the most likely mode only, or all K modes) over the graph's decode steps, and
@@ -59,7 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--block", type=int, default=50, help="calls per runtime in a row")
     ap.add_argument("--calls", type=int, default=10_000)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", default="results/predictor_latency.json")
+    ap.add_argument("--out", default="results/latency/predictor_latency.json")
     args = ap.parse_args(argv)
     from rtctl.goals import GoalConfig
 

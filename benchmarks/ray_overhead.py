@@ -1,6 +1,6 @@
 """What generating through Ray (``rtctl generate --ray``) costs against the local process pool.
 
-    python -m benchmarks.ray_overhead --out results/ray_overhead.json
+    python -m benchmarks.ray_overhead --out results/data/ray_overhead.json
 
 The same MMC dataset (``--n`` trajectories in shards of ``--shard-size``, seed 0) is made on
 the same 2 cores, in alternation, ``--rounds`` times each:
@@ -208,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n", type=int, default=160, help="trajectories per run")
     ap.add_argument("--shard-size", type=int, default=20)
     ap.add_argument("--rounds", type=int, default=2, help="pool and Ray runs per layout")
-    ap.add_argument("--out", default="results/ray_overhead.json")
+    ap.add_argument("--out", default="results/data/ray_overhead.json")
     args = ap.parse_args(argv)
     # loopback only: the driver resolves 127.0.0.1 to itself (read when ray is first imported)
     os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")

@@ -1,6 +1,6 @@
 """Record a generated dataset's manifest figures (not its data) under results/.
 
-    python benchmarks/record_dataset.py data/traj100k --out results/traj100k.json
+    python benchmarks/record_dataset.py data/traj100k --out results/data/traj100k.json
 
 Keeps the count, discard rate, wall time of the run that finished it, worker count, settings,
 statistics and the summed per-phase worker time; drops the per-shard list.

@@ -1,7 +1,7 @@
 """Controller options that might explain or fix RT's shared-autonomy result, probed on
 tuning operators (seeds disjoint from the study's reported 0-9).
 
-    python -m benchmarks.rt_probe --seeds 2000 2010 --out results/rt_probe.json
+    python -m benchmarks.rt_probe --seeds 2000 2010 --out results/prediction/rt_probe.json
 
 Each variant runs through the lockstep HIL harness for operators ``range(*seeds)``, one round
 each; reported: success, mean time and inputs per trial, mean path per round. Variants: RT as
@@ -66,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--seeds", type=int, nargs=2, default=[2000, 2010], metavar=("FIRST", "END"))
     ap.add_argument("--model", default="rt-traj100k")
-    ap.add_argument("--out", default="results/rt_probe.json")
+    ap.add_argument("--out", default="results/prediction/rt_probe.json")
     args = ap.parse_args(argv)
     seeds = range(*args.seeds)
     from rtctl.progress import Progress

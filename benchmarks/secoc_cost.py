@@ -1,6 +1,6 @@
 """What the authenticated bus mode (hil/bus/secoc.py) costs: per frame, on the bus, per round.
 
-    python -m benchmarks.secoc_cost --out results/secoc_cost.json
+    python -m benchmarks.secoc_cost --out results/hil/secoc_cost.json
 
 * ``mac_us``: sealing and opening one JointCommand (``--reps`` times each, fresh frames),
   p50 / p99 [us].
@@ -80,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--reps", type=int, default=20000, help="frames sealed and opened")
     ap.add_argument("--rounds", type=int, default=3, help="lockstep rounds per mode")
-    ap.add_argument("--out", default="results/secoc_cost.json")
+    ap.add_argument("--out", default="results/hil/secoc_cost.json")
     args = ap.parse_args(argv)
     from hil.bus import protocol as P
     from hil.bus import secoc as S

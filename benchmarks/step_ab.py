@@ -1,7 +1,7 @@
 """``Controller.step()`` latency of this checkout against an earlier revision, in one run.
 
     python -m benchmarks.step_ab --base dcec94a --steps 30000 --repeats 2 \
-        --out results/bench_step_ab.json
+        --out results/latency/bench_step_ab.json
 
 The machine's speed drifts between sessions (a shared VM), so a latency change is only
 measured against a baseline run at the same time: the base revision is checked out into a
@@ -119,7 +119,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=30_000)
     ap.add_argument("--torch-steps", type=int, default=2_000)
     ap.add_argument("--repeats", type=int, default=2)
-    ap.add_argument("--out", default="results/bench_step_ab.json")
+    ap.add_argument("--out", default="results/latency/bench_step_ab.json")
     ap.add_argument("--exact", action="store_true", help="also compare outputs byte for byte")
     ap.add_argument("--exact-steps", type=int, default=20_000)
     ap.add_argument("--exact-rates", type=float, nargs="+", default=[250.0, 1000.0])

@@ -19,7 +19,7 @@ itself; the step's p50 / p99 ratios of each on block to the off block before it 
 quartiles over the pairs: robust to a load that drifts during the run) beside the same ratios
 of each off block to the off block before that (the comparison's own noise, with no view
 involved); the frames the view built, sent and dropped, and the frames the reader took.
-Saved to ``--out`` (default ``results/view_overhead.json``).
+Saved to ``--out`` (default ``results/hil/view_overhead.json``).
 """
 
 from __future__ import annotations
@@ -276,7 +276,7 @@ def main(argv: list[str] | None = None) -> int:
         default=0,
         help="run the loop under SCHED_FIFO at this priority (0: no), as hil.run --rt-priority",
     )
-    ap.add_argument("--out", default="results/view_overhead.json")
+    ap.add_argument("--out", default="results/hil/view_overhead.json")
     args = ap.parse_args(argv)
     load0 = loadavg()
     r = measure(

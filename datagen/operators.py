@@ -18,7 +18,7 @@ kinematically (:mod:`hil.run.kinematic`: no physics, no bus).
 Rate: the controller runs at ``rate_hz`` = 100 Hz by default (the HIL: 250). The record is 20 Hz
 (every ``rate_hz / 20`` cycles, so the rate must be a multiple of 20; 250 is not), and 100 Hz
 keeps all three modes within the budget of 20,000 trials in an hour on 2 cores
-(``results/opdata_throughput.json``, which also compares 100 and 250 Hz with the HIL).
+(``results/data/opdata_throughput.json``, which also compares 100 and 250 Hz with the HIL).
 
 Each trajectory is one trial in the interchange format (:mod:`rtctl.data`): ``ee``,
 ``joint_pos``, ``joint_vel`` and the input ``user`` per 20 Hz tick (the state before that tick's

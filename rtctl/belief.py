@@ -108,7 +108,7 @@ class MaxEntBelief:
 #: ``split="worker"``'s default delay, in the fine split's steps
 #: (:attr:`RTBelief.units_per_prediction`): the child has ``WORKER_DELAY_UNITS - 1`` times
 #: the fine split's steps before the backstop
-#: starts (measured: results/bench_step_1000_worker*.json, README "Measured")
+#: starts (measured: results/latency/bench_step_1000_worker*.json, README "Measured")
 WORKER_DELAY_UNITS = 3
 
 

@@ -46,7 +46,7 @@ _TINY = 1e-12
 class BeliefFilterConfig:
     """Parameters of :class:`FilterBelief` (module doc).
 
-    The defaults were fitted by ``python -m studies.belief`` (``results/study_belief.json``,
+    The defaults were fitted by ``python -m studies.belief`` (``results/studies/study_belief.json``,
     ``calibration.variants.filter``): the maximum mean log score of the true goal over every
     tick of its tuning trials (seeds 5000-5007 on the paper, cluttered and random tables with
     six-button, continuous, noisy and switching operators; disjoint from every evaluation

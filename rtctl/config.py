@@ -20,7 +20,7 @@ MODES = ("rt", "maxent", "teleop")
 #: ``ControllerConfig.split``: how a prediction's model work is spread over control steps.
 SPLITS = ("auto", "coarse", "fine", "worker")
 #: The lowest rate [Hz] at which ``split="auto"`` picks the fine split (measured:
-#: results/bench_step_1000.json; below it the coarse split's 6 steps are the ones that fit).
+#: results/latency/bench_step_1000.json; below it the coarse split's 6 steps are the ones that fit).
 FINE_SPLIT_MIN_HZ = 500.0
 #: ``ControllerConfig.belief``: the shipped choice per mode, the mode's own belief, or the
 #: recursive Bayes filter.

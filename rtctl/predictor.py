@@ -18,7 +18,7 @@ them for the table-plane goal inference (:mod:`rtctl.goals`), and the first ``H`
 The work splits in two halves that a fixed-rate controller may run on different ticks:
 :meth:`Predictor.encode` (history -> :class:`Encoding`, ~0.2 ms) and :meth:`Predictor.decode`
 (encoding -> :class:`BatchPrediction`, all modes or only the most likely; latency figures in
-results/predictor_latency.json).
+results/latency/predictor_latency.json).
 
 Runtime settings (specs/robot-and-bus.md §5): CPU provider, one intra-op and one inter-op
 thread, no spin-waiting, sequential execution, every graph optimisation; one warm-up run at

@@ -11,7 +11,7 @@ from typing import Any
 from rtctl.errors import DataError
 
 #: The repository's ``results/`` directory (beside this package).
-RESULTS = Path(__file__).resolve().parents[1] / "results"
+RESULTS = Path(__file__).resolve().parents[1] / "results" / "studies"
 
 
 def load(name: str, directory: str | Path | None = None) -> dict[str, Any]:

@@ -123,7 +123,7 @@ def parser(description: str | None = None) -> argparse.ArgumentParser:
         help="with --realtime: run under SCHED_FIFO at this priority 1..99 (needs root or "
         "CAP_SYS_NICE; refused -> reported, normal priority; default 0: off); with "
         "--processes: the robot process's priority (measured: the HIL then misses as few "
-        "deadlines as an empty loop, results/hil_soak.json)",
+        "deadlines as an empty loop, results/realtime/hil_soak.json)",
     )
     ap.add_argument(
         "--robot-cpu",

@@ -69,7 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=[MAIN_PROTOCOL],
         help="evaluation protocols (default t8, the paper's; adding t3-7 costs about 5x more)",
     )
-    p.add_argument("--out", default="results", help="output directory (default results)")
+    p.add_argument("--out", default="results/studies", help="output directory (default results/studies)")
     p.add_argument("--threads", type=positive_int, default=1, help="torch CPU threads (default 1)")
     p.add_argument(
         "--quick",

@@ -18,7 +18,7 @@ Protocol (specs/shared-control.md §3.1, §4; every choice below is also written
    exported ``--model``, the controller's defaults). Optionally ``rt-tuned`` (``--rt-assist``):
    RT with other :class:`rtctl.assist.AssistConfig` values, to be chosen on the tuning operators
    (seeds ``TUNE_SEED0 ..``), never on the reported ones. The search this study's author ran
-   there (``results/shared_autonomy_tuning_log.json``) found no setting better than the
+   there (``results/studies/shared_autonomy_tuning_log.json``) found no setting better than the
    defaults, so none is run by default.
 3. **Runs.** ``hil.run.run(mode, rounds=--rounds, seed)``: the lockstep HIL harness (operator
    tick 0.1 s, controller and robot at 250 Hz over the virtual CAN bus). A round is 4 trials (all

@@ -32,7 +32,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--rounds", type=int, default=1, help="rounds per run (default 1)")
     ap.add_argument("--max-trial-s", type=float, default=40.0, help="trial time-out [s]")
     ap.add_argument("--workers", type=int, default=1, help="processes (spawn pool; default 1)")
-    ap.add_argument("--out", default="results/operator_styles.json", help="the JSON written")
+    ap.add_argument("--out", default="results/data/operator_styles.json", help="the JSON written")
     return ap
 
 

@@ -1,7 +1,7 @@
 """The live view in a real browser: headless Chromium (Debian's, driven by selenium) opens the
 page of ``python -m hil.run --operator human --input browser --view`` (the shipped RT model,
 the virtual bus, the PyBullet Panda, in real time), holds the paper's keys, and sees the arm
-move and the belief bars change; the screenshot goes to ``results/view_screenshot.png`` (the
+move and the belief bars change; the screenshot goes to ``results/hil/view_screenshot.png`` (the
 README shows it).
 
 The page's key-down/up events go to the run's :class:`hil.view.LiveView`, whose ``on_key`` is
@@ -31,7 +31,7 @@ from hil.view.chromium import CHROME_FLAGS, CHROMEDRIVER, CHROMIUM  # noqa: E402
 from rtctl.models import shipped_path  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
-SCREENSHOT = ROOT / "results" / "view_screenshot.png"
+SCREENSHOT = ROOT / "results" / "hil" / "view_screenshot.png"
 MODEL = shipped_path("rt-operators")
 
 pytestmark = [

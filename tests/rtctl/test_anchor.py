@@ -148,11 +148,11 @@ def test_the_identity_anchor_is_the_graph_without_one_bit_for_bit(zero_anchor):
 
 
 def test_the_shipped_model_carries_the_anchor_its_committed_fit_reports():
-    """rt-operators runs the anchor results/rt_anchor_fit.json records (the
+    """rt-operators runs the anchor results/prediction/rt_anchor_fit.json records (the
     command there wrote it), fitted on tuning data only."""
     from pathlib import Path
 
-    record = json.loads((Path(__file__).parents[2] / "results/rt_anchor_fit.json").read_text())
+    record = json.loads((Path(__file__).parents[2] / "results/prediction/rt_anchor_fit.json").read_text())
     shipped = Predictor(SHIPPED).anchor
     assert not shipped.is_identity
     assert json.loads(shipped.to_json()) == record["anchor"]

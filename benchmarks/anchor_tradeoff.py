@@ -84,7 +84,9 @@ def main() -> None:
     ap.add_argument("--model", default="rt-operators", help="exported RT graph")
     ap.add_argument("--data", required=True, help="dataset (operator data, or a recording)")
     ap.add_argument("--split", help="as rtctl evaluate --split (default its default)")
-    ap.add_argument("--out", default="results/prediction/anchor_tradeoff.json", help="JSON to write")
+    ap.add_argument(
+        "--out", default="results/prediction/anchor_tradeoff.json", help="JSON to write"
+    )
     argv = sys.argv[1:]
     args = ap.parse_args(argv)
     result = {

@@ -1,11 +1,11 @@
-"""Our generator's distribution next to the authors' (shared/reference/authors_generator_200.npz).
+"""Our generator's distribution next to the authors' (data/authors_generator_200.npz).
 
 Prints both side by side and writes JSON:
 
     python benchmarks/datagen_distribution.py --data data/traj100k \
         --out results/data/datagen_distribution.json
 
-Constant-velocity ADE/FDE uses the t = 8 protocol (specs/rt-model.md §2) on the first
+Constant-velocity ADE/FDE uses the t = 8 protocol (docs/sources.md#protocol) on the first
 ``--n-cv`` trajectories of our fixed test split, and on all 200 reference trajectories.
 """
 
@@ -21,9 +21,7 @@ from export import baselines
 from export.windows import ade_fde, chunk_windows
 from rtctl import data, datastats
 
-DEFAULT_REF = (
-    Path(__file__).resolve().parents[2] / "shared" / "reference" / "authors_generator_200.npz"
-)
+DEFAULT_REF = Path(__file__).resolve().parents[1] / "data" / "authors_generator_200.npz"
 # Figures the spec quotes for the authors' generator that a 200-trajectory file cannot give.
 QUOTED = {
     "discard_rate": 0.14,

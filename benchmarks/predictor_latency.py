@@ -1,6 +1,7 @@
 """Prediction latency of the deploy path: onnxruntime vs PyTorch eager, one thread.
 
-    python -m benchmarks.predictor_latency --calls 10000 --out results/latency/predictor_latency.json
+    python -m benchmarks.predictor_latency --calls 10000 \
+        --out results/latency/predictor_latency.json
 
 Each call is what a controller does on a model tick: features from the last 10 positions,
 encode, decode (the most likely mode only, or all K modes) over the graph's decode steps, and

@@ -2,7 +2,7 @@
 metrics on a reference set (most likely, best of K modes, best of 20 samples, mixture mean).
 
     python -m benchmarks.rt_ablation runs/abl/* \
-        --data ../shared/reference/authors_generator_200.npz --out results/prediction/rt_ablation.json
+        --data data/authors_generator_200.npz --out results/prediction/rt_ablation.json
 
 Each run directory holds the ``record.json`` (with its exact ``rtctl train`` command) and the
 ``model.pt`` of a short run; the table says how many epochs each had, so runs of different
@@ -23,7 +23,7 @@ from benchmarks._machine import machine, save_json
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("runs", nargs="+")
-    ap.add_argument("--data", default="../shared/reference/authors_generator_200.npz")
+    ap.add_argument("--data", default="data/authors_generator_200.npz")
     ap.add_argument("--out", default="results/prediction/rt_ablation.json")
     args = ap.parse_args(argv)
 

@@ -1,6 +1,7 @@
 """Training throughput per model kind: samples per second on this machine's 2 cores.
 
-    python -m benchmarks.train_throughput --data data/traj100k --out results/prediction/train_throughput.json
+    python -m benchmarks.train_throughput --data data/traj100k \
+        --out results/prediction/train_throughput.json
 
 Times ``--iterations`` optimiser steps (after 5 warm-up steps) of each kind with the settings of
 the shipped runs (batch 256, 2 torch threads), on windows drawn exactly as training draws them.

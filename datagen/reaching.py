@@ -1,6 +1,6 @@
 """Traj100k-style data generation: noisy MMC reaching motions of a PyBullet Panda at 20 Hz.
 
-One trajectory (specs/rt-model.md §1):
+One trajectory (docs/sources.md#data):
 
 1. reset the arm to ``q_ready + delta`` (objects stay), open the fingers;
 2. pick a random remaining cube; approach axis ``z = w*dir + (1-w)*(0,0,-1)`` with ``dir`` the

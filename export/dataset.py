@@ -1,4 +1,4 @@
-"""Training windows for the RT model (specs/rt-model.md §2), numpy only.
+"""Training windows for the RT model (docs/sources.md#protocol), numpy only.
 
 Every training trajectory gives two 10 Hz sequences (phases 0 and 1 of the 20 Hz ticks); their
 states come from :func:`rtctl.features.state_sequence` on the whole sequence. Each epoch draws

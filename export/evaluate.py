@@ -1,4 +1,4 @@
-"""Honest evaluation of trained predictors (specs/rt-model.md §4, fixes of §7.4).
+"""Honest evaluation of trained predictors (docs/sources.md#metrics, fixes of §7.4).
 
 Protocols, both deterministic: ``t8`` (every 20-frame chunk, present index 8) and ``t3-7``
 (every chunk at each present index 3..7, enumerated, not sampled). Metrics in mm:

@@ -1,4 +1,4 @@
-"""Training losses of the RT model (specs/rt-model.md §3, with the fixes of §7).
+"""Training losses of the RT model (docs/sources.md#model, with the fixes of §7).
 
 ``loss = -(sum_t log p(y_t) - beta * KL + MI_p) + MSE_wta`` where
 ``log p(y_t) = logsumexp_z(log q(z|x,y) + log N(y_t; mu_zt, Sigma_zt))`` clamped at

@@ -1,4 +1,4 @@
-"""The Robot Trajectron CVAE (specs/rt-model.md §3) and the residual-LSTM baseline, in PyTorch.
+"""The Robot Trajectron CVAE (docs/sources.md#model) and the residual-LSTM baseline, in PyTorch.
 
 Units: public inputs and outputs are SI (history states ``[p [m], v [m/s], a [m/s^2]]``,
 positions [m]). Inside, everything is in the original code's *model units*, metres × 15

@@ -1,4 +1,4 @@
-"""ONNX export of a trained RT checkpoint (specs/rt-model.md §6): ``rtctl export MODEL.pt``.
+"""ONNX export of a trained RT checkpoint (docs/sources.md#onnx): ``rtctl export MODEL.pt``.
 
 One file, one stateless graph with two independent halves, so any ONNX runtime (or Netron) can
 read it and :class:`rtctl.Predictor` can run the halves on different control ticks:

@@ -1,4 +1,4 @@
-"""Evaluation windows of the RT protocol (specs/rt-model.md §2.6), numpy only.
+"""Evaluation windows of the RT protocol (docs/sources.md#protocol), numpy only.
 
 Each test trajectory is decimated to 10 Hz (phase 0), turned into states with
 :func:`rtctl.features.state_sequence` on the whole sequence, and cut into non-overlapping

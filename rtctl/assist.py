@@ -1,5 +1,5 @@
 """The assistance laws: how the user's command, the goal belief and the predicted trajectory
-become one Cartesian velocity (specs/shared-control.md §1.5–1.7, §2.2).
+become one Cartesian velocity (docs/sources.md#law).
 
 RT (the authors' code, the defaults)::
 

@@ -26,7 +26,7 @@ FINE_SPLIT_MIN_HZ = 500.0
 #: recursive Bayes filter.
 BELIEFS = ("auto", "own", "filter")
 
-#: The paper's four cubes (real setup, specs/shared-control.md §3.1), x-y [m], at z = 0.03 m.
+#: The paper's four cubes (real setup, docs/sources.md#experiments), x-y [m], at z = 0.03 m.
 #: The authors' lab table, for experiments that reproduce theirs; never a default goal set.
 PAPER_CUBES: tuple[tuple[float, float, float], ...] = (
     (0.6033, 0.0374, 0.03),

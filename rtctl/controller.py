@@ -10,7 +10,7 @@
     out = ctl.step(q, dq, user)     # every 1 / rate_hz
     send(out.joint_velocity)
 
-Timing is by step count, never by the clock (specs/shared-control.md §1, robot-and-bus.md §1):
+Timing is by step count, never by the clock (docs/sources.md#law, #panda):
 
 * every ``steps_per_tick`` steps (0.1 s, the model's dt) the grasp-point position joins the
   :class:`~rtctl.history.HistoryBuffer` (the last 10 are kept, cleared after a jump of

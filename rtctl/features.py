@@ -6,9 +6,9 @@ checks an exported file's metadata against them.
 
 Training windows (``export``) and the runtime history buffer (``rtctl.Controller``) both call
 :func:`state_sequence`, so train-time and run-time features cannot drift apart (the
-Trajectron++ derivative bug, specs/robot-and-bus.md §6).
+Trajectron++ derivative bug, docs/sources.md#bugs).
 
-Conventions (specs/rt-model.md §2, the authors' preprocessing):
+Conventions (docs/sources.md#protocol, the authors' preprocessing):
 
 * data arrive at 20 Hz; the model runs at 10 Hz: every second tick (phase 0 or 1);
 * velocity is the backward difference ``(p[k] - p[k-1]) / dt`` with ``v[0] := v[1]``;

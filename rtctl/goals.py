@@ -1,4 +1,4 @@
-"""Table-plane goal inference: which object is the hand going to? (specs/rt-model.md §5)
+"""Table-plane goal inference: which object is the hand going to? (docs/sources.md#goals)
 
 Each decoded latent mode ``c`` (weight ``alpha_c`` = p(z=c|x), renormalised over the decoded
 modes) is a sequence of 3-D position Gaussians ``N(mu_t, Sigma_t)``. :func:`infer_goals`

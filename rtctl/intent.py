@@ -1,5 +1,5 @@
 """MaxEnt-IOC goal prediction (Javdani et al., with Gottardi's constants), the paper's baseline
-(specs/shared-control.md §2.1).
+(docs/sources.md#maxent).
 
 Huber cost-to-go of the distance ``d`` to a goal centre (constants L = 1.5, delta = 0.10,
 c = 0.1, so M = 1.6, q = 15, s = 0.075)::

@@ -20,7 +20,7 @@ The work splits in two halves that a fixed-rate controller may run on different 
 (encoding -> :class:`BatchPrediction`, all modes or only the most likely; latency figures in
 results/latency/predictor_latency.json).
 
-Runtime settings (specs/robot-and-bus.md §5): CPU provider, one intra-op and one inter-op
+Runtime settings (docs/sources.md#onnxruntime): CPU provider, one intra-op and one inter-op
 thread, no spin-waiting, sequential execution, every graph optimisation; one warm-up run at
 construction so the first real call is not the slow one.
 """

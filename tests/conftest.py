@@ -28,10 +28,8 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-#: The authors' reference trajectories, beside the checkout in ../shared (tests skip without it).
-REFERENCE = (
-    Path(__file__).resolve().parents[2] / "shared" / "reference" / "authors_generator_200.npz"
-)
+#: The authors' reference trajectories, placed in data/ (not shipped; tests skip without it).
+REFERENCE = Path(__file__).resolve().parents[1] / "data" / "authors_generator_200.npz"
 
 
 @pytest.fixture(scope="session")

@@ -1,6 +1,6 @@
 """The keyboard's six buttons: the paper's layout and a thread-safe key-down/up state.
 
-The layout is the paper's simulation keyboard (specs/shared-control.md §1.2), one key per
+The layout is the paper's simulation keyboard (docs/sources.md#law), one key per
 button of the six-button pad the real robot used (two buttons per axis), robot base frame
 (x away from the base, y to its left, z up):
 

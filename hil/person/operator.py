@@ -1,4 +1,4 @@
-"""The simulated six-button operator (specs/shared-control.md §4): there are no participants.
+"""The simulated six-button operator (docs/sources.md#operator): there are no participants.
 
 A closed-loop, goal-directed, noisy button presser. It looks at the grasp point every 0.1 s
 (``tick``), through a reaction delay and perception noise that grows with distance, decides every
@@ -23,7 +23,7 @@ behaviour (a mechanism that is off draws nothing, so the default configs draw as
 The person only: putting it on the bus is :class:`hil.nodes.operator.OperatorNode`'s job.
 
 Calibration (:data:`CALIBRATION`): the teleop path / straight-line ratio should be ≈ 1.35, the
-paper's teleop row (specs/shared-control.md §3.1, §4.3). Measured in teleop on operator seeds
+paper's teleop row (docs/sources.md#experiments). Measured in teleop on operator seeds
 1000-1009 (one round each, disjoint from any study's reported seeds; ``rtctl study
 shared-autonomy`` re-measures it): the spec's proposals taken literally
 (:meth:`OperatorConfig.draw_uncalibrated`) gave 1.585; the four mechanism changes alone 1.374;

@@ -13,7 +13,7 @@ its zyx roll-pitch-yaw angles. ``eps = sum|e_t| + sum|e_rpy| * pi/180``: the gen
 multiplies radians by pi/180 there (a unit slip, spec rt-model §1), so ``eps`` is effectively the
 translation error; :attr:`MMCConfig.rpy_unit_slip` keeps that behaviour by default.
 
-Source: specs/rt-model.md §1 step 4 and specs/robot-and-bus.md §3.1 (arXiv 2002.11901).
+Source: docs/sources.md#data step 4 and docs/sources.md#mmc (arXiv 2002.11901).
 """
 
 from __future__ import annotations

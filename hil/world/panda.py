@@ -1,6 +1,6 @@
 """The PyBullet scene of the Traj100k generator: a Panda, a table and five cubes.
 
-Geometry (specs/rt-model.md §1): robot base at the origin; ``plane.urdf`` at z = -1; pybullet's
+Geometry (docs/sources.md#data): robot base at the origin; ``plane.urdf`` at z = -1; pybullet's
 ``table/table.urdf`` at (0.5, 0, -0.62), whose top is at z = +0.005 m and spans
 x in [-0.25, 1.25], y in [-0.5, 0.5]; ``cube_small.urdf`` scaled 1.2 (6 cm cubes) dropped from
 z = 0.15 and settled for 500 steps, so a resting cube's centre is at z ~ 0.035 m. Physics at

@@ -6,7 +6,7 @@ frames = 1.2 s), ADE/FDE in mm:
 * RT most likely (the shipped model, ``--rt``);
 * RT best-of-K modes (the paper-configuration K = 25 model, ``--rt-modes``): every latent class
   decoded with mean feedback, the best one kept; this is what the authors' code reports as
-  "Best-of-20" (specs/rt-model.md §4);
+  "Best-of-20" (docs/sources.md#metrics);
 * RT best-of-N samples (``--rt``): z ~ p(z|x) and Gaussian feedback noise, seeded;
 * the residual LSTM (``--lstm``), most likely (it is deterministic);
 * constant velocity and zero velocity.

@@ -37,9 +37,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--reference",
-        default="../shared/reference/authors_generator_200.npz",
+        default="data/authors_generator_200.npz",
         help="reference .npz from the authors' generator, used whole "
-        "(default ../shared/reference/authors_generator_200.npz)",
+        "(default data/authors_generator_200.npz: the authors' 200 trajectories, not shipped; "
+        "docs/data-and-training.md says where they come from)",
     )
     p.add_argument(
         "--rt",
@@ -69,7 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
         default=[MAIN_PROTOCOL],
         help="evaluation protocols (default t8, the paper's; adding t3-7 costs about 5x more)",
     )
-    p.add_argument("--out", default="results/studies", help="output directory (default results/studies)")
+    p.add_argument(
+        "--out", default="results/studies", help="output directory (default results/studies)"
+    )
     p.add_argument("--threads", type=positive_int, default=1, help="torch CPU threads (default 1)")
     p.add_argument(
         "--quick",

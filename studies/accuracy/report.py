@@ -94,7 +94,7 @@ def markdown(result: dict[str, Any]) -> str:
     lines += [
         "",
         "¹ The paper's \"Best-of-20\" column. The authors' code computes it by decoding all 25 "
-        "latent modes (specs/rt-model.md §4), so it stands beside our best-of-modes row and "
+        "latent modes (docs/sources.md#metrics), so it stands beside our best-of-modes row and "
         "beside our true best-of-samples row.",
         "",
     ]

@@ -24,7 +24,9 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("--model", default="rt-operators", help="exported RT model")
-    p.add_argument("--out", default="results/studies", help="output directory (default results/studies)")
+    p.add_argument(
+        "--out", default="results/studies", help="output directory (default results/studies)"
+    )
     p.add_argument("--cache", default="runs/belief_cache", help="recorded runs' cache")
     p.add_argument("--no-cache", action="store_true", help="record without a cache")
     p.add_argument("--workers", type=positive_int, default=1, help="recording processes")

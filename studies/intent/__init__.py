@@ -3,7 +3,7 @@
     rtctl study intent [--trajectories 40] [--noise-seeds 20] [--seed 0] [--quick]
                        [--maxent-input {positions,buttons}]
 
-Protocol (specs/shared-control.md §3.2, §3.3, §4.5; every choice below is also written into
+Protocol (docs/sources.md#experiments; every choice below is also written into
 ``study_intent.json``):
 
 1. **Recording.** The simulated six-button operator (``hil.person.operator``) drives the PyBullet

@@ -57,7 +57,9 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"first recording seed; noise seed; tuning seeds start at seed + {TUNE_SEED_OFFSET}",
     )
     p.add_argument("--model", default="rt-operators", help="exported RT model")
-    p.add_argument("--out", default="results/studies", help="output directory (default results/studies)")
+    p.add_argument(
+        "--out", default="results/studies", help="output directory (default results/studies)"
+    )
     p.add_argument(
         "--quick",
         action="store_true",

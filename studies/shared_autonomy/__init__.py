@@ -2,7 +2,7 @@
 
     rtctl study shared-autonomy [--operators 10] [--rounds 3] [--seed 0] [--quick]
 
-Protocol (specs/shared-control.md §3.1, §4; every choice below is also written into
+Protocol (docs/sources.md#experiments; every choice below is also written into
 ``study_shared_autonomy.json``):
 
 1. **Participants.** Operator ``i`` (``i = 0 .. --operators - 1``) has the seed ``--seed + i``:

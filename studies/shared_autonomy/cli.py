@@ -51,7 +51,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--seed", type=int, default=0, help="base seed: operator i has seed SEED + i (0)"
     )
     p.add_argument("--model", default="rt-operators", help="exported RT model (.onnx)")
-    p.add_argument("--out", default="results/studies", help="output directory (default results/studies)")
+    p.add_argument(
+        "--out", default="results/studies", help="output directory (default results/studies)"
+    )
     p.add_argument(
         "--calibration-operators",
         type=int,

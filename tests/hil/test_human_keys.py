@@ -21,7 +21,7 @@ class Clock:
 
 
 def test_layout_is_the_papers_keyboard():
-    # specs/shared-control.md §1.2: Up +x, Down -x, Left +y, Right -y, a +z, z -z, Space stop
+    # docs/sources.md#law: Up +x, Down -x, Left +y, Right -y, a +z, z -z, Space stop
     want = {"ArrowUp": [1, 0, 0], "ArrowDown": [-1, 0, 0], "ArrowLeft": [0, 1, 0]}
     want |= {"ArrowRight": [0, -1, 0], "a": [0, 0, 1], "z": [0, 0, -1]}
     assert set(LAYOUT) == set(want) and STOP_KEY == " "

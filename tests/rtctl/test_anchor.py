@@ -152,7 +152,9 @@ def test_the_shipped_model_carries_the_anchor_its_committed_fit_reports():
     command there wrote it), fitted on tuning data only."""
     from pathlib import Path
 
-    record = json.loads((Path(__file__).parents[2] / "results/prediction/rt_anchor_fit.json").read_text())
+    record = json.loads(
+        (Path(__file__).parents[2] / "results/prediction/rt_anchor_fit.json").read_text()
+    )
     shipped = Predictor(SHIPPED).anchor
     assert not shipped.is_identity
     assert json.loads(shipped.to_json()) == record["anchor"]

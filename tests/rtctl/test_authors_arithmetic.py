@@ -1,7 +1,7 @@
 """rtctl's MaxEnt predictor and both assistance blends match the authors' arithmetic to 1e-14.
 
 The references below restate, one scalar step at a time, what the released code computes
-(specs/shared-control.md §1.5–1.7, §2.1–2.2):
+(docs/sources.md#law):
 
 - RT_ws ``SharedControlPybullet.py``: ``TrajectronExecute`` (the RT blend) and
   ``staticExecute`` (the MaxEnt blend, with the user's twist × 1.3 sent to the predictor),

@@ -30,7 +30,7 @@ def test_generate_rejects_negative_seed(capsys):
     assert "integer >= 0" in capsys.readouterr().err
 
 
-@pytest.mark.skipif(not REFERENCE.is_file(), reason="shared/reference not beside the checkout")
+@pytest.mark.skipif(not REFERENCE.is_file(), reason="data/authors_generator_200.npz not placed")
 def test_data_info_on_reference(capsys):
     assert main(["data", "info", str(REFERENCE)]) == 0
     out = capsys.readouterr().out

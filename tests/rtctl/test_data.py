@@ -29,7 +29,7 @@ def test_roundtrip_is_byte_reproducible(tmp_path):
     assert back.frequency_hz == 20
 
 
-@pytest.mark.skipif(not REFERENCE.is_file(), reason="shared/reference not beside the checkout")
+@pytest.mark.skipif(not REFERENCE.is_file(), reason="data/authors_generator_200.npz not placed")
 def test_reads_the_authors_reference():
     ts = data.load(REFERENCE)
     s = datastats.statistics(ts)

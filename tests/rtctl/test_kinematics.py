@@ -22,7 +22,7 @@ def test_urdf_found_through_package_metadata():
 
 
 def test_ready_pose_sanity(kin):
-    # specs/robot-and-bus.md §3.4: panda_hand at (0.307, 0, 0.590) at q_ready; grasp 0.105 below
+    # docs/sources.md#mmc: panda_hand at (0.307, 0, 0.590) at q_ready; grasp 0.105 below
     pose = kin.ee_pose(Q_READY)
     np.testing.assert_allclose(pose.position, [0.307, 0.0, 0.590 - 0.105], atol=1e-3)
     np.testing.assert_allclose(pose.rotation[:, 2], [0, 0, -1], atol=1e-9)

@@ -411,9 +411,10 @@ def build_parser() -> argparse.ArgumentParser:
         "study",
         help="reproduce one of the paper's experiments (accuracy, shared-autonomy, intent)",
         description=(
-            "Run one of the paper's studies end to end and write results/study_NAME.{json,md} "
-            "and its figures, the paper's numbers beside ours. `rtctl study NAME --help` lists "
-            "a study's options; --quick is a small version for tests."
+            "Run one of the paper's studies end to end and write "
+            "results/studies/study_NAME.{json,md} and its figures, the paper's numbers beside "
+            "ours. `rtctl study NAME --help` lists a study's options; --quick is a small "
+            "version for tests."
         ),
     )
     s.add_argument("study", choices=STUDIES, help="which study")

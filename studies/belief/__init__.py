@@ -6,5 +6,5 @@ evaluation trials how often each belief is confidently wrong early, its argmax a
 log score per fifth of the trial and its reliability.
 
 ``python -m studies.belief [--quick]`` (:mod:`studies.belief.cli`) writes
-``results/study_belief.{json,md}`` and ``results/studies/study_belief_reliability.png``.
+``results/studies/study_belief.{json,md}`` and ``results/studies/study_belief_reliability.png``.
 """

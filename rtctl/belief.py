@@ -365,12 +365,13 @@ class RTBelief:
                     self.goals,
                 )
         if self._work_units is not None:  # a backstop unit (all that remain: due step)
-            res = None
+            res, ran = None, 0
             while res is None:
-                res = run_unit(self._work_units)[1]
-                self.work = "backstop" if self.work != "backstop" else "fallback"
+                res, ran = run_unit(self._work_units)[1], ran + 1
                 if self._due > 0:
                     break
+            # one unit on a step is the backstop; all that remain at once, on the due step
+            self.work = "backstop" if ran == 1 else "fallback"
             if res is not None:
                 staged = self._staged_take(
                     res.estimate, res.goal_probs, res.most_likely, res.most_likely_cov

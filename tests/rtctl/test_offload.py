@@ -470,3 +470,41 @@ def test_check_reply_takes_genuine_replies_and_names_each_forgery(model, method)
     )
     assert check_reply(genuine, spec, 5)[0] == "count"  # a request over five goals
     assert check_reply(genuine[:20], spec, 4)[0] == "layout"
+
+
+@pytest.mark.parametrize("delay", [3, 4])
+def test_a_step_that_runs_several_backstop_units_says_so(rt_onnx, monkeypatch, delay):
+    """With a delay shorter than a prediction's units and the child stopped, the due step runs
+    what remains of the backstop at once: every step that ran more than one unit is labelled
+    "fallback", every step that ran one "backstop" (two delays: the counts' parities differ)."""
+    import os
+    import signal
+
+    import rtctl.belief
+
+    ran = [0]
+    real = rtctl.belief.run_unit
+
+    def counted(units):
+        ran[0] += 1
+        return real(units)
+
+    monkeypatch.setattr(rtctl.belief, "run_unit", counted)
+    counts: list[int] = []
+
+    def tally() -> None:  # before each step: the units the step before ran
+        counts.append(ran[0])
+        ran[0] = 0
+
+    kinds: list[str] = []
+    with Controller(_cfg(rt_onnx, "worker", worker_delay_steps=delay)) as ctl:
+        pid = ctl.belief.worker._proc.pid
+        os.kill(pid, signal.SIGSTOP)
+        try:
+            _drive(ctl, 901, kinds=kinds, hooks={i: tally for i in range(901)})
+        finally:
+            os.kill(pid, signal.SIGCONT)
+    ran_by_step = counts[1:]  # counts[i + 1]: what step i ran
+    labels = [(n, k) for n, k in zip(ran_by_step, kinds, strict=False) if n]
+    assert any(n > 2 for n, _ in labels), labels  # the due step ran several units
+    assert all((kind == "backstop") == (n == 1) for n, kind in labels), labels

@@ -18,7 +18,7 @@ from pathlib import Path
 from rtctl import anchor_cli, generate_options, train_options
 from rtctl.argtypes import nonneg_int as _nonneg_int
 from rtctl.argtypes import positive_int as _positive_int
-from rtctl.cli_support import check_output
+from rtctl.cli_support import check_output, with_defaults
 from rtctl.cli_support import extra as _extra
 from rtctl.errors import ConfigError, RtctlError
 from rtctl.models import SHIPPED
@@ -433,7 +433,7 @@ def build_parser() -> argparse.ArgumentParser:
     info.add_argument("path", help="dataset directory or .npz file")
     info.add_argument("--json", action="store_true", help="print JSON instead of text")
     info.set_defaults(func=_cmd_data_info)
-    return parser
+    return with_defaults(parser)
 
 
 def _lead() -> str:

@@ -4,6 +4,7 @@ commands never import torch)."""
 
 from __future__ import annotations
 
+import argparse
 import importlib
 import tempfile
 from pathlib import Path
@@ -56,3 +57,30 @@ def check_output(path: str | Path, option: str, directory: bool = False) -> Path
             f"{p}: {anchor} takes no new files ({exc.strerror}); {expects} where you can write"
         ) from None
     return p
+
+
+class DefaultsFormatter(argparse.HelpFormatter):
+    """``--help`` with every option's default: appended as "(default: X)" where the help
+    does not already say it, and where there is one (not None, not a flag's False)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if (
+            "default" not in text
+            and not any(action.default is v for v in (None, False, argparse.SUPPRESS))
+            and action.option_strings
+            and action.nargs != 0
+        ):
+            text += " (default: %(default)s)"
+        return text
+
+
+def with_defaults(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """``parser`` and every subcommand's parser under it, formatted by
+    :class:`DefaultsFormatter`."""
+    parser.formatter_class = DefaultsFormatter
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for child in action.choices.values():
+                with_defaults(child)
+    return parser

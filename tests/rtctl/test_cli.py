@@ -71,3 +71,23 @@ def test_train_help_shows_its_defaults(capsys):
     out = " ".join(capsys.readouterr().out.split())
     for text in ("default 10; with --max-minutes alone, until the time cap", "(default 256)"):
         assert text in out
+
+
+def test_every_option_with_a_default_shows_it_in_help():
+    """``--help`` of every subcommand gives each option's default (0 included)."""
+    import argparse
+
+    from rtctl.cli import build_parser
+
+    parser = build_parser()
+    (sub,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    for name, child in sub.choices.items():
+        text = " ".join(child.format_help().split())
+        for a in child._actions:
+            if not a.option_strings or a.nargs == 0 or a.default is None or a.default is False:
+                continue
+            if a.default is argparse.SUPPRESS:
+                continue
+            assert "default" in " ".join((a.help or "").split()) or (
+                f"(default: {a.default})" in text
+            ), (name, a.option_strings)

@@ -153,3 +153,9 @@ def test_the_embedding_example_runs_as_written_from_another_directory(tmp_path):
     assert r.returncode == 0, r.stderr
     assert r.stdout.startswith("OK goal belief") and "predicted 1.2 s ahead" in r.stdout
     assert "fault" not in r.stdout
+
+
+def test_every_benchmark_module_is_in_the_benchmarks_doc():
+    doc = (ROOT / "docs" / "benchmarks.md").read_text()
+    names = [p.stem for p in (ROOT / "benchmarks").glob("*.py") if not p.stem.startswith("_")]
+    assert names and not [n for n in names if f"`{n}`" not in doc]

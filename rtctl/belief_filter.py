@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -197,6 +197,34 @@ def map_loglik(scores: np.ndarray, alpha: float, outlier: float) -> np.ndarray:
     return np.array(_map_list(np.asarray(scores, np.float64).tolist(), alpha, outlier))
 
 
+class ModelBelief(Protocol):
+    """What :class:`FilterBelief` reads of the model belief it wraps: the whole interface of
+    :class:`rtctl.belief.RTBelief` that the filter and the controller use through it (a
+    protocol, so this module does not import the belief it is wrapped around)."""
+
+    probs: np.ndarray | None
+    prediction: np.ndarray | None
+    prediction_cov: np.ndarray | None
+    n_pred: int
+    #: What the step did of the prediction work; goal maps that took effect; the last map's
+    #: probabilities and the model's own goal posterior (``None`` for a model without one).
+    work: str
+    effects: int
+    map_probs: np.ndarray | None
+    learned: np.ndarray | None
+    pipeline_steps: int
+    decode_parts: int
+    worker: Any
+
+    def reset(self, x0: np.ndarray, goals: np.ndarray) -> None: ...
+    def set_goals(self, goals: np.ndarray) -> None: ...
+    def step(
+        self, x: np.ndarray, v_u: np.ndarray, active: bool, tick: bool, sampled: bool,
+        history: HistoryBuffer,
+    ) -> None: ...  # fmt: skip
+    def close(self) -> None: ...
+
+
 class FilterBelief:
     """The recursive Bayes filter as a :class:`rtctl.belief.GoalBelief` (module doc).
 
@@ -206,7 +234,9 @@ class FilterBelief:
     ``probs`` is normalised; it starts uniform (a lone goal: ``[1]``).
     """
 
-    def __init__(self, cfg: BeliefFilterConfig, goals: np.ndarray, inner: Any = None) -> None:
+    def __init__(
+        self, cfg: BeliefFilterConfig, goals: np.ndarray, inner: ModelBelief | None = None
+    ) -> None:
         self.cfg = cfg
         self.inner = inner
         self.prediction: np.ndarray | None = None
@@ -223,25 +253,24 @@ class FilterBelief:
     @property
     def work(self) -> str:
         """What this step did of the inner belief's prediction work (``RTBelief.work``)."""
-        return getattr(self.inner, "work", "")
+        return "" if self.inner is None else self.inner.work
 
     @property
     def pipeline_steps(self) -> int | None:
-        return getattr(self.inner, "pipeline_steps", None)
+        return None if self.inner is None else self.inner.pipeline_steps
 
     @property
     def decode_parts(self) -> int:
-        return getattr(self.inner, "decode_parts", 0)
+        return 0 if self.inner is None else self.inner.decode_parts
 
     @property
     def worker(self) -> Any:
         """The inner belief's prediction process (``split="worker"``) or None."""
-        return getattr(self.inner, "worker", None)
+        return None if self.inner is None else self.inner.worker
 
     def close(self) -> None:
-        close = getattr(self.inner, "close", None)
-        if close is not None:
-            close()
+        if self.inner is not None:
+            self.inner.close()
 
     def set_goals(self, goals: np.ndarray) -> None:
         if self.inner is not None:
@@ -260,12 +289,12 @@ class FilterBelief:
         self._sync()
 
     def _inner_effects(self) -> int:
-        return int(getattr(self.inner, "effects", 0)) if self.inner is not None else 0
+        return 0 if self.inner is None else self.inner.effects
 
     def _sync(self) -> None:
         if self.inner is not None:
             self.prediction, self.n_pred = self.inner.prediction, self.inner.n_pred
-            self.prediction_cov = getattr(self.inner, "prediction_cov", None)
+            self.prediction_cov = self.inner.prediction_cov
 
     def step(
         self, x: np.ndarray, v_u: np.ndarray, active: bool, tick: bool, sampled: bool,
@@ -290,9 +319,10 @@ class FilterBelief:
             if effects != self._effects:  # a new goal map took effect on this step
                 self._effects = effects
                 scores = self.inner.map_probs  # the goal map's (its estimate unpacked or not)
-                learned = getattr(self.inner, "learned", None)
+                learned = self.inner.learned
                 if cfg.evidence == "learned" and learned is not None:
                     scores = learned
+                assert scores is not None  # a map took effect, so it has probabilities
                 if self._pressed and cfg.alpha > 0 and b is not None and len(b) > 1:
                     ll = _map_list(scores.tolist(), cfg.alpha, cfg.outlier)
                     out = _pool_list(b.tolist(), ll)

@@ -201,13 +201,19 @@ def test_motion_only_filter_under_the_maxent_law_is_deterministic():
 
 
 class _Inner:
-    """A stand-in RT belief: a new map takes effect on every step, grid and learned disagree."""
+    """A stand-in RT belief (:class:`rtctl.belief_filter.ModelBelief`): a new map takes effect
+    on every step, grid and learned disagree."""
 
     def __init__(self, grid, learned):
         self.estimate = types.SimpleNamespace(probs=np.asarray(grid, float))
         self.map_probs = self.estimate.probs
         self.learned = np.asarray(learned, float)
-        self.effects, self.prediction, self.n_pred = 0, None, 0
+        self.effects, self.prediction, self.prediction_cov, self.n_pred = 0, None, None, 0
+        self.probs, self.work, self.pipeline_steps, self.decode_parts = None, "", 0, 0
+        self.worker = None
+
+    def close(self):
+        pass
 
     def reset(self, x0, goals):
         self.effects = 0

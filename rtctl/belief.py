@@ -45,7 +45,13 @@ class GoalBelief(Protocol):
 
     probs: np.ndarray | None
     prediction: np.ndarray | None
+    #: ``(N, 3, 3)`` [m^2] the prediction's position covariances, or None
+    prediction_cov: np.ndarray | None
     n_pred: int
+
+    @property
+    def work(self) -> str:
+        """What model work the last step ran (``""``: none; :attr:`RTBelief.work`)."""
 
     def reset(self, x0: np.ndarray, goals: np.ndarray) -> None:
         """A new reach from grasp point ``x0 (3,)`` [m] toward ``goals (G, 3)`` [m]."""
@@ -69,6 +75,7 @@ class NoBelief:
     prediction: np.ndarray | None = None
     prediction_cov: np.ndarray | None = None
     n_pred = 0
+    work = ""
 
     def reset(self, x0: np.ndarray, goals: np.ndarray) -> None:
         pass
@@ -87,6 +94,7 @@ class MaxEntBelief:
     prediction: np.ndarray | None = None
     prediction_cov: np.ndarray | None = None
     n_pred = 0
+    work = ""
 
     def __init__(self, goals: np.ndarray, cfg: ControllerConfig) -> None:
         self.maxent = MaxEntPredictor(goals, cfg.maxent)

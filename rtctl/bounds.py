@@ -52,8 +52,13 @@ class _Bound:
 
     def _sync(self) -> None:
         self.prediction, self.n_pred = self.inner.prediction, self.inner.n_pred
-        self.prediction_cov = getattr(self.inner, "prediction_cov", None)
+        self.prediction_cov = self.inner.prediction_cov
         self.probs = self._probs()
+
+    @property
+    def work(self) -> str:
+        """What the inner belief's step ran of its model work."""
+        return self.inner.work
 
     def _probs(self) -> np.ndarray | None:
         raise NotImplementedError
@@ -169,6 +174,11 @@ class ConstantVelocityPath:
                 history.positions(), self.steps, self.plane_height
             )
             self.effects += 1
+
+    @property
+    def work(self) -> str:
+        """What the inner belief's step ran of its model work (the path here is numpy)."""
+        return self.inner.work
 
     def close(self) -> None:
         close = getattr(self.inner, "close", None)

@@ -133,6 +133,9 @@ class ControllerConfig:
             the fine split's steps, at most the steps between two predictions less one; the
             fine split's own count gives its outputs bit for bit). More gives the child more
             slack before the backstop, at the cost of a staler prediction; deterministic.
+        step_budget_us: a time budget [us] per step that the controller checks and counts
+            (``StepOutput.over_budget``, ``Controller.info()["steps_over_budget"]``); it
+            changes nothing the step computes. None (default): no budget.
     """
 
     rate_hz: float = 250.0
@@ -166,6 +169,7 @@ class ControllerConfig:
     worker_nice: int | str = "idle"
     worker_cpus: tuple[int, ...] | None = None
     worker_delay_steps: int | None = None
+    step_budget_us: float | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -183,6 +187,13 @@ class ControllerConfig:
                 resolve_model(self.model)
             except ConfigError as exc:
                 raise ConfigError(f"ControllerConfig.model: {exc}") from None
+        if self.step_budget_us is not None and not (
+            isinstance(self.step_budget_us, (int, float)) and 0 < self.step_budget_us < math.inf
+        ):
+            raise ConfigError(
+                f"ControllerConfig.step_budget_us={self.step_budget_us!r}; expected None or a "
+                "positive number of microseconds"
+            )
         if not 0 < self.v_max <= 1.0:
             raise ConfigError(f"ControllerConfig.v_max={self.v_max}; expected 0 < v_max <= 1 m/s")
         if self.predict_every < 1:

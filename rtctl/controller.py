@@ -15,11 +15,29 @@ Timing is by step count, never by the clock (docs/sources.md#law, #panda):
 * every ``steps_per_tick`` steps (0.1 s, the model's dt) the grasp-point position joins the
   :class:`~rtctl.history.HistoryBuffer` (the last 10 are kept, cleared after a jump of
   ``history_reset_jump``);
-* every ``predict_every`` model ticks a prediction starts, and its work is spread over
-  ``decode_parts + 2`` consecutive steps: the encoder on the tick's step, the decoder's parts
-  (:meth:`rtctl.Predictor.decode_job`, a chunk of GRU steps each) on the next ones, goal
-  inference on the step after, when the new belief and trajectory take effect; so no step
-  carries more than one bounded share of the model work;
+* every ``predict_every`` model ticks a prediction starts, and its model work is spread over
+  the steps after the history sample so that no step carries more than one bounded share
+  (``ControllerConfig.split``; ``info()["schedule"]`` gives the resolved one). At the shipped
+  model's settings:
+
+  ==========  ======================  ===================================  ==================
+  schedule    when (``split``)        work per step after the sample       runs in
+  ==========  ======================  ===================================  ==================
+  coarse      ``auto`` below 500 Hz   encoder; 4 decoder parts (<= 10 GRU  the caller's thread
+                                      steps or the heads); goal inference;
+                                      in effect 5 steps after the sample
+  fine        ``auto`` from 500 Hz    one unit: the encoder's states, its  the caller's thread
+                                      graph call, one GRU chunk, a part of
+                                      the goal map; in effect 18 steps
+                                      after it at 1 kHz (19 for a model
+                                      without goal inputs)
+  worker      ``"worker"``            the request, the hand-over, the      a child process;
+                                      reply, its unpacking, the effect;    the backstop in
+                                      the fine units here if it is late    the caller's thread
+  ==========  ======================  ===================================  ==================
+
+  ``StepOutput.work`` says what a step ran, ``StepOutput.prediction_age`` how old the
+  prediction in use is;
 * the assisted velocity is recomputed every step from the latest belief and the current pose, and
   the MaxEnt belief updates on model ticks while the user is pressing.
 
@@ -39,22 +57,22 @@ decelerating, then zero, command: the robot never moves on its own.
 from __future__ import annotations
 
 import collections
-import enum
 import math
 import time
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from rtctl.assist import AssistWeights, unit
-from rtctl.belief import GoalBelief, make_belief
+from rtctl.belief import GoalBelief, RTBelief, make_belief
 from rtctl.config import ControllerConfig, check_goals
 from rtctl.errors import KinematicsError
 from rtctl.history import HistoryBuffer
 from rtctl.kinematics import PandaKinematics, TwistSolver
 from rtctl.laws import LAWS, NO_WEIGHTS
 from rtctl.limits import PANDA, Q_READY, JointCommandLimiter, jerk_safe_band
+from rtctl.models import resolve_model
+from rtctl.step import Status, StepOutput, StepRecord
 
 #: dtype kinds ``step`` and ``reset`` take as numbers: bool, signed and unsigned int, float.
 _REAL = "biuf"
@@ -92,77 +110,6 @@ def _joint_vector(x: Any, name: str, unit: str) -> np.ndarray:
             f"reset: {name}={a.tolist()} is not finite; expected 7 finite joint values {unit}"
         )
     return a
-
-
-class Status(enum.IntEnum):
-    """What a step did, and what the caller does. OK (the user pressed) and IDLE (no input:
-    the command decelerates, then is zero): send the command, never skip an IDLE one. FAULT (an
-    input was refused, ``StepOutput.fault`` says which; latched): send the command, which brings
-    the arm to rest within the limits, fix the cause, then :meth:`Controller.reset`. HOLD: not a
-    step, a cycle the embedding held at zero velocity (stale robot state): log it, step again
-    when the state is fresh."""
-
-    OK = 0  #: assisted (or teleoperated) motion
-    IDLE = 1  #: no user input: decelerating or at rest
-    FAULT = 2  #: bad input seen; decelerating to rest until :meth:`Controller.reset`
-    #: not a step: an embedding held (zero velocity) without calling ``step()``, e.g. on stale
-    #: robot state; it logs such cycles as :class:`StepRecord` with this status
-    HOLD = 3
-
-
-@dataclass(frozen=True)
-class StepOutput:
-    """One step's result.
-
-    Attributes:
-        joint_velocity: ``(7,)`` [rad/s] the command, always within the Panda's limits.
-        twist: ``(3,)`` [m/s] the assisted grasp-point velocity the command tracks.
-        goal_probs: ``(G,)`` current goal belief (None in teleop).
-        goal_index: argmax goal, or -1 without a belief.
-        weights: the RT blend's weights (zeros in the other modes).
-        prediction: ``(N, 3)`` [m] latest most-likely trajectory (None before the first).
-        status: :class:`Status`; fault: the reason when FAULT.
-        step: the step index since :meth:`Controller.reset`.
-        compute_us: wall time of this call [us] (reported only).
-        overrun: ``compute_us`` exceeded the period (reported only).
-    """
-
-    joint_velocity: np.ndarray
-    twist: np.ndarray
-    goal_probs: np.ndarray | None
-    goal_index: int
-    weights: AssistWeights
-    prediction: np.ndarray | None
-    status: Status
-    fault: str | None
-    step: int
-    compute_us: float
-    overrun: bool
-
-
-@dataclass(frozen=True)
-class StepRecord:
-    """One control cycle as kept for a post-mortem: by :meth:`Controller.records` (the last
-    ``record_buffer`` steps) and by embeddings that keep their own bounded log (the HIL driver).
-
-    Attributes: ``step`` index; measured ``q (7,) [rad]``, ``dq (7,) [rad/s]``; the ``user``
-    input ``(3,)``; the sent ``joint_velocity (7,) [rad/s]`` and its ``twist (3,) [m/s]``;
-    ``status`` (a :class:`Status` value) and ``fault``; ``compute_us`` of the step; the goal
-    belief ``goal_probs (G,)`` (None without one) and the blend's ``weights``. Arrays are not
-    copied again: treat them as read-only.
-    """
-
-    step: int
-    q: np.ndarray
-    dq: np.ndarray
-    user: np.ndarray
-    joint_velocity: np.ndarray
-    twist: np.ndarray
-    status: int
-    fault: str | None
-    compute_us: float
-    goal_probs: np.ndarray | None = None
-    weights: AssistWeights = NO_WEIGHTS
 
 
 class Controller:
@@ -213,6 +160,8 @@ class Controller:
         self._hi_l = [float(v) for v in cfg.workspace.hi]
         self._spt = cfg.steps_per_tick
         self._period_us = 1e6 * self.dt
+        self._budget = cfg.step_budget_us
+        self.steps_over_budget = 0
         self.reset(np.asarray(Q_READY, dtype=np.float64))
         self._warm_up()
 
@@ -224,6 +173,7 @@ class Controller:
             self.step(q, np.zeros(7), np.array([1, 0, -1]))
         self.reset(q)
         self._records.clear()
+        self.steps_over_budget = 0  # counted from here: the warm-up's steps are not the caller's
 
     # -- state ----------------------------------------------------------------------------------
     def reset(self, q: np.ndarray, dq: np.ndarray | None = None) -> None:
@@ -252,6 +202,8 @@ class Controller:
         self.limiter.reset(dq)
         self._q_prev = q.copy()
         self._k = 0
+        self._pred_seen: np.ndarray | None = None  # the prediction in use, and its first step
+        self._pred_step = 0
         self._fault: str | None = None
         self.history.clear()
         self.belief.reset(pose.position, self.goals)
@@ -419,6 +371,11 @@ class Controller:
             if top > 0 and not any(p != p for p in pl):
                 gi = pl.index(top)
         us = (time.perf_counter() - t0) * 1e6
+        pred = b.prediction
+        if pred is not self._pred_seen:  # a new prediction took effect (or none is left)
+            self._pred_seen, self._pred_step = pred, self._k
+        over = self._budget is not None and us > self._budget
+        self.steps_over_budget += over
         out = StepOutput(
             joint_velocity=cmd,
             twist=v,
@@ -431,6 +388,9 @@ class Controller:
             step=self._k,
             compute_us=us,
             overrun=us > self._period_us,
+            work=b.work,
+            prediction_age=-1 if pred is None else self._k - self._pred_step,
+            over_budget=over,
         )
         self._records.append(
             StepRecord(
@@ -481,11 +441,35 @@ class Controller:
         return self._fault
 
     def info(self) -> dict[str, Any]:
-        """Static facts for logs."""
+        """Facts for logs: the config's essentials, the model file in use, the resolved
+        schedule of the prediction work, the worker process's state (``split="worker"``) and
+        the steps over ``cfg.step_budget_us`` since construction."""
+        b = self.belief
+        cfg = self.cfg
+        rt: Any = b
+        while rt is not None and not isinstance(rt, RTBelief):  # through the filter, the bounds
+            rt = getattr(rt, "inner", None)
+        schedule = None
+        if isinstance(rt, RTBelief):
+            split = "worker" if rt.offload else "fine" if rt.fine else "coarse"
+            schedule = {
+                "split": split,
+                "configured": cfg.split,
+                "pipeline_steps": rt.pipeline_steps,
+                "units_per_prediction": rt.units_per_prediction,
+                "decode_parts": rt.decode_parts if rt.decode_parts else cfg.decode_parts,
+                "steps_between_predictions": cfg.predict_every * cfg.steps_per_tick,
+            }
+        worker = rt.worker if isinstance(rt, RTBelief) else None
         return {
-            "mode": self.cfg.mode,
-            "rate_hz": self.cfg.rate_hz,
-            "steps_per_tick": self.cfg.steps_per_tick,
-            "model": str(self.cfg.model) if self.cfg.model else None,
+            "mode": cfg.mode,
+            "rate_hz": cfg.rate_hz,
+            "steps_per_tick": cfg.steps_per_tick,
+            "model": str(resolve_model(cfg.model)) if cfg.model else None,
             "goals": self.goals.tolist(),
+            "belief": type(b).__name__,
+            "schedule": schedule,
+            "worker": None if worker is None else {"pid": worker.pid, **worker.stats()},
+            "step_budget_us": cfg.step_budget_us,
+            "steps_over_budget": self.steps_over_budget,
         }

@@ -287,6 +287,11 @@ class PredictionWorker:
         """Stop the child (idempotent)."""
         self._finalizer()
 
+    @property
+    def pid(self) -> int:
+        """The child's process id."""
+        return int(self._proc.pid)
+
     def stats(self) -> dict[str, Any]:
         return {
             "late": self.late, "refused": dict(self.refused), "lost": self.lost,

@@ -44,7 +44,9 @@ class CertainBelief:
     """An oracle: the goal is known from the start (a benchmark's upper bound)."""
 
     prediction = None
+    prediction_cov = None
     n_pred = 0
+    work = ""  # no model work
 
     def __init__(self, index: int) -> None:
         self.index = index

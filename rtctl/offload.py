@@ -55,7 +55,7 @@ from pathlib import Path
 from typing import Any
 
 from rtctl.errors import ConfigError
-from rtctl.fine import PredictionResult, fine_units, run_all
+from rtctl.fine import fine_units, run_all
 from rtctl.goals import prepare
 from rtctl.offload_wire import (
     ReplySpec,
@@ -64,7 +64,6 @@ from rtctl.offload_wire import (
     pack_reply,
     unpack,
     unpack_fast,
-    unpack_reply,
 )
 
 #: the worker and the reply readers :mod:`rtctl.belief` takes from here (the wire's own names
@@ -234,11 +233,6 @@ class PredictionWorker:
         if self.alive:
             self._asked = (ticket, g)
             self._box.put_flat(ticket, h, c, g, values)
-
-    def take(self, ticket: int, wait_s: float, count_late: bool = True) -> PredictionResult | None:
-        """The reply to ``ticket`` (:meth:`take_raw`, unpacked)."""
-        raw = self.take_raw(ticket, wait_s, count_late)
-        return None if raw is None else unpack_reply(raw)
 
     def take_raw(self, ticket: int, wait_s: float, count_late: bool = True) -> bytearray | None:
         """The reply to ``ticket`` as its checked copy (:func:`unpack_fast` and

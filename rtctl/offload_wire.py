@@ -311,15 +311,6 @@ class _Mailbox:
         self.rep = memoryview(buf)[self._REP_DATA : self._REP_DATA + self.REP_BYTES]
 
     # -- the controller's side --------------------------------------------------------------
-    def put_request(self, ticket: int, positions, inputs, goals) -> None:
-        """A request from arrays: ``positions (H, 3)``, ``inputs (H, C)`` or None, ``goals
-        (G, 3)``."""
-        c = 0 if inputs is None else inputs.shape[1]
-        flat = positions.reshape(-1).tolist() + (
-            [] if inputs is None else inputs.reshape(-1).tolist()
-        )
-        self.put_flat(ticket, len(positions), c, len(goals), flat + goals.reshape(-1).tolist())
-
     def put_flat(self, ticket: int, h: int, c: int, g: int, values: list[float]) -> None:
         """A request as floats: ``H`` positions, ``H`` input frames of ``C``, ``G`` goals,
         row-major, in that order (one numpy call and a CRC on the control thread)."""
@@ -345,10 +336,6 @@ class _Mailbox:
         if zlib.crc32(data) != crc or _SEQ.unpack_from(self._mm, self._REP_HDR)[0] != ticket:
             return None
         return data
-
-    def get_reply(self, ticket: int) -> PredictionResult | None:
-        raw = self.get_raw(ticket)
-        return None if raw is None else unpack_reply(raw)
 
     # -- the child's side -------------------------------------------------------------------
     def get_request(self, last: int) -> tuple | None:

@@ -161,7 +161,7 @@ def test_take_gives_up_after_its_wait(rt_onnx):
     with Controller(_cfg(rt_onnx, "worker")) as ctl:
         w = ctl.belief.worker
         late = w.late
-        assert w.take(10_000, 0.01) is None  # a ticket never submitted
+        assert w.take_raw(10_000, 0.01) is None  # a ticket never submitted
         assert w.late == late + 1 and w.alive
 
 
@@ -191,27 +191,28 @@ def test_torn_or_forged_mailbox_slots_are_refused(rt_onnx, tmp_path):
 
     box = _Mailbox(str(tmp_path / "box"), create=True)
     pos, inp, goals = np.ones((10, 3)), np.zeros((10, 4)), np.array(PAPER_CUBES)
-    box.put_request(7, pos, inp, goals)
+    flat = pos.reshape(-1).tolist() + inp.reshape(-1).tolist() + goals.reshape(-1).tolist()
+    box.put_flat(7, 10, 4, len(goals), flat)
     got = box.get_request(0)
     assert got is not None and got[0] == 7 and np.array_equal(got[1], pos)
     assert box.get_request(7) is None  # already taken
     box.req[3] += 1e-9  # torn data
     assert box.get_request(0) is None
-    box.put_request(8, pos, None, goals)
+    box.put_flat(8, 10, 0, len(goals), pos.reshape(-1).tolist() + goals.reshape(-1).tolist())
     box.req_hdr[3] = 3  # a forged goal count
     assert box.get_request(0) is None
 
-    from rtctl.offload_wire import pack_reply
+    from rtctl.offload_wire import pack_reply, unpack_reply
 
     res = _result(rt_onnx)
     box.put_reply(5, pack_reply(res, len(PAPER_CUBES), 0.0))
-    assert box.get_reply(4) is None  # not the awaited ticket
-    ok = box.get_reply(5)
-    assert ok is not None and ok.most_likely.tobytes() == res.most_likely.tobytes()
+    assert box.get_raw(4) is None  # not the awaited ticket
+    ok = box.get_raw(5)
+    assert ok is not None and unpack_reply(ok).most_likely.tobytes() == res.most_likely.tobytes()
     np.frombuffer(box.rep, np.float64, 20)[10] += 1.0  # forged data under the right ticket
-    assert box.get_reply(5) is None
+    assert box.get_raw(5) is None
     box.rep_hdr[1] = 10**9  # a length past the slot
-    assert box.get_reply(5) is None
+    assert box.get_raw(5) is None
     box.close()
 
 

@@ -212,9 +212,13 @@ class ModelBelief(Protocol):
     effects: int
     map_probs: np.ndarray | None
     learned: np.ndarray | None
-    pipeline_steps: int
-    decode_parts: int
-    worker: Any
+
+    @property
+    def pipeline_steps(self) -> int: ...
+    @property
+    def decode_parts(self) -> int: ...
+    @property
+    def worker(self) -> Any: ...
 
     def reset(self, x0: np.ndarray, goals: np.ndarray) -> None: ...
     def set_goals(self, goals: np.ndarray) -> None: ...

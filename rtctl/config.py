@@ -129,7 +129,7 @@ class ControllerConfig:
         worker_cpus: ``split="worker"``: the CPUs the child may run on (None: any), e.g. the
             cores your control thread is not pinned to.
         worker_delay_steps: ``split="worker"``: steps from the history sample to the step its
-            prediction takes effect on (None: :data:`rtctl.belief.WORKER_DELAY_UNITS` times
+            prediction takes effect on (None: :data:`rtctl.schedule.worker.WORKER_DELAY_UNITS` times
             the fine split's steps, at most the steps between two predictions less one; the
             fine split's own count gives its outputs bit for bit). More gives the child more
             slack before the backstop, at the cost of a staler prediction; deterministic.

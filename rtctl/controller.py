@@ -451,9 +451,8 @@ class Controller:
             rt = getattr(rt, "inner", None)
         schedule = None
         if isinstance(rt, RTBelief):
-            split = "worker" if rt.offload else "fine" if rt.fine else "coarse"
             schedule = {
-                "split": split,
+                "split": rt.schedule.kind,
                 "configured": cfg.split,
                 "pipeline_steps": rt.pipeline_steps,
                 "units_per_prediction": rt.units_per_prediction,

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Generator
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -32,12 +33,15 @@ class PredictionResult:
         goal_probs: ``(1, G')`` a goal-aware model's posterior (``Encoding.goal_probs``) or None.
         most_likely: ``(decode_steps, 3)`` [m] the most-likely mode's decoded means, all steps;
         most_likely_cov: ``(decode_steps, 3, 3)`` [m^2] their covariances.
+        decoded: the decoded modes (:class:`rtctl.predictor.Prediction`) the goal map was
+            made from; None where it was not kept (a worker's reply).
     """
 
     estimate: GoalEstimate
     goal_probs: np.ndarray | None
     most_likely: np.ndarray
     most_likely_cov: np.ndarray
+    decoded: Any = None
 
 
 def effect_values(
@@ -101,7 +105,7 @@ def fine_units(
         yield "goals"
     best = int(np.flatnonzero(pred.mode_index == pred.best_mode)[0])
     return PredictionResult(
-        est, enc.goal_probs, pred.extended_means[best], pred.extended_covs[best]
+        est, enc.goal_probs, pred.extended_means[best], pred.extended_covs[best], pred
     )
 
 

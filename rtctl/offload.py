@@ -5,7 +5,7 @@ prediction, the control thread hands the history, the operator's inputs and the 
 child process (:class:`PredictionWorker`, one per controller) and goes on; the child runs the
 fine split's units (:func:`rtctl.fine.fine_units`, to the end) and writes the result back. It takes
 effect ``RTBelief.pipeline_steps`` after the sample (``worker_delay_steps``; by default
-:data:`rtctl.belief.WORKER_DELAY_UNITS` times the fine split's steps), whatever the child's
+:data:`rtctl.schedule.worker.WORKER_DELAY_UNITS` times the fine split's steps), whatever the child's
 timing.
 
 The backstop: when the reply is not back the fine split's step count before it is due, the

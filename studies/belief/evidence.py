@@ -115,7 +115,7 @@ def evidence(trial: Trial, predictor, cfg) -> Evidence:
             if rt.learned is not None:
                 learned[t] = rt.learned
             # the same prediction's analytic map (study only: the controller computes one map)
-            analytic[t] = goals_from_prediction(rt._pred, trial.cubes, ana).probs
+            analytic[t] = goals_from_prediction(rt.decoded, trial.cubes, ana).probs
 
     rt_probs = drive(rt, trial, cfg, on_step)
     maxent = drive(MaxEntBelief(trial.cubes, cfg), trial, cfg)

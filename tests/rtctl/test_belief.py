@@ -195,7 +195,7 @@ def test_the_fine_split_is_the_coarse_pipeline_bit_for_bit_only_later(rt_onnx):
         b = RTBelief(p, goals, cfg)
         runs[split] = (b, _feed(b, 200, 1400))
     (bc, coarse), (bf, fine) = runs["coarse"], runs["fine"]
-    assert bf.fine and not bc.fine and bf.decode_parts >= 2
+    assert (bf.schedule.kind, bc.schedule.kind) == ("fine", "coarse") and bf.decode_parts >= 2
     assert len(coarse) == len(fine) >= 3
     for (kc, ec, pc, prc), (kf, ef, pf, prf) in zip(coarse, fine, strict=True):
         assert kf - kc == bf.pipeline_steps - bc.pipeline_steps

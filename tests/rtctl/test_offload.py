@@ -273,7 +273,7 @@ def test_new_goals_drop_the_prediction_in_flight(rt_onnx, split):
         q, dq = np.array(Q_READY, float), np.zeros(7)
         changed = False
         for _ in range(1200):
-            if not changed and rt._stage == 1:
+            if not changed and rt.schedule.busy:
                 ctl.set_goals(PAPER_CUBES[:3])
                 changed = True
                 effects = rt.effects
@@ -422,10 +422,11 @@ def test_crc_valid_replies_that_cannot_be_right_are_refused_and_backstopped(rt_o
         late0, sent = w.late, {}
 
         def forge() -> None:
-            if rt._stage == 1 and rt._ticket not in sent:  # handed over: the reply is awaited
+            sch = rt.schedule
+            if sch.awaiting and sch.ticket not in sent:  # handed over: the reply is awaited
                 kind = ("nan", "count", "shape")[len(sent) % 3]
-                w._box.put_reply(rt._ticket, _forge(genuine, kind))
-                sent[rt._ticket] = kind
+                w._box.put_reply(sch.ticket, _forge(genuine, kind))
+                sent[sch.ticket] = kind
             assert np.isfinite(rt.probs).all()
             assert rt.estimate is None or np.isfinite(rt.estimate.probs).all()
 
@@ -481,16 +482,16 @@ def test_a_step_that_runs_several_backstop_units_says_so(rt_onnx, monkeypatch, d
     import os
     import signal
 
-    import rtctl.belief
+    import rtctl.schedule.worker
 
     ran = [0]
-    real = rtctl.belief.run_unit
+    real = rtctl.schedule.worker.run_unit
 
     def counted(units):
         ran[0] += 1
         return real(units)
 
-    monkeypatch.setattr(rtctl.belief, "run_unit", counted)
+    monkeypatch.setattr(rtctl.schedule.worker, "run_unit", counted)
     counts: list[int] = []
 
     def tally() -> None:  # before each step: the units the step before ran

@@ -1,0 +1,67 @@
+"""The fine schedule: one unit of the prediction's work per step (from 500 Hz)."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from rtctl.fine import fine_units, run_unit, unit_count
+from rtctl.schedule.base import Effect, Schedule
+
+if TYPE_CHECKING:
+    from collections.abc import Generator
+
+    from rtctl.config import ControllerConfig
+    from rtctl.fine import PredictionResult
+    from rtctl.history import HistoryBuffer
+    from rtctl.predictor import Predictor
+
+
+class FineSchedule(Schedule):
+    """:func:`rtctl.fine.fine_units`, one per step from the step after the sample; the last
+    one takes effect, :attr:`units_per_prediction` steps after the sample. The encoder is two
+    units for a graph without goal inputs (its model states, then its graph call)."""
+
+    kind = "fine"
+
+    def __init__(self, predictor: Predictor, cfg: ControllerConfig) -> None:
+        super().__init__(predictor, cfg)
+        chunks = -(-(predictor.decode_steps - 1) // predictor.decode_chunk)
+        #: decoder units of one prediction: one GRU chunk each, the first with the decoder's
+        #: start, the last with its output heads
+        self.decode_parts = min(predictor.decode_steps, chunks + 1)
+        #: the encoder in two units (its model states, its graph call) for a graph without
+        #: goal inputs, where Predictor.encode is exactly those two
+        self.split_encoder = not predictor.goal_input
+        self.units_per_prediction = unit_count(cfg, self.decode_parts, self.split_encoder)
+        self.pipeline_steps = self.units_per_prediction
+        self._units: Generator[str, None, PredictionResult] | None = None
+
+    def units(self, positions: np.ndarray, inputs: np.ndarray | None, goals: np.ndarray):
+        """The units of one prediction from this history (:func:`rtctl.fine.fine_units`)."""
+        return fine_units(
+            self.predictor, positions, inputs, goals, self.cfg, self.decode_parts,
+            self.split_encoder,
+        )  # fmt: skip
+
+    def start(self, history: HistoryBuffer, goals: np.ndarray) -> str:
+        p = self.predictor
+        self._goals = goals
+        self._units = self.units(
+            history.positions(), history.inputs() if p.user_input else None, goals
+        )
+        self.busy = True
+        return ""
+
+    def advance(self) -> tuple[str, Effect | None]:
+        assert self._units is not None
+        kind, res = run_unit(self._units)
+        if res is None:
+            return kind, None
+        self._units, self.busy = None, False
+        return kind, self._effect(res)
+
+    def cancel(self, goals: np.ndarray) -> None:
+        super().cancel(goals)
+        self._units = None

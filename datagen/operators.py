@@ -348,7 +348,7 @@ def generate(
 
 
 def command(args: argparse.Namespace) -> str:
-    """``rtctl generate --source operators`` (its options: :mod:`rtctl.generate_options`);
+    """``rtctl generate --source operators`` (its options: :mod:`datagen.cli`);
     returns the summary line."""
     config = OperatorDataConfig(
         n=args.trials,

@@ -29,10 +29,10 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
+from datagen.cli import split_address
 from datagen.shards import MakeShard, ShardedConfig, _shard_record, shard_name
 from rtctl import data as dataset
 from rtctl.errors import RtctlError
-from rtctl.generate_options import split_address
 
 #: Tries per shard before the run stops.
 ATTEMPTS = 3

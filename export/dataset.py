@@ -21,13 +21,13 @@ from typing import Any
 
 import numpy as np
 
+from export.options import weights_ok
 from export.windows import FRAME_DIM, Windows, concat_windows, trajectory_frames
 from rtctl import data
 from rtctl.data import TrajectorySet
 from rtctl.errors import ConfigError
 from rtctl.features import HISTORY, HORIZON, MIN_HISTORY
 from rtctl.progress import plural
-from rtctl.train_options import weights_ok
 
 
 @dataclass(frozen=True)

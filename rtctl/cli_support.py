@@ -84,3 +84,12 @@ def with_defaults(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
             for child in action.choices.values():
                 with_defaults(child)
     return parser
+
+
+class Interrupted(Exception):
+    """A run stopped by Ctrl-C or SIGTERM; the message says what was kept and how to go on."""
+
+
+#: Image formats ``--figure`` can write (matplotlib's, by file suffix; none means PNG).
+FIGURE_SUFFIXES: tuple[str, ...] = ("", ".png", ".pdf", ".svg", ".svgz", ".jpg", ".jpeg")
+FIGURE_SUFFIXES += (".eps", ".ps", ".tif", ".tiff", ".webp")

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from rtctl.goals import GoalEstimate, GoalJob, goal_parts
+from rtctl.goals import GoalEstimate, GoalJob, goal_parts, goals_from_prediction
 
 
 @dataclass(frozen=True)
@@ -70,6 +70,7 @@ def fine_units(
     cfg,
     decode_parts: int,
     split_encoder: bool,
+    whole_goals: bool = False,
 ) -> Generator[str, None, PredictionResult]:
     """The units of one prediction: each ``next()`` runs one and yields its kind (``"states"``,
     ``"encode"``, ``"decode"``, ``"goals"``); the last one returns the
@@ -81,7 +82,10 @@ def fine_units(
             for a model without the input); ``goals``: ``(G, 3)`` [m]. Read, never written.
         cfg: the :class:`rtctl.ControllerConfig` (``goal_modes``, ``goal``, ``goal_rows``).
         decode_parts: the decoder's parts (:attr:`rtctl.belief.RTBelief.decode_parts`);
-            ``split_encoder``: the encoder in two units (a model without goal inputs).
+            ``split_encoder``: the encoder in two units (a model without goal inputs);
+            ``whole_goals``: the goal map as one unit (:func:`rtctl.goals.goals_from_prediction`,
+            the same numbers as :class:`rtctl.goals.GoalJob`'s parts, in one call: the coarse
+            schedule's).
     """
     p = predictor
     inp = inputs if p.user_input else None
@@ -99,10 +103,14 @@ def fine_units(
         while (done := job.advance()) is None:
             yield "decode"
         pred = done[0]
-    goal_job = GoalJob(pred, goals, cfg.goal, cfg.goal_rows)
-    yield "decode"
-    while (est := goal_job.advance()) is None:
-        yield "goals"
+    if whole_goals:  # the goal map in one call, on the unit after the decoder's last
+        yield "decode"
+        est = goals_from_prediction(pred, goals, cfg.goal)
+    else:
+        goal_job = GoalJob(pred, goals, cfg.goal, cfg.goal_rows)
+        yield "decode"
+        while (est := goal_job.advance()) is None:
+            yield "goals"
     best = int(np.flatnonzero(pred.mode_index == pred.best_mode)[0])
     return PredictionResult(
         est, enc.goal_probs, pred.extended_means[best], pred.extended_covs[best], pred

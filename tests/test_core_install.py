@@ -37,7 +37,20 @@ for m in ('torch', 'pybullet'):
         raise SystemExit(m + ' is installed in the core venv')
     except ImportError:
         pass
+import pkgutil, rtctl
+assert not [m.name for m in pkgutil.iter_modules(rtctl.__path__) if m.name.endswith('_options')]
 print('core ok')
 """
     r = subprocess.run([py, "-c", code], capture_output=True, text=True, cwd=tmp_path)
     assert r.returncode == 0 and "core ok" in r.stdout, r.stdout + r.stderr
+    # the README's embedding example as written, and nothing of another layer imported by it
+    from tests.test_front_door import README, _blocks
+
+    (_, example), *_ = _blocks(README.read_text(), "python")
+    probe = example + (
+        "\nimport sys\nlayers = ('datagen', 'export', 'hil', 'studies')\n"
+        "assert not [m for m in sys.modules if m.split('.')[0] in layers], 'another layer'\n"
+    )
+    (tmp_path / "embed.py").write_text(probe)
+    r = subprocess.run([py, "embed.py"], capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 0 and r.stdout.startswith("OK goal belief"), r.stdout + r.stderr

@@ -19,7 +19,7 @@ from hil.human.terminal import HOLD_S, REPEAT_HOLD_S
 from hil.run import lockstep
 from hil.run.config import RunConfig
 from hil.run.processes import default_channel, run_processes
-from rtctl.cli import FIGURE_SUFFIXES, check_output
+from rtctl.cli_support import FIGURE_SUFFIXES, check_output
 from rtctl.errors import ConfigError, RtctlError
 from rtctl.models import DEFAULT, resolve_model
 from rtctl.predictor import load_model
@@ -318,7 +318,7 @@ def model_path(args: argparse.Namespace) -> str | None:
 def check_outputs(args: argparse.Namespace) -> None:
     """Refuse, before anything is built, an output the run could not write at its end:
     ``--out``, ``--figure`` (also an image format matplotlib cannot write), ``--log`` and the
-    ``--record`` directory (:func:`rtctl.cli.check_output`: a directory where a file is
+    ``--record`` directory (:func:`rtctl.cli_support.check_output`: a directory where a file is
     expected or a file where a directory is, a place that takes no new files). Nothing is
     created; the run makes the parents it needs.
 

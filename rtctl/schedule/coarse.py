@@ -40,7 +40,7 @@ class CoarseSchedule(Schedule):
         self._goals = goals
         self._units = fine_units(
             p, history.positions(), history.inputs() if p.user_input else None, goals,
-            self.cfg, self.cfg.decode_parts, False,
+            self.cfg, self.cfg.decode_parts, False, True,
         )  # fmt: skip
         self.busy, self._decoded = True, 0
         run_unit(self._units)  # the encoder
@@ -52,8 +52,8 @@ class CoarseSchedule(Schedule):
             run_unit(self._units)
             self._decoded += 1
             return "decode", None
-        while (res := run_unit(self._units)[1]) is None:  # the goal map, whole
-            pass
+        res = run_unit(self._units)[1]  # the goal map, whole
+        assert res is not None
         self._units, self.busy = None, False
         return "goals", self._effect(res)
 

@@ -59,7 +59,7 @@ def test_console_script_runs():
 )
 def test_max_minutes_alone_trains_until_the_cap_not_a_hidden_epoch_count(extra, epochs):
     """`rtctl train --max-minutes 2` used to stop after the default 10 epochs (70 s)."""
-    from rtctl.cli import _epochs
+    from export.cli import _epochs
 
     args = build_parser().parse_args(["train", "--data", "d", "--out", "o", *extra])
     assert _epochs(args) == epochs

@@ -1,6 +1,6 @@
-"""``rtctl generate``'s options for operator data (``--source operators``,
-:mod:`datagen.operators`), apart from :mod:`rtctl.cli` so it stays small. argparse only: the
-generator itself is imported by the command when it runs."""
+"""``rtctl generate``: the generators' command, registered with ``rtctl`` by this package
+(the ``rtctl.commands`` entry point), and its options. argparse only at import: the
+generators load when the command runs."""
 
 from __future__ import annotations
 
@@ -8,8 +8,10 @@ import argparse
 from collections.abc import Callable
 
 from rtctl import data
-from rtctl.argtypes import positive_int
+from rtctl.argtypes import nonneg_int, positive_int
+from rtctl.cli_support import check_output, extra
 from rtctl.errors import ConfigError
+from rtctl.progress import plural
 
 SOURCES = ("mmc", "operators")
 #: Options of one source only: name -> source.
@@ -124,35 +126,67 @@ def check(args: argparse.Namespace, given: list[str]) -> None:
         raise ConfigError(f"--source {args.source} needs --{count} (how many to make)")
 
 
-def info_lines(stats: dict, manifest: dict | None) -> list[str]:
-    """``rtctl data info``'s lines for operator data (none for other sets)."""
-    op = stats.get("operator")
-    if op is None:
-        return []
+def register(sub) -> None:
+    """Add ``rtctl generate`` to the ``rtctl`` subcommands ``sub``."""
+    g = sub.add_parser(
+        "generate",
+        help="generate Traj100k-style reaching trajectories (PyBullet Panda + MMC)",
+        description=(
+            "Generate noisy 20 Hz MMC reaching motions of a PyBullet Panda into a directory of "
+            ".npz shards plus manifest.json. Same seed and shard size -> identical shard files, "
+            "whatever the number of workers. Interrupted runs resume: rerun the same command; "
+            "finished shards are verified by sha256 and kept."
+        ),
+    )
+    g.add_argument("--n", type=positive_int, help="mmc: trajectories to keep")
+    g.add_argument("--out", required=True, help="output directory")
+    g.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
+    g.add_argument("--seed", type=nonneg_int, default=0, help="master seed (default 0)")
+    g.add_argument(
+        "--noise",
+        choices=("code", "paper", "none"),
+        default="code",
+        help="twist noise: 'code' = v*(1+0.5U(-1,1)) per component (authors' code, default); "
+        "'paper' = v + z|v| (as the paper writes); 'none'",
+    )
+    g.add_argument(
+        "--shard-size", type=positive_int, help="trajectories per shard (500; operators 100)"
+    )
+    g.add_argument(
+        "--steps-per-tick",
+        type=positive_int,
+        default=5,
+        help="10 ms physics steps per 20 Hz tick (default 5; 6-7 mimic the authors' GUI lag)",
+    )
+    add_options(g)
+    g.add_argument("--quiet", action="store_true", help="no progress bar")
+    g.set_defaults(func=_cmd_generate, on_interrupt="rerun the same command to resume")
 
-    def counts(key: str) -> str:
-        return "  ".join(f"{k} {v}" for k, v in op.get(key, {}).items())
 
-    lines = [
-        f"  styles            {counts('style')}",
-        f"  assist modes      {counts('assist_mode')}",
-        f"  scene families    {counts('scene_family')}",
-        f"  trials            success {100 * op['success_rate']:.1f} %  time-outs "
-        f"{op['timeouts']}  intent switches {op['switches']}  cubes {op['cubes']['min']}-"
-        f"{op['cubes']['max']}  input held {100 * op['input_share']:.0f} % of ticks",
-    ]
-    if manifest is not None and manifest.get("generator") == "hil.human":
-        lines.append("  recorded          a person at the controls (hil.run --record, the HIL)")
-    elif manifest is not None:
-        c = manifest["config"]
-        lines.append(
-            f"  generator         operators v{c['generator_version']}  seed {c['seed']}  "
-            f"{c['rate_hz']:g} Hz  (datagen.operators, kinematic)"
-        )
-    if "split" in stats:
-        sp = stats["split"]
-        lines.append(
-            f"  held out (test)   {sp['test_heldout']}: styles {','.join(data.HELDOUT_STYLES)}, "
-            f"families {','.join(data.HELDOUT_FAMILIES)}; test also {sp['test_seen']} seen"
-        )
-    return lines
+def _cmd_generate(args: argparse.Namespace) -> int:
+    check(args, getattr(args, "argv", []))
+    check_output(args.out, "--out", directory=True)
+    if args.source == "operators":
+        print(extra("datagen.operators", "sim", "generate").command(args))
+        return 0
+    datagen = extra("datagen.reaching", "sim", "generate")
+    WorldConfig = extra("hil.world.panda", "sim", "generate").WorldConfig
+    config = datagen.GeneratorConfig(
+        n=args.n,
+        seed=args.seed,
+        noise=args.noise,
+        shard_size=args.shard_size or 500,
+        world=WorldConfig(steps_per_tick=args.steps_per_tick),
+    )
+    datagen.check_out(args.out, config)
+    m = datagen.generate(
+        config, args.out, workers=args.workers, progress=not args.quiet, ray=args.ray
+    )
+    print(
+        f"{args.out}: {plural(m['count'], 'trajectory', 'trajectories')} in "
+        f"{plural(len(m['shards']), 'shard')}, "
+        f"{m['discarded']} of {plural(m['attempts'], 'attempt')} discarded "
+        f"({100 * m['discard_rate']:.1f} %), "
+        f"this run {m['wall_s_last_run']:.1f} s"
+    )
+    return 0

@@ -1,6 +1,6 @@
-"""``rtctl train``'s and ``rtctl evaluate``'s data options (several ``--data``, ``--mix``,
-``--init``, ``--split``), apart from :mod:`rtctl.cli` so it stays small. argparse only: the
-training and evaluation code is imported by the commands when they run."""
+"""``rtctl train``'s, ``rtctl evaluate``'s and ``rtctl anchor``'s data options (several
+``--data``, ``--mix``, ``--init``, ``--split``). argparse only: the training and evaluation
+code is imported by the commands when they run."""
 
 from __future__ import annotations
 

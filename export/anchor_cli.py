@@ -9,9 +9,9 @@ import json
 import shlex
 from pathlib import Path
 
+from export.options import SPLITS
 from rtctl.cli_support import check_output, extra
 from rtctl.errors import ConfigError
-from rtctl.train_options import SPLITS
 
 
 def add_parser(sub) -> None:

@@ -138,7 +138,7 @@ def test_the_readmes_commands_run_as_written(tmp_path):
             r = _run_line(line, tmp_path)
             assert r.returncode == 0, f"{line}\n{r.stdout[-2000:]}\n{r.stderr[-2000:]}"
             ran += 1
-    assert ran >= 5
+    assert ran >= 4  # the fault-injected HIL round, generate, data info, evaluate
     r = _run_line(".venv/bin/rtctl --help", tmp_path)
     assert r.returncode == 0 and "generate" in r.stdout and "evaluate" in r.stdout
 

@@ -18,7 +18,7 @@ the controller never reads it, and keeping it costs no work on the step).
 Shipped beliefs: :class:`RTBelief` (the Robot Trajectron's staged pipeline: encoder, decoder
 parts, table-plane goal inference), :class:`MaxEntBelief` (MaxEnt IOC from the user's commands)
 and :class:`NoBelief` (teleop). :func:`make_belief` builds the one a
-:class:`~rtctl.config.ControllerConfig` asks for. For benchmarks, :mod:`rtctl.bounds` wraps a
+:class:`~rtctl.config.ControllerConfig` asks for. For benchmarks, :mod:`hil.run.bounds` wraps a
 belief and replaces only its goal probabilities (the true goal, certain; every goal equally
 likely): the bounds any belief under the same law lies between.
 """

@@ -73,10 +73,10 @@ class RunConfig:
         cubes: the scene's cube centres ``(x, y, z)`` [m], base frame (1 to 8 cubes).
         belief: ``"own"`` (the mode's belief), or a benchmark bound that replaces the goal
             probabilities the mode's law sees (lockstep only): ``"oracle"`` (the cube the
-            operator is reaching for, certain; :class:`rtctl.bounds.OracleBelief`) or
-            ``"uniform"`` (every cube equally likely; :class:`rtctl.bounds.UniformBelief`);
+            operator is reaching for, certain; :class:`hil.run.bounds.OracleBelief`) or
+            ``"uniform"`` (every cube equally likely; :class:`hil.run.bounds.UniformBelief`);
             in mode ``"rt"`` the no-model bounds ``"cv"`` (the mode's belief, its learned
-            trajectory replaced by constant velocity: :class:`rtctl.bounds.ConstantVelocityPath`)
+            trajectory replaced by constant velocity: :class:`hil.run.bounds.ConstantVelocityPath`)
             and ``"nomodel"`` (no ONNX loaded: the motion-only filter and a constant-velocity
             path).
         auth_key: authenticated frames (:mod:`hil.bus.secoc`) under the key of this source: a

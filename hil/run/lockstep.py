@@ -56,6 +56,7 @@ from hil.nodes.robot import RobotConfig, RobotNode
 from hil.nodes.session import TrialSession
 from hil.person.operator import Operator
 from hil.run import parts
+from hil.run.bounds import CV_STEPS, ConstantVelocityPath, OracleBelief, UniformBelief
 from hil.run.config import RunConfig
 from hil.run.figures import round_figure
 from hil.run.loop import Listener, OperatorPart, TrialLoop
@@ -64,7 +65,6 @@ from hil.run.report import RunReport, realtime_report
 from hil.world.panda import PandaWorld, WorldConfig
 from rtctl.belief import make_belief
 from rtctl.belief_filter import FilterBelief
-from rtctl.bounds import CV_STEPS, ConstantVelocityPath, OracleBelief, UniformBelief
 from rtctl.controller import Controller
 from rtctl.errors import ConfigError
 from rtctl.limits import Q_READY
@@ -166,7 +166,7 @@ def _bound_belief(cfg: RunConfig, rig: Rig):
     the controller builds its own). The oracle reads the operator's current goal every step,
     so it knows a change of mind the moment the operator makes it. ``"cv"`` and ``"nomodel"``
     (mode ``"rt"``) are the no-model bounds: the law's trajectory from physics
-    (:class:`rtctl.bounds.ConstantVelocityPath`), over the mode's belief or over the
+    (:class:`hil.run.bounds.ConstantVelocityPath`), over the mode's belief or over the
     motion-only filter (no model loaded)."""
     if cfg.belief == "own":
         return None

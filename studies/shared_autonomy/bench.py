@@ -12,11 +12,11 @@ A **method** is a law and a belief (:data:`METHODS`):
   their unclipped goal weight (``AssistConfig(w_g_max=None)``);
 * the **no-model bounds** of RT: ``rt-cv`` (the shipped law and belief, the learned
   most-likely trajectory replaced by a constant-velocity extrapolation of the history:
-  :class:`rtctl.bounds.ConstantVelocityPath`) and ``rt-nomodel`` (no ONNX at all: the
+  :class:`hil.run.bounds.ConstantVelocityPath`) and ``rt-nomodel`` (no ONNX at all: the
   motion-only filter and a constant-velocity path); ``rt`` minus them is what the model adds;
 * the **bounds** of each law: ``rt-oracle`` / ``maxent-oracle`` (the law fed the cube the
-  operator is reaching for, certain: :class:`rtctl.bounds.OracleBelief`) and ``rt-uniform`` /
-  ``maxent-uniform`` (every cube equally likely: :class:`rtctl.bounds.UniformBelief`); the RT
+  operator is reaching for, certain: :class:`hil.run.bounds.OracleBelief`) and ``rt-uniform`` /
+  ``maxent-uniform`` (every cube equally likely: :class:`hil.run.bounds.UniformBelief`); the RT
   bounds keep RT's predicted trajectory for the trajectory-following field;
 * ``rt`` is the shipped default (:class:`rtctl.ControllerConfig` with ``mode="rt"``: issue 15's
   calibrated Bayes filter over the goals with the confidence goal weight) on ``--model``;

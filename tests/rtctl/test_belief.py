@@ -111,8 +111,8 @@ def _drive(ctl, user, steps):
 
 
 def test_the_oracle_bound_is_certain_of_the_intended_goal_and_follows_a_change_of_mind():
+    from hil.run.bounds import OracleBelief
     from rtctl.belief import MaxEntBelief
-    from rtctl.bounds import OracleBelief
 
     cfg = ControllerConfig(mode="maxent", goals=PAPER_CUBES)
     goals = np.asarray(PAPER_CUBES)
@@ -133,9 +133,9 @@ def test_the_oracle_bound_is_certain_of_the_intended_goal_and_follows_a_change_o
 
 
 def test_the_uniform_bound_ignores_the_input_but_keeps_rts_prediction(rt_onnx):
+    from hil.run.bounds import UniformBelief
     from rtctl.assist import AssistConfig
     from rtctl.belief import RTBelief
-    from rtctl.bounds import UniformBelief
     from rtctl.predictor import Predictor
 
     # RT's own belief under the authors' max rule, whose uniform goal weight is gamma / G
@@ -220,7 +220,7 @@ def test_the_split_follows_the_rate_and_must_fit(rt_onnx):
 
 
 def test_the_constant_velocity_path_keeps_the_last_backward_difference_down_to_the_plane():
-    from rtctl.bounds import constant_velocity_path
+    from hil.run.bounds import constant_velocity_path
 
     hist = np.array([[0.5, 0.0, 0.30], [0.51, 0.0, 0.29], [0.52, 0.0, 0.28]])  # 0.1 m/s, 0.1 s
     path, n = constant_velocity_path(hist, steps=30, plane_height=0.255)
@@ -249,7 +249,7 @@ class _Model:
 
 
 def test_the_cv_bound_keeps_the_beliefs_probabilities_and_renews_its_path_when_the_model_would():
-    from rtctl.bounds import ConstantVelocityPath
+    from hil.run.bounds import ConstantVelocityPath
     from rtctl.history import HistoryBuffer
 
     inner = _Model()
@@ -270,8 +270,8 @@ def test_the_cv_bound_keeps_the_beliefs_probabilities_and_renews_its_path_when_t
 
 
 def test_the_cv_bound_over_a_belief_without_a_model_renews_every_predict_every_samples():
+    from hil.run.bounds import ConstantVelocityPath
     from rtctl.belief_filter import BeliefFilterConfig, FilterBelief
-    from rtctl.bounds import ConstantVelocityPath
     from rtctl.history import HistoryBuffer
 
     goals = np.array([[0.5, 0.1, 0.03], [0.5, -0.1, 0.03]])

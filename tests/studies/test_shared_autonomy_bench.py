@@ -343,8 +343,8 @@ def test_the_model_contribution_is_rt_minus_each_no_model_bound_per_cell_and_ove
 
 def test_the_no_model_bounds_are_rt_runs_and_rt_nomodel_loads_no_model(monkeypatch):
     from hil.run import lockstep
+    from hil.run.bounds import ConstantVelocityPath
     from hil.run.config import RunConfig
-    from rtctl.bounds import ConstantVelocityPath
 
     for m, belief in (("rt-cv", "cv"), ("rt-nomodel", "nomodel")):
         kw = bench.method_run_kwargs(m, "rt-operators")

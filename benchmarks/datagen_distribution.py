@@ -19,7 +19,7 @@ import numpy as np
 from benchmarks._machine import save_json
 from export import baselines
 from export.windows import ade_fde, chunk_windows
-from rtctl import data, datastats
+from rtctl import data, datastats, splits
 
 DEFAULT_REF = Path(__file__).resolve().parents[1] / "data" / "authors_generator_200.npz"
 # Figures the spec quotes for the authors' generator that a 200-trajectory file cannot give.
@@ -57,7 +57,7 @@ def main() -> None:
     manifest = data.read_manifest(args.data)
     ref = data.load(args.reference)
     so, sr = datastats.statistics(ours), datastats.statistics(ref)
-    split = data.split(ours)
+    split = splits.split(ours)
     cv_ours = cv_metrics(ours.subset(split["test"][: args.n_cv]))
     cv_ref = cv_metrics(ref)
 

@@ -31,7 +31,7 @@ from benchmarks._machine import machine, save_json
 from datagen.operators import OperatorDataConfig, generate
 from hil.run import kinematic
 from hil.run.config import RunConfig
-from rtctl import data
+from rtctl import data, vocab
 
 TARGET_TRIALS = 20_000
 
@@ -147,7 +147,7 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     res: dict = {"machine": machine(), "rate_hz": args.rate, "workers": args.workers}
     res["throughput"] = {}
-    for modes in (("teleop",), ("maxent",), ("rt",), data.ASSIST_MODES):
+    for modes in (("teleop",), ("maxent",), ("rt",), vocab.ASSIST_MODES):
         name = "mix" if len(modes) > 1 else modes[0]
         r = throughput(args.trials, args.workers, modes, args.rate)
         res["throughput"][name] = r

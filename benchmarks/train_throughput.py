@@ -44,11 +44,11 @@ def main(argv: list[str] | None = None) -> int:
 
     from export.dataset import sample_windows, sequence_bank
     from export.train import TrainConfig, _build, apply_overrides, batch_loss
-    from rtctl import data
+    from rtctl import data, splits
 
     torch.set_num_threads(args.threads)
     ts = data.load(args.data)
-    bank = sequence_bank(ts.subset(data.split(ts)["train"]))
+    bank = sequence_bank(ts.subset(splits.split(ts)["train"]))
     w = sample_windows(bank, np.random.default_rng(0))
     H = torch.from_numpy(w.history.astype(np.float32))
     F = torch.from_numpy(w.future.astype(np.float32))

@@ -7,7 +7,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Callable
 
-from rtctl import data
+from rtctl import vocab
 from rtctl.argtypes import nonneg_int, positive_int
 from rtctl.cli_support import check_output, extra
 from rtctl.errors import ConfigError
@@ -84,15 +84,15 @@ def add_options(g: argparse.ArgumentParser) -> None:
         "styles drive the Panda in teleop and assisted modes (datagen/operators.py)",
     )
     g.add_argument("--trials", type=positive_int, help="operators: trials (trajectories) to make")
-    styles, modes = names_of(data.OPERATOR_STYLES), names_of(data.ASSIST_MODES)
+    styles, modes = names_of(vocab.OPERATOR_STYLES), names_of(vocab.ASSIST_MODES)
     g.add_argument(
         "--styles",
         type=styles,
-        help="operators: styles, A,B (default the project's seven, rtctl.data.DATA_STYLES)",
+        help="operators: styles, A,B (default the project's seven, rtctl.vocab.DATA_STYLES)",
     )
     g.add_argument("--modes", type=modes, help="operators: assistance modes (default all)")
     g.add_argument(
-        "--families", type=names_of(data.SCENE_FAMILIES), help="operators: scene families"
+        "--families", type=names_of(vocab.SCENE_FAMILIES), help="operators: scene families"
     )
     g.add_argument("--rate", type=rate_hz, default=100.0, help="operators: control rate [Hz]")
     g.add_argument("--model", help="operators: RT model (default rt-traj100k)")

@@ -5,8 +5,8 @@ A shard is a sequence of *rounds*, as the HIL runs them (:mod:`hil.nodes.session
 on one table, one trial per cube from home, the cube grasped taken off the table. Each round
 draws from the shard's generator (``SeedSequence([seed, shard])``): a style (:data:`rtctl.data.
 OPERATOR_STYLES`), an assistance mode (teleop, maxent, rt) and a scene family
-(:mod:`hil.world.scenes`). The held-out styles and family (:data:`rtctl.data.HELDOUT_STYLES`,
-:data:`~rtctl.data.HELDOUT_FAMILIES`, test only) are drawn with ``heldout_share`` of the
+(:mod:`hil.world.scenes`). The held-out styles and family (:data:`rtctl.splits.HELDOUT_STYLES`,
+:data:`~rtctl.splits.HELDOUT_FAMILIES`, test only) are drawn with ``heldout_share`` of the
 rounds between them, the others share the rest evenly; modes are drawn evenly. The round's
 operator seed ``s`` is unique per (seed, shard, round), from :data:`OPERATOR_SEED0` up, disjoint
 from every seed the studies report or tune on; it fixes the participant
@@ -26,7 +26,7 @@ step; the last row is the last tick at or before the grasp trigger or the time l
 trajectory ``target`` (the cube it aimed at last), ``cubes`` (the table, padded with NaN to 8),
 ``goal_index``, ``switch_goal``, ``switch_tick`` (20 Hz tick, -1: none), ``grasped`` (-1: the
 time limit), ``success`` (grasped the cube it aimed at last), ``style``, ``assist_mode``,
-``scene_family`` and ``operator_seed``. Split it with :func:`rtctl.data.split`.
+``scene_family`` and ``operator_seed``. Split it with :func:`rtctl.splits.split`.
 """
 
 from __future__ import annotations
@@ -49,6 +49,7 @@ from hil.person.styles import STYLES, style_config
 from hil.run.kinematic import KinematicArm, KinematicRun, Rows, Wire
 from hil.world.scenes import family_cubes
 from rtctl import data as dataset
+from rtctl import splits, vocab
 from rtctl.assist import AssistConfig
 from rtctl.config import PAPER_CUBES, ControllerConfig
 from rtctl.controller import Controller
@@ -69,7 +70,7 @@ RECORD_HZ = 20
 #: ``model``'s default: a shipped model (:mod:`rtctl.models`).
 DEFAULT_MODEL = "rt-traj100k"
 _ROOT = Path(__file__).resolve().parents[1]
-assert set(STYLES) == set(dataset.OPERATOR_STYLES)  # every style has a code in the format
+assert set(STYLES) == set(vocab.OPERATOR_STYLES)  # every style has a code in the format
 
 
 @dataclass(frozen=True)
@@ -79,10 +80,10 @@ class OperatorDataConfig:
     Attributes:
         n: trials (trajectories) to make.
         seed: master seed.
-        styles: operator styles to draw from (:data:`rtctl.data.OPERATOR_STYLES`; default
-            :data:`rtctl.data.DATA_STYLES`, the project's seven).
-        modes: assistance modes to draw from (:data:`rtctl.data.ASSIST_MODES`).
-        families: scene families to draw from (:data:`rtctl.data.SCENE_FAMILIES`).
+        styles: operator styles to draw from (:data:`rtctl.vocab.OPERATOR_STYLES`; default
+            :data:`rtctl.vocab.DATA_STYLES`, the project's seven).
+        modes: assistance modes to draw from (:data:`rtctl.vocab.ASSIST_MODES`).
+        families: scene families to draw from (:data:`rtctl.vocab.SCENE_FAMILIES`).
         heldout_share: share of rounds with a held-out style (and, drawn apart, with a
             held-out family), when both kinds are among those chosen.
         shard_size: trials per shard file.
@@ -93,9 +94,9 @@ class OperatorDataConfig:
 
     n: int
     seed: int = 0
-    styles: tuple[str, ...] = dataset.DATA_STYLES
-    modes: tuple[str, ...] = dataset.ASSIST_MODES
-    families: tuple[str, ...] = dataset.SCENE_FAMILIES
+    styles: tuple[str, ...] = vocab.DATA_STYLES
+    modes: tuple[str, ...] = vocab.ASSIST_MODES
+    families: tuple[str, ...] = vocab.SCENE_FAMILIES
     heldout_share: float = 0.1
     shard_size: int = 100
     rate_hz: float = 100.0
@@ -104,9 +105,9 @@ class OperatorDataConfig:
 
     def __post_init__(self) -> None:
         for name, known in (
-            ("styles", dataset.OPERATOR_STYLES),
-            ("modes", dataset.ASSIST_MODES),
-            ("families", dataset.SCENE_FAMILIES),
+            ("styles", vocab.OPERATOR_STYLES),
+            ("modes", vocab.ASSIST_MODES),
+            ("families", vocab.SCENE_FAMILIES),
         ):
             got = tuple(getattr(self, name))
             object.__setattr__(self, name, got)
@@ -160,8 +161,8 @@ class OperatorDataConfig:
         d = asdict(self)
         d["generator_version"] = GENERATOR_VERSION
         d["heldout"] = {
-            "styles": list(dataset.HELDOUT_STYLES),
-            "families": list(dataset.HELDOUT_FAMILIES),
+            "styles": list(splits.HELDOUT_STYLES),
+            "families": list(splits.HELDOUT_FAMILIES),
         }
         if "rt" in self.modes:
             d["model_sha256"] = hashlib.sha256(self.model_path.read_bytes()).hexdigest()
@@ -259,8 +260,8 @@ def make_shard(
     t_start, cpu_start = time.perf_counter(), time.process_time()
     count = config.shard_count(index)
     rng = np.random.default_rng(np.random.SeedSequence([config.seed, index]))
-    w_style = draw_weights(config.styles, dataset.HELDOUT_STYLES, config.heldout_share)
-    w_family = draw_weights(config.families, dataset.HELDOUT_FAMILIES, config.heldout_share)
+    w_style = draw_weights(config.styles, splits.HELDOUT_STYLES, config.heldout_share)
+    w_family = draw_weights(config.families, splits.HELDOUT_FAMILIES, config.heldout_share)
     arm = KinematicArm(config.rate_hz)
     every = round(config.rate_hz / RECORD_HZ)
     controllers: dict[str, Controller] = {}
@@ -285,9 +286,9 @@ def make_shard(
         session = TrialSession(arm, cubes, home, 1, config.max_trial_s)
         runner = KinematicRun(controllers[mode], arm, session, node, record_every=every)
         codes = {
-            "style": dataset.OPERATOR_STYLES.index(style),
-            "assist_mode": dataset.ASSIST_MODES.index(mode),
-            "scene_family": dataset.SCENE_FAMILIES.index(family),
+            "style": vocab.OPERATOR_STYLES.index(style),
+            "assist_mode": vocab.ASSIST_MODES.index(mode),
+            "scene_family": vocab.SCENE_FAMILIES.index(family),
             "operator_seed": s,
         }
         while not session.done and len(out.rows) < count:
@@ -307,18 +308,18 @@ def make_shard(
 
 def summarize(ts: dataset.TrajectorySet) -> dict[str, Any]:
     """What the finished manifest adds: the code tables, the split and its sizes."""
-    split = dataset.split(ts)
+    split = splits.split(ts)
     return {
         "codes": {
-            "style": list(dataset.OPERATOR_STYLES),
-            "assist_mode": list(dataset.ASSIST_MODES),
-            "scene_family": list(dataset.SCENE_FAMILIES),
+            "style": list(vocab.OPERATOR_STYLES),
+            "assist_mode": list(vocab.ASSIST_MODES),
+            "scene_family": list(vocab.SCENE_FAMILIES),
         },
         "split": {
-            "function": "rtctl.data.split",
-            "seed": dataset.SPLIT_SEED,
-            "heldout_styles": list(dataset.HELDOUT_STYLES),
-            "heldout_families": list(dataset.HELDOUT_FAMILIES),
+            "function": "rtctl.splits.split",
+            "seed": splits.SPLIT_SEED,
+            "heldout_styles": list(splits.HELDOUT_STYLES),
+            "heldout_families": list(splits.HELDOUT_FAMILIES),
         }
         | {k: len(v) for k, v in split.items()},
     }
@@ -353,9 +354,9 @@ def command(args: argparse.Namespace) -> str:
     config = OperatorDataConfig(
         n=args.trials,
         seed=args.seed,
-        styles=args.styles or dataset.DATA_STYLES,
-        modes=args.modes or dataset.ASSIST_MODES,
-        families=args.families or dataset.SCENE_FAMILIES,
+        styles=args.styles or vocab.DATA_STYLES,
+        modes=args.modes or vocab.ASSIST_MODES,
+        families=args.families or vocab.SCENE_FAMILIES,
         shard_size=args.shard_size or OperatorDataConfig.shard_size,
         rate_hz=args.rate,
         model=args.model or DEFAULT_MODEL,

@@ -37,7 +37,7 @@ from export.windows import (
     constant_input,
     window_goals,
 )
-from rtctl import data, datastats
+from rtctl import data, datastats, splits, vocab
 from rtctl.errors import DataError
 from rtctl.models import SHIPPED
 from rtctl.progress import Progress
@@ -243,13 +243,13 @@ def baseline_errors(w: Windows) -> dict[str, np.ndarray]:
     }
 
 
-#: ``--split`` name -> the key of :func:`rtctl.data.split` it takes.
+#: ``--split`` name -> the key of :func:`rtctl.splits.split` it takes.
 SPLIT_KEYS = {"test": "test", "test_seen": "test_seen", "heldout": "test_heldout", "val": "val"}
 
 
 def evaluation_set(path: str | Path, split: str | None = None) -> tuple[data.TrajectorySet, str]:
     """The trajectories to evaluate on and how they were chosen: ``split`` of the set's fixed
-    split (:func:`rtctl.data.split`; ``"heldout"`` is operator data's held-out styles and
+    split (:func:`rtctl.splits.split`; ``"heldout"`` is operator data's held-out styles and
     family; ``"all"``: every trajectory). By default operator data's held-out part, a
     directory's test split, or every trajectory of a single MMC ``.npz``.
 
@@ -263,7 +263,7 @@ def evaluation_set(path: str | Path, split: str | None = None) -> tuple[data.Tra
         return data.require(ts, path, 1, "evaluation"), "all trajectories"
     split = split or ("heldout" if operators else "test")
     data.require(ts, path, 3, f"evaluation (on its {split} split)")
-    parts = data.split(ts)
+    parts = splits.split(ts)
     if SPLIT_KEYS[split] not in parts:
         raise DataError(path, f"has no {split!r} split (MMC data: test or val); try --split test")
     which = f"{split} split" + (" (held-out styles and family)" if split == "heldout" else "")
@@ -305,7 +305,7 @@ def operator_sections(
     }
     style = ts.extras["style"][w.traj]
     for code in np.unique(style):
-        name = data.OPERATOR_STYLES[code] if 0 <= code < len(data.OPERATOR_STYLES) else str(code)
+        name = vocab.OPERATOR_STYLES[code] if 0 <= code < len(vocab.OPERATOR_STYLES) else str(code)
         entry = _section(errors, base, kinds, np.flatnonzero(style == code))
         entry["constant_input"] = _section(
             errors, base, kinds, np.flatnonzero(const & (style == code))

@@ -7,7 +7,7 @@ from __future__ import annotations
 import argparse
 import math
 
-#: ``rtctl evaluate --split``: which part of a dataset's fixed split (:func:`rtctl.data.split`).
+#: ``rtctl evaluate --split``: which part of a dataset's fixed split (:func:`rtctl.splits.split`).
 SPLITS = ("test", "test_seen", "heldout", "val", "all")
 
 

@@ -1,7 +1,7 @@
 """Training loop for the RT model and the residual-LSTM baseline.
 
 ``train()`` reads one interchange dataset or several (a mix of MMC and operator data), takes
-each one's fixed split (:func:`rtctl.data.split`: operator data's held-out styles and family are
+each one's fixed split (:func:`rtctl.splits.split`: operator data's held-out styles and family are
 test only), trains on the train parts (sampled by :class:`export.dataset.Mix`), selects the
 model on the union of the validation parts (never on test), and writes into ``out/``:
 
@@ -46,7 +46,7 @@ from export.losses import future_velocity_units, rt_loss
 from export.model import ExponentialVelocity
 from export.train_config import TrainConfig, apply_overrides, hide_inputs  # noqa: F401 (public here too)
 from export.windows import ade_fde, chunk_windows, concat_windows
-from rtctl import data
+from rtctl import data, splits
 from rtctl.errors import ConfigError, DataError
 from rtctl.progress import Progress
 
@@ -256,8 +256,8 @@ class StopSignals:
 
 
 def _source(path, ts: data.TrajectorySet, sha: str) -> Source:
-    """Split one dataset (:func:`rtctl.data.split`) and make its train bank and val windows."""
-    split = data.split(ts)
+    """Split one dataset (:func:`rtctl.splits.split`) and make its train bank and val windows."""
+    split = splits.split(ts)
     bank = sequence_bank(ts.subset(split["train"]))
     val = chunk_windows(ts.subset(split["val"]), present=8)
     if not len(bank) or not len(val):

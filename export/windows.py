@@ -14,8 +14,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from rtctl.config import ControllerConfig
-from rtctl.data import OPERATOR_STYLES as _STYLES
-from rtctl.data import TWIST_STYLES, TrajectorySet
+from rtctl.data import TrajectorySet
 from rtctl.features import (
     GOAL_SLOTS,
     HISTORY,
@@ -27,6 +26,8 @@ from rtctl.features import (
     input_sequence,
     state_sequence,
 )
+from rtctl.vocab import OPERATOR_STYLES as _STYLES
+from rtctl.vocab import TWIST_STYLES
 
 CHUNK = 20
 #: Channels of a window frame: the state ``[p, v, a]`` (0:9), the operator's input frame
@@ -44,7 +45,7 @@ _TWIST_CODES = tuple(_STYLES.index(s) for s in TWIST_STYLES)
 def input_frames(ts: TrajectorySet, i: int, v_max: float | None = None) -> np.ndarray:
     """Input frames ``(T_i, 4)`` of trajectory ``i`` at the source rate
     (:func:`rtctl.features.input_sequence` of its ``user`` field; a twist for the styles in
-    :data:`rtctl.data.TWIST_STYLES`, buttons otherwise), or zeros ("input unknown") when the
+    :data:`rtctl.vocab.TWIST_STYLES`, buttons otherwise), or zeros ("input unknown") when the
     set has no ``user`` field (the MMC data). ``v_max`` [m/s]: the generating controller's
     (default :class:`rtctl.ControllerConfig`'s, which the operator generator uses)."""
     lo, hi = int(ts.offsets[i]), int(ts.offsets[i + 1])

@@ -16,8 +16,8 @@ from importlib.metadata import entry_points
 from pathlib import Path
 
 from rtctl.cli_support import Interrupted, with_defaults
-from rtctl.data import HELDOUT_FAMILIES, HELDOUT_STYLES
 from rtctl.errors import RtctlError
+from rtctl.splits import HELDOUT_FAMILIES, HELDOUT_STYLES
 
 #: Exit status of a refused input (argparse's too) and of an interrupted run (128 + SIGINT).
 EXIT_REFUSED, EXIT_INTERRUPTED = 2, 130
@@ -66,14 +66,14 @@ def _format_info(path: str, stats: dict, manifest: dict | None) -> str:
 
 
 def _cmd_data_info(args: argparse.Namespace) -> int:
-    from rtctl import data, datastats
+    from rtctl import data, datastats, splits
 
     p = Path(args.path)
     ts = data.require(data.load(p), p, 1, "`rtctl data info`")
     stats = datastats.statistics(ts)
     if len(ts) >= 3:
-        split = data.split(ts)
-        stats["split"] = {"seed": data.SPLIT_SEED} | {k: len(v) for k, v in split.items()}
+        split = splits.split(ts)
+        stats["split"] = {"seed": splits.SPLIT_SEED} | {k: len(v) for k, v in split.items()}
     manifest = data.read_manifest(p) if p.is_dir() else None
     if args.json:
         out = {"path": str(p), "statistics": stats}

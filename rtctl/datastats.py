@@ -7,7 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from rtctl.data import ASSIST_MODES, OPERATOR_STYLES, SCENE_FAMILIES, TrajectorySet
+from rtctl.data import TrajectorySet
+from rtctl.vocab import ASSIST_MODES, OPERATOR_STYLES, SCENE_FAMILIES
 
 
 def _named_counts(codes: np.ndarray, names: tuple[str, ...]) -> dict[str, int]:

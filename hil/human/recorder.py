@@ -20,12 +20,12 @@ to 8), ``goal_index``, ``grasped`` (rows of ``cubes``; -1: the time limit), ``su
 mode), ``scene_family`` (``paper`` for the paper's cubes, else ``random``).
 
 ``style`` says how to read ``user``: ``six_button`` for keys and the six-button output,
-``continuous`` for a twist (the codes of :data:`rtctl.data.OPERATOR_STYLES`, whose readers
+``continuous`` for a twist (the codes of :data:`rtctl.vocab.OPERATOR_STYLES`, whose readers
 take these two as buttons and twist). The manifest says the operator was a person
 (``config.operator = "human"``, ``config.input``), and ``operator_seed`` is negative for a
 person's rounds, never a simulated operator's seed: ``-(1 + 1000 * session + round)``, the
 session the recording's start in whole seconds since the epoch. So the split
-(:func:`rtctl.data.split`) keeps a round in one part, as for generated data; ``rtctl evaluate
+(:func:`rtctl.splits.split`) keeps a round in one part, as for generated data; ``rtctl evaluate
 --split all`` takes every trial.
 """
 
@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from rtctl import data as dataset
-from rtctl import datastats
+from rtctl import datastats, vocab
 from rtctl.config import PAPER_CUBES
 from rtctl.errors import ConfigError, DataError
 
@@ -206,11 +206,11 @@ class Recorder:
                 "grasped": np.int64(row),
                 "success": np.bool_(grasped is not None and grasped == self._goal),
                 "style": np.int64(
-                    dataset.OPERATOR_STYLES.index("continuous" if self.twist else "six_button")
+                    vocab.OPERATOR_STYLES.index("continuous" if self.twist else "six_button")
                 ),
-                "assist_mode": np.int64(dataset.ASSIST_MODES.index(self.mode)),
+                "assist_mode": np.int64(vocab.ASSIST_MODES.index(self.mode)),
                 "scene_family": np.int64(
-                    dataset.SCENE_FAMILIES.index("paper" if paper else "random")
+                    vocab.SCENE_FAMILIES.index("paper" if paper else "random")
                 ),
                 "operator_seed": np.int64(-(1 + 1000 * self.session_id + self._round)),
             }
@@ -272,9 +272,9 @@ class Recorder:
         m["discard_rate"] = round(m["discarded"] / m["attempts"], 4) if m["attempts"] else 0.0
         m["statistics"] = datastats.statistics(whole)
         m["codes"] = {
-            "style": list(dataset.OPERATOR_STYLES),
-            "assist_mode": list(dataset.ASSIST_MODES),
-            "scene_family": list(dataset.SCENE_FAMILIES),
+            "style": list(vocab.OPERATOR_STYLES),
+            "assist_mode": list(vocab.ASSIST_MODES),
+            "scene_family": list(vocab.SCENE_FAMILIES),
         }
         path = self.out / dataset.MANIFEST
         tmp = path.with_name(path.name + ".tmp")

@@ -56,11 +56,11 @@ import numpy as np
 
 from hil.person.operator import OperatorConfig
 from hil.person.twist import TwistConfig
-from rtctl.data import OPERATOR_STYLES
 from rtctl.errors import ConfigError
+from rtctl.vocab import OPERATOR_STYLES
 
 #: The styles, in the benchmark's order: the operator data's style codes
-#: (:data:`rtctl.data.OPERATOR_STYLES`, the one list of them).
+#: (:data:`rtctl.vocab.OPERATOR_STYLES`, the one list of them).
 STYLES: tuple[str, ...] = OPERATOR_STYLES
 #: First tuning seed of the style study (``python -m studies.styles``).
 TUNING_SEED = 3000

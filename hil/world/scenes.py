@@ -53,8 +53,8 @@ from pathlib import Path
 import numpy as np
 
 from rtctl.config import PAPER_CUBES, Workspace
-from rtctl.data import SCENE_FAMILIES
 from rtctl.errors import ConfigError
+from rtctl.vocab import SCENE_FAMILIES
 
 #: The home grasp point's x-y [m] (forward kinematics of ``rtctl.limits.Q_READY``).
 HOME_XY = (0.3069, 0.0)

@@ -14,7 +14,7 @@ import torch
 from export import checkpoint
 from export import evaluate as ev
 from export.windows import Windows
-from rtctl import data
+from rtctl import data, splits
 from rtctl.data import sha256_file
 from rtctl.errors import ConfigError, DataError, RtctlError
 from rtctl.progress import Progress
@@ -221,7 +221,7 @@ def run(args: argparse.Namespace, argv: list[str], t0: float) -> dict[str, Any]:
     K = int(models["rt_modes"]["model"].cfg.K)
     seeds = {
         "sampling": args.seed,
-        "split": data.SPLIT_SEED,
+        "split": splits.SPLIT_SEED,
         "training": {k: (m["blob"].get("record") or {}).get("seed") for k, m in models.items()},
     }
     return {

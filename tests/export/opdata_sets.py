@@ -1,12 +1,12 @@
 """Tiny trajectory sets made in memory for the mix and operator-evaluation tests: MMC-like
 reaches, and operator-format trials (style, scene family, round seed, input) whose rounds fall
-in every part of :func:`rtctl.data.operator_split`."""
+in every part of :func:`rtctl.splits.operator_split`."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from rtctl import data
+from rtctl import data, splits, vocab
 
 
 def reaches(n: int, ticks: int = 60, seed: int = 0) -> data.TrajectorySet:
@@ -29,10 +29,10 @@ def reaches(n: int, ticks: int = 60, seed: int = 0) -> data.TrajectorySet:
 
 
 def round_seeds(part: str, n: int) -> list[int]:
-    """``n`` operator seeds whose rounds :func:`rtctl.data.operator_split` puts in ``part``
+    """``n`` operator seeds whose rounds :func:`rtctl.splits.operator_split` puts in ``part``
     (``train``, ``val`` or ``test_seen``, for a style and family that are not held out)."""
     seeds = np.arange(1_000_000, 1_020_000)
-    u = data._unit_hash(data.SPLIT_SEED, seeds)
+    u = splits._unit_hash(splits.SPLIT_SEED, seeds)
     lo, hi = {"test_seen": (0.0, 0.1), "val": (0.1, 0.145), "train": (0.2, 1.0)}[part]
     return [int(x) for x in seeds[(u >= lo) & (u < hi)][:n]]
 
@@ -56,8 +56,8 @@ def axis_moves(trials: list[tuple[str, str, int]], ticks: int = 80, seed: int = 
         user.append(u)
         target.append(p[-1])
     n = len(trials)
-    style = [data.OPERATOR_STYLES.index(s) for s, _, _ in trials]
-    family = [data.SCENE_FAMILIES.index(f) for _, f, _ in trials]
+    style = [vocab.OPERATOR_STYLES.index(s) for s, _, _ in trials]
+    family = [vocab.SCENE_FAMILIES.index(f) for _, f, _ in trials]
     return data.TrajectorySet(
         ee=np.concatenate(ee).astype(np.float32),
         offsets=np.arange(n + 1, dtype=np.int64) * ticks,

@@ -13,7 +13,7 @@ from export import checkpoint  # noqa: E402
 from export.evaluate import PROTOCOLS, evaluate, evaluation_set, protocol_windows  # noqa: E402
 from export.model import RobotTrajectron  # noqa: E402
 from export.windows import chunk_windows, constant_input  # noqa: E402
-from rtctl import data  # noqa: E402
+from rtctl import data, splits, vocab  # noqa: E402
 from rtctl.cli import main  # noqa: E402
 from rtctl.errors import DataError  # noqa: E402
 from tests.export.opdata_sets import axis_moves, operator_trials, reaches  # noqa: E402
@@ -68,7 +68,7 @@ def test_constant_input_matches_a_brute_force_on_operator_windows(files):
 
 def test_evaluate_operator_data_reports_constant_input_and_styles(files):
     ts = data.load(files["ops"])
-    held = data.split(ts)["test_heldout"]
+    held = splits.split(ts)["test_heldout"]
     res = evaluate([files["rt"]], files["ops"])
     assert res["subset"].startswith("heldout split") and res["trajectories"] == len(held)
     sub = ts.subset(held)
@@ -82,7 +82,7 @@ def test_evaluate_operator_data_reports_constant_input_and_styles(files):
         assert c["ratio_to_constant_velocity"][str(files["rt"])]["ade"] == round(
             m["ade_mm"] / cv["ade_mm"], 3
         )
-        styles = {data.OPERATOR_STYLES[s] for s in sub.extras["style"]}
+        styles = {vocab.OPERATOR_STYLES[s] for s in sub.extras["style"]}
         assert set(e["by_style"]) == styles
         assert sum(s["windows"] for s in e["by_style"].values()) == len(w)
         assert sum(s["constant_input"]["windows"] for s in e["by_style"].values()) == c["windows"]

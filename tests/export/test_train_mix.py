@@ -1,5 +1,5 @@
 """rtctl train on operator data and on a mix (issue 15, item 2's infrastructure): each set split
-by rtctl.data.split (held-out styles and family never trained or validated on), one --data
+by rtctl.splits.split (held-out styles and family never trained or validated on), one --data
 exactly as before, --mix weights honoured per batch, --init, --resume refusing another set."""
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from export import dataset  # noqa: E402
 from export import train as training  # noqa: E402
 from export.dataset import Mix, sequence_bank  # noqa: E402
 from export.train import TrainConfig, train  # noqa: E402
-from rtctl import data  # noqa: E402
+from rtctl import data, splits, vocab  # noqa: E402
 from rtctl.cli import main  # noqa: E402
 from rtctl.errors import ConfigError  # noqa: E402
 from tests.export.opdata_sets import axis_moves, operator_trials, reaches  # noqa: E402
@@ -61,6 +61,16 @@ def _old_train_module() -> types.ModuleType:
     mod.__file__ = str(Path(__file__).parents[2] / "export" / "train.py")
     sys.modules["old_train"] = mod
     exec(compile(src, "old_train.py", "exec"), mod.__dict__)
+    if "data" in mod.__dict__:  # that revision read the split and the codes from rtctl.data
+        import rtctl.data
+
+        public = {
+            k: v
+            for m in (rtctl.data, splits, vocab)
+            for k, v in vars(m).items()
+            if not k.startswith("__")
+        }
+        mod.data = types.SimpleNamespace(**public)
     return mod
 
 
@@ -92,10 +102,10 @@ def test_heldout_trials_never_reach_training_or_validation(sets, tmp_path, monke
     )
     rec = train([sets["mmc"], sets["ops"]], tmp_path / "r", CFG, progress=False)
     ops = data.load(sets["ops"])
-    part = data.split(ops)
+    part = splits.split(ops)
     test_seeds = set(ops.extras["operator_seed"][part["test"]].tolist())
-    held_styles = [data.OPERATOR_STYLES.index(s) for s in data.HELDOUT_STYLES]
-    held_family = [data.SCENE_FAMILIES.index(f) for f in data.HELDOUT_FAMILIES]
+    held_styles = [vocab.OPERATOR_STYLES.index(s) for s in splits.HELDOUT_STYLES]
+    held_family = [vocab.SCENE_FAMILIES.index(f) for f in splits.HELDOUT_FAMILIES]
     op_parts = [ts for ts in seen if "style" in ts.extras]
     assert len(op_parts) == 2  # its train bank and its validation windows
     for ts in op_parts:

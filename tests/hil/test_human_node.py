@@ -19,7 +19,7 @@ from hil.human.keys import KeyState
 from hil.human.node import HumanOperatorNode
 from hil.human.recorder import Recorder, held_at, resample
 from hil.person.twist import MAX_SPEED
-from rtctl import data
+from rtctl import data, splits, vocab
 from rtctl.config import PAPER_CUBES
 from rtctl.errors import ConfigError, DataError
 
@@ -250,20 +250,23 @@ def test_a_recording_is_operator_data_and_a_second_session_adds_a_shard(tmp_path
     e = ts.extras
     assert len(ts) == 2 and ts.lengths.tolist() == [48, 48]  # 599 cycles at 250 Hz -> 48 ticks
     assert e["success"].tolist() == [True, False] and e["grasped"].tolist() == [2, 3]
-    assert data.ASSIST_MODES[e["assist_mode"][0]] == "rt"
-    assert data.SCENE_FAMILIES[e["scene_family"][0]] == "paper"
+    assert vocab.ASSIST_MODES[e["assist_mode"][0]] == "rt"
+    assert vocab.SCENE_FAMILIES[e["scene_family"][0]] == "paper"
     assert e["operator_seed"].tolist() == [-(1 + 1_700_000_000_000)] * 2
     assert ts.ee[1, 0] == pytest.approx(0.3 + 0.0004 * 12.5, abs=1e-6)  # interpolated at 0.05 s
     m = data.read_manifest(out)
     assert m["generator"] == "hil.human" and m["attempts"] == 3 and m["discarded"] == 1
     assert (
-        data.split(ts)["train"].size + data.split(ts)["test"].size + data.split(ts)["val"].size == 2
+        splits.split(ts)["train"].size
+        + splits.split(ts)["test"].size
+        + splits.split(ts)["val"].size
+        == 2
     )
     rec2 = Recorder(out, {"seed": 4}, 250.0, True, CUBES, "teleop", started=1_700_000_100)
     _record_trial(rec2, 0, None)
     ts = data.load(out)
     assert len(ts) == 3 and len(data.read_manifest(out)["shards"]) == 2
-    assert data.OPERATOR_STYLES[ts.extras["style"][2]] == "continuous"
+    assert vocab.OPERATOR_STYLES[ts.extras["style"][2]] == "continuous"
     assert ts.extras["grasped"][2] == -1
 
 

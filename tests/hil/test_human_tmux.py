@@ -142,7 +142,7 @@ def test_a_terminal_keyboard_session_completes_a_trial(session):
 def test_the_recording_is_operator_data(session):
     import numpy as np
 
-    from rtctl import data
+    from rtctl import data, vocab
 
     rec, report, *_ = session
     ts = data.load(rec)
@@ -152,8 +152,8 @@ def test_the_recording_is_operator_data(session):
     # 20 Hz over the trial's cycles at 250 Hz (the record starts at the trial's first cycle)
     assert len(ts.ee) == int(trial["steps"] / 250 * 20) + 1
     assert bool(e["success"][0]) and e["operator_seed"][0] < 0
-    assert data.OPERATOR_STYLES[e["style"][0]] == "six_button"
-    assert data.ASSIST_MODES[e["assist_mode"][0]] == "teleop"
+    assert vocab.OPERATOR_STYLES[e["style"][0]] == "six_button"
+    assert vocab.ASSIST_MODES[e["assist_mode"][0]] == "teleop"
     assert set(e["user"].ravel().tolist()) <= {-1.0, 0.0, 1.0} and e["user"].any()
     # the record's last 20 Hz tick (at or before the trigger, 5 mm at most before it at 0.1 m/s)
     # is where the trigger took the cube: within 7 cm of it in x-y, at 10 cm

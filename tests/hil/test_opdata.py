@@ -14,7 +14,7 @@ from datagen.operators import OperatorDataConfig, generate, make_shard  # noqa: 
 from hil.bus.protocol import quantize_twist  # noqa: E402
 from hil.person.styles import STYLES  # noqa: E402
 from hil.world.scenes import FAMILIES, family_cubes  # noqa: E402
-from rtctl import data  # noqa: E402
+from rtctl import data, splits, vocab  # noqa: E402
 from rtctl.cli import main  # noqa: E402
 from rtctl.errors import ConfigError, DataError  # noqa: E402
 
@@ -40,7 +40,7 @@ def test_fields_are_there_and_consistent(shard, kin):
     n = len(ts)
     assert n == 24 and report.attempts == 24 and ts.frequency_hz == 20
     assert e["user"].shape == (ts.ee.shape[0], 3) and e["cubes"].shape == (n, 8, 3)
-    styles = [data.OPERATOR_STYLES[c] for c in e["style"]]
+    styles = [vocab.OPERATOR_STYLES[c] for c in e["style"]]
     for i in range(n):
         rows = slice(ts.offsets[i], ts.offsets[i + 1])
         u = e["user"][rows].astype(float)
@@ -136,14 +136,14 @@ def test_split_is_disjoint_by_style_scene_and_round():
     n = 5000
     seeds = rng.integers(0, 800, n)  # several trajectories per round
     ts = _fake(rng.integers(0, 7, n), rng.integers(0, 5, n), seeds)
-    sp = data.split(ts)
+    sp = splits.split(ts)
     assert sp.keys() == {"train", "val", "test", "test_heldout", "test_seen"}
     parts = [set(sp[k]) for k in ("train", "val", "test")]
     assert sum(map(len, parts)) == n and set.union(*parts) == set(range(n))
     assert set(sp["test"]) == set(sp["test_heldout"]) | set(sp["test_seen"])
-    style = np.array(data.OPERATOR_STYLES)[ts.extras["style"]]
-    family = np.array(data.SCENE_FAMILIES)[ts.extras["scene_family"]]
-    held = np.isin(style, data.HELDOUT_STYLES) | np.isin(family, data.HELDOUT_FAMILIES)
+    style = np.array(vocab.OPERATOR_STYLES)[ts.extras["style"]]
+    family = np.array(vocab.SCENE_FAMILIES)[ts.extras["scene_family"]]
+    held = np.isin(style, splits.HELDOUT_STYLES) | np.isin(family, splits.HELDOUT_FAMILIES)
     assert set(np.flatnonzero(held)) == set(sp["test_heldout"])
     for k in ("train", "val"):
         assert not held[sp[k]].any()
@@ -153,17 +153,17 @@ def test_split_is_disjoint_by_style_scene_and_round():
         for s in set(seeds[sp[k]]):
             assert owner.setdefault(s, k) == k
     assert 0.05 < len(sp["test_seen"]) / (~held).sum() < 0.15
-    sub = data.split(ts.subset(np.arange(0, n, 2)))
+    sub = splits.split(ts.subset(np.arange(0, n, 2)))
     assert set(seeds[::2][sub["train"]]) <= set(seeds[sp["train"]])
     mmc = data.TrajectorySet(np.zeros((6, 7)), np.array([0, 2, 4, 6]), np.zeros((3, 3)), 20)
     with pytest.raises(DataError, match="not operator data"):
-        data.operator_split(mmc)
-    assert data.split(mmc).keys() == {"train", "val", "test"}  # by count: split_indices
+        splits.operator_split(mmc)
+    assert splits.split(mmc).keys() == {"train", "val", "test"}  # by count: split_indices
 
 
 def test_scene_families_keep_the_benchmark_rules():
     scenes = pytest.importorskip("hil.world.scenes")
-    assert tuple(FAMILIES) == data.SCENE_FAMILIES and set(STYLES) == set(data.OPERATOR_STYLES)
+    assert tuple(FAMILIES) == vocab.SCENE_FAMILIES and set(STYLES) == set(vocab.OPERATOR_STYLES)
     for family in FAMILIES:
         for s in range(200):
             scenes.check_scene(family, family_cubes(family, np.random.default_rng(s)).tolist())

@@ -29,7 +29,7 @@ def test_the_styles_in_the_benchmarks_order():
         "single_dof",
         "mode_switch",
     )
-    from rtctl.data import DATA_STYLES
+    from rtctl.vocab import DATA_STYLES
 
     assert DATA_STYLES == STYLES[:7]  # operator data keeps its seven unless asked
 

@@ -3,7 +3,7 @@ import zipfile
 import numpy as np
 import pytest
 
-from rtctl import data, datastats
+from rtctl import data, datastats, splits
 from rtctl.errors import DataError
 from tests.conftest import REFERENCE
 
@@ -94,14 +94,14 @@ def test_directory_checks_hashes(tmp_path):
 
 
 def test_split_is_fixed_disjoint_and_complete():
-    a = data.split_indices(1000, seed=42)
-    b = data.split_indices(1000, seed=42)
+    a = splits.split_indices(1000, seed=42)
+    b = splits.split_indices(1000, seed=42)
     for k in a:
         np.testing.assert_array_equal(a[k], b[k])
     assert len(a["test"]) == 100 and len(a["val"]) == 45 and len(a["train"]) == 855
     allidx = np.concatenate(list(a.values()))
     assert np.array_equal(np.sort(allidx), np.arange(1000))
-    c = data.split_indices(1000, seed=1)
+    c = splits.split_indices(1000, seed=1)
     assert not np.array_equal(a["test"], c["test"])
 
 

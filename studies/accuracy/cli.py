@@ -11,6 +11,7 @@ from typing import Any
 
 from export import evaluate as ev
 from rtctl.argtypes import positive_int
+from rtctl.cli_support import with_defaults
 from studies import _report
 from studies.accuracy.evaluation import run
 from studies.accuracy.report import figure, markdown
@@ -81,7 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
         "protocol t8 only",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar, no table on stdout")
-    return p
+    return with_defaults(p)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from rtctl.argtypes import positive_int
+from rtctl.cli_support import with_defaults
 from studies.belief.report import markdown
 from studies.belief.study import run_study
 
@@ -32,7 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=positive_int, default=1, help="recording processes")
     p.add_argument("--quick", action="store_true", help="a smoke run (3 runs, < 1 min)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    return p
+    return with_defaults(p)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from rtctl.argtypes import positive_int
+from rtctl.cli_support import with_defaults
 from studies.intent.report import markdown
 from studies.intent.settings import (
     DEFAULT_MAXENT_INPUT,
@@ -76,7 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    return p
+    return with_defaults(p)
 
 
 def main(argv: list[str] | None = None) -> int:

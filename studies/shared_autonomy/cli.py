@@ -8,6 +8,7 @@ import time
 from dataclasses import asdict
 
 from rtctl.argtypes import positive_int
+from rtctl.cli_support import with_defaults
 from rtctl.errors import ConfigError
 from rtctl.models import resolve_model
 from studies import shared_autonomy
@@ -134,7 +135,7 @@ def build_parser() -> argparse.ArgumentParser:
         "rt, rt-paper, rt-uniform, rt-oracle, rt-cv, rt-nomodel; also rt-grid, rt-fusion, "
         "rt-analytic, rt-filter)",
     )
-    return p
+    return with_defaults(p)
 
 
 def _assist_overrides(text: str) -> dict[str, float | int | str]:

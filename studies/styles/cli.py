@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from hil.person.styles import STYLES, TUNING_SEED
+from rtctl.cli_support import with_defaults
 from studies.jobs import run_jobs
 from studies.styles.tuning import run_one, summarize_style
 
@@ -33,7 +34,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--max-trial-s", type=float, default=40.0, help="trial time-out [s]")
     ap.add_argument("--workers", type=int, default=1, help="processes (spawn pool; default 1)")
     ap.add_argument("--out", default="results/data/operator_styles.json", help="the JSON written")
-    return ap
+    return with_defaults(ap)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -91,3 +91,23 @@ def test_every_option_with_a_default_shows_it_in_help():
             assert "default" in " ".join((a.help or "").split()) or (
                 f"(default: {a.default})" in text
             ), (name, a.option_strings)
+
+
+@pytest.mark.parametrize("name", ["accuracy", "belief", "intent", "shared_autonomy"])
+def test_every_studys_options_show_their_defaults_in_help(name):
+    """``rtctl study NAME --help`` (each study's own parser) gives each option's default."""
+    import argparse
+    import importlib
+
+    pytest.importorskip("torch")
+    pytest.importorskip("pybullet")
+    parser = importlib.import_module(f"studies.{name}.cli").build_parser()
+    text = " ".join(parser.format_help().split())
+    for a in parser._actions:
+        if not a.option_strings or a.nargs == 0 or a.default is None or a.default is False:
+            continue
+        if a.default is argparse.SUPPRESS:
+            continue
+        assert "default" in " ".join((a.help or "").split()) or (
+            f"(default: {a.default})" in text
+        ), (name, a.option_strings)

@@ -13,7 +13,7 @@ from export import anchor_cli, options
 from rtctl.argtypes import nonneg_int, positive_int
 from rtctl.cli_support import FIGURE_SUFFIXES, Interrupted, check_output, extra
 from rtctl.errors import ConfigError, RtctlError
-from rtctl.models import SHIPPED
+from rtctl.models import is_graph
 from rtctl.progress import plural
 
 #: ``rtctl train``'s epochs without ``--epochs``; with ``--max-minutes`` alone, UNTIL_CAP.
@@ -91,7 +91,7 @@ def _check_evaluate_outputs(args: argparse.Namespace) -> None:
                 f"{args.figure}: --figure cannot write {Path(args.figure).suffix!r} images; "
                 f"expected one of {', '.join(s for s in FIGURE_SUFFIXES if s)}"
             )
-        if str(args.models[0]).endswith(".onnx") or args.models[0] in SHIPPED:
+        if is_graph(args.models[0]):
             raise ConfigError(
                 f"--figure draws the first model, an RT checkpoint (.pt); {args.models[0]} is "
                 "an ONNX graph"

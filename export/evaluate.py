@@ -39,7 +39,7 @@ from export.windows import (
 )
 from rtctl import data, datastats, splits, vocab
 from rtctl.errors import DataError
-from rtctl.models import SHIPPED
+from rtctl.models import is_graph
 from rtctl.progress import Progress
 
 PROTOCOLS = ("t8", "t3-7")
@@ -326,11 +326,6 @@ def load_models(model_paths: list[str | Path]) -> list[tuple[str, Any, dict[str,
         else (str(p), *checkpoint.load(p))
         for p in model_paths
     ]
-
-
-def is_graph(model: str | Path) -> bool:
-    """Whether ``model`` names an exported graph: an ``.onnx`` path or a shipped model's name."""
-    return str(model).endswith(".onnx") or (not Path(model).is_file() and str(model) in SHIPPED)
 
 
 def _errors(models, w: Windows, n_samples: int, seed: int, tick) -> dict[str, dict]:

@@ -37,6 +37,12 @@ def shipped_path(name: str) -> Path:
     return Path(__file__).resolve().parent / f"{name}.onnx"
 
 
+def is_graph(model: str | Path) -> bool:
+    """Whether ``model`` names an exported graph: an ``.onnx`` path or a shipped model's name
+    (not a file of that name, which is a checkpoint or anything else)."""
+    return str(model).endswith(".onnx") or (not Path(model).is_file() and str(model) in SHIPPED)
+
+
 def resolve_model(model: str | Path) -> Path:
     """The ``.onnx`` file ``model`` names: the path itself where that file exists, else the
     shipped graph of that name (with or without ``.onnx``).

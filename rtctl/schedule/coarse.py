@@ -28,9 +28,8 @@ class CoarseSchedule(Schedule):
 
     def __init__(self, predictor: Predictor, cfg: ControllerConfig) -> None:
         super().__init__(predictor, cfg)
-        chunks = -(-(predictor.decode_steps - 1) // predictor.decode_chunk)  # as DecodeJob
         parts = cfg.decode_parts
-        self.decode_parts = (min(parts, chunks + 1) if chunks else 1) if parts > 1 else 1
+        self.decode_parts = predictor.decode_job_parts(parts) if parts > 1 else 1
         self.pipeline_steps = self.decode_parts + 1
         self._units: Generator[str, None, PredictionResult] | None = None
         self._decoded = 0

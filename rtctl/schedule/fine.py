@@ -27,10 +27,9 @@ class FineSchedule(Schedule):
 
     def __init__(self, predictor: Predictor, cfg: ControllerConfig) -> None:
         super().__init__(predictor, cfg)
-        chunks = -(-(predictor.decode_steps - 1) // predictor.decode_chunk)
         #: decoder units of one prediction: one GRU chunk each, the first with the decoder's
         #: start, the last with its output heads
-        self.decode_parts = min(predictor.decode_steps, chunks + 1)
+        self.decode_parts = predictor.decode_job_parts(predictor.decode_steps)
         #: the encoder in two units (its model states, its graph call) for a graph without
         #: goal inputs, where Predictor.encode is exactly those two
         self.split_encoder = not predictor.goal_input

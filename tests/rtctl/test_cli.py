@@ -73,6 +73,22 @@ def test_train_help_shows_its_defaults(capsys):
         assert text in out
 
 
+def _options_without_their_default(parser) -> list[list[str]]:
+    """The options of ``parser`` that have a default its ``--help`` does not give."""
+    import argparse
+
+    text = " ".join(parser.format_help().split())
+    return [
+        a.option_strings
+        for a in parser._actions
+        if a.option_strings
+        and a.nargs != 0
+        and not any(a.default is v for v in (None, False, argparse.SUPPRESS))
+        and "default" not in " ".join((a.help or "").split())
+        and f"(default: {a.default})" not in text
+    ]
+
+
 def test_every_option_with_a_default_shows_it_in_help():
     """``--help`` of every subcommand gives each option's default (0 included)."""
     import argparse
@@ -82,32 +98,15 @@ def test_every_option_with_a_default_shows_it_in_help():
     parser = build_parser()
     (sub,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
     for name, child in sub.choices.items():
-        text = " ".join(child.format_help().split())
-        for a in child._actions:
-            if not a.option_strings or a.nargs == 0 or a.default is None or a.default is False:
-                continue
-            if a.default is argparse.SUPPRESS:
-                continue
-            assert "default" in " ".join((a.help or "").split()) or (
-                f"(default: {a.default})" in text
-            ), (name, a.option_strings)
+        assert _options_without_their_default(child) == [], name
 
 
 @pytest.mark.parametrize("name", ["accuracy", "belief", "intent", "shared_autonomy"])
 def test_every_studys_options_show_their_defaults_in_help(name):
     """``rtctl study NAME --help`` (each study's own parser) gives each option's default."""
-    import argparse
     import importlib
 
     pytest.importorskip("torch")
     pytest.importorskip("pybullet")
     parser = importlib.import_module(f"studies.{name}.cli").build_parser()
-    text = " ".join(parser.format_help().split())
-    for a in parser._actions:
-        if not a.option_strings or a.nargs == 0 or a.default is None or a.default is False:
-            continue
-        if a.default is argparse.SUPPRESS:
-            continue
-        assert "default" in " ".join((a.help or "").split()) or (
-            f"(default: {a.default})" in text
-        ), (name, a.option_strings)
+    assert _options_without_their_default(parser) == []

@@ -4,6 +4,7 @@ models, named, from a directory outside the checkout: the graphs are package dat
 This builds a real virtual environment and pip-installs the project without extras (~40 s with
 a warm pip cache; needs the package index, as the set-up does)."""
 
+import shutil
 import subprocess
 import venv
 from pathlib import Path
@@ -19,7 +20,18 @@ def test_core_install_imports_rtctl_and_predicts(tmp_path):
     env = tmp_path / "core"
     venv.create(env, with_pip=True)
     py = env / "bin" / "python"
-    subprocess.run([py, "-m", "pip", "install", "-q", str(ROOT)], check=True)
+    # from a copy of the checkout's files (tracked and new), not the checkout itself: setuptools
+    # writes build/ beside the sources, and a stale build/lib would ship deleted modules
+    src = tmp_path / "src"
+    listed = subprocess.run(
+        ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+        capture_output=True, cwd=ROOT, check=True,
+    ).stdout.decode().split("\0")  # fmt: skip
+    for rel in filter(None, listed):
+        if (ROOT / rel).is_file():
+            (src / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / rel, src / rel)
+    subprocess.run([py, "-m", "pip", "install", "-q", str(src)], check=True)
     code = """
 import sys
 import numpy as np

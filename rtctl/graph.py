@@ -162,3 +162,15 @@ def _check_graph(path: Path, graph: Any, facts: dict[str, Any]) -> None:
                 f"{path}: metadata {key}={want}, but the graph's {tensor!r} has {got} on axis "
                 f"{axis}; expected them equal (re-export the model with this rtctl)"
             )
+
+
+def decode_chunks(decode_steps: int, decode_chunk: int) -> int:
+    """The graph's GRU chunks of ``decode_chunk`` steps after the decoder's first step."""
+    return -(-(decode_steps - 1) // decode_chunk)
+
+
+def decode_job_parts(chunks: int, parts: int) -> int:
+    """The calls a decode in ``parts`` takes over ``chunks`` chunks
+    (:meth:`rtctl.Predictor.decode_job`): at most one per chunk and one for the output heads,
+    one in all for a graph with no chunks."""
+    return min(parts, chunks + 1) if chunks else 1

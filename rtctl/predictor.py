@@ -56,6 +56,8 @@ from rtctl.graph import (
     SAMPLER_OUTPUTS,
     START_INPUTS,
     START_OUTPUTS,
+    decode_chunks,
+    decode_job_parts,
     load_model,
 )
 from rtctl.models import resolve_model
@@ -127,7 +129,7 @@ class DecodeJob:
         chunks = p.decode_chunks
         if parts < 2:
             raise PredictorInputError(f"decode_job: parts={parts}; expected >= 2")
-        self.parts = p.decode_job_parts(parts)
+        self.parts = decode_job_parts(chunks, parts)
         self._p, self._enc, self._idx = p, enc, idx
         self._chunks = chunks
         # chunks run per advance: spread as evenly as the count allows, later calls lighter
@@ -242,8 +244,7 @@ class Predictor:
         self.decode_steps: int = facts["decode_steps"]
         self.K: int = facts["K"]
         self.decode_chunk: int = facts["decode_chunk"]
-        #: GRU chunks of ``decode_chunk`` steps after the decoder's first step (ceil)
-        self.decode_chunks: int = -(-(self.decode_steps - 1) // self.decode_chunk)
+        self.decode_chunks = decode_chunks(self.decode_steps, self.decode_chunk)
         self.model_config: dict[str, Any] = facts["model_config"]
         self.training_record: dict[str, Any] = facts["training_record"]
         #: The graph reads the operator's input frames beside the states
@@ -416,11 +417,6 @@ class Predictor:
         arrays = dict(zip(DECODER_OUTPUTS, out, strict=True))
         arrays["mode_index"] = np.ascontiguousarray(idx)
         return BatchPrediction(self, enc, _anchored(self, enc, arrays))
-
-    def decode_job_parts(self, parts: int) -> int:
-        """The calls a :meth:`decode_job` asked for ``parts`` takes: at most one per chunk
-        and one for the heads (one in all for a graph with no chunks)."""
-        return min(parts, self.decode_chunks + 1) if self.decode_chunks else 1
 
     def decode_job(
         self, enc: Encoding, modes: str | np.ndarray = "ml", parts: int = 3

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from rtctl.fine import fine_units, run_unit
+from rtctl.graph import decode_job_parts
 from rtctl.schedule.base import Effect, Schedule
 
 if TYPE_CHECKING:
@@ -29,7 +30,7 @@ class CoarseSchedule(Schedule):
     def __init__(self, predictor: Predictor, cfg: ControllerConfig) -> None:
         super().__init__(predictor, cfg)
         parts = cfg.decode_parts
-        self.decode_parts = predictor.decode_job_parts(parts) if parts > 1 else 1
+        self.decode_parts = decode_job_parts(predictor.decode_chunks, parts) if parts > 1 else 1
         self.pipeline_steps = self.decode_parts + 1
         self._units: Generator[str, None, PredictionResult] | None = None
         self._decoded = 0

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from rtctl.fine import fine_units, run_unit, unit_count
+from rtctl.graph import decode_job_parts
 from rtctl.schedule.base import Effect, Schedule
 
 if TYPE_CHECKING:
@@ -29,7 +30,7 @@ class FineSchedule(Schedule):
         super().__init__(predictor, cfg)
         #: decoder units of one prediction: one GRU chunk each, the first with the decoder's
         #: start, the last with its output heads
-        self.decode_parts = predictor.decode_job_parts(predictor.decode_steps)
+        self.decode_parts = decode_job_parts(predictor.decode_chunks, predictor.decode_steps)
         #: the encoder in two units (its model states, its graph call) for a graph without
         #: goal inputs, where Predictor.encode is exactly those two
         self.split_encoder = not predictor.goal_input

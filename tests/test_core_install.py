@@ -31,7 +31,8 @@ def test_core_install_imports_rtctl_and_predicts(tmp_path):
         if (ROOT / rel).is_file():
             (src / rel).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(ROOT / rel, src / rel)
-    subprocess.run([py, "-m", "pip", "install", "-q", str(src)], check=True)
+    # --no-compile: the imports below compile what they load; the rest would be compiled for nothing
+    subprocess.run([py, "-m", "pip", "install", "-q", "--no-compile", str(src)], check=True)
     code = """
 import sys
 import numpy as np

@@ -76,7 +76,6 @@ def _hashes(out):
 
 
 @pytest.mark.slow  # ~10 s
-@pytest.mark.serial  # a process pool of two
 def test_same_files_for_any_worker_count_and_resume(tmp_path):
     cfg = GeneratorConfig(n=6, shard_size=2, seed=1)
     a = generate(cfg, tmp_path / "a", workers=1, progress=False)
@@ -130,7 +129,6 @@ def test_config_validation():
 
 
 @pytest.mark.slow  # ~35 s
-@pytest.mark.serial  # a process pool of two, stopped by a signal while it works
 def test_sigterm_stops_a_cli_run_cleanly_and_it_resumes(tmp_path):
     import os
     import signal

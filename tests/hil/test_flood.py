@@ -117,7 +117,7 @@ def test_a_flood_at_the_local_buses_rate_never_stalls_the_robot_longer_than_its_
     channel = f"flood-proc-{os.getpid()}-{int(auth)}"
     cfg = RunConfig(
         mode="teleop", model=None, interface="local", channel=channel,
-        cubes=tuple(PAPER_CUBES[:1]), max_trial_s=5.0, max_wall_s=30.0,
+        cubes=tuple(PAPER_CUBES[:1]), max_trial_s=3.0, max_wall_s=30.0,  # the flood 0.5-2 s in
         auth_key=None if key is None else str(key),
     )  # fmt: skip
     flood = {"sent": 0, "s": 0.0}

@@ -74,7 +74,6 @@ def test_fields_are_there_and_consistent(shard, kin):
     np.testing.assert_allclose(np.linalg.norm(ts.ee[:, 3:], axis=1), 1.0, atol=1e-5)
 
 
-@pytest.mark.serial  # a process pool of two
 def test_shards_identical_for_1_and_2_workers_and_resume(tmp_path, monkeypatch):
     cfg = OperatorDataConfig(n=6, shard_size=2, seed=1, modes=("teleop",), **FAST)
     a = generate(cfg, tmp_path / "a", workers=1, progress=False)

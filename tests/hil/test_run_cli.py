@@ -186,7 +186,7 @@ if __name__ == "__main__":
 
 
 @pytest.mark.slow  # ~3 s: a spawned worker imports pinocchio and pybullet again
-@pytest.mark.parametrize("pool", [False, pytest.param(True, marks=pytest.mark.serial)])  # a pool
+@pytest.mark.parametrize("pool", [False, True])
 def test_pybullet_prints_nothing_on_import_and_connect(tmp_path, pool):
     script = tmp_path / "quiet.py"
     script.write_text(QUIET)

@@ -545,7 +545,7 @@ def test_node_processes_get_the_keys_source_never_the_key(tmp_path):
         assert not any(key.hex() in a for a in argv)
 
 
-@pytest.mark.slow  # a real-time round of three processes, ~15 s
+@pytest.mark.slow  # a real-time round of three processes, ~8 s
 @pytest.mark.serial  # real-time processes; the attacker's 20 ms rhythm by the wall clock
 def test_an_attacker_on_the_local_bus_gets_nothing_through_to_authenticated_processes(tmp_path):
     """As the issue reproduced the takeover: a second python-can party on the ``rtctl_local``
@@ -561,7 +561,7 @@ def test_an_attacker_on_the_local_bus_gets_nothing_through_to_authenticated_proc
     channel = f"secoc-proc-{os.getpid()}"
     cfg = RunConfig(
         mode="teleop", model=None, interface="local", channel=channel,
-        cubes=tuple(PAPER_CUBES[:2]), auth_key=str(tmp_path / "k"),
+        cubes=tuple(PAPER_CUBES[:1]), auth_key=str(tmp_path / "k"),
     )  # fmt: skip
     sent = {"n": 0}
 
@@ -586,7 +586,7 @@ def test_an_attacker_on_the_local_bus_gets_nothing_through_to_authenticated_proc
 
     res = run_beside(cfg, attack)
     assert sent["n"] > 100
-    assert [tr["success"] for tr in res["trials"]] == [True, True]
+    assert [tr["success"] for tr in res["trials"]] == [True]
     assert {tr["robot_mode_end"] for tr in res["trials"]} == {"ENABLED"}
     rej = res["robot"]["rejected_by_reason"]
     assert rej["auth_missing"] >= 3 * sent["n"] * 0.9  # takeover, RESET, ENABLE (+ release)

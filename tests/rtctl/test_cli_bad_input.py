@@ -205,6 +205,9 @@ def test_train_stopped_by_a_signal_says_how_to_resume_and_that_works(
             signal.raise_signal(signum)
         return real(*args, **kwargs)
 
+    # the handlers the run found (SIG_IGN for SIGINT where the suite itself runs in the
+    # background): each run puts them back as it found them
+    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     argv = ["train", "--data", str(files["npz"]), "--out", str(tmp_path / "b"), *TRAIN]
     monkeypatch.setattr(training, "batch_loss", signalled_at_the_third_batch)
     line = _refused(capsys, argv, "interrupted", str(tmp_path / "b" / "checkpoint.pt"), status=130)
@@ -220,7 +223,7 @@ def test_train_stopped_by_a_signal_says_how_to_resume_and_that_works(
     sa = torch.load(tmp_path / "a" / "checkpoint.pt", weights_only=False)["model"]
     sb = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)["model"]
     assert all(torch.equal(sa[k], sb[k]) for k in sa)
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert {s: signal.getsignal(s) for s in before} == before
 
 
 def test_train_resume_from_a_broken_checkpoint_is_one_line(tmp_path, files, capsys, monkeypatch):

@@ -152,7 +152,6 @@ def test_quick_run_writes_json_markdown_and_png_for_every_method(quick):
 
 
 @pytest.mark.slow
-@pytest.mark.serial  # a process pool of two
 def test_worker_count_does_not_change_a_run(quick):
     _, r = quick
     jobs = [

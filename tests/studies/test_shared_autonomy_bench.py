@@ -238,7 +238,6 @@ def slow_job(job):
     return {"job": job, "trials": [], "means": {}}
 
 
-@pytest.mark.serial  # a process pool of two, stopped by a signal while it works
 def test_sigterm_stops_the_workers_and_keeps_the_finished_runs(tmp_path, tmp_path_factory):
     import os
     import signal

@@ -41,6 +41,12 @@ def add_parser(sub) -> None:
         "changing; 1,1,1,1 = the model's own path, 0,0,0,0 = constant velocity)",
     )
     a.add_argument(
+        "--like",
+        metavar="FILE.onnx",
+        help="copy the anchor of another exported graph instead (its gains, rest speed and "
+        "what they were fitted on), e.g. to keep a fitted anchor across a re-export",
+    )
+    a.add_argument(
         "--split",
         choices=SPLITS,
         default="val",
@@ -83,6 +89,19 @@ def run(args: argparse.Namespace) -> int:
     if args.report:
         check_output(args.report, "--report")
     fit = extra("export.anchor_fit", "train", "anchor")
+    if args.like is not None:
+        if args.data or args.gains is not None:
+            raise ConfigError("--like copies another graph's anchor; give no --data or --gains")
+        from rtctl.anchor import METADATA_KEY, PhysicsAnchor
+        from rtctl.graph import load_model
+
+        meta = {m.key: m.value for m in load_model(args.like)[0].metadata_props}
+        if METADATA_KEY not in meta:
+            raise ConfigError(f"--like {args.like}: the graph carries no anchor ({METADATA_KEY})")
+        anchor = PhysicsAnchor.from_json(meta[METADATA_KEY], args.like)
+        fit.write(args.model, anchor, out)
+        print(f"wrote {out} (the anchor of {args.like})")
+        return 0
     if args.gains is not None:
         if args.data:
             raise ConfigError("--gains sets the anchor by hand; give it without --data")

@@ -37,234 +37,52 @@ import torch
 from torch import nn
 
 from export import checkpoint
-from export.model import RobotTrajectron, cholesky_factor
+from export.graph_parts import (
+    DecoderChunk,
+    DecoderHeads,
+    DecoderStart,
+    DecoderStep,
+    Encoder,
+    EncoderCell,
+    EncoderFrames,
+    EncoderHead,
+    MeanDecoder,
+    Sampler,
+)
+from export.model import RobotTrajectron
 from rtctl.data import sha256_file
 from rtctl.errors import ConfigError
-from rtctl.features import STATE_DIM
 from rtctl.graph import (
+    CELL_INPUTS,
+    CELL_OUTPUTS,
     CHUNK_INPUTS,
     CHUNK_OUTPUTS,
     DECODER_INPUTS,
     DECODER_OUTPUTS,
     ENCODER_INPUTS,
     ENCODER_OUTPUTS,
+    FRAMES_INPUTS,
+    FRAMES_OUTPUTS,
     GOAL_INPUTS,
     GOAL_OUTPUTS,
     GRAPH_VERSION,
+    HEAD_GOAL_INPUTS,
+    HEAD_GOAL_OUTPUTS,
+    HEAD_INPUTS,
+    HEAD_OUTPUTS,
     HEADS_INPUTS,
     HEADS_OUTPUTS,
     SAMPLER_INPUTS,
     SAMPLER_OUTPUTS,
     START_INPUTS,
     START_OUTPUTS,
+    STEP_INPUTS,
+    STEP_OUTPUTS,
 )
 from rtctl.graph import MODEL_KIND as KIND
 
 #: ONNX opset of the exported graph.
 OPSET = 17
-
-
-class _Encoder(nn.Module):
-    """Encoder half: SI history and mask -> prior, encoding, present state, origin [m]."""
-
-    def __init__(self, model: RobotTrajectron) -> None:
-        super().__init__()
-        self.model = model
-        cell = model.hist_cell
-        # the history cell as one sequence LSTM (one ONNX LSTM node instead of an unrolled loop
-        # of ~25 nodes a frame); same weights, same gate order
-        self.lstm = nn.LSTM(cell.input_size, cell.hidden_size, batch_first=True)
-        with torch.no_grad():
-            self.lstm.weight_ih_l0.copy_(cell.weight_ih)
-            self.lstm.weight_hh_l0.copy_(cell.weight_hh)
-            self.lstm.bias_ih_l0.copy_(cell.bias_ih)
-            self.lstm.bias_hh_l0.copy_(cell.bias_hh)
-
-    def encode(self, x_st: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """``RobotTrajectron.encode`` for left-padded histories: rotate each row so its valid
-        frames come first, run the LSTM over all frames, take the output at the last valid
-        one (later, padded frames cannot change it)."""
-        T = x_st.shape[1]
-        n = mask.sum(-1).round().long().clamp(1, T)  # valid frames per row
-        idx = (torch.arange(T)[None] + (T - n)[:, None]) % T  # (B, T)
-        x = torch.gather(x_st, 1, idx[..., None].expand(-1, -1, x_st.shape[-1]))
-        y, _ = self.lstm(x)  # (B, T, E)
-        last = (n - 1)[:, None, None].expand(-1, 1, y.shape[-1])
-        return torch.gather(y, 1, last)[:, 0]
-
-    def forward(
-        self,
-        history: torch.Tensor,
-        mask: torch.Tensor,
-        goals: torch.Tensor | None = None,
-        goal_mask: torch.Tensor | None = None,
-    ) -> tuple[torch.Tensor, ...]:
-        m, cfg = self.model, self.model.cfg
-        valid = mask[..., None] > 0.5
-        history = torch.where(valid, history, torch.zeros_like(history))
-        user = history[..., STATE_DIM:] if cfg.user_input else None
-        history = history[..., :STATE_DIM]
-        x = history * cfg.scale
-        origin_u = x[:, -1, :3]
-        offset = torch.cat((origin_u, torch.zeros_like(x[:, -1, 3:])), -1)
-        x_st = (x - offset[:, None, :]) / x.new_tensor(cfg.std)
-        if cfg.absolute_position:
-            c = x.new_tensor(cfg.workspace_center)
-            x_st = torch.cat((x_st, (history[..., :3] - c) / cfg.workspace_std), -1)
-        if user is not None:
-            x_st = torch.cat((x_st, user), -1)
-        x_st = torch.where(valid, x_st, torch.zeros_like(x_st))
-        h_x = self.encode(x_st, mask)
-        probs_g = None
-        if cfg.goal_input and goals is not None and goal_mask is not None:
-            # candidates relative to the present position, as export.model.goal_features
-            g_st = (goals - origin_u[:, None] / cfg.scale) * (cfg.scale / cfg.std[0])
-            g_st = g_st * (goal_mask[..., None] > 0.5).to(g_st.dtype)
-            logits: list[torch.Tensor] = []
-            h_x = m.fuse_goals(h_x, g_st, goal_mask, logits)
-            probs_g = torch.softmax(logits[0], -1) * goal_mask
-        probs = torch.softmax(m.prior_logits(h_x), -1)
-        out = (probs, h_x, x_st[:, -1], origin_u / cfg.scale)
-        return out if probs_g is None else (*out, probs_g)
-
-
-class _Sampler(nn.Module):
-    """Sampling half: encoding, present, origin, latent one-hots and feedback noise -> the
-    sampled positions [m] (the decoder fed its own noisy samples, as in training)."""
-
-    def __init__(self, model: RobotTrajectron, horizon: int) -> None:
-        super().__init__()
-        self.model = model
-        self.horizon = horizon
-
-    def forward(self, h_x, present, origin, z, eps) -> torch.Tensor:
-        m, cfg = self.model, self.model.cfg
-        out = m.decode(h_x, z, present, eps, horizon=self.horizon)
-        return m.positions(out["a"], origin * cfg.scale)
-
-
-class _MeanDecoder(nn.Module):
-    """Mean-feedback half, algebraically rearranged for a short graph.
-
-    With mean feedback the decoder's input velocity is ``a_{t-1} = W_mu h_{t-1} + b_mu``, a
-    linear function of the previous hidden state, so its share of the GRU input projection folds
-    into the recurrent matrix: each step is one ``(128 x 512)`` MatMul and a few elementwise ops
-    (the r/u gates take input and recurrent terms summed; the candidate keeps them apart, as
-    ``GRUCell`` does). The heads (mean, sigma, correlation) run once on all steps after the loop.
-    Equal to ``RobotTrajectron.decode(eps=None)`` to float rounding (tests/export/test_onnx.py).
-    """
-
-    def __init__(self, model: RobotTrajectron, horizon: int) -> None:
-        super().__init__()
-        self.model = model
-        self.horizon = horizon
-        cell = model.dec_cell
-        Hd = cell.hidden_size
-        zxd = model.cfg.K + model.cfg.enc_hidden
-        W_i = cell.weight_ih.detach()  # (3Hd, zxd + 3), gate order r, u, n
-        W_a = W_i[:, zxd:]  # (3Hd, 3)
-        W_mu, b_mu = model.mu.weight.detach(), model.mu.bias.detach()
-        W_h, b_h = cell.weight_hh.detach(), cell.bias_hh.detach()
-        fold = W_a @ W_mu  # (3Hd, Hd): input share of a_{t-1} = W_mu h + b_mu
-        # columns: [r,u pre-activations (2Hd) | candidate recurrent (Hd) | candidate input (Hd)]
-        self.register_buffer(
-            "W_step",
-            torch.cat((W_h[: 2 * Hd] + fold[: 2 * Hd], W_h[2 * Hd :], fold[2 * Hd :]), 0).T.clone(),
-        )
-        self.register_buffer("W_zx", W_i[:, :zxd].T.clone())  # (zxd, 3Hd)
-        self.register_buffer("W_a", W_a.T.clone())  # (3, 3Hd)
-        self.register_buffer("c_mu", (W_a @ b_mu).clone())  # (3Hd,) input share of b_mu
-        self.register_buffer("b_i", cell.bias_ih.detach().clone())
-        self.register_buffer("b_h", b_h.clone())
-        self.Hd = Hd
-
-    def start(self, h_x, present, z) -> tuple[torch.Tensor, torch.Tensor]:
-        """Step 0 (its fed-back velocity is ``a0(present)``, not a function of ``h``) and the
-        per-row constant of every later step: ``h_0 (BS, Hd)``, ``c (BS, 4Hd)``."""
-        m, Hd = self.model, self.Hd
-        B, S, _ = z.shape
-        zx = torch.cat((z, h_x[:, None].expand(B, S, h_x.shape[-1])), -1).reshape(B * S, -1)
-        h = m.dec_init(zx)
-        gz = zx @ self.W_zx + self.b_i  # (BS, 3Hd) constant input share
-        a0 = m.a0(present)[:, None].expand(B, S, 3).reshape(B * S, 3)
-        gi = gz + a0 @ self.W_a
-        gh = h @ self.W_h0 + self.b_h
-        r, u = torch.sigmoid(gi[:, : 2 * Hd] + gh[:, : 2 * Hd]).split(Hd, -1)
-        n = torch.tanh(gi[:, 2 * Hd :] + r * gh[:, 2 * Hd :])
-        h = n + u * (h - n)
-        b_hn = self.b_h[2 * Hd :].expand(h.shape[0], Hd)
-        c = torch.cat(((gz + self.c_mu)[:, : 2 * Hd] + self.b_h[: 2 * Hd], b_hn), -1)
-        return h, torch.cat((c, (gz + self.c_mu)[:, 2 * Hd :]), -1)
-
-    def steps(self, h, c, n: int) -> tuple[torch.Tensor, list[torch.Tensor]]:
-        """``n`` more steps from ``h (BS, Hd)``: the last hidden state and all ``n`` of them.
-
-        Each step is one Gemm (recurrent + folded feedback + all constant terms), one Split
-        into the four Hd-wide blocks [r | u | candidate recurrent | candidate input] and the
-        gate arithmetic: 10 graph nodes, so the runtime's per-node cost stays small beside the
-        ``(Hd x 4Hd)`` matrix-vector product."""
-        hs = []
-        for _ in range(n):
-            r, u, nh, nx = torch.addmm(c, h, self.W_step).split(self.Hd, -1)
-            g = torch.tanh(nx + torch.sigmoid(r) * nh)
-            h = g + torch.sigmoid(u) * (h - g)
-            hs.append(h)
-        return h, hs
-
-    def heads(self, H, origin) -> tuple[torch.Tensor, ...]:
-        """Hidden states ``H (B, S, T, Hd)`` -> the decoder outputs (module docstring)."""
-        m, cfg = self.model, self.model.cfg
-        mu = m.mu(H)
-        chol = cholesky_factor(m.log_sigma(H), torch.tanh(m.corr(H)), cfg.min_corr_det) / cfg.scale
-        positions = m.positions(mu, origin * cfg.scale)
-        position_cov = cfg.dt**2 * torch.cumsum(chol @ chol.transpose(-1, -2), 2)
-        return positions, mu / cfg.scale, chol, position_cov
-
-    def forward(self, h_x, present, origin, z) -> tuple[torch.Tensor, ...]:
-        B, S, _ = z.shape
-        h, c = self.start(h_x, present, z)
-        _, hs = self.steps(h, c, self.horizon - 1)
-        H = torch.cat([h, *hs], -1).reshape(B, S, self.horizon, self.Hd)
-        return self.heads(H, origin)
-
-    @property
-    def W_h0(self) -> torch.Tensor:
-        return self.model.dec_cell.weight_hh.detach().T
-
-
-class _DecoderStart(nn.Module):
-    """Chunked decoding, part 1: step 0 and the step constant (``decoder_start`` half)."""
-
-    def __init__(self, dec: _MeanDecoder) -> None:
-        super().__init__()
-        self.dec = dec
-
-    def forward(self, h_x, present, z) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.dec.start(h_x, present, z)
-
-
-class _DecoderChunk(nn.Module):
-    """Chunked decoding, part 2: ``n`` more steps (``decoder_chunk`` half); the hidden states
-    come out as ``(BS, n, Hd)``."""
-
-    def __init__(self, dec: _MeanDecoder, n: int) -> None:
-        super().__init__()
-        self.dec, self.n = dec, n
-
-    def forward(self, h, c) -> tuple[torch.Tensor, torch.Tensor]:
-        h, hs = self.dec.steps(h, c, self.n)
-        return h, torch.cat(hs, -1).reshape(-1, self.n, self.dec.Hd)
-
-
-class _DecoderHeads(nn.Module):
-    """Chunked decoding, part 3: hidden states ``(B, S, T, Hd)`` -> the decoder's outputs."""
-
-    def __init__(self, dec: _MeanDecoder) -> None:
-        super().__init__()
-        self.dec = dec
-
-    def forward(self, H, origin) -> tuple[torch.Tensor, ...]:
-        return self.dec.heads(H, origin)
 
 
 def _to_onnx(module: nn.Module, args: tuple, inputs, outputs, dyn: dict, opset: int):
@@ -330,8 +148,9 @@ def metadata(model: RobotTrajectron, blob: dict[str, Any], sha256: str, horizon:
 
 
 def _trace(model: RobotTrajectron, horizon: int, decode_chunk: int, opset: int) -> list:
-    """The six sub-graphs (encoder, decoder, sampler, decoder start/chunk/heads), traced from
-    ``model`` with symbolic batch, mode and sample axes."""
+    """The sub-graphs (encoder, decoder, sampler, decoder start/chunk/heads; the cell parts:
+    encoder frames/cell/head, decoder step), traced from ``model`` with symbolic batch, mode
+    and sample axes."""
     cfg = model.cfg
     B, S = 2, 3
     # symbolic axes; the sampler's draw axis has its own name (same name = same size in ONNX)
@@ -346,20 +165,20 @@ def _trace(model: RobotTrajectron, horizon: int, decode_chunk: int, opset: int) 
         dyn |= {n: {0: "batch", 1: "goals"} for n in GOAL_INPUTS}
     enc_outputs = ENCODER_OUTPUTS + GOAL_OUTPUTS * cfg.goal_input
     dyn |= {n: {0: "batch", 1: "goals"} for n in GOAL_OUTPUTS}
-    enc = _to_onnx(_Encoder(model).eval(), enc_args, enc_inputs, enc_outputs, dyn, opset)
+    enc = _to_onnx(Encoder(model).eval(), enc_args, enc_inputs, enc_outputs, dyn, opset)
     S_args = (
         torch.zeros(B, cfg.enc_hidden),
         torch.zeros(B, cfg.input_dim),
         torch.zeros(B, 3),
         torch.zeros(B, S, cfg.K),
     )
-    mean_dec = _MeanDecoder(model, horizon).eval()
+    mean_dec = MeanDecoder(model, horizon).eval()
     dec = _to_onnx(mean_dec, S_args, DECODER_INPUTS, DECODER_OUTPUTS, dyn, opset)
     Hd = mean_dec.Hd
     dyn |= {n: {0: "rows"} for n in (*START_OUTPUTS, *CHUNK_INPUTS, *CHUNK_OUTPUTS)}
     dyn |= {n: {0: "batch", 1: "modes", 2: "steps"} for n in ("heads_hs", *HEADS_OUTPUTS)}
     start = _to_onnx(
-        _DecoderStart(mean_dec).eval(),
+        DecoderStart(mean_dec).eval(),
         (S_args[0], S_args[1], S_args[3]),
         START_INPUTS,
         START_OUTPUTS,
@@ -367,7 +186,7 @@ def _trace(model: RobotTrajectron, horizon: int, decode_chunk: int, opset: int) 
         opset,
     )
     chunk = _to_onnx(
-        _DecoderChunk(mean_dec, decode_chunk).eval(),
+        DecoderChunk(mean_dec, decode_chunk).eval(),
         (torch.zeros(B * S, Hd), torch.zeros(B * S, 4 * Hd)),
         CHUNK_INPUTS,
         CHUNK_OUTPUTS,
@@ -375,7 +194,7 @@ def _trace(model: RobotTrajectron, horizon: int, decode_chunk: int, opset: int) 
         opset,
     )
     heads = _to_onnx(
-        _DecoderHeads(mean_dec).eval(),
+        DecoderHeads(mean_dec).eval(),
         (torch.zeros(B, S, horizon, Hd), torch.zeros(B, 3)),
         HEADS_INPUTS,
         HEADS_OUTPUTS,
@@ -383,21 +202,48 @@ def _trace(model: RobotTrajectron, horizon: int, decode_chunk: int, opset: int) 
         opset,
     )
     smp = _to_onnx(
-        _Sampler(model, horizon).eval(),
+        Sampler(model, horizon).eval(),
         (*S_args, torch.zeros(B, S, horizon, 3)),
         SAMPLER_INPUTS,
         SAMPLER_OUTPUTS,
         dyn,
         opset,
     )
-    return [enc, dec, smp, start, chunk, heads]
+    # the per-cell parts: the encoder frame by frame, the decoder step by step
+    cells_enc = Encoder(model).eval()
+    E = cfg.enc_hidden
+    dyn |= {n: {0: "batch"} for n in (*FRAMES_INPUTS, *FRAMES_OUTPUTS, *CELL_INPUTS)}
+    dyn |= {n: {0: "batch"} for n in (*CELL_OUTPUTS, *HEAD_INPUTS, *HEAD_OUTPUTS)}
+    dyn |= {n: {0: "batch", 1: "goals"} for n in (*HEAD_GOAL_INPUTS, *HEAD_GOAL_OUTPUTS)}
+    dyn |= {n: {0: "rows"} for n in (*STEP_INPUTS, *STEP_OUTPUTS)}
+    frames = _to_onnx(
+        EncoderFrames(cells_enc).eval(), enc_args[:2], FRAMES_INPUTS, FRAMES_OUTPUTS, dyn, opset
+    )
+    x = torch.zeros(B, cells_enc.lstm.input_size)  # a standardised frame
+    h0 = torch.zeros(B, E)
+    cell = _to_onnx(
+        EncoderCell(cells_enc).eval(), (x, h0, h0), CELL_INPUTS, CELL_OUTPUTS, dyn, opset
+    )
+    head_args: tuple = (h0, torch.zeros(B, 3), *enc_args[2:])
+    head_in = HEAD_INPUTS + HEAD_GOAL_INPUTS * cfg.goal_input
+    head_out = HEAD_OUTPUTS + HEAD_GOAL_OUTPUTS * cfg.goal_input
+    head = _to_onnx(EncoderHead(cells_enc).eval(), head_args, head_in, head_out, dyn, opset)
+    step = _to_onnx(
+        DecoderStep(mean_dec).eval(),
+        (torch.zeros(B * S, Hd), torch.zeros(B * S, 4 * Hd)),
+        STEP_INPUTS,
+        STEP_OUTPUTS,
+        dyn,
+        opset,
+    )
+    return [enc, dec, smp, start, chunk, heads, frames, cell, head, step]
 
 
 def _merge(graphs: list):
-    """One graph from :func:`_trace`'s six."""
+    """One graph from :func:`_trace`'s parts."""
     import onnx
 
-    enc, dec, smp, start, chunk, heads = graphs
+    enc, dec, smp, start, chunk, heads, frames, cell, head, step = graphs
     # One graph: the decoder and sampler halves read the encoder's named outputs, so any
     # runtime can run it whole and rtctl.Predictor can cut it back into its halves
     # (onnx.utils.Extractor).
@@ -412,6 +258,10 @@ def _merge(graphs: list):
             ("decoder_start", start),
             ("decoder_chunk", chunk),
             ("decoder_heads", heads),
+            ("encoder_frames", frames),
+            ("encoder_cell", cell),
+            ("encoder_head", head),
+            ("decoder_step", step),
         )
     ]
     link = [(n, n) for n in ("h_x", "present", "origin")]
@@ -424,11 +274,17 @@ def _merge(graphs: list):
         producer_name="rtctl",
     )
     outputs = enc_out + list(DECODER_OUTPUTS)
+    # the head reads the present position only to place goal candidates (a goal-aware model)
+    head_link = [(n, n) for n in ("cells_origin",) if n in {i.name for i in head.graph.input}]
     for part, names, links in (
         (parts[2], SAMPLER_OUTPUTS, link),
         (parts[3], START_OUTPUTS, link[:2]),
         (parts[4], CHUNK_OUTPUTS, []),
         (parts[5], HEADS_OUTPUTS, link[2:]),
+        (parts[6], FRAMES_OUTPUTS, []),
+        (parts[7], CELL_OUTPUTS, []),
+        (parts[8], [o.name for o in head.graph.output], head_link),
+        (parts[9], STEP_OUTPUTS, []),
     ):
         outputs += list(names)
         proto = onnx.compose.merge_models(
@@ -469,6 +325,7 @@ def export(
     proto = _merge(_trace(model, horizon, decode_chunk, opset))
     meta = metadata(model, blob, sha, horizon)
     meta["rtctl.decode_chunk"] = str(decode_chunk)
+    meta["rtctl.cells"] = "1"
     for k, v in meta.items():
         proto.metadata_props.add(key=k, value=v)
     proto.doc_string = (

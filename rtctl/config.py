@@ -106,10 +106,13 @@ class ControllerConfig:
         split: how a prediction's model work is spread over control steps (RT belief):
             ``"coarse"``: ``decode_parts + 2`` steps (encoder with the history sample; the
             decoder's ``decode_parts`` parts; goal inference, taking effect);
-            ``"fine"``: one bounded unit per step: the history sample alone; the encoder
-            on the next two (its model states, then its graph call); one GRU chunk per
-            step (as many parts as the model's ``decode_chunk`` allows, ``decode_parts``
-            is not used); goal inference in
+            ``"fine"``: one bounded unit per step: the history sample alone; the model
+            states; for a graph with the per-cell parts (``rtctl.jobs``) the encoder one
+            call a step (its frames, one LSTM cell per history frame, its head) and the
+            decoder one GRU step a step (its start, its steps, its heads), where those units
+            fit between two predictions; otherwise the encoder's graph call and one GRU
+            chunk per step (as many parts as the model's ``decode_chunk`` allows;
+            ``decode_parts`` is not used in either); goal inference in
             :class:`rtctl.goals.GoalJob` parts (crossings; slice; ``goal_rows`` rows of the
             table-plane grid per step; scores), taking effect on the last;
             ``"auto"`` (default): ``"fine"`` at ``rate_hz >= 500`` (200 steps between two

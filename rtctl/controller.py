@@ -26,11 +26,17 @@ Timing is by step count, never by the clock (docs/sources.md#law, #panda):
   coarse      ``auto`` below 500 Hz   encoder; 4 decoder parts (<= 10 GRU  the caller's thread
                                       steps or the heads); goal inference;
                                       in effect 5 steps after the sample
-  fine        ``auto`` from 500 Hz    one unit: the encoder's states, its  the caller's thread
-                                      graph call, one GRU chunk, a part of
-                                      the goal map; in effect 18 steps
-                                      after it at 1 kHz (19 for a model
-                                      without goal inputs)
+  fine        ``auto`` from 500 Hz    one unit: the encoder's states; one  the caller's thread
+                                      encoder cell (its frames, one LSTM
+                                      cell per history frame, its head);
+                                      one GRU step (the decoder's start,
+                                      its steps, its heads); a part of the
+                                      goal map; in effect 55 steps after
+                                      it (1 + 10 + 31 + 13). A graph
+                                      without the per-cell parts: its
+                                      graph call, one GRU chunk each;
+                                      in effect 18 steps after it (1 kHz;
+                                      19 without goal inputs)
   worker      ``"worker"``            the request, the hand-over, the      a child process;
                                       reply, its unpacking, the effect;    the backstop in
                                       the fine units here if it is late    the caller's thread

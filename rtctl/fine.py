@@ -57,9 +57,20 @@ def effect_values(
     return learned, ml[:n].copy(), covs[:n], n
 
 
-def unit_count(cfg, decode_parts: int, split_encoder: bool) -> int:
-    """How many units :func:`fine_units` runs (the fine split's steps after the sample)."""
-    return 1 + split_encoder + max(decode_parts, 1) + goal_parts(cfg.goal.method, cfg.goal_rows)
+def unit_count(cfg, decode_parts: int, split_encoder: bool, cell_units: int = 0) -> int:
+    """How many units :func:`fine_units` runs (the fine split's steps after the sample);
+    ``cell_units``: the cell jobs' calls where the units are cells (:func:`cell_units`)."""
+    goals = goal_parts(cfg.goal.method, cfg.goal_rows)
+    if cell_units:
+        return 1 + cell_units + goals
+    return 1 + split_encoder + max(decode_parts, 1) + goals
+
+
+def cell_units(predictor) -> int:
+    """The calls of a prediction's cell jobs (:class:`rtctl.jobs.EncodeJob`,
+    :class:`rtctl.jobs.StepJob`) for a graph with the per-cell parts, else 0."""
+    p = predictor
+    return (p.history + 2) + (p.decode_steps + 1) if p.cells else 0
 
 
 def fine_units(
@@ -71,6 +82,7 @@ def fine_units(
     decode_parts: int,
     split_encoder: bool,
     whole_goals: bool = False,
+    cells: bool = False,
 ) -> Generator[str, None, PredictionResult]:
     """The units of one prediction: each ``next()`` runs one and yields its kind (``"states"``,
     ``"encode"``, ``"decode"``, ``"goals"``); the last one returns the
@@ -85,24 +97,40 @@ def fine_units(
             ``split_encoder``: the encoder in two units (a model without goal inputs);
             ``whole_goals``: the goal map as one unit (:func:`rtctl.goals.goals_from_prediction`,
             the same numbers as :class:`rtctl.goals.GoalJob`'s parts, in one call: the coarse
-            schedule's).
+            schedule's);
+        ``cells``: the units are cells (a graph with the per-cell parts): the model states,
+            then :class:`rtctl.jobs.EncodeJob`'s calls (its head with the decoder's set-up),
+            :class:`rtctl.jobs.StepJob`'s (its heads with the goal map's set-up), the goal
+            map's parts; ``decode_parts`` and ``split_encoder`` are not read.
     """
     p = predictor
     inp = inputs if p.user_input else None
-    if split_encoder:
+    if cells:
+        states = p.states(positions, inp)
+        yield "states"
+        enc_job = p.encode_job(states[None], goals[None] if p.goal_input else None)
+        while (enc := enc_job.advance()) is None:
+            yield "encode"
+        step_job = p.step_job(enc, cfg.goal_modes)
+        yield "encode"
+        while (stepped := step_job.advance()) is None:
+            yield "decode"
+        pred = stepped[0]
+    elif split_encoder:
         states = p.states(positions, inp)
         yield "states"
         enc = p.encode_states(states[None])
     else:
         enc = p.encode(positions, inp, goals if p.goal_input else None)
-    job = p.decode_job(enc, cfg.goal_modes, decode_parts) if decode_parts > 1 else None
-    yield "encode"
-    if job is None:
-        pred = p.decode(enc, cfg.goal_modes)[0]
-    else:
-        while (done := job.advance()) is None:
-            yield "decode"
-        pred = done[0]
+    if not cells:
+        job = p.decode_job(enc, cfg.goal_modes, decode_parts) if decode_parts > 1 else None
+        yield "encode"
+        if job is None:
+            pred = p.decode(enc, cfg.goal_modes)[0]
+        else:
+            while (done := job.advance()) is None:
+                yield "decode"
+            pred = done[0]
     if whole_goals:  # the goal map in one call, on the unit after the decoder's last
         yield "decode"
         est = goals_from_prediction(pred, goals, cfg.goal)

@@ -40,6 +40,25 @@ CHUNK_INPUTS = ("chunk_h", "chunk_c")
 CHUNK_OUTPUTS = ("chunk_h_next", "chunk_hs")
 HEADS_INPUTS = ("heads_hs", "origin")
 HEADS_OUTPUTS = ("heads_positions", "heads_velocity_mean", "heads_velocity_chol", "heads_cov")
+# the per-cell parts (metadata rtctl.cells = 1), so that a fixed-rate loop's heaviest model call
+# is one recurrent cell: the encoder as its frames, one LSTM cell per frame and its head (the
+# goal context and the prior), the decoder one GRU step at a time (between its start and heads)
+FRAMES_INPUTS = ("cells_history", "cells_mask")
+FRAMES_OUTPUTS = ("cells_x", "cells_present", "cells_origin")
+CELL_INPUTS = ("cell_x", "cell_h", "cell_c")
+CELL_OUTPUTS = ("cell_h_next", "cell_c_next")
+HEAD_INPUTS = ("cells_h", "cells_origin")
+#: ... and in a graph with ``rtctl.goal_input`` = 1:
+HEAD_GOAL_INPUTS = ("cells_goals", "cells_goal_mask")
+HEAD_OUTPUTS = ("cells_prior_probs", "cells_h_x")
+HEAD_GOAL_OUTPUTS = ("cells_goal_probs",)
+STEP_INPUTS = ("step_h", "step_c")
+STEP_OUTPUTS = ("step_h_next",)
+#: The cell parts' tensors, for a graph with ``rtctl.cells`` = 1.
+CELL_PARTS: tuple[tuple[str, ...], ...] = (
+    *(FRAMES_INPUTS, FRAMES_OUTPUTS, CELL_INPUTS, CELL_OUTPUTS, HEAD_INPUTS, HEAD_OUTPUTS),
+    *(STEP_INPUTS, STEP_OUTPUTS),
+)
 #: The tensors the predictor cuts the graph at.
 _PARTS: tuple[tuple[str, ...], ...] = (
     *(ENCODER_INPUTS, ENCODER_OUTPUTS, DECODER_INPUTS, DECODER_OUTPUTS, SAMPLER_INPUTS),
@@ -65,7 +84,9 @@ def load_model(path: str | Path) -> tuple[Any, dict[str, Any]]:
     and version, and its metadata against rtctl's model facts (:mod:`rtctl.features`) and the
     graph's own tensor names and shapes. Returns the ``onnx.ModelProto`` and the parsed
     metadata facts (``dt_s`` [s], ``history``, ``train_horizon``, ``decode_steps``, ``K``,
-    ``decode_chunk``, ``model_config``, ``training_record``).
+    ``decode_chunk``, ``model_config``, ``training_record``; ``user_input``, ``goal_input``,
+    ``cells``: whether the graph reads the operator's inputs, reads goal candidates, has the
+    per-cell parts).
 
     Raises:
         ConfigError: naming the file, the field, its value and what was expected.
@@ -116,8 +137,10 @@ def load_model(path: str | Path) -> tuple[Any, dict[str, Any]]:
         # files exported before operator inputs existed have no such field: no input
         "user_input": meta.get("rtctl.user_input", "0"),
         "goal_input": meta.get("rtctl.goal_input", "0"),
+        # files exported before the cell parts existed have none: the chunk parts serve
+        "cells": meta.get("rtctl.cells", "0"),
     }
-    for key in ("user_input", "goal_input"):
+    for key in ("user_input", "goal_input", "cells"):
         if facts[key] not in ("0", "1"):
             raise ConfigError(f"{path}: metadata rtctl.{key}={facts[key]!r}; expected '0' or '1'")
         facts[key] = facts[key] == "1"
@@ -138,7 +161,10 @@ def _check_graph(path: Path, graph: Any, facts: dict[str, Any]) -> None:
     """The tensors the predictor cuts the graph at exist, and their static shapes agree with
     the metadata (a contradiction would surface as an onnxruntime error on the first call)."""
     names = {v.name for v in graph.input} | {o for n in graph.node for o in n.output}
-    missing = [t for part in _PARTS for t in part if t not in names]
+    cells = facts.get("cells", False)
+    parts = _PARTS + CELL_PARTS * cells
+    parts += (HEAD_GOAL_INPUTS, HEAD_GOAL_OUTPUTS) * (cells and facts["goal_input"])
+    missing = [t for part in parts for t in part if t not in names]
     if missing:
         raise ConfigError(
             f"{path}: the graph has no tensor {', '.join(missing)}; expected an rtctl RT graph "

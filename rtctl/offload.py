@@ -93,11 +93,12 @@ def _background(cfg) -> None:
 
 
 def _serve(requests: Connection, replies: Connection) -> None:
-    """The child's loop: first ``(model, cfg, decode_parts, split_encoder, mailbox path)`` over
+    """The child's loop: first ``(model, cfg, decode_parts, split_encoder, cells, mailbox
+    path)`` over
     the pipe, then requests from the mailbox, polled every :data:`POLL_S`; the pipe's EOF (the
     controller closed or died) ends it."""
     try:
-        model, cfg, decode_parts, split_encoder, path = pickle.loads(requests.recv_bytes())
+        model, cfg, decode_parts, split_encoder, cells, path = pickle.loads(requests.recv_bytes())
         _background(cfg)
         from rtctl.predictor import Predictor
 
@@ -120,7 +121,9 @@ def _serve(requests: Connection, replies: Connection) -> None:
             continue
         last, positions, inputs, goals = req
         prepare(goals, cfg.goal)  # the goal grid's cached weights: speed only
-        units = fine_units(predictor, positions, inputs, goals, cfg, decode_parts, split_encoder)
+        units = fine_units(
+            predictor, positions, inputs, goals, cfg, decode_parts, split_encoder, cells=cells
+        )
         res = run_all(units)
         box.put_reply(last, pack_reply(res, len(goals), cfg.goal.plane_height))
 
@@ -148,7 +151,9 @@ class PredictionWorker:
             which and why).
     """
 
-    def __init__(self, model: str | Path, cfg, decode_parts: int, split_encoder: bool) -> None:
+    def __init__(
+        self, model: str | Path, cfg, decode_parts: int, split_encoder: bool, cells: bool = False
+    ) -> None:
         import tempfile
 
         shm = "/dev/shm" if os.path.isdir("/dev/shm") else None
@@ -174,7 +179,7 @@ class PredictionWorker:
         )
         try:
             self._requests.send_bytes(
-                pickle.dumps((str(model), cfg, decode_parts, split_encoder, path))
+                pickle.dumps((str(model), cfg, decode_parts, split_encoder, cells, path))
             )
             if not self._conn.poll(START_TIMEOUT_S):
                 raise ConfigError(

@@ -27,13 +27,12 @@ construction so the first real call is not the slow one.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from rtctl.anchor import IDENTITY, METADATA_KEY, AnchorRows, PhysicsAnchor
+from rtctl.anchor import IDENTITY, METADATA_KEY, PhysicsAnchor
 from rtctl.errors import ConfigError, PredictorInputError
 from rtctl.features import (
     INPUT_DIM,
@@ -42,172 +41,36 @@ from rtctl.features import (
     history_states,
 )
 from rtctl.graph import (
+    CELL_INPUTS,
+    CELL_OUTPUTS,
     CHUNK_INPUTS,
     CHUNK_OUTPUTS,
     DECODER_INPUTS,
     DECODER_OUTPUTS,
     ENCODER_INPUTS,
     ENCODER_OUTPUTS,
+    FRAMES_INPUTS,
+    FRAMES_OUTPUTS,
     GOAL_INPUTS,
     GOAL_OUTPUTS,
+    HEAD_GOAL_INPUTS,
+    HEAD_GOAL_OUTPUTS,
+    HEAD_INPUTS,
+    HEAD_OUTPUTS,
     HEADS_INPUTS,
     HEADS_OUTPUTS,
     SAMPLER_INPUTS,
     SAMPLER_OUTPUTS,
     START_INPUTS,
     START_OUTPUTS,
+    STEP_INPUTS,
+    STEP_OUTPUTS,
     decode_chunks,
-    decode_job_parts,
     load_model,
 )
+from rtctl.jobs import BoundCell, DecodeJob, EncodeJob, StepJob
 from rtctl.models import resolve_model
-
-
-@dataclass(frozen=True)
-class Encoding:
-    """Encoder output for ``B`` histories: ``probs (B, K)`` p(z|x), the decoder's inputs and,
-    from a graph with :attr:`Predictor.goal_input`, ``goal_probs (B, M)``: the model's
-    posterior over the goal candidates given (``None`` otherwise)."""
-
-    probs: np.ndarray
-    h_x: np.ndarray
-    present: np.ndarray
-    origin: np.ndarray
-    goal_probs: np.ndarray | None = None
-    #: With a :class:`~rtctl.anchor.PhysicsAnchor` (not the identity): each history's anchor.
-    anchor: AnchorRows | None = None
-
-    def __len__(self) -> int:
-        return self.probs.shape[0]
-
-
-class Prediction:
-    """The prediction for one history (see the module docstring for the fields).
-
-    ``modes`` holds the decoded latent classes ``mode_index`` (all K by default; only the
-    most likely with ``Predictor.decode(enc, modes="ml")``), ``mode_probs`` is always the full
-    ``(K,)`` prior p(z|x).
-    """
-
-    def __init__(self, predictor: Predictor, enc: Encoding, index: int, arrays: dict) -> None:
-        self._predictor = predictor
-        self._enc = enc
-        self._i = index
-        H = predictor.horizon
-        self.mode_probs: np.ndarray = enc.probs[index]
-        #: ``(S,)`` latent class of each decoded mode.
-        self.mode_index: np.ndarray = arrays["mode_index"][index]
-        #: ``(S, decode_steps, 3)`` [m] mean-feedback positions of the decoded modes, all steps.
-        self.extended_means: np.ndarray = arrays["positions"][index]
-        #: ``(S, decode_steps, 3, 3)`` [m^2] their position covariances, all steps.
-        self.extended_covs: np.ndarray = arrays["position_cov"][index]
-        self.modes: np.ndarray = self.extended_means[:, :H]
-        self.position_means: np.ndarray = self.modes
-        self.position_covs: np.ndarray = self.extended_covs[:, :H]
-        self.best_mode: int = int(np.argmax(self.mode_probs))
-        where = np.flatnonzero(self.mode_index == self.best_mode)
-        self.most_likely: np.ndarray = self.modes[int(where[0]) if where.size else 0]
-
-    @property
-    def origin(self) -> np.ndarray:
-        """The present position ``(3,)`` [m] the prediction starts from."""
-        return self._enc.origin[self._i]
-
-    def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        """``n`` trajectories ``(n, H, 3)`` [m] drawn from the model: z ~ p(z|x) and Gaussian
-        velocity noise fed back through the decoder. Seeded by ``rng`` alone."""
-        one = _row(self._enc, self._i)
-        return self._predictor.sample(one, n, rng)[0]
-
-
-class DecodeJob:
-    """A mean-feedback decode in parts (:meth:`Predictor.decode_job`): call :meth:`advance`
-    until it returns the :class:`BatchPrediction`; :attr:`parts` calls in all."""
-
-    def __init__(self, predictor: Predictor, enc: Encoding, idx: np.ndarray, parts: int) -> None:
-        p = predictor
-        chunks = p.decode_chunks
-        if parts < 2:
-            raise PredictorInputError(f"decode_job: parts={parts}; expected >= 2")
-        self.parts = decode_job_parts(chunks, parts)
-        self._p, self._enc, self._idx = p, enc, idx
-        self._chunks = chunks
-        # chunks run per advance: spread as evenly as the count allows, later calls lighter
-        # (the last one also runs the heads)
-        base, extra = divmod(chunks, self.parts)
-        self._plan = [base + (1 if i < extra else 0) for i in range(self.parts)]
-        self._done = 0
-        self._hs: list[np.ndarray] = []
-
-    @property
-    def done(self) -> bool:
-        return self._done >= self.parts
-
-    def advance(self) -> BatchPrediction | None:
-        """Run the next part; the prediction when it was the last, else ``None``."""
-        if self.done:
-            raise PredictorInputError("decode_job: already finished")
-        p = self._p
-        start, chunk, heads = p._parts
-        if self._done == 0:
-            e = self._enc
-            z = p._eye[self._idx]
-            self._h, self._c = start.run(None, {"h_x": e.h_x, "present": e.present, "start_z": z})
-            self._hs.append(self._h[:, None])
-        for _ in range(self._plan[self._done]):
-            self._h, hs = chunk.run(None, {"chunk_h": self._h, "chunk_c": self._c})
-            self._hs.append(hs)
-        self._done += 1
-        if not self.done:
-            return None
-        B, S = self._idx.shape
-        T = p.decode_steps
-        H = np.concatenate(self._hs, 1)[:, :T].reshape(B, S, T, -1)
-        out = heads.run(None, {"heads_hs": np.ascontiguousarray(H), "origin": self._enc.origin})
-        arrays = dict(zip(DECODER_OUTPUTS, out, strict=True))
-        arrays["mode_index"] = np.ascontiguousarray(self._idx)
-        return BatchPrediction(p, self._enc, _anchored(p, self._enc, arrays))
-
-
-def _row(e: Encoding, i: int) -> Encoding:
-    """Row ``i`` of ``e`` as an encoding of one history."""
-    gp, a, r = e.goal_probs, e.anchor, slice(i, i + 1)
-    return Encoding(
-        e.probs[r], e.h_x[r], e.present[r], e.origin[r],
-        goal_probs=None if gp is None else gp[r],
-        anchor=None if a is None else a.row(i),
-    )  # fmt: skip
-
-
-def _anchored(p: Predictor, enc: Encoding, arrays: dict) -> dict:
-    """``arrays`` with the decoded ``positions`` anchored (:mod:`rtctl.anchor`) where
-    ``enc`` carries gains."""
-    if enc.anchor is not None:
-        arrays["positions"] = enc.anchor.apply(arrays["positions"], p.dt)
-    return arrays
-
-
-class BatchPrediction:
-    """Predictions for ``B`` histories; ``bp[i]`` is the :class:`Prediction` of history ``i``.
-    ``most_likely (B, H, 3)``, ``modes (B, S, H, 3)``, ``position_covs (B, S, H, 3, 3)``,
-    ``mode_probs (B, K)``, ``mode_index (B, S)`` as arrays."""
-
-    def __init__(self, predictor: Predictor, enc: Encoding, arrays: dict) -> None:
-        self._predictor, self._enc, self._arrays = predictor, enc, arrays
-        H = predictor.horizon
-        self.mode_probs = enc.probs
-        self.mode_index = arrays["mode_index"]
-        self.modes = arrays["positions"][:, :, :H]
-        self.position_covs = arrays["position_cov"][:, :, :H]
-        p = np.take_along_axis(enc.probs, self.mode_index, 1)
-        best = np.argmax(p, -1)
-        self.most_likely = self.modes[np.arange(len(best)), best]
-
-    def __len__(self) -> int:
-        return len(self._enc)
-
-    def __getitem__(self, i: int) -> Prediction:
-        return Prediction(self._predictor, self._enc, i, self._arrays)
+from rtctl.prediction import BatchPrediction, Encoding, Prediction, anchored
 
 
 class Predictor:
@@ -252,6 +115,8 @@ class Predictor:
         self.user_input: bool = facts["user_input"]
         #: The graph reads the goal candidates (pass ``goals`` to :meth:`encode`).
         self.goal_input: bool = facts["goal_input"]
+        #: The graph has the per-cell parts (:meth:`encode_job`, :meth:`step_job`).
+        self.cells: bool = facts["cells"]
         #: Channels of a history frame the graph reads: the state, and the input frame where
         #: :attr:`user_input` (9 or 13).
         self.frame_channels: int = STATE_DIM + INPUT_DIM * self.user_input
@@ -280,35 +145,39 @@ class Predictor:
         opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
         opts.add_session_config_entry("session.inter_op.allow_spinning", "0")
         prov = ["CPUExecutionProvider"]
-        self._enc = ort.InferenceSession(
-            ex.extract_model(
-                list(ENCODER_INPUTS + GOAL_INPUTS * self.goal_input),
-                list(ENCODER_OUTPUTS + GOAL_OUTPUTS * self.goal_input),
-            ).SerializeToString(),
-            opts,
-            providers=prov,
-        )
-        self._dec = ort.InferenceSession(
-            ex.extract_model(list(DECODER_INPUTS), list(DECODER_OUTPUTS)).SerializeToString(),
-            opts,
-            providers=prov,
-        )
-        self._smp = ort.InferenceSession(
-            ex.extract_model(list(SAMPLER_INPUTS), list(SAMPLER_OUTPUTS)).SerializeToString(),
-            opts,
-            providers=prov,
-        )
-        start, chunk, heads = (
-            ort.InferenceSession(
-                ex.extract_model(list(i), list(o)).SerializeToString(), opts, providers=prov
-            )
+
+        def session(inputs: tuple[str, ...], outputs: tuple[str, ...]) -> Any:
+            model = ex.extract_model(list(inputs), list(outputs)).SerializeToString()
+            return ort.InferenceSession(model, opts, providers=prov)
+
+        g = self.goal_input
+        self._enc = session(ENCODER_INPUTS + GOAL_INPUTS * g, ENCODER_OUTPUTS + GOAL_OUTPUTS * g)
+        self._dec = session(DECODER_INPUTS, DECODER_OUTPUTS)
+        self._smp = session(SAMPLER_INPUTS, SAMPLER_OUTPUTS)
+        self._parts = tuple(
+            session(i, o)
             for i, o in (
                 (START_INPUTS, START_OUTPUTS),
                 (CHUNK_INPUTS, CHUNK_OUTPUTS),
                 (HEADS_INPUTS, HEADS_OUTPUTS),
             )
         )
-        self._parts = (start, chunk, heads)
+        chunk = self._parts[1]
+        #: (frames, cell, head, step) sessions of a graph with the per-cell parts; the head
+        #: reads the present position only where it places goal candidates
+        self._cells: tuple[Any, ...] = ()
+        self._bound: tuple[BoundCell, BoundCell] | None = None
+        if self.cells:
+            head_in = HEAD_INPUTS[: 1 + g] + HEAD_GOAL_INPUTS * g
+            self._cells = tuple(
+                session(i, o)
+                for i, o in (
+                    (FRAMES_INPUTS, FRAMES_OUTPUTS),
+                    (CELL_INPUTS, CELL_OUTPUTS),
+                    (head_in, HEAD_OUTPUTS + HEAD_GOAL_OUTPUTS * g),
+                    (STEP_INPUTS, STEP_OUTPUTS),
+                )
+            )
         rows = {i.name: np.zeros((1, i.shape[1]), np.float32) for i in chunk.get_inputs()}
         steps = chunk.run(None, rows)[1].shape[1]
         if steps != self.decode_chunk:
@@ -325,6 +194,13 @@ class Predictor:
         job = self.decode_job(self.encode(warm), "ml")
         while job.advance() is None:
             pass
+        if self.cells:
+            ejob = self.encode_job(self.states(warm)[None])
+            while (enc := ejob.advance()) is None:
+                pass
+            sjob = self.step_job(enc, "ml")
+            while sjob.advance() is None:
+                pass
 
     # -- inputs -------------------------------------------------------------------------------
     def states(self, history: np.ndarray, inputs: np.ndarray | None = None) -> np.ndarray:
@@ -368,6 +244,13 @@ class Predictor:
 
         ``goals (B, M, 3)`` [m]: the goal candidates of each row (NaN rows: none), read by a
         graph with :attr:`goal_input`; ``None``: none known."""
+        out = self._enc.run(None, self.encoder_feed(states, goals))
+        gp = out[4] if self.goal_input else None
+        return Encoding(out[0], out[1], out[2], out[3], gp, self.anchor_rows(states))
+
+    def encoder_feed(self, states: np.ndarray, goals: np.ndarray | None) -> dict:
+        """The encoder's inputs (``history``, ``mask`` and, for a graph with
+        :attr:`goal_input`, ``goals``, ``goal_mask``) of :meth:`encode_states`' arguments."""
         mask = np.isfinite(states[..., 0]).astype(np.float32)
         x = np.nan_to_num(states[..., : self.frame_channels]).astype(np.float32)
         if x.shape[-1] < self.frame_channels:
@@ -382,12 +265,33 @@ class Predictor:
             ok = np.asarray(np.isfinite(g).all(-1))
             feed["goals"] = np.where(ok[..., None], g, 0.0).astype(np.float32)
             feed["goal_mask"] = ok.astype(np.float32)
-        out = self._enc.run(None, feed)
-        gp = out[4] if self.goal_input else None
-        anchor = (
-            None if self._anchor is None else self._anchor.rows(states[..., : self.frame_channels])
-        )
-        return Encoding(out[0], out[1], out[2], out[3], gp, anchor)
+        return feed
+
+    def anchor_rows(self, states: np.ndarray) -> Any:
+        """The physics anchor of each model history ``(B, history, C)`` (None without one)."""
+        a, c = self._anchor, self.frame_channels
+        return None if a is None else a.rows(states[..., :c])
+
+    def bound_cells(self) -> tuple[BoundCell, BoundCell]:
+        """The encoder cell and the decoder step bound for one row (:class:`rtctl.jobs.BoundCell`,
+        made on first use), which the cell jobs take when they run one row."""
+        if self._bound is None:
+            _, cell, _, step = self._cells
+            self._bound = (
+                BoundCell(cell, {"cell_h": "cell_h_next", "cell_c": "cell_c_next"}, ("cell_x",)),
+                BoundCell(step, {"step_h": "step_h_next"}, ("step_c",)),
+            )
+        return self._bound
+
+    def encode_job(self, states: np.ndarray, goals: np.ndarray | None = None) -> EncodeJob:
+        """:meth:`encode_states` in bounded calls (:class:`rtctl.jobs.EncodeJob`; a graph with
+        the per-cell parts, :attr:`cells`)."""
+        return EncodeJob(self, states, goals)
+
+    def step_job(self, enc: Encoding, modes: str | np.ndarray = "ml") -> StepJob:
+        """:meth:`decode` one GRU step per call (:class:`rtctl.jobs.StepJob`; a graph with
+        the per-cell parts, :attr:`cells`)."""
+        return StepJob(self, enc, self._mode_indices(enc, modes))
 
     def encode(
         self,
@@ -416,7 +320,7 @@ class Predictor:
         )
         arrays = dict(zip(DECODER_OUTPUTS, out, strict=True))
         arrays["mode_index"] = np.ascontiguousarray(idx)
-        return BatchPrediction(self, enc, _anchored(self, enc, arrays))
+        return BatchPrediction(self, enc, anchored(self, enc, arrays))
 
     def decode_job(
         self, enc: Encoding, modes: str | np.ndarray = "ml", parts: int = 3

@@ -7,12 +7,12 @@ here, before numpy is first imported, so a pinned value tests the code, not the 
 
 Under pytest-xdist (``-n 2``, pyproject's addopts) a test marked ``serial`` (what the wall
 clock judges: real-time processes, pacing, wall-clock assertions, Chromium, a Ray cluster and
-its timeouts) runs alone: no other test runs on any worker while it does (:class:`_Gate`, a lock the workers share). The serial tests
-form one xdist group, dealt out last, after the work units with a slow test, so the workers
-seldom wait for each other; the tests that share a module-scoped fixture form another group
-(the fixture is made once, not on each worker). A process pool with no clock in its assertions
-is not serial: beside another test it is slower, not different. Without xdist (``-n 0``)
-nothing changes.
+its timeouts) runs alone: no other test runs on any worker while it does (:class:`_Gate`, a
+lock the workers share). The serial tests form one xdist group, dealt out last, after the
+work units with a slow test, so the workers seldom wait for each other; the tests that share a
+module-scoped fixture form another group (the fixture is made once, not on each worker). A
+process pool with no clock in its assertions is not serial: beside another test it is slower,
+not different. Without xdist (``-n 0``) nothing changes.
 """
 
 from __future__ import annotations

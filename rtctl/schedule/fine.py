@@ -6,7 +6,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rtctl.fine import fine_units, run_unit, unit_count
+from rtctl.fine import cell_units, fine_units, run_unit, unit_count
 from rtctl.graph import decode_job_parts
 from rtctl.schedule.base import Effect, Schedule
 
@@ -21,8 +21,10 @@ if TYPE_CHECKING:
 
 class FineSchedule(Schedule):
     """:func:`rtctl.fine.fine_units`, one per step from the step after the sample; the last
-    one takes effect, :attr:`units_per_prediction` steps after the sample. The encoder is two
-    units for a graph without goal inputs (its model states, then its graph call)."""
+    one takes effect, :attr:`units_per_prediction` steps after the sample. The units are cells
+    (:attr:`cells`) for a graph with the per-cell parts where they fit between two predictions;
+    else the encoder is one unit, two for a graph without goal inputs (its model states, then
+    its graph call), and the decoder one GRU chunk per unit."""
 
     kind = "fine"
 
@@ -34,7 +36,16 @@ class FineSchedule(Schedule):
         #: the encoder in two units (its model states, its graph call) for a graph without
         #: goal inputs, where Predictor.encode is exactly those two
         self.split_encoder = not predictor.goal_input
-        self.units_per_prediction = unit_count(cfg, self.decode_parts, self.split_encoder)
+        spacing = cfg.predict_every * cfg.steps_per_tick
+        cells = cell_units(predictor)
+        #: the units are cells: each heaviest call one recurrent cell (rtctl.jobs), where the
+        #: graph has them and a prediction's units fit between two predictions
+        self.cells = bool(cells) and unit_count(cfg, 0, False, cells) < spacing
+        self.units_per_prediction = unit_count(
+            cfg, self.decode_parts, self.split_encoder, cells * self.cells
+        )
+        if self.cells:  # the decoder's start, one GRU step each, its heads
+            self.decode_parts = predictor.decode_steps + 1
         self.pipeline_steps = self.units_per_prediction
         self._units: Generator[str, None, PredictionResult] | None = None
 
@@ -42,7 +53,7 @@ class FineSchedule(Schedule):
         """The units of one prediction from this history (:func:`rtctl.fine.fine_units`)."""
         return fine_units(
             self.predictor, positions, inputs, goals, self.cfg, self.decode_parts,
-            self.split_encoder,
+            self.split_encoder, cells=self.cells,
         )  # fmt: skip
 
     def start(self, history: HistoryBuffer, goals: np.ndarray) -> str:

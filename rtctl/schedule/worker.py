@@ -46,7 +46,9 @@ class WorkerSchedule(FineSchedule):
         )
         from rtctl.offload import PredictionWorker
 
-        self.worker = PredictionWorker(predictor.path, cfg, self.decode_parts, self.split_encoder)
+        self.worker = PredictionWorker(
+            predictor.path, cfg, self.decode_parts, self.split_encoder, self.cells
+        )
         self.ticket = 0
         self._phase = ""  # "request", "submit", then "await" until the due step
         self._history: HistoryBuffer | None = None

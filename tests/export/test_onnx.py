@@ -109,6 +109,18 @@ def test_graph_passes_the_checker_and_matches_the_reference_evaluator(exported):
         "chunk_c": rng.standard_normal((6, 4 * Hd)).astype(np.float32),
         "heads_hs": rng.uniform(-1, 1, (2, 3, 16, Hd)).astype(np.float32),
     }
+    E = model.cfg.enc_hidden  # the cell parts' inputs likewise
+    D = next(i for i in proto.graph.input if i.name == "cell_x").type.tensor_type.shape.dim[1]
+    feeds |= {
+        "cells_history": feeds["history"],
+        "cells_mask": feeds["mask"],
+        "cell_x": rng.standard_normal((2, D.dim_value)).astype(np.float32),
+        "cell_h": rng.uniform(-1, 1, (2, E)).astype(np.float32),
+        "cell_c": rng.standard_normal((2, E)).astype(np.float32),
+        "cells_h": rng.uniform(-1, 1, (2, E)).astype(np.float32),
+        "step_h": feeds["chunk_h"],
+        "step_c": feeds["chunk_c"],
+    }
     import onnxruntime as ort
 
     names = [o.name for o in proto.graph.output]
@@ -125,6 +137,7 @@ def test_metadata_names_units_shapes_and_origin(exported):
     assert meta["rtctl.dt_s"] == "0.1" and meta["rtctl.history"] == "8"
     assert meta["rtctl.train_horizon"] == "12" and meta["rtctl.decode_steps"] == "16"
     assert meta["rtctl.decode_chunk"] == "10" and meta["rtctl.graph_version"] == "2"
+    assert meta["rtctl.cells"] == "1"
     assert meta["rtctl.K"] == "25" and "m/s" in meta["rtctl.units"]
     assert len(meta["rtctl.checkpoint_sha256"]) == 64
     assert '"epoch": 1' in meta["rtctl.training_record"]

@@ -238,3 +238,24 @@ def test_the_controller_follows_the_anchored_path_of_its_model_file(zero_anchor,
     steps = np.arange(1, len(pred) + 1)[:, None] * 0.1
     assert np.allclose(pred, last[1] + v * steps, atol=1e-6)
     assert not np.allclose(preds["own"][0][: len(pred)], pred, atol=1e-4)
+
+
+def test_rtctl_anchor_like_copies_another_graphs_anchor_and_refuses_one_without(
+    zero_anchor, tmp_path, capsys
+):
+    """``--like FILE``: the anchor of FILE (gains, rest speed, what they were fitted on) on
+    another graph; a FILE with none, or ``--like`` beside ``--gains``, is one line."""
+    pytest.importorskip("torch")
+    from rtctl.cli import main
+
+    path, zero = zero_anchor
+    out = tmp_path / "like.onnx"
+    assert main(["anchor", SHIPPED, "--like", str(path), "-o", str(out)]) == 0
+    assert Predictor(out).anchor == zero and f"the anchor of {path}" in capsys.readouterr().out
+    bare = str(shipped_path("rt-traj100k"))  # a graph without an anchor
+    assert main(["anchor", SHIPPED, "--like", bare, "-o", str(tmp_path / "x.onnx")]) == 2
+    err = capsys.readouterr().err
+    assert "carries no anchor" in err and bare in err and len(err.strip().splitlines()) == 1
+    argv = ["anchor", SHIPPED, "--like", str(path), "--gains", "1,1,1,1", "-o", str(out)]
+    assert main(argv) == 2 and "--like" in capsys.readouterr().err
+    assert not (tmp_path / "x.onnx").exists()

@@ -134,7 +134,7 @@ def test_a_stalled_child_is_backstopped_one_unit_per_step(model):
     with Controller(_cfg(model, "worker", worker_wait_s=10.0)) as ctl:
         rt = ctl.belief.inner
         assert rt.pipeline_steps == min(3 * rt.units_per_prediction, 199)
-        on_time = _drive(ctl, 1500)
+        on_time = _drive(ctl, 1600)
         assert ctl.belief.worker.late == 0
     with Controller(_cfg(model, "worker")) as ctl:
         pid, kinds = ctl.belief.worker._proc.pid, []
@@ -142,19 +142,20 @@ def test_a_stalled_child_is_backstopped_one_unit_per_step(model):
         late = [-ctl.belief.worker.late]  # the warm-up's steps count too
         try:
             hooks = {
-                900: lambda: (
+                1000: lambda: (
                     late.append(late[0] + ctl.belief.worker.late),
                     os.kill(pid, signal.SIGCONT),
                 )
             }
-            out = _drive(ctl, 1500, kinds=kinds, hooks=hooks, paced_from=900)
+            out = _drive(ctl, 1600, kinds=kinds, hooks=hooks, paced_from=1000)
         finally:
             os.kill(pid, signal.SIGCONT)
         assert ctl.belief.worker.alive
     assert out == on_time
-    assert late[1] >= 4 and kinds[:900].count("backstop") == late[1] * rt.units_per_prediction
+    # predictions 200 steps apart, due 165 after their sample: four backstopped by step 1000
+    assert late[1] >= 4 and kinds[:1000].count("backstop") == late[1] * rt.units_per_prediction
     assert "fallback" not in kinds  # never more than one unit on a step
-    assert "reply" in kinds[900:]  # the child's own replies again
+    assert "reply" in kinds[1000:]  # the child's own replies again
 
 
 def test_take_gives_up_after_its_wait(rt_onnx):
@@ -415,7 +416,7 @@ def test_crc_valid_replies_that_cannot_be_right_are_refused_and_backstopped(rt_o
     from rtctl.controller import Status
     from rtctl.offload_wire import pack_reply
 
-    STEPS = 900  # three predictions answered
+    STEPS = 1000  # three predictions answered (200 steps apart at 1 kHz)
     with Controller(_cfg(rt_onnx, "worker", belief="own")) as ctl:  # RT's map the output's
         rt, w = ctl.belief, ctl.belief.worker
         genuine = pack_reply(_result(rt_onnx, predictor=rt.predictor), len(PAPER_CUBES), 0.12)
@@ -437,8 +438,11 @@ def test_crc_valid_replies_that_cannot_be_right_are_refused_and_backstopped(rt_o
             out = _drive(ctl, STEPS, hooks=hooks, outputs=outputs)
         finally:
             os.kill(w._proc.pid, signal.SIGCONT)
-        assert len(sent) >= 3 and w.alive and w.late == late0
-        assert w.stats()["refused"] == Counter(FORGED[k] for k in sent.values())
+        # the replies read: all forged but one the run ended waiting for
+        sch = rt.schedule
+        read = {t: k for t, k in sent.items() if not (sch.busy and t == sch.ticket)}
+        assert len(read) >= 3 and w.alive and w.late == late0
+        assert w.stats()["refused"] == Counter(FORGED[k] for k in read.values())
         ctl.reset(np.array(Q_READY, float))
         w.kill()  # the same run again, every prediction the backstop's for a lost child
         lost = _drive(ctl, STEPS)

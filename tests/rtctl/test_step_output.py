@@ -75,11 +75,16 @@ def test_info_gives_the_workers_state(rt_onnx):
     assert Controller(ControllerConfig(mode="teleop")).info()["schedule"] is None
 
 
-def test_the_schedule_table_in_the_controllers_docstring_holds_for_the_shipped_models():
+def test_the_schedule_table_in_the_controllers_docstring_holds_for_the_shipped_models(tmp_path):
     import rtctl.controller
+    from tests.rtctl.test_jobs import without_cells
 
     doc = rtctl.controller.__doc__
-    assert "in effect 5 steps after the sample" in doc and "in effect 18 steps" in doc
-    want = {("rt-operators", 250): 5, ("rt-operators", 1000): 18, ("rt-traj100k", 1000): 19}
+    assert "in effect 5 steps after the sample" in doc and "in effect 55 steps" in doc
+    assert "in effect 18 steps" in doc and "19 without goal inputs" in doc
+    want = {("rt-operators", 250): 5, ("rt-operators", 1000): 55, ("rt-traj100k", 1000): 55}
     for (model, rate), steps in want.items():
         assert Controller(_cfg(model, rate)).info()["schedule"]["pipeline_steps"] == steps
+    for model, steps in (("rt-operators", 18), ("rt-traj100k", 19)):  # no per-cell parts
+        info = Controller(_cfg(without_cells(model, tmp_path), 1000)).info()["schedule"]
+        assert info["pipeline_steps"] == steps

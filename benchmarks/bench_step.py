@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from dataclasses import replace
 
 import numpy as np
@@ -123,8 +124,11 @@ def kinds(cfg, steps_since_reset: np.ndarray) -> np.ndarray:
     return out
 
 
-def run(ctl, steps: int, seed: int, paced: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """``compute_us`` of every step and its kind (module docstring)."""
+def run(
+    ctl, steps: int, seed: int, paced: bool = False, after=None
+) -> tuple[np.ndarray, np.ndarray]:
+    """``compute_us`` of every step and its kind (module docstring); ``after(i)``, where given,
+    is called after step ``i`` (outside its ``compute_us``)."""
     import time
 
     from rtctl.limits import Q_READY
@@ -163,6 +167,8 @@ def run(ctl, steps: int, seed: int, paced: bool = False) -> tuple[np.ndarray, np
         else:
             w = ctl.belief.work
             kind[i] = w if w else ("sample" if out.step % spt == 0 else "plain")
+        if after is not None:
+            after(i)
         bar.update()
     bar.close()
     return us, kind
@@ -366,6 +372,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv  # recorded in the JSON's command
     ap = _parser()
     args = ap.parse_args(argv)
     if args.compare:

@@ -62,6 +62,7 @@ CLAIMS: list[tuple[str, str]] = [
     ("bench_step*", "Controller.step() latency per step kind ({stem})"),
     ("cold_start*", "model calls hot, after control steps and after a sleep"),
     ("latency_floor*", "what this machine allows: fixed-work, onnxruntime and numpy floors"),
+    ("ort_in_loop*", "one onnxruntime or numpy call inside the paced 1 kHz loop vs back to back"),
     ("libfranka_*", "packets outside the FCI limits in the libfranka example ({stem})"),
     ("closed_loop_check*", "closed-loop check of model variants in the HIL"),
     ("hil_soak.json", "real-time soak: every variant and rate, misses and worst lateness"),

@@ -29,6 +29,7 @@ def test_example_runs(name, rt_onnx):
     assert "grasp point" in r.stdout
 
 
+@pytest.mark.slow  # 3-6 s each: a simulated 1 kHz run of the example
 @pytest.mark.parametrize(
     "extra", [[], ["--split", "worker"], ["--rate", "250"], ["--rate", "250", "--hold"]]
 )

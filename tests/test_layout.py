@@ -357,6 +357,7 @@ def repeated_code(k: int = REPEAT_STATEMENTS) -> list[tuple[str, ...]]:
     return sorted({tuple(sorted(v)) for v in seen.values() if len(v) > 1})
 
 
+@pytest.mark.slow  # ~5 s: every function of the tree compared
 def test_no_function_repeats_another():
     """Six statements in a row alike in two functions (names and values aside) are one helper
     with two callers waiting to be written."""

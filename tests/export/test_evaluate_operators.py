@@ -116,6 +116,7 @@ def test_evaluate_cli_split_and_mmc_unchanged(files, capsys):
         evaluation_set(files["mmc"], "heldout")
 
 
+@pytest.mark.slow  # ~4 s: an evaluation of three sets
 def test_several_data_are_evaluated_together_not_the_last_one_alone(files, tmp_path, capsys):
     """A second --data used to replace the first, silently: now every set is evaluated,
     each split by its own fixed split, joined; sets of other rates are refused."""

@@ -153,6 +153,7 @@ def _goal_model(seed: int = 0) -> RobotTrajectron:
     return _model(RTConfig(K=2, absolute_position=True, user_input=True, goal_input=True), seed)
 
 
+@pytest.mark.slow  # ~4 s: an export
 def test_the_exported_graph_reads_the_goal_candidates_as_pytorch_does(ops, tmp_path):
     _, ts = ops
     model = _goal_model()

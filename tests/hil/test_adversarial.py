@@ -377,6 +377,7 @@ def lockstep_round(attack: bool):
     return trials, rig.robot.report(), rig.driver.counters, sent["n"]
 
 
+@pytest.mark.slow  # ~6 s: two lockstep rounds
 def test_a_lockstep_round_under_attack_runs_exactly_as_without_it():
     clean, rob0, drv0, _ = lockstep_round(attack=False)
     trials, rob, drv, n = lockstep_round(attack=True)
@@ -452,6 +453,7 @@ def test_a_2ms_delay_never_trips_the_watchdog_at_a_trial_start(max_trial_s):
     only_injected(r)
 
 
+@pytest.mark.slow  # ~4 s: a lockstep round
 def test_a_long_silence_and_an_estop_end_in_a_latched_safe_stop():
     r = faulted("silence=1s@0.5s", max_trial_s=2.0)
     first = r["trials"][0]

@@ -265,7 +265,7 @@ def test_worker_config_is_checked(rt_onnx):
             _cfg(rt_onnx, "worker", worker_cpus=bad)
 
 
-@pytest.mark.parametrize("split", ["worker", "fine"])
+@pytest.mark.parametrize("split", [pytest.param("worker", marks=pytest.mark.slow), "fine"])
 def test_new_goals_drop_the_prediction_in_flight(rt_onnx, split):
     """``set_goals`` while a prediction is in flight: its result (over the old goals) is never
     applied; the belief goes on over the new goals."""
@@ -478,6 +478,7 @@ def test_check_reply_takes_genuine_replies_and_names_each_forgery(model, method)
     assert check_reply(genuine[:20], spec, 4)[0] == "layout"
 
 
+@pytest.mark.slow  # ~3.5 s each: a worker started
 @pytest.mark.parametrize("delay", [3, 4])
 def test_a_step_that_runs_several_backstop_units_says_so(rt_onnx, monkeypatch, delay):
     """With a delay shorter than a prediction's units and the child stopped, the due step runs

@@ -67,6 +67,7 @@ def test_info_gives_the_resolved_schedule(rt_onnx, rate, split):
     assert info["model"].endswith(".onnx") and info["belief"] == "FilterBelief"
 
 
+@pytest.mark.slow  # ~4 s: a worker started
 def test_info_gives_the_workers_state(rt_onnx):
     with Controller(_cfg(rt_onnx, 1000, split="worker")) as ctl:
         info = ctl.info()

@@ -7,7 +7,8 @@ result, ``parts`` calls in all.
 * :class:`EncodeJob` and :class:`StepJob`, for a graph with the per-cell parts
   (:attr:`rtctl.Predictor.cells`): the encoder as its frames, one LSTM cell per history frame
   (a padded frame's call does nothing, so the count is fixed) and its head; the decoder's
-  start, one GRU step per call, the output heads. The heaviest call is one recurrent cell.
+  start, one GRU step per call, the output heads. No call runs more than one recurrent step
+  (the frames, the encoder's head and the decoder's heads are one call each).
 
 Each equals the one-call :meth:`rtctl.Predictor.encode_states` / :meth:`~rtctl.Predictor.decode`
 to float rounding (tests/rtctl/test_jobs.py); the same job on the same inputs gives the same

@@ -18,7 +18,10 @@ them for the table-plane goal inference (:mod:`rtctl.goals`), and the first ``H`
 The work splits in two halves that a fixed-rate controller may run on different ticks:
 :meth:`Predictor.encode` (history -> :class:`Encoding`, ~0.2 ms) and :meth:`Predictor.decode`
 (encoding -> :class:`BatchPrediction`, all modes or only the most likely; latency figures in
-results/latency/predictor_latency.json).
+results/latency/predictor_latency.json). Finer still, in bounded calls (:mod:`rtctl.jobs`):
+:meth:`Predictor.decode_job` (the decode in chunk parts) and, for a graph with the per-cell
+parts, :meth:`Predictor.encode_job` (one LSTM cell per call) and :meth:`Predictor.step_job`
+(one GRU step per call).
 
 Runtime settings (docs/sources.md#onnxruntime): CPU provider, one intra-op and one inter-op
 thread, no spin-waiting, sequential execution, every graph optimisation; one warm-up run at

@@ -31,6 +31,22 @@ from rtctl.prediction import BatchPrediction, Encoding, anchored
 Predictor = Any
 
 
+def _start(p: Predictor, enc: Encoding, idx: np.ndarray) -> list:
+    """The decoder's start for the modes ``idx (B, S)`` of ``enc``: ``[h (B·S, Hd), c (B·S,
+    4Hd)]``, the state after step 0 and the constant of every later step."""
+    feed = {"h_x": enc.h_x, "present": enc.present, "start_z": p._eye[idx]}
+    return p._parts[0].run(None, feed)
+
+
+def _heads(p: Predictor, enc: Encoding, idx: np.ndarray, H: np.ndarray) -> BatchPrediction:
+    """The decoder's heads on the hidden states ``H (B, S, T, Hd)`` of the modes ``idx``: the
+    prediction, anchored where ``enc`` carries an anchor."""
+    out = p._parts[2].run(None, {"heads_hs": np.ascontiguousarray(H), "origin": enc.origin})
+    arrays = dict(zip(DECODER_OUTPUTS, out, strict=True))
+    arrays["mode_index"] = np.ascontiguousarray(idx)
+    return BatchPrediction(p, enc, anchored(p, enc, arrays))
+
+
 class DecodeJob:
     """A mean-feedback decode in parts (:meth:`Predictor.decode_job`): call :meth:`advance`
     until it returns the :class:`BatchPrediction`; :attr:`parts` calls in all."""
@@ -59,11 +75,9 @@ class DecodeJob:
         if self.done:
             raise PredictorInputError("decode_job: already finished")
         p = self._p
-        start, chunk, heads = p._parts
+        chunk = p._parts[1]
         if self._done == 0:
-            e = self._enc
-            z = p._eye[self._idx]
-            self._h, self._c = start.run(None, {"h_x": e.h_x, "present": e.present, "start_z": z})
+            self._h, self._c = _start(p, self._enc, self._idx)
             self._hs.append(self._h[:, None])
         for _ in range(self._plan[self._done]):
             self._h, hs = chunk.run(None, {"chunk_h": self._h, "chunk_c": self._c})
@@ -74,10 +88,7 @@ class DecodeJob:
         B, S = self._idx.shape
         T = p.decode_steps
         H = np.concatenate(self._hs, 1)[:, :T].reshape(B, S, T, -1)
-        out = heads.run(None, {"heads_hs": np.ascontiguousarray(H), "origin": self._enc.origin})
-        arrays = dict(zip(DECODER_OUTPUTS, out, strict=True))
-        arrays["mode_index"] = np.ascontiguousarray(self._idx)
-        return BatchPrediction(p, self._enc, anchored(p, self._enc, arrays))
+        return _heads(p, self._enc, self._idx, H)
 
 
 class BoundCell:
@@ -225,11 +236,8 @@ class StepJob:
         if k >= self.parts:
             raise PredictorInputError("step_job: already finished")
         self._k += 1
-        start, _, heads = p._parts
         if k == 0:
-            e = self._enc
-            z = p._eye[self._idx]
-            self._h, self._c = start.run(None, {"h_x": e.h_x, "present": e.present, "start_z": z})
+            self._h, self._c = _start(p, self._enc, self._idx)
             self._hs.append(self._h)
             if self._bound is not None:
                 self._bound.set_state({"step_h": self._h})
@@ -248,7 +256,4 @@ class StepJob:
             self._bound.release()
         B, S = self._idx.shape
         H = np.stack(self._hs, 1).reshape(B, S, p.decode_steps, -1)
-        out = heads.run(None, {"heads_hs": H, "origin": self._enc.origin})
-        arrays = dict(zip(DECODER_OUTPUTS, out, strict=True))
-        arrays["mode_index"] = np.ascontiguousarray(self._idx)
-        return BatchPrediction(p, self._enc, anchored(p, self._enc, arrays))
+        return _heads(p, self._enc, self._idx, H)

@@ -30,22 +30,24 @@ class FineSchedule(Schedule):
 
     def __init__(self, predictor: Predictor, cfg: ControllerConfig) -> None:
         super().__init__(predictor, cfg)
-        #: decoder units of one prediction: one GRU chunk each, the first with the decoder's
-        #: start, the last with its output heads
-        self.decode_parts = decode_job_parts(predictor.decode_chunks, predictor.decode_steps)
         #: the encoder in two units (its model states, its graph call) for a graph without
         #: goal inputs, where Predictor.encode is exactly those two
         self.split_encoder = not predictor.goal_input
         spacing = cfg.predict_every * cfg.steps_per_tick
         cells = cell_units(predictor)
-        #: the units are cells: each heaviest call one recurrent cell (rtctl.jobs), where the
-        #: graph has them and a prediction's units fit between two predictions
+        #: the units are the graph's cell parts (rtctl.jobs: no call more than one recurrent
+        #: step), where it has them and a prediction's units fit between two predictions
         self.cells = bool(cells) and unit_count(cfg, 0, False, cells) < spacing
+        #: decoder units of one prediction: with cells its start, one GRU step each, its heads;
+        #: else one GRU chunk each, the first with the start, the last with the heads
+        self.decode_parts = (
+            predictor.decode_steps + 1
+            if self.cells
+            else decode_job_parts(predictor.decode_chunks, predictor.decode_steps)
+        )
         self.units_per_prediction = unit_count(
             cfg, self.decode_parts, self.split_encoder, cells * self.cells
         )
-        if self.cells:  # the decoder's start, one GRU step each, its heads
-            self.decode_parts = predictor.decode_steps + 1
         self.pipeline_steps = self.units_per_prediction
         self._units: Generator[str, None, PredictionResult] | None = None
 

@@ -42,6 +42,11 @@ descends faster than the user's own command does (its z-component is kept at or 
 user's, so a belief that has not yet followed a change of mind cannot take the hand onto the
 cube it left.
 
+``trigger_radius`` (ours; None: off) and ``trigger_height``, ``trigger_margin``,
+``trigger_rate``: the trigger guard (:mod:`rtctl.trigger_guard`): a floor under the grasp point
+at the task's grasp-trigger height plus a margin, let go only over the x-y nearest goal where
+the user's lateral command claims it, applied last to the blended velocity.
+
 MaxEnt (RT_ws ``staticExecute``): ``v = v_max * unit(v_max * unit(sum_g p_g unit(g - x)) + v_u)``.
 
 Every function returns finite vectors for any finite input: zero-length directions give zero
@@ -55,6 +60,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rtctl import trigger_guard
 from rtctl.errors import ConfigError
 
 _TINY = 1e-12
@@ -79,6 +85,10 @@ class AssistConfig:
     approach_radius: float = 0.04
     approach_clearance: float | None = None
     descent_height: float | None = None
+    trigger_radius: float | None = None
+    trigger_height: float = 0.10
+    trigger_margin: float = 0.02
+    trigger_rate: float = 5.0
 
     def __post_init__(self) -> None:
         for name, value, allowed in (
@@ -111,6 +121,21 @@ class AssistConfig:
             raise ConfigError(
                 f"AssistConfig.descent_height={self.descent_height!r}; expected a finite "
                 "height [m] (or None)"
+            )
+        if self.trigger_radius is not None and not (
+            math.isfinite(self.trigger_radius)
+            and self.trigger_radius > 0
+            and math.isfinite(self.trigger_height)
+            and math.isfinite(self.trigger_margin)
+            and self.trigger_margin >= 0
+            and math.isfinite(self.trigger_rate)
+            and self.trigger_rate > 0
+        ):
+            raise ConfigError(
+                f"AssistConfig.trigger_radius={self.trigger_radius!r}, trigger_height="
+                f"{self.trigger_height!r}, trigger_margin={self.trigger_margin!r}, "
+                f"trigger_rate={self.trigger_rate!r}; expected a radius > 0 [m] (or None), "
+                "a finite height [m], a margin >= 0 [m] and a rate > 0 [1/s]"
             )
 
 
@@ -308,13 +333,22 @@ def rt_blend(
         k * (uy + wtr * ty_) + wg * gy,
         k * (uz + wtr * tz_) + wg * gz,
     )
+    weights = AssistWeights(w_g, wg, w_tr, wtr, a_g, a_tr)
     if not (ox or oy or oz):  # the blend cancelled out exactly: keep the user's command
-        return v_u.copy(), AssistWeights(w_g, wg, w_tr, wtr, a_g, a_tr)
-    vz = v_max * oz
-    floor = cfg.descent_height
-    if floor is not None and pz <= floor and vz < min(uz, 0.0):
-        vz = min(uz, 0.0)  # the final descent is the user's (module doc)
-    return np.array((v_max * ox, v_max * oy, vz)), AssistWeights(w_g, wg, w_tr, wtr, a_g, a_tr)
+        v = (ux, uy, uz)
+    else:
+        v = (v_max * ox, v_max * oy, v_max * oz)
+        floor = cfg.descent_height
+        if floor is not None and pz <= floor and v[2] < min(uz, 0.0):
+            v = (v[0], v[1], min(uz, 0.0))  # the final descent is the user's (module doc)
+    if cfg.trigger_radius is not None:
+        gl = goals.tolist()
+        low = trigger_guard.min_vz(
+            px, py, pz, ux, uy, gl, cfg.trigger_radius, cfg.trigger_height,
+            cfg.trigger_margin, cfg.trigger_rate, v[0], v[1], v_max,
+        )  # fmt: skip
+        v = trigger_guard.apply(v, low, v_max)
+    return np.array(v), weights
 
 
 def maxent_blend(

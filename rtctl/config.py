@@ -50,10 +50,14 @@ class Workspace:
         return all(a <= v <= b for a, v, b in zip(self.lo, p, self.hi, strict=True))
 
 
-#: The shipped RT law's parameters: the confidence goal weight (for the calibrated filter) and
-#: the approach guard (:class:`rtctl.assist.AssistConfig`: ``approach_height`` 0.12 m,
-#: ``approach_clearance`` 0.08 m), chosen on the benchmark's tuning operators.
-SHIPPED_ASSIST = AssistConfig(w_g_rule="confidence", approach_height=0.12, approach_clearance=0.08)
+#: The shipped RT law's parameters: the confidence goal weight (for the calibrated filter), the
+#: approach guard (:class:`rtctl.assist.AssistConfig`: ``approach_height`` 0.12 m,
+#: ``approach_clearance`` 0.08 m) and the trigger guard (:mod:`rtctl.trigger_guard`:
+#: ``trigger_radius`` 0.07 m below ``trigger_height`` 0.10 m, the HIL's grasp trigger; an arm
+#: whose grasp is taken elsewhere sets its own), chosen on the benchmark's tuning operators.
+SHIPPED_ASSIST = AssistConfig(
+    w_g_rule="confidence", approach_height=0.12, approach_clearance=0.08, trigger_radius=0.07
+)
 
 
 @dataclass(frozen=True)

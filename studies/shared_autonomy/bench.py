@@ -28,7 +28,8 @@ A **method** is a law and a belief (:data:`METHODS`):
   ``AssistConfig.approach_height``, for every goal, not only where another cube lies on the
   way as in the shipped default, ``rtctl.config.SHIPPED_ASSIST``), ``rt-descent`` (the
   shipped law with the user's final descent, ``AssistConfig.descent_height`` at
-  :data:`DESCENT_HEIGHT`).
+  :data:`DESCENT_HEIGHT`), ``rt-notrigger`` (the shipped law without its trigger guard,
+  ``AssistConfig.trigger_radius=None``: the shipped default before the guard).
 
 A **cell** is ``"<scene>/<style>"``: a table (:mod:`hil.world.scenes`) and an
 operator style (:mod:`hil.person.styles`). In every cell operator ``i`` has the seed ``seed + i``
@@ -68,6 +69,7 @@ METHODS = (
     "rt-filter",
     "rt-approach",
     "rt-descent",
+    "rt-notrigger",
     "rt-uniform",
     "rt-oracle",
     "rt-cv",
@@ -79,7 +81,9 @@ METHODS = (
 #: per minute, 60 min); ``--styles`` adds them.
 DEFAULT_STYLES = ("six_button", "continuous", "noisy", "laggy", "switch")
 #: Methods run only on request (``--methods``): the budget leaves them out of a default run.
-ON_REQUEST = ("rt-grid", "rt-fusion", "rt-analytic", "rt-filter", "rt-approach", "rt-descent")
+ON_REQUEST = (
+    "rt-grid", "rt-fusion", "rt-analytic", "rt-filter", "rt-approach", "rt-descent", "rt-notrigger"
+)  # fmt: skip
 #: The methods of a default run: every method but :data:`ON_REQUEST`, in report order.
 DEFAULT_METHODS = tuple(m for m in METHODS if m not in ON_REQUEST)
 #: ``rt-descent``'s height [m] below which the descent is the user's: the approach guard's
@@ -126,6 +130,7 @@ def method_run_kwargs(method: str, model: str) -> dict[str, Any]:
         "rt-filter": {"belief": "filter", "assist": AssistConfig(w_g_rule="confidence")},
         "rt-approach": {"assist": replace(SHIPPED_ASSIST, approach_clearance=None)},
         "rt-descent": {"assist": replace(SHIPPED_ASSIST, descent_height=DESCENT_HEIGHT)},
+        "rt-notrigger": {"assist": replace(SHIPPED_ASSIST, trigger_radius=None)},
     }
     return {"mode": "rt", "model": model, "belief": belief, "controller": overrides.get(method, {})}
 

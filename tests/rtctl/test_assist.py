@@ -200,12 +200,17 @@ def test_rt_blend_pulls_toward_the_believed_goal_and_keeps_speed():
     n_pred=st.integers(0, 60),
     direction=st.sampled_from(["weighted", "argmax"]),
     rule=st.sampled_from(["max", "min"]),
+    trigger=st.sampled_from([None, 0.07]),
 )
-def test_blends_are_finite_and_never_faster_than_v_max(x, c, p, n_past, n_pred, direction, rule):
+def test_blends_are_finite_and_never_faster_than_v_max(
+    x, c, p, n_past, n_pred, direction, rule, trigger
+):
     x = np.array(x)
     v_u = user_velocity(np.array(c), 0.1)
     pred = x + np.outer(np.arange(1, 13), [0.0, 0.0, -0.01]) if n_pred else None
-    cfg = AssistConfig(goal_direction=direction, w_g_rule=rule, w_g_max=None)
+    cfg = AssistConfig(
+        goal_direction=direction, w_g_rule=rule, w_g_max=None, trigger_radius=trigger
+    )
     v, w = rt_blend(x, v_u, GOALS, np.array(p), pred, n_past, n_pred, 0.1, cfg)
     assert np.all(np.isfinite(v)) and np.linalg.norm(v) <= 0.1 + 1e-12
     assert np.isfinite([w.w_g, w.w_g_prime, w.w_tr, w.w_tr_prime]).all()
@@ -302,7 +307,9 @@ def test_the_shipped_law_guards_the_approach_and_the_papers_does_not():
     shipped = ControllerConfig(mode="teleop").assist
     assert shipped == SHIPPED_ASSIST and shipped.w_g_rule == "confidence"
     assert (shipped.approach_height, shipped.approach_clearance) == (0.12, 0.08)
-    assert ControllerConfig.paper(mode="teleop").assist.approach_height is None
+    assert (shipped.trigger_radius, shipped.trigger_height) == (0.07, 0.10)
+    paper = ControllerConfig.paper(mode="teleop").assist
+    assert paper.approach_height is None and paper.trigger_radius is None
 
 
 def test_below_the_descent_height_the_assistance_never_descends_faster_than_the_user():

@@ -1,0 +1,119 @@
+"""The trigger guard: assistance that never carries the hand into a grasp the user is not making.
+
+A pick task's grasp fires on its own where the hand comes low enough near an object (the HIL's
+trigger: the x-y nearest cube, once the grasp point is within 7 cm of it in x-y and below
+0.10 m). Goal attraction makes reaching faster, and it also makes a wrong grasp faster: a
+belief that has not yet followed a change of mind, or a descent pressed on the way past
+another cube, takes the hand into a trigger the user never meant. Teleoperation is no
+better there, and an assistant should be.
+
+The guard is a floor under the grasp point, ``floor = trigger_height + trigger_margin`` [m],
+that the assisted velocity respects everywhere except over a cube the user's own command
+claims. The z-velocity is kept at or above ``trigger_rate * (floor - z)`` [m/s]: above the
+floor a descent slows to approach it (never crossing), below it the hand is lifted back to it.
+It lets go (no bound) where the x-y nearest goal ``n`` is within ``trigger_radius +
+trigger_margin`` of the grasp point in x-y and the user's lateral command (x-y of ``v_u``)
+claims it:
+
+- the lateral command is small, under :data:`LATERAL` of ``v_max`` (the user descends, or
+  rests, over it: the user's velocity is ``v_max`` whenever a button is held, so a press with
+  a lateral button is at least 0.71 ``v_max`` lateral, and a joystick's tremor is no heading);
+  otherwise
+- the hand goes the way the user presses (on each lateral axis carrying at least
+  :data:`FOLLOWED` of the lateral command, faster than ``0.1 v_max`` that way: a press the
+  assistance overrides claims nothing), no other goal lies further along the command's
+  direction within ``trigger_radius`` of its line (the user may be heading past ``n`` to that
+  one), and either the hand is within ``trigger_margin`` of ``n``'s centre (fine taps over a
+  cube) or the command leads to ``n``: its centre is ahead (``s_n > 0``, ``s`` the distance
+  along the command's direction) and within ``trigger_radius`` of the command's line (held on,
+  the command would take the hand into its trigger).
+
+So the descent onto the cube being reached is as free as before, and a hand moving away
+from a cube, or across it toward another, stays above every trigger. The guard reads the
+goals and the user's command only, not the belief: it holds whatever the belief says.
+
+``AssistConfig.trigger_radius`` (None: off) and its siblings set it; the RT law applies it to
+its blended velocity (:func:`rtctl.assist.rt_blend`), and with a raised z-velocity the lateral
+part is scaled so that the speed stays at most ``v_max``.
+
+Plain Python floats throughout: it runs on every control step.
+"""
+
+from __future__ import annotations
+
+import math
+
+#: A lateral command under this share of ``v_max`` [m/s] is no heading (module doc).
+LATERAL = 0.5
+#: A lateral axis the user presses (at least this share of the lateral command) is followed
+#: where the hand moves that way at more than ``0.1 v_max``.
+FOLLOWED = 0.5
+
+
+def claims(
+    goals: list[list[float]], n: int, px: float, py: float, ux: float, uy: float, over: float,
+    width: float, vx: float, vy: float, v_max: float,
+) -> bool:  # fmt: skip
+    """Whether the user's lateral command ``(ux, uy)`` [m/s] claims goal ``n`` from the grasp
+    point's x-y ``(px, py)`` [m], the hand moving at ``(vx, vy)`` [m/s] (module doc): small
+    (under :data:`LATERAL` of ``v_max``); or followed by the hand, with no other goal further
+    along within ``width`` [m] of the command's line, and either within ``over`` [m] of its
+    centre or leading to it (ahead, within ``width`` of the line)."""
+    nx, ny = goals[n][0] - px, goals[n][1] - py
+    l2 = ux * ux + uy * uy
+    if l2 < (LATERAL * v_max) ** 2:
+        return True  # the user mostly descends, or rests: a tremor is no heading
+    lat = math.sqrt(l2)
+    for u, v in ((ux, vx), (uy, vy)):
+        if abs(u) >= FOLLOWED * lat and not v * math.copysign(1.0, u) > 0.1 * v_max:
+            return False  # the hand does not go the way the user presses: overridden
+    inv = 1.0 / lat
+    ex, ey = ux * inv, uy * inv
+    s_n = nx * ex + ny * ey
+    for j, g in enumerate(goals):
+        if j == n:
+            continue
+        dx, dy = g[0] - px, g[1] - py
+        s = dx * ex + dy * ey
+        if s > s_n and abs(dx * ey - dy * ex) < width:
+            return False  # another goal lies further along the way the user is going
+    if nx * nx + ny * ny <= over * over:
+        return True  # over its centre: a tap corrects toward it
+    return s_n > 0.0 and abs(nx * ey - ny * ex) < width  # the command leads into its trigger
+
+
+def min_vz(
+    px: float, py: float, pz: float, ux: float, uy: float, goals: list[list[float]],
+    radius: float, height: float, margin: float, rate: float, vx: float, vy: float,
+    v_max: float,
+) -> float | None:  # fmt: skip
+    """The least z-velocity [m/s] the guard allows at grasp point ``(px, py, pz)`` [m], with the
+    user's lateral command ``(ux, uy)`` [m/s], the hand's assisted lateral velocity ``(vx, vy)``
+    [m/s] and ``goals`` (G rows of x, y, z [m]); ``None`` where it lets go (module doc) or there
+    are no goals."""
+    if not goals:
+        return None
+    n, d2 = 0, math.inf
+    for i, g in enumerate(goals):
+        e = (g[0] - px) ** 2 + (g[1] - py) ** 2
+        if e < d2:
+            n, d2 = i, e
+    reach = radius + margin
+    if d2 <= reach * reach and claims(goals, n, px, py, ux, uy, margin, radius, vx, vy, v_max):
+        return None
+    return rate * (height + margin - pz)
+
+
+def apply(v: tuple[float, float, float], vz_min: float | None, v_max: float) -> tuple:
+    """``v`` (3 floats [m/s]) with its z-velocity raised to ``vz_min`` where below it (capped at
+    ``v_max``), the x-y part scaled so that the speed stays within ``v_max``."""
+    vx, vy, vz = v
+    if vz_min is None or vz >= vz_min:
+        return v
+    vz = min(vz_min, v_max)
+    lat2 = vx * vx + vy * vy
+    room = v_max * v_max - vz * vz
+    if lat2 > room:
+        k = math.sqrt(max(room, 0.0) / lat2)
+        vx, vy = vx * k, vy * k
+    return (vx, vy, vz)

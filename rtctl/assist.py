@@ -43,9 +43,10 @@ user's, so a belief that has not yet followed a change of mind cannot take the h
 cube it left.
 
 ``trigger_radius`` (ours; None: off) and ``trigger_height``, ``trigger_margin``,
-``trigger_rate``: the trigger guard (:mod:`rtctl.trigger_guard`): a floor under the grasp point
-at the task's grasp-trigger height plus a margin, let go only over the x-y nearest goal where
-the user's lateral command claims it, applied last to the blended velocity.
+``trigger_rate``, ``trigger_hold``: the trigger guard (:mod:`rtctl.trigger_guard`): a floor
+under the grasp point at the task's grasp-trigger height plus a margin, let go only over the
+x-y nearest goal where the user's lateral command claims it (a claim holding ``trigger_hold``
+[s]), which the controller applies to this law's velocity in RT mode.
 
 MaxEnt (RT_ws ``staticExecute``): ``v = v_max * unit(v_max * unit(sum_g p_g unit(g - x)) + v_u)``.
 
@@ -60,7 +61,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rtctl import trigger_guard
 from rtctl.errors import ConfigError
 
 _TINY = 1e-12
@@ -89,6 +89,7 @@ class AssistConfig:
     trigger_height: float = 0.10
     trigger_margin: float = 0.02
     trigger_rate: float = 5.0
+    trigger_hold: float = 0.15
 
     def __post_init__(self) -> None:
         for name, value, allowed in (
@@ -130,12 +131,15 @@ class AssistConfig:
             and self.trigger_margin >= 0
             and math.isfinite(self.trigger_rate)
             and self.trigger_rate > 0
+            and math.isfinite(self.trigger_hold)
+            and self.trigger_hold >= 0
         ):
             raise ConfigError(
                 f"AssistConfig.trigger_radius={self.trigger_radius!r}, trigger_height="
                 f"{self.trigger_height!r}, trigger_margin={self.trigger_margin!r}, "
-                f"trigger_rate={self.trigger_rate!r}; expected a radius > 0 [m] (or None), "
-                "a finite height [m], a margin >= 0 [m] and a rate > 0 [1/s]"
+                f"trigger_rate={self.trigger_rate!r}, trigger_hold={self.trigger_hold!r}; "
+                "expected a radius > 0 [m] (or None), a finite height [m], a margin >= 0 [m], "
+                "a rate > 0 [1/s] and a hold >= 0 [s]"
             )
 
 
@@ -341,13 +345,6 @@ def rt_blend(
         floor = cfg.descent_height
         if floor is not None and pz <= floor and v[2] < min(uz, 0.0):
             v = (v[0], v[1], min(uz, 0.0))  # the final descent is the user's (module doc)
-    if cfg.trigger_radius is not None:
-        gl = goals.tolist()
-        low = trigger_guard.min_vz(
-            px, py, pz, ux, uy, gl, cfg.trigger_radius, cfg.trigger_height,
-            cfg.trigger_margin, cfg.trigger_rate, v[0], v[1], v_max,
-        )  # fmt: skip
-        v = trigger_guard.apply(v, low, v_max)
     return np.array(v), weights
 
 

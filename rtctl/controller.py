@@ -79,6 +79,7 @@ from rtctl.laws import LAWS, NO_WEIGHTS
 from rtctl.limits import PANDA, Q_READY, JointCommandLimiter, jerk_safe_band
 from rtctl.models import resolve_model
 from rtctl.step import Status, StepOutput, StepRecord
+from rtctl.trigger_guard import TriggerGuard
 
 #: dtype kinds ``step`` and ``reset`` take as numbers: bool, signed and unsigned int, float.
 _REAL = "biuf"
@@ -146,6 +147,8 @@ class Controller:
         self.goals = np.asarray(cfg.goals, dtype=np.float64).reshape(-1, 3)
         self.belief: GoalBelief = belief if belief is not None else make_belief(cfg, self.goals)
         self._law = LAWS[cfg.mode]
+        guarded = cfg.mode == "rt" and cfg.assist.trigger_radius is not None
+        self._guard = TriggerGuard(cfg.assist, cfg.rate_hz) if guarded else None
         self.history = HistoryBuffer(cfg.history_reset_jump)
         self._records: collections.deque[StepRecord] = collections.deque(maxlen=cfg.record_buffer)
         self._max_jump = cfg.jump_factor * self.limits.joint.dq_max * self.dt + 1e-3
@@ -213,12 +216,16 @@ class Controller:
         self._fault: str | None = None
         self.history.clear()
         self.belief.reset(pose.position, self.goals)
+        if self._guard is not None:
+            self._guard.reset()
 
     def set_goals(self, goals) -> None:
         """Replace the goals between steps (objects appear or are grasped); the belief restarts."""
         check_goals(goals, self.cfg.workspace, "set_goals", self.cfg.needs_goals)
         self.goals = np.asarray(goals, dtype=np.float64).reshape(-1, 3)
         self.belief.set_goals(self.goals)
+        if self._guard is not None:
+            self._guard.reset()
 
     def close(self) -> None:
         """Release what the controller holds beyond memory: the prediction process of
@@ -330,6 +337,8 @@ class Controller:
         self._model_work(x, v_u, active, speed)
         if active:
             v, weights = self._law(x, v_u, self.goals, self.belief, self.history, self.cfg)
+            if self._guard is not None:
+                v = self._guard(x, v_u, v, self.goals, v_max)
         else:
             v, weights = np.zeros(3), NO_WEIGHTS
         if active and speed != self.cfg.v_max:

@@ -28,20 +28,34 @@ claims it:
   along the command's direction) and within ``trigger_radius`` of the command's line (held on,
   the command would take the hand into its trigger).
 
+A claim, once made, holds ``trigger_hold`` [s] after the last command that made it, as long as
+the same cube stays the x-y nearest within reach (:class:`TriggerGuard`): one press of a noisy
+hand does not lift it off the cube it is over, and a heading that persists (a change of mind)
+ends the claim that much later.
+
 So the descent onto the cube being reached is as free as before, and a hand moving away
 from a cube, or across it toward another, stays above every trigger. The guard reads the
 goals and the user's command only, not the belief: it holds whatever the belief says.
 
-``AssistConfig.trigger_radius`` (None: off) and its siblings set it; the RT law applies it to
-its blended velocity (:func:`rtctl.assist.rt_blend`), and with a raised z-velocity the lateral
-part is scaled so that the speed stays at most ``v_max``.
+``AssistConfig.trigger_radius`` (None: off) and its siblings set it; the controller applies it,
+in RT mode, to the law's velocity (:class:`TriggerGuard`, after :func:`rtctl.assist.rt_blend`),
+and with a raised z-velocity the lateral part is scaled so that the speed stays at most
+``v_max``.
 
-Plain Python floats throughout: it runs on every control step.
+Plain Python floats inside: it runs on every control step.
 """
 
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from rtctl.errors import ConfigError
+
+if TYPE_CHECKING:
+    from rtctl.assist import AssistConfig
 
 #: A lateral command under this share of ``v_max`` [m/s] is no heading (module doc).
 LATERAL = 0.5
@@ -82,6 +96,17 @@ def claims(
     return s_n > 0.0 and abs(nx * ey - ny * ex) < width  # the command leads into its trigger
 
 
+def nearest(goals: list[list[float]], px: float, py: float) -> tuple[int, float]:
+    """The x-y nearest goal's row and its squared x-y distance [m^2] from ``(px, py)`` [m] (the
+    first of equals; ``goals`` not empty)."""
+    n, d2 = 0, math.inf
+    for i, g in enumerate(goals):
+        e = (g[0] - px) ** 2 + (g[1] - py) ** 2
+        if e < d2:
+            n, d2 = i, e
+    return n, d2
+
+
 def min_vz(
     px: float, py: float, pz: float, ux: float, uy: float, goals: list[list[float]],
     radius: float, height: float, margin: float, rate: float, vx: float, vy: float,
@@ -89,19 +114,66 @@ def min_vz(
 ) -> float | None:  # fmt: skip
     """The least z-velocity [m/s] the guard allows at grasp point ``(px, py, pz)`` [m], with the
     user's lateral command ``(ux, uy)`` [m/s], the hand's assisted lateral velocity ``(vx, vy)``
-    [m/s] and ``goals`` (G rows of x, y, z [m]); ``None`` where it lets go (module doc) or there
-    are no goals."""
+    [m/s] and ``goals`` (G rows of x, y, z [m]), without a memory; ``None`` where it lets go
+    (module doc) or there are no goals."""
     if not goals:
         return None
-    n, d2 = 0, math.inf
-    for i, g in enumerate(goals):
-        e = (g[0] - px) ** 2 + (g[1] - py) ** 2
-        if e < d2:
-            n, d2 = i, e
+    n, d2 = nearest(goals, px, py)
     reach = radius + margin
     if d2 <= reach * reach and claims(goals, n, px, py, ux, uy, margin, radius, vx, vy, v_max):
         return None
     return rate * (height + margin - pz)
+
+
+class TriggerGuard:
+    """The guard as the controller runs it, with its memory of the last claim (module doc).
+
+    Args:
+        cfg: the law's :class:`rtctl.assist.AssistConfig` (``trigger_radius`` set).
+        rate_hz: the control rate [Hz]: ``trigger_hold`` is counted in steps of it.
+    """
+
+    def __init__(self, cfg: AssistConfig, rate_hz: float) -> None:
+        if cfg.trigger_radius is None:
+            raise ConfigError("TriggerGuard needs AssistConfig.trigger_radius (None: no guard)")
+        self.radius = float(cfg.trigger_radius)
+        self.height, self.margin = float(cfg.trigger_height), float(cfg.trigger_margin)
+        self.rate = float(cfg.trigger_rate)
+        self.hold_steps = int(round(cfg.trigger_hold * rate_hz))
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the last claim (a new reach, new goals)."""
+        self._goal: list[float] | None = None
+        self._left = 0
+
+    def __call__(
+        self, x: np.ndarray, v_u: np.ndarray, v: np.ndarray, goals: np.ndarray, v_max: float
+    ) -> np.ndarray:
+        """The law's velocity ``v (3,)`` [m/s] at grasp point ``x (3,)`` [m], guarded, given the
+        user's velocity ``v_u (3,)`` [m/s] and the goals ``(G, 3)`` [m]; call once a step the
+        user presses (it counts the claim's hold down)."""
+        gl = goals.tolist()
+        if not gl:
+            return v
+        px, py, pz = x.tolist()
+        ux, uy, _ = v_u.tolist()
+        vx, vy, vz = v.tolist()
+        n, d2 = nearest(gl, px, py)
+        reach = self.radius + self.margin
+        low: float | None = self.rate * (self.height + self.margin - pz)
+        if d2 > reach * reach:
+            self._left = 0
+        elif claims(gl, n, px, py, ux, uy, self.margin, self.radius, vx, vy, v_max):
+            self._goal, self._left, low = gl[n], self.hold_steps, None
+        elif self._left > 0 and gl[n] == self._goal:
+            self._left -= 1
+            low = None
+        else:
+            self._left = 0
+        if low is None or vz >= low:
+            return v
+        return np.array(apply((vx, vy, vz), low, v_max))
 
 
 def apply(v: tuple[float, float, float], vz_min: float | None, v_max: float) -> tuple:

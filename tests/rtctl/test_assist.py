@@ -20,6 +20,7 @@ from rtctl.assist import (
 from rtctl.errors import ConfigError
 from rtctl.intent import MaxEntConfig, MaxEntPredictor
 from rtctl.limits import PANDA, JointCommandLimiter
+from rtctl.trigger_guard import TriggerGuard
 
 GOALS = np.array([[0.6, 0.04, 0.03], [0.59, -0.13, 0.03], [0.41, -0.13, 0.03], [0.41, 0.04, 0.03]])
 X = np.array([0.307, 0.0, 0.485])
@@ -212,6 +213,8 @@ def test_blends_are_finite_and_never_faster_than_v_max(
         goal_direction=direction, w_g_rule=rule, w_g_max=None, trigger_radius=trigger
     )
     v, w = rt_blend(x, v_u, GOALS, np.array(p), pred, n_past, n_pred, 0.1, cfg)
+    if trigger is not None and any(c):
+        v = TriggerGuard(cfg, 250.0)(x, v_u, v, GOALS, 0.1)
     assert np.all(np.isfinite(v)) and np.linalg.norm(v) <= 0.1 + 1e-12
     assert np.isfinite([w.w_g, w.w_g_prime, w.w_tr, w.w_tr_prime]).all()
     m = maxent_blend(x, v_u, GOALS, np.array(p), 0.1)

@@ -24,13 +24,16 @@ def fires(x, cubes):
 
 
 def drive(x0, buttons, goals, probs, cfg, seconds=8.0, dt=0.004):
-    """Integrate the RT blend's velocity from ``x0`` under a held command; returns the cube the
-    trigger takes (or None) and the path."""
+    """Integrate the RT blend's velocity, guarded as the controller guards it at ``1 / dt``, from
+    ``x0`` under a held command; returns the cube the trigger takes (or None) and the path."""
     x, g = np.array(x0, float), np.array(goals, float)
     v_u = user_velocity(np.array(buttons), V)
+    guard = tg.TriggerGuard(cfg, 1 / dt) if cfg.trigger_radius is not None else None
     path = [x.copy()]
     for _ in range(int(seconds / dt)):
         v, _ = rt_blend(x, v_u, g, np.array(probs, float), None, 0, 0, V, cfg)
+        if guard is not None:
+            v = guard(x, v_u, v, g, V)
         x = x + v * dt
         path.append(x.copy())
         hit = fires(x, goals)
@@ -107,6 +110,32 @@ def test_the_descent_onto_a_claimed_cube_is_the_same_as_without_the_guard():
         assert hit == ref == 0 and np.array_equal(path, ref_path)
 
 
+def test_a_claim_holds_its_hold_time_and_no_longer():
+    """Over A the user presses down (a claim), then sideways away from A: released for
+    ``trigger_hold`` (0.15 s: 37 steps at 250 Hz), then the floor."""
+    guard = tg.TriggerGuard(GUARDED, 250.0)
+    x, g, v = np.array([0.25, 0.35, 0.115]), np.array([A, B]), np.array([0.0, 0.0, -0.1])
+    down, away = user_velocity(np.array([0, 0, -1]), V), user_velocity(np.array([1, 0, -1]), V)
+    assert np.array_equal(guard(x, down, v, g, V), v)
+    seen = [guard(x, away, np.array([0.07, 0.0, -0.07]), g, V)[2] for _ in range(45)]
+    held = round(GUARDED.trigger_hold * 250)
+    assert all(z == -0.07 for z in seen[:held]) and all(z > 0 for z in seen[held:])
+    guard.reset()  # a new reach: nothing claimed
+    assert guard(x, away, np.array([0.07, 0.0, -0.07]), g, V)[2] > 0
+
+
+def test_with_no_hold_the_guard_is_the_memoryless_rule():
+    guard = tg.TriggerGuard(replace(GUARDED, trigger_hold=0.0), 250.0)
+    rng = np.random.default_rng(5)
+    g = np.array([A, B, [0.5, 0.0, 0.03]])
+    for _ in range(2000):
+        x = np.array([rng.uniform(0.2, 0.75), rng.uniform(-0.1, 0.4), rng.uniform(0.05, 0.2)])
+        v_u = user_velocity(rng.integers(-1, 2, 3), V)
+        v = rng.uniform(-0.06, 0.06, 3)
+        low = tg.min_vz(*x, v_u[0], v_u[1], g.tolist(), 0.07, 0.10, 0.02, 5.0, v[0], v[1], V)
+        assert np.array_equal(guard(x, v_u, v, g, V), np.array(tg.apply(tuple(v), low, V)))
+
+
 @pytest.mark.parametrize(
     "field, value",
     [
@@ -115,6 +144,7 @@ def test_the_descent_onto_a_claimed_cube_is_the_same_as_without_the_guard():
         ("trigger_height", float("inf")),
         ("trigger_margin", -0.01),
         ("trigger_rate", 0.0),
+        ("trigger_hold", -0.1),
     ],
 )
 def test_a_bad_guard_is_refused_by_name(field, value):

@@ -6,6 +6,12 @@ regime and for all of them together.
     python -m benchmarks.anchor_tradeoff --model rt-operators \\
         --data data/op4000 --split heldout --out results/prediction/anchor_tradeoff.json
 
+Beside the sweep, two bounds chosen in hindsight, per window, from the same two paths: ``gate``
+(the better of constant velocity and the model: what a perfect "keep going" / "turn" switch
+between them would score) and ``best_gain`` (the best gain of the grid: what any anchor or gate
+of this family, however it read the history, would score). Where even they miss a target, no
+choice between these two paths can meet it: the model's path itself must change.
+
 The model runs once (its own path, :data:`rtctl.anchor.IDENTITY`); the sweep blends that path
 with constant velocity analytically (:func:`rtctl.anchor.anchor_positions` is that blend), so
 the figures are exactly what ``rtctl anchor --gains`` files would give. This is an analysis on
@@ -62,6 +68,13 @@ def sweep(model: str, data: str, split: str | None) -> dict:
                 gains[REGIMES.index(name)] = g
             rows.append({"gain": g, **ratios(gains)})
         curves[name] = rows
+    e_ml = window_errors(ml, w.future)[:, 0]
+    e_grid = np.stack([window_errors(cv + g * (ml - cv), w.future)[:, 0] for g in GRID])
+    bounds = {}
+    for name, e in (("gate", np.minimum(e_cv, e_ml)), ("best_gain", e_grid.min(axis=0))):
+        bounds[name] = {"all": float(e.mean() / e_cv.mean())}
+        if const.any():
+            bounds[name]["constant_input"] = float(e[const].mean() / e_cv[const].mean())
     counts = {n: int((reg == k).sum()) for k, n in enumerate(REGIMES)}
     const_by = {n: int((const & (reg == k)).sum()) for k, n in enumerate(REGIMES)}
     return {
@@ -76,6 +89,7 @@ def sweep(model: str, data: str, split: str | None) -> dict:
             "cv": float(1000 * e_cv.mean()),
         },
         "curves": curves,
+        "hindsight_bounds": bounds,
     }
 
 
@@ -101,6 +115,9 @@ def main() -> None:
             for r in rows
         )
         print(f"{name:9s} {cells}")
+    for name, b in result["hindsight_bounds"].items():
+        const = b.get("constant_input", float("nan"))
+        print(f"{name:9s} all {b['all']:.3f}, constant input {const:.3f}")
 
 
 if __name__ == "__main__":

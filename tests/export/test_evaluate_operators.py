@@ -151,3 +151,16 @@ def test_the_markdown_says_what_each_protocol_is_and_gives_a_verdict_against_phy
     verdict = "better than physics here" if ratio < 1 else "**worse than physics here**"
     assert f"most likely: {ratio:.3g}x constant velocity's ADE, {verdict}" in text
     assert "per style: " in text  # operator data: a verdict per style too
+
+
+def test_the_anchor_sweeps_hindsight_bounds_lie_below_both_paths(files):
+    """``benchmarks.anchor_tradeoff``'s per-window bounds: the better of the two paths is at
+    most either of them, and the best gain of the grid (which holds 0 and 1) at most that."""
+    from benchmarks.anchor_tradeoff import sweep
+
+    r = sweep("rt-operators", str(files["ops"]), "all")
+    model = next(row for row in r["curves"]["all_known"] if row["gain"] == 1.0)
+    gate, best = r["hindsight_bounds"]["gate"], r["hindsight_bounds"]["best_gain"]
+    for key in ("all", "constant_input"):
+        assert best[key] <= gate[key] <= min(1.0, model[key]) + 1e-12
+    assert gate["all"] < 1.0  # the model is better than constant velocity on some window

@@ -51,6 +51,7 @@ CLAIMS: list[tuple[str, str]] = [
     ("rt_anchor_fit*", "the physics anchor's gains, fitted on tuning data"),
     ("rt_anchor_*", "open loop, model alone vs anchored ({stem})"),
     ("anchor_tradeoff_*", "one anchor gain swept from constant velocity to the model ({stem})"),
+    ("switch_probe*", "a switch between constant velocity and the model, learned from the history"),
     ("rt_opdata_*", "operator-trained model candidates evaluated ({stem})"),
     ("rt_opgoal_*", "the goal-aware model evaluated ({stem})"),
     ("rt_operators_probes*", "short training probes of the operator model (records)"),

@@ -164,3 +164,20 @@ def test_the_anchor_sweeps_hindsight_bounds_lie_below_both_paths(files):
     for key in ("all", "constant_input"):
         assert best[key] <= gate[key] <= min(1.0, model[key]) + 1e-12
     assert gate["all"] < 1.0  # the model is better than constant velocity on some window
+
+
+def test_the_switch_probe_fits_and_scores_a_switch_between_the_two_paths(files):
+    """``benchmarks.switch_probe``: the fit lowers its log loss below the constant guess's, the
+    same inputs give the same record, and a hard switch (one of the two paths per window) is
+    never better than the hindsight choice of the better one."""
+    from benchmarks.switch_probe import probe
+
+    r = probe("rt-operators", str(files["ops"]), "all", "all")
+    assert r["fit_log_loss"]["end"] < r["fit_log_loss"]["start"] == pytest.approx(np.log(2))
+    assert probe("rt-operators", str(files["ops"]), "all", "all") == r
+    s = r["ratios_to_cv"]
+    for key in ("all", "constant_input"):
+        assert s["hindsight_gate"][key] <= s["hard_switch"][key] + 1e-12
+        assert s["hindsight_gate"][key] <= min(1.0, s["model"][key]) + 1e-12
+        assert np.isfinite(s["soft_blend"][key])
+    assert 0.0 <= r["accuracy"] <= 1.0

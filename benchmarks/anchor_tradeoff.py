@@ -93,6 +93,12 @@ def sweep(model: str, data: str, split: str | None) -> dict:
     }
 
 
+def ratio_line(name: str, r: dict[str, float]) -> str:
+    """One printed line of ADE ratios to constant velocity, all / constant-input windows."""
+    const = r.get("constant_input", float("nan"))
+    return f"{name:15s} all {r['all']:.3f}, constant input {const:.3f}"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", default="rt-operators", help="exported RT graph")
@@ -116,8 +122,7 @@ def main() -> None:
         )
         print(f"{name:9s} {cells}")
     for name, b in result["hindsight_bounds"].items():
-        const = b.get("constant_input", float("nan"))
-        print(f"{name:9s} all {b['all']:.3f}, constant input {const:.3f}")
+        print(ratio_line(name, b))
 
 
 if __name__ == "__main__":

@@ -21,6 +21,7 @@ import sys
 import numpy as np
 
 from benchmarks._machine import machine, save_json
+from benchmarks.anchor_tradeoff import ratio_line
 
 #: Gradient-descent steps, step size and L2 weight of the logistic fit (standardised features).
 STEPS, RATE, L2 = 3000, 0.5, 1e-3
@@ -138,8 +139,7 @@ def main() -> None:
     }
     save_json(result, args.out)
     for name, r in result["ratios_to_cv"].items():
-        const = r.get("constant_input", float("nan"))
-        print(f"{name:15s} all {r['all']:.3f}, constant input {const:.3f}")
+        print(ratio_line(name, r))
     print(f"accuracy {result['accuracy']:.3f} on {result['windows']} windows")
 
 

@@ -107,22 +107,36 @@ def nearest(goals: list[list[float]], px: float, py: float) -> tuple[int, float]
     return n, d2
 
 
+def decide(
+    px: float, py: float, pz: float, ux: float, uy: float, goals: list[list[float]],
+    radius: float, height: float, margin: float, rate: float, vx: float, vy: float,
+    v_max: float, held: list[float] | None = None,
+) -> tuple[float | None, list[float] | None]:  # fmt: skip
+    """The guard's rule for one step: the least z-velocity [m/s] it allows at grasp point
+    ``(px, py, pz)`` [m] (``None`` where it lets go, module doc), and the goal the user's
+    command claims now (``None``: none). Inputs: the user's lateral command ``(ux, uy)`` [m/s],
+    the hand's assisted lateral velocity ``(vx, vy)`` [m/s], ``goals`` (G rows of x, y, z [m])
+    and ``held``, a goal a claim still holds (it lets go while that goal is the nearest within
+    reach)."""
+    if not goals:
+        return None, None
+    n, d2 = nearest(goals, px, py)
+    reach = radius + margin
+    if d2 <= reach * reach:
+        if claims(goals, n, px, py, ux, uy, margin, radius, vx, vy, v_max):
+            return None, goals[n]
+        if held is not None and goals[n] == held:
+            return None, None
+    return rate * (height + margin - pz), None
+
+
 def min_vz(
     px: float, py: float, pz: float, ux: float, uy: float, goals: list[list[float]],
     radius: float, height: float, margin: float, rate: float, vx: float, vy: float,
     v_max: float,
 ) -> float | None:  # fmt: skip
-    """The least z-velocity [m/s] the guard allows at grasp point ``(px, py, pz)`` [m], with the
-    user's lateral command ``(ux, uy)`` [m/s], the hand's assisted lateral velocity ``(vx, vy)``
-    [m/s] and ``goals`` (G rows of x, y, z [m]), without a memory; ``None`` where it lets go
-    (module doc) or there are no goals."""
-    if not goals:
-        return None
-    n, d2 = nearest(goals, px, py)
-    reach = radius + margin
-    if d2 <= reach * reach and claims(goals, n, px, py, ux, uy, margin, radius, vx, vy, v_max):
-        return None
-    return rate * (height + margin - pz)
+    """:func:`decide`'s z-velocity bound without a memory (no claim held)."""
+    return decide(px, py, pz, ux, uy, goals, radius, height, margin, rate, vx, vy, v_max)[0]
 
 
 class TriggerGuard:
@@ -153,22 +167,18 @@ class TriggerGuard:
         """The law's velocity ``v (3,)`` [m/s] at grasp point ``x (3,)`` [m], guarded, given the
         user's velocity ``v_u (3,)`` [m/s] and the goals ``(G, 3)`` [m]; call once a step the
         user presses (it counts the claim's hold down)."""
-        gl = goals.tolist()
-        if not gl:
-            return v
         px, py, pz = x.tolist()
         ux, uy, _ = v_u.tolist()
         vx, vy, vz = v.tolist()
-        n, d2 = nearest(gl, px, py)
-        reach = self.radius + self.margin
-        low: float | None = self.rate * (self.height + self.margin - pz)
-        if d2 > reach * reach:
-            self._left = 0
-        elif claims(gl, n, px, py, ux, uy, self.margin, self.radius, vx, vy, v_max):
-            self._goal, self._left, low = gl[n], self.hold_steps, None
-        elif self._left > 0 and gl[n] == self._goal:
-            self._left -= 1
-            low = None
+        held = self._goal if self._left > 0 else None
+        low, claimed = decide(
+            px, py, pz, ux, uy, goals.tolist(), self.radius, self.height, self.margin,
+            self.rate, vx, vy, v_max, held,
+        )  # fmt: skip
+        if claimed is not None:
+            self._goal, self._left = claimed, self.hold_steps
+        elif low is None and held is not None:
+            self._left -= 1  # let go on the claim still held
         else:
             self._left = 0
         if low is None or vz >= low:

@@ -31,23 +31,44 @@ from benchmarks._machine import machine, save_json
 GRID = tuple(round(g, 2) for g in np.linspace(0.0, 1.0, 11))
 
 
-def sweep(model: str, data: str, split: str | None) -> dict:
-    """The sweep's record (module docstring)."""
+def two_paths(model: str, data: str, split: str | None) -> dict:
+    """The t = 8 windows of ``split`` with both paths: ``windows``, the model's own most-likely
+    path ``ml`` and constant velocity's ``cv`` ``(N, 12, 3)`` [m], their per-window ADE ``e_ml``,
+    ``e_cv`` [m], the input regime ``regime (N,)`` read from the history ``history`` (the
+    model's frame channels), the constant-input mask ``const`` and how the split was chosen."""
     from export.anchor_fit import most_likely
     from export.baselines import constant_velocity
     from export.evaluate import evaluation_set, protocol_windows, window_errors
     from export.windows import constant_input
-    from rtctl.anchor import IDENTITY, REGIMES, regimes
+    from rtctl.anchor import IDENTITY, regimes
     from rtctl.predictor import Predictor
 
     p = Predictor(model, anchor=IDENTITY)
     ts, which = evaluation_set(data, split)
     w = protocol_windows(ts, "t8")
-    ml = most_likely(p, w)
-    cv = constant_velocity(w)
-    reg = regimes(w.history[..., : p.frame_channels])
-    const = constant_input(ts, w) if "user" in ts.extras else np.zeros(len(w), bool)
-    e_cv = window_errors(cv, w.future)[:, 0]
+    ml, cv = most_likely(p, w), constant_velocity(w)
+    history = w.history[..., : p.frame_channels]
+    return {
+        "windows": w,
+        "ml": ml,
+        "cv": cv,
+        "e_ml": window_errors(ml, w.future)[:, 0],
+        "e_cv": window_errors(cv, w.future)[:, 0],
+        "history": history,
+        "regime": regimes(history),
+        "const": constant_input(ts, w) if "user" in ts.extras else np.zeros(len(w), bool),
+        "which": which,
+    }
+
+
+def sweep(model: str, data: str, split: str | None) -> dict:
+    """The sweep's record (module docstring)."""
+    from export.evaluate import window_errors
+    from rtctl.anchor import REGIMES
+
+    t = two_paths(model, data, split)
+    w, ml, cv, reg, const, e_cv = (t[k] for k in ("windows", "ml", "cv", "regime", "const", "e_cv"))
+    which = t["which"]
 
     def ratios(gains: np.ndarray) -> dict:
         g = gains[reg][:, None, None]
@@ -68,7 +89,7 @@ def sweep(model: str, data: str, split: str | None) -> dict:
                 gains[REGIMES.index(name)] = g
             rows.append({"gain": g, **ratios(gains)})
         curves[name] = rows
-    e_ml = window_errors(ml, w.future)[:, 0]
+    e_ml = t["e_ml"]
     e_grid = np.stack([window_errors(cv + g * (ml - cv), w.future)[:, 0] for g in GRID])
     bounds = {}
     for name, e in (("gate", np.minimum(e_cv, e_ml)), ("best_gain", e_grid.min(axis=0))):
@@ -85,7 +106,7 @@ def sweep(model: str, data: str, split: str | None) -> dict:
         "windows_by_regime": counts,
         "constant_input_by_regime": const_by,
         "ade_mm": {
-            "model": float(1000 * window_errors(ml, w.future)[:, 0].mean()),
+            "model": float(1000 * e_ml.mean()),
             "cv": float(1000 * e_cv.mean()),
         },
         "curves": curves,

@@ -21,44 +21,24 @@ import sys
 import numpy as np
 
 from benchmarks._machine import machine, save_json
-from benchmarks.anchor_tradeoff import ratio_line
+from benchmarks.anchor_tradeoff import ratio_line, two_paths
 
 #: Gradient-descent steps, step size and L2 weight of the logistic fit (standardised features).
 STEPS, RATE, L2 = 3000, 0.5, 1e-3
 
 
 def windows(model: str, data: str, split: str) -> dict[str, np.ndarray]:
-    """The t = 8 windows of ``split``: features ``X (N, F)``, the per-window ADE [m] of constant
-    velocity and of the model, the constant-input mask, and both paths ``(N, 12, 3)``."""
-    from export.anchor_fit import most_likely
-    from export.baselines import constant_velocity
-    from export.evaluate import evaluation_set, protocol_windows, window_errors
-    from export.windows import constant_input
-    from rtctl.anchor import IDENTITY, regimes
-    from rtctl.predictor import Predictor
-
-    p = Predictor(model, anchor=IDENTITY)
-    ts, _ = evaluation_set(data, split)
-    w = protocol_windows(ts, "t8")
-    ml, cv = most_likely(p, w), constant_velocity(w)
-    fc = p.frame_channels
-    h = w.history[..., :fc]
-    reg = regimes(h)
+    """The t = 8 windows of ``split`` (:func:`benchmarks.anchor_tradeoff.two_paths`) with the
+    switch's features ``X (N, F)``."""
+    t = two_paths(model, data, split)
+    h = t["history"]
+    fc = h.shape[-1]
     pos, u = h[..., :3], h[..., fc - 4 : fc - 1]
     speed = np.linalg.norm(pos[:, -1] - pos[:, -2], axis=1)
     changes = (np.abs(np.diff(u, axis=1)).sum(axis=2) > 1e-6).sum(axis=1)
-    gap = np.linalg.norm(ml - cv, axis=2).mean(axis=1)
-    x = np.column_stack([np.eye(4)[reg], speed, np.abs(u[:, -1]), changes, gap, gap**2])
-    const = constant_input(ts, w) if "user" in ts.extras else np.zeros(len(w), bool)
-    return {
-        "X": x,
-        "e_cv": window_errors(cv, w.future)[:, 0],
-        "e_ml": window_errors(ml, w.future)[:, 0],
-        "const": const,
-        "ml": ml,
-        "cv": cv,
-        "future": w.future,
-    }
+    gap = np.linalg.norm(t["ml"] - t["cv"], axis=2).mean(axis=1)
+    x = np.column_stack([np.eye(4)[t["regime"]], speed, np.abs(u[:, -1]), changes, gap, gap**2])
+    return {**t, "X": x, "future": t["windows"].future}
 
 
 def fit(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:

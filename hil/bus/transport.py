@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from hil.bus.localbus import LocalBus
+from hil.bus.virtual import InProcessBus
 from rtctl.errors import ConfigError
 
 _channels = itertools.count()
@@ -80,15 +81,14 @@ INTERFACES = ("socketcan", "virtual", "local")
 def make_bus(interface: str, channel: str | None, n: int = 3) -> tuple[list, str]:
     """``n`` bus handles on one channel (one per node, plus one for a logger) and the channel.
 
-    ``virtual``: python-can's in-process bus (threads of one process); ``local``:
+    ``virtual``: python-can's in-process bus (threads of one process;
+    :class:`hil.bus.virtual.InProcessBus`, its frame copy made cheap); ``local``:
     :class:`hil.bus.localbus.LocalBus`, machine-local Unix sockets (separate processes without
     kernel CAN); ``socketcan``: the kernel's CAN FD socket on ``channel`` (e.g. ``vcan0``).
     """
-    import can
-
     if interface == "virtual":
         ch = channel or f"rtctl-hil-{next(_channels)}"
-        return _open(n, lambda: can.Bus(interface="virtual", channel=ch)), ch
+        return _open(n, lambda: InProcessBus(channel=ch)), ch
     if interface == "local":
         ch = channel or f"rtctl-hil-{os.getpid()}-{next(_channels)}"
         return _open(n, lambda: LocalBus(channel=ch)), ch
@@ -102,6 +102,8 @@ def make_bus(interface: str, channel: str | None, n: int = 3) -> tuple[list, str
     ok, why = socketcan_available(channel)
     if not ok:
         raise ConfigError(socketcan_help(channel, why))
+    import can
+
     sock = channel
     return _open(n, lambda: can.Bus(interface="socketcan", channel=sock, fd=True)), channel
 

@@ -109,25 +109,50 @@ anyvel = st.lists(st.floats(-2.0, 2.0), min_size=7, max_size=7)
 buttons = st.lists(st.integers(-1, 1), min_size=3, max_size=3)
 
 
-@pytest.mark.slow
-@settings(max_examples=10_000, deadline=None, suppress_health_check=list(HealthCheck))
-@given(q=joint, dq=anyvel, b=buttons, steps=st.integers(1, 3))
-def test_any_finite_input_gives_a_command_within_limits(rt, q, dq, b, steps):
-    q = np.array(q)
-    rt.reset(q)
+def _command_within_limits(ctl, q, dq, b, steps):
+    """``steps`` control steps from joint position ``q`` with the measured velocity ``dq`` and
+    buttons ``b``, the arm following the command: every command finite, within the velocity,
+    acceleration and jerk limits (until a fault ends the run)."""
+    q = np.array(q, dtype=float)
+    ctl.reset(q)
     prev, a_prev = np.zeros(7), np.zeros(7)
     for _ in range(steps):
-        out = rt.step(q, np.array(dq), np.array(b))
+        out = ctl.step(q, np.array(dq, dtype=float), np.array(b, dtype=float))
         v = out.joint_velocity
         assert np.all(np.isfinite(v)) and np.all(np.isfinite(out.twist))
         assert np.all(np.abs(v) <= LIM.dq_max + 1e-12)
-        a = (v - prev) * rt.cfg.rate_hz
+        a = (v - prev) * ctl.cfg.rate_hz
         assert np.all(np.abs(a) <= LIM.ddq_max + 1e-6)
-        assert np.all(np.abs(a - a_prev) * rt.cfg.rate_hz <= LIM.dddq_max * (1 + 1e-6) + 1e-6)
+        assert np.all(np.abs(a - a_prev) * ctl.cfg.rate_hz <= LIM.dddq_max * (1 + 1e-6) + 1e-6)
         prev, a_prev = v, a
         if out.status == Status.FAULT:
             break
-        q = q + v * rt.dt
+        q = q + v * ctl.dt
+
+
+@pytest.mark.slow
+@settings(max_examples=1_000, deadline=None, suppress_health_check=list(HealthCheck))
+@given(q=joint, dq=anyvel, b=buttons, steps=st.integers(1, 3))
+def test_any_finite_input_gives_a_command_within_limits(rt, q, dq, b, steps):
+    # hypothesis seeks the edges and shrinks a failure; the sweep below covers the volume
+    _command_within_limits(rt, q, dq, b, steps)
+
+
+@pytest.mark.slow
+def test_ten_thousand_seeded_inputs_give_commands_within_limits(rt):
+    """The same property on 10,000 seeded draws: uniform joint positions and velocities with
+    a fifth of the values at a bound (the joint limits, +-2 rad/s, 0), buttons in {-1, 0, 1}."""
+    rng = np.random.default_rng(2024)
+    lo, hi = np.asarray(LIM.q_min, float), np.asarray(LIM.q_max, float)
+    for _ in range(10_000):
+        q = rng.uniform(lo, hi)
+        edge = rng.random(7) < 0.2
+        q[edge] = np.where(rng.random(int(edge.sum())) < 0.5, lo[edge], hi[edge])
+        dq = rng.uniform(-2.0, 2.0, 7)
+        edge = rng.random(7) < 0.2
+        dq[edge] = rng.choice([-2.0, 0.0, 2.0], int(edge.sum()))
+        b = rng.integers(-1, 2, 3)
+        _command_within_limits(rt, q, dq, b, int(rng.integers(1, 4)))
 
 
 #: Every (input, element, non-finite value): the whole space, 51 cases, each tried once.

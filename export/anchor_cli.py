@@ -52,6 +52,13 @@ def add_parser(sub) -> None:
         default="val",
         help="the part of each set to fit on (default val)",
     )
+    a.add_argument(
+        "--gate",
+        action="store_true",
+        help="also fit the learned gate (rtctl.anchor_gate): a gain per window and path from "
+        "the history and the path's shape, fitted on the blend's ADE; the regime gains stay for "
+        "windows whose input is unknown",
+    )
     a.add_argument("-o", "--output", required=True, help="the anchored graph to write")
     a.add_argument("--report", help="also write the fit's record (JSON) here")
     a.add_argument(
@@ -90,8 +97,10 @@ def run(args: argparse.Namespace) -> int:
         check_output(args.report, "--report")
     fit = extra("export.anchor_fit", "train", "anchor")
     if args.like is not None:
-        if args.data or args.gains is not None:
-            raise ConfigError("--like copies another graph's anchor; give no --data or --gains")
+        if args.data or args.gains is not None or args.gate:
+            raise ConfigError(
+                "--like copies another graph's anchor; give no --data, --gains or --gate"
+            )
         from rtctl.anchor import METADATA_KEY, PhysicsAnchor
         from rtctl.graph import load_model
 
@@ -103,8 +112,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"wrote {out} (the anchor of {args.like})")
         return 0
     if args.gains is not None:
-        if args.data:
-            raise ConfigError("--gains sets the anchor by hand; give it without --data")
+        if args.data or args.gate:
+            raise ConfigError("--gains sets the anchor by hand; give it without --data or --gate")
         from rtctl.anchor import REGIMES, PhysicsAnchor
 
         anchor = PhysicsAnchor(
@@ -118,7 +127,8 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if not args.data:
         raise ConfigError("give --data to fit on (or --gains to set the gains by hand)")
-    anchor, record = fit.fit(args.model, [_data(d, args.split) for d in args.data], args.rest_speed)
+    data = [_data(d, args.split) for d in args.data]
+    anchor, record = fit.fit(args.model, data, args.rest_speed, gate=args.gate)
     fit.write(args.model, anchor, out)
     for name, r in record["regimes"].items():
         if r["windows"]:
@@ -130,6 +140,12 @@ def run(args: argparse.Namespace) -> int:
             )
         else:
             print(f"{name:9s} gain 1 (no windows)")
+    if "gate" in record:
+        g = {k: 1000 * v for k, v in record["gate"]["ade_m"].items()}
+        print(
+            f"gate      {record['gate']['windows']:5d} windows with a known input, ADE [mm]: "
+            f"model {g['model']:.2f}, const. velocity {g['cv']:.2f}, gated {g['gated']:.2f}"
+        )
     if args.report:
         record["anchor"] = json.loads(anchor.to_json())
         record["command"] = "rtctl " + shlex.join(args.argv)

@@ -20,6 +20,7 @@ from export.baselines import constant_velocity
 from export.evaluate import evaluation_set, protocol_windows
 from export.windows import FRAME_DIM, Windows, concat_windows, window_goals
 from rtctl.anchor import IDENTITY, METADATA_KEY, REGIMES, PhysicsAnchor, fit_gains, regimes
+from rtctl.anchor_gate import AnchorGate, history_features, path_features
 from rtctl.errors import ConfigError
 from rtctl.models import resolve_model
 
@@ -34,13 +35,90 @@ def most_likely(predictor: Any, w: Windows, batch: int = 2048) -> np.ndarray:
     return np.concatenate(out)
 
 
+#: Gradient-descent steps, step size and L2 weight of the gate's fit (standardised features).
+GATE_STEPS, GATE_RATE, GATE_L2 = 3000, 0.5, 1e-3
+
+
+def _sigmoid(z: np.ndarray) -> np.ndarray:
+    return 0.5 * (1.0 + np.tanh(0.5 * z))
+
+
+def fit_blend(
+    x: np.ndarray, ml: np.ndarray, cv: np.ndarray, future: np.ndarray, weight: np.ndarray
+) -> tuple[np.ndarray, float, np.ndarray, np.ndarray, list[float]]:
+    """The gain ``g = sigmoid(w . (x - mean) / scale + b)`` that minimises the ``weight
+    (B,)``-weighted mean ADE of the blend ``cv + g (ml - cv)``, from features ``x (B, F)``, the
+    model's and constant velocity's paths ``ml``, ``cv`` and the true ``future`` ``(B, T, 3)``
+    [m]. Plain gradient descent from zero (g = 0.5), the ADE's exact gradient; a feature that is
+    constant on these windows keeps weight 0. Returns ``(w, b, mean, scale, [ADE at the start,
+    ADE at the end])`` [m]."""
+    mean, sd = x.mean(0), x.std(0)
+    scale = np.where(sd > 1e-6, sd, 1.0)
+    a = (x - mean) / scale
+    w, b = np.zeros(a.shape[1]), 0.0
+    wn = weight / weight.sum()
+    d, e = ml - cv, future - cv
+
+    def ade(g: np.ndarray) -> tuple[float, np.ndarray]:
+        r = g[:, None, None] * d - e  # blended path minus the truth
+        n = np.linalg.norm(r, axis=-1)
+        slope = (np.einsum("btk,btk->bt", r, d) / np.maximum(n, 1e-12)).mean(-1)
+        return float((wn * n.mean(-1)).sum()), slope
+
+    start, ref = (
+        ade(np.full(len(x), 0.5))[0],
+        float((wn * np.linalg.norm(e, axis=-1).mean(-1)).sum()),
+    )
+    for _ in range(GATE_STEPS):
+        g = _sigmoid(a @ w + b)
+        grad = wn * ade(g)[1] * g * (1 - g) / max(ref, 1e-12)
+        w -= GATE_RATE * (a.T @ grad + GATE_L2 * w)
+        b -= GATE_RATE * float(grad.sum())
+    return w, b, mean, scale, [start, ade(_sigmoid(a @ w + b))[0]]
+
+
+def fit_gate(
+    ml: np.ndarray, cv: np.ndarray, w: Windows, states: np.ndarray, reg: np.ndarray,
+    weight: np.ndarray,
+) -> tuple[AnchorGate, dict[str, Any]]:  # fmt: skip
+    """The learned gate (:mod:`rtctl.anchor_gate`) fitted by :func:`fit_blend` on the windows
+    whose input is known (``reg > 0``), and its record (windows, ADE of the model, constant
+    velocity and the gated blend on them [m])."""
+    known = reg > 0
+    if not known.any():
+        raise ConfigError("anchor fit --gate: no window with a known input to fit the gate on")
+    s, k = states[known], reg[known]
+    origin, velocity = s[:, -1, :3], s[:, -1, 3:6]
+    x = np.column_stack(
+        [history_features(s, k), path_features(ml[known][:, None], origin, velocity)[:, 0]]
+    )
+    wt = weight[known]
+    coef, bias, mean, scale, (start, end) = fit_blend(x, ml[known], cv[known], w.future[known], wt)
+    gate = AnchorGate(tuple(mean), tuple(scale), tuple(coef), bias)
+    wn = wt / wt.sum()
+
+    def ade(p: np.ndarray) -> float:
+        return float((wn * np.linalg.norm(p - w.future[known], axis=-1).mean(-1)).sum())
+
+    record = {
+        "windows": int(known.sum()),
+        "ade_m": {"model": ade(ml[known]), "cv": ade(cv[known]), "start": start, "gated": end},
+    }
+    return gate, record
+
+
 def fit(
-    model: str | Path, data: list[tuple[str, str | None]], rest_speed: float = IDENTITY.rest_speed
+    model: str | Path,
+    data: list[tuple[str, str | None]],
+    rest_speed: float = IDENTITY.rest_speed,
+    gate: bool = False,
 ) -> tuple[PhysicsAnchor, dict[str, Any]]:
     """The anchor of ``model`` (an ``.onnx``) fitted on the t = 8 windows of each
     ``(dataset path, split)`` in ``data`` (``split`` as ``rtctl evaluate --split``; ``None``:
     its default), and the fit's record: per regime its gain, window count and the mean squared
-    error [m^2] of the model, constant velocity and the anchored path on those windows.
+    error [m^2] of the model, constant velocity and the anchored path on those windows. With
+    ``gate``, the learned gate is fitted too (:func:`fit_gate`; the regime gains stay for the
+    windows whose input is unknown) and its record is ``"gate"``.
 
     Each dataset weighs the same in the fit, whatever its window count (its windows weighted
     ``1 / count``): a short recording of a person counts as much as a large simulated set."""
@@ -58,14 +136,20 @@ def fit(
     weight = np.concatenate([np.full(len(x), 1.0 / max(len(x), 1)) for x in parts])
     ml = most_likely(p, w)
     cv = constant_velocity(w)
-    reg = regimes(w.history[..., : p.frame_channels], rest_speed)  # what the model reads
+    states = w.history[..., : p.frame_channels]  # what the model reads
+    reg = regimes(states, rest_speed)
     per = fit_gains(ml, cv, w.future, reg, weight)
+    record: dict[str, Any] = {"model": str(model), "windows": len(w), "data": used, "regimes": per}
+    learned = None
+    if gate:
+        learned, record["gate"] = fit_gate(ml, cv, w, states, reg, weight)
     anchor = PhysicsAnchor(
         **{name: per[name]["gain"] for name in REGIMES},
         rest_speed=rest_speed,
         fitted_on="; ".join(used),
+        gate=learned,
     )
-    return anchor, {"model": str(model), "windows": len(w), "data": used, "regimes": per}
+    return anchor, record
 
 
 def write(model: str | Path, anchor: PhysicsAnchor, out: str | Path) -> Path:

@@ -27,11 +27,12 @@ controller, ``rtctl evaluate``, the studies) runs the same anchored path.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from functools import cache, cached_property
 
 import numpy as np
 
+from rtctl.anchor_gate import AnchorGate, history_features, path_features
 from rtctl.errors import ConfigError
 from rtctl.features import INPUT_DIM, MODEL_DT, STATE_DIM
 
@@ -51,6 +52,8 @@ class PhysicsAnchor:
         rest_speed: below this present speed [m/s] (and with zero input over the history)
             the grasp point counts as at rest.
         fitted_on: where the gains came from (a data path and split), for the record.
+        gate: the learned gate (:mod:`rtctl.anchor_gate`): where the input is known, each
+            decoded path's gain is the gate's, not its regime's; ``None``: the regime gains.
     """
 
     unknown: float = 1.0
@@ -59,8 +62,19 @@ class PhysicsAnchor:
     changing: float = 1.0
     rest_speed: float = 0.01
     fitted_on: str = ""
+    gate: AnchorGate | None = None
 
     def __post_init__(self) -> None:
+        if isinstance(self.gate, dict):  # as read back from JSON
+            try:
+                gate = AnchorGate(**self.gate)
+            except TypeError as exc:
+                raise ConfigError(f"PhysicsAnchor.gate: {exc}") from exc
+            object.__setattr__(self, "gate", gate)
+        elif self.gate is not None and not isinstance(self.gate, AnchorGate):
+            raise ConfigError(
+                f"PhysicsAnchor.gate is {type(self.gate).__name__}; expected an AnchorGate"
+            )
         for name in REGIMES:
             g = getattr(self, name)
             if not (isinstance(g, int | float) and 0.0 <= float(g) <= 1.0):
@@ -79,11 +93,14 @@ class PhysicsAnchor:
 
     @property
     def is_identity(self) -> bool:
-        """Every gain 1: the model's own path."""
-        return bool(np.all(self.gains == 1.0))
+        """Every gain 1 and no gate: the model's own path."""
+        return self.gate is None and bool(np.all(self.gains == 1.0))
 
     def to_json(self) -> str:
-        return json.dumps(asdict(self), sort_keys=True)
+        d = asdict(self)
+        if d["gate"] is None:  # an anchor without a gate reads as it did before gates
+            del d["gate"]
+        return json.dumps(d, sort_keys=True)
 
     @classmethod
     def from_json(cls, text: str, source: str = "anchor") -> PhysicsAnchor:
@@ -109,28 +126,56 @@ class PhysicsAnchor:
     def rows(self, states: np.ndarray) -> AnchorRows:
         """The anchor of each history in ``states (B, history, C)`` (model frames, SI, with
         the input frames where the model reads them): its present position and velocity and
-        its regime's gain (:func:`regimes`)."""
+        its regime's gain (:func:`regimes`) and, with a :attr:`gate`, what the gate reads of
+        the history."""
         s = np.asarray(states, dtype=np.float64)
-        gain = self.gains[regimes(s, self.rest_speed)]
-        return AnchorRows(s[:, -1, :3].copy(), s[:, -1, 3:6].copy(), gain)
+        reg = regimes(s, self.rest_speed)
+        rows = AnchorRows(s[:, -1, :3].copy(), s[:, -1, 3:6].copy(), self.gains[reg])
+        if self.gate is None:
+            return rows
+        known = reg > 0
+        feats = history_features(s, reg) if known.any() else np.zeros((len(s), 12))
+        return replace(rows, gate=self.gate, history=feats, known=known)
 
 
 @dataclass(frozen=True)
 class AnchorRows:
     """The anchor of ``B`` encoded histories: ``origin (B, 3)`` [m] and ``velocity (B, 3)``
-    [m/s], the present frame's (the constant-velocity path's start), and ``gain (B,)``."""
+    [m/s], the present frame's (the constant-velocity path's start), and ``gain (B,)``; with a
+    learned ``gate``, its ``history`` features ``(B, 12)`` and where the input is ``known
+    (B,)`` (the rows the gate decides)."""
 
     origin: np.ndarray
     velocity: np.ndarray
     gain: np.ndarray
+    gate: AnchorGate | None = None
+    history: np.ndarray | None = None
+    known: np.ndarray | None = None
 
     def row(self, i: int) -> AnchorRows:
         """History ``i`` alone."""
-        return AnchorRows(self.origin[i : i + 1], self.velocity[i : i + 1], self.gain[i : i + 1])
+        r = slice(i, i + 1)
+        if self.gate is None or self.history is None or self.known is None:
+            return AnchorRows(self.origin[r], self.velocity[r], self.gain[r])
+        return AnchorRows(
+            self.origin[r], self.velocity[r], self.gain[r], self.gate, self.history[r],
+            self.known[r],
+        )  # fmt: skip
 
     def apply(self, positions: np.ndarray, dt: float = MODEL_DT) -> np.ndarray:
-        """Decoded ``positions (B, S, T, 3)`` [m], anchored (:func:`anchor_positions`)."""
-        return anchor_positions(positions, self.origin, self.velocity, self.gain, dt)
+        """Decoded ``positions (B, S, T, 3)`` [m], anchored (:func:`anchor_positions`): each
+        row with its regime's gain, or, with a gate, each path where the input is known with
+        the gate's gain for that path."""
+        if self.gate is None or self.history is None or self.known is None:
+            return anchor_positions(positions, self.origin, self.velocity, self.gain, dt)
+        p = np.asarray(positions, dtype=np.float64)
+        g = np.broadcast_to(self.gain[:, None], p.shape[:2])
+        if self.known.any():
+            learned = self.gate.gain(self.history, path_features(p, self.origin, self.velocity, dt))
+            g = np.where(self.known[:, None], learned, g)
+        cv = constant_velocity(self.origin, self.velocity, p.shape[2], dt)[:, None]
+        out = p + (1.0 - g)[..., None, None] * (cv - p)
+        return out.astype(positions.dtype, copy=False)
 
 
 #: The model's own path (every gain 1).

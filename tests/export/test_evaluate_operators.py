@@ -167,17 +167,21 @@ def test_the_anchor_sweeps_hindsight_bounds_lie_below_both_paths(files):
 
 
 def test_the_switch_probe_fits_and_scores_a_switch_between_the_two_paths(files):
-    """``benchmarks.switch_probe``: the fit lowers its log loss below the constant guess's, the
-    same inputs give the same record, and a hard switch (one of the two paths per window) is
-    never better than the hindsight choice of the better one."""
+    """``benchmarks.switch_probe``: each fit lowers its loss (the log loss below the constant
+    guess's, the blend's ADE below g = 0.5's), the same inputs give the same record, and a hard
+    switch (one of the two paths per window) is never better than the hindsight choice."""
     from benchmarks.switch_probe import probe
 
     r = probe("rt-operators", str(files["ops"]), "all", "all")
-    assert r["fit_log_loss"]["end"] < r["fit_log_loss"]["start"] == pytest.approx(np.log(2))
     assert probe("rt-operators", str(files["ops"]), "all", "all") == r
-    s = r["ratios_to_cv"]
-    for key in ("all", "constant_input"):
-        assert s["hindsight_gate"][key] <= s["hard_switch"][key] + 1e-12
-        assert s["hindsight_gate"][key] <= min(1.0, s["model"][key]) + 1e-12
-        assert np.isfinite(s["soft_blend"][key])
-    assert 0.0 <= r["accuracy"] <= 1.0
+    b = r["bounds"]
+    assert set(r["switches"]) == {"history", "gate", "goals_and_encoding"}
+    for s in r["switches"].values():
+        assert s["fit_log_loss"]["end"] < s["fit_log_loss"]["start"] == pytest.approx(np.log(2))
+        assert s["fit_ade_m"]["end"] < s["fit_ade_m"]["start"]
+        for key in ("all", "constant_input"):
+            assert b["hindsight_gate"][key] <= s["ratios_to_cv"]["hard_switch"][key] + 1e-12
+            assert b["hindsight_gate"][key] <= min(1.0, b["model"][key]) + 1e-12
+            assert np.isfinite(s["ratios_to_cv"]["soft_blend"][key])
+            assert np.isfinite(s["ratios_to_cv"]["ade_blend"][key])
+        assert 0.0 <= s["accuracy"] <= 1.0

@@ -26,6 +26,7 @@ input is known (``unknown``), the regime's gain is used as before: the gate neve
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -39,6 +40,8 @@ HISTORY_FEATURES = (
 )  # fmt: skip
 PATH_FEATURES = ("gap", "gap_squared", "end_cosine", "end_excess", "end_ratio")
 FEATURES = HISTORY_FEATURES + PATH_FEATURES
+#: The regimes the one-hot features mark (:data:`rtctl.anchor.REGIMES` 1, 2, 3).
+_KNOWN_REGIMES = np.array([1, 2, 3])
 
 
 @dataclass(frozen=True)
@@ -78,13 +81,22 @@ class AnchorGate:
             raise ConfigError(f"AnchorGate.bias={self.bias!r}; expected a finite number")
         object.__setattr__(self, "bias", float(self.bias))
 
+    @cached_property
+    def _linear(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """The logistic's argument as ``history @ a + path @ b + c`` (the standardisation
+        folded into the weights, read-only)."""
+        w = np.asarray(self.weights) / np.asarray(self.scale)
+        c = self.bias - float(np.asarray(self.mean) @ w)
+        a, b = w[: len(HISTORY_FEATURES)].copy(), w[len(HISTORY_FEATURES) :].copy()
+        a.flags.writeable = b.flags.writeable = False
+        return a, b, c
+
     def gain(self, history: np.ndarray, path: np.ndarray) -> np.ndarray:
         """``(B, S)`` gains in (0, 1) from the rows' :func:`history_features` ``(B, 12)`` and
         their paths' :func:`path_features` ``(B, S, 5)``."""
-        h = np.broadcast_to(history[:, None, :], (*path.shape[:2], history.shape[-1]))
-        x = np.concatenate((h, path), axis=-1)
-        z = ((x - np.asarray(self.mean)) / np.asarray(self.scale)) @ np.asarray(self.weights)
-        return 0.5 * (1.0 + np.tanh(0.5 * (z + self.bias)))  # the logistic, without overflow
+        a, b, c = self._linear
+        z = (history @ a)[:, None] + path @ b + c
+        return 0.5 * (1.0 + np.tanh(0.5 * z))  # the logistic, without overflow
 
 
 def history_features(states: np.ndarray, regime: np.ndarray) -> np.ndarray:
@@ -95,17 +107,19 @@ def history_features(states: np.ndarray, regime: np.ndarray) -> np.ndarray:
     u = s[..., STATE_DIM : STATE_DIM + 3]
     valid = ~np.isnan(s[..., 0])
     now, v = u[:, -1], s[:, -1, 3:6]
-    step = (np.abs(np.diff(u, axis=1)).sum(axis=2) > 1e-6) & valid[:, 1:] & valid[:, :-1]
+    step = (np.abs(u[:, 1:] - u[:, :-1]).sum(axis=2) > 1e-6) & valid[:, 1:] & valid[:, :-1]
     frames = step.shape[1]
-    last = frames - 1 - np.argmax(step[:, ::-1], axis=1)  # index of the latest change
-    since = np.where(step.any(axis=1), frames - 1 - last, frames).astype(np.float64)
-    speed = np.linalg.norm(v, axis=1)
-    size = np.linalg.norm(now, axis=1)
-    agree = np.einsum("ij,ij->i", v, now) / np.maximum(speed * size, 1e-9)
-    one_hot = np.eye(4)[regime][:, 1:]
-    return np.column_stack(
-        [one_hot, speed, np.abs(now), step.sum(axis=1), since, since == frames, agree, size]
-    )
+    out = np.empty((len(s), len(HISTORY_FEATURES)))
+    out[:, 0:3] = regime[:, None] == _KNOWN_REGIMES
+    out[:, 3] = speed = np.sqrt((v * v).sum(1))
+    out[:, 4:7] = np.abs(now)
+    out[:, 7] = step.sum(axis=1)
+    last = np.argmax(step[:, ::-1], axis=1)  # frames since the latest change, if any
+    out[:, 8] = since = np.where(step.any(axis=1), last, frames)
+    out[:, 9] = since == frames
+    out[:, 11] = size = np.sqrt((now * now).sum(1))
+    out[:, 10] = (v * now).sum(1) / np.maximum(speed * size, 1e-9)
+    return out
 
 
 def path_features(
@@ -115,13 +129,19 @@ def path_features(
     against constant velocity from ``origin (B, 3)`` [m] at ``velocity (B, 3)`` [m/s], over
     the model's horizon (the first :data:`rtctl.features.HORIZON` steps, the windows the gate is
     fitted on, however far a graph decodes)."""
-    positions = positions[:, :, :HORIZON]
-    T = positions.shape[2]
-    t = dt * np.arange(1, T + 1)[None, None, :, None]
+    p = positions[:, :, :HORIZON]
+    T = p.shape[2]
+    t = dt * np.arange(1, T + 1)[:, None]
     cv = origin[:, None, None, :] + velocity[:, None, None, :] * t
-    gap = np.linalg.norm(positions - cv, axis=-1).mean(axis=-1)
-    dm = positions[:, :, -1] - origin[:, None]
-    dc = cv[:, :, -1] - origin[:, None]
-    nm, nc = np.linalg.norm(dm, axis=-1), np.linalg.norm(dc, axis=-1)
-    cos = (dm * dc).sum(-1) / np.maximum(nm * nc, 1e-9)
-    return np.stack([gap, gap**2, cos, nm - nc, nm / np.maximum(nc, 1e-3)], axis=-1)
+    r = p - cv
+    gap = np.sqrt((r * r).sum(-1)).mean(axis=-1)
+    dm = p[:, :, -1] - origin[:, None]
+    dc = (velocity * (dt * T))[:, None]
+    nm, nc = np.sqrt((dm * dm).sum(-1)), np.sqrt((dc * dc).sum(-1))
+    out = np.empty((*p.shape[:2], len(PATH_FEATURES)))
+    out[..., 0] = gap
+    out[..., 1] = gap * gap
+    out[..., 2] = (dm * dc).sum(-1) / np.maximum(nm * nc, 1e-9)
+    out[..., 3] = nm - nc
+    out[..., 4] = nm / np.maximum(nc, 1e-3)
+    return out

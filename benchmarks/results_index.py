@@ -58,6 +58,7 @@ CLAIMS: list[tuple[str, str]] = [
     ("rt_probe*", "closed-loop probe of model variants"),
     ("train_throughput*", "training throughput per model kind"),
     ("predictor_latency*", "prediction latency, onnxruntime vs PyTorch eager"),
+    ("anchor_cost*", "one prediction with the model's own path, the regime gains, the gate"),
     ("bench_step_ab*", "Controller.step() latency, same-run A/B against a base revision"),
     ("step_ab_*", "the plain step, same-run A/B and bit-for-bit trace ({stem})"),
     ("bench_step*", "Controller.step() latency per step kind ({stem})"),
@@ -196,10 +197,10 @@ GLANCE: tuple[Glance, ...] = (
         "Open loop, held-out operators: ML ADE ÷ constant velocity's, all / constant-input windows",
         "prediction/rt_anchor_heldout.json",
         lambda d: "{:.2f}× / {:.2f}×".format(
-            d["protocols"]["t8"]["ratio_to_constant_velocity"]["models/rt-operators.onnx"]["ade"],
-            d["protocols"]["t8"]["constant_input"]["ratio_to_constant_velocity"][
-                "models/rt-operators.onnx"
-            ]["ade"],
+            d["protocols"]["t8"]["ratio_to_constant_velocity"]["rt-operators"]["ade"],
+            d["protocols"]["t8"]["constant_input"]["ratio_to_constant_velocity"]["rt-operators"][
+                "ade"
+            ],
         ),
         "–",
         "rtctl evaluate rt-operators --data data/op4000",

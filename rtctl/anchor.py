@@ -96,6 +96,10 @@ class PhysicsAnchor:
         """Every gain 1 and no gate: the model's own path."""
         return self.gate is None and bool(np.all(self.gains == 1.0))
 
+    def without_gate(self) -> PhysicsAnchor:
+        """This anchor with its regime gains alone (itself where it has no gate)."""
+        return self if self.gate is None else replace(self, gate=None)
+
     def to_json(self) -> str:
         d = asdict(self)
         if d["gate"] is None:  # an anchor without a gate reads as it did before gates

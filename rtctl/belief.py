@@ -253,7 +253,7 @@ def make_belief(cfg: ControllerConfig, goals: np.ndarray) -> GoalBelief:
     if cfg.mode == "rt":
         from rtctl.predictor import Predictor
 
-        rt = RTBelief(Predictor(cfg.model), goals, cfg)  # type: ignore[arg-type]
+        rt = RTBelief(Predictor(cfg.model, gate=cfg.path_gate), goals, cfg)  # type: ignore[arg-type]
         if cfg.goal_belief == "filter":
             from rtctl.belief_filter import FilterBelief
 

@@ -140,6 +140,11 @@ class ControllerConfig:
             the fine split's steps, at most the steps between two predictions less one; the
             fine split's own count gives its outputs bit for bit). More gives the child more
             slack before the backstop, at the cost of a staler prediction; deterministic.
+        path_gate: whether the law follows the model's path with the anchor's learned gate
+            (:mod:`rtctl.anchor_gate`) or, by default, with the anchor's regime gains alone.
+            The gate predicts better open loop (``rtctl evaluate`` and a plain
+            ``Predictor`` run it); the law does better on the regime-gain path, which keeps
+            more of the model's bend toward a turn (docs/physics-anchor.md).
         step_budget_us: a time budget [us] per step that the controller checks and counts
             (``StepOutput.over_budget``, ``Controller.info()["steps_over_budget"]``); it
             changes nothing the step computes. None (default): no budget.
@@ -177,6 +182,7 @@ class ControllerConfig:
     worker_cpus: tuple[int, ...] | None = None
     worker_delay_steps: int | None = None
     step_budget_us: float | None = None
+    path_gate: bool = False
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -200,6 +206,10 @@ class ControllerConfig:
             raise ConfigError(
                 f"ControllerConfig.step_budget_us={self.step_budget_us!r}; expected None or a "
                 "positive number of microseconds"
+            )
+        if not isinstance(self.path_gate, bool):
+            raise ConfigError(
+                f"ControllerConfig.path_gate={self.path_gate!r}; expected True or False"
             )
         if not 0 < self.v_max <= 1.0:
             raise ConfigError(f"ControllerConfig.v_max={self.v_max}; expected 0 < v_max <= 1 m/s")

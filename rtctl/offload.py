@@ -102,7 +102,7 @@ def _serve(requests: Connection, replies: Connection) -> None:
         _background(cfg)
         from rtctl.predictor import Predictor
 
-        predictor = Predictor(model)
+        predictor = Predictor(model, gate=cfg.path_gate)
         box = _Mailbox(path, create=False)
     except Exception as e:  # reported to the parent as a ConfigError
         replies.send_bytes(pickle.dumps(("error", f"{type(e).__name__}: {e}")))

@@ -86,6 +86,9 @@ class Predictor:
         anchor: the physics anchor the decoded paths get (:mod:`rtctl.anchor`); ``None``:
             the one the file's metadata carries (``rtctl anchor``), the model's own path
             where it carries none. :data:`rtctl.anchor.IDENTITY` runs the model's own path.
+        gate: run the anchor's learned gate where it has one (:mod:`rtctl.anchor_gate`);
+            ``False``: its regime gains alone (what the controller's law follows by default,
+            ``ControllerConfig.path_gate``).
 
     Raises:
         ConfigError: the file is missing, is not ONNX, or is not an rtctl RT graph of this
@@ -93,7 +96,11 @@ class Predictor:
     """
 
     def __init__(
-        self, path: str | Path, threads: int = 1, anchor: PhysicsAnchor | None = None
+        self,
+        path: str | Path,
+        threads: int = 1,
+        anchor: PhysicsAnchor | None = None,
+        gate: bool = True,
     ) -> None:
         self.path = resolve_model(path)
         proto, facts = load_model(self.path)
@@ -101,6 +108,8 @@ class Predictor:
         if anchor is None:
             text = self.metadata.get(METADATA_KEY)
             anchor = IDENTITY if text is None else PhysicsAnchor.from_json(text, str(self.path))
+        if not gate:
+            anchor = anchor.without_gate()
         #: The physics anchor every decoded path gets (:mod:`rtctl.anchor`).
         self.anchor: PhysicsAnchor = anchor
         self._anchor = None if anchor.is_identity else anchor

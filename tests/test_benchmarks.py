@@ -110,3 +110,25 @@ def test_tail_exceedances_count_against_what_plain_steps_would_give():
     assert same["p99"]["p_value"] > 0.001
     slow = exceedances(plain[:5_000] * 1.5, plain)
     assert slow["p99"]["over"] > 200 and slow["p99"]["p_value"] < 1e-6
+
+
+def test_the_anchor_cost_runs_three_predictors_of_one_file_on_held_and_turned_presses(tmp_path):
+    import json
+
+    import numpy as np
+
+    from benchmarks.anchor_cost import histories, main
+    from rtctl.anchor import regimes
+    from rtctl.predictor import Predictor
+
+    pos, inputs = histories(40, seed=1)
+    assert np.isfinite(pos).all() and inputs[..., 3].min() == 1.0  # every input known
+    p = Predictor("rt-operators")
+    states = np.stack([p.states(a, b) for a, b in zip(pos, inputs, strict=True)])
+    got = set(regimes(states).tolist())
+    assert len(got) >= 2  # held and changed presses both
+    out = tmp_path / "cost.json"
+    assert main(["--calls", "20", "--block", "10", "--out", str(out)]) == 0
+    r = json.loads(out.read_text())
+    assert set(r["latency"]) == {"model", "regime", "gate"} and r["p50_ratio"]["model"] == 1.0
+    assert all(v["p50_us"] > 0 for v in r["latency"].values())

@@ -145,7 +145,7 @@ def run_study(args: argparse.Namespace, argv: list[str], t0: float) -> dict[str,
     ev_trials = record(eval_jobs, cache, args.workers, "record (evaluation)", prog)
     t_rec = time.monotonic() - t_rec
     cfg = ControllerConfig(mode="rt", model=args.model, goals=PAPER_CUBES)
-    predictor = Predictor(args.model)
+    predictor = Predictor(args.model, gate=cfg.path_gate)  # the path the controller's belief reads
     t_rep = time.monotonic()
     tune_ok = [t for t in tune if t.success and len(t.cubes) >= 2]
     tune_ev = [evidence(t, predictor, cfg) for t in tune_ok]

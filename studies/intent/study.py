@@ -75,7 +75,7 @@ def run_study(args: argparse.Namespace, argv: list[str], t0: float) -> dict[str,
     out.mkdir(parents=True, exist_ok=True)
     prog = not args.no_progress
     cfg = ControllerConfig(mode="rt", model=args.model, goals=PAPER_CUBES)
-    predictor = Predictor(args.model)
+    predictor = Predictor(args.model, gate=cfg.path_gate)  # the path the controller's belief reads
     recs, seeds, dropped = record(st["trajectories"], args.seed, "record", prog)
     tune_first = args.seed + TUNE_SEED_OFFSET
     tune, tune_seeds, _ = record(st["tune_trajectories"], tune_first, "record (tuning)", prog)

@@ -29,7 +29,9 @@ A **method** is a law and a belief (:data:`METHODS`):
   way as in the shipped default, ``rtctl.config.SHIPPED_ASSIST``), ``rt-descent`` (the
   shipped law with the user's final descent, ``AssistConfig.descent_height`` at
   :data:`DESCENT_HEIGHT`), ``rt-notrigger`` (the shipped law without its trigger guard,
-  ``AssistConfig.trigger_radius=None``: the shipped default before the guard).
+  ``AssistConfig.trigger_radius=None``: the shipped default before the guard), ``rt-gate``
+  (the shipped law following the model's path with the anchor's learned gate,
+  ``ControllerConfig.path_gate=True``, instead of its regime gains).
 
 A **cell** is ``"<scene>/<style>"``: a table (:mod:`hil.world.scenes`) and an
 operator style (:mod:`hil.person.styles`). In every cell operator ``i`` has the seed ``seed + i``
@@ -70,6 +72,7 @@ METHODS = (
     "rt-approach",
     "rt-descent",
     "rt-notrigger",
+    "rt-gate",
     "rt-uniform",
     "rt-oracle",
     "rt-cv",
@@ -82,7 +85,8 @@ METHODS = (
 DEFAULT_STYLES = ("six_button", "continuous", "noisy", "laggy", "switch")
 #: Methods run only on request (``--methods``): the budget leaves them out of a default run.
 ON_REQUEST = (
-    "rt-grid", "rt-fusion", "rt-analytic", "rt-filter", "rt-approach", "rt-descent", "rt-notrigger"
+    "rt-grid", "rt-fusion", "rt-analytic", "rt-filter", "rt-approach", "rt-descent", "rt-notrigger",
+    "rt-gate",
 )  # fmt: skip
 #: The methods of a default run: every method but :data:`ON_REQUEST`, in report order.
 DEFAULT_METHODS = tuple(m for m in METHODS if m not in ON_REQUEST)
@@ -131,6 +135,7 @@ def method_run_kwargs(method: str, model: str) -> dict[str, Any]:
         "rt-approach": {"assist": replace(SHIPPED_ASSIST, approach_clearance=None)},
         "rt-descent": {"assist": replace(SHIPPED_ASSIST, descent_height=DESCENT_HEIGHT)},
         "rt-notrigger": {"assist": replace(SHIPPED_ASSIST, trigger_radius=None)},
+        "rt-gate": {"path_gate": True},
     }
     return {"mode": "rt", "model": model, "belief": belief, "controller": overrides.get(method, {})}
 

@@ -143,3 +143,20 @@ def test_the_shipped_gated_path_lies_between_constant_velocity_and_the_model():
     assert 0.0 < g < 1.0 and np.allclose(e, g * d, atol=1e-6)
     again = p.predict(pos, inputs, np.zeros((0, 3))).extended_means
     assert np.array_equal(again, got.extended_means)  # deterministic
+
+
+def test_the_controllers_law_follows_the_regime_path_unless_it_asks_for_the_gate():
+    from rtctl import ControllerConfig
+    from rtctl.belief import make_belief
+    from rtctl.config import PAPER_CUBES
+
+    goals = np.asarray(PAPER_CUBES)
+    for path_gate in (False, True):
+        cfg = ControllerConfig(model="rt-operators", goals=PAPER_CUBES, path_gate=path_gate)
+        belief = make_belief(cfg, goals)
+        anchor = getattr(belief, "inner", belief).predictor.anchor
+        assert (anchor.gate is not None) == path_gate
+        assert anchor.without_gate() == Predictor(SHIPPED, gate=False).anchor
+    assert Predictor(SHIPPED, gate=False).anchor.gate is None
+    with pytest.raises(ConfigError, match="path_gate"):
+        ControllerConfig(model="rt-operators", goals=PAPER_CUBES, path_gate="yes")

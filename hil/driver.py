@@ -63,7 +63,12 @@ def _main(argv: list[str] | None) -> int:
         raise ConfigError(f"--rt-priority {args.rt_priority}: expected 0 (off) or 1..99")
     model = args.model if args.mode == "rt" else None
     cfg = ControllerConfig(
-        rate_hz=args.rate, mode=args.mode, model=model, goals=args.cubes, split=args.split
+        rate_hz=args.rate,
+        mode=args.mode,
+        model=model,
+        goals=args.cubes,
+        obstacles=args.obstacles,
+        split=args.split,
     )
     ctl = Controller(cfg)
     (raw,), _ = make_bus(args.interface, args.channel, 1)

@@ -125,7 +125,7 @@ def _main(argv: list[str] | None) -> int:
     common_options(ap)
     ap.add_argument("--seed", type=int, default=0, help="the operator and its goal order")
     args = ap.parse_args(argv)
-    op = Operator(OperatorConfig.draw(np.random.default_rng([args.seed, 1])))
+    op = Operator(OperatorConfig.draw(np.random.default_rng([args.seed, 1])), args.obstacles)
     bus = secure_bus(make_bus(args.interface, args.channel, 1)[0][0], args)
     node = OperatorNode(bus, op, np.array(args.cubes), np.random.default_rng(args.seed), args.rate)
     try:

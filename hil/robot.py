@@ -120,8 +120,9 @@ def serve(robot: RobotNode, args: argparse.Namespace, ch: str) -> dict:
     wait_for_peers(robot, args, ch)
     robot.phases.reset()  # the cycles timed are the session's, as the pacer's counts
     session = TrialSession(
-        robot, np.array(args.cubes), np.array(Q_READY), args.rounds, args.max_trial_s
-    )
+        robot, np.array(args.cubes), np.array(Q_READY), args.rounds, args.max_trial_s,
+        args.obstacles,
+    )  # fmt: skip
     setup = prepare_realtime(args.rt_priority)
     clock = Clock(robot, args)
     scene = SceneAnnouncer(robot, args.rate)

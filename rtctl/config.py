@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from rtctl.assist import AssistConfig
+from rtctl.avoidance import AvoidanceConfig
 from rtctl.belief_filter import BeliefFilterConfig
 from rtctl.errors import ConfigError
 from rtctl.features import MODEL_DT, steps_per_tick
@@ -15,6 +16,7 @@ from rtctl.goals import GoalConfig
 from rtctl.intent import MaxEntConfig
 from rtctl.kinematics import TwistSolverConfig
 from rtctl.models import resolve_model
+from rtctl.obstacles import Box, check_boxes
 
 MODES = ("rt", "maxent", "teleop")
 #: ``ControllerConfig.split``: how a prediction's model work is spread over control steps.
@@ -73,6 +75,12 @@ class ControllerConfig:
             name (``"rt-operators"``, the default model; ``"rt-traj100k"``; :mod:`rtctl.models`).
         goals: object centres ``(x, y, z)`` [m], base frame; required (non-empty) in the
             modes with a belief (``"rt"``, ``"maxent"``): there is no default table.
+        obstacles: the boxes on the table (:class:`rtctl.obstacles.Box`, or their scene-file
+            form; checked by :func:`rtctl.obstacles.check_boxes`), which the assisted command
+            keeps the gripper off (:mod:`rtctl.avoidance`); :meth:`rtctl.Controller.set_obstacles`
+            replaces them between steps. Default: none (the command is the law's, bit for bit).
+        avoidance: the velocity damper's parameters and the modes it bounds
+            (:class:`rtctl.avoidance.AvoidanceConfig`).
         v_max: assisted speed [m/s] (the authors' 0.1).
         predict_every: history samples between predictions (the authors: every 2nd pose).
         goal_fusion: ``None`` (the authors: each prediction's goal map is the belief) or a
@@ -154,6 +162,8 @@ class ControllerConfig:
     mode: str = "rt"
     model: str | Path | None = None
     goals: tuple[tuple[float, float, float], ...] = ()
+    obstacles: tuple[Box, ...] = ()
+    avoidance: AvoidanceConfig = field(default_factory=AvoidanceConfig)
     v_max: float = 0.1
     predict_every: int = 2
     history: str = "always"
@@ -240,6 +250,15 @@ class ControllerConfig:
                 "(x, y, z) [m], base frame; there is no default table"
             )
         check_goals(self.goals, self.workspace, "ControllerConfig.goals", self.needs_goals)
+        boxes = check_boxes(
+            list(self.obstacles) if isinstance(self.obstacles, tuple) else self.obstacles,
+            "ControllerConfig.obstacles box",
+        )
+        object.__setattr__(self, "obstacles", boxes)
+        if not isinstance(self.avoidance, AvoidanceConfig):
+            raise ConfigError(
+                f"ControllerConfig.avoidance={self.avoidance!r}; expected an AvoidanceConfig"
+            )
         if self.belief not in BELIEFS:
             raise ConfigError(f"ControllerConfig.belief={self.belief!r}; expected one of {BELIEFS}")
         if self.record_buffer < 1:

@@ -70,6 +70,7 @@ from typing import Any
 import numpy as np
 
 from rtctl.assist import AssistWeights, unit
+from rtctl.avoidance import WorkspaceGuard, avoid
 from rtctl.belief import GoalBelief, RTBelief, make_belief
 from rtctl.config import ControllerConfig, check_goals
 from rtctl.errors import KinematicsError
@@ -78,6 +79,7 @@ from rtctl.kinematics import PandaKinematics, TwistSolver
 from rtctl.laws import LAWS, NO_WEIGHTS
 from rtctl.limits import PANDA, Q_READY, JointCommandLimiter, jerk_safe_band
 from rtctl.models import resolve_model
+from rtctl.obstacles import Box, check_boxes
 from rtctl.step import Status, StepOutput, StepRecord
 from rtctl.trigger_guard import TriggerGuard
 
@@ -149,6 +151,8 @@ class Controller:
         self._law = LAWS[cfg.mode]
         guarded = cfg.mode == "rt" and cfg.assist.trigger_radius is not None
         self._guard = TriggerGuard(cfg.assist, cfg.rate_hz) if guarded else None
+        self._avoids = cfg.mode in cfg.avoidance.modes
+        self.obstacles: tuple[Box, ...] = cfg.obstacles
         self.history = HistoryBuffer(cfg.history_reset_jump)
         self._records: collections.deque[StepRecord] = collections.deque(maxlen=cfg.record_buffer)
         self._max_jump = cfg.jump_factor * self.limits.joint.dq_max * self.dt + 1e-3
@@ -156,8 +160,7 @@ class Controller:
         self._q_mid = (J.q_max + J.q_min) / 2
         self._q_half = (J.q_max - J.q_min) / 2 + cfg.position_tolerance
         self._dq_bad = PANDA.joint.dq_max * 1.5
-        self._lo = np.asarray(cfg.workspace.lo)
-        self._hi = np.asarray(cfg.workspace.hi)
+        self._workspace = WorkspaceGuard(cfg.workspace.lo, cfg.workspace.hi)
         # hot-path constants as Python floats: the input checks, the workspace test and the
         # button rescaling run on a few scalars, where one numpy call costs more than the math
         # (the same IEEE operations in the same order, so the results are bit-identical)
@@ -165,8 +168,6 @@ class Controller:
         self._q_half_l = self._q_half.tolist()
         self._dq_bad_l = self._dq_bad.tolist()
         self._max_jump_l = self._max_jump.tolist()
-        self._lo_l = [float(v) for v in cfg.workspace.lo]
-        self._hi_l = [float(v) for v in cfg.workspace.hi]
         self._spt = cfg.steps_per_tick
         self._period_us = 1e6 * self.dt
         self._budget = cfg.step_budget_us
@@ -226,6 +227,13 @@ class Controller:
         self.belief.set_goals(self.goals)
         if self._guard is not None:
             self._guard.reset()
+
+    def set_obstacles(self, obstacles) -> None:
+        """Replace the obstacles between steps (a box is put on or taken off the table): boxes
+        or their scene-file form, checked as ``ControllerConfig.obstacles`` (a degenerate or
+        out-of-reach box is refused by name, :class:`~rtctl.errors.ConfigError`, and the
+        obstacles held stay as they were)."""
+        self.obstacles = check_boxes(list(obstacles), "set_obstacles box")
 
     def close(self) -> None:
         """Release what the controller holds beyond memory: the prediction process of
@@ -343,22 +351,13 @@ class Controller:
             v, weights = np.zeros(3), NO_WEIGHTS
         if active and speed != self.cfg.v_max:
             v = v * (speed / self.cfg.v_max)
-        v = self._keep_in_workspace(x, v)
+        v = self._workspace(x, v)
+        if active and self.obstacles and self._avoids:
+            v = avoid(x, pose.rotation, v, self.obstacles, self.cfg.avoidance)
         dq_des = self.solver.solve(q, v, (pose, J)) if active else np.zeros(7)
         cmd = self.limiter(q, dq_des)
         self._q_prev = q
         return self._finish(q, dq, u, cmd, v, Status.OK if active else Status.IDLE, weights, t0)
-
-    def _keep_in_workspace(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """``v`` with the components that would leave the workspace box zeroed."""
-        xl, vl = x.tolist(), v.tolist()
-        if not any(
-            (a <= lo and b < 0) or (a >= hi and b > 0)
-            for a, b, lo, hi in zip(xl, vl, self._lo_l, self._hi_l, strict=True)
-        ):
-            return v
-        out = (x <= self._lo) & (v < 0) | (x >= self._hi) & (v > 0)
-        return np.where(out, 0.0, v)
 
     def _model_work(self, x: np.ndarray, v_u: np.ndarray, active: bool, speed: float) -> None:
         """The history sample (the position and the input frame of the commanded velocity

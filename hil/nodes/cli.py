@@ -16,6 +16,7 @@ from hil.bus.secoc import context, load_key, secure, wall_clock_us
 from hil.bus.transport import INTERFACES
 from rtctl.config import PAPER_CUBES
 from rtctl.errors import ConfigError, RtctlError
+from rtctl.obstacles import Box, check_boxes
 
 
 def common_options(ap: argparse.ArgumentParser) -> None:
@@ -36,6 +37,13 @@ def common_options(ap: argparse.ArgumentParser) -> None:
         default=PAPER_CUBES,
         help="the scene's cube centres [m] as JSON, e.g. '[[0.5, 0.1, 0.03], ...]' "
         "(default: the paper's four)",
+    )
+    ap.add_argument(
+        "--obstacles",
+        type=parse_obstacles,
+        default=(),
+        help="the scene's boxes [m] as JSON, e.g. '[{\"centre\": [0.5, 0, 0.1], "
+        '"half_extents": [0.03, 0.1, 0.1]}]\' (default: none)',
     )
     ap.add_argument("--out", help="write this node's JSON report here")
     ap.add_argument(
@@ -104,6 +112,21 @@ def parse_cubes(text: str) -> tuple[tuple[float, float, float], ...]:
     if not all(math.isfinite(v) for c in rows for v in c):
         raise ConfigError(f"--cubes {text!r}: expected finite coordinates [m]")
     return tuple((x, y, z) for x, y, z in rows)
+
+
+def parse_obstacles(text: str) -> tuple[Box, ...]:
+    """``--obstacles`` JSON ``[{"centre": [x, y, z], "half_extents": [hx, hy, hz]}, ...]``
+    [m] -> checked boxes (:func:`rtctl.obstacles.check_boxes`)."""
+    try:
+        items = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ConfigError(f"--obstacles {text!r}: expected JSON boxes ({e})") from None
+    return check_boxes(items, "--obstacles box")
+
+
+def obstacles_arg(boxes) -> str:
+    """The ``--obstacles`` text of ``boxes``."""
+    return json.dumps([b.to_json() for b in boxes])
 
 
 def cubes_arg(cubes) -> str:

@@ -36,7 +36,7 @@ cubes per round, the next one of it still on the table.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -44,7 +44,8 @@ import can
 import numpy as np
 
 from hil.bus import protocol as P
-from hil.nodes.trial import Trial, grasp_trigger
+from hil.nodes.trial import Contacts, Trial, grasp_trigger
+from rtctl.obstacles import Box
 
 
 @runtime_checkable
@@ -61,6 +62,14 @@ class Table(Protocol):
 
     def grasp_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """The grasp point ``(3,) [m]`` and its quaternion ``(4,)`` (x, y, z, w), base frame."""
+        ...
+
+    def place_obstacles(self, boxes: Sequence[Box]) -> list[int]:
+        """Put static boxes on the table (the scene's obstacles); returns their body ids."""
+        ...
+
+    def obstacle_contact(self) -> float | None:
+        """The arm's deepest contact with an obstacle now [m] (0: touching), ``None``: none."""
         ...
 
 
@@ -147,9 +156,10 @@ class TrialSession:
     """Cubes, trials and rounds around an :class:`Arm` (module docstring).
 
     ``cubes``: ``(n, 3) [m]`` cube centres; ``home``: ``(7,) [rad]`` start pose of every trial;
-    ``rounds`` rounds of at most ``n`` trials; a trial ends unfinished after ``max_trial_s``.
-    The session watches the robot's bus (``robot.on_other``) for the operator's buttons and
-    heartbeat.
+    ``rounds`` rounds of at most ``n`` trials; a trial ends unfinished after ``max_trial_s``;
+    ``obstacles``: the boxes on the table (placed once, for the whole session; each trial books
+    the arm's contacts with them, :class:`~hil.nodes.trial.Contacts`). The session watches the
+    robot's bus (``robot.on_other``) for the operator's buttons and heartbeat.
     """
 
     def __init__(
@@ -159,8 +169,14 @@ class TrialSession:
         home: np.ndarray,
         rounds: int = 1,
         max_trial_s: float = 40.0,
+        obstacles: Sequence[Box] = (),
     ) -> None:
         self.robot, self.world = robot, robot.world
+        self.obstacles = tuple(obstacles)
+        if self.obstacles:
+            self.world.place_obstacles(self.obstacles)
+        self.contacts: Contacts | None = None  # the current trial's, on a table with obstacles
+        self._touching = False
         self.cubes = np.asarray(cubes, dtype=float)
         self.home = np.asarray(home, dtype=float)
         self.rounds = rounds
@@ -258,6 +274,8 @@ class TrialSession:
         self._start = self.x.copy()
         self.running = True
         self.robot.open_books()
+        self.contacts = Contacts() if self.obstacles else None
+        self._touching = False
 
     def cycle(self) -> bool:
         """One control cycle: the robot node's, then the path, the trigger and the time limit;
@@ -267,10 +285,24 @@ class TrialSession:
         x = self.world.grasp_pose()[0]
         self._path += float(np.linalg.norm(x - self.x))
         self.x = x
+        if self.contacts is not None:
+            self._book_contact(self.contacts, self.world.obstacle_contact())
         self.grasped = grasp_trigger(x, self.cubes, self.present)
         if self.grasped is not None or self.k >= self.max_steps:
             self.running = False
         return self.running
+
+    def _book_contact(self, books: Contacts, depth: float | None) -> None:
+        """Add this cycle's contact (its depth [m], ``None``: none) to the trial's books."""
+        touching = depth is not None
+        if touching:
+            books.cycles += 1
+            books.max_penetration_m = max(books.max_penetration_m, float(depth))  # type: ignore[arg-type]
+            if not self._touching:
+                books.episodes += 1
+                if books.first_s is None:
+                    books.first_s = self.k / self.rate_hz
+        self._touching = touching
 
     def end(self, told: Instruction | None = None) -> Trial:
         """Book the trial that just ended, told ``told`` (default: the target the operator's
@@ -301,6 +333,7 @@ class TrialSession:
             switch_tick=told.switch_tick,
             path=told.path,
             buttons=told.buttons,
+            contacts=self.contacts,
         )
         self.trials.append(trial)
         self.last_grasped = grasped

@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -17,6 +17,24 @@ def grasp_trigger(x: np.ndarray, cubes: np.ndarray, present: list[int]) -> int |
 
 
 @dataclass
+class Contacts:
+    """A trial's contacts between the arm and the scene's obstacles: ``cycles`` control cycles
+    in contact, ``episodes`` separate contacts (a run of cycles in contact counts once),
+    ``first_s`` when the first began [s] from the trial's start (``None``: no contact) and the
+    deepest penetration [m]. A trial with any contact is a collision."""
+
+    cycles: int = 0
+    episodes: int = 0
+    first_s: float | None = None
+    max_penetration_m: float = 0.0
+
+    @property
+    def collision(self) -> bool:
+        """Whether the arm touched an obstacle in the trial."""
+        return self.cycles > 0
+
+
+@dataclass
 class Trial:
     """One trial: the instructed ``goal`` cube (after a switch, ``switch_goal``), the cube
     ``grasped`` (``None``: none before the time limit), ``time_s`` from the first press to the
@@ -24,7 +42,7 @@ class Trial:
     ``straight_m`` line from the start to above the target, control ``steps``, the robot's mode
     at the end and every error flag it raised in the trial (``robot_errors``: an e-stop or fault
     cleared by a reset stays in it); ``path``/``buttons`` only when recorded (``hil.run``'s
-    ``record_paths``)."""
+    ``record_paths``); ``contacts`` only on a table with obstacles (:class:`Contacts`)."""
 
     round: int
     goal: int | None
@@ -41,12 +59,27 @@ class Trial:
     switch_tick: int | None = None
     path: list[list[float]] | None = None
     buttons: list[list[float]] | None = None
+    contacts: Contacts | None = None
+
+
+def trial_dict(trial: Trial) -> dict:
+    """A trial as a JSON-ready dict; ``contacts`` left out where the table has no obstacles
+    (so an open table's records read as they did before obstacles)."""
+    d = asdict(trial)
+    if d["contacts"] is None:
+        del d["contacts"]
+    else:
+        d["contacts"]["collision"] = trial.contacts.collision  # type: ignore[union-attr]
+    return d
 
 
 def summarize(trials: list[dict], rounds: int) -> dict:
     """Per-run summary of trial dicts: counts, means over successful trials, path per round."""
     ok = [t for t in trials if t["success"]]
+    booked = [t["contacts"] for t in trials if t.get("contacts") is not None]
+    contact = {"collisions": sum(c["cycles"] > 0 for c in booked)} if booked else {}
     return {
+        **contact,
         "trials": len(trials),
         "success": len(ok),
         "time_s_mean": float(np.mean([t["time_s"] for t in ok])) if ok else None,

@@ -34,12 +34,15 @@ from __future__ import annotations
 
 import itertools
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from hil.person.route import waypoint
 from hil.person.twist import TwistConfig, TwistHand
 from rtctl.errors import ConfigError
+from rtctl.obstacles import Box
 
 _DIRS = np.array([c for c in itertools.product((-1, 0, 1), repeat=3) if any(c)], dtype=float)
 _POLICIES = ("greedy", "multi", "boltzmann")
@@ -172,10 +175,17 @@ class OperatorConfig:
 
 
 class Operator:
-    """Call :meth:`reset` per trial, then :meth:`tick` every 0.1 s with the true grasp point."""
+    """Call :meth:`reset` per trial, then :meth:`tick` every 0.1 s with the true grasp point.
 
-    def __init__(self, cfg: OperatorConfig = OperatorConfig()) -> None:
+    ``obstacles``: the boxes on the table, which the person steers over
+    (:func:`hil.person.route.waypoint`: every decision aims at the waypoint instead of the aim
+    point; none: an open table, decided exactly as before obstacles)."""
+
+    def __init__(
+        self, cfg: OperatorConfig = OperatorConfig(), obstacles: Sequence[Box] = ()
+    ) -> None:
         self.cfg = cfg
+        self.obstacles = tuple(obstacles)
 
     def reset(
         self,
@@ -219,6 +229,12 @@ class Operator:
 
     def aim(self, goal: np.ndarray) -> np.ndarray:
         return np.array([goal[0], goal[1], self.cfg.aim_height])
+
+    def _error(self, est: np.ndarray) -> np.ndarray:
+        """What the person steers by: from the perceived grasp point ``est`` to the waypoint
+        (over the obstacles, :func:`~hil.person.route.waypoint`; the aim on an open table)."""
+        aim = self.aim(self.goal)
+        return waypoint(est, aim, self.obstacles, self.cfg.deadband) - est
 
     def _perceive(self, p: np.ndarray) -> np.ndarray:
         c = self.cfg
@@ -268,7 +284,7 @@ class Operator:
         if c.p_random > 0 and rng.random() < c.p_random:  # the noisy pilot: a random action
             return _STATES[int(rng.integers(len(_STATES)))].copy()  # this tick's only
         if c.single_dof_ticks > 0:
-            return self._single_dof(self.aim(self.goal) - est)
+            return self._single_dof(self._error(est))
         if self.pause > 0:
             self.pause -= 1
             return self._release()
@@ -283,13 +299,13 @@ class Operator:
             self.pause = int(rng.integers(1, 6)) - 1
             return self._release()
         if self.hand is not None:
-            self.buttons = self.hand.push(self.aim(self.goal) - est, c.deadband)
+            self.buttons = self.hand.push(self._error(est), c.deadband)
             return self.buttons.copy()
         if not c.slip_on_press and rng.random() < c.p_slip:
             self.slip = int(rng.geometric(0.5)) - 1
             self.buttons = _SINGLE[int(rng.integers(6))].copy()
             return self.buttons.copy()
-        new = self._decide(self.aim(self.goal) - est)
+        new = self._decide(self._error(est))
         pressing = new.any() and not np.array_equal(new, self.buttons)
         if c.p_hesitate > 0 and pressing and not self.hesitated and rng.random() < c.p_hesitate:
             lo, hi = c.hesitate_ticks  # let go, look again, then press on a fresh decision

@@ -19,6 +19,7 @@ from hil.human.terminal import HOLD_S, REPEAT_HOLD_S
 from hil.run import lockstep
 from hil.run.config import RunConfig
 from hil.run.processes import default_channel, run_processes
+from hil.world.scenes import builtin, load_scenes
 from rtctl.cli_support import FIGURE_SUFFIXES, check_output
 from rtctl.errors import ConfigError, RtctlError
 from rtctl.models import DEFAULT, resolve_model
@@ -60,6 +61,19 @@ def parser(description: str | None = None) -> argparse.ArgumentParser:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--rate", type=float, default=250.0, help="control and state rate [Hz]")
     ap.add_argument("--max-trial-s", type=float, default=40.0)
+    ap.add_argument(
+        "--scene",
+        default="paper",
+        metavar="NAME",
+        help="the table: a built-in scene (paper, wide, cluttered, same_line, random, "
+        "obstacles; hil/world/scenes.py) or, with --scenes, one of the file's (default: paper; "
+        "with --scenes, the file's first)",
+    )
+    ap.add_argument(
+        "--scenes",
+        metavar="FILE.json",
+        help='a scene file, {"scenes": [{"name", "cubes", "obstacles"}]} (hil/world/scenes.py)',
+    )
     ap.add_argument(
         "--interface",
         default=None,
@@ -358,13 +372,31 @@ def join_hint(cfg: RunConfig) -> str:
     )
 
 
+def scene_table(args: argparse.Namespace) -> tuple[tuple, tuple]:
+    """The cubes and obstacles of ``--scene`` (built in, or of ``--scenes FILE``); a random
+    scene's cubes are ``--seed``'s."""
+    if args.scenes:
+        scenes = {s.name: s for s in load_scenes(args.scenes)}
+        name = args.scene if args.scene != "paper" or "paper" in scenes else next(iter(scenes))
+        where = f"{args.scenes}"
+    else:
+        scenes, name, where = builtin(), args.scene, "the built-in scenes"
+    if name not in scenes:
+        raise ConfigError(f"--scene {name!r}: not in {where}; expected one of {', '.join(scenes)}")
+    scene = scenes[name]
+    return scene.cubes_for(args.seed), scene.obstacles
+
+
 def config(
     args: argparse.Namespace, model: str | None, interface: str, channel: str | None
 ) -> RunConfig:
     """The run the command line asks for (RunConfig validates it); a person at the controls
     (``--operator human``) is paced in real time."""
     person = human(args)
+    cubes, boxes = scene_table(args)
     return RunConfig(
+        cubes=cubes,
+        obstacles=boxes,
         mode=args.mode,
         model=model,
         rounds=args.rounds,

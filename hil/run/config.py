@@ -17,11 +17,15 @@ from hil.human.config import HumanConfig
 from hil.person.operator import OperatorConfig
 from rtctl.config import MODES, PAPER_CUBES, ControllerConfig
 from rtctl.errors import ConfigError
+from rtctl.obstacles import Box, check_boxes
 
 #: ``RunConfig.belief`` values: the mode's own belief, or a benchmark bound.
 BELIEFS = ("own", "oracle", "uniform", "cv", "nomodel")
 #: ControllerConfig fields a RunConfig sets itself (``controller`` may not override them).
-_OWN = {"rate_hz": "rate_hz", "mode": "mode", "model": "model", "goals": "cubes"}
+_OWN = {
+    "rate_hz": "rate_hz", "mode": "mode", "model": "model", "goals": "cubes",
+    "obstacles": "obstacles",
+}  # fmt: skip
 
 
 def _fail(name: str, value: Any, expected: str) -> ConfigError:
@@ -71,6 +75,9 @@ class RunConfig:
             ``{"maxent": MaxEntConfig(frozen_state=True)}``; ``None``: none); ``rate_hz``,
             ``mode``, ``model`` and ``goals`` come from this config.
         cubes: the scene's cube centres ``(x, y, z)`` [m], base frame (1 to 8 cubes).
+        obstacles: the scene's boxes (:class:`rtctl.obstacles.Box`, or their scene-file form),
+            checked by :func:`rtctl.obstacles.check_boxes`; each trial books the arm's contacts
+            with them (``Trial.contacts``). Default: none, an open table.
         belief: ``"own"`` (the mode's belief), or a benchmark bound that replaces the goal
             probabilities the mode's law sees (lockstep only): ``"oracle"`` (the cube the
             operator is reaching for, certain; :class:`hil.run.bounds.OracleBelief`) or
@@ -106,6 +113,7 @@ class RunConfig:
     record_paths: bool = False
     controller: Mapping[str, Any] | None = field(default_factory=dict)
     cubes: tuple[tuple[float, float, float], ...] = PAPER_CUBES
+    obstacles: tuple[Box, ...] = ()
     belief: str = "own"
     auth_key: str | None = None
     human: HumanConfig | None = None
@@ -162,6 +170,11 @@ class RunConfig:
         self._check_faults()
         self._check_controller()
         self._check_cubes()
+        try:
+            boxes = check_boxes(list(self.obstacles), "RunConfig.obstacles")
+        except TypeError:
+            raise _fail("obstacles", self.obstacles, "a list of boxes") from None
+        object.__setattr__(self, "obstacles", boxes)
 
     def _positive(self, name: str, v: Any) -> None:
         number = isinstance(v, int | float) and not isinstance(v, bool)
@@ -225,12 +238,13 @@ class RunConfig:
     # -- what the runners build from it -------------------------------------------------------
     def controller_config(self) -> ControllerConfig:
         """The driver's :class:`rtctl.ControllerConfig`: this run's rate, mode, model (mode
-        ``"rt"``) and cubes as goals, with the ``controller`` overrides."""
+        ``"rt"``), cubes as goals and obstacles, with the ``controller`` overrides."""
         return ControllerConfig(
             rate_hz=self.rate_hz,
             mode=self.mode,
             model=self.model if self.mode == "rt" else None,
             goals=self.cubes,
+            obstacles=self.obstacles,
             **(self.controller or {}),
         )
 

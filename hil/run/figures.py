@@ -22,11 +22,14 @@ used, ``StepOutput.goal_probs`` (``w_g = max(1.3 max_g p_g, 0.1)`` reads the raw
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict, is_dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from rtctl.obstacles import Box
 
 # hil.bus.protocol's modes and RobotStatus error bits, restated so that drawing needs no bus code
 # (tests/hil/test_figures.py checks them against hil.bus.protocol)
@@ -100,6 +103,9 @@ def outcome(trial: dict) -> tuple[bool, str]:
     end = trial.get("robot_mode_end")
     if end is not None and end != "ENABLED":
         text += f"; ended {end}"
+    contacts = trial.get("contacts")
+    if contacts and contacts.get("cycles"):
+        text += f"; COLLISION at {contacts['first_s']:.2f} s"
     return failed, text
 
 
@@ -148,11 +154,12 @@ def round_figure(
     out,
     trials: list | None = None,
     faults: str | None = None,
+    obstacles: Sequence[Box] = (),
 ) -> Path:
     """Draw one round (:func:`draw_round`) and save a PNG to ``out``; returns the path."""
     import matplotlib.pyplot as plt
 
-    fig = draw_round(traces, cubes, rate_hz, mode, trials, faults)
+    fig = draw_round(traces, cubes, rate_hz, mode, trials, faults, obstacles)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=90, bbox_inches="tight")
@@ -167,6 +174,7 @@ def draw_round(
     mode: str,
     trials: list | None = None,
     faults: str | None = None,
+    obstacles: Sequence[Box] = (),
 ):
     """The round's figure (module docstring), a matplotlib ``Figure`` (Agg), not closed.
 
@@ -177,6 +185,7 @@ def draw_round(
         trials: the trial records of the traces, in the same order (optional; extra records
             past the traces are ignored).
         faults: the run's ``--faults`` spec, named in the title (optional).
+        obstacles: the scene's boxes, drawn in the top view with their height (optional).
     """
     import matplotlib
 
@@ -222,6 +231,7 @@ def draw_round(
             failures.append(j + 1)
         if e_stopped:
             estops.append(j + 1)
+        _draw_obstacles(ax[0, j], obstacles, used)
         _draw_path(ax[0, j], tr, x, cubes, rec, spans, used, j)
         _draw_weights(ax[1, j], tr, t, mode, j)
         # the goal belief
@@ -289,6 +299,8 @@ def _legends(ax, legend_ax, used: set[str], kind: str, traces: list[dict]) -> No
         h0.append(Line2D([], [], color="g", marker="o", ls="", label="end: target grasped"))
     if "failed" in used:
         h0.append(Line2D([], [], color="r", ls="--", marker="X", label="failed trial: path, end"))
+    if "obstacle" in used:
+        h0.append(Patch(color="#8c7355", alpha=0.45, label="obstacle (its height)"))
     h0 += [
         Line2D(
             [], [], color=colour, marker="x", ls="", mew=2, label=f"{label.split(' (')[0]} onset"
@@ -319,6 +331,22 @@ def _legends(ax, legend_ax, used: set[str], kind: str, traces: list[dict]) -> No
         loc="center left",
         title=_BELIEF_TITLE[kind] + ("\n(bold: the trial's target)" if h2 else ""),
     )
+
+
+def _draw_obstacles(a, boxes: Sequence[Box], used: set[str]) -> None:
+    """The obstacles' footprints in a top view (x up, y to the left), each with its height."""
+    import matplotlib.pyplot as plt
+
+    for b in boxes:
+        lo, hi = b.lo, b.hi
+        a.add_patch(
+            plt.Rectangle(
+                (lo[1], lo[0]), hi[1] - lo[1], hi[0] - lo[0], color="#8c7355", alpha=0.45, lw=0
+            )
+        )
+        a.text(b.centre[1], b.centre[0], f"{100 * b.top:.0f} cm", ha="center", va="center",
+               fontsize=6)  # fmt: skip
+        used.add("obstacle")
 
 
 def _draw_path(a, tr: dict, x: np.ndarray, cubes: np.ndarray, rec, spans, used, j: int) -> None:

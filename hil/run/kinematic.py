@@ -33,6 +33,7 @@ the HIL.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -46,6 +47,7 @@ from hil.run.loop import Listener, OperatorPart, TrialLoop
 from rtctl.controller import Controller
 from rtctl.kinematics import PandaKinematics
 from rtctl.limits import Q_READY
+from rtctl.obstacles import Box, distances, hull_points
 
 
 def quaternion_xyzw(R: np.ndarray) -> np.ndarray:
@@ -81,6 +83,7 @@ class KinematicArm:
         self.dt = 1.0 / rate_hz
         self.mode, self.errors_seen, self.on_other = P.ENABLED, 0, None
         self.cycles = 0
+        self.boxes: tuple[Box, ...] = ()
         self.home(np.asarray(Q_READY, dtype=float))
 
     # -- the world's part ---------------------------------------------------------------------
@@ -94,6 +97,21 @@ class KinematicArm:
     def grasp_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """Grasp-point position ``(3,) [m]`` and quaternion ``(4,)`` (x, y, z, w)."""
         return self.x.copy(), quaternion_xyzw(self.pose.rotation)
+
+    def place_obstacles(self, boxes: Sequence[Box]) -> list[int]:
+        """Obstacles are boxes the gripper's hull is tested against: ids are their indices."""
+        self.boxes = tuple(boxes)
+        return list(range(len(self.boxes)))
+
+    def obstacle_contact(self) -> float | None:
+        """The deepest the gripper's hull (:data:`rtctl.obstacles.HULL`: the hand and fingers,
+        not the arm's links) is inside an obstacle now [m], or ``None``; no contact forces
+        here, so the arm goes on through."""
+        if not self.boxes:
+            return None
+        d, _ = distances(hull_points(self.x, self.pose.rotation), self.boxes)
+        deepest = float(d.min())
+        return -deepest if deepest <= 0.0 else None
 
     # -- the robot node's part ----------------------------------------------------------------
     def home(self, q: np.ndarray) -> None:
@@ -238,13 +256,14 @@ def run(cfg, controller: Controller | None = None) -> list[Trial]:
     cubes = np.array(cfg.cubes)
     node = OperatorNode(
         Wire(arm),
-        Operator(cfg.operator_config()),
+        Operator(cfg.operator_config(), cfg.obstacles),
         cubes,
         rng,
         cfg.rate_hz,
         switch=cfg.switch,
         record=cfg.record_paths,
     )
-    session = TrialSession(arm, cubes, np.array(Q_READY, dtype=float), cfg.rounds, cfg.max_trial_s)
+    home = np.array(Q_READY, dtype=float)
+    session = TrialSession(arm, cubes, home, cfg.rounds, cfg.max_trial_s, cfg.obstacles)
     KinematicRun(ctl, arm, session, node).loop.run()
     return session.trials

@@ -146,12 +146,14 @@ def _build(cfg: RunConfig, gui: bool, device=None) -> Rig:
         if cfg.human is not None:
             rig.operator, rig.recorder = person(cfg, obus, device, cubes, rng)
         else:
-            op = Operator(cfg.operator_config())
+            op = Operator(cfg.operator_config(), cfg.obstacles)
             rig.operator = OperatorNode(
                 obus, op, cubes, rng, cfg.rate_hz, switch=cfg.switch, record=cfg.record_paths
             )
         home = np.array(Q_READY, dtype=float)
-        rig.session = TrialSession(rig.robot, cubes, home, cfg.rounds, cfg.max_trial_s)
+        rig.session = TrialSession(
+            rig.robot, cubes, home, cfg.rounds, cfg.max_trial_s, cfg.obstacles
+        )
         rig.pacer = (
             Pacer(cfg.rate_hz, cfg.spin_us, skip_missed=not cfg.catch_up) if cfg.realtime else None
         )
@@ -283,7 +285,9 @@ def run(
     if figure is not None and trace is not None:
         trials = rig.session.trials[: len(trace.traces)]
         cubes = np.array(cfg.cubes)
-        round_figure(trace.traces, cubes, cfg.rate_hz, cfg.mode, figure, trials, cfg.faults)
+        round_figure(
+            trace.traces, cubes, cfg.rate_hz, cfg.mode, figure, trials, cfg.faults, cfg.obstacles
+        )
     r, p = rig.robot, rig.pacer
     return RunReport.build(
         cfg,

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from hil.bus.secoc import new_run_nonce
 from hil.bus.transport import make_bus
-from hil.nodes.cli import cubes_arg, merge_auth
+from hil.nodes.cli import cubes_arg, merge_auth, obstacles_arg
 from hil.nodes.trial import Trial
 from hil.run.config import RunConfig
 from hil.run.report import RunReport, realtime_report
@@ -95,6 +95,8 @@ def _node_args(cfg: RunConfig, channel: str, timeout_s: float) -> dict[str, list
         common += ["--auth-key", cfg.auth_key, "--auth-run", new_run_nonce()]
     if cfg.cubes != PAPER_CUBES:
         common += ["--cubes", cubes_arg(cfg.cubes)]
+    if cfg.obstacles:
+        common += ["--obstacles", obstacles_arg(cfg.obstacles)]
     robot = ["--rounds", str(cfg.rounds), "--max-trial-s", f"{cfg.max_trial_s:g}"]
     robot += ["--rt-priority", str(cfg.rt_priority), "--spin-us", f"{cfg.spin_us:g}"]
     robot += ["--catch-up"] if cfg.catch_up else []

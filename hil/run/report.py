@@ -18,7 +18,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from hil.nodes.trial import Trial, summarize
+from hil.nodes.trial import Trial, summarize, trial_dict
 
 #: What :meth:`RunReport.lines` calls a trial's path and its straight line (``Trial.path_m``,
 #: ``Trial.straight_m``; hil/nodes/session.py): the straight line is no lower bound on the path.
@@ -92,7 +92,7 @@ class RunReport:
             interface=cfg.interface,
             channel=channel,
             trials=trials,
-            summary=summarize([asdict(t) for t in trials], cfg.rounds),
+            summary=summarize([trial_dict(t) for t in trials], cfg.rounds),
             robot={k: robot[k] for k in keys} | {"reflexes": robot.get("reflexes", {})},
             driver=counters,
             driver_log_steps=driver["driver_log_steps"],
@@ -107,7 +107,9 @@ class RunReport:
 
     def to_dict(self) -> dict[str, Any]:
         """The run as JSON-ready dicts and lists (module docstring)."""
-        return asdict(self)
+        d = asdict(self)
+        d["trials"] = [trial_dict(t) for t in self.trials]
+        return d
 
     def lines(self) -> list[str]:
         """A short human-readable account (``hil.run`` without ``--json``)."""
@@ -123,6 +125,12 @@ class RunReport:
                 f"  round {t.round} cube {t.goal}: {'ok ' if t.success else 'MISS'} "
                 f"time {t.time_s:5.2f} s  inputs {t.inputs:3d}  path {t.path_m:.3f} m "
                 f"(straight line {t.straight_m:.3f} m)"
+                + (
+                    f"  COLLISION {t.contacts.episodes}x, first at {t.contacts.first_s:.2f} s, "
+                    f"{1000 * t.contacts.max_penetration_m:.1f} mm deep"
+                    if t.contacts is not None and t.contacts.collision
+                    else ""
+                )
             )
         if s["time_s_mean"] is not None:
             out.append(

@@ -19,13 +19,14 @@ import ctypes
 import os
 import sys
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from rtctl.errors import ConfigError
 from rtctl.kinematics import Pose
+from rtctl.obstacles import Box
 
 #: What pybullet's C code prints on every use: its build banner (to stderr, on import) and
 #: ``argv[0]=`` (to stdout, on connect); lines starting so are dropped, everything else kept.
@@ -142,6 +143,7 @@ class PandaWorld:
         self._parked: dict[float, list[int]] = {}
         self._forces = [self.config.motor_force] * len(ARM_JOINTS)
         self._cid = p._client  # hot-path calls skip BulletClient's per-call wrapper
+        self.obstacles: list[int] = []  # the boxes of place_obstacles, static
 
     def close(self) -> None:
         """Disconnect the PyBullet client."""
@@ -242,6 +244,35 @@ class PandaWorld:
     def object_position(self, body: int) -> np.ndarray:
         """Centre of a cube ``(3,) [m]``, base frame."""
         return np.array(self.p.getBasePositionAndOrientation(body)[0])
+
+    # -- obstacles -----------------------------------------------------------------------------
+    def place_obstacles(self, boxes: Sequence[Box]) -> list[int]:
+        """Put static boxes (:class:`rtctl.obstacles.Box`, base frame) on the table, in place of
+        any placed before; returns their body ids. The arm collides with them as with the
+        table (PyBullet's contact solver), and :meth:`obstacle_contact` reports it."""
+        p = self.p
+        for body in self.obstacles:
+            p.removeBody(body)
+        self.obstacles = []
+        for b in boxes:
+            half = [float(v) for v in b.half]
+            shape = p.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half)
+            look = p.createVisualShape(
+                pybullet.GEOM_BOX, halfExtents=half, rgbaColor=[0.55, 0.45, 0.35, 1.0]
+            )
+            self.obstacles.append(p.createMultiBody(0.0, shape, look, [float(v) for v in b.centre]))
+        return list(self.obstacles)
+
+    def obstacle_contact(self) -> float | None:
+        """The arm's deepest contact with an obstacle after the last physics step: its
+        penetration [m] (0: touching), or ``None`` where no link of the arm, hand or fingers
+        touches one."""
+        deepest: float | None = None
+        for body in self.obstacles:
+            for c in pybullet.getContactPoints(self.robot, body, physicsClientId=self._cid):
+                depth = max(0.0, -float(c[8]))  # contactDistance: negative = penetration
+                deepest = depth if deepest is None else max(deepest, depth)
+        return deepest
 
     # -- arm -----------------------------------------------------------------------------------
     def reset_arm(self, q: np.ndarray) -> None:

@@ -17,10 +17,20 @@ cubes, resting at z = 0.03 m). The benchmark's built-in scenes (:func:`builtin`)
   ``default_rng([seed, 7])``; every method of that operator sees the same table, so methods
   stay paired.
 
+* ``obstacles``: an 18 cm tall, 32 cm wide board (:class:`rtctl.obstacles.Box`, 4 cm deep)
+  9 cm in front of two of the four cubes, the other two in the open beside it: the straight
+  way from the home grasp point to the far pair runs into the board's top, so it goes over
+  and then down. (A taller box there would meet the arm's wrist and forearm at the grasp,
+  whatever the way: with the hand pointing down, the wrist is 9 cm behind the hand and 21 cm
+  above the table.)
+
 A scene file (``--scenes FILE.json``) is ``{"scenes": [{"name": str, "cubes": [[x, y, z],
-...]}]}``; :func:`load_scenes` validates it (:func:`check_scene`) and every problem is one line
-naming the file, the scene (its index and name), the cube and what was expected; a cube beyond
-the arm's reach (:data:`REACH_M`) is refused, not run as 0 % success.
+...], "obstacles": [{"centre": [x, y, z], "half_extents": [hx, hy, hz]}, ...]}]}`` (the
+obstacles optional: axis-aligned boxes resting on the table, [m], base frame);
+:func:`load_scenes` validates it (:func:`check_scene`, :func:`rtctl.obstacles.check_boxes`) and
+every problem is one line naming the file, the scene (its index and name), the cube or obstacle
+and what was expected; a cube beyond the arm's reach (:data:`REACH_M`) is refused, not run as
+0 % success, as is a cube on or against an obstacle (closer than :data:`OBSTACLE_CLEARANCE`).
 
 The scene families (:func:`family_cubes`, the dataset's ``scene_family`` codes) draw a table of
 the same five kinds from a ``numpy.random.Generator``, spread around the benchmark's (every
@@ -54,6 +64,7 @@ import numpy as np
 
 from rtctl.config import PAPER_CUBES, Workspace
 from rtctl.errors import ConfigError
+from rtctl.obstacles import Box, check_boxes
 from rtctl.vocab import SCENE_FAMILIES
 
 #: The home grasp point's x-y [m] (forward kinematics of ``rtctl.limits.Q_READY``).
@@ -76,16 +87,21 @@ REACH_M = 0.855
 #: Scene frame carries.
 MIN_CUBES, MAX_CUBES = 2, 8
 RANDOM = "random"
+#: A cube's centre at least this far [m] from an obstacle's footprint, horizontally: the cube's
+#: half edge (3 cm) and 2 cm for the fingers between them.
+OBSTACLE_CLEARANCE = 0.05
 
 
 @dataclass(frozen=True)
 class Scene:
-    """A named table: ``cubes`` are ``(x, y, z)`` centres [m], base frame; ``random``: the
-    cubes are drawn per operator seed (:func:`random_cubes`) and ``cubes`` is empty."""
+    """A named table: ``cubes`` are ``(x, y, z)`` centres [m], base frame; ``obstacles`` the
+    boxes on it (none: an open table); ``random``: the cubes are drawn per operator seed
+    (:func:`random_cubes`) and ``cubes`` is empty."""
 
     name: str
     cubes: tuple[tuple[float, float, float], ...] = ()
     random: bool = False
+    obstacles: tuple[Box, ...] = ()
 
     def cubes_for(self, seed: int) -> tuple[tuple[float, float, float], ...]:
         """The cubes operator ``seed`` sees."""
@@ -112,12 +128,15 @@ def _builtin() -> dict[str, Scene]:
         (0.70, -0.08, 0.03),
     )
     same_line = (_ray(25, 0.18), _ray(25, 0.36), _ray(-30, 0.17), _ray(-30, 0.34))
+    behind = ((0.67, 0.06, 0.03), (0.67, -0.10, 0.03), (0.40, 0.28, 0.03), (0.42, -0.30, 0.03))
+    wall = Box((0.56, 0.0, 0.09), (0.02, 0.16, 0.09))
     return {
         "paper": Scene("paper", PAPER_CUBES),
         "wide": Scene("wide", wide),
         "cluttered": Scene("cluttered", cluttered),
         "same_line": Scene("same_line", same_line),
         RANDOM: Scene(RANDOM, random=True),
+        "obstacles": Scene("obstacles", behind, obstacles=(wall,)),
     }
 
 
@@ -125,8 +144,9 @@ def builtin() -> dict[str, Scene]:
     """The built-in scenes by name (module doc), validated."""
     scenes = _builtin()
     for s in scenes.values():
+        boxes = check_boxes(list(s.obstacles), f"scene {s.name!r} obstacle")
         if not s.random:
-            check_scene(s.name, s.cubes)
+            check_scene(s.name, s.cubes, boxes)
     return scenes
 
 
@@ -136,13 +156,16 @@ def random_cubes(seed: int) -> tuple[tuple[float, float, float], ...]:
     return tuple((float(x), float(y), float(z)) for x, y, z in table)
 
 
-def check_scene(name: str, cubes: Sequence) -> tuple[tuple[float, float, float], ...]:
+def check_scene(
+    name: str, cubes: Sequence, obstacles: Sequence[Box] = ()
+) -> tuple[tuple[float, float, float], ...]:
     """The cubes of scene ``name`` as a tuple of (x, y, z) [m], or :class:`ConfigError` with
     one line naming the scene, the cube and the problem: not (x, y, z) numbers, outside the
     workspace (:class:`rtctl.config.Workspace`), not resting on the table (z in
     :data:`ON_TABLE_Z`), beyond the arm's reach (farther than :data:`REACH_M` from the base,
-    horizontally), overlapping another cube (closer than :data:`CUBE_EDGE` in x and y),
-    fewer than 2 or more than 8 cubes."""
+    horizontally), overlapping another cube (closer than :data:`CUBE_EDGE` in x and y), on or
+    against one of the scene's ``obstacles`` (checked boxes; closer than
+    :data:`OBSTACLE_CLEARANCE` to its footprint), fewer than 2 or more than 8 cubes."""
     if not isinstance(cubes, list | tuple):
         raise ConfigError(f"scene {name!r}: 'cubes' is {type(cubes).__name__}; expected a list")
     if not MIN_CUBES <= len(cubes) <= MAX_CUBES:
@@ -181,6 +204,14 @@ def check_scene(name: str, cubes: Sequence) -> tuple[tuple[float, float, float],
                     f"scene {name!r} cube {i} ({x}, {y}, {z}): overlaps cube {j} ({a}, {b}); "
                     f"expected centres at least {CUBE_EDGE} m apart in x or y"
                 )
+        for j, box in enumerate(obstacles):
+            gap = float(np.hypot(*np.maximum(np.abs(np.subtract((x, y), box.centre[:2]))
+                                             - np.asarray(box.half[:2]), 0.0)))  # fmt: skip
+            if gap < OBSTACLE_CLEARANCE:
+                raise ConfigError(
+                    f"scene {name!r} cube {i} ({x}, {y}, {z}): {gap:.3f} m from obstacle {j}'s "
+                    f"footprint; expected at least {OBSTACLE_CLEARANCE} m"
+                )
         out.append((x, y, z))
     return tuple(out)
 
@@ -207,11 +238,18 @@ def load_scenes(path: str | Path) -> list[Scene]:
         name = item["name"]
         if "/" in name or name in {s.name for s in scenes}:
             raise ConfigError(f"{p}: scene {name!r}: names must be unique and contain no '/'")
+        unknown = sorted(set(item) - {"name", "cubes", "obstacles"})
+        if unknown:
+            raise ConfigError(
+                f"{p}: scene {name!r}: unknown field {unknown[0]!r}; expected name, cubes, "
+                "obstacles"
+            )
         try:
-            cubes = check_scene(name, item.get("cubes"))
+            boxes = check_boxes(item.get("obstacles"), f"scene {name!r} obstacle")
+            cubes = check_scene(name, item.get("cubes"), boxes)
         except ConfigError as e:
             raise ConfigError(f"{p}: scenes[{k}]: {e}") from None
-        scenes.append(Scene(name, cubes))
+        scenes.append(Scene(name, cubes, obstacles=boxes))
     return scenes
 
 

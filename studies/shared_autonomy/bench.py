@@ -175,12 +175,16 @@ def make_jobs(
         scene = scenes[scene_name]
         for seed in seeds:
             cubes = [list(c) for c in scene.cubes_for(seed)]
+            # only a table with obstacles names them: an open table's jobs (and cache keys)
+            # are what they were before obstacles
+            boxes = {"obstacles": [b.to_json() for b in scene.obstacles]} if scene.obstacles else {}
             for m in methods:
                 jobs.append(
                     {
                         "cell": cell,
                         "style": style,
                         "cubes": cubes,
+                        **boxes,
                         "seed": seed,
                         "method": m,
                         "rounds": rounds,
@@ -204,6 +208,7 @@ def run_bench_job(job: dict[str, Any]) -> dict[str, Any]:
         switch=job["style"] == "switch",
         record_paths=True,
         cubes=tuple(tuple(c) for c in job["cubes"]),
+        obstacles=tuple(job.get("obstacles", ())),
         **kw,
     )
     t0 = time.monotonic()

@@ -174,11 +174,17 @@ def main(args: argparse.Namespace, argv: list[str] | None) -> int:
         n: ("random per operator seed" if s.random else [list(c) for c in s.cubes])
         for n, s in sel["scenes"].items()
     }
+    obstacles = {n: [b.to_json() for b in s.obstacles] for n, s in sel["scenes"].items()}
     result = {
         "study": "shared_autonomy_benchmark",
         "settings": {
             "cells": sel["cells"],
             "scenes": scenes,
+            **(
+                {"obstacles": {n: b for n, b in obstacles.items() if b}}
+                if any(obstacles.values())
+                else {}
+            ),  # fmt: skip
             "styles": list(sel["styles"]),
             "methods": list(sel["methods"]),
             "operators": len(sel["seeds"]),

@@ -91,7 +91,9 @@ def test_the_report_keeps_the_json_shape_the_readers_use():
         "robot", "driver", "driver_log_steps", "cycles", "faults", "logged_frames", "frames",
         "realtime", "step_latency_us", "processes", "nodes", "auth", "human",
     ]  # fmt: skip
-    assert d["model"] is None and d["trials"] == [dataclasses.asdict(trial)]
+    own = dataclasses.asdict(trial)
+    assert own.pop("contacts") is None  # an open table's record has no contacts: as before
+    assert d["model"] is None and d["trials"] == [own]
     assert d["summary"]["success"] == 1 and d["frames"]["robot_received"] == 10
     assert d["frames"]["driver_received"] == 12 and d["frames"]["operator_sent"] == 2
     assert "frames_sent" not in d["robot"]

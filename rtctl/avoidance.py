@@ -1,0 +1,135 @@
+"""Where the command may take the gripper: inside the workspace box, and never into a box it
+knows (obstacle avoidance at the velocity level).
+
+:class:`WorkspaceGuard` zeroes a command's components that would leave the workspace once the
+grasp point is at its faces (every mode). :func:`avoid` bounds the assisted command near the
+obstacles, as follows.
+
+The classic artificial potential field adds a repulsive velocity that grows as the gripper
+nears an obstacle; summed with an attraction it has local minima and it bends paths the person
+did not ask to bend. This module keeps the other half of that idea, the *velocity damper*
+(Faverjon and Tournassoud 1987; used for reactive control by NEO, Haviland and Corke 2021): for
+each box within the influence distance ``d_i`` of the gripper's hull, the command's speed toward
+the box is bounded, and that bound falls to zero at the safety distance ``d_s``:
+
+    n_b . v  >=  -xi (d_b - d_s) / (d_i - d_s)        for every box b with d_b < d_i
+
+where ``d_b`` is the box's signed distance to the nearest point of the gripper's hull
+(:func:`rtctl.obstacles.distances`), ``n_b`` the unit vector away from the box there, and ``xi``
+a speed [m/s]. Inside ``d_s`` the bound is positive: the command moves the gripper back out. The
+command is the one nearest the law's (least squares) that meets every bound: a small QP in
+three unknowns, solved exactly by trying the active sets of at most three bounds in a fixed
+order (:data:`rtctl.obstacles.MAX_BOXES` boxes at most), so it is deterministic and costs the
+same every step. Where no command meets them all (boxes on opposite sides, closer than their
+safety distances), the command is zero.
+
+Far from every box (all ``d_b >= d_i``) the command is returned untouched, bit for bit; so is
+every command on a table without obstacles. The hull assumes the hand keeps the orientation the
+controller holds: the grasp point's velocity is every hull point's.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from rtctl.errors import ConfigError
+from rtctl.obstacles import Box, distances, hull_points
+
+
+class WorkspaceGuard:
+    """``guard(x, v)``: the command ``v (3,)`` [m/s] with the components that would take the
+    grasp point ``x (3,)`` [m] out of the workspace box ``lo``..``hi`` (3 each, [m], base frame:
+    :class:`rtctl.config.Workspace`) zeroed once it is at a face (on or past it); ``v`` itself,
+    the same object, where none would."""
+
+    def __init__(self, lo: Sequence[float], hi: Sequence[float]) -> None:
+        self._lo, self._hi = np.asarray(lo), np.asarray(hi)
+        # the test runs on a few Python floats: cheaper than numpy calls on 3-vectors, the same
+        # comparisons
+        self._lo_l = [float(v) for v in lo]
+        self._hi_l = [float(v) for v in hi]
+
+    def __call__(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
+        xl, vl = x.tolist(), v.tolist()
+        if not any(
+            (a <= lo and b < 0) or (a >= hi and b > 0)
+            for a, b, lo, hi in zip(xl, vl, self._lo_l, self._hi_l, strict=True)
+        ):
+            return v
+        out = (x <= self._lo) & (v < 0) | (x >= self._hi) & (v > 0)
+        return np.where(out, 0.0, v)
+
+
+@dataclass(frozen=True)
+class AvoidanceConfig:
+    """The velocity damper's parameters (module doc).
+
+    Attributes:
+        influence_m: ``d_i`` [m], the distance from which a box bounds the command (0.10).
+        safety_m: ``d_s`` [m], where the speed toward the box is bounded to zero (0.02; the
+            hull's sampling can overstate a gap by up to ~2 cm).
+        speed: ``xi`` [m/s], the speed toward a box allowed at ``d_i`` (0.1, the controller's
+            default ``v_max``).
+        modes: the controller modes whose command is bounded (the assisted ones by default:
+            teleop stays the person's own command, what a benchmark compares against).
+    """
+
+    influence_m: float = 0.10
+    safety_m: float = 0.02
+    speed: float = 0.1
+    modes: tuple[str, ...] = ("rt", "maxent")
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.safety_m < self.influence_m <= 0.5:
+            raise ConfigError(
+                f"AvoidanceConfig: safety_m={self.safety_m}, influence_m={self.influence_m}; "
+                "expected 0 <= safety_m < influence_m <= 0.5 m"
+            )
+        if not 0.0 < self.speed <= 1.0:
+            raise ConfigError(f"AvoidanceConfig.speed={self.speed}; expected 0 < speed <= 1 m/s")
+
+
+def _subsets(n: int) -> list[tuple[int, ...]]:
+    """Active sets to try, smallest first, at most three bounds (three unknowns)."""
+    return [s for k in range(1, min(n, 3) + 1) for s in itertools.combinations(range(n), k)]
+
+
+def bounded(v: np.ndarray, normals: np.ndarray, floors: np.ndarray) -> np.ndarray:
+    """The velocity nearest ``v (3,)`` with ``normals[b] . v' >= floors[b]`` for every bound
+    ``b`` (``normals (B, 3)`` unit vectors, ``floors (B,)`` [m/s]); zero where none meets them
+    all. ``v`` itself where it meets them already."""
+    slack = normals @ v - floors
+    if np.all(slack >= 0.0):
+        return v
+    for s in _subsets(len(floors)):
+        idx = list(s)
+        N = normals[idx]
+        G = N @ N.T
+        if abs(np.linalg.det(G)) < 1e-9:
+            continue  # parallel bounds: a smaller set covers them
+        lam = np.linalg.solve(G, floors[idx] - N @ v)
+        if np.any(lam < 0.0):
+            continue
+        w = v + N.T @ lam
+        if np.all(normals @ w - floors >= -1e-12):
+            return w
+    return np.zeros(3)
+
+
+def avoid(
+    x: np.ndarray, rotation: np.ndarray, v: np.ndarray, boxes: Sequence[Box], cfg: AvoidanceConfig
+) -> np.ndarray:
+    """The command ``v (3,)`` [m/s] at grasp point ``x (3,)`` [m] with the grasp frame's
+    ``rotation (3, 3)``, bounded by the damper of every box within reach (module doc)."""
+    if not boxes:
+        return v
+    d, n = distances(hull_points(x, rotation), boxes)
+    near = d < cfg.influence_m
+    if not near.any():
+        return v
+    floors = -cfg.speed * (d[near] - cfg.safety_m) / (cfg.influence_m - cfg.safety_m)
+    return bounded(v, n[near], floors)

@@ -1,0 +1,196 @@
+"""Obstacles on the table: boxes, their checks, and the gripper's distance to them.
+
+An obstacle is an axis-aligned :class:`Box` in the base frame: its centre and half extents
+[m]. The scene files, the PyBullet world, the simulated operator and the controller all take
+the same boxes, so one check (:func:`check_boxes`) refuses what none of them could use, in one
+line naming the obstacle and the problem:
+
+* numbers that are not finite, or half extents below :data:`MIN_HALF` (a degenerate box) or
+  above :data:`MAX_HALF`;
+* a box that does not rest on the table (its bottom outside :data:`ON_TABLE_BOTTOM`) or whose
+  top is higher than :data:`MAX_TOP` (the grasp point starts 0.485 m up, at
+  :data:`rtctl.limits.Q_READY`: a taller box stands in the arm's way home);
+* a box outside the reach of the arm (no point of its footprint within :data:`REACH_M` of the
+  base, horizontally) or closer than :data:`BASE_CLEARANCE` to the base's axis (the arm's
+  shoulder stands there);
+* more than :data:`MAX_BOXES` boxes.
+
+**The gripper's hull.** What the controller keeps away from a box is the gripper, not only the
+grasp point: :data:`HULL` samples the Panda hand and fingers as points in the grasp frame
+(``rtctl_ee``: z along the fingers, y across them), and :func:`hull_points` places them at a
+grasp pose. :func:`distances` gives each box's signed distance to the nearest of them (< 0:
+inside) and the unit vector that points away from the box there. The sampling is 3-5 cm apart,
+so a hull distance may overstate the true gap by up to ~2 cm; the controller's safety distance
+covers it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from rtctl.errors import ConfigError
+
+#: A box's half extents [m]: at least 5 mm (thinner is degenerate), at most 0.3 m.
+MIN_HALF, MAX_HALF = 0.005, 0.30
+#: A box rests on the table: its bottom at this height range [m] (the table top is z ~ 0).
+ON_TABLE_BOTTOM = (-0.01, 0.01)
+#: The highest top a box may have [m]: 0.15 m below the grasp point's home height (0.485 m).
+MAX_TOP = 0.335
+#: The arm's reach [m], horizontally (the Panda's 855 mm): some of a box's footprint within it.
+REACH_M = 0.855
+#: The base's clearance [m]: no part of a box's footprint this close to the base's z axis.
+BASE_CLEARANCE = 0.20
+#: At most this many boxes (the controller's constraint solve enumerates their active sets).
+MAX_BOXES = 4
+
+
+@dataclass(frozen=True)
+class Box:
+    """An axis-aligned box, base frame: ``centre (x, y, z)`` and ``half`` extents [m]."""
+
+    centre: tuple[float, float, float]
+    half: tuple[float, float, float]
+
+    @property
+    def lo(self) -> np.ndarray:
+        """The lower corner ``(3,)`` [m]."""
+        return np.subtract(self.centre, self.half)
+
+    @property
+    def hi(self) -> np.ndarray:
+        """The upper corner ``(3,)`` [m]."""
+        return np.add(self.centre, self.half)
+
+    @property
+    def top(self) -> float:
+        """The height of the top face [m]."""
+        return float(self.centre[2] + self.half[2])
+
+    def to_json(self) -> dict[str, list[float]]:
+        """The scene file's form: ``{"centre": [x, y, z], "half_extents": [hx, hy, hz]}``."""
+        return {"centre": list(self.centre), "half_extents": list(self.half)}
+
+
+def signed_distance(points: np.ndarray, box: Box) -> tuple[np.ndarray, np.ndarray]:
+    """The signed distance [m] of each of ``points (N, 3)`` to ``box`` (< 0 inside) and the
+    unit vector ``(N, 3)`` pointing away from the box at each point (outside: from the
+    nearest point of the box; inside: out through the nearest face)."""
+    p = np.asarray(points, dtype=np.float64)
+    c, h = np.asarray(box.centre), np.asarray(box.half)
+    q = np.abs(p - c) - h  # per axis: > 0 outside that slab
+    sign = np.where(p >= c, 1.0, -1.0)
+    outside = np.maximum(q, 0.0)
+    d_out = np.sqrt((outside**2).sum(-1))
+    inside = d_out == 0.0
+    n = sign * outside
+    if inside.any():  # out through the nearest face: the axis with the largest q (least deep)
+        axis = np.argmax(q[inside], -1)
+        n_in = np.zeros((int(inside.sum()), 3))
+        n_in[np.arange(len(axis)), axis] = sign[inside, axis]
+        n[inside] = n_in
+    d = np.where(inside, q.max(-1), d_out)
+    norm = np.linalg.norm(n, axis=-1, keepdims=True)
+    return d, n / np.where(norm > 0, norm, 1.0)
+
+
+# The hand and fingers in the grasp frame [m]: z along the fingers (toward the fingertips, so
+# the hand lies at negative z), y across the fingers. The fingertips reach the grasp point's
+# height; the fingers (2 cm wide) stand at y = +-0.05 with the fingers open, up to the hand at
+# z = -0.05; the hand is 0.21 x 0.07 m across and 0.06 m tall above them.
+_FINGERS = [(x, y, z) for x in (-0.01, 0.01) for y in (-0.05, 0.05) for z in (0.0, -0.025, -0.05)]
+_ACROSS = (-0.105, -0.05, 0.0, 0.05, 0.105)
+_HAND = [(x, y, z) for x in (-0.035, 0.035) for y in _ACROSS for z in (-0.05, -0.11)]
+#: Points on the gripper ``(P, 3)`` [m] in the grasp frame (module doc), the grasp point first.
+HULL = np.array([(0.0, 0.0, 0.0), *_FINGERS, *_HAND])
+
+
+def hull_points(position: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """:data:`HULL` at a grasp pose: the grasp point ``position (3,)`` [m] and the grasp frame's
+    ``rotation (3, 3)``, base frame -> ``(P, 3)`` [m]."""
+    return np.asarray(position) + HULL @ np.asarray(rotation).T
+
+
+def distances(points: np.ndarray, boxes: Sequence[Box]) -> tuple[np.ndarray, np.ndarray]:
+    """Per box, the signed distance [m] from ``points (P, 3)`` (e.g. :func:`hull_points`) to it
+    (the nearest point's) and the unit vector away from the box there: ``(B,)``, ``(B, 3)``."""
+    d = np.empty(len(boxes))
+    n = np.zeros((len(boxes), 3))
+    for i, b in enumerate(boxes):
+        di, ni = signed_distance(points, b)
+        j = int(np.argmin(di))
+        d[i], n[i] = di[j], ni[j]
+    return d, n
+
+
+def _floats(value: Any, what: str) -> tuple[float, float, float]:
+    try:
+        x, y, z = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{what}: {value!r}; expected three numbers [m]") from None
+    if not all(np.isfinite((x, y, z))):
+        raise ConfigError(f"{what}: {value!r}; expected finite numbers [m]")
+    return x, y, z
+
+
+def check_box(item: Any, name: str) -> Box:
+    """One obstacle, a :class:`Box` or the scene file's ``{"centre": [x, y, z],
+    "half_extents": [hx, hy, hz]}`` [m], checked (module doc); ``name`` says which in the
+    :class:`~rtctl.errors.ConfigError`."""
+    if isinstance(item, Box):
+        centre, half = item.centre, item.half
+    elif isinstance(item, dict) and set(item) == {"centre", "half_extents"}:
+        centre, half = item["centre"], item["half_extents"]
+    elif isinstance(item, list | tuple) and len(item) == 2:
+        centre, half = item
+    else:
+        raise ConfigError(
+            f'{name}: {item!r}; expected {{"centre": [x, y, z], "half_extents": [hx, hy, hz]}} [m]'
+        )
+    c = _floats(centre, f"{name} centre")
+    h = _floats(half, f"{name} half_extents")
+    if not all(MIN_HALF <= v <= MAX_HALF for v in h):
+        raise ConfigError(
+            f"{name} half_extents {list(h)}: expected each {MIN_HALF}..{MAX_HALF} m "
+            "(a thinner box is degenerate)"
+        )
+    box = Box(c, h)
+    bottom = c[2] - h[2]
+    if not ON_TABLE_BOTTOM[0] <= bottom <= ON_TABLE_BOTTOM[1]:
+        raise ConfigError(
+            f"{name}: its bottom is at z = {bottom:.3f} m; expected it on the table "
+            f"(z {ON_TABLE_BOTTOM[0]}..{ON_TABLE_BOTTOM[1]} m: centre z = half extent z)"
+        )
+    if box.top > MAX_TOP:
+        raise ConfigError(
+            f"{name}: its top is at z = {box.top:.3f} m; expected at most {MAX_TOP} m "
+            "(0.15 m below the grasp point's home height)"
+        )
+    lo, hi = box.lo[:2], box.hi[:2]
+    near = np.clip(np.zeros(2), lo, hi)  # the footprint's point nearest the base's axis
+    if np.hypot(*near) < BASE_CLEARANCE:
+        raise ConfigError(
+            f"{name}: its footprint comes within {np.hypot(*near):.3f} m of the base's axis; "
+            f"expected at least {BASE_CLEARANCE} m"
+        )
+    if np.hypot(*near) > REACH_M:
+        raise ConfigError(
+            f"{name}: its nearest point is {np.hypot(*near):.3f} m from the base; expected "
+            f"within the arm's reach, {REACH_M} m"
+        )
+    return box
+
+
+def check_boxes(items: Any, where: str = "obstacles") -> tuple[Box, ...]:
+    """A scene's obstacles (a list of :func:`check_box` items), checked; ``where`` names them in
+    the error (e.g. ``"scene 'wall' obstacle"``)."""
+    if items is None:
+        return ()
+    if not isinstance(items, list | tuple):
+        raise ConfigError(f"{where}: {type(items).__name__}; expected a list of boxes")
+    if len(items) > MAX_BOXES:
+        raise ConfigError(f"{where}: {len(items)} boxes; expected at most {MAX_BOXES}")
+    return tuple(check_box(b, f"{where} {i}") for i, b in enumerate(items))

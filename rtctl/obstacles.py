@@ -126,13 +126,18 @@ def distances(points: np.ndarray, boxes: Sequence[Box]) -> tuple[np.ndarray, np.
     return d, n
 
 
-def _floats(value: Any, what: str) -> tuple[float, float, float]:
+def coordinates(
+    value: Any, what: str, expected: str = "three numbers [m]", finite: str = "finite numbers [m]"
+) -> tuple[float, float, float]:
+    """``value`` as three finite floats (a point, a box's half extents), or a one-line
+    :class:`~rtctl.errors.ConfigError`: ``"<what>: <value>; expected <expected>"`` (or
+    ``<finite>`` where a number is not finite). Scene files' cubes read theirs with it too."""
     try:
         x, y, z = (float(v) for v in value)
     except (TypeError, ValueError):
-        raise ConfigError(f"{what}: {value!r}; expected three numbers [m]") from None
+        raise ConfigError(f"{what}: {value!r}; expected {expected}") from None
     if not all(np.isfinite((x, y, z))):
-        raise ConfigError(f"{what}: {value!r}; expected finite numbers [m]")
+        raise ConfigError(f"{what}: {value!r}; expected {finite}")
     return x, y, z
 
 
@@ -150,8 +155,8 @@ def check_box(item: Any, name: str) -> Box:
         raise ConfigError(
             f'{name}: {item!r}; expected {{"centre": [x, y, z], "half_extents": [hx, hy, hz]}} [m]'
         )
-    c = _floats(centre, f"{name} centre")
-    h = _floats(half, f"{name} half_extents")
+    c = coordinates(centre, f"{name} centre")
+    h = coordinates(half, f"{name} half_extents")
     if not all(MIN_HALF <= v <= MAX_HALF for v in h):
         raise ConfigError(
             f"{name} half_extents {list(h)}: expected each {MIN_HALF}..{MAX_HALF} m "

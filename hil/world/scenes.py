@@ -64,7 +64,7 @@ import numpy as np
 
 from rtctl.config import PAPER_CUBES, Workspace
 from rtctl.errors import ConfigError
-from rtctl.obstacles import Box, check_boxes
+from rtctl.obstacles import Box, check_boxes, coordinates
 from rtctl.vocab import SCENE_FAMILIES
 
 #: The home grasp point's x-y [m] (forward kinematics of ``rtctl.limits.Q_READY``).
@@ -175,14 +175,9 @@ def check_scene(
     ws = Workspace()
     out: list[tuple[float, float, float]] = []
     for i, c in enumerate(cubes):
-        try:
-            x, y, z = (float(v) for v in c)
-        except (TypeError, ValueError):
-            raise ConfigError(
-                f"scene {name!r} cube {i}: {c!r}; expected [x, y, z] in metres"
-            ) from None
-        if not all(np.isfinite((x, y, z))):
-            raise ConfigError(f"scene {name!r} cube {i}: {c!r}; expected finite [x, y, z] [m]")
+        x, y, z = coordinates(
+            c, f"scene {name!r} cube {i}", "[x, y, z] in metres", "finite [x, y, z] [m]"
+        )
         if not ws.contains((x, y, ws.lo[2])):
             raise ConfigError(
                 f"scene {name!r} cube {i} ({x}, {y}, {z}): outside the workspace x "

@@ -3,7 +3,9 @@ inputs and path, the share of its law's oracle gain it captures, and paired test
 both MaxEnt variants.
 
 Per cell (scene x style), per method: ``success`` is the fraction of the cell's trials that
-grasped the intended cube; ``time_s``, ``inputs`` are the mean over operators of each
+grasped the intended cube; on a table with obstacles ``collisions`` the fraction of its trials
+in which the arm touched one (overall: the mean over the cells with obstacles,
+``n_obstacle_cells`` of them); ``time_s``, ``inputs`` are the mean over operators of each
 operator's mean over its successful trials, ``path_m`` the same for the path per round (the
 mean successful trial's path x the trials per round), ``time_penalised_s`` the mean over
 operators of the time with a failure costing the 40 s time-out.
@@ -90,6 +92,11 @@ def cell_table(runs: dict[str, list[dict]]) -> dict[str, dict[str, Any]]:
         trials = [t for r in rs for t in r["trials"]]
         rows[m] = {
             "success": float(np.mean([t["success"] for t in trials])) if trials else float("nan"),
+            **(
+                {"collisions": float(np.mean([t["collision"] for t in trials]))}
+                if trials and "collision" in trials[0]
+                else {}
+            ),
             **{k: _nanmean([r["means"][k] for r in rs]) for k in _METRICS},
             "n_trials": len(trials),
             "n_operators": len(rs),
@@ -221,8 +228,10 @@ def overall_table(
     rows: dict[str, dict[str, Any]] = {}
     for m in methods:
         col = [cells[c][m] for c in cells]
+        hit = [r["collisions"] for r in col if r.get("collisions") is not None]
         rows[m] = {
             "success": _num(_nanmean([r["success"] for r in col])),
+            **({"collisions": _num(_nanmean(hit)), "n_obstacle_cells": len(hit)} if hit else {}),
             **{
                 k: _num(_nanmean([r[k] if r[k] is not None else math.nan for r in col]))
                 for k in _METRICS

@@ -37,16 +37,20 @@ def _uniform(r: dict) -> str:
 
 
 def method_table(rows: dict[str, dict[str, Any]]) -> list[str]:
-    """One Markdown table of ``rows`` (method -> row of :mod:`bench_analysis`)."""
+    """One Markdown table of ``rows`` (method -> row of :mod:`bench_analysis`); a collisions
+    column where the rows have one (a table with obstacles)."""
+    hits = any(r.get("collisions") is not None for r in rows.values())
     head = (
-        "| method | success | time [s] | time w/ penalty [s] | inputs | path/round [m] | "
+        "| method | success | " + ("collisions | " if hits else "")
+        + "time [s] | time w/ penalty [s] | inputs | path/round [m] | "
         "captured time | captured path | Δ time vs maxent [s, 95 %] | p vs maxent | "
         "p vs maxent-frozen | Δ time vs its law's uniform bound [s, 95 %] | trials |"
-    )
-    out = [head, "|" + "---|" * 13]
+    )  # fmt: skip
+    out = [head, "|" + "---|" * (13 + hits)]
     for m, r in rows.items():
+        col = f"{_f(r.get('collisions'), pct=True)} | " if hits else ""
         out.append(
-            f"| {m} | {_f(r['success'], pct=True)} | {_f(r['time_s'])} | "
+            f"| {m} | {_f(r['success'], pct=True)} | {col}{_f(r['time_s'])} | "
             f"{_f(r['time_penalised_s'])} | {_f(r['inputs'], 1)} | {_f(r['path_m'], 3)} | "
             f"{_f(r['captured_time'], pct=True)} | {_f(r['captured_path'], pct=True)} | "
             f"{_ci(r.get('time_vs_maxent'))} | {_p(r.get('p_vs_maxent'))} | "

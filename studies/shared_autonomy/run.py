@@ -54,13 +54,17 @@ def summarise_run(res: dict, rounds: int, max_trial_s: float = 40.0) -> dict[str
     one on the same line grasped), path as a round's worth (the mean successful trial's path x
     the trials per round); ``time_penalised_s`` is the mean over every trial with a failure
     costing ``max_trial_s`` [s], the run's time-out (issue 14, defect 4). Without a success
-    the over-success means are NaN."""
+    the over-success means are NaN. On a table with obstacles each trial also has its
+    ``collision`` (the arm touched one) and the means the share of trials with one
+    (``collisions``), over every trial."""
     trials = []
     for t in res["trials"]:
         rec = {k: t[k] for k in ("round", "goal", "grasped", "success", "time_s", "inputs")}
         rec.update(
             path_m=t["path_m"], straight_m=t["straight_m"], presses=press_events(t["buttons"])
         )
+        if "contacts" in t:  # a table with obstacles: the trial's collision (else no key)
+            rec["collision"] = bool(t["contacts"]["collision"])
         trials.append(rec)
     per_round = [sum(t["path_m"] for t in trials if t["round"] == r) for r in range(rounds)]
     ok = [t for t in trials if t["success"]]
@@ -86,6 +90,11 @@ def summarise_run(res: dict, rounds: int, max_trial_s: float = 40.0) -> dict[str
             )
             if ok
             else float("nan"),
+            **(
+                {"collisions": float(np.mean([t["collision"] for t in trials]))}
+                if trials and "collision" in trials[0]
+                else {}
+            ),
         },
     }
 

@@ -119,6 +119,11 @@ def test_a_flood_at_the_local_buses_rate_never_stalls_the_robot_longer_than_its_
         mode="teleop", model=None, interface="local", channel=channel,
         cubes=tuple(PAPER_CUBES[:1]), max_trial_s=3.0, max_wall_s=30.0,  # the flood 0.5-2 s in
         auth_key=None if key is None else str(key),
+        # the robot at real-time priority, as an arm's control loop runs: the claim is about
+        # what the flood makes the robot do (read at most FRAMES_PER_CYCLE frames a cycle),
+        # not about the flooder and three nodes sharing this machine's two cores, which
+        # preempts a normal-priority robot for up to ~0.1 s on the slower machines
+        rt_priority=50,
     )  # fmt: skip
     flood = {"sent": 0, "s": 0.0}
 

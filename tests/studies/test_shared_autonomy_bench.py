@@ -10,7 +10,7 @@ import pytest
 
 from hil.world import scenes
 from rtctl.errors import ConfigError
-from studies.shared_autonomy import bench, bench_analysis, cli
+from studies.shared_autonomy import bench, bench_analysis, bench_report, cli
 
 
 def test_the_built_in_scenes_are_what_their_names_say():
@@ -374,3 +374,45 @@ def test_tuning_runs_take_the_tuning_operators_and_reported_runs_never_do():
     args = parser.parse_args(["--benchmark", "--tuning", "--seed", "999", "--operators", "2"])
     with pytest.raises(ConfigError, match="pass 2999"):
         bench_cli.resolve(args)
+
+
+def test_collisions_are_counted_per_cell_and_overall_only_where_a_table_has_obstacles():
+    def hit(run, collided):
+        for t, c in zip(run["trials"], collided, strict=True):
+            t["collision"] = c
+        run["means"]["collisions"] = float(np.mean(collided))
+        return run
+
+    board = {
+        "teleop": [hit(_run([8, 8]), [False, False]), hit(_run([9, 9]), [False, True])],
+        "rt": [hit(_run([6, 6]), [True, True]), hit(_run([7, 7]), [False, False])],
+    }
+    open_table = {"teleop": [_run([8, 8]), _run([9, 9])], "rt": [_run([6, 6]), _run([7, 7])]}
+    rows = bench_analysis.cell_table(board)
+    assert rows["teleop"]["collisions"] == 0.25 and rows["rt"]["collisions"] == 0.5
+    plain = bench_analysis.cell_table(open_table)
+    assert "collisions" not in plain["teleop"]  # an open table's rows are as before
+    overall = bench_analysis.overall_table(
+        {"board/x": rows, "open/x": plain}, {"board/x": board, "open/x": open_table}
+    )
+    assert overall["rt"]["collisions"] == 0.5 and overall["rt"]["n_obstacle_cells"] == 1
+    md = "\n".join(bench_report.method_table(rows))
+    assert "| collisions |" in md and "| 50 % |" in md
+    assert "collisions" not in "\n".join(bench_report.method_table(plain))
+
+
+def test_a_run_on_a_table_with_obstacles_books_each_trials_collision():
+    from studies.shared_autonomy.run import summarise_run
+
+    def trial(collided):
+        t = {"round": 0, "goal": 0, "grasped": 0, "success": True, "time_s": 5.0, "inputs": 9,
+             "path_m": 0.5, "straight_m": 0.4, "buttons": [[1, 0, 0]]}  # fmt: skip
+        if collided is not None:
+            t["contacts"] = {"collision": collided}
+        return t
+
+    s = summarise_run({"trials": [trial(True), trial(False)]}, 1)
+    assert [t["collision"] for t in s["trials"]] == [True, False]
+    assert s["means"]["collisions"] == 0.5
+    plain = summarise_run({"trials": [trial(None)]}, 1)
+    assert "collision" not in plain["trials"][0] and "collisions" not in plain["means"]

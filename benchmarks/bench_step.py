@@ -269,14 +269,20 @@ def compare(args, argv) -> int:
         others = tuple(sorted(os.sched_getaffinity(0) - {args.pin}))
         os.sched_setaffinity(0, {args.pin})
         extra["worker_cpus"] = others or None
+    tables = [("", ())]
+    if args.obstacles:  # each split also with the built-in obstacle scene's boxes
+        from hil.world.scenes import builtin
+
+        tables.append(("+obstacles", builtin()["obstacles"].obstacles))
     ctls = {
-        sp: Controller(
+        sp + tag: Controller(
             ControllerConfig(
                 rate_hz=args.rate, mode="rt", model=args.model, goals=PAPER_CUBES, split=sp,
-                **extra,
+                obstacles=boxes, **extra,
             )
         )
         for sp in args.compare
+        for tag, boxes in tables
     }  # fmt: skip
     blocks = max(1, args.steps // args.block_steps)
     us = {sp: [] for sp in ctls}
@@ -366,6 +372,13 @@ def _parser() -> argparse.ArgumentParser:
         "--worker-nice",
         default="idle",
         help="ControllerConfig.worker_nice for split='worker' ('idle' or 0..19)",
+    )
+    ap.add_argument(
+        "--obstacles",
+        action="store_true",
+        help="with --compare: each split also with the built-in 'obstacles' scene's boxes "
+        "(hil/world/scenes.py), whose board the seeded forward-down presses run into, so the "
+        "velocity damper (rtctl/avoidance.py) bounds part of the steps",
     )
     ap.add_argument("--out", default="results/latency/bench_step.json")
     return ap

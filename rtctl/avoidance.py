@@ -14,8 +14,9 @@ the box is bounded, and that bound falls to zero at the safety distance ``d_s``:
 
     n_b . v  >=  -xi (d_b - d_s) / (d_i - d_s)        for every box b with d_b < d_i
 
-where ``d_b`` is the box's signed distance to the nearest point of the gripper's hull
-(:func:`rtctl.obstacles.distances`), ``n_b`` the unit vector away from the box there, and ``xi``
+where ``d_b`` is the box's signed distance to the nearest part of the gripper (the hand and
+its fingers as boxes, :func:`rtctl.obstacles.distances`), ``n_b`` the unit vector away from the
+box there, and ``xi``
 a speed [m/s]. Inside ``d_s`` the bound is positive: the command moves the gripper back out. The
 command is the one nearest the law's (least squares) that meets every bound: a small QP in
 three unknowns, solved exactly by trying the active sets of at most three bounds in a fixed
@@ -24,8 +25,8 @@ same every step. Where no command meets them all (boxes on opposite sides, close
 safety distances), the command is zero.
 
 Far from every box (all ``d_b >= d_i``) the command is returned untouched, bit for bit; so is
-every command on a table without obstacles. The hull assumes the hand keeps the orientation the
-controller holds: the grasp point's velocity is every hull point's.
+every command on a table without obstacles. The gripper's boxes assume the hand keeps the
+orientation the controller holds: the grasp point's velocity is every part's.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rtctl.errors import ConfigError
-from rtctl.obstacles import Box, distances, hull_points
+from rtctl.obstacles import Box, distances, hull_boxes
 
 
 class WorkspaceGuard:
@@ -70,8 +71,8 @@ class AvoidanceConfig:
 
     Attributes:
         influence_m: ``d_i`` [m], the distance from which a box bounds the command (0.10).
-        safety_m: ``d_s`` [m], where the speed toward the box is bounded to zero (0.02; the
-            hull's sampling can overstate a gap by up to ~2 cm).
+        safety_m: ``d_s`` [m], where the speed toward the box is bounded to zero (0.02: room
+            for the arm's tracking lag behind the command).
         speed: ``xi`` [m/s], the speed toward a box allowed at ``d_i`` (0.1, the controller's
             default ``v_max``).
         modes: the controller modes whose command is bounded (the assisted ones by default:
@@ -127,7 +128,7 @@ def avoid(
     ``rotation (3, 3)``, bounded by the damper of every box within reach (module doc)."""
     if not boxes:
         return v
-    d, n = distances(hull_points(x, rotation), boxes)
+    d, n = distances(hull_boxes(x, rotation), boxes)
     near = d < cfg.influence_m
     if not near.any():
         return v

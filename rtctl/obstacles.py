@@ -16,12 +16,11 @@ line naming the obstacle and the problem:
 * more than :data:`MAX_BOXES` boxes.
 
 **The gripper's hull.** What the controller keeps away from a box is the gripper, not only the
-grasp point: :data:`HULL` samples the Panda hand and fingers as points in the grasp frame
-(``rtctl_ee``: z along the fingers, y across them), and :func:`hull_points` places them at a
-grasp pose. :func:`distances` gives each box's signed distance to the nearest of them (< 0:
-inside) and the unit vector that points away from the box there. The sampling is 3-5 cm apart,
-so a hull distance may overstate the true gap by up to ~2 cm; the controller's safety distance
-covers it.
+grasp point: :data:`GRIPPER` is the Panda hand and its two fingers as boxes in the grasp frame
+(``rtctl_ee``: z along the fingers, y across them), :func:`hull_boxes` places them at a grasp
+pose as axis-aligned boxes, and :func:`distances` gives each obstacle's signed distance to the
+nearest of them (< 0: they overlap) and the unit vector that points away from the obstacle
+there, box to box and exact while the hand points down.
 """
 
 from __future__ import annotations
@@ -78,49 +77,71 @@ class Box:
 def signed_distance(points: np.ndarray, box: Box) -> tuple[np.ndarray, np.ndarray]:
     """The signed distance [m] of each of ``points (N, 3)`` to ``box`` (< 0 inside) and the
     unit vector ``(N, 3)`` pointing away from the box at each point (outside: from the
-    nearest point of the box; inside: out through the nearest face)."""
+    nearest point of the box; inside: out through the nearest face): :func:`box_distance` of
+    each point as a box of no size."""
     p = np.asarray(points, dtype=np.float64)
-    c, h = np.asarray(box.centre), np.asarray(box.half)
-    q = np.abs(p - c) - h  # per axis: > 0 outside that slab
-    sign = np.where(p >= c, 1.0, -1.0)
-    outside = np.maximum(q, 0.0)
-    d_out = np.sqrt((outside**2).sum(-1))
-    inside = d_out == 0.0
-    n = sign * outside
-    if inside.any():  # out through the nearest face: the axis with the largest q (least deep)
-        axis = np.argmax(q[inside], -1)
-        n_in = np.zeros((int(inside.sum()), 3))
-        n_in[np.arange(len(axis)), axis] = sign[inside, axis]
-        n[inside] = n_in
-    d = np.where(inside, q.max(-1), d_out)
+    return box_distance(np.stack([p, p], 1), box)
+
+
+#: The Panda gripper as boxes in the grasp frame (``rtctl_ee``: z along the fingers, toward the
+#: fingertips; y across them), each ``(lower, upper)`` corner [m]: the hand, then the two
+#: fingers (open, as the HIL holds them). The extents are PyBullet's collision boxes of
+#: ``franka_panda/panda.urdf`` at the ready pose (``getAABB`` of ``panda_hand``,
+#: ``panda_leftfinger``, ``panda_rightfinger``, relative to ``panda_grasptarget``).
+GRIPPER = np.array(
+    [
+        ((-0.036, -0.108, -0.135), (0.036, 0.108, -0.035)),  # the hand
+        ((-0.014, 0.036, -0.050), (0.014, 0.070, 0.011)),  # a finger
+        ((-0.014, -0.070, -0.050), (0.014, -0.036, 0.011)),  # the other
+    ]
+)
+#: A box's 8 corners as 0/1 weights of its upper corner per axis.
+_CORNERS = np.array(np.meshgrid([0, 1], [0, 1], [0, 1], indexing="ij")).reshape(3, 8).T
+
+
+def hull_boxes(position: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """:data:`GRIPPER` at a grasp pose, as axis-aligned boxes of the base frame ``(P, 2, 3)``
+    [m] (lower and upper corners): each part's corners placed by the grasp point ``position
+    (3,)`` [m] and the grasp frame's ``rotation (3, 3)``, and their bounds. Exact with the hand
+    pointing down along a base axis, as the controller holds it; a tilted hand gets boxes a
+    little larger than it."""
+    lo, hi = GRIPPER[:, None, 0], GRIPPER[:, None, 1]
+    corners = lo + _CORNERS[None] * (hi - lo)  # (P, 8, 3), grasp frame
+    world = np.asarray(position) + corners @ np.asarray(rotation).T  # (P, 8, 3)
+    return np.stack([world.min(1), world.max(1)], 1)
+
+
+def box_distance(parts: np.ndarray, box: Box) -> tuple[np.ndarray, np.ndarray]:
+    """Signed distance [m] between each of the axis-aligned ``parts (P, 2, 3)`` and ``box``
+    (< 0: they overlap, by the least depth along an axis) and the unit vector ``(P, 3)`` that
+    points from the box toward the part (the way the part gets out, or away)."""
+    lo, hi = parts[:, 0], parts[:, 1]
+    blo, bhi = box.lo, box.hi
+    above, below = lo - bhi, blo - hi  # > 0 on an axis: the part is beyond the box that way
+    gap = np.maximum(above, below)  # per axis; <= 0 on every axis: they overlap
+    sign = np.where(above >= below, 1.0, -1.0)
+    apart = np.maximum(gap, 0.0)
+    d_out = np.sqrt((apart**2).sum(-1))
+    overlap = d_out == 0.0
+    n = sign * apart
+    if overlap.any():  # out along the axis of the least depth
+        axis = np.argmax(gap[overlap], -1)
+        n_in = np.zeros((int(overlap.sum()), 3))
+        n_in[np.arange(len(axis)), axis] = sign[overlap, axis]
+        n[overlap] = n_in
+    d = np.where(overlap, gap.max(-1), d_out)
     norm = np.linalg.norm(n, axis=-1, keepdims=True)
     return d, n / np.where(norm > 0, norm, 1.0)
 
 
-# The hand and fingers in the grasp frame [m]: z along the fingers (toward the fingertips, so
-# the hand lies at negative z), y across the fingers. The fingertips reach the grasp point's
-# height; the fingers (2 cm wide) stand at y = +-0.05 with the fingers open, up to the hand at
-# z = -0.05; the hand is 0.21 x 0.07 m across and 0.06 m tall above them.
-_FINGERS = [(x, y, z) for x in (-0.01, 0.01) for y in (-0.05, 0.05) for z in (0.0, -0.025, -0.05)]
-_ACROSS = (-0.105, -0.05, 0.0, 0.05, 0.105)
-_HAND = [(x, y, z) for x in (-0.035, 0.035) for y in _ACROSS for z in (-0.05, -0.11)]
-#: Points on the gripper ``(P, 3)`` [m] in the grasp frame (module doc), the grasp point first.
-HULL = np.array([(0.0, 0.0, 0.0), *_FINGERS, *_HAND])
-
-
-def hull_points(position: np.ndarray, rotation: np.ndarray) -> np.ndarray:
-    """:data:`HULL` at a grasp pose: the grasp point ``position (3,)`` [m] and the grasp frame's
-    ``rotation (3, 3)``, base frame -> ``(P, 3)`` [m]."""
-    return np.asarray(position) + HULL @ np.asarray(rotation).T
-
-
-def distances(points: np.ndarray, boxes: Sequence[Box]) -> tuple[np.ndarray, np.ndarray]:
-    """Per box, the signed distance [m] from ``points (P, 3)`` (e.g. :func:`hull_points`) to it
-    (the nearest point's) and the unit vector away from the box there: ``(B,)``, ``(B, 3)``."""
+def distances(parts: np.ndarray, boxes: Sequence[Box]) -> tuple[np.ndarray, np.ndarray]:
+    """Per box, the signed distance [m] from the gripper's ``parts (P, 2, 3)``
+    (:func:`hull_boxes`) to it, the nearest part's, and the unit vector away from the box
+    there: ``(B,)``, ``(B, 3)``."""
     d = np.empty(len(boxes))
     n = np.zeros((len(boxes), 3))
     for i, b in enumerate(boxes):
-        di, ni = signed_distance(points, b)
+        di, ni = box_distance(parts, b)
         j = int(np.argmin(di))
         d[i], n[i] = di[j], ni[j]
     return d, n

@@ -132,3 +132,17 @@ def test_the_anchor_cost_runs_three_predictors_of_one_file_on_held_and_turned_pr
     r = json.loads(out.read_text())
     assert set(r["latency"]) == {"model", "regime", "gate"} and r["p50_ratio"]["model"] == 1.0
     assert all(v["p50_us"] > 0 for v in r["latency"].values())
+
+
+def test_bench_step_compares_each_split_with_and_without_obstacles(tmp_path):
+    import json
+
+    from benchmarks.bench_step import main
+
+    out = tmp_path / "step.json"
+    argv = ["--compare", "coarse", "--obstacles", "--steps", "40", "--block-steps", "20",
+            "--floor-reps", "0", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    r = json.loads(out.read_text())
+    assert set(r["splits"]) == {"coarse", "coarse+obstacles"}
+    assert all(t["plain"]["count"] > 0 for t in r["splits"].values())

@@ -47,7 +47,7 @@ from hil.run.loop import Listener, OperatorPart, TrialLoop
 from rtctl.controller import Controller
 from rtctl.kinematics import PandaKinematics
 from rtctl.limits import Q_READY
-from rtctl.obstacles import Box, distances, hull_points
+from rtctl.obstacles import Box, distances, hull_boxes
 
 
 def quaternion_xyzw(R: np.ndarray) -> np.ndarray:
@@ -104,12 +104,12 @@ class KinematicArm:
         return list(range(len(self.boxes)))
 
     def obstacle_contact(self) -> float | None:
-        """The deepest the gripper's hull (:data:`rtctl.obstacles.HULL`: the hand and fingers,
-        not the arm's links) is inside an obstacle now [m], or ``None``; no contact forces
-        here, so the arm goes on through."""
+        """The deepest the gripper (:data:`rtctl.obstacles.GRIPPER`: the hand and fingers as
+        boxes, not the arm's links) is inside an obstacle now [m], or ``None``; no contact
+        forces here, so the arm goes on through."""
         if not self.boxes:
             return None
-        d, _ = distances(hull_points(self.x, self.pose.rotation), self.boxes)
+        d, _ = distances(hull_boxes(self.x, self.pose.rotation), self.boxes)
         deepest = float(d.min())
         return -deepest if deepest <= 0.0 else None
 

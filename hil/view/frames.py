@@ -12,6 +12,7 @@ A frame (one JSON object, lengths in [m], times in [s], robot base frame)::
     links (L, 3), gripper (4, 3), x (3,), path (M, 3),
     prediction (N, 3), ell_xy (N, 3), ell_xz (N, 3)   # ellipse: semi-axes a >= b, angle [rad]
     cubes (n, 3), present [i...], probs (n,) (0 for a cube not on the table),
+    obstacles (B, 2, 3)   # each box's lower and upper corner
     weights {w_g, w_g_prime, w_tr, w_tr_prime}, user (3,), twist (3,), goal, target, keys [...]
 """
 
@@ -173,6 +174,7 @@ class FrameBuilder:
             "ell_xz": _r(ell_xz),
             "cubes": _r(s.cubes),
             "present": list(s.present),
+            "obstacles": _r(s.obstacles),
             "probs": _r(probs),
             "weights": {
                 "w_g": round(w[0], 4),

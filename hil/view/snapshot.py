@@ -44,6 +44,8 @@ class Snapshot:
         prediction: ``(N, 3)`` [m] the most-likely trajectory, or None;
             ``prediction_cov``: ``(N, 3, 3)`` [m^2] its covariances, or None.
         cubes: ``(n, 3)`` [m] every cube of the scene; ``present``: those on the table.
+        obstacles: ``(B, 2, 3)`` [m] the scene's boxes, lower and upper corners (``(0, 2, 3)``:
+            an open table).
         goal, target: the cube the operator was told to reach and the one it aims at now
             (None: unknown, e.g. a person at the controls).
     """
@@ -67,12 +69,18 @@ class Snapshot:
     prediction_cov: np.ndarray | None
     cubes: np.ndarray
     present: tuple[int, ...]
+    obstacles: np.ndarray
     goal: int | None
     target: int | None
 
 
 def _index(v: Any) -> int | None:
     return None if v is None else int(v)
+
+
+def _corners(boxes: Any) -> np.ndarray:
+    """Boxes (:class:`rtctl.obstacles.Box`) as their corners ``(B, 2, 3)`` [m]."""
+    return np.array([(b.lo, b.hi) for b in boxes], dtype=np.float64).reshape(-1, 2, 3)
 
 
 def take(rig: Any) -> Snapshot:
@@ -110,6 +118,7 @@ def take(rig: Any) -> Snapshot:
         prediction_cov=getattr(belief, "prediction_cov", None),
         cubes=np.asarray(getattr(session, "cubes", cfg.cubes), dtype=np.float64),
         present=tuple(int(i) for i in getattr(session, "present", ())),
+        obstacles=_corners(getattr(session, "obstacles", ())),
         goal=_index(getattr(op, "goal", None)),
         target=_index(getattr(op, "target", None)),
     )
@@ -117,6 +126,8 @@ def take(rig: Any) -> Snapshot:
 
 _FIELDS = tuple(f.name for f in fields(Snapshot))
 _ARRAYS = frozenset(("q", "x", "user", "twist", "goal_probs", "prediction", "prediction_cov"))
+#: The scene's arrays, never None.
+_TABLE = frozenset(("cubes", "obstacles"))
 
 
 def pack(s: Snapshot) -> bytes:
@@ -125,7 +136,7 @@ def pack(s: Snapshot) -> bytes:
     vals: list[Any] = []
     for name in _FIELDS:
         v = getattr(s, name)
-        if v is not None and (name in _ARRAYS or name == "cubes"):
+        if v is not None and (name in _ARRAYS or name in _TABLE):
             v = (v.dtype.str, v.shape, v.tobytes())
         vals.append(v)
     return pickle.dumps(tuple(vals), protocol=pickle.HIGHEST_PROTOCOL)
@@ -143,7 +154,7 @@ def unpack(data: bytes) -> Snapshot:
             raise ValueError("not a packed snapshot")
         kw = {}
         for name, v in zip(_FIELDS, vals, strict=True):
-            if v is not None and (name in _ARRAYS or name == "cubes"):
+            if v is not None and (name in _ARRAYS or name in _TABLE):
                 dtype, shape, raw = v
                 v = np.frombuffer(raw, dtype=np.dtype(dtype)).reshape(shape)
             kw[name] = v

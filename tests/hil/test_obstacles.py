@@ -119,7 +119,7 @@ def test_the_kinematic_arm_reports_its_hull_inside_a_box():
     assert arm.obstacle_contact() is None
     arm.place_obstacles([Box((0.31, 0.0, 0.25), (0.1, 0.1, 0.25))])  # up to the hand
     depth = arm.obstacle_contact()
-    assert depth is not None and depth == pytest.approx(0.5 - 0.4853, abs=1e-3)
+    assert depth is not None and depth == pytest.approx(0.5 - (0.4853 - 0.011), abs=1e-3)
 
 
 def test_a_round_on_a_table_with_an_obstacle_books_each_trials_contacts():

@@ -472,3 +472,18 @@ def test_a_running_rigs_frame_matches_pybullet_and_carries_the_predictions_sprea
     assert np.abs(np.array(f["links"][-1]) - grasp).max() < 2e-3
     assert abs(sum(f["probs"]) - 1.0) < 1e-3 and f["goal"] in range(4)
     assert len(f["ell_xy"]) == len(f["prediction"]) and f["status"] in ("OK", "IDLE")
+
+
+def test_a_frame_carries_the_scenes_obstacles_as_corners_and_none_on_an_open_table():
+    from rtctl.obstacles import Box
+
+    rig = fake_rig()
+    f = FrameBuilder().frame(take(rig), seq=1)
+    assert f["obstacles"] == []
+    rig.session.obstacles = (Box((0.56, 0.0, 0.09), (0.02, 0.16, 0.09)),)
+    s = take(rig)
+    u = unpack(pack(s))
+    assert np.array_equal(u.obstacles, s.obstacles) and s.obstacles.shape == (1, 2, 3)
+    f = FrameBuilder().frame(u, seq=2)
+    assert np.allclose(f["obstacles"], [[[0.54, -0.16, 0.0], [0.58, 0.16, 0.18]]])
+    assert "function obstacles(" in (STATIC / "view.js").read_text()  # and the page draws them

@@ -9,7 +9,7 @@ from rtctl import ConfigError, Controller, ControllerConfig
 from rtctl.avoidance import AvoidanceConfig, avoid, bounded
 from rtctl.config import PAPER_CUBES
 from rtctl.limits import Q_READY
-from rtctl.obstacles import Box, distances, hull_points
+from rtctl.obstacles import Box, distances, hull_boxes
 
 #: A board in front of the paper's far cubes, 18 cm tall.
 BOARD = Box((0.56, 0.0, 0.09), (0.02, 0.16, 0.09))
@@ -50,11 +50,11 @@ def test_far_from_every_box_the_command_is_untouched_and_near_one_it_is_bounded(
     v = np.array([0.0, 0.0, -0.1])
     far = np.array([0.3, 0.0, 0.45])
     assert avoid(far, down, v, [BOARD], cfg) is v
-    above = np.array([0.56, 0.0, BOARD.top + 0.04])  # fingertips 4 cm over the board
+    above = np.array([0.56, 0.0, BOARD.top + 0.051])  # fingertips 4 cm over the board
     w = avoid(above, down, v, [BOARD], cfg)
     allowed = cfg.speed * (0.04 - cfg.safety_m) / (cfg.influence_m - cfg.safety_m)
     assert w[2] == pytest.approx(-allowed)
-    inside = np.array([0.56, 0.0, BOARD.top - 0.01])  # 1 cm into it: pushed back out
+    inside = np.array([0.56, 0.0, BOARD.top])  # the fingertips 1.1 cm into it: pushed back out
     assert avoid(inside, down, v, [BOARD], cfg)[2] > 0
 
 
@@ -70,7 +70,7 @@ def _drive(cfg: ControllerConfig, user, steps: int) -> tuple[list[np.ndarray], l
         q = q + out.joint_velocity / cfg.rate_hz
         pose = ctl.kin.ee_pose(q)
         cmds.append(out.joint_velocity.copy())
-        gaps.append(float(distances(hull_points(pose.position, pose.rotation), [BOARD])[0][0]))
+        gaps.append(float(distances(hull_boxes(pose.position, pose.rotation), [BOARD])[0][0]))
     return cmds, gaps
 
 

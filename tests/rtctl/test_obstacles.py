@@ -6,13 +6,14 @@ import pytest
 
 from rtctl import ConfigError
 from rtctl.obstacles import (
-    HULL,
+    GRIPPER,
     MAX_BOXES,
     Box,
+    box_distance,
     check_box,
     check_boxes,
     distances,
-    hull_points,
+    hull_boxes,
     signed_distance,
 )
 
@@ -39,16 +40,30 @@ def test_signed_distance_matches_brute_force_and_its_normal_points_away():
     assert np.all(d2 > d)
 
 
-def test_the_hull_starts_at_the_grasp_point_and_follows_the_hand():
-    assert np.array_equal(HULL[0], np.zeros(3))
+def test_the_gripper_boxes_follow_the_hand_and_their_distance_is_exact_box_to_box():
     x = np.array([0.5, 0.1, 0.3])
     down = np.diag([1.0, -1.0, -1.0])  # the grasp frame at the ready pose: z down
-    pts = hull_points(x, down)
-    assert np.array_equal(pts[0], x)
-    assert pts[:, 2].min() == pytest.approx(x[2]) and pts[:, 2].max() == pytest.approx(x[2] + 0.11)
-    assert np.ptp(pts[:, 1]) == pytest.approx(0.21)  # the hand across base y
-    d, n = distances(pts, [WALL])
-    assert d.shape == (1,) and n.shape == (1, 3) and d[0] == pytest.approx(x[2] - WALL.top)
+    parts = hull_boxes(x, down)
+    assert parts.shape == (len(GRIPPER), 2, 3)
+    assert parts[:, 0, 2].min() == pytest.approx(x[2] - 0.011)  # the fingertips
+    assert parts[0, 1, 2] == pytest.approx(x[2] + 0.135)  # the hand's top
+    assert np.ptp(parts[:, :, 1]) == pytest.approx(0.216)  # the hand across base y
+    d, n = distances(parts, [WALL])
+    assert d[0] == pytest.approx(x[2] - 0.011 - WALL.top) and np.allclose(n[0], [0, 0, 1])
+    # box to box against brute force: the nearest points of two boxes sampled densely
+    rng = np.random.default_rng(1)
+    for _ in range(40):
+        c = WALL.centre + rng.uniform(-0.25, 0.25, 3)
+        h = rng.uniform(0.01, 0.05, 3)
+        part = np.array([[c - h, c + h]])
+        got = box_distance(part, WALL)[0][0]
+        g = np.linspace(0, 1, 9)
+        pts = (c - h) + np.stack(np.meshgrid(g, g, g), -1).reshape(-1, 3) * 2 * h
+        outside = [_reference(p, WALL) for p in pts]
+        if got > 0:
+            assert min(outside) == pytest.approx(got, abs=0.01)
+        else:
+            assert min(outside) <= 1e-9  # they overlap: some of the part is in the wall
 
 
 def test_a_good_box_passes_in_every_form_it_is_given():

@@ -142,6 +142,7 @@
     const c = top, ctx = c.ctx, m = topMap(c);
     ctx.clearRect(0, 0, c.w, c.h);
     ctx.drawImage(topBg, 0, 0, c.w, c.h);
+    obstacles(ctx, m, f, 0, 1);
     cubes(ctx, m, f, 0, 1, true);
     line(ctx, (f.path || []).map((p) => m.p(p[0], p[1])), "#2e7d32", 2.5);
     spread(ctx, m, f.prediction, f.ell_xy, 0, 1);
@@ -158,6 +159,7 @@
     const c = side, ctx = c.ctx, m = sideMap(c);
     ctx.clearRect(0, 0, c.w, c.h);
     ctx.drawImage(sideBg, 0, 0, c.w, c.h);
+    obstacles(ctx, m, f, 0, 2);
     cubes(ctx, m, f, 0, 2, false);
     line(ctx, (f.path || []).map((p) => m.p(p[0], p[2])), "#2e7d32", 2.5);
     spread(ctx, m, f.prediction, f.ell_xz, 0, 2);
@@ -168,6 +170,18 @@
     }
     arm(ctx, m, f, 0, 2);
     inputArrows(ctx, m, f, 0, 2);
+  }
+
+  // the scene's boxes, each a [lower, upper] corner pair, in the projection (i, j)
+  function obstacles(ctx, m, f, i, j) {
+    (f.obstacles || []).forEach((bx) => {
+      const q0 = m.p(bx[0][i], bx[0][j]), q1 = m.p(bx[1][i], bx[1][j]);
+      const x = Math.min(q0[0], q1[0]), y = Math.min(q0[1], q1[1]);
+      ctx.save();
+      ctx.fillStyle = "#8c7355"; ctx.globalAlpha = 0.5;
+      ctx.fillRect(x, y, Math.abs(q1[0] - q0[0]), Math.abs(q1[1] - q0[1]));
+      ctx.restore();
+    });
   }
 
   function cubes(ctx, m, f, i, j, named) {

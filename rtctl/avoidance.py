@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rtctl.errors import ConfigError
-from rtctl.obstacles import Box, distances, hull_boxes
+from rtctl.obstacles import REACH, Box, distances
 
 
 class WorkspaceGuard:
@@ -121,14 +121,30 @@ def bounded(v: np.ndarray, normals: np.ndarray, floors: np.ndarray) -> np.ndarra
     return np.zeros(3)
 
 
+def _far(x: np.ndarray, boxes: Sequence[Box], reach: float) -> bool:
+    """Whether the grasp point ``x`` is farther than ``reach`` [m] from every box (then no
+    part of the gripper is within the influence distance): a few Python floats a box, the
+    step's cost far from the obstacles."""
+    px, py, pz = x.tolist()
+    r2 = reach * reach
+    for b in boxes:
+        (cx, cy, cz), (hx, hy, hz) = b.centre, b.half
+        dx = max(abs(px - cx) - hx, 0.0)
+        dy = max(abs(py - cy) - hy, 0.0)
+        dz = max(abs(pz - cz) - hz, 0.0)
+        if dx * dx + dy * dy + dz * dz <= r2:
+            return False
+    return True
+
+
 def avoid(
     x: np.ndarray, rotation: np.ndarray, v: np.ndarray, boxes: Sequence[Box], cfg: AvoidanceConfig
 ) -> np.ndarray:
     """The command ``v (3,)`` [m/s] at grasp point ``x (3,)`` [m] with the grasp frame's
     ``rotation (3, 3)``, bounded by the damper of every box within reach (module doc)."""
-    if not boxes:
+    if not boxes or _far(x, boxes, REACH + cfg.influence_m):
         return v
-    d, n = distances(hull_boxes(x, rotation), boxes)
+    d, n = distances(x, rotation, boxes)
     near = d < cfg.influence_m
     if not near.any():
         return v

@@ -25,6 +25,7 @@ there, box to box and exact while the hand points down.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -74,13 +75,36 @@ class Box:
         return {"centre": list(self.centre), "half_extents": list(self.half)}
 
 
+def box_distance(
+    centre: Sequence[float], half: Sequence[float], box: Box
+) -> tuple[float, tuple[float, float, float]]:
+    """Signed distance [m] between the axis-aligned box ``centre`` +- ``half`` (3 each, [m])
+    and ``box`` (< 0: they overlap, by the least depth along an axis), and the unit vector
+    that points from ``box`` toward it (the way out, or away). Python floats: a few
+    microseconds, what the controller's step can spend."""
+    gaps, signs = [], []
+    for c, h, bc, bh in zip(centre, half, box.centre, box.half, strict=True):
+        gaps.append(abs(c - bc) - h - bh)
+        signs.append(1.0 if c >= bc else -1.0)
+    apart = [max(g, 0.0) for g in gaps]
+    d2 = apart[0] ** 2 + apart[1] ** 2 + apart[2] ** 2
+    if d2 > 0.0:
+        d = math.sqrt(d2)
+        nx, ny, nz = (s * a / d for s, a in zip(signs, apart, strict=True))
+        return d, (nx, ny, nz)
+    k = max(range(3), key=gaps.__getitem__)  # overlapping: out along the least deep axis
+    n = [0.0, 0.0, 0.0]
+    n[k] = signs[k]
+    return gaps[k], (n[0], n[1], n[2])
+
+
 def signed_distance(points: np.ndarray, box: Box) -> tuple[np.ndarray, np.ndarray]:
     """The signed distance [m] of each of ``points (N, 3)`` to ``box`` (< 0 inside) and the
     unit vector ``(N, 3)`` pointing away from the box at each point (outside: from the
     nearest point of the box; inside: out through the nearest face): :func:`box_distance` of
     each point as a box of no size."""
-    p = np.asarray(points, dtype=np.float64)
-    return box_distance(np.stack([p, p], 1), box)
+    out = [box_distance(p, (0.0, 0.0, 0.0), box) for p in np.asarray(points, float).tolist()]
+    return np.array([d for d, _ in out]), np.array([n for _, n in out]).reshape(-1, 3)
 
 
 #: The Panda gripper as boxes in the grasp frame (``rtctl_ee``: z along the fingers, toward the
@@ -95,55 +119,43 @@ GRIPPER = np.array(
         ((-0.014, -0.070, -0.050), (0.014, -0.036, 0.011)),  # the other
     ]
 )
-#: A box's 8 corners as 0/1 weights of its upper corner per axis.
-_CORNERS = np.array(np.meshgrid([0, 1], [0, 1], [0, 1], indexing="ij")).reshape(3, 8).T
+_PARTS = [(tuple(lo_hi.mean(0).tolist()), tuple(((lo_hi[1] - lo_hi[0]) / 2).tolist()))
+          for lo_hi in GRIPPER]  # fmt: skip
+#: How far any part of the gripper reaches from the grasp point [m], in any direction.
+REACH = float(np.linalg.norm(np.abs(GRIPPER).max(1), axis=-1).max())
+
+
+def part_boxes(position: np.ndarray, rotation: np.ndarray) -> list[tuple[list[float], list[float]]]:
+    """:data:`GRIPPER` at a grasp pose: per part, the centre and half extents [m] of its
+    axis-aligned bounds in the base frame, from the grasp point ``position (3,)`` [m] and the
+    grasp frame's ``rotation (3, 3)`` (the centre rotated, the half extents by ``|R|``). Exact
+    with the hand pointing down along a base axis, as the controller holds it; a tilted hand
+    gets bounds a little larger than it."""
+    x = [float(v) for v in position]
+    r = np.asarray(rotation, dtype=np.float64).tolist()
+    out = []
+    for (cx, cy, cz), (hx, hy, hz) in _PARTS:
+        c = [x[i] + r[i][0] * cx + r[i][1] * cy + r[i][2] * cz for i in range(3)]
+        h = [abs(r[i][0]) * hx + abs(r[i][1]) * hy + abs(r[i][2]) * hz for i in range(3)]
+        out.append((c, h))
+    return out
 
 
 def hull_boxes(position: np.ndarray, rotation: np.ndarray) -> np.ndarray:
-    """:data:`GRIPPER` at a grasp pose, as axis-aligned boxes of the base frame ``(P, 2, 3)``
-    [m] (lower and upper corners): each part's corners placed by the grasp point ``position
-    (3,)`` [m] and the grasp frame's ``rotation (3, 3)``, and their bounds. Exact with the hand
-    pointing down along a base axis, as the controller holds it; a tilted hand gets boxes a
-    little larger than it."""
-    lo, hi = GRIPPER[:, None, 0], GRIPPER[:, None, 1]
-    corners = lo + _CORNERS[None] * (hi - lo)  # (P, 8, 3), grasp frame
-    world = np.asarray(position) + corners @ np.asarray(rotation).T  # (P, 8, 3)
-    return np.stack([world.min(1), world.max(1)], 1)
+    """:func:`part_boxes` as lower and upper corners ``(P, 2, 3)`` [m] (for drawing and checks)."""
+    return np.array([[np.subtract(c, h), np.add(c, h)] for c, h in part_boxes(position, rotation)])
 
 
-def box_distance(parts: np.ndarray, box: Box) -> tuple[np.ndarray, np.ndarray]:
-    """Signed distance [m] between each of the axis-aligned ``parts (P, 2, 3)`` and ``box``
-    (< 0: they overlap, by the least depth along an axis) and the unit vector ``(P, 3)`` that
-    points from the box toward the part (the way the part gets out, or away)."""
-    lo, hi = parts[:, 0], parts[:, 1]
-    blo, bhi = box.lo, box.hi
-    above, below = lo - bhi, blo - hi  # > 0 on an axis: the part is beyond the box that way
-    gap = np.maximum(above, below)  # per axis; <= 0 on every axis: they overlap
-    sign = np.where(above >= below, 1.0, -1.0)
-    apart = np.maximum(gap, 0.0)
-    d_out = np.sqrt((apart**2).sum(-1))
-    overlap = d_out == 0.0
-    n = sign * apart
-    if overlap.any():  # out along the axis of the least depth
-        axis = np.argmax(gap[overlap], -1)
-        n_in = np.zeros((int(overlap.sum()), 3))
-        n_in[np.arange(len(axis)), axis] = sign[overlap, axis]
-        n[overlap] = n_in
-    d = np.where(overlap, gap.max(-1), d_out)
-    norm = np.linalg.norm(n, axis=-1, keepdims=True)
-    return d, n / np.where(norm > 0, norm, 1.0)
-
-
-def distances(parts: np.ndarray, boxes: Sequence[Box]) -> tuple[np.ndarray, np.ndarray]:
-    """Per box, the signed distance [m] from the gripper's ``parts (P, 2, 3)``
-    (:func:`hull_boxes`) to it, the nearest part's, and the unit vector away from the box
-    there: ``(B,)``, ``(B, 3)``."""
+def distances(
+    position: np.ndarray, rotation: np.ndarray, boxes: Sequence[Box]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per box, the signed distance [m] from the gripper at a grasp pose (:func:`part_boxes`) to
+    it, the nearest part's, and the unit vector away from the box there: ``(B,)``, ``(B, 3)``."""
+    parts = part_boxes(position, rotation)
     d = np.empty(len(boxes))
     n = np.zeros((len(boxes), 3))
     for i, b in enumerate(boxes):
-        di, ni = box_distance(parts, b)
-        j = int(np.argmin(di))
-        d[i], n[i] = di[j], ni[j]
+        d[i], n[i] = min((box_distance(c, h, b) for c, h in parts), key=lambda dn: dn[0])
     return d, n
 
 

@@ -47,7 +47,7 @@ from hil.run.loop import Listener, OperatorPart, TrialLoop
 from rtctl.controller import Controller
 from rtctl.kinematics import PandaKinematics
 from rtctl.limits import Q_READY
-from rtctl.obstacles import Box, distances, hull_boxes
+from rtctl.obstacles import Box, distances
 
 
 def quaternion_xyzw(R: np.ndarray) -> np.ndarray:
@@ -109,7 +109,7 @@ class KinematicArm:
         forces here, so the arm goes on through."""
         if not self.boxes:
             return None
-        d, _ = distances(hull_boxes(self.x, self.pose.rotation), self.boxes)
+        d, _ = distances(self.x, self.pose.rotation, self.boxes)
         deepest = float(d.min())
         return -deepest if deepest <= 0.0 else None
 

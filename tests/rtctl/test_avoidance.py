@@ -9,7 +9,7 @@ from rtctl import ConfigError, Controller, ControllerConfig
 from rtctl.avoidance import AvoidanceConfig, avoid, bounded
 from rtctl.config import PAPER_CUBES
 from rtctl.limits import Q_READY
-from rtctl.obstacles import Box, distances, hull_boxes
+from rtctl.obstacles import Box, distances
 
 #: A board in front of the paper's far cubes, 18 cm tall.
 BOARD = Box((0.56, 0.0, 0.09), (0.02, 0.16, 0.09))
@@ -70,7 +70,7 @@ def _drive(cfg: ControllerConfig, user, steps: int) -> tuple[list[np.ndarray], l
         q = q + out.joint_velocity / cfg.rate_hz
         pose = ctl.kin.ee_pose(q)
         cmds.append(out.joint_velocity.copy())
-        gaps.append(float(distances(hull_boxes(pose.position, pose.rotation), [BOARD])[0][0]))
+        gaps.append(float(distances(pose.position, pose.rotation, [BOARD])[0][0]))
     return cmds, gaps
 
 

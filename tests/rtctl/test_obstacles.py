@@ -48,15 +48,14 @@ def test_the_gripper_boxes_follow_the_hand_and_their_distance_is_exact_box_to_bo
     assert parts[:, 0, 2].min() == pytest.approx(x[2] - 0.011)  # the fingertips
     assert parts[0, 1, 2] == pytest.approx(x[2] + 0.135)  # the hand's top
     assert np.ptp(parts[:, :, 1]) == pytest.approx(0.216)  # the hand across base y
-    d, n = distances(parts, [WALL])
+    d, n = distances(x, down, [WALL])
     assert d[0] == pytest.approx(x[2] - 0.011 - WALL.top) and np.allclose(n[0], [0, 0, 1])
     # box to box against brute force: the nearest points of two boxes sampled densely
     rng = np.random.default_rng(1)
     for _ in range(40):
         c = WALL.centre + rng.uniform(-0.25, 0.25, 3)
         h = rng.uniform(0.01, 0.05, 3)
-        part = np.array([[c - h, c + h]])
-        got = box_distance(part, WALL)[0][0]
+        got = box_distance(c, h, WALL)[0]
         g = np.linspace(0, 1, 9)
         pts = (c - h) + np.stack(np.meshgrid(g, g, g), -1).reshape(-1, 3) * 2 * h
         outside = [_reference(p, WALL) for p in pts]

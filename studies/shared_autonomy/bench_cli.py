@@ -47,6 +47,8 @@ def resolve(args: argparse.Namespace) -> dict[str, Any]:
         args.cells = args.cells or QUICK_CELLS
         args.methods = args.methods or QUICK_METHODS
     scenes = load_scenes(args.scenes) if args.scenes else list(builtin().values())
+    if not args.scenes and not args.cells:  # the default run: the open tables (docs/obstacles.md
+        scenes = [s for s in scenes if not s.obstacles]  # has the obstacle table's own run)
     styles = (
         bench.parse_list(args.styles, STYLES, "--styles") if args.styles else bench.DEFAULT_STYLES
     )

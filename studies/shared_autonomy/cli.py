@@ -120,7 +120,10 @@ def build_parser() -> argparse.ArgumentParser:
         "model-free teleop and MaxEnt runs beside RT runs made with another model)",
     )
     b.add_argument(
-        "--cells", metavar="GLOBS", help="cells to run, e.g. 'paper/*,*/noisy' (default all)"
+        "--cells",
+        metavar="GLOBS",
+        help="cells to run, e.g. 'paper/*,*/noisy,obstacles/*' (default: every open table's; "
+        "the built-in 'obstacles' table only when named)",
     )
     b.add_argument(
         "--tuning",

@@ -416,3 +416,14 @@ def test_a_run_on_a_table_with_obstacles_books_each_trials_collision():
     assert s["means"]["collisions"] == 0.5
     plain = summarise_run({"trials": [trial(None)]}, 1)
     assert "collision" not in plain["trials"][0] and "collisions" not in plain["means"]
+
+
+def test_the_default_benchmark_runs_the_open_tables_and_the_obstacle_table_when_named():
+    from studies.shared_autonomy import bench_cli
+
+    default = bench_cli.resolve(cli.build_parser().parse_args(["--benchmark"]))
+    assert len(default["cells"]) == 25 and not any(
+        c.startswith("obstacles/") for c in default["cells"]
+    )
+    named = bench_cli.resolve(cli.build_parser().parse_args(["--cells", "obstacles/*"]))
+    assert named["cells"] == [f"obstacles/{s}" for s in bench.DEFAULT_STYLES]

@@ -250,10 +250,7 @@ class ControllerConfig:
                 "(x, y, z) [m], base frame; there is no default table"
             )
         check_goals(self.goals, self.workspace, "ControllerConfig.goals", self.needs_goals)
-        boxes = check_boxes(
-            list(self.obstacles) if isinstance(self.obstacles, tuple) else self.obstacles,
-            "ControllerConfig.obstacles box",
-        )
+        boxes = check_boxes(self.obstacles, "ControllerConfig.obstacles box")
         object.__setattr__(self, "obstacles", boxes)
         if not isinstance(self.avoidance, AvoidanceConfig):
             raise ConfigError(

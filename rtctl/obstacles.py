@@ -17,7 +17,7 @@ line naming the obstacle and the problem:
 
 **The gripper's hull.** What the controller keeps away from a box is the gripper, not only the
 grasp point: :data:`GRIPPER` is the Panda hand and its two fingers as boxes in the grasp frame
-(``rtctl_ee``: z along the fingers, y across them), :func:`hull_boxes` places them at a grasp
+(``rtctl_ee``: z along the fingers, y across them), :func:`part_boxes` places them at a grasp
 pose as axis-aligned boxes, and :func:`distances` gives each obstacle's signed distance to the
 nearest of them (< 0: they overlap) and the unit vector that points away from the obstacle
 there, box to box and exact while the hand points down.
@@ -98,15 +98,6 @@ def box_distance(
     return gaps[k], (n[0], n[1], n[2])
 
 
-def signed_distance(points: np.ndarray, box: Box) -> tuple[np.ndarray, np.ndarray]:
-    """The signed distance [m] of each of ``points (N, 3)`` to ``box`` (< 0 inside) and the
-    unit vector ``(N, 3)`` pointing away from the box at each point (outside: from the
-    nearest point of the box; inside: out through the nearest face): :func:`box_distance` of
-    each point as a box of no size."""
-    out = [box_distance(p, (0.0, 0.0, 0.0), box) for p in np.asarray(points, float).tolist()]
-    return np.array([d for d, _ in out]), np.array([n for _, n in out]).reshape(-1, 3)
-
-
 #: The Panda gripper as boxes in the grasp frame (``rtctl_ee``: z along the fingers, toward the
 #: fingertips; y across them), each ``(lower, upper)`` corner [m]: the hand, then the two
 #: fingers (open, as the HIL holds them). The extents are PyBullet's collision boxes of
@@ -139,11 +130,6 @@ def part_boxes(position: np.ndarray, rotation: np.ndarray) -> list[tuple[list[fl
         h = [abs(r[i][0]) * hx + abs(r[i][1]) * hy + abs(r[i][2]) * hz for i in range(3)]
         out.append((c, h))
     return out
-
-
-def hull_boxes(position: np.ndarray, rotation: np.ndarray) -> np.ndarray:
-    """:func:`part_boxes` as lower and upper corners ``(P, 2, 3)`` [m] (for drawing and checks)."""
-    return np.array([[np.subtract(c, h), np.add(c, h)] for c, h in part_boxes(position, rotation)])
 
 
 def distances(

@@ -63,7 +63,7 @@ def parser(description: str | None = None) -> argparse.ArgumentParser:
     ap.add_argument("--max-trial-s", type=float, default=40.0)
     ap.add_argument(
         "--scene",
-        default="paper",
+        default=None,
         metavar="NAME",
         help="the table: a built-in scene (paper, wide, cluttered, same_line, random, "
         "obstacles; hil/world/scenes.py) or, with --scenes, one of the file's (default: paper; "
@@ -377,10 +377,9 @@ def scene_table(args: argparse.Namespace) -> tuple[tuple, tuple]:
     scene's cubes are ``--seed``'s."""
     if args.scenes:
         scenes = {s.name: s for s in load_scenes(args.scenes)}
-        name = args.scene if args.scene != "paper" or "paper" in scenes else next(iter(scenes))
-        where = f"{args.scenes}"
+        name, where = args.scene or next(iter(scenes)), f"{args.scenes}"
     else:
-        scenes, name, where = builtin(), args.scene, "the built-in scenes"
+        scenes, name, where = builtin(), args.scene or "paper", "the built-in scenes"
     if name not in scenes:
         raise ConfigError(f"--scene {name!r}: not in {where}; expected one of {', '.join(scenes)}")
     scene = scenes[name]

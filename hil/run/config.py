@@ -170,10 +170,7 @@ class RunConfig:
         self._check_faults()
         self._check_controller()
         self._check_cubes()
-        try:
-            boxes = check_boxes(list(self.obstacles), "RunConfig.obstacles")
-        except TypeError:
-            raise _fail("obstacles", self.obstacles, "a list of boxes") from None
+        boxes = check_boxes(self.obstacles, "RunConfig.obstacles box")
         object.__setattr__(self, "obstacles", boxes)
 
     def _positive(self, name: str, v: Any) -> None:

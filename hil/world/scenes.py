@@ -144,7 +144,7 @@ def builtin() -> dict[str, Scene]:
     """The built-in scenes by name (module doc), validated."""
     scenes = _builtin()
     for s in scenes.values():
-        boxes = check_boxes(list(s.obstacles), f"scene {s.name!r} obstacle")
+        boxes = check_boxes(s.obstacles, f"scene {s.name!r} obstacle")
         if not s.random:
             check_scene(s.name, s.cubes, boxes)
     return scenes

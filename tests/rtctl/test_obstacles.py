@@ -13,8 +13,7 @@ from rtctl.obstacles import (
     check_box,
     check_boxes,
     distances,
-    hull_boxes,
-    signed_distance,
+    part_boxes,
 )
 
 WALL = Box((0.52, 0.0, 0.10), (0.02, 0.15, 0.10))
@@ -29,21 +28,27 @@ def _reference(p: np.ndarray, box: Box) -> float:
     return float(np.linalg.norm(p - np.clip(p, lo, hi)))
 
 
-def test_signed_distance_matches_brute_force_and_its_normal_points_away():
+def _point_distance(pts: np.ndarray, box: Box) -> tuple[np.ndarray, np.ndarray]:
+    """box_distance of each point as a box of no size."""
+    out = [box_distance(p, (0.0, 0.0, 0.0), box) for p in pts.tolist()]
+    return np.array([d for d, _ in out]), np.array([n for _, n in out])
+
+
+def test_a_points_signed_distance_matches_brute_force_and_its_normal_points_away():
     rng = np.random.default_rng(0)
     pts = WALL.centre + rng.uniform(-0.3, 0.3, (2000, 3))
-    d, n = signed_distance(pts, WALL)
+    d, n = _point_distance(pts, WALL)
     assert np.allclose(d, [_reference(p, WALL) for p in pts], atol=1e-12)
     assert np.allclose(np.linalg.norm(n, axis=1), 1.0)
     # a small step along the normal increases the distance (out of the box, or toward its face)
-    d2, _ = signed_distance(pts + 1e-4 * n, WALL)
+    d2, _ = _point_distance(pts + 1e-4 * n, WALL)
     assert np.all(d2 > d)
 
 
 def test_the_gripper_boxes_follow_the_hand_and_their_distance_is_exact_box_to_box():
     x = np.array([0.5, 0.1, 0.3])
     down = np.diag([1.0, -1.0, -1.0])  # the grasp frame at the ready pose: z down
-    parts = hull_boxes(x, down)
+    parts = np.array([[np.subtract(c, h), np.add(c, h)] for c, h in part_boxes(x, down)])
     assert parts.shape == (len(GRIPPER), 2, 3)
     assert parts[:, 0, 2].min() == pytest.approx(x[2] - 0.011)  # the fingertips
     assert parts[0, 1, 2] == pytest.approx(x[2] + 0.135)  # the hand's top

@@ -9,19 +9,22 @@ The classic artificial potential field adds a repulsive velocity that grows as t
 nears an obstacle; summed with an attraction it has local minima and it bends paths the person
 did not ask to bend. This module keeps the other half of that idea, the *velocity damper*
 (Faverjon and Tournassoud 1987; used for reactive control by NEO, Haviland and Corke 2021): for
-each box within the influence distance ``d_i`` of the gripper's hull, the command's speed toward
-the box is bounded, and that bound falls to zero at the safety distance ``d_s``:
+each part of the gripper's hull (the hand and its two fingers as boxes) within the influence
+distance ``d_i`` of a box, the command's speed toward the box is bounded, and that bound falls
+to zero at the safety distance ``d_s``:
 
-    n_b . v  >=  -xi (d_b - d_s) / (d_i - d_s)        for every box b with d_b < d_i
+    n_pb . v  >=  -xi (d_pb - d_s) / (d_i - d_s)      for every part p and box b, d_pb < d_i
 
-where ``d_b`` is the box's signed distance to the nearest part of the gripper (the hand and
-its fingers as boxes, :func:`rtctl.obstacles.distances`), ``n_b`` the unit vector away from the
-box there, and ``xi``
-a speed [m/s]. Inside ``d_s`` the bound is positive: the command moves the gripper back out. The
+where ``d_pb`` is the signed distance between part p and box b
+(:func:`rtctl.obstacles.part_distances`), ``n_pb`` the unit vector away from the box there, and
+``xi`` a speed [m/s]. Every part near a box has its own bound: where the hand is over a box's
+top and a finger before its face, both bind (one bound per box, the nearest part's, let the
+other part through, and the command chattered between the two faces into the box). Inside
+``d_s`` the bound is positive: the command moves the gripper back out. The
 command is the one nearest the law's (least squares) that meets every bound: a small QP in
 three unknowns, solved exactly by trying the active sets of at most three bounds in a fixed
-order (:data:`rtctl.obstacles.MAX_BOXES` boxes at most), so it is deterministic and costs the
-same every step. Where no command meets them all (boxes on opposite sides, closer than their
+order (at most 3 parts x :data:`rtctl.obstacles.MAX_BOXES` boxes), so it is deterministic. Where
+no command meets them all (boxes on opposite sides, closer than their
 safety distances), the command is zero.
 
 Far from every box (all ``d_b >= d_i``) the command is returned untouched, bit for bit; so is
@@ -38,7 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rtctl.errors import ConfigError
-from rtctl.obstacles import REACH, Box, distances
+from rtctl.obstacles import REACH, Box, part_distances
 
 
 class WorkspaceGuard:
@@ -144,7 +147,7 @@ def avoid(
     ``rotation (3, 3)``, bounded by the damper of every box within reach (module doc)."""
     if not boxes or _far(x, boxes, REACH + cfg.influence_m):
         return v
-    d, n = distances(x, rotation, boxes)
+    d, n = part_distances(x, rotation, boxes)
     near = d < cfg.influence_m
     if not near.any():
         return v

@@ -145,6 +145,16 @@ def distances(
     return d, n
 
 
+def part_distances(
+    position: np.ndarray, rotation: np.ndarray, boxes: Sequence[Box]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per part of the gripper (:func:`part_boxes`) and box, the signed distance [m] and the unit
+    vector away from the box there, parts first: ``(P * B,)``, ``(P * B, 3)``, row
+    ``p * B + b``. :func:`distances` is their minimum over the parts."""
+    pairs = [box_distance(c, h, b) for c, h in part_boxes(position, rotation) for b in boxes]
+    return np.array([d for d, _ in pairs]), np.array([n for _, n in pairs]).reshape(-1, 3)
+
+
 def coordinates(
     value: Any, what: str, expected: str = "three numbers [m]", finite: str = "finite numbers [m]"
 ) -> tuple[float, float, float]:

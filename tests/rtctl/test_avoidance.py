@@ -9,7 +9,7 @@ from rtctl import ConfigError, Controller, ControllerConfig
 from rtctl.avoidance import AvoidanceConfig, avoid, bounded
 from rtctl.config import PAPER_CUBES
 from rtctl.limits import Q_READY
-from rtctl.obstacles import Box, distances
+from rtctl.obstacles import Box, distances, part_distances
 
 #: A board in front of the paper's far cubes, 18 cm tall.
 BOARD = Box((0.56, 0.0, 0.09), (0.02, 0.16, 0.09))
@@ -56,6 +56,24 @@ def test_far_from_every_box_the_command_is_untouched_and_near_one_it_is_bounded(
     assert w[2] == pytest.approx(-allowed)
     inside = np.array([0.56, 0.0, BOARD.top])  # the fingertips 1.1 cm into it: pushed back out
     assert avoid(inside, down, v, [BOARD], cfg)[2] > 0
+
+
+def test_every_part_near_a_box_is_bounded_not_only_the_nearest():
+    # the grasp point before the board's top edge: a finger 6 mm before its face (away: -x),
+    # the hand 1.5 cm over its top (away: +z); the command goes forward and down into it
+    cfg = AvoidanceConfig()
+    down = np.diag([1.0, -1.0, -1.0])
+    x, v = np.array([0.52, 0.0, 0.16]), np.array([0.1, 0.0, -0.05])
+    d, n = part_distances(x, down, [BOARD])
+    near = d < cfg.influence_m
+    floors = -cfg.speed * (d - cfg.safety_m) / (cfg.influence_m - cfg.safety_m)
+    assert {tuple(np.round(k, 6)) for k in n[near]} >= {(-1.0, 0.0, 0.0), (0.0, 0.0, 1.0)}
+    w = avoid(x, down, v, [BOARD], cfg)
+    assert np.all(n[near] @ w - floors[near] >= -1e-12)  # every part moves away as bounded
+    # the nearest part's bound alone lets the other part in
+    i = int(np.argmin(d))
+    alone = bounded(v, n[[i]], floors[[i]])
+    assert np.any(n[near] @ alone - floors[near] < -0.01)
 
 
 def _drive(cfg: ControllerConfig, user, steps: int) -> tuple[list[np.ndarray], list[float]]:

@@ -92,7 +92,10 @@ def add_options(g: argparse.ArgumentParser) -> None:
     )
     g.add_argument("--modes", type=modes, help="operators: assistance modes (default all)")
     g.add_argument(
-        "--families", type=names_of(vocab.SCENE_FAMILIES), help="operators: scene families"
+        "--families",
+        type=names_of(vocab.SCENE_FAMILIES),
+        help="operators: scene families, A,B (default the five open tables, "
+        "rtctl.vocab.DATA_FAMILIES; obstacles on request)",
     )
     g.add_argument("--rate", type=rate_hz, default=100.0, help="operators: control rate [Hz]")
     g.add_argument("--model", help="operators: RT model (default rt-traj100k)")

@@ -26,7 +26,9 @@ step; the last row is the last tick at or before the grasp trigger or the time l
 trajectory ``target`` (the cube it aimed at last), ``cubes`` (the table, padded with NaN to 8),
 ``goal_index``, ``switch_goal``, ``switch_tick`` (20 Hz tick, -1: none), ``grasped`` (-1: the
 time limit), ``success`` (grasped the cube it aimed at last), ``style``, ``assist_mode``,
-``scene_family`` and ``operator_seed``. Split it with :func:`rtctl.splits.split`.
+``scene_family`` and ``operator_seed``; with the ``obstacles`` family among those drawn, also
+``obstacles`` (the boxes on the table: centre and half extents [m], NaN rows pad to 4). Split it
+with :func:`rtctl.splits.split`.
 """
 
 from __future__ import annotations
@@ -47,7 +49,7 @@ from hil.nodes.session import TrialSession
 from hil.person.operator import Operator
 from hil.person.styles import STYLES, style_config
 from hil.run.kinematic import KinematicArm, KinematicRun, Rows, Wire
-from hil.world.scenes import family_cubes
+from hil.world.scenes import family_scene
 from rtctl import data as dataset
 from rtctl import splits, vocab
 from rtctl.assist import AssistConfig
@@ -56,6 +58,7 @@ from rtctl.controller import Controller
 from rtctl.errors import ConfigError
 from rtctl.limits import Q_READY
 from rtctl.models import resolve_model
+from rtctl.obstacles import MAX_BOXES
 from rtctl.progress import plural
 
 #: Bump when a change alters the trajectories a seed produces.
@@ -66,6 +69,8 @@ OPERATOR_SEED0 = 1_000_000
 ROUNDS_PER_SHARD, SHARDS_PER_SEED = 10_000, 100_000
 #: Cubes per trajectory in the ``cubes`` field (the HIL's Scene frame carries 8).
 MAX_CUBES = 8
+#: Obstacles per trajectory in the ``obstacles`` field (:data:`rtctl.obstacles.MAX_BOXES`).
+MAX_OBSTACLES = MAX_BOXES
 RECORD_HZ = 20
 #: ``model``'s default: a shipped model (:mod:`rtctl.models`).
 DEFAULT_MODEL = "rt-traj100k"
@@ -83,7 +88,8 @@ class OperatorDataConfig:
         styles: operator styles to draw from (:data:`rtctl.vocab.OPERATOR_STYLES`; default
             :data:`rtctl.vocab.DATA_STYLES`, the project's seven).
         modes: assistance modes to draw from (:data:`rtctl.vocab.ASSIST_MODES`).
-        families: scene families to draw from (:data:`rtctl.vocab.SCENE_FAMILIES`).
+        families: scene families to draw from (:data:`rtctl.vocab.SCENE_FAMILIES`; default
+            :data:`rtctl.vocab.DATA_FAMILIES`, the open tables).
         heldout_share: share of rounds with a held-out style (and, drawn apart, with a
             held-out family), when both kinds are among those chosen.
         shard_size: trials per shard file.
@@ -96,7 +102,7 @@ class OperatorDataConfig:
     seed: int = 0
     styles: tuple[str, ...] = vocab.DATA_STYLES
     modes: tuple[str, ...] = vocab.ASSIST_MODES
-    families: tuple[str, ...] = vocab.SCENE_FAMILIES
+    families: tuple[str, ...] = vocab.DATA_FAMILIES
     heldout_share: float = 0.1
     shard_size: int = 100
     rate_hz: float = 100.0
@@ -210,14 +216,18 @@ class _Shard:
         self.rows: list[Rows] = []
         self.traj: dict[str, list] = {}
 
-    def add(self, rows: Rows, trial, present: list[int], cubes: np.ndarray, ratio: int, **codes):
+    def add(self, rows: Rows, trial, present, cubes, boxes, ratio: int, **codes) -> None:
         switched = trial.switch_tick is not None
         aim = trial.switch_goal if switched else trial.goal
         table = np.full((MAX_CUBES, 3), np.nan)
         table[: len(present)] = cubes[present]
+        walls = np.full((MAX_OBSTACLES, 6), np.nan)
+        for i, b in enumerate(boxes):
+            walls[i] = (*b.centre, *b.half)
         fields = dict(
             target=cubes[aim],
             cubes=table,
+            obstacles=walls,
             goal_index=_index(present, trial.goal),
             switch_goal=_index(present, trial.switch_goal) if switched else -1,
             switch_tick=trial.switch_tick * ratio if switched else -1,
@@ -229,7 +239,7 @@ class _Shard:
             self.traj.setdefault(k, []).append(v)
         self.rows.append(rows)
 
-    def trajectory_set(self) -> dataset.TrajectorySet:
+    def trajectory_set(self, obstacles: bool) -> dataset.TrajectorySet:
         lengths = [len(r.ee) for r in self.rows]
         f32 = np.float32
 
@@ -239,6 +249,8 @@ class _Shard:
         t = self.traj
         extras = {"joint_pos": ticks("q"), "joint_vel": ticks("dq"), "user": ticks("user")}
         extras["cubes"] = np.asarray(t["cubes"], dtype=f32)
+        if obstacles:  # a shard of open tables only has no such field, as before
+            extras["obstacles"] = np.asarray(t["obstacles"], dtype=f32)
         extras["success"] = np.asarray(t["success"], dtype=bool)
         for k in ("style", "assist_mode", "scene_family", "operator_seed", "goal_index"):
             extras[k] = np.asarray(t[k], dtype=np.int64)
@@ -273,17 +285,19 @@ def make_shard(
         family = config.families[int(rng.choice(len(config.families), p=w_family))]
         s = operator_seed(config, index, r)
         r += 1
-        cubes = family_cubes(family, np.random.default_rng([s, 11]))
+        cubes, boxes = family_scene(family, np.random.default_rng([s, 11]))
         if mode not in controllers:
             t = time.perf_counter()
             controllers[mode] = _controller(config, mode)
             setup += time.perf_counter() - t
-        op = Operator(style_config(style, s))
+        controllers[mode].set_obstacles(boxes)
+        arm.place_obstacles(boxes)
+        op = Operator(style_config(style, s), boxes)
         node = OperatorNode(
             Wire(arm), op, cubes, np.random.default_rng(s), config.rate_hz, switch=style == "switch"
         )
         home = np.array(Q_READY, dtype=float)
-        session = TrialSession(arm, cubes, home, 1, config.max_trial_s)
+        session = TrialSession(arm, cubes, home, 1, config.max_trial_s, boxes)
         runner = KinematicRun(controllers[mode], arm, session, node, record_every=every)
         codes = {
             "style": vocab.OPERATOR_STYLES.index(style),
@@ -296,10 +310,10 @@ def make_shard(
             trial = runner.trial()
             report.attempts += 1
             report.ticks += trial.steps
-            out.add(runner.rows, trial, present, cubes, node.every // every, **codes)
+            out.add(runner.rows, trial, present, cubes, boxes, node.every // every, **codes)
             if on_trajectory is not None:
                 on_trajectory()
-    ts = out.trajectory_set()
+    ts = out.trajectory_set(obstacles="obstacles" in config.families)
     report.wall_s = time.perf_counter() - t_start
     report.phases = {"setup": round(setup, 4), "trials": round(report.wall_s - setup, 4)}
     report.phases["cpu"] = round(time.process_time() - cpu_start, 4)  # wall - cpu: contention
@@ -356,7 +370,7 @@ def command(args: argparse.Namespace) -> str:
         seed=args.seed,
         styles=args.styles or vocab.DATA_STYLES,
         modes=args.modes or vocab.ASSIST_MODES,
-        families=args.families or vocab.SCENE_FAMILIES,
+        families=args.families or vocab.DATA_FAMILIES,
         shard_size=args.shard_size or OperatorDataConfig.shard_size,
         rate_hz=args.rate,
         model=args.model or DEFAULT_MODEL,

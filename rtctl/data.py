@@ -24,7 +24,9 @@ continuous style's twist [m/s]); per trajectory (N,) int64 ``style``, ``assist_m
 :data:`SCENE_FAMILIES`), ``operator_seed`` (the participant and round), ``goal_index``,
 ``switch_goal`` and ``grasped`` (rows of ``cubes``, -1: none), ``switch_tick`` (the first tick
 aimed at the new goal, -1: no switch); ``success`` (N,) bool; ``cubes`` (N, M, 3) f32, the
-cubes on the table (NaN rows pad to M). Split it with :func:`split` (:func:`operator_split`).
+cubes on the table (NaN rows pad to M); ``obstacles`` (N, B, 6) f32, the boxes on the table
+(centre and half extents [m], base frame; NaN rows pad to B; only in data with the
+``obstacles`` family). Split it with :func:`split` (:func:`operator_split`).
 
 Everything here is numpy only, so ``rtctl data info`` works without torch or pybullet.
 """
@@ -64,6 +66,7 @@ _OPTIONAL: dict[str, tuple[str, tuple[int | None, ...], str]] = {
     "grasped": ("traj", (), "i"),
     "success": ("traj", (), "b"),
     "cubes": ("traj", (None, 3), "f"),
+    "obstacles": ("traj", (None, 6), "f"),
 }
 _KINDS = {"f": ("f", "float"), "i": ("iu", "integer"), "b": ("b", "bool")}
 

@@ -25,4 +25,7 @@ DATA_STYLES = OPERATOR_STYLES[:7]
 #: other style's is six-button state in {-1, 0, 1}.
 TWIST_STYLES = ("continuous",)
 ASSIST_MODES = ("teleop", "maxent", "rt")
-SCENE_FAMILIES = ("paper", "wide", "cluttered", "same_line", "random")
+SCENE_FAMILIES = ("paper", "wide", "cluttered", "same_line", "random", "obstacles")
+#: The families operator data is made of unless ``--families`` says otherwise: the five open
+#: tables (``obstacles``, a board between home and some of the cubes, is run on request).
+DATA_FAMILIES = SCENE_FAMILIES[:5]

@@ -66,8 +66,8 @@ def parser(description: str | None = None) -> argparse.ArgumentParser:
         default=None,
         metavar="NAME",
         help="the table: a built-in scene (paper, wide, cluttered, same_line, random, "
-        "obstacles; hil/world/scenes.py) or, with --scenes, one of the file's (default: paper; "
-        "with --scenes, the file's first)",
+        "obstacles, obstacles_drawn; hil/world/scenes.py) or, with --scenes, one of the file's "
+        "(default: paper; with --scenes, the file's first)",
     )
     ap.add_argument(
         "--scenes",
@@ -383,7 +383,7 @@ def scene_table(args: argparse.Namespace) -> tuple[tuple, tuple]:
     if name not in scenes:
         raise ConfigError(f"--scene {name!r}: not in {where}; expected one of {', '.join(scenes)}")
     scene = scenes[name]
-    return scene.cubes_for(args.seed), scene.obstacles
+    return scene.cubes_for(args.seed), scene.obstacles_for(args.seed)
 
 
 def config(

@@ -17,6 +17,9 @@ cubes, resting at z = 0.03 m). The benchmark's built-in scenes (:func:`builtin`)
   ``default_rng([seed, 7])``; every method of that operator sees the same table, so methods
   stay paired.
 
+* ``obstacles_drawn``: the ``obstacles`` family's table (below), drawn per operator from
+  ``default_rng([seed, 13])``: a board of its own height, width and place per operator;
+
 * ``obstacles``: an 18 cm tall, 32 cm wide board (:class:`rtctl.obstacles.Box`, 4 cm deep)
   9 cm in front of two of the four cubes, the other two in the open beside it: the straight
   way from the home grasp point to the far pair runs into the board's top, so it goes over
@@ -32,9 +35,9 @@ every problem is one line naming the file, the scene (its index and name), the c
 and what was expected; a cube beyond the arm's reach (:data:`REACH_M`) is refused, not run as
 0 % success, as is a cube on or against an obstacle (closer than :data:`OBSTACLE_CLEARANCE`).
 
-The scene families (:func:`family_cubes`, the dataset's ``scene_family`` codes) draw a table of
-the same five kinds from a ``numpy.random.Generator``, spread around the benchmark's (every
-family table passes :func:`check_scene`):
+The scene families (:func:`family_scene`, the dataset's ``scene_family`` codes) draw a table of
+the same six kinds from a ``numpy.random.Generator``, spread around the benchmark's (every
+family table passes :func:`check_scene` and :func:`rtctl.obstacles.check_boxes`):
 
 ==============  ===========================================================================
 family          the table
@@ -50,7 +53,15 @@ same_line       two pairs, each on one ray from the home grasp point, at angles 
                 beyond it
 random          3 to 6 cubes, x in [0.30, 0.70], y in [-0.30, 0.30], no two closer than 8 cm
                 in x and y (the benchmark's random table has 4)
+obstacles       the ``obstacles`` scene drawn: a board (4 cm deep, U(0.08, 0.18) m tall, half
+                width U(0.12, 0.17) m) facing home at x U(0.50, 0.58), y U(-0.12, 0.12) m;
+                two cubes behind it (U(0.10, 0.13) m beyond its centre, inside its span,
+                10 cm apart at least) and two in the open (off its way from home, 12 cm from
+                every other cube)
 ==============  ===========================================================================
+
+The open families (:data:`rtctl.vocab.DATA_FAMILIES`) are the operator data's default; the
+``obstacles`` family is drawn on request.
 """
 
 from __future__ import annotations
@@ -96,16 +107,34 @@ OBSTACLE_CLEARANCE = 0.05
 class Scene:
     """A named table: ``cubes`` are ``(x, y, z)`` centres [m], base frame; ``obstacles`` the
     boxes on it (none: an open table); ``random``: the cubes are drawn per operator seed
-    (:func:`random_cubes`) and ``cubes`` is empty."""
+    (:func:`random_cubes`) and ``cubes`` is empty; ``family``: cubes and obstacles are both
+    drawn per operator seed from that scene family (:func:`drawn_scene`), the fields empty."""
 
     name: str
     cubes: tuple[tuple[float, float, float], ...] = ()
     random: bool = False
     obstacles: tuple[Box, ...] = ()
+    family: str | None = None
+
+    @property
+    def drawn(self) -> bool:
+        """The table is drawn per operator seed."""
+        return self.random or self.family is not None
+
+    @property
+    def has_obstacles(self) -> bool:
+        """The table has obstacles (for a drawn one: its family always does)."""
+        return bool(self.obstacles) or self.family in OBSTACLE_FAMILIES
 
     def cubes_for(self, seed: int) -> tuple[tuple[float, float, float], ...]:
         """The cubes operator ``seed`` sees."""
+        if self.family is not None:
+            return drawn_scene(self.family, seed)[0]
         return random_cubes(seed) if self.random else self.cubes
+
+    def obstacles_for(self, seed: int) -> tuple[Box, ...]:
+        """The obstacles operator ``seed`` sees."""
+        return drawn_scene(self.family, seed)[1] if self.family is not None else self.obstacles
 
 
 def _ray(theta_deg: float, r: float) -> tuple[float, float, float]:
@@ -137,6 +166,7 @@ def _builtin() -> dict[str, Scene]:
         "same_line": Scene("same_line", same_line),
         RANDOM: Scene(RANDOM, random=True),
         "obstacles": Scene("obstacles", behind, obstacles=(wall,)),
+        "obstacles_drawn": Scene("obstacles_drawn", family="obstacles"),
     }
 
 
@@ -145,7 +175,7 @@ def builtin() -> dict[str, Scene]:
     scenes = _builtin()
     for s in scenes.values():
         boxes = check_boxes(s.obstacles, f"scene {s.name!r} obstacle")
-        if not s.random:
+        if not s.drawn:
             check_scene(s.name, s.cubes, boxes)
     return scenes
 
@@ -315,16 +345,63 @@ def _random(rng: np.random.Generator) -> np.ndarray:
     return _scatter(rng, int(rng.integers(3, 7)))
 
 
-FAMILIES: dict[str, Callable[[np.random.Generator], np.ndarray]] = {
-    "paper": _paper,
-    "wide": _wide,
-    "cluttered": _cluttered,
-    "same_line": _same_line,
-    "random": _random,
+def _obstacles(rng: np.random.Generator) -> tuple[np.ndarray, tuple[Box, ...]]:
+    """A board across the way to a pair of cubes, two more cubes in the open (module doc)."""
+    h, hy = rng.uniform(0.08, 0.18), rng.uniform(0.12, 0.17)
+    xb, yb = rng.uniform(0.50, 0.58), rng.uniform(-0.12, 0.12)
+    board = Box(
+        (round(xb, 4), round(yb, 4), round(h / 2, 4)), (0.02, round(hy, 4), round(h / 2, 4))
+    )
+    while True:  # the pair behind it, inside its span, 10 cm apart at least
+        y1, y2 = rng.uniform(yb - hy + 0.03, yb + hy - 0.03, 2)
+        if abs(y1 - y2) >= 0.10:
+            break
+    xy = [(xb + rng.uniform(0.10, 0.13), y1), (xb + rng.uniform(0.10, 0.13), y2)]
+    while len(xy) < 4:  # in the open: off the board's way from home and clear of it
+        x, y = rng.uniform(0.30, 0.70), rng.uniform(-0.30, 0.30)
+        behind = x > xb - 0.07 and abs(y - yb) < hy + 0.08
+        if not behind and _far(xy, x, y, 0.12):
+            xy.append((x, y))
+    return _table(xy), (board,)
+
+
+def _open(
+    table: Callable[[np.random.Generator], np.ndarray],
+) -> Callable[[np.random.Generator], tuple[np.ndarray, tuple[Box, ...]]]:
+    return lambda rng: (table(rng), ())
+
+
+#: Each family's draw: cube centres ``(n, 3) [m]`` and the boxes on the table.
+FAMILIES: dict[str, Callable[[np.random.Generator], tuple[np.ndarray, tuple[Box, ...]]]] = {
+    "paper": _open(_paper),
+    "wide": _open(_wide),
+    "cluttered": _open(_cluttered),
+    "same_line": _open(_same_line),
+    "random": _open(_random),
+    "obstacles": _obstacles,
 }
 assert tuple(FAMILIES) == SCENE_FAMILIES  # the data format's codes are these, in this order
 
 
-def family_cubes(family: str, rng: np.random.Generator) -> np.ndarray:
-    """A table of scene family ``family`` (module doc): cube centres ``(n, 3) [m]``."""
+def family_scene(family: str, rng: np.random.Generator) -> tuple[np.ndarray, tuple[Box, ...]]:
+    """A table of scene family ``family`` (module doc): cube centres ``(n, 3) [m]`` and its
+    obstacles (none on the open families)."""
     return FAMILIES[family](rng)
+
+
+#: The scene families whose tables have obstacles.
+OBSTACLE_FAMILIES = ("obstacles",)
+
+
+def drawn_scene(
+    family: str, seed: int
+) -> tuple[tuple[tuple[float, float, float], ...], tuple[Box, ...]]:
+    """Operator ``seed``'s table of scene family ``family`` (a benchmark scene drawn per
+    seed, e.g. ``obstacles_drawn``): cubes and boxes from ``default_rng([seed, 13])``."""
+    cubes, boxes = family_scene(family, np.random.default_rng([seed, 13]))
+    return tuple((float(x), float(y), float(z)) for x, y, z in cubes), boxes
+
+
+def family_cubes(family: str, rng: np.random.Generator) -> np.ndarray:
+    """The cubes of a table of scene family ``family``: :func:`family_scene`'s first half."""
+    return FAMILIES[family](rng)[0]

@@ -177,7 +177,8 @@ def make_jobs(
             cubes = [list(c) for c in scene.cubes_for(seed)]
             # only a table with obstacles names them: an open table's jobs (and cache keys)
             # are what they were before obstacles
-            boxes = {"obstacles": [b.to_json() for b in scene.obstacles]} if scene.obstacles else {}
+            walls = scene.obstacles_for(seed)
+            boxes = {"obstacles": [b.to_json() for b in walls]} if walls else {}
             for m in methods:
                 jobs.append(
                     {

@@ -48,7 +48,7 @@ def resolve(args: argparse.Namespace) -> dict[str, Any]:
         args.methods = args.methods or QUICK_METHODS
     scenes = load_scenes(args.scenes) if args.scenes else list(builtin().values())
     if not args.scenes and not args.cells:  # the default run: the open tables (docs/obstacles.md
-        scenes = [s for s in scenes if not s.obstacles]  # has the obstacle table's own run)
+        scenes = [s for s in scenes if not s.has_obstacles]  # has the obstacle tables' run)
     styles = (
         bench.parse_list(args.styles, STYLES, "--styles") if args.styles else bench.DEFAULT_STYLES
     )
@@ -173,7 +173,13 @@ def main(args: argparse.Namespace, argv: list[str] | None) -> int:
     wall_s = time.monotonic() - t0
     tables, overall, gaps = analyse(results, sel["cells"], sel["methods"], sel["seeds"])
     scenes = {
-        n: ("random per operator seed" if s.random else [list(c) for c in s.cubes])
+        n: (
+            f"drawn per operator seed ({s.family} family)"
+            if s.family
+            else "random per operator seed"
+            if s.random
+            else [list(c) for c in s.cubes]
+        )
         for n, s in sel["scenes"].items()
     }
     obstacles = {n: [b.to_json() for b in s.obstacles] for n, s in sel["scenes"].items()}
@@ -202,9 +208,21 @@ def main(args: argparse.Namespace, argv: list[str] | None) -> int:
             "random_cubes": {
                 f"{c}/{s}": [list(x) for x in sel["scenes"][c.split("/")[0]].cubes_for(s)]
                 for c in sel["cells"]
-                if sel["scenes"][c.split("/")[0]].random
+                if sel["scenes"][c.split("/")[0]].drawn
                 for s in sel["seeds"]
             },
+            **(
+                {"drawn_obstacles": drawn}
+                if (
+                    drawn := {
+                        f"{c}/{s}": [b.to_json() for b in sc.obstacles_for(s)]
+                        for c in sel["cells"]
+                        if (sc := sel["scenes"][c.split("/")[0]]).family
+                        for s in sel["seeds"]
+                    }
+                )
+                else {}
+            ),  # fmt: skip
         },
         "cells": tables,
         "overall": overall,

@@ -122,8 +122,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument(
         "--cells",
         metavar="GLOBS",
-        help="cells to run, e.g. 'paper/*,*/noisy,obstacles/*' (default: every open table's; "
-        "the built-in 'obstacles' table only when named)",
+        help="cells to run, e.g. 'paper/*,*/noisy,obstacles*/*' (default: every open table's; "
+        "the built-in tables with obstacles, 'obstacles' and 'obstacles_drawn', only when "
+        "named)",
     )
     b.add_argument(
         "--tuning",

@@ -13,6 +13,7 @@ from datagen import operators as opdata  # noqa: E402
 from datagen.operators import OperatorDataConfig, generate, make_shard  # noqa: E402
 from hil.bus.protocol import quantize_twist  # noqa: E402
 from hil.person.styles import STYLES  # noqa: E402
+from hil.world import scenes  # noqa: E402
 from hil.world.scenes import FAMILIES, family_cubes  # noqa: E402
 from rtctl import data, splits, vocab  # noqa: E402
 from rtctl.cli import main  # noqa: E402
@@ -72,6 +73,32 @@ def test_fields_are_there_and_consistent(shard, kin):
     for row in range(0, len(q), 211):
         np.testing.assert_allclose(kin.ee_pose(q[row]).position, ts.ee[row, :3], atol=2e-5)
     np.testing.assert_allclose(np.linalg.norm(ts.ee[:, 3:], axis=1), 1.0, atol=1e-5)
+
+
+def test_the_obstacle_family_carries_its_boxes_and_the_gripper_stays_out_of_them(kin):
+    from rtctl.obstacles import distances
+
+    cfg = OperatorDataConfig(n=8, shard_size=8, seed=5, families=("obstacles",), **FAST)
+    ts, _ = make_shard(cfg, 0)
+    data.validate(ts)
+    e = ts.extras
+    assert e["obstacles"].shape == (8, 4, 6) and set(e["scene_family"]) == {5}
+    for i in range(len(ts)):
+        cubes, boxes = scenes.family_scene(
+            "obstacles", np.random.default_rng([e["operator_seed"][i], 11])
+        )
+        rows = e["obstacles"][i]
+        np.testing.assert_allclose(rows[0], [*boxes[0].centre, *boxes[0].half], atol=1e-6)
+        assert np.isnan(rows[1:]).all()
+        present = e["cubes"][i][~np.isnan(e["cubes"][i, :, 0])]
+        assert all(np.abs(cubes - c).sum(1).min() < 1e-6 for c in present)
+        for q in e["joint_pos"][ts.offsets[i] : ts.offsets[i + 1] : 5]:
+            pose = kin.ee_pose(q.astype(float))
+            d, _ = distances(pose.position, pose.rotation, boxes)
+            assert d.min() > -1e-3  # the hand and fingers never inside the board
+    # the open tables' data carries no such field: what the open families make is unchanged
+    plain, _ = make_shard(replace(cfg, families=("paper",), n=1, shard_size=1), 0)
+    assert "obstacles" not in plain.extras
 
 
 def test_shards_identical_for_1_and_2_workers_and_resume(tmp_path, monkeypatch):

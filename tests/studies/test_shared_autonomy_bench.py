@@ -10,6 +10,7 @@ import pytest
 
 from hil.world import scenes
 from rtctl.errors import ConfigError
+from rtctl.obstacles import check_boxes
 from studies.shared_autonomy import bench, bench_analysis, bench_report, cli
 
 
@@ -103,14 +104,20 @@ def test_the_command_refuses_a_scene_beyond_reach_before_any_run(tmp_path, capsy
 
 
 def test_every_built_in_and_drawn_table_is_within_reach():
-    tables = [s.cubes for s in scenes.builtin().values() if not s.random]
-    tables += [scenes.random_cubes(seed) for seed in range(50)]
+    tables = [(s.cubes, s.obstacles) for s in scenes.builtin().values() if not s.drawn]
+    tables += [(scenes.random_cubes(seed), ()) for seed in range(50)]
     for family in scenes.FAMILIES:
         rng = np.random.default_rng([3, len(family)])
-        tables += [scenes.family_cubes(family, rng).tolist() for _ in range(50)]
-    for t in tables:
-        scenes.check_scene("t", t)  # raises beyond reach
-    far = max(math.hypot(x, y) for t in tables for x, y, _ in t)
+        for _ in range(50):
+            cubes, boxes = scenes.family_scene(family, rng)
+            assert bool(boxes) == (family in scenes.OBSTACLE_FAMILIES)
+            tables.append((cubes.tolist(), boxes))
+    tables += [scenes.drawn_scene("obstacles", seed) for seed in range(50)]
+    for t, boxes in tables:
+        # raises beyond reach, or against a box (checked, as every consumer checks them)
+        scenes.check_scene("t", t, check_boxes(boxes, "box"))
+    t = [t for t, _ in tables]
+    far = max(math.hypot(x, y) for c in t for x, y, _ in c)
     assert 0.75 < far <= scenes.REACH_M  # the wide family reaches out to 0.81 m
 
 
@@ -427,3 +434,22 @@ def test_the_default_benchmark_runs_the_open_tables_and_the_obstacle_table_when_
     )
     named = bench_cli.resolve(cli.build_parser().parse_args(["--cells", "obstacles/*"]))
     assert named["cells"] == [f"obstacles/{s}" for s in bench.DEFAULT_STYLES]
+    assert not any(c.startswith("obstacles_drawn/") for c in default["cells"])
+    drawn = bench_cli.resolve(cli.build_parser().parse_args(["--cells", "obstacles_drawn/*"]))
+    assert drawn["cells"] == [f"obstacles_drawn/{s}" for s in bench.DEFAULT_STYLES]
+
+
+def test_a_drawn_obstacle_table_gives_each_operator_its_own_board_and_every_method_the_same():
+    scene = scenes.builtin()["obstacles_drawn"]
+    assert scene.drawn and scene.has_obstacles and not scene.cubes and not scene.obstacles
+    jobs = bench.make_jobs(
+        ["obstacles_drawn/six_button"], {"obstacles_drawn": scene}, [0, 1], ("teleop", "rt"), 1, "m"
+    )
+    by_seed = {}
+    for j in jobs:
+        by_seed.setdefault(j["seed"], []).append((j["cubes"], j["obstacles"]))
+    for seed, tables in by_seed.items():
+        assert tables[0] == tables[1]  # paired: every method of an operator sees one table
+        cubes, boxes = scenes.drawn_scene("obstacles", seed)
+        assert tables[0] == ([list(c) for c in cubes], [b.to_json() for b in boxes])
+    assert by_seed[0] != by_seed[1]

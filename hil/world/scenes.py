@@ -56,8 +56,9 @@ random          3 to 6 cubes, x in [0.30, 0.70], y in [-0.30, 0.30], no two clos
 obstacles       the ``obstacles`` scene drawn: a board (4 cm deep, U(0.08, 0.18) m tall, half
                 width U(0.12, 0.17) m) facing home at x U(0.50, 0.58), y U(-0.12, 0.12) m;
                 two cubes behind it (U(0.10, 0.13) m beyond its centre, inside its span,
-                10 cm apart at least) and two in the open (off its way from home, 12 cm from
-                every other cube)
+                10 cm apart at least) and two in the open (off its way from home, their
+                centres 7 cm in x and 14 cm in y clear of its footprint, where the hand goes
+                down, and 12 cm from every other cube)
 ==============  ===========================================================================
 
 The open families (:data:`rtctl.vocab.DATA_FAMILIES`) are the operator data's default; the
@@ -345,6 +346,13 @@ def _random(rng: np.random.Generator) -> np.ndarray:
     return _scatter(rng, int(rng.integers(3, 7)))
 
 
+#: How far a cube's centre stays from a drawn board's footprint, in x and y [m], so the hand
+#: (pointing down: 3.6 cm along x, 10.8 cm along y from the grasp point) and a 3 cm margin clear
+#: the board at the grasp: nearer, a board taller than the hand's underside (7-9 cm up at the
+#: grasp) stands where the hand must go down.
+GRASP_CLEARANCE_XY = (0.07, 0.14)
+
+
 def _obstacles(rng: np.random.Generator) -> tuple[np.ndarray, tuple[Box, ...]]:
     """A board across the way to a pair of cubes, two more cubes in the open (module doc)."""
     h, hy = rng.uniform(0.08, 0.18), rng.uniform(0.12, 0.17)
@@ -357,9 +365,11 @@ def _obstacles(rng: np.random.Generator) -> tuple[np.ndarray, tuple[Box, ...]]:
         if abs(y1 - y2) >= 0.10:
             break
     xy = [(xb + rng.uniform(0.10, 0.13), y1), (xb + rng.uniform(0.10, 0.13), y2)]
-    while len(xy) < 4:  # in the open: off the board's way from home and clear of it
+    while len(xy) < 4:  # in the open: off the board's way from home, and the hand clear of
+        # it at the grasp (its footprint grown by the hand's reach, :data:`GRASP_CLEARANCE_XY`)
         x, y = rng.uniform(0.30, 0.70), rng.uniform(-0.30, 0.30)
-        behind = x > xb - 0.07 and abs(y - yb) < hy + 0.08
+        gx, gy = GRASP_CLEARANCE_XY
+        behind = x > xb - 0.02 - gx and abs(y - yb) < hy + gy
         if not behind and _far(xy, x, y, 0.12):
             xy.append((x, y))
     return _table(xy), (board,)

@@ -111,6 +111,9 @@ def test_every_built_in_and_drawn_table_is_within_reach():
         for _ in range(50):
             cubes, boxes = scenes.family_scene(family, rng)
             assert bool(boxes) == (family in scenes.OBSTACLE_FAMILIES)
+            for b in boxes:  # the hand clears every board where it goes down to a cube
+                gap = np.abs(cubes[:, :2] - b.centre[:2]) - b.half[:2]
+                assert np.all(np.any(gap >= scenes.GRASP_CLEARANCE_XY, axis=1))
             tables.append((cubes.tolist(), boxes))
     tables += [scenes.drawn_scene("obstacles", seed) for seed in range(50)]
     for t, boxes in tables:

@@ -1,6 +1,6 @@
 """The shipped RT graphs, installed with the package, and how a model is named.
 
-Two exported graphs ship as package data, so an installed rtctl has a model wherever it runs:
+Three exported graphs ship as package data, so an installed rtctl has a model wherever it runs:
 
 ================  =========================================================================
 name              what it is
@@ -9,6 +9,9 @@ name              what it is
                   operator's input and the cubes; carries the physics anchor
 ``rt-traj100k``   the paper's setting: RT trained on MMC reaching data alone (Table I,
                   ``ControllerConfig.paper()``)
+``rt-obstacles``  ``rt-operators`` grown on operator data with obstacles too (the
+                  ``obstacles`` scene family: a board across the way), with its own anchor;
+                  what the benchmark's obstacle tables run (docs/obstacles.md)
 ================  =========================================================================
 
 Everywhere rtctl takes a model (``ControllerConfig(model=...)``, ``Predictor(...)``, the
@@ -25,7 +28,7 @@ from pathlib import Path
 from rtctl.errors import ConfigError
 
 #: The names of the shipped graphs, the default first.
-SHIPPED: tuple[str, ...] = ("rt-operators", "rt-traj100k")
+SHIPPED: tuple[str, ...] = ("rt-operators", "rt-traj100k", "rt-obstacles")
 #: The model ``ControllerConfig`` and the commands use when none is named.
 DEFAULT = SHIPPED[0]
 

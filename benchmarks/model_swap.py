@@ -1,0 +1,124 @@
+"""The same benchmark method with two models: paired differences per operator, from two runs.
+
+    python -m benchmarks.model_swap --a runs/bobs3-shipped/study_shared_autonomy_benchmark.json \
+        --b runs/bobs3/study_shared_autonomy_benchmark.json --method rt \
+        --out results/studies/model_swap_obstacles.json
+
+``--a`` and ``--b`` are benchmark JSONs (``rtctl study shared-autonomy --benchmark``) of the
+same cells and operator seeds, made with different ``--model``. A (cell, operator) unit's
+difference is ``b - a`` of that method's mean time and path per round over its successful
+trials, and of its success rate, the benchmark's own pairing (common random numbers: the same
+operator, table and presses for both). Pooled: the mean over the units, its 95 % interval
+(normal, over the units) and the sign-flip test's p, as the benchmark's model contribution
+(:mod:`studies.shared_autonomy.bench_analysis`); per cell the same over that cell's operators.
+Refused in one line: files of other cells or seeds, a method one of them lacks.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks._machine import save_json
+from rtctl.errors import ConfigError
+from studies.stats import sign_flip_test
+
+
+def _units(doc: dict, method: str, path: str) -> dict[tuple[str, int], dict[str, float]]:
+    """(cell, seed) -> the method's means (time_s, path_m) and success rate in one file."""
+    out = {}
+    for run in doc["runs"]:
+        job = run["job"]
+        if job["method"] != method:
+            continue
+        trials = run["trials"]
+        rate = float(np.mean([t["success"] for t in trials])) if trials else math.nan
+        out[(job["cell"], int(job["seed"]))] = {**run["means"], "success": rate}
+    if not out:
+        raise ConfigError(f"{path}: no runs of method {method!r}")
+    return out
+
+
+def _summary(d: np.ndarray) -> dict[str, Any]:
+    d = d[np.isfinite(d)]
+    if d.size < 2:
+        return {"diff": float(d.mean()) if d.size else None, "ci95": None, "n_units": int(d.size)}
+    h = 1.96 * float(d.std(ddof=1)) / math.sqrt(d.size)
+    m = float(d.mean())
+    return {"diff": m, "ci95": [m - h, m + h], "n_units": int(d.size), "p": sign_flip_test(d)}
+
+
+def compare(a: dict, b: dict, method: str, paths: tuple[str, str]) -> dict[str, Any]:
+    """``b - a`` per unit, pooled and per cell (module doc)."""
+    ua, ub = _units(a, method, paths[0]), _units(b, method, paths[1])
+    if set(ua) != set(ub):
+        raise ConfigError(
+            f"{paths[0]} and {paths[1]}: different cells or seeds for {method!r} "
+            f"({len(ua)} and {len(ub)} units, {len(set(ua) ^ set(ub))} not in both)"
+        )
+    keys = sorted(ua)
+    cells = sorted({c for c, _ in keys})
+
+    def diffs(which: list[tuple[str, int]], key: str) -> np.ndarray:
+        return np.array([ub[k].get(key, math.nan) - ua[k].get(key, math.nan) for k in which])
+
+    out: dict[str, Any] = {"overall": {}, "cells": {}}
+    for key in ("time_s", "path_m", "success"):
+        out["overall"][key] = _summary(diffs(keys, key))
+    for c in cells:
+        mine = [k for k in keys if k[0] == c]
+        out["cells"][c] = {key: _summary(diffs(mine, key)) for key in ("time_s", "success")}
+    out["means"] = {
+        name: {
+            key: float(np.nanmean([u[k].get(key, math.nan) for k in keys]))
+            for key in ("time_s", "path_m", "success")
+        }
+        for name, u in (("a", ua), ("b", ub))
+    }
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="python -m benchmarks.model_swap",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    ap.add_argument("--a", required=True, help="benchmark JSON, the first model's run")
+    ap.add_argument("--b", required=True, help="benchmark JSON, the second model's run")
+    ap.add_argument("--method", default="rt", help="the method compared")
+    ap.add_argument("--out", required=True, help="JSON to write")
+    args = ap.parse_args(argv)
+    try:
+        docs = [json.loads(Path(p).read_text()) for p in (args.a, args.b)]
+        result = compare(*docs, args.method, (args.a, args.b))
+    except (OSError, json.JSONDecodeError, KeyError, ConfigError) as e:
+        print(f"model_swap: {e}")
+        return 2
+    words = sys.argv[1:] if argv is None else argv
+    result = {
+        "benchmark": "model_swap",
+        "command": "python -m benchmarks.model_swap " + " ".join(words),
+        "method": args.method,
+        "a": {"file": args.a, "model": docs[0]["settings"]["model"]},
+        "b": {"file": args.b, "model": docs[1]["settings"]["model"]},
+        **result,
+    }
+    save_json(result, args.out)
+    o = result["overall"]["time_s"]
+    print(
+        f"{args.method}: {result['b']['model']} - {result['a']['model']} time "
+        f"{o['diff']:+.2f} s [{o['ci95'][0]:+.2f}, {o['ci95'][1]:+.2f}] p {o['p']:.3f} "
+        f"over {o['n_units']} units; wrote {args.out}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

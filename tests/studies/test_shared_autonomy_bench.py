@@ -16,8 +16,11 @@ from studies.shared_autonomy import bench, bench_analysis, bench_report, cli
 
 def test_the_built_in_scenes_are_what_their_names_say():
     b = scenes.builtin()
-    assert set(b) == {"paper", "wide", "cluttered", "same_line", "random", "obstacles"}
-    assert [n for n, s in b.items() if s.obstacles] == ["obstacles"]  # the rest: open tables
+    assert set(b) == {
+        "paper", "wide", "cluttered", "same_line", "random", "obstacles", "obstacles_drawn"
+    }  # fmt: skip
+    assert [n for n, s in b.items() if s.obstacles] == ["obstacles"]  # drawn: per operator
+    assert [n for n, s in b.items() if s.has_obstacles] == ["obstacles", "obstacles_drawn"]
     clut = np.array(b["cluttered"].cubes)
     assert 6 <= len(clut) <= 8
     d = np.linalg.norm(clut[:, None, :2] - clut[None, :, :2], axis=-1)

@@ -1,7 +1,8 @@
 """The same benchmark method with two models: paired differences per operator, from two runs.
 
-    python -m benchmarks.model_swap --a runs/bobs3-shipped/study_shared_autonomy_benchmark.json \
-        --b runs/bobs3/study_shared_autonomy_benchmark.json --method rt \
+    python -m studies.shared_autonomy.model_swap \
+        --a results/studies/study_shared_autonomy_benchmark_obstacles_rt_operators.json \
+        --b results/studies/study_shared_autonomy_benchmark_obstacles.json --method rt \
         --out results/studies/model_swap_obstacles.json
 
 ``--a`` and ``--b`` are benchmark JSONs (``rtctl study shared-autonomy --benchmark``) of the
@@ -25,7 +26,6 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks._machine import save_json
 from rtctl.errors import ConfigError
 from studies.stats import sign_flip_test
 
@@ -86,7 +86,7 @@ def compare(a: dict, b: dict, method: str, paths: tuple[str, str]) -> dict[str, 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
-        prog="python -m benchmarks.model_swap",
+        prog="python -m studies.shared_autonomy.model_swap",
         description=__doc__.split("\n\n")[0],
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
@@ -99,23 +99,24 @@ def main(argv: list[str] | None = None) -> int:
         docs = [json.loads(Path(p).read_text()) for p in (args.a, args.b)]
         result = compare(*docs, args.method, (args.a, args.b))
     except (OSError, json.JSONDecodeError, KeyError, ConfigError) as e:
-        print(f"model_swap: {e}")
+        sys.stderr.write(f"model_swap: {e}\n")
         return 2
     words = sys.argv[1:] if argv is None else argv
     result = {
         "benchmark": "model_swap",
-        "command": "python -m benchmarks.model_swap " + " ".join(words),
+        "command": "python -m studies.shared_autonomy.model_swap " + " ".join(words),
         "method": args.method,
         "a": {"file": args.a, "model": docs[0]["settings"]["model"]},
         "b": {"file": args.b, "model": docs[1]["settings"]["model"]},
         **result,
     }
-    save_json(result, args.out)
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
     o = result["overall"]["time_s"]
-    print(
+    sys.stdout.write(
         f"{args.method}: {result['b']['model']} - {result['a']['model']} time "
         f"{o['diff']:+.2f} s [{o['ci95'][0]:+.2f}, {o['ci95'][1]:+.2f}] p {o['p']:.3f} "
-        f"over {o['n_units']} units; wrote {args.out}"
+        f"over {o['n_units']} units; wrote {args.out}\n"
     )
     return 0
 

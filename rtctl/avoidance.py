@@ -34,6 +34,7 @@ orientation the controller holds: the grasp point's velocity is every part's.
 
 from __future__ import annotations
 
+import functools
 import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -97,30 +98,62 @@ class AvoidanceConfig:
             raise ConfigError(f"AvoidanceConfig.speed={self.speed}; expected 0 < speed <= 1 m/s")
 
 
-def _subsets(n: int) -> list[tuple[int, ...]]:
+@functools.cache
+def _subsets(n: int) -> tuple[tuple[int, ...], ...]:
     """Active sets to try, smallest first, at most three bounds (three unknowns)."""
-    return [s for k in range(1, min(n, 3) + 1) for s in itertools.combinations(range(n), k)]
+    return tuple(s for k in range(1, min(n, 3) + 1) for s in itertools.combinations(range(n), k))
+
+
+def _dot(a: list[float], b: list[float]) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _det3(m: list[list[float]]) -> float:
+    return (
+        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+        - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+        + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+    )
+
+
+def _solve(g: list[list[float]], r: list[float]) -> list[float] | None:
+    """``g x = r`` for a 1x1, 2x2 or 3x3 Gram matrix by Cramer's rule; ``None`` where ``g`` is
+    singular (``|det| < 1e-9``: parallel bounds, a smaller set covers them)."""
+    k = len(r)
+    if k == 1:
+        return None if abs(g[0][0]) < 1e-9 else [r[0] / g[0][0]]
+    if k == 2:
+        det = g[0][0] * g[1][1] - g[0][1] * g[1][0]
+        if abs(det) < 1e-9:
+            return None
+        return [(r[0] * g[1][1] - g[0][1] * r[1]) / det, (g[0][0] * r[1] - r[0] * g[1][0]) / det]
+    det = _det3(g)
+    if abs(det) < 1e-9:
+        return None
+    out = []
+    for c in range(3):
+        m = [[r[i] if j == c else g[i][j] for j in range(3)] for i in range(3)]
+        out.append(_det3(m) / det)
+    return out
 
 
 def bounded(v: np.ndarray, normals: np.ndarray, floors: np.ndarray) -> np.ndarray:
     """The velocity nearest ``v (3,)`` with ``normals[b] . v' >= floors[b]`` for every bound
     ``b`` (``normals (B, 3)`` unit vectors, ``floors (B,)`` [m/s]); zero where none meets them
-    all. ``v`` itself where it meets them already."""
-    slack = normals @ v - floors
-    if np.all(slack >= 0.0):
+    all (each bound met to 1e-9 m/s). ``v`` itself where it meets them already. In Python
+    floats, by Cramer's rule: for a few bounds in three unknowns a third of numpy's cost."""
+    vl, rows, fl = v.tolist(), normals.tolist(), floors.tolist()
+    dots = [_dot(n, vl) for n in rows]
+    if all(d >= f for d, f in zip(dots, fl, strict=True)):
         return v
-    for s in _subsets(len(floors)):
-        idx = list(s)
-        N = normals[idx]
-        G = N @ N.T
-        if abs(np.linalg.det(G)) < 1e-9:
-            continue  # parallel bounds: a smaller set covers them
-        lam = np.linalg.solve(G, floors[idx] - N @ v)
-        if np.any(lam < 0.0):
+    for s in _subsets(len(fl)):
+        act = [rows[i] for i in s]
+        lam = _solve([[_dot(a, b) for b in act] for a in act], [fl[i] - dots[i] for i in s])
+        if lam is None or any(x < 0.0 for x in lam):
             continue
-        w = v + N.T @ lam
-        if np.all(normals @ w - floors >= -1e-12):
-            return w
+        w = [vl[k] + sum(x * a[k] for x, a in zip(lam, act, strict=True)) for k in range(3)]
+        if all(_dot(n, w) - f >= -1e-9 for n, f in zip(rows, fl, strict=True)):
+            return np.array(w)
     return np.zeros(3)
 
 

@@ -102,6 +102,13 @@ def _operator_lines(stats: dict, manifest: dict | None) -> list[str]:
         f"{op['timeouts']}  intent switches {op['switches']}  cubes {op['cubes']['min']}-"
         f"{op['cubes']['max']}  input held {100 * op['input_share']:.0f} % of ticks",
     ]
+    ob = op.get("obstacles")
+    if ob is not None and ob["trajectories"]:
+        lo, hi = ob["top_m"]
+        lines.append(
+            f"  obstacles         {ob['trajectories']} trajectories with boxes (up to "
+            f"{ob['max_boxes']} a table), tops {lo:.2f}-{hi:.2f} m"
+        )
     if manifest is not None and manifest.get("generator") == "hil.human":
         lines.append("  recorded          a person at the controls (hil.run --record, the HIL)")
     elif manifest is not None:

@@ -21,7 +21,8 @@ def _named_counts(codes: np.ndarray, names: tuple[str, ...]) -> dict[str, int]:
 
 def operator_statistics(ts: TrajectorySet) -> dict[str, Any]:
     """What operator data holds: trajectories per style, assistance mode and scene family,
-    success, time-outs, intent switches, cubes per table, ticks with a non-zero input."""
+    success, time-outs, intent switches, cubes per table, ticks with a non-zero input, and where
+    the data has them the obstacles (trajectories with boxes, boxes per table, their tops [m])."""
     e = ts.extras
     out: dict[str, Any] = {
         k: _named_counts(e[k], names)
@@ -41,6 +42,15 @@ def operator_statistics(ts: TrajectorySet) -> dict[str, Any]:
     if "cubes" in e:
         n = np.sum(~np.isnan(e["cubes"][:, :, 0]), axis=1)
         out["cubes"] = {"min": int(n.min()), "max": int(n.max())}
+    if "obstacles" in e:  # (N, B, 6): centre and half extents, NaN rows pad
+        b = e["obstacles"]
+        there = ~np.isnan(b[:, :, 0])
+        top = (b[..., 2] + b[..., 5])[there]
+        out["obstacles"] = {
+            "trajectories": int(np.sum(there.any(axis=1))),
+            "max_boxes": int(there.sum(axis=1).max()),
+            "top_m": [round(float(top.min()), 3), round(float(top.max()), 3)] if top.size else None,
+        }
     if "user" in e:
         out["input_share"] = round(float(np.mean(np.any(e["user"] != 0, axis=1))), 4)
     return out

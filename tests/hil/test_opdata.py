@@ -15,7 +15,7 @@ from hil.bus.protocol import quantize_twist  # noqa: E402
 from hil.person.styles import STYLES  # noqa: E402
 from hil.world import scenes  # noqa: E402
 from hil.world.scenes import FAMILIES, family_cubes  # noqa: E402
-from rtctl import data, splits, vocab  # noqa: E402
+from rtctl import data, datastats, splits, vocab  # noqa: E402
 from rtctl.cli import main  # noqa: E402
 from rtctl.errors import ConfigError, DataError  # noqa: E402
 
@@ -96,6 +96,9 @@ def test_the_obstacle_family_carries_its_boxes_and_the_gripper_stays_out_of_them
             pose = kin.ee_pose(q.astype(float))
             d, _ = distances(pose.position, pose.rotation, boxes)
             assert d.min() > -1e-3  # the hand and fingers never inside the board
+    ob = datastats.operator_statistics(ts)["obstacles"]
+    assert ob["trajectories"] == 8 and ob["max_boxes"] == 1
+    assert 0.08 - 1e-6 <= ob["top_m"][0] <= ob["top_m"][1] <= 0.18 + 1e-6
     # the open tables' data carries no such field: what the open families make is unchanged
     plain, _ = make_shard(replace(cfg, families=("paper",), n=1, shard_size=1), 0)
     assert "obstacles" not in plain.extras

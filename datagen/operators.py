@@ -69,8 +69,6 @@ OPERATOR_SEED0 = 1_000_000
 ROUNDS_PER_SHARD, SHARDS_PER_SEED = 10_000, 100_000
 #: Cubes per trajectory in the ``cubes`` field (the HIL's Scene frame carries 8).
 MAX_CUBES = 8
-#: Obstacles per trajectory in the ``obstacles`` field (:data:`rtctl.obstacles.MAX_BOXES`).
-MAX_OBSTACLES = MAX_BOXES
 RECORD_HZ = 20
 #: ``model``'s default: a shipped model (:mod:`rtctl.models`).
 DEFAULT_MODEL = "rt-traj100k"
@@ -221,7 +219,7 @@ class _Shard:
         aim = trial.switch_goal if switched else trial.goal
         table = np.full((MAX_CUBES, 3), np.nan)
         table[: len(present)] = cubes[present]
-        walls = np.full((MAX_OBSTACLES, 6), np.nan)
+        walls = np.full((MAX_BOXES, 6), np.nan)  # the field pads to the most a table holds
         for i, b in enumerate(boxes):
             walls[i] = (*b.centre, *b.half)
         fields = dict(

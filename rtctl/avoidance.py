@@ -20,12 +20,11 @@ where ``d_pb`` is the signed distance between part p and box b
 ``xi`` a speed [m/s]. Every part near a box has its own bound: where the hand is over a box's
 top and a finger before its face, both bind (one bound per box, the nearest part's, let the
 other part through, and the command chattered between the two faces into the box). Inside
-``d_s`` the bound is positive: the command moves the gripper back out. The
-command is the one nearest the law's (least squares) that meets every bound: a small QP in
-three unknowns, solved exactly by trying the active sets of at most three bounds in a fixed
-order (at most 3 parts x :data:`rtctl.obstacles.MAX_BOXES` boxes), so it is deterministic. Where
-no command meets them all (boxes on opposite sides, closer than their
-safety distances), the command is zero.
+``d_s`` the bound is positive: the command moves the gripper back out. The command is the one
+nearest the law's (least squares) that meets every bound: a small QP in three unknowns, solved
+exactly by trying the active sets of at most three bounds in a fixed order (at most 3 parts x
+:data:`rtctl.obstacles.MAX_BOXES` boxes), so it is deterministic. Where no command meets them
+all (boxes on opposite sides, closer than their safety distances), the command is zero.
 
 Far from every box (all ``d_b >= d_i``) the command is returned untouched, bit for bit; so is
 every command on a table without obstacles. The gripper's boxes assume the hand keeps the

@@ -137,12 +137,9 @@ def distances(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Per box, the signed distance [m] from the gripper at a grasp pose (:func:`part_boxes`) to
     it, the nearest part's, and the unit vector away from the box there: ``(B,)``, ``(B, 3)``."""
-    parts = part_boxes(position, rotation)
-    d = np.empty(len(boxes))
-    n = np.zeros((len(boxes), 3))
-    for i, b in enumerate(boxes):
-        d[i], n[i] = min((box_distance(c, h, b) for c, h in parts), key=lambda dn: dn[0])
-    return d, n
+    d, n = part_distances(position, rotation, boxes)
+    nearest = d.reshape(-1, len(boxes)).argmin(axis=0) * len(boxes) + np.arange(len(boxes))
+    return d[nearest], n[nearest]
 
 
 def part_distances(
@@ -150,7 +147,7 @@ def part_distances(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Per part of the gripper (:func:`part_boxes`) and box, the signed distance [m] and the unit
     vector away from the box there, parts first: ``(P * B,)``, ``(P * B, 3)``, row
-    ``p * B + b``. :func:`distances` is their minimum over the parts."""
+    ``p * B + b``."""
     pairs = [box_distance(c, h, b) for c, h in part_boxes(position, rotation) for b in boxes]
     return np.array([d for d, _ in pairs]), np.array([n for _, n in pairs]).reshape(-1, 3)
 

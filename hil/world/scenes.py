@@ -410,8 +410,3 @@ def drawn_scene(
     seed, e.g. ``obstacles_drawn``): cubes and boxes from ``default_rng([seed, 13])``."""
     cubes, boxes = family_scene(family, np.random.default_rng([seed, 13]))
     return tuple((float(x), float(y), float(z)) for x, y, z in cubes), boxes
-
-
-def family_cubes(family: str, rng: np.random.Generator) -> np.ndarray:
-    """The cubes of a table of scene family ``family``: :func:`family_scene`'s first half."""
-    return FAMILIES[family](rng)[0]

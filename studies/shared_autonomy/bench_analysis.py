@@ -153,7 +153,7 @@ def _cell_contribution(model: list[dict], bound: list[dict]) -> dict[str, Any]:
     return out
 
 
-def _units_mean(d: np.ndarray) -> dict[str, Any]:
+def units_mean(d: np.ndarray) -> dict[str, Any]:
     """The mean of unit differences ``d`` and its 95 % interval (normal, over the units)."""
     if d.size < 2:
         return {"diff": float(d.mean()) if d.size else None, "ci95": None, "n_units": int(d.size)}
@@ -173,7 +173,7 @@ def _overall_contribution(runs: dict[str, dict[str, list[dict]]], bound: str) ->
     out: dict[str, Any] = {}
     for key in ("time_s", "path_m"):
         d = _paired(runs, MODEL, bound, key)
-        out[key] = _units_mean(d) | {"p": sign_flip_test(d) if d.size else None}
+        out[key] = units_mean(d) | {"p": sign_flip_test(d) if d.size else None}
     succ = np.array(
         [
             _rate(a) - _rate(b)
@@ -182,7 +182,7 @@ def _overall_contribution(runs: dict[str, dict[str, list[dict]]], bound: str) ->
             if a["trials"] and b["trials"]
         ]
     )
-    out["success"] = _units_mean(succ)
+    out["success"] = units_mean(succ)
     return out
 
 
@@ -248,7 +248,7 @@ def overall_table(
                 continue
             d = _paired(runs, m, base, "time_s")
             rows[m][f"p_vs_{base}"] = sign_flip_test(d) if d.size else None
-            diff = _units_mean(d)
+            diff = units_mean(d)
             if d.size < 2:  # one unit: no interval, and no difference reported either
                 diff["diff"] = None
             rows[m][f"time_vs_{base}"] = diff

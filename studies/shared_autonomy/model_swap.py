@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from rtctl.errors import ConfigError
+from studies.shared_autonomy.bench_analysis import units_mean
 from studies.stats import sign_flip_test
 
 
@@ -46,12 +47,10 @@ def _units(doc: dict, method: str, path: str) -> dict[tuple[str, int], dict[str,
 
 
 def _summary(d: np.ndarray) -> dict[str, Any]:
+    """The benchmark's pooled form (:func:`~studies.shared_autonomy.bench_analysis.units_mean`)
+    of the finite unit differences, with the sign-flip test's p."""
     d = d[np.isfinite(d)]
-    if d.size < 2:
-        return {"diff": float(d.mean()) if d.size else None, "ci95": None, "n_units": int(d.size)}
-    h = 1.96 * float(d.std(ddof=1)) / math.sqrt(d.size)
-    m = float(d.mean())
-    return {"diff": m, "ci95": [m - h, m + h], "n_units": int(d.size), "p": sign_flip_test(d)}
+    return units_mean(d) | ({"p": sign_flip_test(d)} if d.size >= 2 else {})
 
 
 def compare(a: dict, b: dict, method: str, paths: tuple[str, str]) -> dict[str, Any]:

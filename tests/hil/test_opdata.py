@@ -14,7 +14,7 @@ from datagen.operators import OperatorDataConfig, generate, make_shard  # noqa: 
 from hil.bus.protocol import quantize_twist  # noqa: E402
 from hil.person.styles import STYLES  # noqa: E402
 from hil.world import scenes  # noqa: E402
-from hil.world.scenes import FAMILIES, family_cubes  # noqa: E402
+from hil.world.scenes import FAMILIES, family_scene  # noqa: E402
 from rtctl import data, datastats, splits, vocab  # noqa: E402
 from rtctl.cli import main  # noqa: E402
 from rtctl.errors import ConfigError, DataError  # noqa: E402
@@ -195,7 +195,7 @@ def test_scene_families_keep_the_benchmark_rules():
     assert tuple(FAMILIES) == vocab.SCENE_FAMILIES and set(STYLES) == set(vocab.OPERATOR_STYLES)
     for family in FAMILIES:
         for s in range(200):
-            scenes.check_scene(family, family_cubes(family, np.random.default_rng(s)).tolist())
+            scenes.check_scene(family, family_scene(family, np.random.default_rng(s))[0].tolist())
 
 
 def test_cli_generates_and_data_info_reads_it(tmp_path, capsys):

@@ -115,8 +115,11 @@ def read_init(path: str | Path, kind: str, config: dict[str, Any]) -> dict[str, 
     want = json.loads(json.dumps(config))
     differ = sorted(k for k in set(have) | set(want) if have.get(k, False) != want.get(k, False))
     state_dict = blob["state_dict"]
-    # a model without inputs or goals may start one with them (their new weights at 0)
+    # a model without inputs or goals may start one with them (their new weights at 0), and a
+    # model with fewer latent classes one with more (each new class a copy of class 0)
     grown = [k for k in ("user_input", "goal_input") if want.get(k) and not have.get(k)]
+    if kind == "rt" and int(want.get("K", 0)) > int(have.get("K", 0)) > 0:
+        grown.append("K")
     rest = [
         k for k in differ if k not in grown and not (k == "goal_hidden" and "goal_input" in grown)
     ]
@@ -130,6 +133,8 @@ def read_init(path: str | Path, kind: str, config: dict[str, Any]) -> dict[str, 
         state_dict = widen_for_inputs(
             state_dict, STATE_DIM + 3 * bool(want.get("absolute_position"))
         )
+    if "K" in grown:
+        state_dict = grow_latent(state_dict, int(have["K"]), int(want["K"]))
     rec = blob.get("record") or {}
     return {
         "path": str(path),
@@ -137,7 +142,18 @@ def read_init(path: str | Path, kind: str, config: dict[str, Any]) -> dict[str, 
         "epoch": rec.get("epoch"),
         "val_t8_ml": rec.get("val_t8_ml"),
         "data_sha256": (rec.get("data") or {}).get("sha256"),
-        **({"widened": [f"rt.{k}: its new weights start at 0" for k in grown]} if grown else {}),
+        **(
+            {
+                "widened": [
+                    f"rt.K: {have['K']} -> {want['K']}, each new class a copy of class 0"
+                    if k == "K"
+                    else f"rt.{k}: its new weights start at 0"
+                    for k in grown
+                ]
+            }
+            if grown
+            else {}
+        ),
         "state_dict": state_dict,
     }
 
@@ -158,6 +174,36 @@ def widen_for_inputs(
         w = out[k]
         c = w.shape[1] if at is None else at
         out[k] = torch.cat((w[:, :c], w.new_zeros(w.shape[0], INPUT_DIM), w[:, c:]), 1)
+    return out
+
+
+#: The RT weights whose rows are the latent classes, and those that read the one-hot class
+#: (its columns first: ``cat(z, h_x)``, :meth:`export.model.RobotTrajectron.decode`).
+LATENT_ROWS = ("p_z.3.weight", "p_z.3.bias", "q_z.weight", "q_z.bias")
+LATENT_COLUMNS = ("dec_init.weight", "dec_cell.weight_ih")
+
+
+def grow_latent(
+    state_dict: dict[str, torch.Tensor], k_from: int, k_to: int, jitter: float = 1e-3
+) -> dict[str, torch.Tensor]:
+    """An RT ``state_dict`` of ``k_from`` latent classes widened to ``k_to``: every new class
+    copies class 0 (its prior and posterior logits, its decoder columns), so the grown model's
+    most-likely prediction is the original's. The copies' decoder columns get a seeded
+    ``jitter`` (relative) so that training can tell the classes apart; the prior's logits are
+    copied exactly, so the argmax stays class 0 until training moves it."""
+    gen = torch.Generator().manual_seed(k_to)
+    out = dict(state_dict)
+    extra = k_to - k_from
+    for k in LATENT_ROWS:
+        w = out[k]
+        out[k] = torch.cat((w, w[:1].expand(extra, *w.shape[1:])), 0)
+    for k in LATENT_COLUMNS:
+        w = out[k]
+        col = w[:, :1]
+        new = col + jitter * col.abs().mean() * torch.randn(
+            w.shape[0], extra, generator=gen, dtype=w.dtype
+        )
+        out[k] = torch.cat((w[:, :k_from], new, w[:, k_from:]), 1)
     return out
 
 

@@ -207,7 +207,10 @@ def bound_belief(cfg: RunConfig, rig: Any) -> GoalBelief | None:
     so it knows a change of mind the moment the operator makes it. ``"cv"`` and ``"nomodel"``
     (mode ``"rt"``) are the no-model bounds: the law's trajectory from physics
     (:class:`hil.run.bounds.ConstantVelocityPath`), over the mode's belief or over the
-    motion-only filter (no model loaded)."""
+    motion-only filter (no model loaded). ``"oracle-cv"`` is both an oracle and a no-model
+    bound: the oracle's probabilities over the mode's belief with its trajectory from
+    physics, so ``rt-oracle`` minus it is what the learned path adds once the goal is
+    known."""
     if cfg.belief == "own":
         return None
     ccfg = cfg.controller_config()
@@ -217,12 +220,14 @@ def bound_belief(cfg: RunConfig, rig: Any) -> GoalBelief | None:
         motion = FilterBelief(ccfg.belief_filter, goals, None)
         return ConstantVelocityPath(motion, ccfg.predict_every, plane)
     inner = make_belief(ccfg, goals)
-    if cfg.belief == "cv":  # the mode's belief; its learned trajectory replaced by physics
+    if cfg.belief in ("cv", "oracle-cv"):  # the learned trajectory replaced by physics
         rt = getattr(inner, "inner", inner)  # the filter's RT belief, or RT's own
         model = getattr(rt, "predictor", None)
-        return ConstantVelocityPath(
+        inner = ConstantVelocityPath(
             inner, ccfg.predict_every, plane, model.decode_steps if model else CV_STEPS
         )
+        if cfg.belief == "cv":
+            return inner
     if cfg.belief == "uniform":
         return UniformBelief(inner)
 

@@ -20,7 +20,7 @@ from rtctl.errors import ConfigError
 from rtctl.obstacles import Box, check_boxes
 
 #: ``RunConfig.belief`` values: the mode's own belief, or a benchmark bound.
-BELIEFS = ("own", "oracle", "uniform", "cv", "nomodel")
+BELIEFS = ("own", "oracle", "uniform", "cv", "nomodel", "oracle-cv")
 #: ControllerConfig fields a RunConfig sets itself (``controller`` may not override them).
 _OWN = {
     "rate_hz": "rate_hz", "mode": "mode", "model": "model", "goals": "cubes",
@@ -85,7 +85,8 @@ class RunConfig:
             in mode ``"rt"`` the no-model bounds ``"cv"`` (the mode's belief, its learned
             trajectory replaced by constant velocity: :class:`hil.run.bounds.ConstantVelocityPath`)
             and ``"nomodel"`` (no ONNX loaded: the motion-only filter and a constant-velocity
-            path).
+            path), and ``"oracle-cv"`` (both: the cube reached for, certain, and a
+            constant-velocity path; what the learned path adds once the goal is known).
         auth_key: authenticated frames (:mod:`hil.bus.secoc`) under the key of this source: a
             file, or ``"env:NAME"`` (``"env"``: ``RTCTL_CAN_KEY``); the source, never the
             key, so a config can be printed and recorded. ``None``: the plain protocol.
@@ -163,7 +164,7 @@ class RunConfig:
             raise _fail("belief", self.belief, f"one of {', '.join(BELIEFS)}")
         if self.belief != "own" and self.mode == "teleop":
             raise _fail("belief", self.belief, "'own' in mode 'teleop' (it has no belief)")
-        if self.belief in ("cv", "nomodel") and self.mode != "rt":
+        if self.belief in ("cv", "nomodel", "oracle-cv") and self.mode != "rt":
             raise _fail("belief", self.belief, "a no-model bound of mode 'rt' (RT's trajectory)")
         self._check_operator()
         self._check_human()

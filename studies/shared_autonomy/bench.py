@@ -77,6 +77,7 @@ METHODS = (
     "rt-oracle",
     "rt-cv",
     "rt-nomodel",
+    "rt-oracle-cv",
 )
 #: The operator styles of a default run: every style but ``single_axis`` (close to
 #: ``six_button``'s greedy half) and ``hesitant`` (the slowest, 1.7x six_button's trial time),
@@ -86,7 +87,7 @@ DEFAULT_STYLES = ("six_button", "continuous", "noisy", "laggy", "switch")
 #: Methods run only on request (``--methods``): the budget leaves them out of a default run.
 ON_REQUEST = (
     "rt-grid", "rt-fusion", "rt-analytic", "rt-filter", "rt-approach", "rt-descent", "rt-notrigger",
-    "rt-gate",
+    "rt-gate", "rt-oracle-cv",
 )  # fmt: skip
 #: The methods of a default run: every method but :data:`ON_REQUEST`, in report order.
 DEFAULT_METHODS = tuple(m for m in METHODS if m not in ON_REQUEST)
@@ -99,6 +100,14 @@ BOUNDS = {"rt": ("rt-uniform", "rt-oracle"), "maxent": ("maxent-uniform", "maxen
 #: The no-model bounds of RT (``hil.run.config.RunConfig.belief``): what the learned model adds
 #: is ``rt`` minus these.
 NO_MODEL = {"rt-cv": "cv", "rt-nomodel": "nomodel"}
+#: What any model could add under RT's law (``bench_analysis.ceiling``): the oracle (the
+#: true goal, the learned path) minus the no-model bound ``rt-cv`` (the goal and the path
+#: both to learn), and minus ``rt-oracle-cv`` (the true goal, a constant-velocity path: the
+#: path's own share once the goal is known).
+CEILING = {"rt-oracle": ("rt-cv", "rt-oracle-cv")}
+#: The beliefs of the bounds that are no belief of their own (:data:`NO_MODEL` and the oracle
+#: over a constant-velocity path).
+PHYSICS_PATH = NO_MODEL | {"rt-oracle-cv": "oracle-cv"}
 
 
 def method_run_kwargs(method: str, model: str) -> dict[str, Any]:
@@ -120,7 +129,7 @@ def method_run_kwargs(method: str, model: str) -> dict[str, Any]:
         belief = method.split("-")[1] if method in BOUNDS["maxent"] else "own"
         ctl = {"maxent": MaxEntConfig(frozen_state=frozen)}
         return {"mode": "maxent", "model": None, "belief": belief, "controller": ctl}
-    belief = method.split("-")[1] if method in BOUNDS["rt"] else NO_MODEL.get(method, "own")
+    belief = method.split("-")[1] if method in BOUNDS["rt"] else PHYSICS_PATH.get(method, "own")
     grid = {"belief": "own", "assist": AssistConfig(w_g_rule="max")}  # the pre-issue-15 default
     overrides: dict[str, dict[str, Any]] = {
         "rt-paper": {

@@ -33,6 +33,12 @@ minus each no-model bound run (``rt-cv``: the learned trajectory replaced by con
 ``time_vs_<maxent>``; success the difference of rates, normal interval), overall over the
 (cell, operator) units (path per round; with the sign-flip ``p`` for time and path). A
 negative time or path, or a positive success, is what the model adds.
+
+**Ceiling** (``rt-oracle``'s row, ``ceiling``, per cell and overall, where the bounds ran):
+the same differences for ``rt-oracle`` minus ``rt-cv`` (what a model that knew the goal
+could add over the no-model bound: the most any learned model can show under this law) and
+minus ``rt-oracle-cv`` (the goal known, the path from physics: what the learned path itself
+adds).
 """
 
 from __future__ import annotations
@@ -42,7 +48,7 @@ from typing import Any
 
 import numpy as np
 
-from studies.shared_autonomy.bench import BOUNDS, LAW, NO_MODEL
+from studies.shared_autonomy.bench import BOUNDS, CEILING, LAW, NO_MODEL
 from studies.stats import sign_flip_test
 
 BASELINES = ("maxent", "maxent-frozen")
@@ -122,6 +128,11 @@ def cell_table(runs: dict[str, list[dict]]) -> dict[str, dict[str, Any]]:
         rows[MODEL]["model_contribution"] = {
             b: _cell_contribution(runs[MODEL], runs[b]) for b in NO_MODEL if b in runs
         }
+    for top, under in CEILING.items():
+        if top in runs and any(b in runs for b in under):
+            rows[top]["ceiling"] = {
+                b: _cell_contribution(runs[top], runs[b]) for b in under if b in runs
+            }
     for row in rows.values():
         for k, v in row.items():
             if isinstance(v, float):
@@ -167,18 +178,20 @@ def _rate(run: dict) -> float:
     return float(np.mean([t["success"] for t in run["trials"]]))
 
 
-def _overall_contribution(runs: dict[str, dict[str, list[dict]]], bound: str) -> dict[str, Any]:
-    """Pooled ``rt - bound`` over the (cell, operator) units: time and path per round (each
+def _overall_contribution(
+    runs: dict[str, dict[str, list[dict]]], bound: str, model: str = MODEL
+) -> dict[str, Any]:
+    """Pooled ``model - bound`` over the (cell, operator) units: time and path per round (each
     unit that operator's mean difference, with the sign-flip test's p), success rate."""
     out: dict[str, Any] = {}
     for key in ("time_s", "path_m"):
-        d = _paired(runs, MODEL, bound, key)
+        d = _paired(runs, model, bound, key)
         out[key] = units_mean(d) | {"p": sign_flip_test(d) if d.size else None}
     succ = np.array(
         [
             _rate(a) - _rate(b)
             for c in runs
-            for a, b in zip(runs[c][MODEL], runs[c][bound], strict=True)
+            for a, b in zip(runs[c][model], runs[c][bound], strict=True)
             if a["trials"] and b["trials"]
         ]
     )
@@ -260,6 +273,11 @@ def overall_table(
         rows[MODEL]["model_contribution"] = {
             b: _overall_contribution(runs, b) for b in NO_MODEL if b in rows
         }
+    for top, under in CEILING.items():
+        if top in rows and any(b in rows for b in under):
+            rows[top]["ceiling"] = {
+                b: _overall_contribution(runs, b, top) for b in under if b in rows
+            }
     return rows
 
 

@@ -96,17 +96,17 @@ def _interval(d: dict | None, nd: int = 2, scale: float = 1.0, unit: str = "") -
     return f"{f(d['diff'])}{unit} [{f(lo)}, {f(hi)}]"
 
 
-def contribution_table(result: dict) -> list[str]:
+def contribution_table(result: dict, row: str = "rt", key: str = "model_contribution") -> list[str]:
     """What the learned model adds: ``rt`` minus each no-model bound, overall and per cell
-    (``model_contribution`` of :mod:`bench_analysis`); empty where none was run."""
-    overall = result["overall"].get("rt", {}).get("model_contribution") or {}
+    (``model_contribution`` of :mod:`bench_analysis`); with ``row="rt-oracle"`` and
+    ``key="ceiling"`` the most any model could add. Empty where none was run."""
+    overall = result["overall"].get(row, {}).get(key) or {}
     if not overall:
         return []
-    head = "| cell | rt − | Δ time [s, 95 %] | p (time) | Δ path [m, 95 %] | Δ success [95 %] |"
+    head = f"| cell | {row} − | Δ time [s, 95 %] | p (time) | Δ path [m, 95 %] | Δ success [95 %] |"
     out = [head, "|" + "---|" * 6]
     rows = [("overall", overall)] + [
-        (c, rows.get("rt", {}).get("model_contribution") or {})
-        for c, rows in result["cells"].items()
+        (c, rows.get(row, {}).get(key) or {}) for c, rows in result["cells"].items()
     ]
     for cell, contrib in rows:
         for bound, d in contrib.items():
@@ -155,6 +155,19 @@ def markdown(result: dict) -> str:
             "per cell over trials (path per trial).",
             "",
             *contrib,
+        ]
+    ceiling = contribution_table(result, "rt-oracle", "ceiling")
+    if ceiling:
+        lines += [
+            "",
+            "## The most any model could add",
+            "",
+            "rt-oracle (the cube reached for, certain; the learned path) minus rt-cv (no goal "
+            "and no path learned) is the ceiling of any model's contribution under this law; "
+            "minus rt-oracle-cv (the same oracle, a constant-velocity path) it is what the "
+            "learned path adds once the goal is known.",
+            "",
+            *ceiling,
         ]
     lines += [
         "",

@@ -354,6 +354,57 @@ def test_the_model_contribution_is_rt_minus_each_no_model_bound_per_cell_and_ove
     assert any(line.startswith("| overall | rt-cv | -0.83") for line in table)
 
 
+def test_the_ceiling_is_the_oracle_minus_the_no_model_bound_and_the_oracle_over_physics():
+    runs = {
+        "teleop": [_run([8, 8]), _run([10, 10])],
+        "rt": [_run([5, 5]), _run([7, 7])],
+        "rt-oracle": [_run([4, 4]), _run([6, 6])],
+        "rt-cv": [_run([6, 6]), _run([7, 8])],
+        "rt-oracle-cv": [_run([4, 5]), _run([6, 6])],
+    }
+    rows = bench_analysis.cell_table(runs)
+    ce = rows["rt-oracle"]["ceiling"]
+    assert set(ce) == {"rt-cv", "rt-oracle-cv"} and "ceiling" not in rows["rt"]
+    assert ce["rt-cv"]["time_s"]["diff"] == pytest.approx(5.0 - 6.75)
+    assert ce["rt-oracle-cv"]["time_s"]["diff"] == pytest.approx(5.0 - 5.25)
+    overall = bench_analysis.overall_table({"a/x": rows}, {"a/x": runs})
+    o = overall["rt-oracle"]["ceiling"]
+    # units: op0 4 - 6, op1 6 - 7.5
+    assert o["rt-cv"]["time_s"]["diff"] == pytest.approx((-2 - 1.5) / 2)
+    assert o["rt-oracle-cv"]["time_s"]["n_units"] == 2
+    from studies.shared_autonomy import bench_report
+
+    table = bench_report.contribution_table(
+        {"overall": overall, "cells": {"a/x": rows}}, "rt-oracle", "ceiling"
+    )
+    assert table[0].startswith("| cell | rt-oracle − |") and len(table) == 2 + 2 * 2
+    # without the oracle, or without either bound under it: no ceiling
+    for drop in (("rt-oracle",), ("rt-cv", "rt-oracle-cv")):
+        part = {k: v for k, v in runs.items() if k not in drop}
+        assert all("ceiling" not in r for r in bench_analysis.cell_table(part).values())
+
+
+def test_the_oracle_over_physics_is_the_oracle_wrapping_a_constant_velocity_path():
+    from hil.run import bounds
+    from hil.run.config import RunConfig
+
+    kw = bench.method_run_kwargs("rt-oracle-cv", "rt-operators")
+    assert kw["mode"] == "rt" and kw["belief"] == "oracle-cv" and bench.LAW["rt-oracle-cv"] == "rt"
+    assert "rt-oracle-cv" in bench.ON_REQUEST and "rt-oracle-cv" not in bench.DEFAULT_METHODS
+    with pytest.raises(ConfigError, match="no-model bound"):
+        RunConfig(mode="maxent", model=None, belief="oracle-cv")
+
+    class Rig:
+        operator = None  # before the first trial: the oracle knows no goal yet
+
+    cfg = RunConfig(**kw, cubes=((0.5, 0.1, 0.02), (0.5, -0.1, 0.02)))
+    b = bounds.bound_belief(cfg, Rig())
+    assert isinstance(b, bounds.OracleBelief)
+    assert isinstance(b.inner, bounds.ConstantVelocityPath)
+    b.reset(np.array([0.3, 0.0, 0.4]), np.array(cfg.cubes))
+    np.testing.assert_allclose(b.probs, [0.5, 0.5])  # no goal known: uniform
+
+
 def test_the_no_model_bounds_are_rt_runs_and_rt_nomodel_loads_no_model(monkeypatch):
     from hil.run import bounds
     from hil.run.bounds import ConstantVelocityPath

@@ -12,7 +12,11 @@ N(y_t; mu_zt, Sigma_zt)``, the likelihood of the whole future under the *prior* 
 mixture the deployed model uses), which teaches p(z|x) to rank the modes by how well they explain
 a trajectory rather than only to match q; ``ml_mse`` weights the MSE of the prior's argmax mode,
 decoded with the fed-back samples (``ml_feedback="sample"``) or, as the deployed most-likely
-prediction is, with mean feedback (``"mean"``, one more decode of one mode).
+prediction is, with mean feedback (``"mean"``, one more decode of one mode); ``ml_ade`` weights
+the most-likely path's own ADE (mean feedback, positions in model units, the mean over the
+steps of the Euclidean distance, not its square). A squared error is least at the future's
+mean, a hedge between "keep going" and "turn"; the ADE is least at its geometric median, which
+goes with the likelier of the two: the metric the predictor is judged on.
 """
 
 from __future__ import annotations
@@ -45,6 +49,7 @@ class LossConfig:
     prior_nll: float = 0.0
     ml_mse: float = 0.0
     ml_feedback: str = "sample"
+    ml_ade: float = 0.0
     #: Weight of the goal classifier's cross-entropy (``rt.goal_input``; the goal encoder's
     #: scores against the goal the operator aims at, on operator windows; 0 = off).
     goal_ce: float = 0.0
@@ -122,6 +127,15 @@ def rt_loss(
         ml = ((a_ml - y) ** 2).mean()
         loss = loss + cfg.ml_mse * ml
         terms["ml_mse"] = ml.item()
+    if cfg.ml_ade:
+        best = model.prior_logits(h_x).argmax(-1)  # unclamped: the deployed model's argmax
+        zb = torch.eye(K, dtype=y.dtype)[best][:, None]
+        a_ml = model.decode(h_x, zb, present, None)["a"][:, 0]
+        # displacements from the present [units]: the positions' ADE up to the scale
+        err = torch.cumsum(a_ml - y, 1) * mc.dt
+        ade = torch.sqrt((err**2).sum(-1) + 1e-12).mean()
+        loss = loss + cfg.ml_ade * ade
+        terms["ml_ade"] = ade.item()
     if cfg.goal_ce and goal_logits and history.shape[-1] > GOAL_LABEL:
         # the goal encoder's scores as a classifier of the goal the operator aims at now
         label = history[:, -1, GOAL_LABEL]

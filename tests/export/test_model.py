@@ -196,3 +196,51 @@ def test_settings_that_contradict_the_model_facts_are_refused(item):
     with pytest.raises(ConfigError, match=rf"RTConfig\.{field}=.*model facts"):
         apply_overrides(TrainConfig(), [item])
     assert apply_overrides(TrainConfig(), ["rt.K=10"]).rt.K == 10
+
+
+def test_the_ade_term_is_the_most_likely_paths_own_ade_in_model_units():
+    torch.manual_seed(0)
+    m = RobotTrajectron().eval()  # no dropout: the term's decode is the prediction's
+    h = torch.randn(8, 8, 9) * 0.05
+    f = h[:, -1:, :3] + torch.cumsum(torch.full((8, 12, 3), 0.01), 1)
+    _, terms = rt_loss(m, h, f, 10, LossConfig(ml_ade=2.0))
+    pos = m.predict(h, mode="ml")["pos"][:, 0]
+    want = torch.linalg.norm(pos - f, dim=-1).mean().item() * m.cfg.scale
+    assert terms["ml_ade"] == pytest.approx(want, rel=1e-4)
+    # the term is weighted into the loss
+    torch.manual_seed(1)
+    a, _ = rt_loss(m, h, f, 10, LossConfig(ml_ade=2.0))
+    torch.manual_seed(1)
+    b, _ = rt_loss(m, h, f, 10, LossConfig())
+    assert a.item() - b.item() == pytest.approx(2.0 * want, rel=1e-3)
+
+
+def test_the_ade_term_pulls_a_split_future_to_its_likelier_branch():
+    """Two futures from one history, 3 : 1: the squared error is least at their mean, the ADE
+    at the likelier one (the geometric median of two points), which is what the ADE is judged on."""
+    from export.losses import future_velocity_units
+
+    h = torch.zeros(4, 8, 9)
+    ahead = torch.cumsum(torch.full((12, 3), 0.0), 0)
+    ahead[:, 0] = torch.arange(1, 13) * 0.01
+    turn = ahead.clone()
+    turn[:, 1] = torch.arange(1, 13) * 0.01
+    f = torch.stack((ahead, ahead, ahead, turn))
+    y = future_velocity_units(f, h, 15.0, 0.1)
+
+    def fit(loss: str) -> torch.Tensor:
+        a = torch.zeros(12, 3, requires_grad=True)
+        opt = torch.optim.Adam([a], lr=0.05)
+        for _ in range(800):
+            err = torch.cumsum(a[None] - y, 1) * 0.1
+            if loss == "ade":
+                v = torch.sqrt((err**2).sum(-1) + 1e-12).mean()
+            else:
+                v = (err**2).sum(-1).mean()
+            opt.zero_grad()
+            v.backward()
+            opt.step()
+        return (torch.cumsum(a, 0) * 0.1 / 15.0).detach()
+
+    np.testing.assert_allclose(fit("ade")[:, 1], 0.0, atol=2e-3)  # keeps going
+    np.testing.assert_allclose(fit("mse")[:, 1], turn[:, 1] / 4, atol=2e-3)  # hedges

@@ -100,11 +100,11 @@ BOUNDS = {"rt": ("rt-uniform", "rt-oracle"), "maxent": ("maxent-uniform", "maxen
 #: The no-model bounds of RT (``hil.run.config.RunConfig.belief``): what the learned model adds
 #: is ``rt`` minus these.
 NO_MODEL = {"rt-cv": "cv", "rt-nomodel": "nomodel"}
-#: What any model could add under RT's law (``bench_analysis.ceiling``): the oracle (the
-#: true goal, the learned path) minus the no-model bound ``rt-cv`` (the goal and the path
-#: both to learn), and minus ``rt-oracle-cv`` (the true goal, a constant-velocity path: the
-#: path's own share once the goal is known).
-CEILING = {"rt-oracle": ("rt-cv", "rt-oracle-cv")}
+#: The ceiling of the model contribution under RT's law (``ceiling`` in
+#: :mod:`bench_analysis`): the oracle (the true goal, the learned path) minus each no-model
+#: bound (what ``rt`` minus it would be with a perfect belief), and minus ``rt-oracle-cv``
+#: (the true goal, a constant-velocity path: the path's own share once the goal is known).
+CEILING = {"rt-oracle": (*NO_MODEL, "rt-oracle-cv")}
 #: The beliefs of the bounds that are no belief of their own (:data:`NO_MODEL` and the oracle
 #: over a constant-velocity path).
 PHYSICS_PATH = NO_MODEL | {"rt-oracle-cv": "oracle-cv"}

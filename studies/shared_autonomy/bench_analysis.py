@@ -35,10 +35,11 @@ minus each no-model bound run (``rt-cv``: the learned trajectory replaced by con
 negative time or path, or a positive success, is what the model adds.
 
 **Ceiling** (``rt-oracle``'s row, ``ceiling``, per cell and overall, where the bounds ran):
-the same differences for ``rt-oracle`` minus ``rt-cv`` (what a model that knew the goal
-could add over the no-model bound: the most any learned model can show under this law) and
+the same differences for ``rt-oracle`` minus each no-model bound (what ``rt`` minus it would
+be if the model made the belief perfect: the ceiling of the model contribution under this law)
+and
 minus ``rt-oracle-cv`` (the goal known, the path from physics: what the learned path itself
-adds).
+adds once the goal is known).
 """
 
 from __future__ import annotations

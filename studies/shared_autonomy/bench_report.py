@@ -162,10 +162,11 @@ def markdown(result: dict) -> str:
             "",
             "## The most any model could add",
             "",
-            "rt-oracle (the cube reached for, certain; the learned path) minus rt-cv (no goal "
-            "and no path learned) is the ceiling of any model's contribution under this law; "
-            "minus rt-oracle-cv (the same oracle, a constant-velocity path) it is what the "
-            "learned path adds once the goal is known.",
+            "rt-oracle (the cube reached for, certain; the learned path) minus a no-model "
+            "bound is what rt minus that bound would be if the model made the belief perfect: "
+            "the ceiling of the model's contribution under this law. Minus rt-oracle-cv (the "
+            "same oracle, a constant-velocity path) it is what the learned path adds once the "
+            "goal is known.",
             "",
             *ceiling,
         ]

@@ -364,7 +364,7 @@ def test_the_ceiling_is_the_oracle_minus_the_no_model_bound_and_the_oracle_over_
     }
     rows = bench_analysis.cell_table(runs)
     ce = rows["rt-oracle"]["ceiling"]
-    assert set(ce) == {"rt-cv", "rt-oracle-cv"} and "ceiling" not in rows["rt"]
+    assert set(ce) == {"rt-cv", "rt-oracle-cv"} and "ceiling" not in rows["rt"]  # those run
     assert ce["rt-cv"]["time_s"]["diff"] == pytest.approx(5.0 - 6.75)
     assert ce["rt-oracle-cv"]["time_s"]["diff"] == pytest.approx(5.0 - 5.25)
     overall = bench_analysis.overall_table({"a/x": rows}, {"a/x": runs})
@@ -379,6 +379,8 @@ def test_the_ceiling_is_the_oracle_minus_the_no_model_bound_and_the_oracle_over_
     )
     assert table[0].startswith("| cell | rt-oracle − |") and len(table) == 2 + 2 * 2
     # without the oracle, or without either bound under it: no ceiling
+    with_nomodel = bench_analysis.cell_table(runs | {"rt-nomodel": runs["rt-cv"]})
+    assert set(with_nomodel["rt-oracle"]["ceiling"]) == {"rt-cv", "rt-nomodel", "rt-oracle-cv"}
     for drop in (("rt-oracle",), ("rt-cv", "rt-oracle-cv")):
         part = {k: v for k, v in runs.items() if k not in drop}
         assert all("ceiling" not in r for r in bench_analysis.cell_table(part).values())

@@ -59,6 +59,17 @@ def add_parser(sub) -> None:
         "the history and the path's shape, fitted on the blend's ADE; the regime gains stay for "
         "windows whose input is unknown",
     )
+    a.add_argument(
+        "--constant-weight",
+        type=_constant_weight,
+        default=1.0,
+        metavar="C|auto",
+        help="with --gate: weigh the windows whose input stays the same over the horizon C "
+        "times in the gate's fit (>= 1; above 1 the gate leans to constant velocity where a "
+        "held press may go on); 'auto': the first of 1, 2, 3, 5, 10, 20, 30 with which the "
+        "gated path is no worse than constant velocity on every tuning set's constant-input "
+        "windows (default 1)",
+    )
     a.add_argument("-o", "--output", required=True, help="the anchored graph to write")
     a.add_argument("--report", help="also write the fit's record (JSON) here")
     a.add_argument(
@@ -82,6 +93,19 @@ def _gains(text: str) -> tuple[float, ...]:
     return g
 
 
+def _constant_weight(text: str) -> float | str:
+    """``--constant-weight``: a number >= 1, or ``auto``."""
+    if text == "auto":
+        return text
+    try:
+        c = float(text)
+    except ValueError:
+        c = float("nan")
+    if not c >= 1.0 or c == float("inf"):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a number >= 1 or 'auto'")
+    return c
+
+
 def _data(text: str, split: str) -> tuple[str, str]:
     """``--data DIR`` or ``DIR:SPLIT`` as ``(path, split)``."""
     path, sep, own = text.rpartition(":")
@@ -96,6 +120,8 @@ def run(args: argparse.Namespace) -> int:
     if args.report:
         check_output(args.report, "--report")
     fit = extra("export.anchor_fit", "train", "anchor")
+    if args.constant_weight != 1.0 and not args.gate:
+        raise ConfigError("--constant-weight weighs the gate's fit; give it with --gate")
     if args.like is not None:
         if args.data or args.gains is not None or args.gate:
             raise ConfigError(
@@ -128,7 +154,9 @@ def run(args: argparse.Namespace) -> int:
     if not args.data:
         raise ConfigError("give --data to fit on (or --gains to set the gains by hand)")
     data = [_data(d, args.split) for d in args.data]
-    anchor, record = fit.fit(args.model, data, args.rest_speed, gate=args.gate)
+    anchor, record = fit.fit(
+        args.model, data, args.rest_speed, gate=args.gate, constant_weight=args.constant_weight
+    )
     fit.write(args.model, anchor, out)
     for name, r in record["regimes"].items():
         if r["windows"]:
@@ -146,6 +174,19 @@ def run(args: argparse.Namespace) -> int:
             f"gate      {record['gate']['windows']:5d} windows with a known input, ADE [mm]: "
             f"model {g['model']:.2f}, const. velocity {g['cv']:.2f}, gated {g['gated']:.2f}"
         )
+        rec = record["gate"]
+        met = rec.get("constant_weight_met")
+        print(
+            f"gate      constant-input windows weighted {rec['constant_weight']:g}x"
+            + ("" if met is None else " (auto: " + ("met" if met else "none met; the best") + ")")
+        )
+        for r in rec["by_data"]:
+            if r["constant_windows"]:
+                print(
+                    f"  {r['data']}: gated {r['gated_ratio']:.3f}x constant velocity, "
+                    f"{r['gated_ratio_constant']:.3f}x on {r['constant_windows']} "
+                    "constant-input windows"
+                )
     if args.report:
         record["anchor"] = json.loads(anchor.to_json())
         record["command"] = "rtctl " + shlex.join(args.argv)

@@ -18,9 +18,9 @@ import numpy as np
 
 from export.baselines import constant_velocity
 from export.evaluate import evaluation_set, protocol_windows
-from export.windows import FRAME_DIM, Windows, concat_windows, window_goals
+from export.windows import FRAME_DIM, Windows, concat_windows, constant_input, window_goals
 from rtctl.anchor import IDENTITY, METADATA_KEY, REGIMES, PhysicsAnchor, fit_gains, regimes
-from rtctl.anchor_gate import AnchorGate, history_features, path_features
+from rtctl.anchor_gate import HISTORY_FEATURES, AnchorGate, history_features, path_features
 from rtctl.errors import ConfigError
 from rtctl.models import resolve_model
 
@@ -77,6 +77,29 @@ def fit_blend(
     return w, b, mean, scale, [start, ade(_sigmoid(a @ w + b))[0]]
 
 
+def _gate_features(ml: np.ndarray, states: np.ndarray, reg: np.ndarray) -> np.ndarray:
+    """``(B, 17)`` the gate's features of windows with a known input (``reg > 0``)."""
+    origin, velocity = states[:, -1, :3], states[:, -1, 3:6]
+    return np.column_stack(
+        [history_features(states, reg), path_features(ml[:, None], origin, velocity)[:, 0]]
+    )
+
+
+def gated_paths(
+    gate: AnchorGate, ml: np.ndarray, cv: np.ndarray, states: np.ndarray, reg: np.ndarray
+) -> np.ndarray:
+    """``(B, T, 3)`` [m] the gated blend where the input is known (``reg > 0``), the model's
+    own path elsewhere (the regime gain of ``unknown`` applies there, not the gate)."""
+    out = ml.copy()
+    known = reg > 0
+    if known.any():
+        n = len(HISTORY_FEATURES)
+        x = _gate_features(ml[known], states[known], reg[known])
+        g = gate.gain(x[:, :n], x[:, None, n:])[:, 0]
+        out[known] = cv[known] + g[:, None, None] * (ml[known] - cv[known])
+    return out
+
+
 def fit_gate(
     ml: np.ndarray, cv: np.ndarray, w: Windows, states: np.ndarray, reg: np.ndarray,
     weight: np.ndarray,
@@ -87,11 +110,7 @@ def fit_gate(
     known = reg > 0
     if not known.any():
         raise ConfigError("anchor fit --gate: no window with a known input to fit the gate on")
-    s, k = states[known], reg[known]
-    origin, velocity = s[:, -1, :3], s[:, -1, 3:6]
-    x = np.column_stack(
-        [history_features(s, k), path_features(ml[known][:, None], origin, velocity)[:, 0]]
-    )
+    x = _gate_features(ml[known], states[known], reg[known])
     wt = weight[known]
     coef, bias, mean, scale, (start, end) = fit_blend(x, ml[known], cv[known], w.future[known], wt)
     gate = AnchorGate(tuple(mean), tuple(scale), tuple(coef), bias)
@@ -107,11 +126,56 @@ def fit_gate(
     return gate, record
 
 
+#: The weights of the constant-input windows ``--constant-weight auto`` tries, in order.
+CONSTANT_WEIGHTS = (1.0, 2.0, 3.0, 5.0, 10.0, 20.0, 30.0)
+
+
+def _ratio(path: np.ndarray, cv: np.ndarray, future: np.ndarray, idx: np.ndarray) -> float | None:
+    """ADE of ``path`` over constant velocity's on the windows ``idx`` (None: no window)."""
+    if not idx.any():
+        return None
+    e = np.linalg.norm(path[idx] - future[idx], axis=-1).mean()
+    c = np.linalg.norm(cv[idx] - future[idx], axis=-1).mean()
+    return float(e / max(c, 1e-12))
+
+
+def _per_set(paths, ml, cv, future, const, sets) -> list[dict[str, Any]]:
+    """Each tuning set's gated, model and constant-velocity ratios, all / constant windows."""
+    out = []
+    for name, idx in sets:
+        c = idx & const
+        out.append(
+            {
+                "data": name,
+                "windows": int(idx.sum()),
+                "constant_windows": int(c.sum()),
+                "gated_ratio": _ratio(paths, cv, future, idx),
+                "gated_ratio_constant": _ratio(paths, cv, future, c),
+                "model_ratio": _ratio(ml, cv, future, idx),
+                "model_ratio_constant": _ratio(ml, cv, future, c),
+            }
+        )
+    return out
+
+
+def _fit_weighted_gate(ml, cv, w, states, reg, weight, const, sets, c: float):
+    """The gate fitted with the constant-input windows weighted ``c`` times, and its record
+    with each tuning set's ratios."""
+    gate, rec = fit_gate(ml, cv, w, states, reg, weight * np.where(const, c, 1.0))
+    paths = gated_paths(gate, ml, cv, states, reg)
+    rec["constant_weight"] = c
+    rec["by_data"] = _per_set(paths, ml, cv, w.future, const, sets)
+    worst = [r["gated_ratio_constant"] for r in rec["by_data"] if r["constant_windows"]]
+    rec["worst_constant_ratio"] = max(worst) if worst else None
+    return gate, rec
+
+
 def fit(
     model: str | Path,
     data: list[tuple[str, str | None]],
     rest_speed: float = IDENTITY.rest_speed,
     gate: bool = False,
+    constant_weight: float | str = 1.0,
 ) -> tuple[PhysicsAnchor, dict[str, Any]]:
     """The anchor of ``model`` (an ``.onnx``) fitted on the t = 8 windows of each
     ``(dataset path, split)`` in ``data`` (``split`` as ``rtctl evaluate --split``; ``None``:
@@ -121,19 +185,41 @@ def fit(
     windows whose input is unknown) and its record is ``"gate"``.
 
     Each dataset weighs the same in the fit, whatever its window count (its windows weighted
-    ``1 / count``): a short recording of a person counts as much as a large simulated set."""
+    ``1 / count``): a short recording of a person counts as much as a large simulated set.
+    ``constant_weight`` multiplies the weight of the windows whose input stays the same over
+    the horizon (:func:`export.windows.constant_input`) in the gate's fit: above 1 the gate
+    leans to constant velocity where a held press may go on. ``"auto"`` takes the first of
+    :data:`CONSTANT_WEIGHTS` with which the gated path is at most constant velocity's ADE on
+    every tuning set's constant-input windows (the most conservative one where none is; the
+    record says which, ``"gate"["constant_weight_met"]``, with every weight tried)."""
     from rtctl.predictor import Predictor
 
     if not data:
         raise ConfigError("anchor fit: no data; give at least one --data")
+    if not (constant_weight == "auto" or (
+        isinstance(constant_weight, (int, float)) and constant_weight >= 1.0
+    )):  # fmt: skip
+        raise ConfigError(
+            f"anchor fit: constant_weight={constant_weight!r}; expected a number >= 1 or 'auto'"
+        )
     p = Predictor(model, anchor=IDENTITY)
-    parts, used = [], []
+    parts, used, consts = [], [], []
     for path, split in data:
         ts, which = evaluation_set(path, split)
         parts.append(protocol_windows(ts, "t8"))
         used.append(f"{path} ({which}, {len(parts[-1])} windows)")
+        try:
+            consts.append(constant_input(ts, parts[-1]))
+        except ValueError:  # no recorded input (MMC data): no constant-input window
+            consts.append(np.zeros(len(parts[-1]), dtype=bool))
     w = concat_windows(parts)
     weight = np.concatenate([np.full(len(x), 1.0 / max(len(x), 1)) for x in parts])
+    const = np.concatenate(consts)
+    bounds = np.cumsum([0] + [len(x) for x in parts])
+    sets = [
+        (f"{d[0]}:{d[1] or 'default'}", (np.arange(len(w)) >= a) & (np.arange(len(w)) < b))
+        for d, a, b in zip(data, bounds[:-1], bounds[1:], strict=True)
+    ]
     ml = most_likely(p, w)
     cv = constant_velocity(w)
     states = w.history[..., : p.frame_channels]  # what the model reads
@@ -142,7 +228,19 @@ def fit(
     record: dict[str, Any] = {"model": str(model), "windows": len(w), "data": used, "regimes": per}
     learned = None
     if gate:
-        learned, record["gate"] = fit_gate(ml, cv, w, states, reg, weight)
+        args = (ml, cv, w, states, reg, weight, const, sets)
+        if constant_weight == "auto":
+            tried = [_fit_weighted_gate(*args, c) for c in CONSTANT_WEIGHTS]
+            ok = [t for t in tried if (t[1]["worst_constant_ratio"] or 0.0) <= 1.0]
+            learned, rec = ok[0] if ok else min(tried, key=lambda t: t[1]["worst_constant_ratio"])
+            rec["constant_weight_met"] = bool(ok)
+            rec["tried"] = [
+                {k: t[1][k] for k in ("constant_weight", "worst_constant_ratio", "by_data")}
+                for t in tried
+            ]
+        else:
+            learned, rec = _fit_weighted_gate(*args, float(constant_weight))
+        record["gate"] = rec
     anchor = PhysicsAnchor(
         **{name: per[name]["gain"] for name in REGIMES},
         rest_speed=rest_speed,

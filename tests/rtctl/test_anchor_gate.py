@@ -128,6 +128,43 @@ def test_rtctl_anchor_gate_fits_a_gate_that_the_file_runs(tmp_path, capsys):
     assert "--gate" in capsys.readouterr().err
 
 
+def test_weighing_constant_input_leans_the_gate_to_constant_velocity_there(tmp_path, capsys):
+    """Axis moves that hold each press: with their constant-input windows weighted more, the
+    gated path on them is no further from constant velocity than with weight 1, and 'auto'
+    reports every weight it tried and takes the first that keeps every set at or below
+    constant velocity on those windows."""
+    from rtctl import data
+    from rtctl.cli import main
+    from tests.export.opdata_sets import axis_moves, operator_trials
+
+    ops = tmp_path / "ops.npz"
+    data.write_npz(ops, axis_moves(operator_trials(), ticks=100))
+    gaps = {}
+    for c in ("1", "30", "auto"):
+        out, rep = tmp_path / f"g{c}.onnx", tmp_path / f"fit{c}.json"
+        argv = ["anchor", SHIPPED, "--data", f"{ops}:all", "--gate", "--constant-weight", c]
+        assert main([*argv, "-o", str(out), "--report", str(rep)]) == 0
+        gate = json.loads(rep.read_text())["gate"]
+        (row,) = gate["by_data"]
+        assert row["constant_windows"] > 0
+        gaps[c] = row["gated_ratio_constant"]
+        if c == "auto":
+            tried = gate["tried"]
+            assert [t["constant_weight"] for t in tried] == [1, 2, 3, 5, 10, 20, 30]
+            ok = [t for t in tried if t["worst_constant_ratio"] <= 1.0]
+            want = ok[0] if ok else min(tried, key=lambda t: t["worst_constant_ratio"])
+            assert gate["constant_weight"] == want["constant_weight"]
+            assert gate["constant_weight_met"] == bool(ok)
+            assert "auto:" in capsys.readouterr().out
+    assert gaps["30"] <= gaps["1"] + 1e-9
+    # refused: a weight below 1, and a weight without a gate to weigh
+    with pytest.raises(SystemExit):
+        main(["anchor", SHIPPED, "--data", str(ops), "--constant-weight", "0.5", "-o", "x"])
+    assert "expected a number >= 1" in capsys.readouterr().err
+    assert main(["anchor", SHIPPED, "--data", str(ops), "--constant-weight", "3", "-o", "x"]) == 2
+    assert "give it with --gate" in capsys.readouterr().err
+
+
 def test_the_shipped_gated_path_lies_between_constant_velocity_and_the_model():
     from rtctl.anchor import IDENTITY
 

@@ -44,7 +44,8 @@ def add_parser(sub) -> None:
         "--like",
         metavar="FILE.onnx",
         help="copy the anchor of another exported graph instead (its gains, rest speed and "
-        "what they were fitted on), e.g. to keep a fitted anchor across a re-export",
+        "what they were fitted on), e.g. to keep a fitted anchor across a re-export; with "
+        "--gate and --data, keep its regime gains and fit the gate alone",
     )
     a.add_argument(
         "--split",
@@ -122,10 +123,13 @@ def run(args: argparse.Namespace) -> int:
     fit = extra("export.anchor_fit", "train", "anchor")
     if args.constant_weight != 1.0 and not args.gate:
         raise ConfigError("--constant-weight weighs the gate's fit; give it with --gate")
+    keep = None
     if args.like is not None:
-        if args.data or args.gains is not None or args.gate:
+        refit = bool(args.gate and args.data)
+        if args.gains is not None or (not refit and (args.data or args.gate)):
             raise ConfigError(
-                "--like copies another graph's anchor; give no --data, --gains or --gate"
+                "--like copies another graph's anchor: give it alone, or with --data and --gate "
+                "to keep its regime gains and fit the gate; never with --gains"
             )
         from rtctl.anchor import METADATA_KEY, PhysicsAnchor
         from rtctl.graph import load_model
@@ -133,7 +137,9 @@ def run(args: argparse.Namespace) -> int:
         meta = {m.key: m.value for m in load_model(args.like)[0].metadata_props}
         if METADATA_KEY not in meta:
             raise ConfigError(f"--like {args.like}: the graph carries no anchor ({METADATA_KEY})")
-        anchor = PhysicsAnchor.from_json(meta[METADATA_KEY], args.like)
+        keep = PhysicsAnchor.from_json(meta[METADATA_KEY], args.like)
+    if keep is not None and not args.gate:
+        anchor = keep
         fit.write(args.model, anchor, out)
         print(f"wrote {out} (the anchor of {args.like})")
         return 0
@@ -155,10 +161,19 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("give --data to fit on (or --gains to set the gains by hand)")
     data = [_data(d, args.split) for d in args.data]
     anchor, record = fit.fit(
-        args.model, data, args.rest_speed, gate=args.gate, constant_weight=args.constant_weight
+        args.model,
+        data,
+        args.rest_speed,
+        gate=args.gate,
+        constant_weight=args.constant_weight,
+        keep=keep,
     )
     fit.write(args.model, anchor, out)
+    if keep is not None:
+        print(f"regime gains kept from {args.like}")
     for name, r in record["regimes"].items():
+        if keep is not None:
+            break
         if r["windows"]:
             rms = {k: 1000 * r[k] ** 0.5 for k in ("mse_model", "mse_cv", "mse_anchored")}
             print(
@@ -171,7 +186,8 @@ def run(args: argparse.Namespace) -> int:
     if "gate" in record:
         g = {k: 1000 * v for k, v in record["gate"]["ade_m"].items()}
         print(
-            f"gate      {record['gate']['windows']:5d} windows with a known input, ADE [mm]: "
+            f"gate      {record['gate']['windows']:5d} windows with a known input, "
+            "ADE [mm] weighted as in the fit: "
             f"model {g['model']:.2f}, const. velocity {g['cv']:.2f}, gated {g['gated']:.2f}"
         )
         rec = record["gate"]

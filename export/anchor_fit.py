@@ -176,6 +176,7 @@ def fit(
     rest_speed: float = IDENTITY.rest_speed,
     gate: bool = False,
     constant_weight: float | str = 1.0,
+    keep: PhysicsAnchor | None = None,
 ) -> tuple[PhysicsAnchor, dict[str, Any]]:
     """The anchor of ``model`` (an ``.onnx``) fitted on the t = 8 windows of each
     ``(dataset path, split)`` in ``data`` (``split`` as ``rtctl evaluate --split``; ``None``:
@@ -191,7 +192,9 @@ def fit(
     leans to constant velocity where a held press may go on. ``"auto"`` takes the first of
     :data:`CONSTANT_WEIGHTS` with which the gated path is at most constant velocity's ADE on
     every tuning set's constant-input windows (the most conservative one where none is; the
-    record says which, ``"gate"["constant_weight_met"]``, with every weight tried)."""
+    record says which, ``"gate"["constant_weight_met"]``, with every weight tried). ``keep``:
+    an anchor whose regime gains and rest speed are kept as they are (the gate alone is
+    fitted; the record's ``"regimes"`` still says what a fit would have given)."""
     from rtctl.predictor import Predictor
 
     if not data:
@@ -202,6 +205,8 @@ def fit(
         raise ConfigError(
             f"anchor fit: constant_weight={constant_weight!r}; expected a number >= 1 or 'auto'"
         )
+    if keep is not None:
+        rest_speed = keep.rest_speed
     p = Predictor(model, anchor=IDENTITY)
     parts, used, consts = [], [], []
     for path, split in data:
@@ -241,12 +246,16 @@ def fit(
         else:
             learned, rec = _fit_weighted_gate(*args, float(constant_weight))
         record["gate"] = rec
-    anchor = PhysicsAnchor(
-        **{name: per[name]["gain"] for name in REGIMES},
-        rest_speed=rest_speed,
-        fitted_on="; ".join(used),
-        gate=learned,
-    )
+    gains = {name: per[name]["gain"] for name in REGIMES}
+    fitted_on = "; ".join(used)
+    if keep is not None:
+        gains = {name: getattr(keep, name) for name in REGIMES}
+        kept = keep.fitted_on
+        if kept.startswith("gains: ") and "; gate: " in kept:  # itself a kept anchor's
+            kept = kept[len("gains: ") : kept.index("; gate: ")]
+        fitted_on = f"gains: {kept}; gate: {fitted_on}"
+        record["gains_kept"] = gains
+    anchor = PhysicsAnchor(**gains, rest_speed=rest_speed, fitted_on=fitted_on, gate=learned)
     return anchor, record
 
 

@@ -165,6 +165,34 @@ def test_weighing_constant_input_leans_the_gate_to_constant_velocity_there(tmp_p
     assert "give it with --gate" in capsys.readouterr().err
 
 
+def test_like_with_a_gate_keeps_the_other_graphs_regime_gains_and_fits_the_gate(tmp_path, capsys):
+    from rtctl import data
+    from rtctl.cli import main
+    from tests.export.opdata_sets import axis_moves, operator_trials
+
+    ops = tmp_path / "ops.npz"
+    data.write_npz(ops, axis_moves(operator_trials(), ticks=100))
+    out, rep = tmp_path / "kept.onnx", tmp_path / "fit.json"
+    argv = ["anchor", SHIPPED, "--data", f"{ops}:all", "--gate", "--like", SHIPPED, "-o", str(out)]
+    assert main([*argv, "--report", str(rep)]) == 0
+    was, now = Predictor(SHIPPED).anchor, Predictor(out).anchor
+    for name in ("unknown", "rest", "steady", "changing", "rest_speed"):
+        assert getattr(now, name) == getattr(was, name)  # bit for bit
+    assert now.gate is not None and now.gate != was.gate  # fitted here, on other data
+    assert json.loads(rep.read_text())["gains_kept"]["steady"] == was.steady
+    gains_on = was.fitted_on.split("; gate: ")[0].removeprefix("gains: ")
+    assert now.fitted_on.startswith(f"gains: {gains_on}; gate: ")
+    assert "regime gains kept" in capsys.readouterr().out
+    # again, from the kept file: the same anchor (the record of what was fitted does not grow)
+    again = tmp_path / "again.onnx"
+    assert main([*argv[:-4], "--like", str(out), "-o", str(again)]) == 0
+    assert Predictor(again).anchor == now
+    # --like alone copies; with --data but no --gate, or with --gains, it is refused
+    assert main(["anchor", SHIPPED, "--like", SHIPPED, "--data", str(ops), "-o", str(out)]) == 2
+    assert main(["anchor", SHIPPED, "--like", SHIPPED, "--gains", "1,1,1,1", "-o", str(out)]) == 2
+    assert "--like copies another graph's anchor" in capsys.readouterr().err
+
+
 def test_the_shipped_gated_path_lies_between_constant_velocity_and_the_model():
     from rtctl.anchor import IDENTITY
 

@@ -205,6 +205,17 @@ GLANCE: tuple[Glance, ...] = (
         "rtctl study shared-autonomy --benchmark --workers 2",
     ),
     Glance(
+        "Benchmark: the most a model could add, oracle − RT with constant velocity / "
+        "the learned path once the goal is known",
+        "studies/study_shared_autonomy_benchmark.json",
+        lambda d: " / ".join(
+            _ci(d["overall"]["rt-oracle"]["ceiling"][b]["time_s"])
+            for b in ("rt-cv", "rt-oracle-cv")
+        ),
+        "–",
+        "rtctl study shared-autonomy --benchmark --methods ...,rt-oracle-cv --workers 2",
+    ),
+    Glance(
         "Other arms, paper + cluttered cells: RT − teleop time, UR5 / UR5e / Jaco 2",
         "robots/arms_benchmark.json",
         lambda d: " / ".join(

@@ -20,7 +20,7 @@ from export.baselines import constant_velocity
 from export.evaluate import evaluation_set, protocol_windows
 from export.windows import FRAME_DIM, Windows, concat_windows, constant_input, window_goals
 from rtctl.anchor import IDENTITY, METADATA_KEY, REGIMES, PhysicsAnchor, fit_gains, regimes
-from rtctl.anchor_gate import HISTORY_FEATURES, AnchorGate, history_features, path_features
+from rtctl.anchor_gate import AnchorGate, history_features, path_features
 from rtctl.errors import ConfigError
 from rtctl.models import resolve_model
 
@@ -85,21 +85,6 @@ def _gate_features(ml: np.ndarray, states: np.ndarray, reg: np.ndarray) -> np.nd
     )
 
 
-def gated_paths(
-    gate: AnchorGate, ml: np.ndarray, cv: np.ndarray, states: np.ndarray, reg: np.ndarray
-) -> np.ndarray:
-    """``(B, T, 3)`` [m] the gated blend where the input is known (``reg > 0``), the model's
-    own path elsewhere (the regime gain of ``unknown`` applies there, not the gate)."""
-    out = ml.copy()
-    known = reg > 0
-    if known.any():
-        n = len(HISTORY_FEATURES)
-        x = _gate_features(ml[known], states[known], reg[known])
-        g = gate.gain(x[:, :n], x[:, None, n:])[:, 0]
-        out[known] = cv[known] + g[:, None, None] * (ml[known] - cv[known])
-    return out
-
-
 def fit_gate(
     ml: np.ndarray, cv: np.ndarray, w: Windows, states: np.ndarray, reg: np.ndarray,
     weight: np.ndarray,
@@ -158,11 +143,13 @@ def _per_set(paths, ml, cv, future, const, sets) -> list[dict[str, Any]]:
     return out
 
 
-def _fit_weighted_gate(ml, cv, w, states, reg, weight, const, sets, c: float):
+def _fit_weighted_gate(ml, cv, w, states, reg, weight, const, sets, c: float, rest_speed: float):
     """The gate fitted with the constant-input windows weighted ``c`` times, and its record
-    with each tuning set's ratios."""
+    with each tuning set's ratios (of the gated path as a Predictor runs it, the model's own
+    where the input is unknown)."""
     gate, rec = fit_gate(ml, cv, w, states, reg, weight * np.where(const, c, 1.0))
-    paths = gated_paths(gate, ml, cv, states, reg)
+    anchor = PhysicsAnchor(rest_speed=rest_speed, gate=gate)
+    paths = anchor.rows(states).apply(ml[:, None])[:, 0]
     rec["constant_weight"] = c
     rec["by_data"] = _per_set(paths, ml, cv, w.future, const, sets)
     worst = [r["gated_ratio_constant"] for r in rec["by_data"] if r["constant_windows"]]
@@ -235,7 +222,7 @@ def fit(
     if gate:
         args = (ml, cv, w, states, reg, weight, const, sets)
         if constant_weight == "auto":
-            tried = [_fit_weighted_gate(*args, c) for c in CONSTANT_WEIGHTS]
+            tried = [_fit_weighted_gate(*args, c, rest_speed) for c in CONSTANT_WEIGHTS]
             ok = [t for t in tried if (t[1]["worst_constant_ratio"] or 0.0) <= 1.0]
             learned, rec = ok[0] if ok else min(tried, key=lambda t: t[1]["worst_constant_ratio"])
             rec["constant_weight_met"] = bool(ok)
@@ -244,7 +231,7 @@ def fit(
                 for t in tried
             ]
         else:
-            learned, rec = _fit_weighted_gate(*args, float(constant_weight))
+            learned, rec = _fit_weighted_gate(*args, float(constant_weight), rest_speed)
         record["gate"] = rec
     gains = {name: per[name]["gain"] for name in REGIMES}
     fitted_on = "; ".join(used)

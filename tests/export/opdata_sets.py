@@ -83,3 +83,14 @@ def operator_trials(per_part: int = 4) -> list[tuple[str, str, int]]:
     out += [("hesitant", "wide", s) for s in extra[:per_part]]
     out += [("six_button", "same_line", s) for s in extra[per_part:]]
     return out
+
+
+def with_cubes(ts: data.TrajectorySet, offsets: list[list[float]]) -> data.TrajectorySet:
+    """``ts`` with a table per trial (``extras["cubes"]``, NaN-padded to 8 as the generator
+    writes it): the trial's end point, then that point shifted by each of ``offsets`` [m]."""
+    cubes = np.full((len(ts), 8, 3), np.nan, np.float32)
+    cubes[:, 0] = ts.target
+    for i, off in enumerate(offsets, 1):
+        cubes[:, i] = ts.target + np.float32(off)
+    ts.extras["cubes"] = cubes
+    return ts

@@ -16,7 +16,7 @@ from export.train import TrainConfig, train  # noqa: E402
 from export.windows import chunk_windows  # noqa: E402
 from rtctl import data  # noqa: E402
 from rtctl.errors import ConfigError  # noqa: E402
-from tests.export.opdata_sets import axis_moves, operator_trials  # noqa: E402
+from tests.export.opdata_sets import axis_moves, operator_trials, with_cubes  # noqa: E402
 
 BASE = dict(absolute_position=True, user_input=True, goal_input=True)
 
@@ -25,11 +25,7 @@ BASE = dict(absolute_position=True, user_input=True, goal_input=True)
 def trained(tmp_path_factory):
     """A K = 1 model trained one epoch on axis moves (its weights away from the init)."""
     d = tmp_path_factory.mktemp("grow")
-    ts = axis_moves(operator_trials())
-    cubes = np.full((len(ts), 8, 3), np.nan, np.float32)
-    cubes[:, 0] = ts.target
-    cubes[:, 1] = ts.target + np.float32([0.1, 0.05, 0.0])
-    ts.extras["cubes"] = cubes
+    ts = with_cubes(axis_moves(operator_trials()), [[0.1, 0.05, 0.0]])
     data.write_npz(d / "ops.npz", ts)
     cfg = TrainConfig(epochs=1, batch_size=16, threads=1, rt=RTConfig(K=1, **BASE))
     train(d / "ops.npz", d / "k1", cfg, progress=False)

@@ -20,7 +20,7 @@ from rtctl import Controller, ControllerConfig, data  # noqa: E402
 from rtctl.errors import PredictorInputError  # noqa: E402
 from rtctl.features import decimate, input_frame, input_sequence  # noqa: E402
 from rtctl.predictor import Predictor  # noqa: E402
-from tests.export.opdata_sets import axis_moves, operator_trials  # noqa: E402
+from tests.export.opdata_sets import axis_moves, operator_trials, with_cubes  # noqa: E402
 
 
 def test_an_input_frame_is_the_commanded_velocity_over_v_max():
@@ -75,13 +75,8 @@ def _input_model(seed: int = 0) -> RobotTrajectron:
 @pytest.fixture(scope="module")
 def ops(tmp_path_factory):
     d = tmp_path_factory.mktemp("ops")
-    ts = axis_moves(operator_trials())
-    # the table: the end point and two other cubes, NaN-padded to 8 as the generator writes it
-    cubes = np.full((len(ts), 8, 3), np.nan, np.float32)
-    cubes[:, 0] = ts.target
-    cubes[:, 1] = ts.target + np.float32([0.1, 0.05, 0.0])
-    cubes[:, 2] = ts.target + np.float32([-0.05, 0.12, 0.0])
-    ts.extras["cubes"] = cubes
+    # the table: the end point and two other cubes
+    ts = with_cubes(axis_moves(operator_trials()), [[0.1, 0.05, 0.0], [-0.05, 0.12, 0.0]])
     data.write_npz(d / "ops.npz", ts)
     return d, ts
 
